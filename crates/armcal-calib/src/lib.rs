@@ -1,0 +1,1 @@
+//! # armcal-calib (skeleton)

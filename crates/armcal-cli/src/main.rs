@@ -1,0 +1,4 @@
+//! The `armcal` command.
+fn main() -> anyhow::Result<()> {
+    Ok(())
+}

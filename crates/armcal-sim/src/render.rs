@@ -1,0 +1,1 @@
+//! Synthetic camera frames of the calibration scene (skeleton).

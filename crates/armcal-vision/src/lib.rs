@@ -1,0 +1,18 @@
+//! # armcal-vision
+//!
+//! From a webcam frame to a measured tool pose: camera model and intrinsics files, camera calibration,
+//! the table board (→ `camera_from_base`, the seed's W), the sphere pattern (→ `camera_from_pattern`, G),
+//! and the measured tool pose `M = W⁻¹·G`.
+//!
+//! ## Conventions
+//! - f64, SI units (metres) and radians inside; pixels are named `_px`.
+//! - Pixel convention: the centre of the top-left pixel is (0, 0), as OpenCV. Adapters convert at the edge.
+//! - Transforms are `nalgebra::Isometry3<f64>` named `a_from_b` (`camera_from_base * p_in_base = p_in_camera`).
+//! - Camera frame: x right, y down, z forward (OpenCV).
+//! - Errors are [`VisionError`]; a rejected frame is a result with a reason, never an error.
+
+pub mod camera;
+pub mod error;
+
+pub use camera::CameraModel;
+pub use error::VisionError;
