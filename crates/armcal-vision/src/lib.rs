@@ -11,8 +11,15 @@
 //! - Camera frame: x right, y down, z forward (OpenCV).
 //! - Errors are [`VisionError`]; a rejected frame is a result with a reason, never an error.
 
+pub mod board;
+pub mod camcal;
 pub mod camera;
 pub mod error;
+pub mod intrinsics;
+pub mod measure;
+pub mod pattern;
+pub mod pnp;
+pub mod spheres;
 
 pub use camera::CameraModel;
 pub use error::VisionError;
