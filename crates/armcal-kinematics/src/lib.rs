@@ -1,1 +1,35 @@
-//! # armcal-kinematics (skeleton)
+//! # armcal-kinematics
+//!
+//! Robot models for calibration: a serial chain of rows (standard DH `Tz(d)·Rz(θ)·Tx(a)·Rx(α)`,
+//! modified DH `Rx(α)·Tx(a)·Rz(θ)·Tz(d)`, or a fixed rigid transform), revolute and prismatic joints with a
+//! per-joint zero offset and gain (`θ = θ₀ + gain·q`), optional Hayati β (`Ry(β)`), a base transform and a
+//! tool point or frame; forward kinematics and analytic Jacobians with respect to every parameter and
+//! joint; model files (armcal TOML, Manus YAML import); measurement datasets (CSV).
+//!
+//! ## Conventions
+//! - f64 everywhere; SI units (metres) and radians inside. Millimetres and degrees exist only in files,
+//!   with the unit in the key name (`a_mm`, `alpha_deg`).
+//! - Transforms are `nalgebra::Isometry3<f64>` named `a_from_b`: `world_from_base * p_in_base = p_in_world`.
+//!   The world is the frame the measurements live in; the model stores `world_from_base`
+//!   (its inverse is [`Model::base_from_world`]).
+//! - Rigid transforms ([`Pose6`]) are `Tx·Ty·Tz·Rz(yaw)·Ry(pitch)·Rx(roll)`, as URDF's `xyz rpy`.
+//! - Orientation Jacobians are angular velocities in the world frame.
+//! - Errors are [`KinError`]; file errors carry the path and, for CSV, the line and column.
+
+pub mod builtin;
+pub mod chain;
+pub mod dataset;
+pub mod error;
+pub mod manus_yaml;
+pub mod model;
+pub mod model_file;
+
+pub use builtin::{BUILTIN_NAMES, builtin};
+pub use chain::{Kinematics, Scratch, ToolJacobians};
+pub use dataset::{Dataset, Measurement, parse_dataset, read_dataset, write_dataset};
+pub use error::KinError;
+pub use model::{
+    DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,
+    Row, RowGeometry, Tool,
+};
+pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};

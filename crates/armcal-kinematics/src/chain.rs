@@ -1,0 +1,439 @@
+//! Forward kinematics and analytic Jacobians of a [`Model`], compiled to a chain of elementary motions.
+//!
+//! Every row, the base and the tool are written as a product of elementary translations and
+//! rotations about the current frame's x, y or z axis; each elementary motion's value is one model
+//! parameter (plus `gain·q` when a joint drives it). A motion about unit axis `u` (in the world) at
+//! origin `o` moves the tool point `p` by `u` (translation) or `u × (p − o)` (rotation) per unit of its
+//! value, and turns the tool by `u` (rotation only): this gives every Jacobian column exactly.
+
+use nalgebra::{
+    DMatrix, Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
+
+use crate::error::KinError;
+use crate::model::{
+    DhConvention, DhField, JointKind, Model, ParamId, PoseField, RowGeometry, Tool,
+};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Motion {
+    Trans(usize),
+    Rot(usize),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Elem {
+    motion: Motion,
+    /// Index of the parameter that is this motion's value (or its offset when a joint drives it).
+    param: usize,
+    /// `(joint index, gain parameter index)` when a joint drives this motion.
+    joint: Option<(usize, usize)>,
+    /// Cached value, cosine and sine for motions without a joint.
+    value: f64,
+    cos: f64,
+    sin: f64,
+    /// No joint and a value of exactly zero: the motion is the identity and can be skipped.
+    identity: bool,
+}
+
+/// A frame during the walk: rotation columns and origin, in the world.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    cols: [Vector3<f64>; 3],
+    origin: Vector3<f64>,
+}
+
+impl Frame {
+    fn identity() -> Self {
+        Frame {
+            cols: [Vector3::x(), Vector3::y(), Vector3::z()],
+            origin: Vector3::zeros(),
+        }
+    }
+
+    #[inline(always)]
+    fn apply(&mut self, motion: Motion, v: f64, c: f64, s: f64) {
+        match motion {
+            Motion::Trans(k) => self.origin += self.cols[k] * v,
+            Motion::Rot(k) => {
+                let (i, j) = match k {
+                    0 => (1, 2),
+                    1 => (2, 0),
+                    _ => (0, 1),
+                };
+                let (ci, cj) = (self.cols[i], self.cols[j]);
+                self.cols[i] = ci * c + cj * s;
+                self.cols[j] = cj * c - ci * s;
+            }
+        }
+    }
+
+    fn to_isometry(self) -> Isometry3<f64> {
+        let m = Matrix3::from_columns(&self.cols);
+        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
+        Isometry3::from_parts(Translation3::from(self.origin), rot)
+    }
+}
+
+/// Jacobians of the tool pose at one joint state. Orientation derivatives are angular velocities
+/// in the world frame (`δR ≈ [ω]× R`).
+#[derive(Debug, Clone)]
+pub struct ToolJacobians {
+    /// The tool pose in the world.
+    pub world_from_tool: Isometry3<f64>,
+    /// ∂ tool position / ∂ parameters, 3 × P (metres per parameter unit).
+    pub d_position_d_params: DMatrix<f64>,
+    /// ∂ tool orientation / ∂ parameters, 3 × P (radians per parameter unit).
+    pub d_orientation_d_params: DMatrix<f64>,
+    /// ∂ tool position / ∂ joints, 3 × N.
+    pub d_position_d_joints: DMatrix<f64>,
+    /// ∂ tool orientation / ∂ joints, 3 × N.
+    pub d_orientation_d_joints: DMatrix<f64>,
+}
+
+/// A model compiled for fast forward kinematics and Jacobians.
+#[derive(Debug, Clone)]
+pub struct Kinematics {
+    model: Model,
+    ids: Vec<ParamId>,
+    values: Vec<f64>,
+    elems: Vec<Elem>,
+    /// Index into `elems` after the base, after each row, and after the tool.
+    frame_ends: Vec<usize>,
+    n_joints: usize,
+}
+
+/// Reusable memory for the Jacobian hot path (so that no allocation happens per joint state).
+#[derive(Debug, Default, Clone)]
+pub struct Scratch {
+    axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl Kinematics {
+    /// Compiles a model; fails if the model is invalid.
+    pub fn new(model: &Model) -> Result<Self, KinError> {
+        model.validate()?;
+        let ids = model.params();
+        let values = model.param_values();
+        let index = |id: ParamId| {
+            ids.iter()
+                .position(|&x| x == id)
+                .ok_or(KinError::NoSuchParameter { name: id.name() })
+        };
+        let mut elems = Vec::new();
+        let mut frame_ends = Vec::new();
+        fn push(
+            elems: &mut Vec<Elem>,
+            motion: Motion,
+            param: usize,
+            joint: Option<(usize, usize)>,
+        ) {
+            elems.push(Elem {
+                motion,
+                param,
+                joint,
+                value: 0.0,
+                cos: 1.0,
+                sin: 0.0,
+                identity: false,
+            });
+        }
+        // world_from_base = Tx Ty Tz Rz(yaw) Ry(pitch) Rx(roll)
+        for (f, m) in pose_motions() {
+            push(&mut elems, m, index(ParamId::Base(f))?, None);
+        }
+        let mut push_ends = vec![];
+        let mut n_joints = 0;
+        let mut pending: Vec<(Motion, usize, Option<(usize, usize)>)> = Vec::new();
+        for (row, r) in model.rows.iter().enumerate() {
+            let joint = match &r.joint {
+                Some(j) => {
+                    let g = index(ParamId::Gain { row })?;
+                    n_joints += 1;
+                    Some((j.kind, (n_joints - 1, g)))
+                }
+                None => None,
+            };
+            let jf = |kind: JointKind| joint.filter(|(k, _)| *k == kind).map(|(_, x)| x);
+            match &r.geometry {
+                RowGeometry::Dh(dh) => {
+                    let p = |field| index(ParamId::Dh { row, field });
+                    let tz = (Motion::Trans(2), p(DhField::D)?, jf(JointKind::Prismatic));
+                    let rz = (Motion::Rot(2), p(DhField::Theta)?, jf(JointKind::Revolute));
+                    let tx = (Motion::Trans(0), p(DhField::A)?, None);
+                    let rx = (Motion::Rot(0), p(DhField::Alpha)?, None);
+                    let ry = match dh.beta {
+                        Some(_) => Some((Motion::Rot(1), p(DhField::Beta)?, None)),
+                        None => None,
+                    };
+                    match dh.convention {
+                        DhConvention::Standard => {
+                            pending.extend([tz, rz, tx, rx]);
+                            pending.extend(ry);
+                        }
+                        DhConvention::Modified => {
+                            pending.push(rx);
+                            pending.extend(ry);
+                            pending.extend([tx, rz, tz]);
+                        }
+                    }
+                }
+                RowGeometry::Rigid(_) => {
+                    for (f, m) in pose_motions() {
+                        pending.push((m, index(ParamId::Rigid { row, field: f })?, None));
+                    }
+                }
+            }
+            push_ends.push(pending.len());
+        }
+        let base_len = elems.len();
+        frame_ends.push(base_len);
+        for (m, p, j) in pending.drain(..) {
+            push(&mut elems, m, p, j);
+        }
+        frame_ends.extend(push_ends.iter().map(|e| e + base_len));
+        let tool_fields: &[(PoseField, Motion)] = match model.tool {
+            Tool::Point(_) => &pose_motions()[..3],
+            Tool::Frame(_) => &pose_motions(),
+        };
+        for &(f, m) in tool_fields {
+            push(&mut elems, m, index(ParamId::Tool(f))?, None);
+        }
+        frame_ends.push(elems.len());
+        let mut k = Kinematics {
+            model: model.clone(),
+            ids,
+            values,
+            elems,
+            frame_ends,
+            n_joints,
+        };
+        k.refresh_cache();
+        Ok(k)
+    }
+
+    fn refresh_cache(&mut self) {
+        for e in &mut self.elems {
+            e.value = self.values[e.param];
+            let (s, c) = e.value.sin_cos();
+            e.cos = c;
+            e.sin = s;
+            e.identity = e.joint.is_none() && e.value == 0.0;
+        }
+    }
+
+    /// The model, with the current parameter values.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The parameters, in the order of [`Model::params`].
+    pub fn param_ids(&self) -> &[ParamId] {
+        &self.ids
+    }
+
+    /// Current parameter values.
+    pub fn params(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// Number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// Number of joints.
+    pub fn n_joints(&self) -> usize {
+        self.n_joints
+    }
+
+    /// Replaces all parameter values.
+    pub fn set_params(&mut self, values: &[f64]) -> Result<(), KinError> {
+        if values.len() != self.values.len() {
+            return Err(KinError::ParameterCount {
+                expected: self.values.len(),
+                got: values.len(),
+            });
+        }
+        self.model.set_param_values(values)?;
+        self.values.copy_from_slice(values);
+        self.refresh_cache();
+        Ok(())
+    }
+
+    fn check_joints(&self, q: &[f64]) -> Result<(), KinError> {
+        if q.len() != self.n_joints {
+            return Err(KinError::JointCount {
+                expected: self.n_joints,
+                got: q.len(),
+            });
+        }
+        Ok(())
+    }
+
+    #[inline(always)]
+    fn elem_value(&self, e: &Elem, q: &[f64]) -> (f64, f64, f64) {
+        match e.joint {
+            None => (e.value, e.cos, e.sin),
+            Some((j, g)) => {
+                let v = e.value + self.values[g] * q[j];
+                let (s, c) = v.sin_cos();
+                (v, c, s)
+            }
+        }
+    }
+
+    fn walk(&self, q: &[f64], end: usize) -> Frame {
+        let mut f = Frame::identity();
+        for e in self.elems[..end].iter().filter(|e| !e.identity) {
+            let (v, c, s) = self.elem_value(e, q);
+            f.apply(e.motion, v, c, s);
+        }
+        f
+    }
+
+    /// The tool pose in the world, `world_from_tool`.
+    pub fn tool_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, KinError> {
+        self.check_joints(q)?;
+        Ok(self.walk(q, self.elems.len()).to_isometry())
+    }
+
+    /// The tool point in the world.
+    pub fn tool_position(&self, q: &[f64]) -> Result<Point3<f64>, KinError> {
+        self.check_joints(q)?;
+        Ok(Point3::from(self.walk(q, self.elems.len()).origin))
+    }
+
+    /// Frames along the chain in the world: after the base, after each row, and the tool frame.
+    pub fn frames(&self, q: &[f64]) -> Result<Vec<Isometry3<f64>>, KinError> {
+        self.check_joints(q)?;
+        Ok(self
+            .frame_ends
+            .iter()
+            .map(|&end| self.walk(q, end).to_isometry())
+            .collect())
+    }
+
+    /// The hot path: tool position and ∂position/∂parameters written column-major into `jac`
+    /// (column k at `jac[3k..3k+3]`, length `3·P`), optionally ∂position/∂joints into `jac_q` (`3·N`).
+    pub fn position_and_jacobian_into(
+        &self,
+        q: &[f64],
+        scratch: &mut Scratch,
+        jac: &mut [f64],
+        mut jac_q: Option<&mut [f64]>,
+    ) -> Result<Point3<f64>, KinError> {
+        self.check_joints(q)?;
+        let p_len = 3 * self.ids.len();
+        if jac.len() != p_len {
+            return Err(KinError::ParameterCount {
+                expected: p_len,
+                got: jac.len(),
+            });
+        }
+        if let Some(jq) = jac_q.as_deref() {
+            if jq.len() != 3 * self.n_joints {
+                return Err(KinError::JointCount {
+                    expected: 3 * self.n_joints,
+                    got: jq.len(),
+                });
+            }
+        }
+        scratch.axes.clear();
+        let mut f = Frame::identity();
+        for e in &self.elems {
+            let (v, c, s) = self.elem_value(e, q);
+            let k = match e.motion {
+                Motion::Trans(k) | Motion::Rot(k) => k,
+            };
+            scratch.axes.push((f.cols[k], f.origin));
+            if !e.identity {
+                f.apply(e.motion, v, c, s);
+            }
+        }
+        let p = f.origin;
+        jac.fill(0.0);
+        if let Some(jq) = jac_q.as_deref_mut() {
+            jq.fill(0.0);
+        }
+        for (e, (u, o)) in self.elems.iter().zip(&scratch.axes) {
+            let col = match e.motion {
+                Motion::Trans(_) => *u,
+                Motion::Rot(_) => u.cross(&(p - o)),
+            };
+            add3(jac, e.param, &col, 1.0);
+            if let Some((j, g)) = e.joint {
+                add3(jac, g, &col, q[j]);
+                if let Some(jq) = jac_q.as_deref_mut() {
+                    add3(jq, j, &col, self.values[g]);
+                }
+            }
+        }
+        Ok(Point3::from(p))
+    }
+
+    /// Full Jacobians of tool position and orientation with respect to every parameter and joint.
+    pub fn jacobians(&self, q: &[f64]) -> Result<ToolJacobians, KinError> {
+        self.check_joints(q)?;
+        let (np, nq) = (self.ids.len(), self.n_joints);
+        let mut out = ToolJacobians {
+            world_from_tool: Isometry3::identity(),
+            d_position_d_params: DMatrix::zeros(3, np),
+            d_orientation_d_params: DMatrix::zeros(3, np),
+            d_position_d_joints: DMatrix::zeros(3, nq),
+            d_orientation_d_joints: DMatrix::zeros(3, nq),
+        };
+        let mut axes = Vec::with_capacity(self.elems.len());
+        let mut f = Frame::identity();
+        for e in &self.elems {
+            let (v, c, s) = self.elem_value(e, q);
+            let k = match e.motion {
+                Motion::Trans(k) | Motion::Rot(k) => k,
+            };
+            axes.push((f.cols[k], f.origin));
+            f.apply(e.motion, v, c, s);
+        }
+        let p = f.origin;
+        for (e, (u, o)) in self.elems.iter().zip(&axes) {
+            let (dp, dr) = match e.motion {
+                Motion::Trans(_) => (*u, Vector3::zeros()),
+                Motion::Rot(_) => (u.cross(&(p - o)), *u),
+            };
+            let add = |m: &mut DMatrix<f64>, col: usize, v: &Vector3<f64>, s: f64| {
+                for r in 0..3 {
+                    m[(r, col)] += s * v[r];
+                }
+            };
+            add(&mut out.d_position_d_params, e.param, &dp, 1.0);
+            add(&mut out.d_orientation_d_params, e.param, &dr, 1.0);
+            if let Some((j, g)) = e.joint {
+                add(&mut out.d_position_d_params, g, &dp, q[j]);
+                add(&mut out.d_orientation_d_params, g, &dr, q[j]);
+                add(&mut out.d_position_d_joints, j, &dp, self.values[g]);
+                add(&mut out.d_orientation_d_joints, j, &dr, self.values[g]);
+            }
+        }
+        out.world_from_tool = f.to_isometry();
+        Ok(out)
+    }
+}
+
+#[inline(always)]
+fn add3(buf: &mut [f64], col: usize, v: &Vector3<f64>, s: f64) {
+    let b = &mut buf[3 * col..3 * col + 3];
+    b[0] += s * v.x;
+    b[1] += s * v.y;
+    b[2] += s * v.z;
+}
+
+/// The elementary motions of a [`crate::Pose6`]: `Tx Ty Tz Rz(yaw) Ry(pitch) Rx(roll)`.
+fn pose_motions() -> [(PoseField, Motion); 6] {
+    [
+        (PoseField::X, Motion::Trans(0)),
+        (PoseField::Y, Motion::Trans(1)),
+        (PoseField::Z, Motion::Trans(2)),
+        (PoseField::Yaw, Motion::Rot(2)),
+        (PoseField::Pitch, Motion::Rot(1)),
+        (PoseField::Roll, Motion::Rot(0)),
+    ]
+}
