@@ -1,1 +1,37 @@
-//! # armcal-calib (skeleton)
+//! # armcal-calib
+//!
+//! The calibration problem: from pairs (joint state q, measured tool position or pose) find the model
+//! parameters (DH numbers, Hayati β, joint zeros and gains, base and tool) that make the model predict the
+//! measurements, and say how good the result is.
+//!
+//! - [`calibrate`] with [`Method::Lm`] (default): Hayati β on nearly parallel axes, automatic
+//!   identifiability ([`identify`]), robust Levenberg–Marquardt ([`lm`]) with Huber or Cauchy loss,
+//!   optional Gaussian priors, per-measurement weights and 3×3 covariances, parameter covariance,
+//!   correlations and the predicted position uncertainty over the workspace.
+//! - [`Method::Paper`]: the seed's gradient descent (mean distance + λ·Σ|Δ|, learning rate 0.1, λ = 0.05,
+//!   millimetres and degrees), with the train/test curve per step ([`paper`]).
+//! - [`evaluate`]: error statistics (mean, std, median, p95, max) of a model on a dataset.
+//!
+//! ## Conventions
+//! - f64 everywhere; SI units (metres) and radians inside; `_mm` and `_deg` only in reported figures.
+//! - Residuals are `model − measurement`, whitened by `L` with `LᵀL = weight·Σ⁻¹` (Σ = σ²·I without a covariance).
+//! - Errors are [`CalibError`]; non-convergence is a [`Termination`] in the result, never an error.
+
+pub mod calibrate;
+pub mod error;
+pub mod identify;
+pub mod lm;
+pub mod paper;
+pub mod problem;
+pub mod stats;
+
+pub use calibrate::{
+    BeforeAfter, CalibOptions, Calibration, Correlation, LossKind, Method, ParamReport, Priors, SolverReport,
+    WorkspaceUncertainty, WorldFrame, align_rigid, calibrate, default_free,
+};
+pub use error::CalibError;
+pub use identify::{Finding, Identifiability};
+pub use lm::{LmOptions, Termination};
+pub use paper::{CurvePoint, PaperOptions};
+pub use problem::Loss;
+pub use stats::{ErrorStats, evaluate};

@@ -1,4 +1,299 @@
-//! The `armcal` command.
-fn main() -> anyhow::Result<()> {
+//! The `armcal` command: one subcommand per stage, plus `demo`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use armcal_calib::{CalibOptions, LossKind, Method, Priors, WorldFrame, evaluate};
+use armcal_kinematics::{Dataset, Kinematics, Measurement, Pose6, load_model, read_dataset, write_dataset};
+use armcal_pipeline::calibrate::{CalibrationReport, method_name};
+use armcal_pipeline::tables::{Table1Row, table1};
+use armcal_sim::{SimConfig, Tolerances};
+use clap::{Parser, Subcommand, ValueEnum};
+
+mod cmd_sim;
+
+#[derive(Parser)]
+#[command(name = "armcal", version, about = "Calibrate the geometric model of low-cost robot arms with one webcam")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    /// Robust Levenberg–Marquardt with automatic identifiability (default)
+    Lm,
+    /// The seed's gradient descent (mean distance + λ·Σ|Δ|, lr 0.1, λ 0.05, mm and degrees)
+    Paper,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LossArg {
+    Squared,
+    Huber,
+    Cauchy,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate four Manus arms as the seed did, calibrate each with `paper` and `lm`, print Table 1
+    Demo {
+        /// Number of simulated arms
+        #[arg(long, default_value_t = 4)]
+        arms: usize,
+        /// Training and test measurements per arm
+        #[arg(long, default_value_t = 500)]
+        n: usize,
+        /// Random seed
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Also write each report into this folder
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Make simulated robots and measurement datasets (train, test, noise-free truth, true model)
+    Simulate(cmd_sim::SimulateArgs),
+    /// Calibrate a model on measurements; writes <out>/model.toml and <out>/report.json
+    Calibrate {
+        /// Built-in model name (manus, ur5, so101) or a model file (.toml, Manus .yaml)
+        #[arg(long)]
+        model: String,
+        /// Training CSV (q1..qN rad, x,y,z m, optional qw..qz, weight, cov_*)
+        #[arg(long)]
+        train: PathBuf,
+        /// Test CSV
+        #[arg(long)]
+        test: Option<PathBuf>,
+        /// Method
+        #[arg(long, value_enum, default_value_t = MethodArg::Lm)]
+        method: MethodArg,
+        /// Robust loss (lm)
+        #[arg(long, value_enum, default_value_t = LossArg::Huber)]
+        loss: LossArg,
+        /// Fixed robust threshold in mm (default: estimated from the residuals)
+        #[arg(long)]
+        robust_scale_mm: Option<f64>,
+        /// Free the joint gains (servo scale errors)
+        #[arg(long)]
+        free_gains: bool,
+        /// Do not give nearly parallel axes a Hayati β
+        #[arg(long)]
+        no_hayati: bool,
+        /// The world frame is unknown: estimate the base pose (from --base-guess or by alignment)
+        #[arg(long)]
+        unknown_world: bool,
+        /// Rough world_from_base guess: x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg
+        #[arg(long, value_delimiter = ',', num_args = 6)]
+        base_guess: Option<Vec<f64>>,
+        /// σ of a position measurement without covariance columns, mm
+        #[arg(long, default_value_t = 1.0)]
+        sigma_mm: f64,
+        /// Gaussian prior (manufacturing tolerance): length_mm,angle_deg[,gain]
+        #[arg(long, value_delimiter = ',')]
+        prior: Option<Vec<f64>>,
+        /// Keep these parameters fixed (names as in the report, e.g. row2.d)
+        #[arg(long, value_delimiter = ',')]
+        fix: Vec<String>,
+        /// Gradient steps (paper)
+        #[arg(long, default_value_t = armcal_calib::paper::PAPER_STEPS)]
+        steps: usize,
+        /// True model of a simulation (adds the noise floor to the report)
+        #[arg(long)]
+        truth_model: Option<String>,
+        /// Output folder
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Tool positions of a model for joint states: writes x,y,z (m) per row
+    Predict {
+        /// Built-in model name or model file
+        #[arg(long)]
+        model: String,
+        /// CSV with at least q1..qN (rad)
+        #[arg(long)]
+        joints: PathBuf,
+        /// Output CSV
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Demo { arms, n, seed, out } => demo(arms, n, seed, out.as_deref()),
+        Command::Simulate(args) => cmd_sim::simulate(&args),
+        Command::Calibrate {
+            model,
+            train,
+            test,
+            method,
+            loss,
+            robust_scale_mm,
+            free_gains,
+            no_hayati,
+            unknown_world,
+            base_guess,
+            sigma_mm,
+            prior,
+            fix,
+            steps,
+            truth_model,
+            out,
+        } => {
+            let nominal = load_model(&model).with_context(|| format!("loading model {model}"))?;
+            let n = nominal.n_joints();
+            let train_d = read_dataset(&train, Some(n))?;
+            let test_d = match &test {
+                Some(p) => Some(read_dataset(p, Some(n))?),
+                None => None,
+            };
+            let world = if unknown_world || base_guess.is_some() {
+                let guess = base_guess.map(|g| Pose6 {
+                    x: g[0] / 1000.0,
+                    y: g[1] / 1000.0,
+                    z: g[2] / 1000.0,
+                    roll: g[3].to_radians(),
+                    pitch: g[4].to_radians(),
+                    yaw: g[5].to_radians(),
+                });
+                WorldFrame::Unknown { guess }
+            } else {
+                WorldFrame::Known
+            };
+            let priors = match prior.as_deref() {
+                None => None,
+                Some([l, a]) => Some(Priors { length_m: l / 1000.0, angle_rad: a.to_radians(), gain: 0.01 }),
+                Some([l, a, g]) => Some(Priors { length_m: l / 1000.0, angle_rad: a.to_radians(), gain: *g }),
+                Some(_) => bail!("--prior takes length_mm,angle_deg[,gain]"),
+            };
+            let mut opts = CalibOptions {
+                method: match method {
+                    MethodArg::Lm => Method::Lm,
+                    MethodArg::Paper => Method::Paper,
+                },
+                loss: match loss {
+                    LossArg::Squared => LossKind::Squared,
+                    LossArg::Huber => LossKind::Huber,
+                    LossArg::Cauchy => LossKind::Cauchy,
+                },
+                robust_scale_m: robust_scale_mm.map(|v| v / 1000.0),
+                free_gains,
+                hayati: !no_hayati,
+                world,
+                position_sigma_m: sigma_mm / 1000.0,
+                priors,
+                fix,
+                ..CalibOptions::default()
+            };
+            opts.paper.steps = steps;
+            let t0 = Instant::now();
+            let mut report = armcal_pipeline::calibrate::run(&nominal, &train_d, test_d.as_ref(), &opts)?;
+            let secs = t0.elapsed().as_secs_f64();
+            if let (Some(tm), Some(t)) = (truth_model, test_d.as_ref()) {
+                let truth = load_model(&tm)?;
+                report.noise_floor = Some(evaluate(&Kinematics::new(&truth)?, t)?);
+            }
+            armcal_pipeline::calibrate::write(&report, &out)?;
+            print_report(&report, secs);
+            println!("wrote {} and {}", out.join("model.toml").display(), out.join("report.json").display());
+            Ok(())
+        }
+        Command::Predict { model, joints, out } => predict(&model, &joints, &out),
+    }
+}
+
+fn print_report(r: &CalibrationReport, secs: f64) {
+    let s = &r.calibration.solver;
+    println!(
+        "method {}: {:?} after {} iterations in {:.1} ms",
+        method_name(s.method),
+        s.termination,
+        s.iterations,
+        secs * 1000.0
+    );
+    if let Some(id) = &r.calibration.identifiability {
+        for f in &id.findings {
+            println!("  identifiability: {}", f.message);
+        }
+    }
+    for c in &r.calibration.correlations {
+        println!("  correlated: {} ~ {} (ρ = {:+.3})", c.a, c.b, c.rho);
+    }
+    let row = Table1Row {
+        label: r.model.clone(),
+        train_before: r.train.before,
+        test_before: r.test.map(|t| t.before),
+        train_after: r.train.after,
+        test_after: r.test.map(|t| t.after),
+        floor: r.noise_floor,
+        vs_truth: r.vs_truth,
+    };
+    println!("Table 1 (mean ± std distance, mm):\n{}", table1(&[row]));
+}
+
+fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
+    let m = load_model(model)?;
+    let k = Kinematics::new(&m)?;
+    let n = m.n_joints();
+    let text = std::fs::read_to_string(joints).with_context(|| format!("reading {}", joints.display()))?;
+    // Joint files need only q1..qN: read them as a dataset with dummy positions when x,y,z are absent.
+    let data = match read_dataset(joints, Some(n)) {
+        Ok(d) => d,
+        Err(_) => {
+            let mut lines = text.lines();
+            let head: Vec<String> = lines.next().unwrap_or("").split(',').map(|h| h.trim().to_ascii_lowercase()).collect();
+            let idx: Vec<usize> = (1..=n)
+                .map(|i| head.iter().position(|h| *h == format!("q{i}")).with_context(|| format!("{}: line 1: missing column q{i}", joints.display())))
+                .collect::<Result<_>>()?;
+            let mut d = Dataset::default();
+            for (ln, line) in lines.enumerate() {
+                let f: Vec<&str> = line.split(',').collect();
+                let q = idx
+                    .iter()
+                    .map(|&i| {
+                        let s = f.get(i).copied().unwrap_or("").trim();
+                        let v: f64 = s.parse().with_context(|| format!("{}: line {}: column q{}: '{s}' is not a number", joints.display(), ln + 2, i + 1))?;
+                        if !v.is_finite() {
+                            bail!("{}: line {}: column q{}: not finite", joints.display(), ln + 2, i + 1);
+                        }
+                        Ok(v)
+                    })
+                    .collect::<Result<Vec<f64>>>()?;
+                d.measurements.push(Measurement::position(q, Default::default()));
+            }
+            d
+        }
+    };
+    let mut outd = Dataset::default();
+    for m in &data.measurements {
+        outd.measurements.push(Measurement::position(m.q.clone(), k.tool_position(&m.q)?));
+    }
+    write_dataset(out, &outd)?;
+    println!("wrote {} tool positions to {}", outd.len(), out.display());
+    Ok(())
+}
+
+fn demo(arms: usize, n: usize, seed: u64, out: Option<&Path>) -> Result<()> {
+    let nominal = armcal_kinematics::builtin("manus")?;
+    let cfg = SimConfig { n_train: n, n_test: n, seed, tolerances: Tolerances::default(), ..SimConfig::default() };
+    println!("armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})");
+    let t0 = Instant::now();
+    let result = armcal_pipeline::demo::run_demo(&nominal, &cfg, arms, |msg| println!("  {msg}"))?;
+    println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
+    print!("{}", table1(&armcal_pipeline::demo::demo_rows(&result)));
+    println!("noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth");
+    if let Some(dir) = out {
+        for a in &result {
+            for r in &a.reports {
+                let d = dir.join(format!("arm{}-{}", a.arm, method_name(r.calibration.solver.method)));
+                armcal_pipeline::calibrate::write(r, &d)?;
+            }
+        }
+        println!("reports written under {}", dir.display());
+    }
+    println!("done in {:.2} s", t0.elapsed().as_secs_f64());
+    let _ = serde_json::Value::Null;
     Ok(())
 }

@@ -1,0 +1,112 @@
+//! The `calibrate` stage: calibrate a model on a training set, evaluate, and write
+//! `<out>/model.toml` and `<out>/report.json`.
+
+use std::path::Path;
+
+use armcal_calib::{BeforeAfter, CalibOptions, Calibration, ErrorStats, Method, calibrate};
+use armcal_kinematics::{Dataset, Model, ParamKind, save_model};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PipelineError, io_err};
+
+/// A parameter in display units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamRow {
+    /// Name (`row2.a`).
+    pub name: String,
+    /// Display unit: `mm`, `deg` or `ratio`.
+    pub unit: String,
+    /// Nominal value.
+    pub nominal: f64,
+    /// Calibrated value.
+    pub calibrated: f64,
+    /// Calibrated − nominal.
+    pub correction: f64,
+    /// ± one standard deviation, if estimated with an uncertainty.
+    pub std: Option<f64>,
+    /// Whether it was estimated (otherwise kept).
+    pub estimated: bool,
+}
+
+/// The JSON report of one calibration (`report.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationReport {
+    /// Tool version.
+    pub armcal_version: String,
+    /// Name of the nominal model.
+    pub model: String,
+    /// Training set statistics (mm).
+    pub train: BeforeAfter,
+    /// Test set statistics (mm), if a test set was given.
+    pub test: Option<BeforeAfter>,
+    /// Error of the true model on the test set (simulations only): the noise floor.
+    pub noise_floor: Option<ErrorStats>,
+    /// Error of the calibrated model against the noise-free truth (simulations only).
+    pub vs_truth: Option<ErrorStats>,
+    /// Every parameter, in display units.
+    pub parameters: Vec<ParamRow>,
+    /// Everything the calibration found (identifiability, solver, correlations, uncertainty, curve), SI units.
+    pub calibration: Calibration,
+}
+
+fn display(kind: ParamKind) -> (&'static str, f64) {
+    match kind {
+        ParamKind::Length => ("mm", 1000.0),
+        ParamKind::Angle => ("deg", 180.0 / std::f64::consts::PI),
+        ParamKind::Scale => ("ratio", 1.0),
+    }
+}
+
+/// Builds the report of a calibration.
+pub fn report_of(nominal: &Model, cal: &Calibration) -> CalibrationReport {
+    let parameters = cal
+        .params
+        .iter()
+        .map(|p| {
+            let (unit, s) = display(p.kind);
+            ParamRow {
+                name: p.name.clone(),
+                unit: unit.into(),
+                nominal: p.nominal * s,
+                calibrated: p.calibrated * s,
+                correction: (p.calibrated - p.nominal) * s,
+                std: p.std.map(|v| v * s),
+                estimated: p.estimated,
+            }
+        })
+        .collect();
+    CalibrationReport {
+        armcal_version: env!("CARGO_PKG_VERSION").into(),
+        model: nominal.name.clone(),
+        train: cal.train,
+        test: cal.test,
+        noise_floor: None,
+        vs_truth: None,
+        parameters,
+        calibration: cal.clone(),
+    }
+}
+
+/// Calibrates and builds the report (nothing written).
+pub fn run(nominal: &Model, train: &Dataset, test: Option<&Dataset>, opts: &CalibOptions) -> Result<CalibrationReport, PipelineError> {
+    let cal = calibrate(nominal, train, test, opts)?;
+    Ok(report_of(nominal, &cal))
+}
+
+/// Writes `model.toml` and `report.json` into `out`.
+pub fn write(report: &CalibrationReport, out: &Path) -> Result<(), PipelineError> {
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    save_model(&report.calibration.model, &out.join("model.toml"))?;
+    let path = out.join("report.json");
+    let text = serde_json::to_string_pretty(report).map_err(|e| PipelineError::Json { path: path.clone(), message: e.to_string() })?;
+    std::fs::write(&path, text).map_err(io_err(&path))?;
+    Ok(())
+}
+
+/// The method's name as on the command line.
+pub fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::Lm => "lm",
+        Method::Paper => "paper",
+    }
+}

@@ -1,0 +1,67 @@
+//! The `demo`: four simulated Manus arms as in the seed (500 train + 500 test each), calibrated with the
+//! seed's method and with LM, against the noise floor and the noise-free truth.
+
+use armcal_calib::{CalibOptions, ErrorStats, Method, evaluate};
+use armcal_kinematics::{Kinematics, Model};
+use armcal_sim::{SimConfig, simulate_robot};
+
+use crate::calibrate::{CalibrationReport, method_name, run};
+use crate::error::PipelineError;
+use crate::tables::Table1Row;
+
+/// One arm of the demo.
+#[derive(Debug, Clone)]
+pub struct DemoArm {
+    /// Arm number (1-based).
+    pub arm: usize,
+    /// Reports per method (`paper`, `lm`).
+    pub reports: Vec<CalibrationReport>,
+}
+
+/// Runs the calibration demo; `progress` is told each finished step.
+pub fn run_demo(nominal: &Model, cfg: &SimConfig, n_arms: usize, mut progress: impl FnMut(&str)) -> Result<Vec<DemoArm>, PipelineError> {
+    let mut arms = Vec::with_capacity(n_arms);
+    for i in 0..n_arms {
+        let robot = simulate_robot(nominal, cfg, i as u64)?;
+        let k_true = Kinematics::new(&robot.truth)?;
+        let floor = evaluate(&k_true, &robot.test)?;
+        let mut reports = Vec::new();
+        for method in [Method::Paper, Method::Lm] {
+            let opts = CalibOptions { method, ..CalibOptions::default() };
+            let mut rep = run(nominal, &robot.train, Some(&robot.test), &opts)?;
+            rep.noise_floor = Some(floor);
+            let k_cal = Kinematics::new(&rep.calibration.model)?;
+            rep.vs_truth = Some(evaluate(&k_cal, &robot.test_truth)?);
+            progress(&format!("arm {} {}: test {:.2} mm (floor {:.2} mm)", i + 1, method_name(method),
+                rep.test.map(|t| t.after.mean_mm).unwrap_or(f64::NAN), floor.mean_mm));
+            reports.push(rep);
+        }
+        arms.push(DemoArm { arm: i + 1, reports });
+    }
+    Ok(arms)
+}
+
+/// Table 1 rows of the demo, one per arm and method.
+pub fn demo_rows(arms: &[DemoArm]) -> Vec<Table1Row> {
+    let mut rows = Vec::new();
+    for a in arms {
+        for r in &a.reports {
+            let m = method_name(r.calibration.solver.method);
+            rows.push(Table1Row {
+                label: format!("{} ({m})", a.arm),
+                train_before: r.train.before,
+                test_before: r.test.map(|t| t.before),
+                train_after: r.train.after,
+                test_after: r.test.map(|t| t.after),
+                floor: r.noise_floor,
+                vs_truth: r.vs_truth,
+            });
+        }
+    }
+    rows
+}
+
+/// Mean of a statistic over arms (for summaries).
+pub fn mean_of(stats: &[ErrorStats]) -> f64 {
+    stats.iter().map(|s| s.mean_mm).sum::<f64>() / stats.len().max(1) as f64
+}

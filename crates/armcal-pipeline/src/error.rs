@@ -1,0 +1,37 @@
+//! The error type of the pipeline crate.
+
+use std::path::PathBuf;
+
+/// What can go wrong in a stage.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// From the kinematics crate (models, datasets).
+    #[error(transparent)]
+    Kinematics(#[from] armcal_kinematics::KinError),
+    /// From the calibration.
+    #[error(transparent)]
+    Calib(#[from] armcal_calib::CalibError),
+    /// From the simulator.
+    #[error(transparent)]
+    Sim(#[from] armcal_sim::SimError),
+    /// A file could not be written or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A JSON file could not be made or read.
+    #[error("{path}: {message}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+pub(crate) fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> PipelineError + '_ {
+    move |source| PipelineError::Io { path: path.to_path_buf(), source }
+}

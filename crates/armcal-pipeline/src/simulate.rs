@@ -1,0 +1,37 @@
+//! The `simulate` stage: simulated robots written as dataset folders.
+
+use std::path::{Path, PathBuf};
+
+use armcal_kinematics::{Model, save_model, write_dataset};
+use armcal_sim::{SimConfig, SimulatedRobot, simulate_robot};
+
+use crate::error::{PipelineError, io_err};
+
+/// What was written for one robot.
+#[derive(Debug, Clone)]
+pub struct RobotFiles {
+    /// The folder.
+    pub dir: PathBuf,
+    /// The simulated robot.
+    pub robot: SimulatedRobot,
+}
+
+/// Simulates `n_robots` robots and writes `<out>/robot<i>/{train,test,train_truth,test_truth}.csv`,
+/// `truth.toml` (the true model) and `<out>/nominal.toml`.
+pub fn simulate_to_dir(nominal: &Model, cfg: &SimConfig, n_robots: usize, out: &Path) -> Result<Vec<RobotFiles>, PipelineError> {
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    save_model(nominal, &out.join("nominal.toml"))?;
+    let mut all = Vec::with_capacity(n_robots);
+    for i in 0..n_robots {
+        let robot = simulate_robot(nominal, cfg, i as u64)?;
+        let dir = out.join(format!("robot{}", i + 1));
+        std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+        write_dataset(&dir.join("train.csv"), &robot.train)?;
+        write_dataset(&dir.join("test.csv"), &robot.test)?;
+        write_dataset(&dir.join("train_truth.csv"), &robot.train_truth)?;
+        write_dataset(&dir.join("test_truth.csv"), &robot.test_truth)?;
+        save_model(&robot.truth, &dir.join("truth.toml"))?;
+        all.push(RobotFiles { dir, robot });
+    }
+    Ok(all)
+}
