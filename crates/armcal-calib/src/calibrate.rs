@@ -431,20 +431,36 @@ fn run_lm(k: &mut Kinematics, train: &Dataset, opts: &CalibOptions) -> Result<(I
         candidates.retain(|&i| !opts.fix.contains(&names[i]));
     }
     let osig = orientation_sigma(train, opts);
-    let probe = Problem::new(train, candidates.clone(), opts.position_sigma_m, osig, Loss::Squared)?;
-    let x0: Vec<f64> = candidates.iter().map(|&i| k.params()[i]).collect();
-    let normal0 = probe.normal(k, &x0)?;
-    let ident = if opts.identifiability {
-        analyse(k, &candidates, &normal0.jtj)
+    // Structural identifiability: which parameters any rich set of poses can tell apart.
+    let structural = if opts.identifiability {
+        let rich = structural_poses(k, with_orientation)?;
+        let probe = Problem::new(&rich, candidates.clone(), opts.position_sigma_m, osig, Loss::Squared)?;
+        let x0: Vec<f64> = candidates.iter().map(|&i| k.params()[i]).collect();
+        analyse(k, &candidates, &probe.normal(k, &x0)?.jtj)
     } else {
         Identifiability { kept: candidates.clone(), findings: vec![], condition_number: f64::NAN }
     };
+    let n_res = train.len() * if osig.is_some() { 6 } else { 3 };
+    if n_res <= structural.kept.len() {
+        return Err(CalibError::TooFewMeasurements { needed: structural.kept.len() + 1, got: n_res });
+    }
+    // What these particular measurements can tell apart among the structurally identifiable parameters.
+    let probe = Problem::new(train, structural.kept.clone(), opts.position_sigma_m, osig, Loss::Squared)?;
+    let x0: Vec<f64> = structural.kept.iter().map(|&i| k.params()[i]).collect();
+    let normal0 = probe.normal(k, &x0)?;
+    let ident = if opts.identifiability {
+        let mut data = analyse(k, &structural.kept, &normal0.jtj);
+        for f in &mut data.findings {
+            f.message = format!("not excited by these measurements: {}", f.message);
+        }
+        let mut findings = structural.findings.clone();
+        findings.extend(data.findings);
+        Identifiability { kept: data.kept, findings, condition_number: data.condition_number }
+    } else {
+        structural
+    };
     if ident.kept.is_empty() {
         return Err(CalibError::Degenerate { rank: 0, reason: "no parameter moves the tool".into() });
-    }
-    let n_res = probe.len() * probe.residuals_per_item();
-    if n_res < ident.kept.len() {
-        return Err(CalibError::TooFewMeasurements { needed: ident.kept.len(), got: n_res });
     }
     let mut problem = Problem::new(train, ident.kept.clone(), opts.position_sigma_m, osig, Loss::Squared)?;
     if let Some(pr) = opts.priors {
@@ -485,6 +501,26 @@ fn run_lm(k: &mut Kinematics, train: &Dataset, opts: &CalibOptions) -> Result<(I
         residual_sigma_mm: sigma_whitened * opts.position_sigma_m * 1000.0,
     };
     Ok((ident, solver))
+}
+
+/// Joint states spread over the limits (seeded), for the structural identifiability analysis.
+const STRUCTURAL_POSES: usize = 200;
+
+fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, CalibError> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed);
+    let limits = k.model().joint_limits();
+    let mut d = Dataset::default();
+    for _ in 0..STRUCTURAL_POSES {
+        let q: Vec<f64> = limits.iter().map(|&(lo, hi)| if hi > lo { rng.random_range(lo..=hi) } else { lo }).collect();
+        let pose = k.tool_pose(&q)?;
+        let mut m = armcal_kinematics::Measurement::position(q, Point3::from(pose.translation.vector));
+        if with_orientation {
+            m.orientation = Some(pose.rotation);
+        }
+        d.measurements.push(m);
+    }
+    Ok(d)
 }
 
 fn position_uncertainty(k: &Kinematics, free: &[usize], cov: &DMatrix<f64>, data: &Dataset) -> Result<WorkspaceUncertainty, CalibError> {

@@ -113,7 +113,12 @@ fn explain(name: &str, partners: &[(String, f64)], id: &ParamId, partner_ids: &[
             return format!("{p} and {name} enter only as {p} {op} {name}; {name} kept at its current value");
         }
     }
-    let list: Vec<String> = partners.iter().map(|(p, c)| format!("{p} ({c:+.3})")).collect();
+    // Coefficients are shown only between parameters of the same kind (otherwise they carry units).
+    let list: Vec<String> = partners
+        .iter()
+        .zip(partner_ids)
+        .map(|((p, c), pid)| if pid.kind() == id.kind() { format!("{p} ({c:+.3})") } else { p.clone() })
+        .collect();
     format!(
         "{name} cannot be told apart from {} in these measurements; {name} kept at its current value",
         if list.is_empty() { "the other parameters".to_string() } else { list.join(", ") }

@@ -18,6 +18,7 @@
 //! - Errors are [`CalibError`]; non-convergence is a [`Termination`] in the result, never an error.
 
 pub mod calibrate;
+pub mod convergence;
 pub mod error;
 pub mod identify;
 pub mod lm;

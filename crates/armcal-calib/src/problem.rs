@@ -3,6 +3,7 @@
 
 use armcal_kinematics::{Dataset, Kinematics, Scratch};
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
@@ -146,18 +147,27 @@ impl Problem {
 
     /// Whitened residual norms ‖r_j‖ per measurement at the kinematics' current parameters.
     pub fn whitened_norms(&self, k: &Kinematics) -> Result<Vec<f64>, CalibError> {
-        self.items.iter().map(|it| Ok(self.item_residual(k, it)?.0.norm())).collect()
+        self.items.iter().map(|it| Ok(self.item_residual(k, it)?.1.sqrt())).collect()
     }
 
-    fn item_residual(&self, k: &Kinematics, it: &Prepared) -> Result<(DVector<f64>, f64), CalibError> {
-        let pose = k.tool_pose(&it.q)?;
-        let rp = it.sqrt_info * (pose.translation.vector - it.target);
-        let mut r = DVector::from_column_slice(rp.as_slice());
-        if let (Some(w), Some(o)) = (self.orientation_weight, it.orientation) {
-            let ro = (pose.rotation * o.inverse()).scaled_axis() * w;
-            r = DVector::from_iterator(6, rp.iter().chain(ro.iter()).copied());
+    /// Whitened residual of one measurement (3 or 6 values) and its squared norm.
+    fn item_residual(&self, k: &Kinematics, it: &Prepared) -> Result<([f64; 6], f64), CalibError> {
+        let mut r = [0.0; 6];
+        match (self.orientation_weight, it.orientation) {
+            (Some(w), Some(o)) => {
+                let pose = k.tool_pose(&it.q)?;
+                let rp = it.sqrt_info * (pose.translation.vector - it.target);
+                let ro = (pose.rotation * o.inverse()).scaled_axis() * w;
+                r[..3].copy_from_slice(rp.as_slice());
+                r[3..].copy_from_slice(ro.as_slice());
+            }
+            _ => {
+                let p = k.tool_position(&it.q)?;
+                let rp = it.sqrt_info * (p.coords - it.target);
+                r[..3].copy_from_slice(rp.as_slice());
+            }
         }
-        let s = r.norm_squared();
+        let s = r.iter().map(|v| v * v).sum();
         Ok((r, s))
     }
 

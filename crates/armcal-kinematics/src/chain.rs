@@ -418,6 +418,41 @@ impl Kinematics {
     }
 }
 
+/// One elementary motion of the compiled chain, for tools that re-implement the chain elsewhere
+/// (e.g. the SciPy comparison script).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MotionInfo {
+    /// `tx`, `ty`, `tz`, `rx`, `ry` or `rz` about/along the current frame's axis.
+    pub kind: String,
+    /// Index of the parameter giving its value (offset when a joint drives it).
+    pub param: usize,
+    /// The joint that drives it, if any.
+    pub joint: Option<usize>,
+    /// Index of that joint's gain parameter.
+    pub gain_param: Option<usize>,
+}
+
+impl Kinematics {
+    /// The chain as elementary motions, base first: value = `params[param] + params[gain_param]·q[joint]`.
+    pub fn motions(&self) -> Vec<MotionInfo> {
+        self.elems
+            .iter()
+            .map(|e| {
+                let (t, k) = match e.motion {
+                    Motion::Trans(k) => ("t", k),
+                    Motion::Rot(k) => ("r", k),
+                };
+                MotionInfo {
+                    kind: format!("{t}{}", ["x", "y", "z"][k]),
+                    param: e.param,
+                    joint: e.joint.map(|j| j.0),
+                    gain_param: e.joint.map(|j| j.1),
+                }
+            })
+            .collect()
+    }
+}
+
 #[inline(always)]
 fn add3(buf: &mut [f64], col: usize, v: &Vector3<f64>, s: f64) {
     let b = &mut buf[3 * col..3 * col + 3];

@@ -25,7 +25,7 @@ pub mod model;
 pub mod model_file;
 
 pub use builtin::{BUILTIN_NAMES, builtin};
-pub use chain::{Kinematics, Scratch, ToolJacobians};
+pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
 pub use dataset::{Dataset, Measurement, parse_dataset, read_dataset, write_dataset};
 pub use error::KinError;
 pub use model::{

@@ -1,0 +1,201 @@
+//! Seeded end-to-end calibration tests on simulated arms and on the real UR5 laser-tracker data.
+
+use std::path::Path;
+
+use armcal_calib::*;
+use armcal_kinematics::{Dataset, Kinematics, Measurement, Model, builtin, read_dataset};
+use armcal_sim::{NoiseModel, SimConfig, Tolerances, simulate_robot};
+use nalgebra::Point3;
+
+/// `lm` must reach the noise floor on the test set (mean distance) within this fraction.
+const LM_FLOOR_FRACTION: f64 = 0.05;
+/// `lm` against the noise-free truth, mm.
+const LM_TRUTH_MM: f64 = 0.3;
+/// The seed's method must come within this much of the floor in 200 steps, mm.
+const PAPER_FLOOR_MARGIN_MM: f64 = 1.0;
+/// With gain errors and outliers, robust `lm` with gains free against the noise-free truth, mm.
+const HARD_TRUTH_MM: f64 = 0.5;
+/// UR5: test mean after calibration, mm (the target; the thesis' hybrid method got 0.155 mm).
+const UR5_TEST_MEAN_MM: f64 = 0.12;
+
+fn manus() -> Model {
+    builtin("manus").unwrap()
+}
+
+fn floor_and_truth(truth: &Model, cal: &Model, test: &Dataset, test_truth: &Dataset) -> (f64, f64) {
+    let floor = evaluate(&Kinematics::new(truth).unwrap(), test).unwrap().mean_mm;
+    let vs_truth = evaluate(&Kinematics::new(cal).unwrap(), test_truth).unwrap().mean_mm;
+    (floor, vs_truth)
+}
+
+#[test]
+fn lm_and_paper_on_four_simulated_manus_arms() {
+    let cfg = SimConfig::default();
+    for arm in 0..4 {
+        let r = simulate_robot(&manus(), &cfg, arm).unwrap();
+        let lm = calibrate(&manus(), &r.train, Some(&r.test), &CalibOptions::default()).unwrap();
+        let (floor, truth) = floor_and_truth(&r.truth, &lm.model, &r.test, &r.test_truth);
+        let test = lm.test.unwrap();
+        println!(
+            "arm {}: uncalibrated {:.2} mm, lm test {:.3} mm, floor {:.3} mm, vs truth {:.3} mm ({:?}, {} it)",
+            arm + 1,
+            test.before.mean_mm,
+            test.after.mean_mm,
+            floor,
+            truth,
+            lm.solver.termination,
+            lm.solver.iterations
+        );
+        assert!((5.0..40.0).contains(&test.before.mean_mm));
+        assert!(test.after.mean_mm <= floor * (1.0 + LM_FLOOR_FRACTION), "arm {arm}");
+        assert!(truth <= LM_TRUTH_MM, "arm {arm}: {truth}");
+        assert!(lm.solver.termination.converged());
+
+        let opts = CalibOptions { method: Method::Paper, ..CalibOptions::default() };
+        let paper = calibrate(&manus(), &r.train, Some(&r.test), &opts).unwrap();
+        let after = paper.test.unwrap().after.mean_mm;
+        assert_eq!(paper.curve.len(), 201);
+        println!("arm {}: paper test {:.3} mm after 200 steps (floor {:.3})", arm + 1, after, floor);
+        assert!(after <= floor + PAPER_FLOOR_MARGIN_MM, "arm {arm}: {after}");
+        // The curve falls: the last step is far below the first on train and test.
+        let (first, last) = (paper.curve[0], paper.curve[200]);
+        assert!(last.train_mean_mm < 0.5 * first.train_mean_mm);
+        assert!(last.test_mean_mm.unwrap() < 0.5 * first.test_mean_mm.unwrap());
+    }
+}
+
+#[test]
+fn robust_lm_with_gains_survives_gain_errors_and_outliers() {
+    let cfg = SimConfig {
+        tolerances: Tolerances { gain: 0.01, ..Tolerances::default() },
+        noise: NoiseModel { outlier_fraction: 0.03, ..NoiseModel::default() },
+        ..SimConfig::default()
+    };
+    for arm in 0..2 {
+        let r = simulate_robot(&manus(), &cfg, 10 + arm).unwrap();
+        assert!(r.train_outliers.iter().filter(|&&o| o).count() >= 5);
+        let opts = CalibOptions { free_gains: true, ..CalibOptions::default() };
+        let cal = calibrate(&manus(), &r.train, Some(&r.test), &opts).unwrap();
+        let (_, truth) = floor_and_truth(&r.truth, &cal.model, &r.test, &r.test_truth);
+        let plain = calibrate(&manus(), &r.train, Some(&r.test), &CalibOptions { loss: LossKind::Squared, ..opts.clone() }).unwrap();
+        let (_, truth_plain) = floor_and_truth(&r.truth, &plain.model, &r.test, &r.test_truth);
+        println!("arm {}: robust vs truth {truth:.3} mm, plain least squares {truth_plain:.3} mm", arm + 1);
+        assert!(truth <= HARD_TRUTH_MM, "{truth}");
+        assert!(truth < truth_plain);
+    }
+}
+
+fn repo(rel: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(rel)
+}
+
+#[test]
+fn ur5_laser_tracker_real_data() {
+    let ur5 = builtin("ur5").unwrap();
+    let train = read_dataset(&repo("data/ur5-laser-tracker/ur5_grid.csv"), Some(6)).unwrap();
+    let test = read_dataset(&repo("data/ur5-laser-tracker/ur5_random.csv"), Some(6)).unwrap();
+    let opts = CalibOptions { position_sigma_m: 5e-5, ..CalibOptions::default() };
+    let cal = calibrate(&ur5, &train, Some(&test), &opts).unwrap();
+    let t = cal.test.unwrap();
+    println!("UR5: test {:.4} mm before, {:.4} mm after (max {:.4})", t.before.mean_mm, t.after.mean_mm, t.after.max_mm);
+    assert!((t.before.mean_mm - 2.565).abs() < 0.01);
+    assert!(t.after.mean_mm <= UR5_TEST_MEAN_MM);
+    let text: Vec<&str> = cal.identifiability.as_ref().unwrap().findings.iter().map(|f| f.message.as_str()).collect();
+    assert!(text.iter().any(|m| m.contains("row2.d and row3.d enter only as row2.d + row3.d")), "{text:?}");
+    assert!(text.iter().any(|m| m.contains("row1.theta and base.yaw")), "{text:?}");
+}
+
+#[test]
+fn unknown_world_frame_is_estimated() {
+    let mut cfg = SimConfig::default();
+    cfg.tolerances.base_length_m = 0.002;
+    cfg.tolerances.base_angle_rad = 1f64.to_radians();
+    let r = simulate_robot(&manus(), &cfg, 3).unwrap();
+    // Move the whole world far away and turn it: a base guess of identity is useless.
+    let world_from_old = nalgebra::Isometry3::new(nalgebra::Vector3::new(0.8, -0.3, 0.1), nalgebra::Vector3::new(0.1, -0.2, 2.0));
+    let moved = |d: &Dataset| Dataset {
+        measurements: d
+            .measurements
+            .iter()
+            .map(|m| Measurement { position: world_from_old * m.position, covariance: None, ..m.clone() })
+            .collect(),
+    };
+    let (train, test) = (moved(&r.train), moved(&r.test));
+    let opts = CalibOptions { world: WorldFrame::Unknown { guess: None }, ..CalibOptions::default() };
+    let cal = calibrate(&manus(), &train, Some(&test), &opts).unwrap();
+    let t = cal.test.unwrap();
+    println!("unknown world: before {:.1} mm, after {:.3} mm", t.before.mean_mm, t.after.mean_mm);
+    assert!(t.before.mean_mm > 300.0);
+    assert!(t.after.mean_mm < 2.2);
+}
+
+#[test]
+fn poses_and_priors_work() {
+    // Full-pose measurements (noise-free orientation) on a model with a tool frame.
+    let cfg = SimConfig::default();
+    let r = simulate_robot(&manus(), &cfg, 5).unwrap();
+    let k_true = Kinematics::new(&r.truth).unwrap();
+    let mut train = r.train.clone();
+    for m in &mut train.measurements {
+        m.orientation = Some(k_true.tool_pose(&m.q).unwrap().rotation);
+    }
+    let cal = calibrate(&manus(), &train, Some(&r.test), &CalibOptions::default()).unwrap();
+    assert!(cal.test.unwrap().after.mean_mm < 2.0);
+    let prior = CalibOptions { priors: Some(Priors { length_m: 0.002, angle_rad: 0.02, gain: 0.01 }), ..CalibOptions::default() };
+    let cal = calibrate(&manus(), &r.train, Some(&r.test), &prior).unwrap();
+    assert!(cal.test.unwrap().after.mean_mm < 2.0);
+    assert!(cal.params.iter().filter(|p| p.estimated).all(|p| p.std.is_some()));
+    let unc = cal.workspace_uncertainty.unwrap();
+    assert!(unc.mean_mm > 0.0 && unc.mean_mm < 1.0, "{unc:?}");
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let m = manus();
+    let one = |q: Vec<f64>| Measurement::position(q, Point3::new(0.3, 0.0, 0.1));
+    // fewer measurements than identifiable parameters
+    let r = simulate_robot(&m, &SimConfig::default(), 0).unwrap();
+    let few = Dataset { measurements: r.train.measurements[..4].to_vec() };
+    let e = calibrate(&m, &few, None, &CalibOptions::default()).unwrap_err();
+    assert!(matches!(e, CalibError::TooFewMeasurements { .. }), "{e}");
+    // all identical poses
+    let same = Dataset { measurements: vec![one(vec![0.1, 0.5, 0.2, 0.1, 0.0]); 50] };
+    let e = calibrate(&m, &same, None, &CalibOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("same joint state"), "{e}");
+    // joint-count mismatch
+    let wrong = Dataset { measurements: vec![one(vec![0.1, 0.5, 0.2]); 50] };
+    let e = calibrate(&m, &wrong, None, &CalibOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("5 joints") && e.to_string().contains("3"), "{e}");
+    // NaN row
+    let mut nan = r.train.clone();
+    nan.measurements[7].q[2] = f64::NAN;
+    let e = calibrate(&m, &nan, None, &CalibOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("measurement 7"), "{e}");
+    // empty
+    let e = calibrate(&m, &Dataset::default(), None, &CalibOptions::default()).unwrap_err();
+    assert!(matches!(e, CalibError::NoMeasurements { .. }));
+    // unknown parameter to fix
+    let e = calibrate(&m, &r.train, None, &CalibOptions { fix: vec!["row9.q".into()], ..CalibOptions::default() }).unwrap_err();
+    assert!(e.to_string().contains("row9.q"));
+}
+
+#[test]
+fn random_starts_converge_to_the_floor() {
+    // A short version of `cargo run --release -p armcal-calib --example convergence` (1000 starts).
+    use rand::{Rng, SeedableRng};
+    let r = simulate_robot(&manus(), &SimConfig::default(), 0).unwrap();
+    let floor = evaluate(&Kinematics::new(&r.truth).unwrap(), &r.test).unwrap().mean_mm;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    let mut ok = 0;
+    let n = 20;
+    for _ in 0..n {
+        let start = armcal_calib::convergence::perturbed_start(&manus(), 0.010, 5f64.to_radians(), &mut rng).unwrap();
+        let _ = rng.random::<u8>();
+        let cal = calibrate(&start, &r.train, Some(&r.test), &CalibOptions::default()).unwrap();
+        if cal.test.unwrap().after.mean_mm <= floor * (1.0 + LM_FLOOR_FRACTION) {
+            ok += 1;
+        }
+    }
+    println!("{ok}/{n} random starts reached the floor");
+    assert!(ok >= n - 1);
+}
