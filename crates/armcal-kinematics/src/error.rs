@@ -69,4 +69,12 @@ pub enum KinError {
         /// What is wrong.
         message: String,
     },
+    /// An input this operation cannot take, or a model a file format cannot express.
+    #[error("{operation}: {reason}")]
+    Unsupported {
+        /// What was asked (`URDF export`, `inverse kinematics`, …).
+        operation: String,
+        /// Why it cannot be done.
+        reason: String,
+    },
 }

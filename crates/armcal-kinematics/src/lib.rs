@@ -20,14 +20,18 @@ pub mod builtin;
 pub mod chain;
 pub mod dataset;
 pub mod error;
+pub mod export;
+pub mod ik;
 pub mod manus_yaml;
 pub mod model;
 pub mod model_file;
+pub mod urdf;
 
 pub use builtin::{BUILTIN_NAMES, builtin};
 pub use chain::{Kinematics, Scratch, ToolJacobians};
 pub use dataset::{Dataset, Measurement, parse_dataset, read_dataset, write_dataset};
 pub use error::KinError;
+pub use ik::{IkOptions, IkSolution, IkStatus, IkTarget, solve_ik};
 pub use model::{
     DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,
     Row, RowGeometry, Tool,

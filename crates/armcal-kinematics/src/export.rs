@@ -1,0 +1,1 @@
+//! Calibration exports (placeholder while in progress).

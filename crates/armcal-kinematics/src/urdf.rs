@@ -1,0 +1,1 @@
+//! URDF export and import (placeholder while in progress).
