@@ -37,3 +37,4 @@ pub use model::{
     Row, RowGeometry, Tool,
 };
 pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
+pub use urdf::{load_urdf, model_from_urdf, model_to_urdf, save_urdf};

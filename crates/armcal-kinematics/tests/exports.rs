@@ -201,3 +201,249 @@ fn ik_rejects_a_wrong_seed_length_and_a_zero_approach() {
     };
     assert!(solve_ik(&kin, &t, &[0.0; 6], &IkOptions::default()).is_err());
 }
+
+// ---------------------------------------------------------------------------------------------
+// URDF
+
+/// Export → import → FK must agree to this (m): both are double-precision products.
+const URDF_ROUND_TRIP_TOLERANCE_M: f64 = 1e-9;
+/// …and the tool orientation to this (rad).
+const URDF_ROUND_TRIP_TOLERANCE_RAD: f64 = 1e-9;
+
+/// A random model with standard and modified DH rows, Hayati β, rigid rows, revolute and prismatic
+/// joints, a base and a tool point or frame; all gains 1 (URDF has none).
+fn random_model(rng: &mut ChaCha8Rng) -> Model {
+    use armcal_kinematics::{DhConvention, DhRow, Joint, JointKind, Pose6, Row, RowGeometry, Tool};
+    let n = rng.random_range(2..=8);
+    let ang = |rng: &mut ChaCha8Rng| rng.random_range(-3.1..3.1);
+    let len = |rng: &mut ChaCha8Rng| rng.random_range(-0.4..0.4);
+    let pose = |rng: &mut ChaCha8Rng| Pose6 {
+        x: len(rng),
+        y: len(rng),
+        z: len(rng),
+        roll: ang(rng),
+        pitch: ang(rng),
+        yaw: ang(rng),
+    };
+    let mut rows = Vec::new();
+    for i in 0..n {
+        let kind = rng.random_range(0..10);
+        if kind == 0 {
+            rows.push(Row {
+                geometry: RowGeometry::Rigid(pose(rng)),
+                joint: None,
+            });
+            continue;
+        }
+        let convention = if rng.random_bool(0.5) {
+            DhConvention::Standard
+        } else {
+            DhConvention::Modified
+        };
+        let beta = rng.random_bool(0.3).then(|| rng.random_range(-0.2..0.2));
+        let dh = DhRow {
+            convention,
+            a: len(rng),
+            d: len(rng),
+            alpha: ang(rng),
+            theta: ang(rng),
+            beta,
+        };
+        let joint = match kind {
+            1 => None,
+            2 => Some(Joint {
+                name: format!("j{i}"),
+                kind: JointKind::Prismatic,
+                gain: 1.0,
+                lower: -0.5,
+                upper: 0.5,
+            }),
+            _ => Some(Joint::revolute(&format!("j{i}"), -3.0, 3.0)),
+        };
+        rows.push(Row {
+            geometry: RowGeometry::Dh(dh),
+            joint,
+        });
+    }
+    let tool = if rng.random_bool(0.5) {
+        Tool::Point([len(rng), len(rng), len(rng)])
+    } else {
+        Tool::Frame(pose(rng))
+    };
+    Model {
+        name: "random".into(),
+        rows,
+        world_from_base: pose(rng),
+        tool,
+    }
+}
+
+/// The largest position and angle difference of the tool between two models over random joint states.
+fn max_fk_difference(a: &Model, b: &Model, rng: &mut ChaCha8Rng, states: usize) -> (f64, f64) {
+    let (ka, kb) = (Kinematics::new(a).unwrap(), Kinematics::new(b).unwrap());
+    assert_eq!(a.n_joints(), b.n_joints());
+    let (mut dp, mut da) = (0.0_f64, 0.0_f64);
+    for _ in 0..states {
+        let q = random_q(rng, a);
+        let (pa, pb) = (ka.tool_pose(&q).unwrap(), kb.tool_pose(&q).unwrap());
+        dp = dp.max((pa.translation.vector - pb.translation.vector).norm());
+        da = da.max(pa.rotation.angle_to(&pb.rotation));
+    }
+    (dp, da)
+}
+
+fn urdf_round_trip(model: &Model) -> Model {
+    let text = armcal_kinematics::model_to_urdf(model).unwrap();
+    armcal_kinematics::model_from_urdf(&text, None, std::path::Path::new("mem.urdf")).unwrap()
+}
+
+#[test]
+fn urdf_round_trip_keeps_fk_of_the_builtins_and_random_models() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut worst = (0.0_f64, 0.0_f64);
+    let mut models: Vec<Model> = ["manus", "ur5", "so101"]
+        .iter()
+        .map(|n| builtin(n).unwrap())
+        .collect();
+    models.extend((0..200).map(|_| random_model(&mut rng)));
+    for model in &models {
+        let back = urdf_round_trip(model);
+        let (dp, da) = max_fk_difference(model, &back, &mut rng, 50);
+        assert!(dp <= URDF_ROUND_TRIP_TOLERANCE_M, "{}: {dp} m", model.name);
+        assert!(
+            da <= URDF_ROUND_TRIP_TOLERANCE_RAD,
+            "{}: {da} rad",
+            model.name
+        );
+        let names: Vec<_> = model
+            .joints()
+            .map(|j| (&j.name, j.kind, j.lower, j.upper))
+            .collect();
+        let back_names: Vec<_> = back
+            .joints()
+            .map(|j| (&j.name, j.kind, j.lower, j.upper))
+            .collect();
+        assert_eq!(names, back_names);
+        worst = (worst.0.max(dp), worst.1.max(da));
+    }
+    println!(
+        "URDF round trip over {} models: worst {:.2e} m, {:.2e} rad",
+        models.len(),
+        worst.0,
+        worst.1
+    );
+}
+
+#[test]
+fn urdf_export_of_so101_writes_the_published_joint_origins() {
+    let text = armcal_kinematics::model_to_urdf(&builtin("so101").unwrap()).unwrap();
+    assert!(
+        text.contains("<origin xyz=\"0.0207909 -0.0230745 0.0948817\" rpy=\"-3.14159 0 1.5708\"/>"),
+        "{text}"
+    );
+    assert!(!text.contains("calibration"));
+}
+
+#[test]
+fn urdf_export_refuses_a_gain_other_than_one() {
+    let mut model = builtin("manus").unwrap();
+    model.rows[1].joint.as_mut().unwrap().gain = 1.001;
+    let e = armcal_kinematics::model_to_urdf(&model).unwrap_err();
+    assert!(e.to_string().contains("gain"), "{e}");
+}
+
+/// FK of a URDF chain computed directly: Π origin · rotation(axis, q) (or translation), the oracle of
+/// the arbitrary-axis import test.
+fn urdf_chain_fk(
+    joints: &[([f64; 3], [f64; 3], [f64; 3], bool)],
+    q: &[f64],
+) -> nalgebra::Isometry3<f64> {
+    let mut t = nalgebra::Isometry3::identity();
+    let mut k = 0;
+    for (xyz, rpy, axis, moving) in joints {
+        t *= nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(xyz[0], xyz[1], xyz[2]),
+            nalgebra::UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+        );
+        if *moving {
+            let u = Vector3::from(*axis).normalize();
+            t *= nalgebra::Isometry3::rotation(u * q[k]);
+            k += 1;
+        }
+    }
+    t
+}
+
+#[test]
+fn urdf_import_turns_arbitrary_axes_into_z_rows() {
+    let joints = [
+        ([0.1, 0.0, 0.2], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], true),
+        ([0.0, 0.05, 0.1], [0.3, -0.2, 0.1], [1.0, 0.0, 0.0], true),
+        ([0.2, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], false),
+        ([0.0, 0.1, 0.0], [0.0, 1.2, 0.0], [0.0, -1.0, 0.0], true),
+        ([0.0, 0.0, 0.1], [0.0, 0.0, 0.0], [0.0, 0.0, -1.0], true),
+        ([0.0, 0.0, 0.1], [0.1, 0.2, 0.3], [0.3, -0.5, 0.8], true),
+        ([0.01, 0.02, 0.03], [0.4, 0.5, 0.6], [0.0, 0.0, 1.0], false),
+    ];
+    let mut text = String::from("<robot name=\"axes\">\n<link name=\"l0\"/>\n");
+    for (i, (xyz, rpy, axis, moving)) in joints.iter().enumerate() {
+        let kind = if *moving {
+            if i == 0 { "continuous" } else { "revolute" }
+        } else {
+            "fixed"
+        };
+        text += &format!(
+            "<link name=\"l{}\"/><joint name=\"j{i}\" type=\"{kind}\"><parent link=\"l{i}\"/><child link=\"l{}\"/>\
+             <origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/><axis xyz=\"{} {} {}\"/>\
+             <limit lower=\"-2\" upper=\"2\" effort=\"1\" velocity=\"1\"/></joint>\n",
+            i + 1,
+            i + 1,
+            xyz[0],
+            xyz[1],
+            xyz[2],
+            rpy[0],
+            rpy[1],
+            rpy[2],
+            axis[0],
+            axis[1],
+            axis[2]
+        );
+    }
+    text += "</robot>\n";
+    let model =
+        armcal_kinematics::model_from_urdf(&text, Some("l7"), std::path::Path::new("axes.urdf"))
+            .unwrap();
+    assert_eq!(model.n_joints(), 5);
+    assert_eq!(
+        model.joint_limits()[0],
+        (-std::f64::consts::PI, std::f64::consts::PI)
+    );
+    let kin = Kinematics::new(&model).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut worst = 0.0_f64;
+    for _ in 0..200 {
+        let q = random_q(&mut rng, &model);
+        let expect = urdf_chain_fk(&joints, &q);
+        let got = kin.tool_pose(&q).unwrap();
+        worst = worst.max((got.translation.vector - expect.translation.vector).norm());
+        worst = worst.max(got.rotation.angle_to(&expect.rotation));
+    }
+    assert!(worst < 1e-12, "{worst}");
+}
+
+#[test]
+fn urdf_import_errors_name_the_file_and_the_joint() {
+    let text = "<robot name=\"r\"><link name=\"a\"/><link name=\"b\"/>\
+        <joint name=\"bad\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/>\
+        <origin xyz=\"1 2\"/></joint></robot>";
+    let e = armcal_kinematics::model_from_urdf(text, None, std::path::Path::new("x.urdf"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("x.urdf") && e.contains("bad") && e.contains("xyz"),
+        "{e}"
+    );
+    let e = armcal_kinematics::model_from_urdf("<robot", None, std::path::Path::new("y.urdf"))
+        .unwrap_err();
+    assert!(e.to_string().contains("y.urdf"));
+}
