@@ -447,3 +447,204 @@ fn urdf_import_errors_name_the_file_and_the_joint() {
         .unwrap_err();
     assert!(e.to_string().contains("y.urdf"));
 }
+
+// ---------------------------------------------------------------------------------------------
+// URDF against an independent parser (tools/urdf_check)
+
+/// Joint states per fixture model.
+const FIXTURE_STATES: usize = 50;
+/// The independent parser's FK vs armcal's (m / rad): both are double-precision products.
+const INDEPENDENT_TOLERANCE: f64 = 1e-9;
+/// armcal's FK now vs the FK stored in the fixture.
+const FIXTURE_FK_TOLERANCE: f64 = 1e-12;
+
+fn fixture_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/exports")
+}
+
+/// A fixed model with every kind of row: standard and modified DH, Hayati β, rigid rows, a prismatic
+/// joint, a fixed row, a base pose and a tool frame.
+fn mixed_model() -> Model {
+    use armcal_kinematics::{DhConvention, DhRow, Joint, JointKind, Pose6, Row, RowGeometry, Tool};
+    let dh = |convention, a, d, alpha, theta, beta| {
+        RowGeometry::Dh(DhRow {
+            convention,
+            a,
+            d,
+            alpha,
+            theta,
+            beta,
+        })
+    };
+    let (s, m) = (DhConvention::Standard, DhConvention::Modified);
+    let rev = |name: &str| Some(Joint::revolute(name, -2.5, 2.5));
+    let rows = vec![
+        Row {
+            geometry: dh(s, 0.02, 0.15, 1.5707963267948966, 0.1, None),
+            joint: rev("a1"),
+        },
+        Row {
+            geometry: dh(s, 0.25, 0.0, 0.0, -0.05, Some(0.01)),
+            joint: rev("a2"),
+        },
+        Row {
+            geometry: dh(m, 0.2, 0.01, 0.02, 0.3, Some(-0.02)),
+            joint: rev("a3"),
+        },
+        Row {
+            geometry: RowGeometry::Rigid(Pose6 {
+                x: 0.01,
+                y: -0.02,
+                z: 0.05,
+                roll: 0.2,
+                pitch: -1.5707963267948966,
+                yaw: 0.4,
+            }),
+            joint: None,
+        },
+        Row {
+            geometry: dh(m, 0.0, 0.05, -1.2, 0.7, None),
+            joint: Some(Joint {
+                name: "slide".into(),
+                kind: JointKind::Prismatic,
+                gain: 1.0,
+                lower: -0.1,
+                upper: 0.2,
+            }),
+        },
+        Row {
+            geometry: dh(s, 0.0, 0.03, 1.5707963267948966, 1.5707963267948966, None),
+            joint: None,
+        },
+        Row {
+            geometry: dh(s, 0.0, 0.08, 0.0, 0.0, Some(0.003)),
+            joint: rev("a5"),
+        },
+    ];
+    Model {
+        name: "mixed".into(),
+        rows,
+        world_from_base: Pose6 {
+            x: 0.3,
+            y: -0.2,
+            z: 0.01,
+            roll: 0.01,
+            pitch: -0.02,
+            yaw: 1.1,
+        },
+        tool: Tool::Frame(Pose6 {
+            x: 0.01,
+            y: 0.0,
+            z: 0.12,
+            roll: 0.0,
+            pitch: 0.3,
+            yaw: -0.2,
+        }),
+    }
+}
+
+fn fixture_models() -> Vec<Model> {
+    let mut models: Vec<Model> = ["manus", "ur5", "so101"]
+        .iter()
+        .map(|n| builtin(n).unwrap())
+        .collect();
+    models.push(mixed_model());
+    models
+}
+
+fn pose_json(pose: &nalgebra::Isometry3<f64>) -> serde_json::Value {
+    let r = pose.rotation.to_rotation_matrix().into_inner();
+    let rows: Vec<Vec<f64>> = (0..3)
+        .map(|i| (0..3).map(|j| r[(i, j)]).collect())
+        .collect();
+    serde_json::json!({ "position": pose.translation.vector.iter().collect::<Vec<_>>(), "rotation": rows })
+}
+
+fn pose_from_json(v: &serde_json::Value) -> nalgebra::Isometry3<f64> {
+    let p: Vec<f64> = serde_json::from_value(v["position"].clone()).unwrap();
+    let r: Vec<Vec<f64>> = serde_json::from_value(v["rotation"].clone()).unwrap();
+    let m = nalgebra::Matrix3::from_fn(|i, j| r[i][j]);
+    let rot = nalgebra::UnitQuaternion::from_matrix(&m);
+    nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(p[0], p[1], p[2]), rot)
+}
+
+/// Writes the URDF and the joint states with armcal's FK (run with `ARMCAL_WRITE_FIXTURES=1`, then
+/// `tools/urdf_check/check_urdf.py` adds the independent parser's FK).
+fn write_fixture(model: &Model) {
+    let dir = fixture_dir();
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = armcal_kinematics::model_to_urdf(model).unwrap();
+    std::fs::write(dir.join(format!("{}.urdf", model.name)), &text).unwrap();
+    let kin = Kinematics::new(model).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2024);
+    let states: Vec<serde_json::Value> = (0..FIXTURE_STATES)
+        .map(|_| {
+            let q = random_q(&mut rng, model);
+            serde_json::json!({ "q": q, "armcal": pose_json(&kin.tool_pose(&q).unwrap()) })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "model": model.name,
+        "urdf": format!("{}.urdf", model.name),
+        "root_link": "world",
+        "tip_link": "tool0",
+        "joint_names": model.joints().map(|j| j.name.clone()).collect::<Vec<_>>(),
+        "states": states,
+    });
+    let path = dir.join(format!("{}_fk.json", model.name));
+    std::fs::write(path, serde_json::to_string_pretty(&json).unwrap() + "\n").unwrap();
+}
+
+#[test]
+fn urdf_fixtures_match_the_independent_parser() {
+    if std::env::var_os("ARMCAL_WRITE_FIXTURES").is_some() {
+        fixture_models().iter().for_each(write_fixture);
+    }
+    let mut worst = (0.0_f64, 0.0_f64);
+    for model in fixture_models() {
+        let dir = fixture_dir();
+        let committed = std::fs::read_to_string(dir.join(format!("{}.urdf", model.name))).unwrap();
+        let text = armcal_kinematics::model_to_urdf(&model).unwrap();
+        assert!(
+            text == committed,
+            "{}: the URDF export changed; regenerate the fixtures and re-run tools/urdf_check",
+            model.name
+        );
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("{}_fk.json", model.name))).unwrap(),
+        )
+        .unwrap();
+        let states = json["states"].as_array().unwrap();
+        assert_eq!(states.len(), FIXTURE_STATES);
+        assert!(
+            json["independent_parser"]
+                .as_str()
+                .unwrap()
+                .starts_with("yourdfpy"),
+            "run tools/urdf_check/check_urdf.py"
+        );
+        let kin = Kinematics::new(&model).unwrap();
+        for s in states {
+            let q: Vec<f64> = serde_json::from_value(s["q"].clone()).unwrap();
+            let now = kin.tool_pose(&q).unwrap();
+            let stored = pose_from_json(&s["armcal"]);
+            let other = pose_from_json(&s["independent"]);
+            assert!(
+                (now.translation.vector - stored.translation.vector).norm() < FIXTURE_FK_TOLERANCE
+            );
+            assert!(now.rotation.angle_to(&stored.rotation) < FIXTURE_FK_TOLERANCE);
+            let dp = (now.translation.vector - other.translation.vector).norm();
+            let da = now.rotation.angle_to(&other.rotation);
+            assert!(
+                dp < INDEPENDENT_TOLERANCE && da < INDEPENDENT_TOLERANCE,
+                "{}: {dp} m {da} rad",
+                model.name
+            );
+            worst = (worst.0.max(dp), worst.1.max(da));
+        }
+    }
+    println!(
+        "independent URDF parser vs armcal FK: worst {:.2e} m, {:.2e} rad",
+        worst.0, worst.1
+    );
+}
