@@ -466,6 +466,7 @@ fn fixture_dir() -> std::path::PathBuf {
 /// joint, a fixed row, a base pose and a tool frame.
 fn mixed_model() -> Model {
     use armcal_kinematics::{DhConvention, DhRow, Joint, JointKind, Pose6, Row, RowGeometry, Tool};
+    use std::f64::consts::FRAC_PI_2;
     let dh = |convention, a, d, alpha, theta, beta| {
         RowGeometry::Dh(DhRow {
             convention,
@@ -480,7 +481,7 @@ fn mixed_model() -> Model {
     let rev = |name: &str| Some(Joint::revolute(name, -2.5, 2.5));
     let rows = vec![
         Row {
-            geometry: dh(s, 0.02, 0.15, 1.5707963267948966, 0.1, None),
+            geometry: dh(s, 0.02, 0.15, FRAC_PI_2, 0.1, None),
             joint: rev("a1"),
         },
         Row {
@@ -497,7 +498,7 @@ fn mixed_model() -> Model {
                 y: -0.02,
                 z: 0.05,
                 roll: 0.2,
-                pitch: -1.5707963267948966,
+                pitch: -FRAC_PI_2,
                 yaw: 0.4,
             }),
             joint: None,
@@ -513,7 +514,7 @@ fn mixed_model() -> Model {
             }),
         },
         Row {
-            geometry: dh(s, 0.0, 0.03, 1.5707963267948966, 1.5707963267948966, None),
+            geometry: dh(s, 0.0, 0.03, FRAC_PI_2, FRAC_PI_2, None),
             joint: None,
         },
         Row {
