@@ -1,1 +1,0 @@
-//! Calibration exports (placeholder while in progress).

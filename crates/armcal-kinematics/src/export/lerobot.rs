@@ -1,0 +1,230 @@
+//! LeRobot's SO-100/SO-101 calibration JSON: joint zero corrections as servo homing offsets.
+//!
+//! The file maps each motor name to `{"id", "drive_mode", "homing_offset", "range_min", "range_max"}`,
+//! all integers (`MotorCalibration` in LeRobot's `src/lerobot/motors/motors_bus.py`). What the numbers
+//! mean, from that file and `src/lerobot/motors/feetech/feetech.py` (huggingface/lerobot, read through
+//! the project's code search):
+//! - the STS3215 servo reports `Present_Position = Actual_Position − Homing_Offset` (feetech.py,
+//!   `_get_half_turn_homings`), in ticks of 4096 per turn; LeRobot writes `homing_offset` into the
+//!   servo's `Homing_Offset` register and `range_min`/`range_max` into its position limits;
+//! - in `MotorNormMode.DEGREES` (SO-101 with `use_degrees`), `_normalize` gives
+//!   `degrees = (Present_Position − mid)·360/max_res` with `mid = (range_min + range_max)/2` and
+//!   `max_res = 4096 − 1`; `drive_mode` is not used in that mode.
+//!
+//! armcal reads the joint value as those degrees in radians: `q = (Present_Position − mid)·2π/4095`.
+//! A calibrated joint zero `θ = θ₀ + Δθ + g·q` is exported by changing the homing offset by
+//! `δ = −Δθ/(g·2π/4095)` ticks (rounded to an integer: LeRobot's fields are integers, so up to half a
+//! tick, 0.044°, is left over and reported per joint), keeping `range_min`/`range_max` (so the
+//! servo's position limits move with the new zero by δ ticks). The format has no place for other
+//! geometric corrections (link lengths, twists, base, tool) nor for a gain change: those are not
+//! exported and are listed in [`LerobotExport::not_exported`]. Motors that are not joints of the model
+//! (the gripper) are passed through unchanged.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Deserialize;
+use serde::de::{Deserializer, MapAccess, Visitor};
+
+use super::paired_rows;
+use crate::error::KinError;
+use crate::model::{JointKind, Model, ParamId};
+
+/// Ticks per revolution of the STS3215 servo.
+pub const STS3215_TICKS_PER_TURN: i64 = 4096;
+/// The joint value per tick LeRobot's degree mode implies: 360° per `max_res` = 4095 ticks.
+pub const LEROBOT_RAD_PER_TICK: f64 =
+    2.0 * std::f64::consts::PI / (STS3215_TICKS_PER_TURN - 1) as f64;
+/// The STS3215 homing offset is sign-magnitude with 11 magnitude bits.
+pub const MAX_HOMING_OFFSET_TICKS: i64 = 2047;
+/// Parameters differing by less than this (m or rad) count as unchanged for `not_exported`.
+const UNCHANGED: f64 = 1e-12;
+
+/// One motor's entry.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+pub struct LerobotMotor {
+    /// Servo bus id.
+    pub id: i64,
+    /// Direction flag (used by LeRobot's range modes only).
+    pub drive_mode: i64,
+    /// `Homing_Offset` register value (ticks).
+    pub homing_offset: i64,
+    /// Lowest position (ticks, after the homing offset).
+    pub range_min: i64,
+    /// Highest position (ticks, after the homing offset).
+    pub range_max: i64,
+}
+
+/// A calibration file: motors in file order.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LerobotCalibration {
+    /// `(motor name, entry)` in the order of the file.
+    pub motors: Vec<(String, LerobotMotor)>,
+}
+
+impl LerobotCalibration {
+    /// The entry of a motor.
+    pub fn motor(&self, name: &str) -> Option<&LerobotMotor> {
+        self.motors.iter().find(|(n, _)| n == name).map(|(_, m)| m)
+    }
+}
+
+impl<'de> Deserialize<'de> for LerobotCalibration {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Ordered;
+        impl<'de> Visitor<'de> for Ordered {
+            type Value = LerobotCalibration;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("an object of motor name → calibration")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+                let mut motors = Vec::new();
+                while let Some((k, v)) = map.next_entry::<String, LerobotMotor>()? {
+                    motors.push((k, v));
+                }
+                Ok(LerobotCalibration { motors })
+            }
+        }
+        d.deserialize_map(Ordered)
+    }
+}
+
+/// Parses a LeRobot calibration JSON; `path` names the source in errors.
+pub fn lerobot_from_json(text: &str, path: &Path) -> Result<LerobotCalibration, KinError> {
+    serde_json::from_str(text).map_err(|e| KinError::ModelFile {
+        path: path.to_path_buf(),
+        message: format!("LeRobot calibration JSON: {e}"),
+    })
+}
+
+/// The calibration as JSON, laid out as LeRobot writes it (`json.dump(…, indent=4)`).
+pub fn lerobot_to_json(c: &LerobotCalibration) -> String {
+    let mut out = String::from("{\n");
+    for (i, (name, m)) in c.motors.iter().enumerate() {
+        let key = serde_json::to_string(name).unwrap_or_else(|_| format!("\"{name}\""));
+        let _ = write!(
+            out,
+            "    {key}: {{\n        \"id\": {},\n        \"drive_mode\": {},\n        \"homing_offset\": {},\n        \
+             \"range_min\": {},\n        \"range_max\": {}\n    }}",
+            m.id, m.drive_mode, m.homing_offset, m.range_min, m.range_max
+        );
+        out += if i + 1 < c.motors.len() { ",\n" } else { "\n" };
+    }
+    out += "}\n";
+    out
+}
+
+/// The result of [`lerobot_calibration`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LerobotExport {
+    /// The new calibration (the existing one with new homing offsets).
+    pub calibration: LerobotCalibration,
+    /// Per joint: the part of Δθ the integer offset could not carry (rad), `(joint name, residual)`.
+    pub residual_rad: Vec<(String, f64)>,
+    /// Parameters that differ between the models but have no place in the format.
+    pub not_exported: Vec<String>,
+}
+
+fn unsupported(reason: String) -> KinError {
+    KinError::Unsupported {
+        operation: "LeRobot calibration export".into(),
+        reason,
+    }
+}
+
+/// New homing offsets on top of `existing` that carry the joint zero corrections from `nominal` to
+/// `calibrated` (joints matched to motors by name).
+pub fn lerobot_calibration(
+    nominal: &Model,
+    calibrated: &Model,
+    existing: &LerobotCalibration,
+) -> Result<LerobotExport, KinError> {
+    let rows = paired_rows("LeRobot calibration export", nominal, calibrated)?;
+    let mut out = existing.clone();
+    let mut residual_rad = Vec::new();
+    for (i, (row, dh)) in rows.into_iter().enumerate() {
+        let (Some(j), Some((n, c))) = (&row.joint, dh) else {
+            continue;
+        };
+        if j.kind != JointKind::Revolute {
+            return Err(unsupported(format!(
+                "joint {}: only rotation joints",
+                j.name
+            )));
+        }
+        let (_, m) = out
+            .motors
+            .iter_mut()
+            .find(|(name, _)| *name == j.name)
+            .ok_or_else(|| {
+                unsupported(format!("joint {} has no motor in the calibration", j.name))
+            })?;
+        let d_theta = c.theta - n.theta;
+        let ticks = -d_theta / (j.gain * LEROBOT_RAD_PER_TICK);
+        let delta = ticks.round();
+        let h = m.homing_offset + delta as i64;
+        if h.abs() > MAX_HOMING_OFFSET_TICKS {
+            return Err(unsupported(format!(
+                "joint {} (row {}): homing offset {h} exceeds ±{MAX_HOMING_OFFSET_TICKS} ticks",
+                j.name,
+                i + 1
+            )));
+        }
+        m.homing_offset = h;
+        residual_rad.push((
+            j.name.clone(),
+            (delta - ticks) * j.gain * LEROBOT_RAD_PER_TICK,
+        ));
+    }
+    let mut not_exported = Vec::new();
+    for id in nominal.params() {
+        if matches!(id, ParamId::Dh { field: crate::model::DhField::Theta, row } if nominal.rows[row].joint.is_some())
+        {
+            continue;
+        }
+        let (a, b) = (nominal.get(id), calibrated.get(id));
+        let changed = match (a, b) {
+            (Some(a), Some(b)) => (a - b).abs() > UNCHANGED,
+            _ => true,
+        };
+        if changed {
+            not_exported.push(id.name());
+        }
+    }
+    Ok(LerobotExport {
+        calibration: out,
+        residual_rad,
+        not_exported,
+    })
+}
+
+/// The model LeRobot's joint values mean after switching from the `reference` calibration (the one
+/// the nominal model's joint values were read with) to `new`: each joint's zero moves by
+/// `−gain·(h_new − h_ref)·2π/4095`.
+pub fn apply_lerobot_calibration(
+    nominal: &Model,
+    reference: &LerobotCalibration,
+    new: &LerobotCalibration,
+) -> Result<Model, KinError> {
+    let mut model = nominal.clone();
+    for row in &mut model.rows {
+        let (Some(j), crate::model::RowGeometry::Dh(dh)) = (&row.joint, &mut row.geometry) else {
+            continue;
+        };
+        let (Some(r), Some(n)) = (reference.motor(&j.name), new.motor(&j.name)) else {
+            return Err(unsupported(format!(
+                "joint {} has no motor in both calibrations",
+                j.name
+            )));
+        };
+        if r.range_min != n.range_min || r.range_max != n.range_max {
+            return Err(unsupported(format!(
+                "joint {}: the ranges differ, so the degree zero moved with them",
+                j.name
+            )));
+        }
+        dh.theta -= j.gain * (n.homing_offset - r.homing_offset) as f64 * LEROBOT_RAD_PER_TICK;
+    }
+    model.validate()?;
+    Ok(model)
+}

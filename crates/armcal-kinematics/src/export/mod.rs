@@ -1,0 +1,67 @@
+//! Calibration exports to the robots' own formats: the Manus platform's calibration YAML
+//! ([`manus`]) and LeRobot's SO-100/SO-101 calibration JSON ([`lerobot`]). URDF is in
+//! [`crate::urdf`], the armcal TOML model in [`crate::model_file`].
+//!
+//! Both formats describe a calibrated robot as *corrections on top of* the nominal model and the
+//! servo calibration the joint values were read with, so each export takes the nominal model, the
+//! calibrated model (same rows, same joints) and the servo table in use; each has a reader and an
+//! `apply_*` function that rebuilds the calibrated [`Model`](crate::Model) from the nominal one,
+//! for round-trip tests and for loading.
+
+pub mod lerobot;
+pub mod manus;
+
+use crate::error::KinError;
+use crate::model::{DhRow, Model, RowGeometry};
+
+/// The rows of both models side by side, checked to have the same structure; the DH numbers of
+/// both for DH rows, `None` for rigid rows.
+pub(crate) type RowPair<'a> = (&'a crate::model::Row, Option<(&'a DhRow, &'a DhRow)>);
+
+/// See [`RowPair`].
+pub(crate) fn paired_rows<'a>(
+    operation: &str,
+    nominal: &'a Model,
+    calibrated: &'a Model,
+) -> Result<Vec<RowPair<'a>>, KinError> {
+    let bad = |reason: String| KinError::Unsupported {
+        operation: operation.to_string(),
+        reason,
+    };
+    nominal.validate()?;
+    calibrated.validate()?;
+    if nominal.rows.len() != calibrated.rows.len() {
+        return Err(bad(format!(
+            "the nominal model has {} rows, the calibrated one {}",
+            nominal.rows.len(),
+            calibrated.rows.len()
+        )));
+    }
+    let mut out = Vec::new();
+    for (i, (n, c)) in nominal.rows.iter().zip(&calibrated.rows).enumerate() {
+        let dh = match (&n.geometry, &c.geometry) {
+            (RowGeometry::Dh(dn), RowGeometry::Dh(dc)) => Some((dn, dc)),
+            (RowGeometry::Rigid(_), RowGeometry::Rigid(_)) => None,
+            _ => return Err(bad(format!("row {}: a DH row against a rigid row", i + 1))),
+        };
+        let same_joint = match (&n.joint, &c.joint) {
+            (None, None) => true,
+            (Some(a), Some(b)) => a.kind == b.kind && a.name == b.name,
+            _ => false,
+        };
+        let same_convention = dh.is_none_or(|(dn, dc)| dn.convention == dc.convention);
+        if !same_convention || !same_joint {
+            return Err(bad(format!(
+                "row {}: the calibrated row differs in convention or joint from the nominal one",
+                i + 1
+            )));
+        }
+        out.push((n, dh));
+    }
+    Ok(out)
+}
+
+/// Shortest text that reads back as exactly `v` (never an exponent, so any YAML or JSON reader takes it).
+pub(crate) fn num(v: f64) -> String {
+    if v == 0.0 { "0".into() } else { format!("{v}") }
+}
