@@ -851,3 +851,32 @@ fn lerobot_reports_the_sub_tick_residual_and_what_it_cannot_export() {
         vec!["row2.gain", "tool.x", "tool.y", "tool.z"]
     );
 }
+
+#[test]
+fn ik_works_on_calibrated_and_random_models() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let opts = IkOptions::default();
+    let manus = builtin("manus").unwrap();
+    let mut models: Vec<Model> = (0..20).map(|_| perturbed(&manus, &mut rng, true)).collect();
+    models.extend((0..40).map(|_| random_model(&mut rng)));
+    let (mut ok, mut total) = (0, 0);
+    for model in &models {
+        let kin = Kinematics::new(model).unwrap();
+        let seed = vec![0.0; model.n_joints()];
+        for _ in 0..10 {
+            let q = random_q(&mut rng, model);
+            let pose = kin.tool_pose(&q).unwrap();
+            let target = if model.n_joints() >= 6 {
+                IkTarget::Pose(pose)
+            } else {
+                IkTarget::Position(pose.translation.vector.into())
+            };
+            let sol = solve_ik(&kin, &target, &seed, &opts).unwrap();
+            assert!(within_limits(model, &sol.q));
+            total += 1;
+            ok += usize::from(sol.converged());
+        }
+    }
+    println!("IK on calibrated and random models: {ok}/{total} converged");
+    assert!(ok as f64 >= IK_MIN_SUCCESS * total as f64);
+}

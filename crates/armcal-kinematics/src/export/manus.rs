@@ -22,7 +22,8 @@
 //! writes `factor f' = f·g_cal/g_nom` (a gain ≠ 1 goes into the factor) and
 //! `center c' = c − Δθ/(g_nom·f')`, so that the nominal row driven by `(ticks − c')·f'` turns by
 //! exactly the calibrated angle: **Δcenter = −Δθ/(g_nom·factor')** (a positive Δθ lowers the
-//! centre). Centres are therefore fractional ticks. Only standard DH rows without a Hayati β
+//! centre). Centres are therefore fractional ticks; `id`, `min` and `max` are passed through from the
+//! reference table unchanged. Only standard DH rows without a Hayati β
 //! (or β = 0) can be written; anything else is refused with [`KinError::Unsupported`].
 
 use std::fmt::Write as _;

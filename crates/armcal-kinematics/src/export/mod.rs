@@ -5,7 +5,7 @@
 //! Both formats describe a calibrated robot as *corrections on top of* the nominal model and the
 //! servo calibration the joint values were read with, so each export takes the nominal model, the
 //! calibrated model (same rows, same joints) and the servo table in use; each has a reader and an
-//! `apply_*` function that rebuilds the calibrated [`Model`](crate::Model) from the nominal one,
+//! `apply_*` function that rebuilds the calibrated [`Model`] from the nominal one,
 //! for round-trip tests and for loading.
 
 pub mod lerobot;
