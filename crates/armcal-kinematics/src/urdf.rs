@@ -108,18 +108,62 @@ impl Pending {
     }
 }
 
-fn rot(axis: Vector3<f64>, angle: f64) -> Isometry3<f64> {
-    if angle == 0.0 {
-        return Isometry3::identity();
-    }
-    Isometry3::from_parts(
-        Translation3::identity(),
-        UnitQuaternion::from_scaled_axis(axis * angle),
-    )
+/// An elementary motion of a row: translation along or rotation about axis 0 (x), 1 (y) or 2 (z).
+#[derive(Clone, Copy)]
+enum Elem {
+    T(usize, f64),
+    R(usize, f64),
 }
 
-fn trans(axis: Vector3<f64>, v: f64) -> Isometry3<f64> {
-    Isometry3::translation(axis.x * v, axis.y * v, axis.z * v)
+impl Pending {
+    /// Appends an elementary motion, keeping the numbers exact while they still fit one [`Pose6`]
+    /// (`Tx·Ty·Tz·Rz·Ry·Rx`: translations before any rotation, then yaw, pitch, roll in that order).
+    fn push_elem(&mut self, e: Elem) {
+        let (v, iso) = match e {
+            Elem::T(k, v) => {
+                let mut t = Vector3::zeros();
+                t[k] = v;
+                (v, Isometry3::translation(t.x, t.y, t.z))
+            }
+            Elem::R(k, v) => {
+                let mut w = Vector3::zeros();
+                w[k] = v;
+                (
+                    v,
+                    Isometry3::from_parts(
+                        Translation3::identity(),
+                        UnitQuaternion::from_scaled_axis(w),
+                    ),
+                )
+            }
+        };
+        if v == 0.0 {
+            return;
+        }
+        self.iso *= iso;
+        self.identity = false;
+        if let Some(p) = &mut self.exact {
+            let rotated = p.roll != 0.0 || p.pitch != 0.0 || p.yaw != 0.0;
+            let fits = match e {
+                Elem::T(..) => !rotated,
+                Elem::R(2, _) => p.pitch == 0.0 && p.roll == 0.0,
+                Elem::R(1, _) => p.roll == 0.0,
+                Elem::R(..) => true,
+            };
+            if fits {
+                match e {
+                    Elem::T(0, v) => p.x += v,
+                    Elem::T(1, v) => p.y += v,
+                    Elem::T(_, v) => p.z += v,
+                    Elem::R(0, v) => p.roll += v,
+                    Elem::R(1, v) => p.pitch += v,
+                    Elem::R(_, v) => p.yaw += v,
+                }
+            } else {
+                self.exact = None;
+            }
+        }
+    }
 }
 
 fn num(v: f64) -> String {
@@ -205,21 +249,20 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
         "base_link",
         &model.world_from_base,
     );
-    let (x, z) = (Vector3::x(), Vector3::z());
     let mut pending = Pending::new();
     let mut parent = "base_link".to_string();
     let mut k = 0;
     for row in &model.rows {
-        let (before, after): (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>) = match &row.geometry {
+        let (before, after): (Vec<Elem>, Vec<Elem>) = match &row.geometry {
             RowGeometry::Rigid(p) => {
                 pending.push_pose(p);
                 continue;
             }
             RowGeometry::Dh(dh) => {
-                let ry = rot(Vector3::y(), dh.beta.unwrap_or(0.0));
+                let ry = Elem::R(1, dh.beta.unwrap_or(0.0));
                 let prismatic = row.joint.as_ref().map(|j| j.kind) == Some(JointKind::Prismatic);
-                let (tz, rz) = (trans(z, dh.d), rot(z, dh.theta));
-                let (tx, rx) = (trans(x, dh.a), rot(x, dh.alpha));
+                let (tz, rz) = (Elem::T(2, dh.d), Elem::R(2, dh.theta));
+                let (tx, rx) = (Elem::T(0, dh.a), Elem::R(0, dh.alpha));
                 match (dh.convention, prismatic) {
                     (DhConvention::Standard, false) => (vec![tz, rz], vec![tx, rx, ry]),
                     (DhConvention::Standard, true) => (vec![tz], vec![rz, tx, rx, ry]),
@@ -228,8 +271,8 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
                 }
             }
         };
-        for t in before {
-            pending.push(t);
+        for e in before {
+            pending.push_elem(e);
         }
         if let Some(j) = &row.joint {
             k += 1;
@@ -258,12 +301,12 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
             parent = child;
             pending = Pending::new();
         }
-        for t in after {
-            pending.push(t);
+        for e in after {
+            pending.push_elem(e);
         }
     }
     match &model.tool {
-        Tool::Point(p) => pending.push(Isometry3::translation(p[0], p[1], p[2])),
+        Tool::Point(p) => (0..3).for_each(|k| pending.push_elem(Elem::T(k, p[k]))),
         Tool::Frame(p) => pending.push_pose(p),
     }
     write_fixed(&mut out, "tool0_joint", &parent, "tool0", &pending.pose());

@@ -600,6 +600,10 @@ fn write_fixture(model: &Model) {
 fn urdf_fixtures_match_the_independent_parser() {
     if std::env::var_os("ARMCAL_WRITE_FIXTURES").is_some() {
         fixture_models().iter().for_each(write_fixture);
+        println!(
+            "fixtures written: now run tools/urdf_check/check_urdf.py on them, then this test"
+        );
+        return;
     }
     let mut worst = (0.0_f64, 0.0_f64);
     for model in fixture_models() {
