@@ -20,16 +20,29 @@ pub mod builtin;
 pub mod chain;
 pub mod dataset;
 pub mod error;
+pub mod export;
+pub mod ik;
 pub mod manus_yaml;
 pub mod model;
 pub mod model_file;
+pub mod urdf;
 
 pub use builtin::{BUILTIN_NAMES, builtin};
 pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
 pub use dataset::{Dataset, Measurement, parse_dataset, read_dataset, write_dataset};
 pub use error::KinError;
+pub use export::lerobot::{
+    LerobotCalibration, LerobotExport, LerobotMotor, apply_lerobot_calibration,
+    lerobot_calibration, lerobot_from_json, lerobot_to_json,
+};
+pub use export::manus::{
+    ManusCalibration, ManusJoint, ServoCalib, apply_manus_calibration, default_servo_table,
+    manus_calibration, manus_calibration_from_yaml, manus_calibration_to_yaml,
+};
+pub use ik::{IkOptions, IkSolution, IkStatus, IkTarget, solve_ik};
 pub use model::{
     DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,
     Row, RowGeometry, Tool,
 };
 pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
+pub use urdf::{load_urdf, model_from_urdf, model_to_urdf, save_urdf};

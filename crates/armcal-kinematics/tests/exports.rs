@@ -1,0 +1,886 @@
+//! Integration tests of the exports: inverse kinematics, URDF, Manus and LeRobot calibration files.
+
+// Test helpers outside `#[test]` functions unwrap too (clippy.toml only covers the tests themselves).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use armcal_kinematics::ik::{IkOptions, IkTarget, solve_ik};
+use armcal_kinematics::{Kinematics, Model, builtin};
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Targets per model in the IK success tests.
+const IK_TARGETS: usize = 200;
+/// The success rate the IK must reach.
+const IK_MIN_SUCCESS: f64 = 0.98;
+/// FK(IK(target)) must be this close to the target.
+const IK_POSITION_TOLERANCE_M: f64 = 1e-6;
+/// …and its orientation this close.
+const IK_ANGLE_TOLERANCE_RAD: f64 = 1e-6;
+
+fn random_q(rng: &mut ChaCha8Rng, model: &Model) -> Vec<f64> {
+    model
+        .joint_limits()
+        .iter()
+        .map(|&(lo, hi)| rng.random_range(lo..=hi))
+        .collect()
+}
+
+fn within_limits(model: &Model, q: &[f64]) -> bool {
+    model
+        .joint_limits()
+        .iter()
+        .zip(q)
+        .all(|(&(lo, hi), &v)| lo <= v && v <= hi)
+}
+
+/// A joint state of the Manus arm whose tool z axis points straight down: q4 (the last of the three
+/// parallel pitch joints) is set so that the approach turns about its axis onto −z.
+fn manus_down_q(rng: &mut ChaCha8Rng, kin: &Kinematics) -> Option<Vec<f64>> {
+    let model = kin.model();
+    let mut q = random_q(rng, model);
+    q[3] = 0.0;
+    let frames = kin.frames(&q).ok()?;
+    // frames[0] is after the base, frames[i + 1] after row i: row 3 (q4) turns about frames[3].z.
+    let axis = frames[3].rotation * Vector3::z();
+    let z0 = frames[frames.len() - 1].rotation * Vector3::z();
+    let down = -Vector3::z();
+    let phi = axis.dot(&z0.cross(&down)).atan2(z0.dot(&down));
+    q[3] = phi;
+    let z = kin.tool_pose(&q).ok()?.rotation * Vector3::z();
+    (within_limits(model, &q) && z.dot(&down) > 1.0 - 1e-12).then_some(q)
+}
+
+struct IkStats {
+    successes: usize,
+    worst_position_m: f64,
+    worst_angle_rad: f64,
+    iterations: usize,
+}
+
+/// Solves every target from the zero seed (clamped into the limits) and checks FK(IK) itself.
+fn run_ik(
+    name: &str,
+    make: &mut dyn FnMut(&mut ChaCha8Rng, &Kinematics) -> Option<IkTarget>,
+) -> IkStats {
+    let model = builtin(name).unwrap();
+    let kin = Kinematics::new(&model).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let opts = IkOptions::default();
+    let seed = vec![0.0; model.n_joints()];
+    let mut stats = IkStats {
+        successes: 0,
+        worst_position_m: 0.0,
+        worst_angle_rad: 0.0,
+        iterations: 0,
+    };
+    let mut made = 0;
+    while made < IK_TARGETS {
+        let Some(target) = make(&mut rng, &kin) else {
+            continue;
+        };
+        made += 1;
+        let sol = solve_ik(&kin, &target, &seed, &opts).unwrap();
+        assert!(
+            within_limits(&model, &sol.q),
+            "{name}: limits violated by {:?}",
+            sol.q
+        );
+        stats.iterations += sol.iterations;
+        // Check the answer independently of the solver's own figures.
+        let pose = kin.tool_pose(&sol.q).unwrap();
+        let (p_err, a_err) = match target {
+            IkTarget::Position(p) => ((pose.translation.vector - p.coords).norm(), 0.0),
+            IkTarget::PositionApproach { position, approach } => {
+                let z = pose.rotation * Vector3::z();
+                (
+                    (pose.translation.vector - position.coords).norm(),
+                    z.angle(&approach),
+                )
+            }
+            IkTarget::Pose(t) => (
+                (pose.translation.vector - t.translation.vector).norm(),
+                pose.rotation.angle_to(&t.rotation),
+            ),
+        };
+        if sol.converged() {
+            assert!(
+                p_err <= IK_POSITION_TOLERANCE_M && a_err <= IK_ANGLE_TOLERANCE_RAD,
+                "{name}: converged but FK(IK) is off by {p_err} m, {a_err} rad"
+            );
+            stats.successes += 1;
+            stats.worst_position_m = stats.worst_position_m.max(p_err);
+            stats.worst_angle_rad = stats.worst_angle_rad.max(a_err);
+        }
+    }
+    println!(
+        "{name}: {}/{IK_TARGETS} converged, worst {:.2e} m {:.2e} rad, {:.1} evaluations per target",
+        stats.successes,
+        stats.worst_position_m,
+        stats.worst_angle_rad,
+        stats.iterations as f64 / IK_TARGETS as f64
+    );
+    assert!(stats.successes as f64 >= IK_MIN_SUCCESS * IK_TARGETS as f64);
+    stats
+}
+
+#[test]
+fn ik_manus_position_and_down_approach() {
+    run_ik("manus", &mut |rng, kin| {
+        let q = manus_down_q(rng, kin)?;
+        let p = kin.tool_position(&q).ok()?;
+        Some(IkTarget::PositionApproach {
+            position: p,
+            approach: -Vector3::z(),
+        })
+    });
+}
+
+#[test]
+fn ik_so101_full_pose() {
+    run_ik("so101", &mut |rng, kin| {
+        let q = random_q(rng, kin.model());
+        Some(IkTarget::Pose(kin.tool_pose(&q).ok()?))
+    });
+}
+
+#[test]
+fn ik_so101_position_only() {
+    run_ik("so101", &mut |rng, kin| {
+        let q = random_q(rng, kin.model());
+        Some(IkTarget::Position(kin.tool_position(&q).ok()?))
+    });
+}
+
+#[test]
+fn ik_ur5_full_pose() {
+    run_ik("ur5", &mut |rng, kin| {
+        let q = random_q(rng, kin.model());
+        Some(IkTarget::Pose(kin.tool_pose(&q).ok()?))
+    });
+}
+
+#[test]
+fn ik_unreachable_target_is_a_result_with_the_best_residual() {
+    let model = builtin("manus").unwrap();
+    let kin = Kinematics::new(&model).unwrap();
+    let far = nalgebra::Point3::new(2.0, 0.0, 0.0);
+    let sol = solve_ik(
+        &kin,
+        &IkTarget::Position(far),
+        &[0.0, 1.0, 0.0, 0.0, 0.0],
+        &IkOptions::default(),
+    )
+    .unwrap();
+    assert!(!sol.converged());
+    // The arm reaches at most 0.1 + 0.108 + 0.112 + 0.02 + 0.08 m from the origin.
+    assert!(
+        sol.position_error_m > 2.0 - 0.45,
+        "{}",
+        sol.position_error_m
+    );
+    assert!(within_limits(&model, &sol.q));
+}
+
+#[test]
+fn ik_rejects_a_wrong_seed_length_and_a_zero_approach() {
+    let kin = Kinematics::new(&builtin("ur5").unwrap()).unwrap();
+    let p = nalgebra::Point3::new(0.3, 0.1, 0.2);
+    assert!(
+        solve_ik(
+            &kin,
+            &IkTarget::Position(p),
+            &[0.0; 5],
+            &IkOptions::default()
+        )
+        .is_err()
+    );
+    let t = IkTarget::PositionApproach {
+        position: p,
+        approach: Vector3::zeros(),
+    };
+    assert!(solve_ik(&kin, &t, &[0.0; 6], &IkOptions::default()).is_err());
+}
+
+// ---------------------------------------------------------------------------------------------
+// URDF
+
+/// Export → import → FK must agree to this (m): both are double-precision products.
+const URDF_ROUND_TRIP_TOLERANCE_M: f64 = 1e-9;
+/// …and the tool orientation to this (rad).
+const URDF_ROUND_TRIP_TOLERANCE_RAD: f64 = 1e-9;
+
+/// A random model with standard and modified DH rows, Hayati β, rigid rows, revolute and prismatic
+/// joints, a base and a tool point or frame; all gains 1 (URDF has none).
+fn random_model(rng: &mut ChaCha8Rng) -> Model {
+    use armcal_kinematics::{DhConvention, DhRow, Joint, JointKind, Pose6, Row, RowGeometry, Tool};
+    let n = rng.random_range(2..=8);
+    let ang = |rng: &mut ChaCha8Rng| rng.random_range(-3.1..3.1);
+    let len = |rng: &mut ChaCha8Rng| rng.random_range(-0.4..0.4);
+    let pose = |rng: &mut ChaCha8Rng| Pose6 {
+        x: len(rng),
+        y: len(rng),
+        z: len(rng),
+        roll: ang(rng),
+        pitch: ang(rng),
+        yaw: ang(rng),
+    };
+    let mut rows = Vec::new();
+    for i in 0..n {
+        let kind = rng.random_range(0..10);
+        if kind == 0 {
+            rows.push(Row {
+                geometry: RowGeometry::Rigid(pose(rng)),
+                joint: None,
+            });
+            continue;
+        }
+        let convention = if rng.random_bool(0.5) {
+            DhConvention::Standard
+        } else {
+            DhConvention::Modified
+        };
+        let beta = rng.random_bool(0.3).then(|| rng.random_range(-0.2..0.2));
+        let dh = DhRow {
+            convention,
+            a: len(rng),
+            d: len(rng),
+            alpha: ang(rng),
+            theta: ang(rng),
+            beta,
+        };
+        let joint = match kind {
+            1 => None,
+            2 => Some(Joint {
+                name: format!("j{i}"),
+                kind: JointKind::Prismatic,
+                gain: 1.0,
+                lower: -0.5,
+                upper: 0.5,
+            }),
+            _ => Some(Joint::revolute(&format!("j{i}"), -3.0, 3.0)),
+        };
+        rows.push(Row {
+            geometry: RowGeometry::Dh(dh),
+            joint,
+        });
+    }
+    let tool = if rng.random_bool(0.5) {
+        Tool::Point([len(rng), len(rng), len(rng)])
+    } else {
+        Tool::Frame(pose(rng))
+    };
+    Model {
+        name: "random".into(),
+        rows,
+        world_from_base: pose(rng),
+        tool,
+    }
+}
+
+/// The largest position and angle difference of the tool between two models over random joint states.
+fn max_fk_difference(a: &Model, b: &Model, rng: &mut ChaCha8Rng, states: usize) -> (f64, f64) {
+    let (ka, kb) = (Kinematics::new(a).unwrap(), Kinematics::new(b).unwrap());
+    assert_eq!(a.n_joints(), b.n_joints());
+    let (mut dp, mut da) = (0.0_f64, 0.0_f64);
+    for _ in 0..states {
+        let q = random_q(rng, a);
+        let (pa, pb) = (ka.tool_pose(&q).unwrap(), kb.tool_pose(&q).unwrap());
+        dp = dp.max((pa.translation.vector - pb.translation.vector).norm());
+        da = da.max(pa.rotation.angle_to(&pb.rotation));
+    }
+    (dp, da)
+}
+
+fn urdf_round_trip(model: &Model) -> Model {
+    let text = armcal_kinematics::model_to_urdf(model).unwrap();
+    armcal_kinematics::model_from_urdf(&text, None, std::path::Path::new("mem.urdf")).unwrap()
+}
+
+#[test]
+fn urdf_round_trip_keeps_fk_of_the_builtins_and_random_models() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut worst = (0.0_f64, 0.0_f64);
+    let mut models: Vec<Model> = ["manus", "ur5", "so101"]
+        .iter()
+        .map(|n| builtin(n).unwrap())
+        .collect();
+    models.extend((0..200).map(|_| random_model(&mut rng)));
+    for model in &models {
+        let back = urdf_round_trip(model);
+        let (dp, da) = max_fk_difference(model, &back, &mut rng, 50);
+        assert!(dp <= URDF_ROUND_TRIP_TOLERANCE_M, "{}: {dp} m", model.name);
+        assert!(
+            da <= URDF_ROUND_TRIP_TOLERANCE_RAD,
+            "{}: {da} rad",
+            model.name
+        );
+        let names: Vec<_> = model
+            .joints()
+            .map(|j| (&j.name, j.kind, j.lower, j.upper))
+            .collect();
+        let back_names: Vec<_> = back
+            .joints()
+            .map(|j| (&j.name, j.kind, j.lower, j.upper))
+            .collect();
+        assert_eq!(names, back_names);
+        worst = (worst.0.max(dp), worst.1.max(da));
+    }
+    println!(
+        "URDF round trip over {} models: worst {:.2e} m, {:.2e} rad",
+        models.len(),
+        worst.0,
+        worst.1
+    );
+}
+
+#[test]
+fn urdf_export_of_so101_writes_the_published_joint_origins() {
+    let text = armcal_kinematics::model_to_urdf(&builtin("so101").unwrap()).unwrap();
+    assert!(
+        text.contains("<origin xyz=\"0.0207909 -0.0230745 0.0948817\" rpy=\"-3.14159 0 1.5708\"/>"),
+        "{text}"
+    );
+    assert!(!text.contains("calibration"));
+}
+
+#[test]
+fn urdf_export_refuses_a_gain_other_than_one() {
+    let mut model = builtin("manus").unwrap();
+    model.rows[1].joint.as_mut().unwrap().gain = 1.001;
+    let e = armcal_kinematics::model_to_urdf(&model).unwrap_err();
+    assert!(e.to_string().contains("gain"), "{e}");
+}
+
+/// FK of a URDF chain computed directly: Π origin · rotation(axis, q) (or translation), the oracle of
+/// the arbitrary-axis import test.
+fn urdf_chain_fk(
+    joints: &[([f64; 3], [f64; 3], [f64; 3], bool)],
+    q: &[f64],
+) -> nalgebra::Isometry3<f64> {
+    let mut t = nalgebra::Isometry3::identity();
+    let mut k = 0;
+    for (xyz, rpy, axis, moving) in joints {
+        t *= nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(xyz[0], xyz[1], xyz[2]),
+            nalgebra::UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+        );
+        if *moving {
+            let u = Vector3::from(*axis).normalize();
+            t *= nalgebra::Isometry3::rotation(u * q[k]);
+            k += 1;
+        }
+    }
+    t
+}
+
+#[test]
+fn urdf_import_turns_arbitrary_axes_into_z_rows() {
+    let joints = [
+        ([0.1, 0.0, 0.2], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], true),
+        ([0.0, 0.05, 0.1], [0.3, -0.2, 0.1], [1.0, 0.0, 0.0], true),
+        ([0.2, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], false),
+        ([0.0, 0.1, 0.0], [0.0, 1.2, 0.0], [0.0, -1.0, 0.0], true),
+        ([0.0, 0.0, 0.1], [0.0, 0.0, 0.0], [0.0, 0.0, -1.0], true),
+        ([0.0, 0.0, 0.1], [0.1, 0.2, 0.3], [0.3, -0.5, 0.8], true),
+        ([0.01, 0.02, 0.03], [0.4, 0.5, 0.6], [0.0, 0.0, 1.0], false),
+    ];
+    let mut text = String::from("<robot name=\"axes\">\n<link name=\"l0\"/>\n");
+    for (i, (xyz, rpy, axis, moving)) in joints.iter().enumerate() {
+        let kind = if *moving {
+            if i == 0 { "continuous" } else { "revolute" }
+        } else {
+            "fixed"
+        };
+        text += &format!(
+            "<link name=\"l{}\"/><joint name=\"j{i}\" type=\"{kind}\"><parent link=\"l{i}\"/><child link=\"l{}\"/>\
+             <origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/><axis xyz=\"{} {} {}\"/>\
+             <limit lower=\"-2\" upper=\"2\" effort=\"1\" velocity=\"1\"/></joint>\n",
+            i + 1,
+            i + 1,
+            xyz[0],
+            xyz[1],
+            xyz[2],
+            rpy[0],
+            rpy[1],
+            rpy[2],
+            axis[0],
+            axis[1],
+            axis[2]
+        );
+    }
+    text += "</robot>\n";
+    let model =
+        armcal_kinematics::model_from_urdf(&text, Some("l7"), std::path::Path::new("axes.urdf"))
+            .unwrap();
+    assert_eq!(model.n_joints(), 5);
+    assert_eq!(
+        model.joint_limits()[0],
+        (-std::f64::consts::PI, std::f64::consts::PI)
+    );
+    let kin = Kinematics::new(&model).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut worst = 0.0_f64;
+    for _ in 0..200 {
+        let q = random_q(&mut rng, &model);
+        let expect = urdf_chain_fk(&joints, &q);
+        let got = kin.tool_pose(&q).unwrap();
+        worst = worst.max((got.translation.vector - expect.translation.vector).norm());
+        worst = worst.max(got.rotation.angle_to(&expect.rotation));
+    }
+    assert!(worst < 1e-12, "{worst}");
+}
+
+#[test]
+fn urdf_import_errors_name_the_file_and_the_joint() {
+    let text = "<robot name=\"r\"><link name=\"a\"/><link name=\"b\"/>\
+        <joint name=\"bad\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/>\
+        <origin xyz=\"1 2\"/></joint></robot>";
+    let e = armcal_kinematics::model_from_urdf(text, None, std::path::Path::new("x.urdf"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("x.urdf") && e.contains("bad") && e.contains("xyz"),
+        "{e}"
+    );
+    let e = armcal_kinematics::model_from_urdf("<robot", None, std::path::Path::new("y.urdf"))
+        .unwrap_err();
+    assert!(e.to_string().contains("y.urdf"));
+}
+
+// ---------------------------------------------------------------------------------------------
+// URDF against an independent parser (tools/urdf_check)
+
+/// Joint states per fixture model.
+const FIXTURE_STATES: usize = 50;
+/// The independent parser's FK vs armcal's (m / rad): both are double-precision products.
+const INDEPENDENT_TOLERANCE: f64 = 1e-9;
+/// armcal's FK now vs the FK stored in the fixture.
+const FIXTURE_FK_TOLERANCE: f64 = 1e-12;
+
+fn fixture_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/exports")
+}
+
+/// A fixed model with every kind of row: standard and modified DH, Hayati β, rigid rows, a prismatic
+/// joint, a fixed row, a base pose and a tool frame.
+fn mixed_model() -> Model {
+    use armcal_kinematics::{DhConvention, DhRow, Joint, JointKind, Pose6, Row, RowGeometry, Tool};
+    use std::f64::consts::FRAC_PI_2;
+    let dh = |convention, a, d, alpha, theta, beta| {
+        RowGeometry::Dh(DhRow {
+            convention,
+            a,
+            d,
+            alpha,
+            theta,
+            beta,
+        })
+    };
+    let (s, m) = (DhConvention::Standard, DhConvention::Modified);
+    let rev = |name: &str| Some(Joint::revolute(name, -2.5, 2.5));
+    let rows = vec![
+        Row {
+            geometry: dh(s, 0.02, 0.15, FRAC_PI_2, 0.1, None),
+            joint: rev("a1"),
+        },
+        Row {
+            geometry: dh(s, 0.25, 0.0, 0.0, -0.05, Some(0.01)),
+            joint: rev("a2"),
+        },
+        Row {
+            geometry: dh(m, 0.2, 0.01, 0.02, 0.3, Some(-0.02)),
+            joint: rev("a3"),
+        },
+        Row {
+            geometry: RowGeometry::Rigid(Pose6 {
+                x: 0.01,
+                y: -0.02,
+                z: 0.05,
+                roll: 0.2,
+                pitch: -FRAC_PI_2,
+                yaw: 0.4,
+            }),
+            joint: None,
+        },
+        Row {
+            geometry: dh(m, 0.0, 0.05, -1.2, 0.7, None),
+            joint: Some(Joint {
+                name: "slide".into(),
+                kind: JointKind::Prismatic,
+                gain: 1.0,
+                lower: -0.1,
+                upper: 0.2,
+            }),
+        },
+        Row {
+            geometry: dh(s, 0.0, 0.03, FRAC_PI_2, FRAC_PI_2, None),
+            joint: None,
+        },
+        Row {
+            geometry: dh(s, 0.0, 0.08, 0.0, 0.0, Some(0.003)),
+            joint: rev("a5"),
+        },
+    ];
+    Model {
+        name: "mixed".into(),
+        rows,
+        world_from_base: Pose6 {
+            x: 0.3,
+            y: -0.2,
+            z: 0.01,
+            roll: 0.01,
+            pitch: -0.02,
+            yaw: 1.1,
+        },
+        tool: Tool::Frame(Pose6 {
+            x: 0.01,
+            y: 0.0,
+            z: 0.12,
+            roll: 0.0,
+            pitch: 0.3,
+            yaw: -0.2,
+        }),
+    }
+}
+
+fn fixture_models() -> Vec<Model> {
+    let mut models: Vec<Model> = ["manus", "ur5", "so101"]
+        .iter()
+        .map(|n| builtin(n).unwrap())
+        .collect();
+    models.push(mixed_model());
+    models
+}
+
+fn pose_json(pose: &nalgebra::Isometry3<f64>) -> serde_json::Value {
+    let r = pose.rotation.to_rotation_matrix().into_inner();
+    let rows: Vec<Vec<f64>> = (0..3)
+        .map(|i| (0..3).map(|j| r[(i, j)]).collect())
+        .collect();
+    serde_json::json!({ "position": pose.translation.vector.iter().collect::<Vec<_>>(), "rotation": rows })
+}
+
+fn pose_from_json(v: &serde_json::Value) -> nalgebra::Isometry3<f64> {
+    let p: Vec<f64> = serde_json::from_value(v["position"].clone()).unwrap();
+    let r: Vec<Vec<f64>> = serde_json::from_value(v["rotation"].clone()).unwrap();
+    let m = nalgebra::Matrix3::from_fn(|i, j| r[i][j]);
+    let rot = nalgebra::UnitQuaternion::from_matrix(&m);
+    nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(p[0], p[1], p[2]), rot)
+}
+
+/// Writes the URDF and the joint states with armcal's FK (run with `ARMCAL_WRITE_FIXTURES=1`, then
+/// `tools/urdf_check/check_urdf.py` adds the independent parser's FK).
+fn write_fixture(model: &Model) {
+    let dir = fixture_dir();
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = armcal_kinematics::model_to_urdf(model).unwrap();
+    std::fs::write(dir.join(format!("{}.urdf", model.name)), &text).unwrap();
+    let kin = Kinematics::new(model).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2024);
+    let states: Vec<serde_json::Value> = (0..FIXTURE_STATES)
+        .map(|_| {
+            let q = random_q(&mut rng, model);
+            serde_json::json!({ "q": q, "armcal": pose_json(&kin.tool_pose(&q).unwrap()) })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "model": model.name,
+        "urdf": format!("{}.urdf", model.name),
+        "root_link": "world",
+        "tip_link": "tool0",
+        "joint_names": model.joints().map(|j| j.name.clone()).collect::<Vec<_>>(),
+        "states": states,
+    });
+    let path = dir.join(format!("{}_fk.json", model.name));
+    std::fs::write(path, serde_json::to_string_pretty(&json).unwrap() + "\n").unwrap();
+}
+
+#[test]
+fn urdf_fixtures_match_the_independent_parser() {
+    if std::env::var_os("ARMCAL_WRITE_FIXTURES").is_some() {
+        fixture_models().iter().for_each(write_fixture);
+        println!(
+            "fixtures written: now run tools/urdf_check/check_urdf.py on them, then this test"
+        );
+        return;
+    }
+    let mut worst = (0.0_f64, 0.0_f64);
+    for model in fixture_models() {
+        let dir = fixture_dir();
+        let committed = std::fs::read_to_string(dir.join(format!("{}.urdf", model.name))).unwrap();
+        let text = armcal_kinematics::model_to_urdf(&model).unwrap();
+        assert!(
+            text == committed,
+            "{}: the URDF export changed; regenerate the fixtures and re-run tools/urdf_check",
+            model.name
+        );
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("{}_fk.json", model.name))).unwrap(),
+        )
+        .unwrap();
+        let states = json["states"].as_array().unwrap();
+        assert_eq!(states.len(), FIXTURE_STATES);
+        assert!(
+            json["independent_parser"]
+                .as_str()
+                .unwrap()
+                .starts_with("yourdfpy"),
+            "run tools/urdf_check/check_urdf.py"
+        );
+        let kin = Kinematics::new(&model).unwrap();
+        for s in states {
+            let q: Vec<f64> = serde_json::from_value(s["q"].clone()).unwrap();
+            let now = kin.tool_pose(&q).unwrap();
+            let stored = pose_from_json(&s["armcal"]);
+            let other = pose_from_json(&s["independent"]);
+            assert!(
+                (now.translation.vector - stored.translation.vector).norm() < FIXTURE_FK_TOLERANCE
+            );
+            assert!(now.rotation.angle_to(&stored.rotation) < FIXTURE_FK_TOLERANCE);
+            let dp = (now.translation.vector - other.translation.vector).norm();
+            let da = now.rotation.angle_to(&other.rotation);
+            assert!(
+                dp < INDEPENDENT_TOLERANCE && da < INDEPENDENT_TOLERANCE,
+                "{}: {dp} m {da} rad",
+                model.name
+            );
+            worst = (worst.0.max(dp), worst.1.max(da));
+        }
+    }
+    println!(
+        "independent URDF parser vs armcal FK: worst {:.2e} m, {:.2e} rad",
+        worst.0, worst.1
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Manus calibration YAML
+
+/// Export → read → apply → FK must equal the calibrated FK to this (m).
+const EXPORT_ROUND_TRIP_TOLERANCE_M: f64 = 1e-9;
+
+/// The Manus arm with every DH number, every gain, the base and the tool moved.
+fn perturbed(model: &Model, rng: &mut ChaCha8Rng, gains: bool) -> Model {
+    use armcal_kinematics::{Pose6, RowGeometry, Tool};
+    let mut m = model.clone();
+    for row in &mut m.rows {
+        if let RowGeometry::Dh(dh) = &mut row.geometry {
+            dh.a += rng.random_range(-0.003..0.003);
+            dh.d += rng.random_range(-0.003..0.003);
+            dh.alpha += rng.random_range(-0.02..0.02);
+            dh.theta += rng.random_range(-0.05..0.05);
+        }
+        if let (Some(j), true) = (&mut row.joint, gains) {
+            j.gain = rng.random_range(0.97..1.03);
+        }
+    }
+    m.world_from_base = Pose6 {
+        x: 0.4,
+        y: -0.1,
+        z: 0.02,
+        roll: 0.01,
+        pitch: -0.03,
+        yaw: 2.0,
+    };
+    m.tool = Tool::Point([0.001, -0.002, 0.035]);
+    m.name = format!("{} calibrated", model.name);
+    m
+}
+
+#[test]
+fn manus_calibration_round_trips_through_yaml_to_the_calibrated_fk() {
+    use armcal_kinematics::export::manus::*;
+    let nominal = builtin("manus").unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut servos = default_servo_table(&nominal);
+    servos[1].center = 512.0;
+    servos[2].factor = -0.00094;
+    let mut worst = 0.0_f64;
+    for _ in 0..50 {
+        let calibrated = perturbed(&nominal, &mut rng, true);
+        let cal = manus_calibration(&nominal, &calibrated, &servos).unwrap();
+        let text = manus_calibration_to_yaml(&cal);
+        let back = manus_calibration_from_yaml(&text, std::path::Path::new("cal.yaml")).unwrap();
+        assert_eq!(back.joints.len(), nominal.rows.len());
+        let applied = apply_manus_calibration(&nominal, &back, &servos).unwrap();
+        let (dp, _) = max_fk_difference(&calibrated, &applied, &mut rng, 50);
+        assert!(dp <= EXPORT_ROUND_TRIP_TOLERANCE_M, "{dp} m\n{text}");
+        worst = worst.max(dp);
+    }
+    println!("Manus YAML round trip: worst {worst:.2e} m");
+}
+
+#[test]
+fn manus_theta_correction_lowers_the_center_and_gain_goes_into_the_factor() {
+    use armcal_kinematics::RowGeometry;
+    use armcal_kinematics::export::manus::*;
+    let nominal = builtin("manus").unwrap();
+    let servos = default_servo_table(&nominal);
+    let mut calibrated = nominal.clone();
+    let RowGeometry::Dh(dh) = &mut calibrated.rows[0].geometry else {
+        panic!()
+    };
+    dh.theta += 0.0094; // 10 ticks of 0.00094 rad
+    calibrated.rows[2].joint.as_mut().unwrap().gain = 1.01;
+    let cal = manus_calibration(&nominal, &calibrated, &servos).unwrap();
+    let s0 = cal.joints[0].servo.unwrap();
+    assert!(
+        (s0.center - (servos[0].center - 10.0)).abs() < 1e-9,
+        "{}",
+        s0.center
+    );
+    let s2 = cal.joints[2].servo.unwrap();
+    assert!((s2.factor - 0.00094 * 1.01).abs() < 1e-15);
+    let text = manus_calibration_to_yaml(&cal);
+    assert!(
+        text.contains("- type: fixed\n    dh: {theta: 0, alpha: 0, d: 0, a: 0}"),
+        "{text}"
+    );
+}
+
+#[test]
+fn manus_export_refuses_what_the_format_cannot_hold() {
+    use armcal_kinematics::export::manus::*;
+    use armcal_kinematics::{DhConvention, RowGeometry};
+    let nominal = builtin("manus").unwrap();
+    let servos = default_servo_table(&nominal);
+    let mut beta = nominal.clone();
+    let RowGeometry::Dh(dh) = &mut beta.rows[1].geometry else {
+        panic!()
+    };
+    dh.beta = Some(0.01);
+    assert!(
+        manus_calibration(&nominal, &beta, &servos)
+            .unwrap_err()
+            .to_string()
+            .contains("Hayati")
+    );
+    let mut mdh = nominal.clone();
+    let RowGeometry::Dh(dh) = &mut mdh.rows[1].geometry else {
+        panic!()
+    };
+    dh.convention = DhConvention::Modified;
+    assert!(manus_calibration(&nominal, &mdh, &servos).is_err());
+    assert!(manus_calibration(&nominal, &nominal, &servos[..4]).is_err());
+    let so101 = builtin("so101").unwrap();
+    assert!(manus_calibration(&so101, &so101, &default_servo_table(&so101)).is_err());
+}
+
+// ---------------------------------------------------------------------------------------------
+// LeRobot calibration JSON
+
+fn lerobot_fixture() -> (String, armcal_kinematics::LerobotCalibration) {
+    // A calibration laid out as LeRobot writes it; the numbers are an example, not a real arm's.
+    let path = fixture_dir().join("so101_lerobot_calibration.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let cal = armcal_kinematics::lerobot_from_json(&text, &path).unwrap();
+    (text, cal)
+}
+
+#[test]
+fn lerobot_calibration_reads_and_writes_back_byte_identical() {
+    let (text, cal) = lerobot_fixture();
+    assert_eq!(cal.motors.len(), 6);
+    assert_eq!(cal.motors[5].0, "gripper");
+    assert_eq!(cal.motor("shoulder_pan").unwrap().homing_offset, -1474);
+    assert_eq!(armcal_kinematics::lerobot_to_json(&cal), text);
+}
+
+fn with_theta_offsets(model: &Model, offsets: &[f64]) -> Model {
+    let mut m = model.clone();
+    let mut k = 0;
+    for row in &mut m.rows {
+        if let (Some(_), armcal_kinematics::RowGeometry::Dh(dh)) = (&row.joint, &mut row.geometry) {
+            dh.theta += offsets[k];
+            k += 1;
+        }
+    }
+    m
+}
+
+#[test]
+fn lerobot_homing_offsets_carry_whole_tick_zero_corrections_exactly() {
+    use armcal_kinematics::export::lerobot::*;
+    let nominal = builtin("so101").unwrap();
+    let (_, existing) = lerobot_fixture();
+    let ticks = [3.0, -7.0, 12.0, -1.0, 25.0];
+    let offsets: Vec<f64> = ticks.iter().map(|t| t * LEROBOT_RAD_PER_TICK).collect();
+    let calibrated = with_theta_offsets(&nominal, &offsets);
+    let export = lerobot_calibration(&nominal, &calibrated, &existing).unwrap();
+    assert!(export.not_exported.is_empty(), "{:?}", export.not_exported);
+    // Δθ = +3 ticks lowers the homing offset by 3 (Present_Position = Actual − Homing_Offset).
+    let h = |c: &LerobotCalibration, n: &str| c.motor(n).unwrap().homing_offset;
+    assert_eq!(h(&export.calibration, "shoulder_pan"), -1474 - 3);
+    assert_eq!(h(&export.calibration, "gripper"), h(&existing, "gripper"));
+    let text = lerobot_to_json(&export.calibration);
+    let back = lerobot_from_json(&text, std::path::Path::new("new.json")).unwrap();
+    let applied = apply_lerobot_calibration(&nominal, &existing, &back).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (dp, _) = max_fk_difference(&calibrated, &applied, &mut rng, 200);
+    println!("LeRobot round trip (whole ticks): worst {dp:.2e} m");
+    assert!(dp <= EXPORT_ROUND_TRIP_TOLERANCE_M, "{dp}");
+}
+
+#[test]
+fn lerobot_reports_the_sub_tick_residual_and_what_it_cannot_export() {
+    use armcal_kinematics::export::lerobot::*;
+    let nominal = builtin("so101").unwrap();
+    let (_, existing) = lerobot_fixture();
+    let offsets = [0.0123, -0.0456, 0.0031, 0.02, -0.0077];
+    let mut calibrated = with_theta_offsets(&nominal, &offsets);
+    let export = lerobot_calibration(&nominal, &calibrated, &existing).unwrap();
+    assert!(export.not_exported.is_empty());
+    for (_, r) in &export.residual_rad {
+        assert!(r.abs() <= 0.5 * LEROBOT_RAD_PER_TICK + 1e-15, "{r}");
+    }
+    // The applied model plus the reported residuals is the calibrated model.
+    let applied = apply_lerobot_calibration(&nominal, &existing, &export.calibration).unwrap();
+    let residuals: Vec<f64> = export.residual_rad.iter().map(|(_, r)| *r).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let (dp, _) = max_fk_difference(
+        &calibrated,
+        &with_theta_offsets(&applied, &residuals),
+        &mut rng,
+        100,
+    );
+    assert!(dp <= EXPORT_ROUND_TRIP_TOLERANCE_M, "{dp}");
+    let (dp_quantised, _) = max_fk_difference(&calibrated, &applied, &mut rng, 100);
+    println!("LeRobot: sub-tick residual costs at most {dp_quantised:.2e} m over 100 states");
+    calibrated.tool = armcal_kinematics::Tool::Point([0.0, 0.0, -0.1]);
+    calibrated.rows[1].joint.as_mut().unwrap().gain = 1.02;
+    let export = lerobot_calibration(&nominal, &calibrated, &existing).unwrap();
+    assert_eq!(
+        export.not_exported,
+        vec!["row2.gain", "tool.x", "tool.y", "tool.z"]
+    );
+}
+
+#[test]
+fn ik_works_on_calibrated_and_random_models() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let opts = IkOptions::default();
+    let manus = builtin("manus").unwrap();
+    let mut models: Vec<Model> = (0..20).map(|_| perturbed(&manus, &mut rng, true)).collect();
+    models.extend((0..40).map(|_| random_model(&mut rng)));
+    let (mut ok, mut total) = (0, 0);
+    for model in &models {
+        let kin = Kinematics::new(model).unwrap();
+        let seed = vec![0.0; model.n_joints()];
+        for _ in 0..10 {
+            let q = random_q(&mut rng, model);
+            let pose = kin.tool_pose(&q).unwrap();
+            let target = if model.n_joints() >= 6 {
+                IkTarget::Pose(pose)
+            } else {
+                IkTarget::Position(pose.translation.vector.into())
+            };
+            let sol = solve_ik(&kin, &target, &seed, &opts).unwrap();
+            assert!(within_limits(model, &sol.q));
+            total += 1;
+            ok += usize::from(sol.converged());
+        }
+    }
+    println!("IK on calibrated and random models: {ok}/{total} converged");
+    assert!(ok as f64 >= IK_MIN_SUCCESS * total as f64);
+}
