@@ -398,7 +398,8 @@ impl Model {
         Ok(())
     }
 
-    /// Every parameter of the model in canonical order: rows (a, d, α, θ, [β] or x…yaw, [gain]),
+    /// Every parameter of the model in canonical order: rows (a, d, α, θ, then β if present, or x…yaw;
+    /// then the gain if a joint drives the row),
     /// then base (6), then tool (3 or 6).
     pub fn params(&self) -> Vec<ParamId> {
         let mut out = Vec::new();
