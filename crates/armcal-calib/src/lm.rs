@@ -7,8 +7,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::CalibError;
 use crate::problem::{Normal, Problem};
 
-/// Initial damping relative to the largest diagonal entry of JᵀJ.
-const INITIAL_DAMPING: f64 = 1e-4;
+/// Initial damping, relative to each parameter's own diagonal entry of JᵀJ (Marquardt scaling).
+const INITIAL_DAMPING: f64 = 1e-3;
 /// Smallest diagonal scale, relative to the largest, so that weak parameters still get damped.
 const MIN_DIAGONAL_RATIO: f64 = 1e-12;
 /// Damping beyond which no step can reduce the cost any more.
@@ -51,7 +51,7 @@ pub struct LmOptions {
 
 impl Default for LmOptions {
     fn default() -> Self {
-        LmOptions { max_iterations: 100, ftol: 1e-10, xtol: 1e-10, gtol: 1e-12 }
+        LmOptions { max_iterations: 100, ftol: 1e-9, xtol: 1e-9, gtol: 1e-12 }
     }
 }
 
@@ -89,8 +89,7 @@ pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<
     let mut x = free_values(k, free);
     let mut normal = problem.normal(k, &x)?;
     let initial_cost = normal.cost;
-    let max_diag = (0..free.len()).map(|i| normal.jtj[(i, i)]).fold(0.0, f64::max);
-    let mut mu = INITIAL_DAMPING * max_diag.max(f64::MIN_POSITIVE);
+    let mut mu = INITIAL_DAMPING;
     let mut nu = 2.0;
     let mut iterations = 0;
     let termination = loop {
@@ -109,7 +108,7 @@ pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<
         let Some(chol) = a.cholesky() else {
             mu *= nu;
             nu *= 2.0;
-            if mu > MAX_DAMPING * max_diag.max(1.0) {
+            if mu > MAX_DAMPING {
                 break Termination::NoProgress;
             }
             continue;
@@ -121,18 +120,19 @@ pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<
         }
         let x_new: Vec<f64> = x.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
         set_free(k, free, &x_new)?;
-        let new_cost = problem.cost(k, &x_new)?;
-        // Predicted reduction of the quadratic model: -(gᵀδ + ½ δᵀJᵀJδ), here with cost = Σ ρ = ‖r‖² scale.
+        // One pass gives the new cost and, if the step is accepted, the next normal equations.
+        let trial = problem.normal(k, &x_new)?;
+        // Predicted reduction of the quadratic model (cost = Σ‖r‖²): −(2 gᵀδ + δᵀJᵀJδ).
         let jd = &normal.jtj * &step;
         let predicted = -(2.0 * step.dot(&normal.jtr) + step.dot(&jd));
-        let actual = normal.cost - new_cost;
-        if new_cost.is_finite() && actual > 0.0 {
+        let actual = normal.cost - trial.cost;
+        if trial.cost.is_finite() && actual > 0.0 {
             let rho = if predicted > 0.0 { actual / predicted } else { 0.5 };
             mu *= (1.0_f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
             nu = 2.0;
             let old_cost = normal.cost;
             x = x_new;
-            normal = problem.normal(k, &x)?;
+            normal = trial;
             if actual <= opts.ftol * old_cost.max(f64::MIN_POSITIVE) {
                 break Termination::CostConverged;
             }
@@ -140,7 +140,7 @@ pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<
             set_free(k, free, &x)?;
             mu *= nu;
             nu *= 2.0;
-            if mu > MAX_DAMPING * max_diag.max(1.0) {
+            if mu > MAX_DAMPING {
                 break Termination::NoProgress;
             }
         }
