@@ -11,26 +11,62 @@ fn main() {
 
 #[divan::bench(sample_count = 30)]
 fn lm_solve_500_manus(bencher: divan::Bencher) {
-    let (Ok(manus), Ok(r)) = (builtin("manus"), builtin("manus").map_err(|e| e.to_string()).and_then(|m| simulate_robot(&m, &SimConfig::default(), 0).map_err(|e| e.to_string()))) else { return };
+    let (Ok(manus), Ok(r)) = (
+        builtin("manus"),
+        builtin("manus")
+            .map_err(|e| e.to_string())
+            .and_then(|m| simulate_robot(&m, &SimConfig::default(), 0).map_err(|e| e.to_string())),
+    ) else {
+        return;
+    };
     let mut model = manus.clone();
     model.add_hayati_beta_where_parallel(5f64.to_radians());
-    let Ok(k0) = Kinematics::new(&model) else { return };
+    let Ok(k0) = Kinematics::new(&model) else {
+        return;
+    };
     let free = default_free(&k0, false, false);
-    let Ok(probe) = Problem::new(&r.train, free.clone(), 1e-3, None, Loss::Squared) else { return };
+    let Ok(probe) = Problem::new(&r.train, free.clone(), 1e-3, None, Loss::Squared) else {
+        return;
+    };
     let x0: Vec<f64> = free.iter().map(|&i| k0.params()[i]).collect();
-    let Ok(n0) = probe.normal(&k0, &x0) else { return };
+    let Ok(n0) = probe.normal(&k0, &x0) else {
+        return;
+    };
     let ident = armcal_calib::identify::analyse(&k0, &free, &n0.jtj);
-    let Ok(problem) = Problem::new(&r.train, ident.kept.clone(), 1e-3, None, Loss::Huber { k: 3.0 }) else { return };
+    let Ok(problem) = Problem::new(
+        &r.train,
+        ident.kept.clone(),
+        1e-3,
+        None,
+        Loss::Huber { k: 3.0 },
+    ) else {
+        return;
+    };
     bencher.bench_local(|| {
         let mut k = k0.clone();
-        divan::black_box(lm::solve(&mut k, &problem, &lm::LmOptions::default()).map(|o| o.iterations).ok())
+        divan::black_box(
+            lm::solve(&mut k, &problem, &lm::LmOptions::default())
+                .map(|o| o.iterations)
+                .ok(),
+        )
     });
 }
 
 #[divan::bench(sample_count = 20)]
 fn full_calibration_500_manus(bencher: divan::Bencher) {
     let Ok(manus) = builtin("manus") else { return };
-    let Ok(r) = simulate_robot(&manus, &SimConfig::default(), 0) else { return };
-    let opts = CalibOptions { loss: LossKind::Huber, ..CalibOptions::default() };
-    bencher.bench_local(|| divan::black_box(calibrate(&manus, &r.train, Some(&r.test), &opts).map(|c| c.solver.iterations).ok()));
+    let Ok(r) = simulate_robot(&manus, &SimConfig::default(), 0) else {
+        return;
+    };
+    let opts = CalibOptions {
+        loss: LossKind::Huber,
+        ..CalibOptions::default()
+    };
+    bencher.bench_local(|| {
+        divan::black_box(
+            calibrate(&manus, &r.train, Some(&r.test), &opts)
+                .map(|c| c.solver.iterations)
+                .ok(),
+        )
+    });
 }

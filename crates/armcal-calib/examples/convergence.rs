@@ -10,7 +10,11 @@ use rand::SeedableRng;
 const FLOOR_FRACTION: f64 = 0.05;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let n: usize = std::env::args().nth(1).map(|s| s.parse()).transpose()?.unwrap_or(1000);
+    let n: usize = std::env::args()
+        .nth(1)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(1000);
     let manus = builtin("manus")?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
     let mut ok = 0;
@@ -24,7 +28,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if after <= floor * (1.0 + FLOOR_FRACTION) {
             ok += 1;
         } else {
-            println!("start {i}: test {after:.3} mm vs floor {floor:.3} mm ({:?})", cal.solver.termination);
+            println!(
+                "start {i}: test {after:.3} mm vs floor {floor:.3} mm ({:?})",
+                cal.solver.termination
+            );
         }
     }
     println!(

@@ -17,20 +17,42 @@ const HUBER_K: f64 = 3.0;
 const REPEATS: usize = 50;
 
 fn strip(d: &Dataset) -> Dataset {
-    Dataset { measurements: d.measurements.iter().map(|m| armcal_kinematics::Measurement { covariance: None, ..m.clone() }).collect() }
+    Dataset {
+        measurements: d
+            .measurements
+            .iter()
+            .map(|m| armcal_kinematics::Measurement {
+                covariance: None,
+                ..m.clone()
+            })
+            .collect(),
+    }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out = std::env::args().nth(1).unwrap_or_else(|| "problem.json".into());
+    let out = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "problem.json".into());
     let loss_name = std::env::args().nth(2).unwrap_or_else(|| "squared".into());
-    let loss = if loss_name == "huber" { Loss::Huber { k: HUBER_K } } else { Loss::Squared };
+    let loss = if loss_name == "huber" {
+        Loss::Huber { k: HUBER_K }
+    } else {
+        Loss::Squared
+    };
     let manus = builtin("manus")?;
     let r = simulate_robot(&manus, &SimConfig::default(), 0)?;
     let (train, test) = (strip(&r.train), strip(&r.test));
     // The free set: what armcal's identifiability keeps (Hayati β on parallel axes).
-    let opts = CalibOptions { position_sigma_m: SIGMA_M, ..CalibOptions::default() };
+    let opts = CalibOptions {
+        position_sigma_m: SIGMA_M,
+        ..CalibOptions::default()
+    };
     let cal = calibrate(&manus, &train, Some(&test), &opts)?;
-    let free = cal.identifiability.as_ref().map(|i| i.kept.clone()).unwrap_or_default();
+    let free = cal
+        .identifiability
+        .as_ref()
+        .map(|i| i.kept.clone())
+        .unwrap_or_default();
     let mut start = manus.clone();
     start.add_hayati_beta_where_parallel(5f64.to_radians());
     let k0 = Kinematics::new(&start)?;
@@ -46,10 +68,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     times.sort_by(f64::total_cmp);
     let median = times[REPEATS / 2];
-    let truth_err: Vec<f64> = r.test_truth.measurements.iter().map(|m| Ok::<f64, armcal_kinematics::KinError>((k.tool_position(&m.q)? - m.position).norm())).collect::<Result<_, _>>()?;
+    let truth_err: Vec<f64> = r
+        .test_truth
+        .measurements
+        .iter()
+        .map(|m| {
+            Ok::<f64, armcal_kinematics::KinError>((k.tool_position(&m.q)? - m.position).norm())
+        })
+        .collect::<Result<_, _>>()?;
     let mean_truth_mm = truth_err.iter().sum::<f64>() / truth_err.len() as f64 * 1000.0;
     let ds = |d: &Dataset| -> serde_json::Value {
-        json!(d.measurements.iter().map(|m| json!({"q": m.q, "p": [m.position.x, m.position.y, m.position.z]})).collect::<Vec<_>>())
+        json!(
+            d.measurements
+                .iter()
+                .map(|m| json!({"q": m.q, "p": [m.position.x, m.position.y, m.position.z]}))
+                .collect::<Vec<_>>()
+        )
     };
     let o = outcome.ok_or("no solve")?;
     let doc = json!({

@@ -1,7 +1,9 @@
 //! The calibration: parameter selection, identifiability, robust LM or the seed's gradient descent,
 //! uncertainty, and the evaluation before and after.
 
-use armcal_kinematics::{Dataset, DhField, Kinematics, Model, ParamId, ParamKind, Pose6, PoseField, Tool};
+use armcal_kinematics::{
+    Dataset, DhField, Kinematics, Model, ParamId, ParamKind, Pose6, PoseField, Tool,
+};
 use nalgebra::{DMatrix, Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
@@ -217,10 +219,23 @@ fn check_data(model: &Model, data: &Dataset, set: &str) -> Result<(), CalibError
     let n = model.n_joints();
     for (i, m) in data.measurements.iter().enumerate() {
         if m.q.len() != n {
-            return Err(CalibError::JointCountMismatch { set: set.into(), model: n, data: m.q.len() });
+            return Err(CalibError::JointCountMismatch {
+                set: set.into(),
+                model: n,
+                data: m.q.len(),
+            });
         }
-        if !m.q.iter().chain(m.position.coords.iter()).all(|v| v.is_finite()) {
-            return Err(CalibError::NotFinite { set: set.into(), index: i, what: "joint or position value".into() });
+        if !m
+            .q
+            .iter()
+            .chain(m.position.coords.iter())
+            .all(|v| v.is_finite())
+        {
+            return Err(CalibError::NotFinite {
+                set: set.into(),
+                index: i,
+                what: "joint or position value".into(),
+            });
         }
     }
     Ok(())
@@ -244,14 +259,24 @@ pub fn default_free(k: &Kinematics, free_gains: bool, with_orientation: bool) ->
 /// Least-squares rigid alignment (Kabsch): `world_from_base` mapping `base_pts` onto `world_pts`.
 pub fn align_rigid(base_pts: &[Point3<f64>], world_pts: &[Point3<f64>]) -> Isometry3<f64> {
     let n = base_pts.len().max(1) as f64;
-    let cb = base_pts.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n;
-    let cw = world_pts.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n;
+    let cb = base_pts
+        .iter()
+        .map(|p| p.coords)
+        .sum::<nalgebra::Vector3<f64>>()
+        / n;
+    let cw = world_pts
+        .iter()
+        .map(|p| p.coords)
+        .sum::<nalgebra::Vector3<f64>>()
+        / n;
     let mut h = Matrix3::zeros();
     for (b, w) in base_pts.iter().zip(world_pts) {
         h += (b.coords - cb) * (w.coords - cw).transpose();
     }
     let svd = h.svd(true, true);
-    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else { return Isometry3::identity() };
+    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+        return Isometry3::identity();
+    };
     let mut d = Matrix3::identity();
     if (vt.transpose() * u.transpose()).determinant() < 0.0 {
         d[(2, 2)] = -1.0;
@@ -294,9 +319,14 @@ pub fn calibrate(
                     let mut m0 = model.clone();
                     m0.world_from_base = Pose6::IDENTITY;
                     let k0 = Kinematics::new(&m0)?;
-                    train.measurements.iter().map(|m| k0.tool_position(&m.q)).collect::<Result<_, _>>()?
+                    train
+                        .measurements
+                        .iter()
+                        .map(|m| k0.tool_position(&m.q))
+                        .collect::<Result<_, _>>()?
                 };
-                let world_pts: Vec<Point3<f64>> = train.measurements.iter().map(|m| m.position).collect();
+                let world_pts: Vec<Point3<f64>> =
+                    train.measurements.iter().map(|m| m.position).collect();
                 Pose6::from_isometry(&align_rigid(&base_pts, &world_pts))
             }
         };
@@ -307,7 +337,10 @@ pub fn calibrate(
     if distinct < 2 {
         return Err(CalibError::Degenerate {
             rank: 0,
-            reason: format!("all {} training measurements have the same joint state", train.len()),
+            reason: format!(
+                "all {} training measurements have the same joint state",
+                train.len()
+            ),
         });
     }
     let (identifiability, solver, curve, free) = match opts.method {
@@ -318,7 +351,15 @@ pub fn calibrate(
                 .param_ids()
                 .iter()
                 .enumerate()
-                .filter(|(_, id)| matches!(id, ParamId::Dh { field: DhField::A | DhField::D | DhField::Alpha | DhField::Theta, .. }))
+                .filter(|(_, id)| {
+                    matches!(
+                        id,
+                        ParamId::Dh {
+                            field: DhField::A | DhField::D | DhField::Alpha | DhField::Theta,
+                            ..
+                        }
+                    )
+                })
                 .map(|(i, _)| i)
                 .collect();
             let solver = SolverReport {
@@ -342,7 +383,13 @@ pub fn calibrate(
     let mut correlations = Vec::new();
     let mut workspace_uncertainty = None;
     if opts.method == Method::Lm {
-        let problem = Problem::new(train, free.clone(), opts.position_sigma_m, orientation_sigma(train, opts), solver.loss)?;
+        let problem = Problem::new(
+            train,
+            free.clone(),
+            opts.position_sigma_m,
+            orientation_sigma(train, opts),
+            solver.loss,
+        )?;
         let x: Vec<f64> = free.iter().map(|&i| k.params()[i]).collect();
         let normal = problem.normal(&k, &x)?;
         let sigma = solver.residual_sigma_mm / 1000.0 / opts.position_sigma_m;
@@ -363,7 +410,12 @@ pub fn calibrate(
                     }
                 }
             }
-            workspace_uncertainty = Some(position_uncertainty(&k, &free, &cov, test.unwrap_or(train))?);
+            workspace_uncertainty = Some(position_uncertainty(
+                &k,
+                &free,
+                &cov,
+                test.unwrap_or(train),
+            )?);
         }
     }
     let ids = k.param_ids().to_vec();
@@ -380,9 +432,15 @@ pub fn calibrate(
             estimated: free_set.contains(&i),
         })
         .collect();
-    let train_stats = BeforeAfter { before: evaluate(&k_nominal, train)?, after: evaluate(&k, train)? };
+    let train_stats = BeforeAfter {
+        before: evaluate(&k_nominal, train)?,
+        after: evaluate(&k, train)?,
+    };
     let test_stats = match test {
-        Some(t) => Some(BeforeAfter { before: evaluate(&k_nominal, t)?, after: evaluate(&k, t)? }),
+        Some(t) => Some(BeforeAfter {
+            before: evaluate(&k_nominal, t)?,
+            after: evaluate(&k, t)?,
+        }),
         None => None,
     };
     Ok(Calibration {
@@ -401,13 +459,21 @@ pub fn calibrate(
 
 fn orientation_sigma(train: &Dataset, opts: &CalibOptions) -> Option<f64> {
     let all = train.measurements.iter().all(|m| m.orientation.is_some());
-    if all { Some(opts.orientation_sigma_rad) } else { None }
+    if all {
+        Some(opts.orientation_sigma_rad)
+    } else {
+        None
+    }
 }
 
 fn count_distinct_states(data: &Dataset) -> usize {
     let mut reps: Vec<&[f64]> = Vec::new();
     for m in &data.measurements {
-        let same = |r: &&[f64]| r.iter().zip(&m.q).all(|(a, b)| (a - b).abs() <= SAME_POSE_TOLERANCE);
+        let same = |r: &&[f64]| {
+            r.iter()
+                .zip(&m.q)
+                .all(|(a, b)| (a - b).abs() <= SAME_POSE_TOLERANCE)
+        };
         if !reps.iter().any(same) {
             reps.push(&m.q);
             if reps.len() > 2 {
@@ -418,14 +484,23 @@ fn count_distinct_states(data: &Dataset) -> usize {
     reps.len()
 }
 
-fn run_lm(k: &mut Kinematics, train: &Dataset, opts: &CalibOptions) -> Result<(Identifiability, SolverReport), CalibError> {
+fn run_lm(
+    k: &mut Kinematics,
+    train: &Dataset,
+    opts: &CalibOptions,
+) -> Result<(Identifiability, SolverReport), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
     let mut candidates = default_free(k, opts.free_gains, with_orientation);
     if !opts.fix.is_empty() {
         let names: Vec<String> = k.param_ids().iter().map(ParamId::name).collect();
         for f in &opts.fix {
             if !names.contains(f) {
-                return Err(CalibError::InvalidOption { reason: format!("--fix {f}: the model has no such parameter (known: {})", names.join(", ")) });
+                return Err(CalibError::InvalidOption {
+                    reason: format!(
+                        "--fix {f}: the model has no such parameter (known: {})",
+                        names.join(", ")
+                    ),
+                });
             }
         }
         candidates.retain(|&i| !opts.fix.contains(&names[i]));
@@ -434,18 +509,37 @@ fn run_lm(k: &mut Kinematics, train: &Dataset, opts: &CalibOptions) -> Result<(I
     // Structural identifiability: which parameters any rich set of poses can tell apart.
     let structural = if opts.identifiability {
         let rich = structural_poses(k, with_orientation)?;
-        let probe = Problem::new(&rich, candidates.clone(), opts.position_sigma_m, osig, Loss::Squared)?;
+        let probe = Problem::new(
+            &rich,
+            candidates.clone(),
+            opts.position_sigma_m,
+            osig,
+            Loss::Squared,
+        )?;
         let x0: Vec<f64> = candidates.iter().map(|&i| k.params()[i]).collect();
         analyse(k, &candidates, &probe.normal(k, &x0)?.jtj)
     } else {
-        Identifiability { kept: candidates.clone(), findings: vec![], condition_number: f64::NAN }
+        Identifiability {
+            kept: candidates.clone(),
+            findings: vec![],
+            condition_number: f64::NAN,
+        }
     };
     let n_res = train.len() * if osig.is_some() { 6 } else { 3 };
     if n_res <= structural.kept.len() {
-        return Err(CalibError::TooFewMeasurements { needed: structural.kept.len() + 1, got: n_res });
+        return Err(CalibError::TooFewMeasurements {
+            needed: structural.kept.len() + 1,
+            got: n_res,
+        });
     }
     // What these particular measurements can tell apart among the structurally identifiable parameters.
-    let probe = Problem::new(train, structural.kept.clone(), opts.position_sigma_m, osig, Loss::Squared)?;
+    let probe = Problem::new(
+        train,
+        structural.kept.clone(),
+        opts.position_sigma_m,
+        osig,
+        Loss::Squared,
+    )?;
     let x0: Vec<f64> = structural.kept.iter().map(|&i| k.params()[i]).collect();
     let normal0 = probe.normal(k, &x0)?;
     let ident = if opts.identifiability {
@@ -455,14 +549,27 @@ fn run_lm(k: &mut Kinematics, train: &Dataset, opts: &CalibOptions) -> Result<(I
         }
         let mut findings = structural.findings.clone();
         findings.extend(data.findings);
-        Identifiability { kept: data.kept, findings, condition_number: data.condition_number }
+        Identifiability {
+            kept: data.kept,
+            findings,
+            condition_number: data.condition_number,
+        }
     } else {
         structural
     };
     if ident.kept.is_empty() {
-        return Err(CalibError::Degenerate { rank: 0, reason: "no parameter moves the tool".into() });
+        return Err(CalibError::Degenerate {
+            rank: 0,
+            reason: "no parameter moves the tool".into(),
+        });
     }
-    let mut problem = Problem::new(train, ident.kept.clone(), opts.position_sigma_m, osig, Loss::Squared)?;
+    let mut problem = Problem::new(
+        train,
+        ident.kept.clone(),
+        opts.position_sigma_m,
+        osig,
+        Loss::Squared,
+    )?;
     if let Some(pr) = opts.priors {
         for (a, &i) in ident.kept.iter().enumerate() {
             let sigma = match k.param_ids()[i].kind() {
@@ -512,9 +619,19 @@ fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, C
     let limits = k.model().joint_limits();
     let mut d = Dataset::default();
     for _ in 0..STRUCTURAL_POSES {
-        let q: Vec<f64> = limits.iter().map(|&(lo, hi)| if hi > lo { rng.random_range(lo..=hi) } else { lo }).collect();
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| {
+                if hi > lo {
+                    rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
+            })
+            .collect();
         let pose = k.tool_pose(&q)?;
-        let mut m = armcal_kinematics::Measurement::position(q, Point3::from(pose.translation.vector));
+        let mut m =
+            armcal_kinematics::Measurement::position(q, Point3::from(pose.translation.vector));
         if with_orientation {
             m.orientation = Some(pose.rotation);
         }
@@ -523,7 +640,12 @@ fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, C
     Ok(d)
 }
 
-fn position_uncertainty(k: &Kinematics, free: &[usize], cov: &DMatrix<f64>, data: &Dataset) -> Result<WorkspaceUncertainty, CalibError> {
+fn position_uncertainty(
+    k: &Kinematics,
+    free: &[usize],
+    cov: &DMatrix<f64>,
+    data: &Dataset,
+) -> Result<WorkspaceUncertainty, CalibError> {
     let mut scratch = armcal_kinematics::Scratch::default();
     let mut jac = vec![0.0; 3 * k.n_params()];
     let mut per = Vec::with_capacity(data.len());
@@ -535,7 +657,11 @@ fn position_uncertainty(k: &Kinematics, free: &[usize], cov: &DMatrix<f64>, data
     }
     let mean = per.iter().sum::<f64>() / per.len().max(1) as f64;
     let max = per.iter().copied().fold(0.0, f64::max);
-    Ok(WorkspaceUncertainty { mean_mm: mean, max_mm: max, per_point_mm: per })
+    Ok(WorkspaceUncertainty {
+        mean_mm: mean,
+        max_mm: max,
+        per_point_mm: per,
+    })
 }
 
 /// Whether a tool is a point (position-only calibration) — for callers choosing defaults.

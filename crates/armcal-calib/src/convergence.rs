@@ -7,10 +7,18 @@ use crate::error::CalibError;
 
 /// The nominal model with every length perturbed uniformly by up to ±`length_m` and every angle by
 /// up to ±`angle_rad` (gains, base and tool untouched): a start for the solver.
-pub fn perturbed_start<R: Rng>(nominal: &Model, length_m: f64, angle_rad: f64, rng: &mut R) -> Result<Model, CalibError> {
+pub fn perturbed_start<R: Rng>(
+    nominal: &Model,
+    length_m: f64,
+    angle_rad: f64,
+    rng: &mut R,
+) -> Result<Model, CalibError> {
     let mut m = nominal.clone();
     for id in nominal.params() {
-        if matches!(id, armcal_kinematics::ParamId::Base(_) | armcal_kinematics::ParamId::Tool(_)) {
+        if matches!(
+            id,
+            armcal_kinematics::ParamId::Base(_) | armcal_kinematics::ParamId::Tool(_)
+        ) {
             continue;
         }
         let v = nominal.get(id).unwrap_or(0.0);

@@ -25,7 +25,9 @@ pub enum CalibError {
         data: usize,
     },
     /// Fewer residuals than identifiable parameters.
-    #[error("too few measurements: {got} residuals for {needed} identifiable parameters (need at least {needed})")]
+    #[error(
+        "too few measurements: {got} residuals for {needed} identifiable parameters (need at least {needed})"
+    )]
     TooFewMeasurements {
         /// Residuals needed.
         needed: usize,

@@ -59,7 +59,9 @@ pub fn analyse(k: &Kinematics, candidates: &[usize], jtj: &DMatrix<f64>) -> Iden
                 fixed: name.clone(),
                 partners: vec![],
                 residual: 0.0,
-                message: format!("{name} does not move the tool in these measurements; kept at its current value"),
+                message: format!(
+                    "{name} does not move the tool in these measurements; kept at its current value"
+                ),
             });
             continue;
         }
@@ -72,7 +74,9 @@ pub fn analyse(k: &Kinematics, candidates: &[usize], jtj: &DMatrix<f64>) -> Iden
         let g = DMatrix::from_fn(m, m, |a, b| {
             jtj[(kept_local[a], kept_local[b])] / (norms[kept_local[a]] * norms[kept_local[b]])
         });
-        let gc = DVector::from_fn(m, |a, _| jtj[(kept_local[a], c)] / (norms[kept_local[a]] * norms[c]));
+        let gc = DVector::from_fn(m, |a, _| {
+            jtj[(kept_local[a], c)] / (norms[kept_local[a]] * norms[c])
+        });
         let Some(chol) = g.cholesky() else {
             kept_local.push(c);
             continue;
@@ -85,8 +89,9 @@ pub fn analyse(k: &Kinematics, candidates: &[usize], jtj: &DMatrix<f64>) -> Iden
             continue;
         }
         // Physical coefficients: Δcol_c ≈ Σ coef_a (norm_c / norm_a) col_a.
-        let phys: Vec<(usize, f64)> =
-            (0..m).map(|a| (kept_local[a], coef[a] * norms[c] / norms[kept_local[a]])).collect();
+        let phys: Vec<(usize, f64)> = (0..m)
+            .map(|a| (kept_local[a], coef[a] * norms[c] / norms[kept_local[a]]))
+            .collect();
         let max_abs = coef.iter().map(|v| v.abs()).fold(0.0, f64::max);
         let mut partners: Vec<(usize, f64, f64)> = phys
             .iter()
@@ -95,33 +100,69 @@ pub fn analyse(k: &Kinematics, candidates: &[usize], jtj: &DMatrix<f64>) -> Iden
             .map(|(&(a, p), &cn)| (a, p, cn.abs()))
             .collect();
         partners.sort_by(|x, y| y.2.total_cmp(&x.2));
-        let partner_list: Vec<(String, f64)> =
-            partners.iter().map(|&(a, p, _)| (describe(&ids[candidates[a]]), p)).collect();
-        let message = explain(&name, &partner_list, &ids[candidates[c]], &partners.iter().map(|p| ids[candidates[p.0]]).collect::<Vec<_>>());
-        findings.push(Finding { fixed: name, partners: partner_list, residual, message });
+        let partner_list: Vec<(String, f64)> = partners
+            .iter()
+            .map(|&(a, p, _)| (describe(&ids[candidates[a]]), p))
+            .collect();
+        let message = explain(
+            &name,
+            &partner_list,
+            &ids[candidates[c]],
+            &partners
+                .iter()
+                .map(|p| ids[candidates[p.0]])
+                .collect::<Vec<_>>(),
+        );
+        findings.push(Finding {
+            fixed: name,
+            partners: partner_list,
+            residual,
+            message,
+        });
     }
     let kept: Vec<usize> = kept_local.iter().map(|&c| candidates[c]).collect();
     let condition_number = condition(jtj, &kept_local, &norms);
-    Identifiability { kept, findings, condition_number }
+    Identifiability {
+        kept,
+        findings,
+        condition_number,
+    }
 }
 
-fn explain(name: &str, partners: &[(String, f64)], id: &ParamId, partner_ids: &[ParamId]) -> String {
+fn explain(
+    name: &str,
+    partners: &[(String, f64)],
+    id: &ParamId,
+    partner_ids: &[ParamId],
+) -> String {
     if partners.len() == 1 && id.kind() == partner_ids[0].kind() {
         let (p, c) = &partners[0];
         if (c.abs() - 1.0).abs() < UNIT_COEFFICIENT_TOLERANCE {
             let op = if *c > 0.0 { "+" } else { "-" };
-            return format!("{p} and {name} enter only as {p} {op} {name}; {name} kept at its current value");
+            return format!(
+                "{p} and {name} enter only as {p} {op} {name}; {name} kept at its current value"
+            );
         }
     }
     // Coefficients are shown only between parameters of the same kind (otherwise they carry units).
     let list: Vec<String> = partners
         .iter()
         .zip(partner_ids)
-        .map(|((p, c), pid)| if pid.kind() == id.kind() { format!("{p} ({c:+.3})") } else { p.clone() })
+        .map(|((p, c), pid)| {
+            if pid.kind() == id.kind() {
+                format!("{p} ({c:+.3})")
+            } else {
+                p.clone()
+            }
+        })
         .collect();
     format!(
         "{name} cannot be told apart from {} in these measurements; {name} kept at its current value",
-        if list.is_empty() { "the other parameters".to_string() } else { list.join(", ") }
+        if list.is_empty() {
+            "the other parameters".to_string()
+        } else {
+            list.join(", ")
+        }
     )
 }
 
@@ -130,9 +171,15 @@ fn condition(jtj: &DMatrix<f64>, kept: &[usize], norms: &[f64]) -> f64 {
     if m == 0 {
         return f64::INFINITY;
     }
-    let g = DMatrix::from_fn(m, m, |a, b| jtj[(kept[a], kept[b])] / (norms[kept[a]] * norms[kept[b]]));
+    let g = DMatrix::from_fn(m, m, |a, b| {
+        jtj[(kept[a], kept[b])] / (norms[kept[a]] * norms[kept[b]])
+    });
     let eig = g.symmetric_eigenvalues();
     let max = eig.iter().copied().fold(0.0, f64::max);
     let min = eig.iter().copied().fold(f64::INFINITY, f64::min);
-    if min <= 0.0 { f64::INFINITY } else { (max / min).sqrt() }
+    if min <= 0.0 {
+        f64::INFINITY
+    } else {
+        (max / min).sqrt()
+    }
 }

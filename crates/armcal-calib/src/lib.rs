@@ -27,8 +27,8 @@ pub mod problem;
 pub mod stats;
 
 pub use calibrate::{
-    BeforeAfter, CalibOptions, Calibration, Correlation, LossKind, Method, ParamReport, Priors, SolverReport,
-    WorkspaceUncertainty, WorldFrame, align_rigid, calibrate, default_free,
+    BeforeAfter, CalibOptions, Calibration, Correlation, LossKind, Method, ParamReport, Priors,
+    SolverReport, WorkspaceUncertainty, WorldFrame, align_rigid, calibrate, default_free,
 };
 pub use error::CalibError;
 pub use identify::{Finding, Identifiability};

@@ -32,7 +32,12 @@ pub enum Termination {
 impl Termination {
     /// Whether this counts as converged.
     pub fn converged(self) -> bool {
-        matches!(self, Termination::CostConverged | Termination::StepConverged | Termination::GradientConverged)
+        matches!(
+            self,
+            Termination::CostConverged
+                | Termination::StepConverged
+                | Termination::GradientConverged
+        )
     }
 }
 
@@ -51,7 +56,12 @@ pub struct LmOptions {
 
 impl Default for LmOptions {
     fn default() -> Self {
-        LmOptions { max_iterations: 100, ftol: 1e-9, xtol: 1e-9, gtol: 1e-12 }
+        LmOptions {
+            max_iterations: 100,
+            ftol: 1e-9,
+            xtol: 1e-9,
+            gtol: 1e-12,
+        }
     }
 }
 
@@ -84,7 +94,11 @@ fn set_free(k: &mut Kinematics, free: &[usize], x: &[f64]) -> Result<(), CalibEr
 }
 
 /// Minimises the problem's cost over its free parameters, starting from (and updating) `k`.
-pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<LmOutcome, CalibError> {
+pub fn solve(
+    k: &mut Kinematics,
+    problem: &Problem,
+    opts: &LmOptions,
+) -> Result<LmOutcome, CalibError> {
     let free = &problem.free;
     let mut x = free_values(k, free);
     let mut normal = problem.normal(k, &x)?;
@@ -100,7 +114,9 @@ pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<
             break Termination::MaxIterations;
         }
         iterations += 1;
-        let max_diag = (0..free.len()).map(|i| normal.jtj[(i, i)]).fold(0.0, f64::max);
+        let max_diag = (0..free.len())
+            .map(|i| normal.jtj[(i, i)])
+            .fold(0.0, f64::max);
         let mut a = normal.jtj.clone();
         for i in 0..free.len() {
             a[(i, i)] += mu * normal.jtj[(i, i)].max(MIN_DIAGONAL_RATIO * max_diag);
@@ -127,7 +143,11 @@ pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<
         let predicted = -(2.0 * step.dot(&normal.jtr) + step.dot(&jd));
         let actual = normal.cost - trial.cost;
         if trial.cost.is_finite() && actual > 0.0 {
-            let rho = if predicted > 0.0 { actual / predicted } else { 0.5 };
+            let rho = if predicted > 0.0 {
+                actual / predicted
+            } else {
+                0.5
+            };
             mu *= (1.0_f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
             nu = 2.0;
             let old_cost = normal.cost;
@@ -146,5 +166,11 @@ pub fn solve(k: &mut Kinematics, problem: &Problem, opts: &LmOptions) -> Result<
         }
     };
     set_free(k, free, &x)?;
-    Ok(LmOutcome { termination, iterations, initial_cost, final_cost: normal.cost, normal })
+    Ok(LmOutcome {
+        termination,
+        iterations,
+        initial_cost,
+        final_cost: normal.cost,
+        normal,
+    })
 }

@@ -28,7 +28,11 @@ pub struct PaperOptions {
 
 impl Default for PaperOptions {
     fn default() -> Self {
-        PaperOptions { learning_rate: PAPER_LEARNING_RATE, lambda: PAPER_LAMBDA, steps: PAPER_STEPS }
+        PaperOptions {
+            learning_rate: PAPER_LEARNING_RATE,
+            lambda: PAPER_LAMBDA,
+            steps: PAPER_STEPS,
+        }
     }
 }
 
@@ -67,13 +71,23 @@ pub fn gradient_descent(
     opts: &PaperOptions,
 ) -> Result<Vec<CurvePoint>, CalibError> {
     if train.is_empty() {
-        return Err(CalibError::NoMeasurements { set: "train".into() });
+        return Err(CalibError::NoMeasurements {
+            set: "train".into(),
+        });
     }
     let ids = k.param_ids().to_vec();
     let free: Vec<usize> = ids
         .iter()
         .enumerate()
-        .filter(|(_, id)| matches!(id, ParamId::Dh { field: DhField::A | DhField::D | DhField::Alpha | DhField::Theta, .. }))
+        .filter(|(_, id)| {
+            matches!(
+                id,
+                ParamId::Dh {
+                    field: DhField::A | DhField::D | DhField::Alpha | DhField::Theta,
+                    ..
+                }
+            )
+        })
         .map(|(i, _)| i)
         .collect();
     let scale: Vec<f64> = free.iter().map(|&i| unit_scale(&ids[i])).collect();
@@ -108,7 +122,12 @@ pub fn gradient_descent(
             Some(t) => Some(mean_mm(k, t)?),
             None => None,
         };
-        curve.push(CurvePoint { step, loss: train_mean + opts.lambda * l1, train_mean_mm: train_mean, test_mean_mm: test_mean });
+        curve.push(CurvePoint {
+            step,
+            loss: train_mean + opts.lambda * l1,
+            train_mean_mm: train_mean,
+            test_mean_mm: test_mean,
+        });
         if step == opts.steps {
             break;
         }

@@ -96,13 +96,21 @@ impl Problem {
     ) -> Result<Problem, CalibError> {
         let mut items = Vec::with_capacity(data.len());
         for (i, m) in data.measurements.iter().enumerate() {
-            if !m.position.coords.iter().all(|v| v.is_finite()) || !m.q.iter().all(|v| v.is_finite()) {
-                return Err(CalibError::NotFinite { set: "train".into(), index: i, what: "q or position".into() });
+            if !m.position.coords.iter().all(|v| v.is_finite())
+                || !m.q.iter().all(|v| v.is_finite())
+            {
+                return Err(CalibError::NotFinite {
+                    set: "train".into(),
+                    index: i,
+                    what: "q or position".into(),
+                });
             }
             let info = match m.covariance {
-                Some(c) => c.try_inverse().ok_or_else(|| CalibError::InvalidOption {
-                    reason: format!("measurement {i}: covariance is singular"),
-                })? * m.weight,
+                Some(c) => {
+                    c.try_inverse().ok_or_else(|| CalibError::InvalidOption {
+                        reason: format!("measurement {i}: covariance is singular"),
+                    })? * m.weight
+                }
                 None => Matrix3::identity() * (m.weight / (position_sigma_m * position_sigma_m)),
             };
             let chol = info.cholesky().ok_or_else(|| CalibError::InvalidOption {
@@ -120,7 +128,13 @@ impl Problem {
             (Some(s), true) => Some(1.0 / s),
             _ => None,
         };
-        Ok(Problem { items, free, orientation_weight, priors: Vec::new(), loss })
+        Ok(Problem {
+            items,
+            free,
+            orientation_weight,
+            priors: Vec::new(),
+            loss,
+        })
     }
 
     /// Adds a Gaussian prior on a free parameter (by position in `free`).
@@ -142,12 +156,19 @@ impl Problem {
 
     /// Residuals per measurement (3, or 6 with orientation).
     pub fn residuals_per_item(&self) -> usize {
-        if self.orientation_weight.is_some() { 6 } else { 3 }
+        if self.orientation_weight.is_some() {
+            6
+        } else {
+            3
+        }
     }
 
     /// Whitened residual norms ‖r_j‖ per measurement at the kinematics' current parameters.
     pub fn whitened_norms(&self, k: &Kinematics) -> Result<Vec<f64>, CalibError> {
-        self.items.iter().map(|it| Ok(self.item_residual(k, it)?.1.sqrt())).collect()
+        self.items
+            .iter()
+            .map(|it| Ok(self.item_residual(k, it)?.1.sqrt()))
+            .collect()
     }
 
     /// Whitened residual of one measurement (3 or 6 values) and its squared norm.
@@ -182,7 +203,10 @@ impl Problem {
     }
 
     fn prior_cost(&self, x_free: &[f64]) -> f64 {
-        self.priors.iter().map(|&(i, m, w)| ((x_free[i] - m) * w).powi(2)).sum()
+        self.priors
+            .iter()
+            .map(|&(i, m, w)| ((x_free[i] - m) * w).powi(2))
+            .sum()
     }
 
     /// Normal equations (IRLS-weighted by the robust loss) at the kinematics' current parameters.

@@ -29,7 +29,15 @@ impl ErrorStats {
     pub fn from_distances_m(d: &[f64]) -> ErrorStats {
         let n = d.len();
         if n == 0 {
-            return ErrorStats { mean_mm: 0.0, std_mm: 0.0, rms_mm: 0.0, median_mm: 0.0, p95_mm: 0.0, max_mm: 0.0, n };
+            return ErrorStats {
+                mean_mm: 0.0,
+                std_mm: 0.0,
+                rms_mm: 0.0,
+                median_mm: 0.0,
+                p95_mm: 0.0,
+                max_mm: 0.0,
+                n,
+            };
         }
         let mut mm: Vec<f64> = d.iter().map(|v| v * 1000.0).collect();
         mm.sort_by(f64::total_cmp);
@@ -63,7 +71,10 @@ pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
 
 /// Distances (metres) between the model's tool point and each measured position.
 pub fn distances_m(k: &Kinematics, data: &Dataset) -> Result<Vec<f64>, CalibError> {
-    data.measurements.iter().map(|m| Ok((k.tool_position(&m.q)? - m.position).norm())).collect()
+    data.measurements
+        .iter()
+        .map(|m| Ok((k.tool_position(&m.q)? - m.position).norm()))
+        .collect()
 }
 
 /// Error statistics of a model on a dataset.

@@ -23,8 +23,12 @@ fn manus() -> Model {
 }
 
 fn floor_and_truth(truth: &Model, cal: &Model, test: &Dataset, test_truth: &Dataset) -> (f64, f64) {
-    let floor = evaluate(&Kinematics::new(truth).unwrap(), test).unwrap().mean_mm;
-    let vs_truth = evaluate(&Kinematics::new(cal).unwrap(), test_truth).unwrap().mean_mm;
+    let floor = evaluate(&Kinematics::new(truth).unwrap(), test)
+        .unwrap()
+        .mean_mm;
+    let vs_truth = evaluate(&Kinematics::new(cal).unwrap(), test_truth)
+        .unwrap()
+        .mean_mm;
     (floor, vs_truth)
 }
 
@@ -47,15 +51,26 @@ fn lm_and_paper_on_four_simulated_manus_arms() {
             lm.solver.iterations
         );
         assert!((5.0..40.0).contains(&test.before.mean_mm));
-        assert!(test.after.mean_mm <= floor * (1.0 + LM_FLOOR_FRACTION), "arm {arm}");
+        assert!(
+            test.after.mean_mm <= floor * (1.0 + LM_FLOOR_FRACTION),
+            "arm {arm}"
+        );
         assert!(truth <= LM_TRUTH_MM, "arm {arm}: {truth}");
         assert!(lm.solver.termination.converged());
 
-        let opts = CalibOptions { method: Method::Paper, ..CalibOptions::default() };
+        let opts = CalibOptions {
+            method: Method::Paper,
+            ..CalibOptions::default()
+        };
         let paper = calibrate(&manus(), &r.train, Some(&r.test), &opts).unwrap();
         let after = paper.test.unwrap().after.mean_mm;
         assert_eq!(paper.curve.len(), 201);
-        println!("arm {}: paper test {:.3} mm after 200 steps (floor {:.3})", arm + 1, after, floor);
+        println!(
+            "arm {}: paper test {:.3} mm after 200 steps (floor {:.3})",
+            arm + 1,
+            after,
+            floor
+        );
         assert!(after <= floor + PAPER_FLOOR_MARGIN_MM, "arm {arm}: {after}");
         // The curve falls: the last step is far below the first on train and test.
         let (first, last) = (paper.curve[0], paper.curve[200]);
@@ -67,26 +82,49 @@ fn lm_and_paper_on_four_simulated_manus_arms() {
 #[test]
 fn robust_lm_with_gains_survives_gain_errors_and_outliers() {
     let cfg = SimConfig {
-        tolerances: Tolerances { gain: 0.01, ..Tolerances::default() },
-        noise: NoiseModel { outlier_fraction: 0.03, ..NoiseModel::default() },
+        tolerances: Tolerances {
+            gain: 0.01,
+            ..Tolerances::default()
+        },
+        noise: NoiseModel {
+            outlier_fraction: 0.03,
+            ..NoiseModel::default()
+        },
         ..SimConfig::default()
     };
     for arm in 0..2 {
         let r = simulate_robot(&manus(), &cfg, 10 + arm).unwrap();
         assert!(r.train_outliers.iter().filter(|&&o| o).count() >= 5);
-        let opts = CalibOptions { free_gains: true, ..CalibOptions::default() };
+        let opts = CalibOptions {
+            free_gains: true,
+            ..CalibOptions::default()
+        };
         let cal = calibrate(&manus(), &r.train, Some(&r.test), &opts).unwrap();
         let (_, truth) = floor_and_truth(&r.truth, &cal.model, &r.test, &r.test_truth);
-        let plain = calibrate(&manus(), &r.train, Some(&r.test), &CalibOptions { loss: LossKind::Squared, ..opts.clone() }).unwrap();
+        let plain = calibrate(
+            &manus(),
+            &r.train,
+            Some(&r.test),
+            &CalibOptions {
+                loss: LossKind::Squared,
+                ..opts.clone()
+            },
+        )
+        .unwrap();
         let (_, truth_plain) = floor_and_truth(&r.truth, &plain.model, &r.test, &r.test_truth);
-        println!("arm {}: robust vs truth {truth:.3} mm, plain least squares {truth_plain:.3} mm", arm + 1);
+        println!(
+            "arm {}: robust vs truth {truth:.3} mm, plain least squares {truth_plain:.3} mm",
+            arm + 1
+        );
         assert!(truth <= HARD_TRUTH_MM, "{truth}");
         assert!(truth < truth_plain);
     }
 }
 
 fn repo(rel: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(rel)
 }
 
 #[test]
@@ -94,15 +132,35 @@ fn ur5_laser_tracker_real_data() {
     let ur5 = builtin("ur5").unwrap();
     let train = read_dataset(&repo("data/ur5-laser-tracker/ur5_grid.csv"), Some(6)).unwrap();
     let test = read_dataset(&repo("data/ur5-laser-tracker/ur5_random.csv"), Some(6)).unwrap();
-    let opts = CalibOptions { position_sigma_m: 5e-5, ..CalibOptions::default() };
+    let opts = CalibOptions {
+        position_sigma_m: 5e-5,
+        ..CalibOptions::default()
+    };
     let cal = calibrate(&ur5, &train, Some(&test), &opts).unwrap();
     let t = cal.test.unwrap();
-    println!("UR5: test {:.4} mm before, {:.4} mm after (max {:.4})", t.before.mean_mm, t.after.mean_mm, t.after.max_mm);
+    println!(
+        "UR5: test {:.4} mm before, {:.4} mm after (max {:.4})",
+        t.before.mean_mm, t.after.mean_mm, t.after.max_mm
+    );
     assert!((t.before.mean_mm - 2.565).abs() < 0.01);
     assert!(t.after.mean_mm <= UR5_TEST_MEAN_MM);
-    let text: Vec<&str> = cal.identifiability.as_ref().unwrap().findings.iter().map(|f| f.message.as_str()).collect();
-    assert!(text.iter().any(|m| m.contains("row2.d and row3.d enter only as row2.d + row3.d")), "{text:?}");
-    assert!(text.iter().any(|m| m.contains("row1.theta and base.yaw")), "{text:?}");
+    let text: Vec<&str> = cal
+        .identifiability
+        .as_ref()
+        .unwrap()
+        .findings
+        .iter()
+        .map(|f| f.message.as_str())
+        .collect();
+    assert!(
+        text.iter()
+            .any(|m| m.contains("row2.d and row3.d enter only as row2.d + row3.d")),
+        "{text:?}"
+    );
+    assert!(
+        text.iter().any(|m| m.contains("row1.theta and base.yaw")),
+        "{text:?}"
+    );
 }
 
 #[test]
@@ -112,19 +170,32 @@ fn unknown_world_frame_is_estimated() {
     cfg.tolerances.base_angle_rad = 1f64.to_radians();
     let r = simulate_robot(&manus(), &cfg, 3).unwrap();
     // Move the whole world far away and turn it: a base guess of identity is useless.
-    let world_from_old = nalgebra::Isometry3::new(nalgebra::Vector3::new(0.8, -0.3, 0.1), nalgebra::Vector3::new(0.1, -0.2, 2.0));
+    let world_from_old = nalgebra::Isometry3::new(
+        nalgebra::Vector3::new(0.8, -0.3, 0.1),
+        nalgebra::Vector3::new(0.1, -0.2, 2.0),
+    );
     let moved = |d: &Dataset| Dataset {
         measurements: d
             .measurements
             .iter()
-            .map(|m| Measurement { position: world_from_old * m.position, covariance: None, ..m.clone() })
+            .map(|m| Measurement {
+                position: world_from_old * m.position,
+                covariance: None,
+                ..m.clone()
+            })
             .collect(),
     };
     let (train, test) = (moved(&r.train), moved(&r.test));
-    let opts = CalibOptions { world: WorldFrame::Unknown { guess: None }, ..CalibOptions::default() };
+    let opts = CalibOptions {
+        world: WorldFrame::Unknown { guess: None },
+        ..CalibOptions::default()
+    };
     let cal = calibrate(&manus(), &train, Some(&test), &opts).unwrap();
     let t = cal.test.unwrap();
-    println!("unknown world: before {:.1} mm, after {:.3} mm", t.before.mean_mm, t.after.mean_mm);
+    println!(
+        "unknown world: before {:.1} mm, after {:.3} mm",
+        t.before.mean_mm, t.after.mean_mm
+    );
     assert!(t.before.mean_mm > 300.0);
     assert!(t.after.mean_mm < 2.2);
 }
@@ -141,10 +212,22 @@ fn poses_and_priors_work() {
     }
     let cal = calibrate(&manus(), &train, Some(&r.test), &CalibOptions::default()).unwrap();
     assert!(cal.test.unwrap().after.mean_mm < 2.0);
-    let prior = CalibOptions { priors: Some(Priors { length_m: 0.002, angle_rad: 0.02, gain: 0.01 }), ..CalibOptions::default() };
+    let prior = CalibOptions {
+        priors: Some(Priors {
+            length_m: 0.002,
+            angle_rad: 0.02,
+            gain: 0.01,
+        }),
+        ..CalibOptions::default()
+    };
     let cal = calibrate(&manus(), &r.train, Some(&r.test), &prior).unwrap();
     assert!(cal.test.unwrap().after.mean_mm < 2.0);
-    assert!(cal.params.iter().filter(|p| p.estimated).all(|p| p.std.is_some()));
+    assert!(
+        cal.params
+            .iter()
+            .filter(|p| p.estimated)
+            .all(|p| p.std.is_some())
+    );
     let unc = cal.workspace_uncertainty.unwrap();
     assert!(unc.mean_mm > 0.0 && unc.mean_mm < 1.0, "{unc:?}");
 }
@@ -155,17 +238,26 @@ fn bad_input_gives_clear_errors() {
     let one = |q: Vec<f64>| Measurement::position(q, Point3::new(0.3, 0.0, 0.1));
     // fewer measurements than identifiable parameters
     let r = simulate_robot(&m, &SimConfig::default(), 0).unwrap();
-    let few = Dataset { measurements: r.train.measurements[..4].to_vec() };
+    let few = Dataset {
+        measurements: r.train.measurements[..4].to_vec(),
+    };
     let e = calibrate(&m, &few, None, &CalibOptions::default()).unwrap_err();
     assert!(matches!(e, CalibError::TooFewMeasurements { .. }), "{e}");
     // all identical poses
-    let same = Dataset { measurements: vec![one(vec![0.1, 0.5, 0.2, 0.1, 0.0]); 50] };
+    let same = Dataset {
+        measurements: vec![one(vec![0.1, 0.5, 0.2, 0.1, 0.0]); 50],
+    };
     let e = calibrate(&m, &same, None, &CalibOptions::default()).unwrap_err();
     assert!(e.to_string().contains("same joint state"), "{e}");
     // joint-count mismatch
-    let wrong = Dataset { measurements: vec![one(vec![0.1, 0.5, 0.2]); 50] };
+    let wrong = Dataset {
+        measurements: vec![one(vec![0.1, 0.5, 0.2]); 50],
+    };
     let e = calibrate(&m, &wrong, None, &CalibOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("5 joints") && e.to_string().contains("3"), "{e}");
+    assert!(
+        e.to_string().contains("5 joints") && e.to_string().contains("3"),
+        "{e}"
+    );
     // NaN row
     let mut nan = r.train.clone();
     nan.measurements[7].q[2] = f64::NAN;
@@ -175,7 +267,16 @@ fn bad_input_gives_clear_errors() {
     let e = calibrate(&m, &Dataset::default(), None, &CalibOptions::default()).unwrap_err();
     assert!(matches!(e, CalibError::NoMeasurements { .. }));
     // unknown parameter to fix
-    let e = calibrate(&m, &r.train, None, &CalibOptions { fix: vec!["row9.q".into()], ..CalibOptions::default() }).unwrap_err();
+    let e = calibrate(
+        &m,
+        &r.train,
+        None,
+        &CalibOptions {
+            fix: vec!["row9.q".into()],
+            ..CalibOptions::default()
+        },
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("row9.q"));
 }
 
@@ -184,12 +285,20 @@ fn random_starts_converge_to_the_floor() {
     // A short version of `cargo run --release -p armcal-calib --example convergence` (1000 starts).
     use rand::{Rng, SeedableRng};
     let r = simulate_robot(&manus(), &SimConfig::default(), 0).unwrap();
-    let floor = evaluate(&Kinematics::new(&r.truth).unwrap(), &r.test).unwrap().mean_mm;
+    let floor = evaluate(&Kinematics::new(&r.truth).unwrap(), &r.test)
+        .unwrap()
+        .mean_mm;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
     let mut ok = 0;
     let n = 20;
     for _ in 0..n {
-        let start = armcal_calib::convergence::perturbed_start(&manus(), 0.010, 5f64.to_radians(), &mut rng).unwrap();
+        let start = armcal_calib::convergence::perturbed_start(
+            &manus(),
+            0.010,
+            5f64.to_radians(),
+            &mut rng,
+        )
+        .unwrap();
         let _ = rng.random::<u8>();
         let cal = calibrate(&start, &r.train, Some(&r.test), &CalibOptions::default()).unwrap();
         if cal.test.unwrap().after.mean_mm <= floor * (1.0 + LM_FLOOR_FRACTION) {

@@ -49,7 +49,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 1.5)]
     sigma_along_mm: f64,
     /// Camera position in the world, mm: x,y,z
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',')]
     camera_mm: Option<Vec<f64>>,
     /// Fraction of training measurements that are outliers (0..1)
     #[arg(long, default_value_t = 0.0)]
@@ -73,6 +73,9 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
         ..NoiseModel::default()
     };
     if let Some(c) = &a.camera_mm {
+        if c.len() != 3 {
+            anyhow::bail!("--camera-mm takes x,y,z");
+        }
         noise.camera_position = [c[0] / 1000.0, c[1] / 1000.0, c[2] / 1000.0];
     }
     let cfg = SimConfig {
@@ -94,7 +97,10 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
     let robots = armcal_pipeline::simulate::simulate_to_dir(&nominal, &cfg, a.robots, &a.out)?;
     let secs = t0.elapsed().as_secs_f64();
     let k_nom = Kinematics::new(&nominal)?;
-    println!("{:<10} {:>22} {:>22}", "robot", "uncalibrated test mm", "noise floor test mm");
+    println!(
+        "{:<10} {:>22} {:>22}",
+        "robot", "uncalibrated test mm", "noise floor test mm"
+    );
     for r in &robots {
         let unc = evaluate(&k_nom, &r.robot.test)?;
         let floor = evaluate(&Kinematics::new(&r.robot.truth)?, &r.robot.test)?;
@@ -107,6 +113,11 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
             floor.std_mm
         );
     }
-    println!("wrote {} robots under {} in {:.3} s", robots.len(), a.out.display(), secs);
+    println!(
+        "wrote {} robots under {} in {:.3} s",
+        robots.len(),
+        a.out.display(),
+        secs
+    );
     Ok(())
 }

@@ -5,16 +5,23 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use armcal_calib::{CalibOptions, LossKind, Method, Priors, WorldFrame, evaluate};
-use armcal_kinematics::{Dataset, Kinematics, Measurement, Pose6, load_model, read_dataset, write_dataset};
+use armcal_kinematics::{
+    Dataset, Kinematics, Measurement, Pose6, load_model, read_dataset, write_dataset,
+};
 use armcal_pipeline::calibrate::{CalibrationReport, method_name};
 use armcal_pipeline::tables::{Table1Row, table1};
 use armcal_sim::{SimConfig, Tolerances};
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod cmd_export;
 mod cmd_sim;
 
 #[derive(Parser)]
-#[command(name = "armcal", version, about = "Calibrate the geometric model of low-cost robot arms with one webcam")]
+#[command(
+    name = "armcal",
+    version,
+    about = "Calibrate the geometric model of low-cost robot arms with one webcam"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -84,7 +91,7 @@ enum Command {
         #[arg(long)]
         unknown_world: bool,
         /// Rough world_from_base guess: x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg
-        #[arg(long, value_delimiter = ',', num_args = 6)]
+        #[arg(long, value_delimiter = ',')]
         base_guess: Option<Vec<f64>>,
         /// σ of a position measurement without covariance columns, mm
         #[arg(long, default_value_t = 1.0)]
@@ -105,6 +112,10 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Export a calibrated model for other tools: armcal TOML, URDF, Manus calibration YAML, LeRobot JSON
+    Export(cmd_export::ExportArgs),
+    /// Inverse kinematics of a model for a target position (optionally pointing down)
+    Ik(cmd_export::IkArgs),
     /// Tool positions of a model for joint states: writes x,y,z (m) per row
     Predict {
         /// Built-in model name or model file
@@ -149,6 +160,9 @@ fn main() -> Result<()> {
                 Some(p) => Some(read_dataset(p, Some(n))?),
                 None => None,
             };
+            if base_guess.as_ref().is_some_and(|g| g.len() != 6) {
+                bail!("--base-guess takes x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg");
+            }
             let world = if unknown_world || base_guess.is_some() {
                 let guess = base_guess.map(|g| Pose6 {
                     x: g[0] / 1000.0,
@@ -164,8 +178,16 @@ fn main() -> Result<()> {
             };
             let priors = match prior.as_deref() {
                 None => None,
-                Some([l, a]) => Some(Priors { length_m: l / 1000.0, angle_rad: a.to_radians(), gain: 0.01 }),
-                Some([l, a, g]) => Some(Priors { length_m: l / 1000.0, angle_rad: a.to_radians(), gain: *g }),
+                Some([l, a]) => Some(Priors {
+                    length_m: l / 1000.0,
+                    angle_rad: a.to_radians(),
+                    gain: 0.01,
+                }),
+                Some([l, a, g]) => Some(Priors {
+                    length_m: l / 1000.0,
+                    angle_rad: a.to_radians(),
+                    gain: *g,
+                }),
                 Some(_) => bail!("--prior takes length_mm,angle_deg[,gain]"),
             };
             let mut opts = CalibOptions {
@@ -189,7 +211,8 @@ fn main() -> Result<()> {
             };
             opts.paper.steps = steps;
             let t0 = Instant::now();
-            let mut report = armcal_pipeline::calibrate::run(&nominal, &train_d, test_d.as_ref(), &opts)?;
+            let mut report =
+                armcal_pipeline::calibrate::run(&nominal, &train_d, test_d.as_ref(), &opts)?;
             let secs = t0.elapsed().as_secs_f64();
             if let (Some(tm), Some(t)) = (truth_model, test_d.as_ref()) {
                 let truth = load_model(&tm)?;
@@ -197,10 +220,16 @@ fn main() -> Result<()> {
             }
             armcal_pipeline::calibrate::write(&report, &out)?;
             print_report(&report, secs);
-            println!("wrote {} and {}", out.join("model.toml").display(), out.join("report.json").display());
+            println!(
+                "wrote {} and {}",
+                out.join("model.toml").display(),
+                out.join("report.json").display()
+            );
             Ok(())
         }
         Command::Predict { model, joints, out } => predict(&model, &joints, &out),
+        Command::Export(a) => cmd_export::export(&a),
+        Command::Ik(a) => cmd_export::ik(&a),
     }
 }
 
@@ -237,15 +266,27 @@ fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
     let m = load_model(model)?;
     let k = Kinematics::new(&m)?;
     let n = m.n_joints();
-    let text = std::fs::read_to_string(joints).with_context(|| format!("reading {}", joints.display()))?;
+    let text =
+        std::fs::read_to_string(joints).with_context(|| format!("reading {}", joints.display()))?;
     // Joint files need only q1..qN: read them as a dataset with dummy positions when x,y,z are absent.
     let data = match read_dataset(joints, Some(n)) {
         Ok(d) => d,
         Err(_) => {
             let mut lines = text.lines();
-            let head: Vec<String> = lines.next().unwrap_or("").split(',').map(|h| h.trim().to_ascii_lowercase()).collect();
+            let head: Vec<String> = lines
+                .next()
+                .unwrap_or("")
+                .split(',')
+                .map(|h| h.trim().to_ascii_lowercase())
+                .collect();
             let idx: Vec<usize> = (1..=n)
-                .map(|i| head.iter().position(|h| *h == format!("q{i}")).with_context(|| format!("{}: line 1: missing column q{i}", joints.display())))
+                .map(|i| {
+                    head.iter()
+                        .position(|h| *h == format!("q{i}"))
+                        .with_context(|| {
+                            format!("{}: line 1: missing column q{i}", joints.display())
+                        })
+                })
                 .collect::<Result<_>>()?;
             let mut d = Dataset::default();
             for (ln, line) in lines.enumerate() {
@@ -254,21 +295,35 @@ fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
                     .iter()
                     .map(|&i| {
                         let s = f.get(i).copied().unwrap_or("").trim();
-                        let v: f64 = s.parse().with_context(|| format!("{}: line {}: column q{}: '{s}' is not a number", joints.display(), ln + 2, i + 1))?;
+                        let v: f64 = s.parse().with_context(|| {
+                            format!(
+                                "{}: line {}: column q{}: '{s}' is not a number",
+                                joints.display(),
+                                ln + 2,
+                                i + 1
+                            )
+                        })?;
                         if !v.is_finite() {
-                            bail!("{}: line {}: column q{}: not finite", joints.display(), ln + 2, i + 1);
+                            bail!(
+                                "{}: line {}: column q{}: not finite",
+                                joints.display(),
+                                ln + 2,
+                                i + 1
+                            );
                         }
                         Ok(v)
                     })
                     .collect::<Result<Vec<f64>>>()?;
-                d.measurements.push(Measurement::position(q, Default::default()));
+                d.measurements
+                    .push(Measurement::position(q, Default::default()));
             }
             d
         }
     };
     let mut outd = Dataset::default();
     for m in &data.measurements {
-        outd.measurements.push(Measurement::position(m.q.clone(), k.tool_position(&m.q)?));
+        outd.measurements
+            .push(Measurement::position(m.q.clone(), k.tool_position(&m.q)?));
     }
     write_dataset(out, &outd)?;
     println!("wrote {} tool positions to {}", outd.len(), out.display());
@@ -277,17 +332,31 @@ fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
 
 fn demo(arms: usize, n: usize, seed: u64, out: Option<&Path>) -> Result<()> {
     let nominal = armcal_kinematics::builtin("manus")?;
-    let cfg = SimConfig { n_train: n, n_test: n, seed, tolerances: Tolerances::default(), ..SimConfig::default() };
-    println!("armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})");
+    let cfg = SimConfig {
+        n_train: n,
+        n_test: n,
+        seed,
+        tolerances: Tolerances::default(),
+        ..SimConfig::default()
+    };
+    println!(
+        "armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})"
+    );
     let t0 = Instant::now();
     let result = armcal_pipeline::demo::run_demo(&nominal, &cfg, arms, |msg| println!("  {msg}"))?;
     println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
     print!("{}", table1(&armcal_pipeline::demo::demo_rows(&result)));
-    println!("noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth");
+    println!(
+        "noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth"
+    );
     if let Some(dir) = out {
         for a in &result {
             for r in &a.reports {
-                let d = dir.join(format!("arm{}-{}", a.arm, method_name(r.calibration.solver.method)));
+                let d = dir.join(format!(
+                    "arm{}-{}",
+                    a.arm,
+                    method_name(r.calibration.solver.method)
+                ));
                 armcal_pipeline::calibrate::write(r, &d)?;
             }
         }

@@ -413,7 +413,8 @@ fn read_joint(r: &Reader, jt: &Table, at: &str) -> Result<Joint, KinError> {
     })
 }
 
-/// Reads a model file: armcal TOML (`.toml`) or a Manus YAML model (`.yaml`, `.yml`).
+/// Reads a model file: armcal TOML (`.toml`), a Manus YAML model (`.yaml`, `.yml`) or a URDF (`.urdf`,
+/// the chain from the root to the last link).
 pub fn load_model_file(path: &Path) -> Result<Model, KinError> {
     let text = std::fs::read_to_string(path).map_err(|source| KinError::Io {
         path: path.to_path_buf(),
@@ -426,6 +427,7 @@ pub fn load_model_file(path: &Path) -> Result<Model, KinError> {
         .as_deref()
     {
         Some("yaml") | Some("yml") => crate::manus_yaml::model_from_manus_yaml(&text, path),
+        Some("urdf") => crate::urdf::model_from_urdf(&text, None, path),
         _ => model_from_toml(&text, path),
     }
 }

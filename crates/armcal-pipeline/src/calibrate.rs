@@ -88,7 +88,12 @@ pub fn report_of(nominal: &Model, cal: &Calibration) -> CalibrationReport {
 }
 
 /// Calibrates and builds the report (nothing written).
-pub fn run(nominal: &Model, train: &Dataset, test: Option<&Dataset>, opts: &CalibOptions) -> Result<CalibrationReport, PipelineError> {
+pub fn run(
+    nominal: &Model,
+    train: &Dataset,
+    test: Option<&Dataset>,
+    opts: &CalibOptions,
+) -> Result<CalibrationReport, PipelineError> {
     let cal = calibrate(nominal, train, test, opts)?;
     Ok(report_of(nominal, &cal))
 }
@@ -98,7 +103,10 @@ pub fn write(report: &CalibrationReport, out: &Path) -> Result<(), PipelineError
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     save_model(&report.calibration.model, &out.join("model.toml"))?;
     let path = out.join("report.json");
-    let text = serde_json::to_string_pretty(report).map_err(|e| PipelineError::Json { path: path.clone(), message: e.to_string() })?;
+    let text = serde_json::to_string_pretty(report).map_err(|e| PipelineError::Json {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
     std::fs::write(&path, text).map_err(io_err(&path))?;
     Ok(())
 }

@@ -19,7 +19,12 @@ pub struct DemoArm {
 }
 
 /// Runs the calibration demo; `progress` is told each finished step.
-pub fn run_demo(nominal: &Model, cfg: &SimConfig, n_arms: usize, mut progress: impl FnMut(&str)) -> Result<Vec<DemoArm>, PipelineError> {
+pub fn run_demo(
+    nominal: &Model,
+    cfg: &SimConfig,
+    n_arms: usize,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<DemoArm>, PipelineError> {
     let mut arms = Vec::with_capacity(n_arms);
     for i in 0..n_arms {
         let robot = simulate_robot(nominal, cfg, i as u64)?;
@@ -27,16 +32,27 @@ pub fn run_demo(nominal: &Model, cfg: &SimConfig, n_arms: usize, mut progress: i
         let floor = evaluate(&k_true, &robot.test)?;
         let mut reports = Vec::new();
         for method in [Method::Paper, Method::Lm] {
-            let opts = CalibOptions { method, ..CalibOptions::default() };
+            let opts = CalibOptions {
+                method,
+                ..CalibOptions::default()
+            };
             let mut rep = run(nominal, &robot.train, Some(&robot.test), &opts)?;
             rep.noise_floor = Some(floor);
             let k_cal = Kinematics::new(&rep.calibration.model)?;
             rep.vs_truth = Some(evaluate(&k_cal, &robot.test_truth)?);
-            progress(&format!("arm {} {}: test {:.2} mm (floor {:.2} mm)", i + 1, method_name(method),
-                rep.test.map(|t| t.after.mean_mm).unwrap_or(f64::NAN), floor.mean_mm));
+            progress(&format!(
+                "arm {} {}: test {:.2} mm (floor {:.2} mm)",
+                i + 1,
+                method_name(method),
+                rep.test.map(|t| t.after.mean_mm).unwrap_or(f64::NAN),
+                floor.mean_mm
+            ));
             reports.push(rep);
         }
-        arms.push(DemoArm { arm: i + 1, reports });
+        arms.push(DemoArm {
+            arm: i + 1,
+            reports,
+        });
     }
     Ok(arms)
 }

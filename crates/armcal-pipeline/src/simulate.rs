@@ -18,7 +18,12 @@ pub struct RobotFiles {
 
 /// Simulates `n_robots` robots and writes `<out>/robot<i>/{train,test,train_truth,test_truth}.csv`,
 /// `truth.toml` (the true model) and `<out>/nominal.toml`.
-pub fn simulate_to_dir(nominal: &Model, cfg: &SimConfig, n_robots: usize, out: &Path) -> Result<Vec<RobotFiles>, PipelineError> {
+pub fn simulate_to_dir(
+    nominal: &Model,
+    cfg: &SimConfig,
+    n_robots: usize,
+    out: &Path,
+) -> Result<Vec<RobotFiles>, PipelineError> {
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     save_model(nominal, &out.join("nominal.toml"))?;
     let mut all = Vec::with_capacity(n_robots);

@@ -50,7 +50,11 @@ pub fn table1(rows: &[Table1Row]) -> String {
             cell(r.test_after.as_ref())
         ));
         if extra {
-            s.push_str(&format!(" {} {}", cell(r.floor.as_ref()), cell(r.vs_truth.as_ref())));
+            s.push_str(&format!(
+                " {} {}",
+                cell(r.floor.as_ref()),
+                cell(r.vs_truth.as_ref())
+            ));
         }
         s.push('\n');
     }

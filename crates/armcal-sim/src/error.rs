@@ -9,7 +9,9 @@ pub enum SimError {
     #[error(transparent)]
     Kinematics(#[from] KinError),
     /// Too few joint states put the tool where the camera sees it.
-    #[error("found only {found} of {wanted} joint states with the tool visible above the table: widen the workspace or move the camera")]
+    #[error(
+        "found only {found} of {wanted} joint states with the tool visible above the table: widen the workspace or move the camera"
+    )]
     WorkspaceTooSmall {
         /// States found.
         found: usize,

@@ -16,4 +16,6 @@ pub mod measure;
 pub mod render;
 
 pub use error::SimError;
-pub use measure::{NoiseModel, SimConfig, SimulatedRobot, Tolerances, Workspace, perturb, simulate_robot};
+pub use measure::{
+    NoiseModel, SimConfig, SimulatedRobot, Tolerances, Workspace, perturb, simulate_robot,
+};

@@ -96,7 +96,12 @@ pub struct Workspace {
 
 impl Default for Workspace {
     fn default() -> Self {
-        Workspace { min_height_m: 0.02, view_half_angle_rad: 30f64.to_radians(), look_at: [0.15, 0.0, 0.15], max_range_m: 1.2 }
+        Workspace {
+            min_height_m: 0.02,
+            view_half_angle_rad: 30f64.to_radians(),
+            look_at: [0.15, 0.0, 0.15],
+            max_range_m: 1.2,
+        }
     }
 }
 
@@ -148,7 +153,11 @@ pub struct SimulatedRobot {
 }
 
 fn sym(rng: &mut ChaCha8Rng, half: f64) -> f64 {
-    if half > 0.0 { rng.random_range(-half..=half) } else { 0.0 }
+    if half > 0.0 {
+        rng.random_range(-half..=half)
+    } else {
+        0.0
+    }
 }
 
 /// A "true" robot: every parameter of `nominal` perturbed uniformly within the tolerances.
@@ -176,20 +185,40 @@ fn visible(p: &Point3<f64>, noise: &NoiseModel, ws: &Workspace) -> bool {
     let axis = (Point3::from(ws.look_at) - cam).normalize();
     let ray = p - cam;
     let dist = ray.norm();
-    p.z >= ws.min_height_m && dist <= ws.max_range_m && ray.dot(&axis) / dist >= ws.view_half_angle_rad.cos()
+    p.z >= ws.min_height_m
+        && dist <= ws.max_range_m
+        && ray.dot(&axis) / dist >= ws.view_half_angle_rad.cos()
 }
 
 /// Joint states uniform within the limits whose nominal tool point is visible and above the table.
-pub fn sample_states(nominal: &Kinematics, n: usize, noise: &NoiseModel, ws: &Workspace, rng: &mut ChaCha8Rng) -> Result<Vec<Vec<f64>>, SimError> {
+pub fn sample_states(
+    nominal: &Kinematics,
+    n: usize,
+    noise: &NoiseModel,
+    ws: &Workspace,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<Vec<f64>>, SimError> {
     let limits = nominal.model().joint_limits();
     let mut out = Vec::with_capacity(n);
     let mut attempts = 0;
     while out.len() < n {
         attempts += 1;
         if attempts > MAX_SAMPLING_ATTEMPTS_PER_STATE * (n + 1) {
-            return Err(SimError::WorkspaceTooSmall { found: out.len(), wanted: n });
+            return Err(SimError::WorkspaceTooSmall {
+                found: out.len(),
+                wanted: n,
+            });
         }
-        let q: Vec<f64> = limits.iter().map(|&(lo, hi)| if hi > lo { rng.random_range(lo..=hi) } else { lo }).collect();
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| {
+                if hi > lo {
+                    rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
+            })
+            .collect();
         if visible(&nominal.tool_position(&q)?, noise, ws) {
             out.push(q);
         }
@@ -205,10 +234,16 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
 pub fn camera_covariance(p: &Point3<f64>, noise: &NoiseModel) -> Matrix3<f64> {
     let u = (p - Point3::from(noise.camera_position)).normalize();
     let along = u * u.transpose();
-    along * noise.sigma_along_m.powi(2) + (Matrix3::identity() - along) * noise.sigma_across_m.powi(2)
+    along * noise.sigma_along_m.powi(2)
+        + (Matrix3::identity() - along) * noise.sigma_across_m.powi(2)
 }
 
-fn measure_set(truth: &Kinematics, states: &[Vec<f64>], noise: &NoiseModel, rng: &mut ChaCha8Rng) -> Result<(Dataset, Dataset, Vec<bool>), SimError> {
+fn measure_set(
+    truth: &Kinematics,
+    states: &[Vec<f64>],
+    noise: &NoiseModel,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Dataset, Dataset, Vec<bool>), SimError> {
     let mut noisy = Dataset::default();
     let mut clean = Dataset::default();
     let mut outliers = Vec::with_capacity(states.len());
@@ -216,15 +251,22 @@ fn measure_set(truth: &Kinematics, states: &[Vec<f64>], noise: &NoiseModel, rng:
     let deadband_var = noise.joint_deadband_rad.powi(2) / 3.0;
     for q in states {
         let exact = truth.tool_position(q)?;
-        clean.measurements.push(Measurement::position(q.clone(), exact));
-        let reached: Vec<f64> = q.iter().map(|&v| v + sym(rng, noise.joint_deadband_rad)).collect();
+        clean
+            .measurements
+            .push(Measurement::position(q.clone(), exact));
+        let reached: Vec<f64> = q
+            .iter()
+            .map(|&v| v + sym(rng, noise.joint_deadband_rad))
+            .collect();
         let jac = truth.jacobians(&reached)?;
         let p = Point3::from(jac.world_from_tool.translation.vector);
         let u = (p - Point3::from(noise.camera_position)).normalize();
         let (a, b) = orthonormal_pair(&u);
-        let e = u * (noise.sigma_along_m * gauss(rng)) + (a * gauss(rng) + b * gauss(rng)) * noise.sigma_across_m;
+        let e = u * (noise.sigma_along_m * gauss(rng))
+            + (a * gauss(rng) + b * gauss(rng)) * noise.sigma_across_m;
         let mut measured = p + e;
-        let is_outlier = noise.outlier_fraction > 0.0 && rng.random_bool(noise.outlier_fraction.clamp(0.0, 1.0));
+        let is_outlier =
+            noise.outlier_fraction > 0.0 && rng.random_bool(noise.outlier_fraction.clamp(0.0, 1.0));
         if is_outlier {
             let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng)).normalize();
             let (lo, hi) = noise.outlier_range_m;
@@ -232,7 +274,12 @@ fn measure_set(truth: &Kinematics, states: &[Vec<f64>], noise: &NoiseModel, rng:
         }
         outliers.push(is_outlier);
         let jq = &jac.d_position_d_joints;
-        let joint_cov = Matrix3::from_fn(|r, c| (0..jq.ncols()).map(|j| jq[(r, j)] * jq[(c, j)]).sum::<f64>() * deadband_var);
+        let joint_cov = Matrix3::from_fn(|r, c| {
+            (0..jq.ncols())
+                .map(|j| jq[(r, j)] * jq[(c, j)])
+                .sum::<f64>()
+                * deadband_var
+        });
         let cov = camera_covariance(&p, noise) + joint_cov;
         let mut m = Measurement::position(q.clone(), measured);
         m.covariance = Some(cov);
@@ -242,22 +289,46 @@ fn measure_set(truth: &Kinematics, states: &[Vec<f64>], noise: &NoiseModel, rng:
 }
 
 fn orthonormal_pair(u: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let t = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let t = if u.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let a = u.cross(&t).normalize();
     (a, u.cross(&a))
 }
 
 /// Simulates robot number `index` (seed `cfg.seed + index`).
-pub fn simulate_robot(nominal: &Model, cfg: &SimConfig, index: u64) -> Result<SimulatedRobot, SimError> {
+pub fn simulate_robot(
+    nominal: &Model,
+    cfg: &SimConfig,
+    index: u64,
+) -> Result<SimulatedRobot, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(index));
     let truth = perturb(nominal, &cfg.tolerances, &mut rng)?;
     let k_nom = Kinematics::new(nominal)?;
     let k_true = Kinematics::new(&truth)?;
     let train_q = sample_states(&k_nom, cfg.n_train, &cfg.noise, &cfg.workspace, &mut rng)?;
     let test_q = sample_states(&k_nom, cfg.n_test, &cfg.noise, &cfg.workspace, &mut rng)?;
-    let (train, train_truth, train_outliers) = measure_set(&k_true, &train_q, &cfg.noise, &mut rng)?;
-    let (test, test_truth, _) = measure_set(&k_true, &test_q, &NoiseModel { outlier_fraction: 0.0, ..cfg.noise }, &mut rng)?;
-    Ok(SimulatedRobot { truth, train, test, train_truth, test_truth, train_outliers })
+    let (train, train_truth, train_outliers) =
+        measure_set(&k_true, &train_q, &cfg.noise, &mut rng)?;
+    let (test, test_truth, _) = measure_set(
+        &k_true,
+        &test_q,
+        &NoiseModel {
+            outlier_fraction: 0.0,
+            ..cfg.noise
+        },
+        &mut rng,
+    )?;
+    Ok(SimulatedRobot {
+        truth,
+        train,
+        test,
+        train_truth,
+        test_truth,
+        train_outliers,
+    })
 }
 
 /// All pose fields (re-exported for callers that build tolerances per field).
