@@ -1,0 +1,33 @@
+//! # armcal-hw
+//!
+//! The small, object-safe hardware traits every armcal stage talks to, and what keeps a real arm safe:
+//! - [`Arm`] (command joints, read joints, wait until settled, relax, hold) and [`Camera`] (grab a [`Frame`]);
+//! - [`JointLimits`] and the safety decorator [`Limited`], which refuses targets outside the joint limits
+//!   (with a margin), below the table or outside the workspace box (through a [`BodyModel`]), limits the
+//!   joint speed by splitting long moves, and holds or relaxes the arm on any error or when a [`StopFlag`]
+//!   is raised (the caller's Ctrl-C handler sets it; this crate installs no signal handler);
+//! - in-memory fakes: [`FakeArm`] (records every command, injects failures), [`FakeCamera`] (queued frames),
+//!   [`FakeBody`] (a toy yaw–pitch–pitch body model for tests).
+//!
+//! ## Conventions
+//! - f64, SI units (metres, seconds) and radians inside. Servo ticks and degrees exist only in the driver
+//!   crate, at the edge, with the unit in the name (`_ticks`, `_deg`, `timeout_secs`).
+//! - Points are `nalgebra::Point3<f64>` in the robot base frame, z up; the table plane is `z = table_z_m`.
+//! - Errors are [`HwError`], with fields. No unwrap, expect or panic in library code.
+//! - Thresholds are named consts with a one-line reason.
+
+pub mod arm;
+pub mod camera;
+pub mod error;
+pub mod fake;
+pub mod limited;
+pub mod limits;
+pub mod stop;
+
+pub use arm::{Arm, BodyModel};
+pub use camera::{Camera, Frame};
+pub use error::HwError;
+pub use fake::{ArmCommand, FakeArm, FakeBody, FakeCamera};
+pub use limited::{Limited, OnFault, SafetyConfig, Workspace};
+pub use limits::{JointLimit, JointLimits};
+pub use stop::StopFlag;

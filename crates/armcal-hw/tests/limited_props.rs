@@ -1,0 +1,139 @@
+//! Property test: whatever targets, stops and driver failures come, no command outside the joint limits,
+//! below the table, outside the workspace or faster than the top speed reaches the arm.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use armcal_hw::{
+    Arm, ArmCommand, BodyModel, FakeArm, FakeBody, HwError, JointLimit, JointLimits, Limited,
+    SafetyConfig, StopFlag, Workspace,
+};
+use nalgebra::Point3;
+use proptest::prelude::*;
+
+const BODY: FakeBody = FakeBody {
+    shoulder_height_m: 0.1,
+    upper_arm_m: 0.12,
+    forearm_m: 0.12,
+};
+const RANGES: [(f64, f64, f64); 3] = [(-2.5, 2.5, 1.5), (-0.3, 2.8, 1.0), (-2.5, 2.5, 2.0)];
+const TABLE_Z_M: f64 = 0.0;
+const START: [f64; 3] = [0.0, 1.2, -0.5];
+/// Float slack when comparing a step with the speed bound.
+const EPS: f64 = 1e-9;
+
+fn workspace() -> Workspace {
+    Workspace {
+        min_m: Point3::new(-0.3, -0.2, -0.05),
+        max_m: Point3::new(0.3, 0.3, 0.5),
+    }
+}
+
+/// Independent check of one command, written from the spec rather than with `Limited`'s code.
+fn violation(q: &[f64], cfg: &SafetyConfig) -> Option<String> {
+    for (j, (&v, &(lo, hi, _))) in q.iter().zip(&RANGES).enumerate() {
+        if !(v >= lo + cfg.joint_margin_rad && v <= hi - cfg.joint_margin_rad) {
+            return Some(format!("joint {j} = {v} outside limits"));
+        }
+    }
+    let ws = workspace();
+    for p in BODY.body_points(q).unwrap() {
+        if p.z < TABLE_Z_M + cfg.body_margin_m {
+            return Some(format!("point {p:?} below table"));
+        }
+        for i in 0..3 {
+            if p[i] < ws.min_m[i] + cfg.body_margin_m || p[i] > ws.max_m[i] - cfg.body_margin_m {
+                return Some(format!("point {p:?} outside workspace"));
+            }
+        }
+    }
+    None
+}
+
+/// Targets anywhere (mostly refused), non-finite ones, and plausible ones (mostly accepted).
+fn target() -> impl Strategy<Value = Vec<f64>> {
+    let anywhere = prop_oneof![
+        10 => -3.5..3.5f64,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+    ];
+    prop_oneof![
+        proptest::collection::vec(anywhere, 3),
+        (-1.0..1.0f64, 0.3..2.0f64, -1.2..0.8f64).prop_map(|(a, b, c)| vec![a, b, c]),
+    ]
+}
+
+#[test]
+fn the_independent_check_catches_a_bad_command() {
+    // Guards against a vacuous property: the raw arm accepts a command the check flags.
+    let cfg = SafetyConfig::new(TABLE_Z_M, workspace());
+    let mut raw = FakeArm::new(START.to_vec());
+    raw.move_to(&[0.0, -1.0, 0.0]).unwrap();
+    assert!(violation(raw.move_targets()[0], &cfg).is_some());
+    assert!(violation(&START, &cfg).is_none());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    #[test]
+    fn no_unsafe_command_reaches_the_arm(
+        targets in proptest::collection::vec(target(), 1..8),
+        fail_move in proptest::option::of(0usize..400),
+        stop_after_sleeps in proptest::option::of(0usize..400),
+    ) {
+        let cfg = SafetyConfig::new(TABLE_Z_M, workspace());
+        let limits = JointLimits::new(
+            RANGES.iter().map(|&(min_rad, max_rad, max_speed_rad_s)| JointLimit { min_rad, max_rad, max_speed_rad_s }).collect(),
+        ).unwrap();
+        let mut arm = FakeArm::new(START.to_vec());
+        if let Some(n) = fail_move { arm.fail_move_on_call(n); }
+        let stop = StopFlag::new();
+        let s2 = stop.clone();
+        let sleeps = Arc::new(Mutex::new(0usize));
+        let sleeps2 = Arc::clone(&sleeps);
+        let mut limited = Limited::new(arm, limits, Box::new(BODY), cfg, stop).unwrap()
+            .with_sleeper(move |d: Duration| {
+                assert_eq!(d, cfg.step_period);
+                let mut n = sleeps2.lock().unwrap();
+                *n += 1;
+                if Some(*n) == stop_after_sleeps { s2.request_stop(); }
+            });
+
+        for t in &targets {
+            let before = limited.inner().commands().len();
+            let result = limited.move_to(t);
+            let cmds = &limited.inner().commands()[before..];
+            match &result {
+                Ok(()) => {
+                    // Liveness: an accepted target is reached exactly.
+                    prop_assert_eq!(limited.inner().position(), t.as_slice());
+                    prop_assert!(violation(t, &cfg).is_none());
+                }
+                Err(HwError::OutsideLimits { .. } | HwError::NotFinite { .. }
+                    | HwError::BelowTable { .. } | HwError::OutsideWorkspace { .. }) => {
+                    // A refusal sends nothing.
+                    prop_assert!(cmds.is_empty(), "refused move sent {:?}", cmds);
+                }
+                Err(HwError::Stopped | HwError::Injected { .. }) => {
+                    prop_assert_eq!(cmds.last(), Some(&ArmCommand::Hold));
+                }
+                Err(e) => prop_assert!(false, "unexpected error {e}"),
+            }
+            if matches!(result, Err(HwError::Stopped)) { break; }
+        }
+
+        // Safety: every command that reached the arm is inside the limits and the workspace,
+        // and no step is faster than the joint's top speed.
+        let mut prev = START.to_vec();
+        for q in limited.inner().move_targets() {
+            prop_assert!(violation(q, &cfg).is_none(), "{:?}: {:?}", q, violation(q, &cfg));
+            for (j, &(_, _, speed)) in RANGES.iter().enumerate() {
+                let step = (q[j] - prev[j]).abs();
+                prop_assert!(step <= speed * cfg.step_period.as_secs_f64() + EPS, "joint {} step {}", j, step);
+            }
+            prev = q.to_vec();
+        }
+    }
+}
