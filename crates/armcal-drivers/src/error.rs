@@ -1,0 +1,127 @@
+//! The error type of the drivers crate.
+
+/// Everything that can go wrong on a servo bus.
+#[derive(Debug, thiserror::Error)]
+pub enum DriverError {
+    /// An operating-system I/O error.
+    #[error("{context}: {source}")]
+    Io {
+        /// What we were doing, naming the device.
+        context: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The serial port could not be opened or configured.
+    #[error("serial port {port}: {source}")]
+    Serial {
+        /// The port path.
+        port: String,
+        /// The cause.
+        source: serialport::Error,
+    },
+    /// A reply did not come, or came incomplete, within the timeout.
+    #[error("servo {id}: timeout, got {got} of {expected} bytes")]
+    Timeout {
+        /// The servo asked.
+        id: u8,
+        /// Bytes expected (as far as known).
+        expected: usize,
+        /// Bytes received.
+        got: usize,
+    },
+    /// A reply whose checksum or CRC does not match.
+    #[error("servo {id}: checksum {got:#06x}, expected {expected:#06x}")]
+    Checksum {
+        /// The id in the reply.
+        id: u8,
+        /// Computed over the bytes received.
+        expected: u16,
+        /// Found in the packet.
+        got: u16,
+    },
+    /// A reply that does not parse.
+    #[error("malformed packet: {reason}")]
+    Malformed {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A reply from another servo than the one asked.
+    #[error("asked servo {expected}, servo {got} answered")]
+    WrongId {
+        /// The servo asked.
+        expected: u8,
+        /// The servo that answered.
+        got: u8,
+    },
+    /// The servo reported an error in its status packet.
+    #[error("servo {id} reports error {error:#04x}")]
+    ServoStatus {
+        /// The servo.
+        id: u8,
+        /// The error byte (Feetech: bit flags; Dynamixel: alert bit 7 and error number).
+        error: u8,
+    },
+    /// Every attempt failed.
+    #[error("servo {id}: {attempts} attempts failed, last: {last}")]
+    RetriesExhausted {
+        /// The servo asked.
+        id: u8,
+        /// Attempts made.
+        attempts: usize,
+        /// The last attempt's error.
+        last: Box<DriverError>,
+    },
+    /// A request that cannot be encoded (too long, value out of the register's range).
+    #[error("cannot encode request: {reason}")]
+    Encode {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A joint target whose ticks fall outside the servo's allowed range.
+    #[error("joint {joint}: {ticks} ticks outside [{min_ticks}, {max_ticks}]")]
+    TicksOutOfRange {
+        /// Index of the joint.
+        joint: usize,
+        /// The ticks asked for.
+        ticks: f64,
+        /// Lowest allowed.
+        min_ticks: i32,
+        /// Highest allowed.
+        max_ticks: i32,
+    },
+    /// An invalid joint mapping or correction.
+    #[error("invalid joint mapping: {reason}")]
+    Mapping {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A joint vector of the wrong length.
+    #[error("expected {expected} joint values, got {got}")]
+    WrongJointCount {
+        /// Joints of the arm.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+}
+
+impl From<DriverError> for armcal_hw::HwError {
+    fn from(e: DriverError) -> Self {
+        match e {
+            DriverError::WrongJointCount { expected, got } => {
+                Self::WrongJointCount { expected, got }
+            }
+            other => Self::Device {
+                source: Box::new(other),
+            },
+        }
+    }
+}
+
+/// Wrap an I/O error with its context.
+pub(crate) fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> DriverError {
+    move |source| DriverError::Io {
+        context: context.into(),
+        source,
+    }
+}

@@ -1,0 +1,36 @@
+//! # armcal-drivers
+//!
+//! Real hardware for armcal. Servo protocols are written against a byte [`Transport`] (or an addressed
+//! [`I2cBus`]), so every packet is unit-tested on scripted bytes, and the real serial code is tested byte for
+//! byte against an in-process servo-bus [`emulator`] on a pseudo-terminal, faults included.
+//! - [`feetech`]: Feetech STS/SCS (SO-100, SO-101; STS3215), [`dynamixel`]: Dynamixel Protocol 2.0
+//!   (OpenManipulator-X; XM430), [`openservo`]: OpenServo boards on I²C (the Manus arm);
+//! - [`serial`]: the serial port ([`SerialTransport`]); [`i2c`]: Linux `/dev/i2c-N` ([`LinuxI2c`]);
+//! - [`mapping`]: servo ticks ↔ joint radians per joint, serialisable, with calibrated corrections;
+//! - [`servo_arm`]: [`ServoArm`], an [`armcal_hw::Arm`] over any of the buses. Wrap it in
+//!   [`armcal_hw::Limited`] before commanding it.
+//!
+//! ## Conventions
+//! - f64, SI units and radians inside. Servo ticks exist only here, with the unit in the name (`_ticks`);
+//!   durations are `std::time::Duration` (or `_secs` in files).
+//! - Errors are [`DriverError`], with fields; they convert into [`armcal_hw::HwError::Device`].
+//! - No unwrap, expect or panic in library code. Timeouts and retry counts are named consts with a reason.
+//! - The only `unsafe` is the `I2C_SLAVE` ioctl in `i2c::sys`, with a SAFETY comment.
+
+pub mod dynamixel;
+pub mod emulator;
+pub mod error;
+pub mod feetech;
+pub mod i2c;
+pub mod mapping;
+pub mod openservo;
+pub mod serial;
+pub mod servo_arm;
+pub mod transport;
+
+pub use error::DriverError;
+pub use i2c::{I2cBus, LinuxI2c};
+pub use mapping::{ArmMapping, Direction, JointMap, ServoJoint};
+pub use serial::SerialTransport;
+pub use servo_arm::{ServoArm, ServoBus};
+pub use transport::{MemoryTransport, Transport};

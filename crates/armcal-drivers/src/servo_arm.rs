@@ -1,0 +1,270 @@
+//! [`ServoArm`]: an [`armcal_hw::Arm`] over any servo bus and a joint mapping.
+
+use armcal_hw::{Arm, HwError};
+
+use crate::dynamixel::DynamixelBus;
+use crate::feetech::{Family, FeetechBus};
+use crate::openservo::OpenServoBus;
+use crate::{ArmMapping, DriverError, I2cBus, LinuxI2c, SerialTransport, Transport};
+
+/// What [`ServoArm`] needs from a bus: positions in ticks, torque on and off.
+pub trait ServoBus {
+    /// Command goal positions.
+    fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError>;
+    /// Read present positions, in the order of `ids`.
+    fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError>;
+    /// Switch torque on or off.
+    fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError>;
+}
+
+impl<T: Transport> ServoBus for FeetechBus<T> {
+    fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError> {
+        self.sync_write_goal_positions_ticks(goals)
+    }
+    fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
+        ids.iter()
+            .map(|&id| self.present_position_ticks(id))
+            .collect()
+    }
+    fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
+        ids.iter()
+            .try_for_each(|&id| FeetechBus::set_torque(self, id, on))
+    }
+}
+
+impl<T: Transport> ServoBus for DynamixelBus<T> {
+    fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError> {
+        self.sync_write_goal_positions_ticks(goals)
+    }
+    fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
+        self.sync_read_present_positions_ticks(ids)
+    }
+    fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
+        ids.iter()
+            .try_for_each(|&id| DynamixelBus::set_torque(self, id, on))
+    }
+}
+
+impl<I: I2cBus> ServoBus for OpenServoBus<I> {
+    fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError> {
+        for &(addr, t) in goals {
+            let ticks = u16::try_from(t).map_err(|_| DriverError::Encode {
+                reason: format!("{t} ticks out of 0..=65535"),
+            })?;
+            self.seek_position_ticks(addr, ticks)?;
+        }
+        Ok(())
+    }
+    fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
+        ids.iter()
+            .map(|&a| self.position_ticks(a).map(i32::from))
+            .collect()
+    }
+    fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
+        ids.iter().try_for_each(|&a| self.set_pwm(a, on))
+    }
+}
+
+/// A real arm: servos on a bus, joint values through an [`ArmMapping`]. Refuses any target whose ticks fall
+/// outside a joint's tick range. Wrap it in [`armcal_hw::Limited`] for the joint-limit, table and speed checks.
+pub struct ServoArm<B: ServoBus> {
+    bus: B,
+    mapping: ArmMapping,
+    ids: Vec<u8>,
+    torque_on: bool,
+}
+
+impl<B: ServoBus> ServoArm<B> {
+    /// An arm over `bus`; the torque state is unknown until the first command.
+    pub fn new(bus: B, mapping: ArmMapping) -> Result<Self, DriverError> {
+        mapping.validate()?;
+        let ids = mapping.ids();
+        Ok(Self {
+            bus,
+            mapping,
+            ids,
+            torque_on: false,
+        })
+    }
+
+    /// The joint mapping.
+    pub fn mapping(&self) -> &ArmMapping {
+        &self.mapping
+    }
+
+    /// Replace the joint mapping (e.g. after a calibration: [`ArmMapping::corrected`]); the ids must not change.
+    pub fn set_mapping(&mut self, mapping: ArmMapping) -> Result<(), DriverError> {
+        mapping.validate()?;
+        if mapping.ids() != self.ids {
+            return Err(DriverError::Mapping {
+                reason: "new mapping names other servos".into(),
+            });
+        }
+        self.mapping = mapping;
+        Ok(())
+    }
+
+    /// The bus.
+    pub fn bus(&self) -> &B {
+        &self.bus
+    }
+
+    /// The bus, mutably (servo set-up such as speed registers).
+    pub fn bus_mut(&mut self) -> &mut B {
+        &mut self.bus
+    }
+
+    fn goals(&self, q: &[f64]) -> Result<Vec<(u8, i32)>, DriverError> {
+        if q.len() != self.ids.len() {
+            return Err(DriverError::WrongJointCount {
+                expected: self.ids.len(),
+                got: q.len(),
+            });
+        }
+        self.mapping
+            .joints
+            .iter()
+            .zip(q)
+            .enumerate()
+            .map(|(i, (j, &v))| Ok((j.id, j.map.ticks_from_rad(i, v)?)))
+            .collect()
+    }
+}
+
+impl ServoArm<FeetechBus<SerialTransport>> {
+    /// Feetech servos (SO-100/SO-101: `Family::Sts`, 1 000 000 baud) on a serial port.
+    pub fn open_feetech(
+        path: &str,
+        baud: u32,
+        family: Family,
+        mapping: ArmMapping,
+    ) -> Result<Self, DriverError> {
+        Self::new(
+            FeetechBus::new(SerialTransport::open(path, baud)?, family),
+            mapping,
+        )
+    }
+}
+
+impl ServoArm<DynamixelBus<SerialTransport>> {
+    /// Dynamixel 2.0 servos (OpenManipulator-X: 1 000 000 baud) on a serial port.
+    pub fn open_dynamixel(path: &str, baud: u32, mapping: ArmMapping) -> Result<Self, DriverError> {
+        Self::new(
+            DynamixelBus::new(SerialTransport::open(path, baud)?),
+            mapping,
+        )
+    }
+}
+
+impl ServoArm<OpenServoBus<LinuxI2c>> {
+    /// OpenServo boards (the Manus arm) on a Linux I²C bus such as `/dev/i2c-1`; ids are the I²C addresses.
+    pub fn open_openservo(i2c_path: &str, mapping: ArmMapping) -> Result<Self, DriverError> {
+        Self::new(OpenServoBus::new(LinuxI2c::open(i2c_path)?), mapping)
+    }
+}
+
+impl<B: ServoBus> Arm for ServoArm<B> {
+    fn n_joints(&self) -> usize {
+        self.ids.len()
+    }
+
+    fn move_to(&mut self, q: &[f64]) -> Result<(), HwError> {
+        let goals = self.goals(q)?;
+        if !self.torque_on {
+            // Goal first, then torque: the servo must not jump to a stale goal.
+            self.bus.write_goals_ticks(&goals)?;
+            self.bus.set_torque(&self.ids, true)?;
+            self.torque_on = true;
+        }
+        self.bus.write_goals_ticks(&goals)?;
+        Ok(())
+    }
+
+    fn read_joints(&mut self) -> Result<Vec<f64>, HwError> {
+        let ticks = self.bus.read_positions_ticks(&self.ids)?;
+        Ok(self
+            .mapping
+            .joints
+            .iter()
+            .zip(ticks)
+            .map(|(j, t)| j.map.rad_from_ticks(t))
+            .collect())
+    }
+
+    fn relax(&mut self) -> Result<(), HwError> {
+        self.torque_on = false;
+        self.bus.set_torque(&self.ids, false)?;
+        Ok(())
+    }
+
+    /// Sets the goal to the present position, then switches the torque on (ticks outside the
+    /// mapping's range are held as read: holding must not be refused).
+    fn hold(&mut self) -> Result<(), HwError> {
+        let ticks = self.bus.read_positions_ticks(&self.ids)?;
+        let goals: Vec<_> = self.ids.iter().copied().zip(ticks).collect();
+        self.bus.write_goals_ticks(&goals)?;
+        self.bus.set_torque(&self.ids, true)?;
+        self.torque_on = true;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::ServoJoint;
+    use crate::openservo::{OpenServoEmulator, ServoTable};
+
+    fn manus() -> ServoArm<OpenServoBus<OpenServoEmulator>> {
+        let t = ServoTable {
+            min_ticks: 100,
+            max_ticks: 900,
+            center_ticks: 500,
+            factor_rad_per_tick: 0.00094,
+        };
+        let joints = [0x10, 0x11]
+            .iter()
+            .map(|&id| ServoJoint {
+                id,
+                map: t.to_joint_map().unwrap(),
+            })
+            .collect();
+        let mut emu = OpenServoEmulator::new(&[0x10, 0x11]);
+        emu.set_position_ticks(0x10, 500);
+        emu.set_position_ticks(0x11, 400);
+        ServoArm::new(OpenServoBus::new(emu), ArmMapping { joints }).unwrap()
+    }
+
+    #[test]
+    fn openservo_arm_moves_reads_relaxes() {
+        let mut arm = manus();
+        let q = arm.read_joints().unwrap();
+        assert!((q[1] - (-0.094)).abs() < 1e-12);
+        arm.move_to(&[0.094, 0.0]).unwrap();
+        assert_eq!(arm.bus().i2c().pwm_on(0x10), Some(true));
+        let q = arm.read_joints().unwrap();
+        assert!((q[0] - 0.094).abs() < 1e-12 && q[1].abs() < 1e-12);
+        arm.relax().unwrap();
+        assert_eq!(arm.bus().i2c().pwm_on(0x11), Some(false));
+    }
+
+    #[test]
+    fn refuses_targets_outside_the_tick_range_without_writing() {
+        let mut arm = manus();
+        let before = arm.bus().i2c().log().len();
+        assert!(arm.move_to(&[0.0, 1.0]).is_err());
+        assert!(arm.move_to(&[0.0]).is_err());
+        assert_eq!(arm.bus().i2c().log().len(), before);
+    }
+
+    #[test]
+    fn set_mapping_refuses_other_ids() {
+        let mut arm = manus();
+        let mut m = arm.mapping().clone();
+        m.joints[0].id = 0x20;
+        assert!(arm.set_mapping(m).is_err());
+        let c = arm.mapping().corrected(&[0.01, 0.0], &[1.0, 1.02]).unwrap();
+        assert!(arm.set_mapping(c).is_ok());
+    }
+}
