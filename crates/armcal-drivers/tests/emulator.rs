@@ -1,0 +1,353 @@
+//! The real serial code against the servo-bus emulator on a pseudo-terminal, byte for byte, with faults.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::time::Duration;
+
+use armcal_drivers::dynamixel::{self, DynamixelBus};
+use armcal_drivers::emulator::{BusEmulator, DXL_MODEL, Fault, Protocol};
+use armcal_drivers::feetech::{self, Family, FeetechBus};
+use armcal_drivers::{
+    ArmMapping, Direction, DriverError, JointMap, SerialTransport, ServoArm, ServoJoint,
+};
+use armcal_hw::{
+    Arm, FakeBody, JointLimit, JointLimits, Limited, SafetyConfig, StopFlag, Workspace,
+};
+use nalgebra::Point3;
+
+/// Reply timeout in these tests: the emulator answers within a few ms.
+const TIMEOUT: Duration = Duration::from_millis(30);
+const ATTEMPTS: usize = 3;
+const BAUD: u32 = 1_000_000;
+
+fn feetech_bus(emu: &BusEmulator) -> FeetechBus<SerialTransport> {
+    let t = SerialTransport::open(emu.path(), BAUD).expect("open pty");
+    FeetechBus::new(t, Family::Sts).with_timing(TIMEOUT, ATTEMPTS)
+}
+
+fn dxl_bus(emu: &BusEmulator) -> DynamixelBus<SerialTransport> {
+    let t = SerialTransport::open(emu.path(), BAUD).expect("open pty");
+    DynamixelBus::new(t).with_timing(TIMEOUT, ATTEMPTS)
+}
+
+/// Faults after which one retry must succeed.
+const RECOVERABLE: [Fault; 5] = [
+    Fault::NoReply,
+    Fault::CorruptChecksum,
+    Fault::Truncate { keep: 5 },
+    Fault::WrongId,
+    Fault::LeadingNoise,
+];
+
+#[test]
+fn feetech_ping_write_read_over_pty() {
+    let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1, 2]).unwrap();
+    let mut bus = feetech_bus(&emu);
+    bus.ping(1).unwrap();
+    bus.write_goal_position_ticks(2, 3000).unwrap();
+    assert_eq!(emu.registers(2, 42, 2).unwrap(), 3000u16.to_le_bytes());
+    assert_eq!(bus.present_position_ticks(2).unwrap(), 3000);
+    bus.sync_write_goal_positions_ticks(&[(1, 100), (2, -7)])
+        .unwrap();
+    assert_eq!(bus.present_position_ticks(1).unwrap(), 100);
+    assert_eq!(bus.present_position_ticks(2).unwrap(), -7);
+    assert_eq!(emu.bad_requests(), 0);
+    // Servo 3 does not exist: no reply, every attempt times out.
+    assert!(matches!(
+        bus.ping(3),
+        Err(DriverError::RetriesExhausted {
+            id: 3,
+            attempts: ATTEMPTS,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn feetech_recovers_from_each_single_fault() {
+    for fault in RECOVERABLE {
+        let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
+        emu.set_registers(
+            1,
+            usize::from(feetech::reg::PRESENT_POSITION),
+            &2048u16.to_le_bytes(),
+        );
+        let mut bus = feetech_bus(&emu);
+        emu.inject(fault);
+        let got = bus.present_position_ticks(1);
+        // LeadingNoise is skipped while looking for the header: no retry needed.
+        let want_requests = if fault == Fault::LeadingNoise { 1 } else { 2 };
+        assert_eq!(got.unwrap(), 2048, "{fault:?}");
+        assert_eq!(emu.requests(), want_requests, "{fault:?}");
+    }
+}
+
+#[test]
+fn feetech_gives_up_after_persistent_faults() {
+    for fault in [
+        Fault::NoReply,
+        Fault::CorruptChecksum,
+        Fault::Truncate { keep: 3 },
+    ] {
+        let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
+        let mut bus = feetech_bus(&emu);
+        for _ in 0..ATTEMPTS {
+            emu.inject(fault);
+        }
+        match bus.ping(1) {
+            Err(DriverError::RetriesExhausted {
+                id: 1, attempts, ..
+            }) => assert_eq!(attempts, ATTEMPTS),
+            other => panic!("{fault:?}: {other:?}"),
+        }
+        assert_eq!(emu.requests(), ATTEMPTS, "{fault:?}");
+        // The bus works again once the faults are spent.
+        bus.ping(1).unwrap();
+    }
+}
+
+#[test]
+fn feetech_servo_error_byte_is_not_retried() {
+    let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
+    let mut bus = feetech_bus(&emu);
+    emu.inject(Fault::ErrorByte(0x20));
+    assert!(matches!(
+        bus.set_torque(1, true),
+        Err(DriverError::ServoStatus { id: 1, error: 0x20 })
+    ));
+    assert_eq!(emu.requests(), 1);
+}
+
+#[test]
+fn scs_big_endian_over_pty() {
+    let emu = BusEmulator::start(Protocol::Feetech(Family::Scs), &[5]).unwrap();
+    let mut bus = FeetechBus::new(
+        SerialTransport::open(emu.path(), BAUD).unwrap(),
+        Family::Scs,
+    )
+    .with_timing(TIMEOUT, ATTEMPTS);
+    bus.write_goal_position_ticks(5, 0x0123).unwrap();
+    assert_eq!(emu.registers(5, 42, 2).unwrap(), vec![0x01, 0x23]);
+    assert_eq!(bus.present_position_ticks(5).unwrap(), 0x0123);
+}
+
+#[test]
+fn dynamixel_ping_write_read_sync_over_pty() {
+    let emu = BusEmulator::start(Protocol::Dynamixel, &[1, 2, 3]).unwrap();
+    let mut bus = dxl_bus(&emu);
+    assert_eq!(bus.ping(2).unwrap().0, DXL_MODEL);
+    // Torque off: the goal is stored, the servo does not move.
+    bus.write(1, dynamixel::reg::GOAL_POSITION, &1000i32.to_le_bytes())
+        .unwrap();
+    assert_eq!(
+        bus.read(1, dynamixel::reg::PRESENT_POSITION, 4).unwrap(),
+        vec![0; 4]
+    );
+    for id in [1, 2, 3] {
+        bus.set_torque(id, true).unwrap();
+    }
+    bus.write_profile_velocity_raw(1, 50).unwrap();
+    assert_eq!(emu.registers(1, 112, 4).unwrap(), 50u32.to_le_bytes());
+    bus.sync_write_goal_positions_ticks(&[(1, 1000), (2, -2000), (3, 0x00FD_FFFF)])
+        .unwrap();
+    // 0x00FDFFFF is FF FF FD 00 little-endian: the sync write and servo 3's status are byte-stuffed.
+    assert_eq!(
+        bus.sync_read_present_positions_ticks(&[1, 2, 3]).unwrap(),
+        vec![1000, -2000, 0x00FD_FFFF]
+    );
+    assert_eq!(emu.bad_requests(), 0);
+}
+
+#[test]
+fn dynamixel_recovers_from_each_single_fault() {
+    for fault in RECOVERABLE {
+        let emu = BusEmulator::start(Protocol::Dynamixel, &[1]).unwrap();
+        emu.set_registers(
+            1,
+            usize::from(dynamixel::reg::PRESENT_POSITION),
+            &(-5i32).to_le_bytes(),
+        );
+        let mut bus = dxl_bus(&emu);
+        emu.inject(fault);
+        let got = bus.read(1, dynamixel::reg::PRESENT_POSITION, 4);
+        let want_requests = if fault == Fault::LeadingNoise { 1 } else { 2 };
+        assert_eq!(got.unwrap(), (-5i32).to_le_bytes(), "{fault:?}");
+        assert_eq!(emu.requests(), want_requests, "{fault:?}");
+    }
+}
+
+#[test]
+fn dynamixel_sync_read_retries_when_one_servo_reply_is_bad() {
+    for fault in [
+        Fault::NoReply,
+        Fault::CorruptChecksum,
+        Fault::Truncate { keep: 9 },
+    ] {
+        let emu = BusEmulator::start(Protocol::Dynamixel, &[1, 2, 3]).unwrap();
+        emu.set_registers(
+            3,
+            usize::from(dynamixel::reg::PRESENT_POSITION),
+            &77i32.to_le_bytes(),
+        );
+        let mut bus = dxl_bus(&emu);
+        // First sync read: servo 1 fine, servo 2's reply faulted.
+        emu.inject(Fault::None);
+        emu.inject(fault);
+        assert_eq!(
+            bus.sync_read_present_positions_ticks(&[1, 2, 3]).unwrap(),
+            vec![0, 0, 77],
+            "{fault:?}"
+        );
+        assert_eq!(emu.requests(), 2, "{fault:?}");
+    }
+}
+
+#[test]
+fn dynamixel_gives_up_and_reports_servo_errors() {
+    let emu = BusEmulator::start(Protocol::Dynamixel, &[1]).unwrap();
+    let mut bus = dxl_bus(&emu);
+    for _ in 0..ATTEMPTS {
+        emu.inject(Fault::CorruptChecksum);
+    }
+    match bus.ping(1) {
+        Err(DriverError::RetriesExhausted { attempts, last, .. }) => {
+            assert_eq!(attempts, ATTEMPTS);
+            assert!(
+                matches!(*last, DriverError::Checksum { id: 1, .. }),
+                "{last:?}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(emu.requests(), ATTEMPTS);
+    emu.inject(Fault::ErrorByte(0x80));
+    assert!(matches!(
+        bus.set_torque(1, true),
+        Err(DriverError::ServoStatus { id: 1, error: 0x80 })
+    ));
+    assert_eq!(emu.requests(), ATTEMPTS + 1);
+}
+
+fn so101_like_mapping(ids: &[u8]) -> ArmMapping {
+    let map = JointMap {
+        zero_ticks: 2048.0,
+        direction: Direction::Forward,
+        ticks_per_rad: 4096.0 / std::f64::consts::TAU,
+        min_ticks: 0,
+        max_ticks: 4095,
+    };
+    ArmMapping {
+        joints: ids.iter().map(|&id| ServoJoint { id, map }).collect(),
+    }
+}
+
+#[test]
+fn servo_arm_over_both_emulated_buses() {
+    let q = [0.3, 1.0, -0.4];
+    let fee = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1, 2, 3]).unwrap();
+    let dxl = BusEmulator::start(Protocol::Dynamixel, &[11, 12, 13]).unwrap();
+    let mut arms: Vec<Box<dyn Arm>> = vec![
+        Box::new(ServoArm::new(feetech_bus(&fee), so101_like_mapping(&[1, 2, 3])).unwrap()),
+        Box::new(ServoArm::new(dxl_bus(&dxl), so101_like_mapping(&[11, 12, 13])).unwrap()),
+    ];
+    for arm in &mut arms {
+        arm.move_to(&q).unwrap();
+        let got = arm
+            .wait_settled(&q, 0.002, Duration::from_millis(500))
+            .unwrap();
+        for (a, b) in got.iter().zip(&q) {
+            assert!((a - b).abs() < 0.002, "{got:?}");
+        }
+        arm.relax().unwrap();
+    }
+    for id in [1, 2, 3] {
+        assert_eq!(
+            fee.registers(id, usize::from(feetech::reg::TORQUE_ENABLE), 1)
+                .unwrap(),
+            vec![0]
+        );
+    }
+    for id in [11, 12, 13] {
+        assert_eq!(
+            dxl.registers(id, usize::from(dynamixel::reg::TORQUE_ENABLE), 1)
+                .unwrap(),
+            vec![0]
+        );
+    }
+}
+
+#[test]
+fn limited_servo_arm_refuses_below_table_and_holds_on_bus_failure() {
+    let emu = BusEmulator::start(Protocol::Dynamixel, &[1, 2, 3]).unwrap();
+    for id in [1, 2, 3] {
+        // Present position 2048 ticks: every joint at zero.
+        emu.set_registers(
+            id,
+            usize::from(dynamixel::reg::PRESENT_POSITION),
+            &2048i32.to_le_bytes(),
+        );
+    }
+    let arm = ServoArm::new(dxl_bus(&emu), so101_like_mapping(&[1, 2, 3])).unwrap();
+    let limits = JointLimits::new(vec![
+        JointLimit {
+            min_rad: -2.0,
+            max_rad: 2.0,
+            max_speed_rad_s: 2.0
+        };
+        3
+    ])
+    .unwrap();
+    let body = FakeBody {
+        shoulder_height_m: 0.1,
+        upper_arm_m: 0.12,
+        forearm_m: 0.12,
+    };
+    let ws = Workspace {
+        min_m: Point3::new(-0.5, -0.5, -0.1),
+        max_m: Point3::new(0.5, 0.5, 0.5),
+    };
+    let mut cfg = SafetyConfig::new(0.0, ws);
+    cfg.step_period = Duration::from_millis(5);
+    let mut arm = Limited::new(arm, limits, Box::new(body), cfg, StopFlag::new()).unwrap();
+    // From all zeros (shoulder level, above the table): 0.2 rad at 2 rad/s in 5 ms steps is 20 steps.
+    arm.move_to(&[0.0, 0.2, 0.0]).unwrap();
+    let got = arm
+        .wait_settled(&[0.0, 0.2, 0.0], 0.002, Duration::from_millis(500))
+        .unwrap();
+    assert!((got[1] - 0.2).abs() < 0.002, "{got:?}");
+    let before = emu.requests();
+    assert!(matches!(
+        arm.move_to(&[0.0, -1.2, 0.0]),
+        Err(armcal_hw::HwError::BelowTable { .. })
+    ));
+    assert_eq!(emu.requests(), before, "a refused move sends nothing");
+    // One sync read (3 replies) lost on every attempt: reading the start fails, then the arm is held
+    // (goal = present position, torque on), and the read error is reported.
+    for _ in 0..(3 * ATTEMPTS) {
+        emu.inject(Fault::NoReply);
+    }
+    let goal_before = emu
+        .registers(2, usize::from(dynamixel::reg::GOAL_POSITION), 4)
+        .unwrap();
+    emu.set_registers(2, usize::from(dynamixel::reg::GOAL_POSITION), &[0; 4]);
+    let r = arm.move_to(&[0.0, 0.3, 0.0]);
+    assert!(
+        matches!(&r, Err(armcal_hw::HwError::Device { .. })),
+        "{r:?}"
+    );
+    assert_eq!(emu.pending_faults(), 0);
+    assert_eq!(
+        emu.registers(2, usize::from(dynamixel::reg::GOAL_POSITION), 4)
+            .unwrap(),
+        goal_before,
+        "held"
+    );
+    // Every reply lost: the hold fails as well, and both errors are reported.
+    for _ in 0..(10 * ATTEMPTS) {
+        emu.inject(Fault::NoReply);
+    }
+    let r = arm.move_to(&[0.0, 0.3, 0.0]);
+    assert!(
+        matches!(r, Err(armcal_hw::HwError::SafeStopFailed { .. })),
+        "{r:?}"
+    );
+}
