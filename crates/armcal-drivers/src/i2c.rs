@@ -101,3 +101,16 @@ mod sys {
         unsafe { i2c_set_slave(fd, i32::from(addr)) }.map(|_| ())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn opening_a_missing_bus_names_it() {
+        let r = LinuxI2c::open("/dev/armcal-no-such-i2c");
+        assert!(
+            matches!(&r, Err(DriverError::Io { context, .. }) if context.contains("armcal-no-such-i2c"))
+        );
+    }
+}

@@ -89,3 +89,17 @@ impl Transport for SerialTransport {
             })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn opening_a_missing_port_names_it() {
+        match SerialTransport::open("/dev/armcal-no-such-port", 1_000_000) {
+            Err(DriverError::Serial { port, .. }) => assert_eq!(port, "/dev/armcal-no-such-port"),
+            Err(e) => unreachable!("wrong error {e}"),
+            Ok(_) => unreachable!("opened a missing port"),
+        }
+    }
+}

@@ -1,5 +1,4 @@
 //! The real serial code against the servo-bus emulator on a pseudo-terminal, byte for byte, with faults.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use std::time::Duration;
 

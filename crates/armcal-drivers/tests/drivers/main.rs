@@ -1,0 +1,5 @@
+//! The integration tests of armcal-drivers: the emulated buses on a pty, and the hardware tests (ignored).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+mod emulator;
+mod hardware;
