@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use crate::transport::Deadline;
+use crate::transport::{Deadline, retime};
 use crate::{DriverError, Transport};
 
 /// Instruction codes.
@@ -194,13 +194,7 @@ pub fn read_packet<T: Transport + ?Sized>(
     let mut b = [0u8; 1];
     let mut skipped = 0;
     while !window.ends_with(&HEADER) {
-        deadline
-            .read(t, &mut b, id)
-            .map_err(|_| DriverError::Timeout {
-                id,
-                expected: 11,
-                got: 0,
-            })?;
+        deadline.read(t, &mut b, id).map_err(retime(id, 11, 0))?;
         window.push(b[0]);
         if window.len() > 4 {
             window.remove(0);
@@ -213,13 +207,7 @@ pub fn read_packet<T: Transport + ?Sized>(
         }
     }
     let mut head = [0u8; 3];
-    deadline
-        .read(t, &mut head, id)
-        .map_err(|_| DriverError::Timeout {
-            id,
-            expected: 11,
-            got: 4,
-        })?;
+    deadline.read(t, &mut head, id).map_err(retime(id, 11, 4))?;
     let len = u16::from_le_bytes([head[1], head[2]]) as usize;
     let mut rest = vec![0u8; len];
     let got = t.read_exact_timeout(&mut rest, deadline.remaining())?;

@@ -95,6 +95,14 @@ pub enum DriverError {
         /// What is wrong.
         reason: String,
     },
+    /// A webcam could not be opened or did not give a frame.
+    #[error("camera {index}: {reason}")]
+    Camera {
+        /// `/dev/videoN`'s N.
+        index: u32,
+        /// The camera library's message.
+        reason: String,
+    },
     /// A joint vector of the wrong length.
     #[error("expected {expected} joint values, got {got}")]
     WrongJointCount {

@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use crate::transport::Deadline;
+use crate::transport::{Deadline, retime};
 use crate::{DriverError, Transport};
 
 /// Instruction codes.
@@ -182,13 +182,7 @@ pub fn read_packet<T: Transport + ?Sized>(
     let mut skipped = 0;
     // Find FF FF, then the first byte that is not FF: the id.
     let got_id = loop {
-        deadline
-            .read(t, &mut b, id)
-            .map_err(|_| DriverError::Timeout {
-                id,
-                expected: 6,
-                got: 0,
-            })?;
+        deadline.read(t, &mut b, id).map_err(retime(id, 6, 0))?;
         if b[0] == 0xFF {
             run += 1;
         } else if run >= 2 {
@@ -203,13 +197,7 @@ pub fn read_packet<T: Transport + ?Sized>(
             }
         }
     };
-    deadline
-        .read(t, &mut b, id)
-        .map_err(|_| DriverError::Timeout {
-            id,
-            expected: 6,
-            got: 3,
-        })?;
+    deadline.read(t, &mut b, id).map_err(retime(id, 6, 3))?;
     let len = b[0];
     let mut rest = vec![0u8; len as usize];
     let got = t.read_exact_timeout(&mut rest, deadline.remaining())?;

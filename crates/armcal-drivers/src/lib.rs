@@ -9,6 +9,8 @@
 //! - [`mapping`]: servo ticks ↔ joint radians per joint, serialisable, with calibrated corrections;
 //! - [`servo_arm`]: [`ServoArm`], an [`armcal_hw::Arm`] over any of the buses. Wrap it in
 //!   [`armcal_hw::Limited`] before commanding it.
+//! - `webcam` (feature `camera`, off by default): V4L2 webcams through `nokhwa`, an [`armcal_hw::Camera`].
+//!   It needs `libclang-dev clang` (`install-system-deps.sh`).
 //!
 //! ## Conventions
 //! - f64, SI units and radians inside. Servo ticks exist only here, with the unit in the name (`_ticks`);
@@ -27,6 +29,8 @@ pub mod openservo;
 pub mod serial;
 pub mod servo_arm;
 pub mod transport;
+#[cfg(feature = "camera")]
+pub mod webcam;
 
 pub use error::DriverError;
 pub use i2c::{I2cBus, LinuxI2c};

@@ -123,6 +123,18 @@ impl Transport for MemoryTransport {
     }
 }
 
+/// Restate a timeout in terms of the whole packet (`expected` bytes, `got` so far); other errors pass.
+pub(crate) fn retime(
+    id: u8,
+    expected: usize,
+    got: usize,
+) -> impl FnOnce(DriverError) -> DriverError {
+    move |e| match e {
+        DriverError::Timeout { .. } => DriverError::Timeout { id, expected, got },
+        other => other,
+    }
+}
+
 /// Reads against one deadline for a whole reply.
 pub(crate) struct Deadline {
     end: std::time::Instant,

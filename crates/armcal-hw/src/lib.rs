@@ -9,6 +9,30 @@
 //! - in-memory fakes: [`FakeArm`] (records every command, injects failures), [`FakeCamera`] (queued frames),
 //!   [`FakeBody`] (a toy yaw–pitch–pitch body model for tests).
 //!
+//! ## Example
+//! ```
+//! use armcal_hw::*;
+//! use nalgebra::Point3;
+//!
+//! # fn main() -> Result<(), HwError> {
+//! let limits = JointLimits::new(vec![JointLimit { min_rad: -2.0, max_rad: 2.0, max_speed_rad_s: 1.0 }; 3])?;
+//! let body = FakeBody { shoulder_height_m: 0.1, upper_arm_m: 0.12, forearm_m: 0.12 };
+//! let workspace = Workspace { min_m: Point3::new(-0.5, -0.5, -0.1), max_m: Point3::new(0.5, 0.5, 0.5) };
+//! let stop = StopFlag::new(); // give a clone to the binary's Ctrl-C handler
+//! let mut arm = Limited::new(
+//!     FakeArm::new(vec![0.0, 1.0, 0.0]),
+//!     limits,
+//!     Box::new(body),
+//!     SafetyConfig::new(0.0, workspace),
+//!     stop.clone(),
+//! )?
+//! .with_sleeper(|_| {}); // real arms keep the default `std::thread::sleep`
+//! arm.move_to(&[0.2, 1.0, 0.0])?; // 10 steps of 20 ms at 1 rad/s
+//! assert!(matches!(arm.move_to(&[0.0, -1.5, 0.0]), Err(HwError::BelowTable { .. })));
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! ## Conventions
 //! - f64, SI units (metres, seconds) and radians inside. Servo ticks and degrees exist only in the driver
 //!   crate, at the edge, with the unit in the name (`_ticks`, `_deg`, `timeout_secs`).
