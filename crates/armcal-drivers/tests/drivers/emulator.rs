@@ -62,6 +62,32 @@ fn feetech_ping_write_read_over_pty() {
 }
 
 #[test]
+fn emulator_ignores_corrupted_and_partial_requests() {
+    use armcal_drivers::Transport;
+    let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
+    let mut t = SerialTransport::open(emu.path(), BAUD).unwrap();
+    let mut bad_ping = feetech::encode(1, feetech::instr::PING, &[]).unwrap();
+    bad_ping[5] ^= 0xFF;
+    t.write_all(&[0x00, 0x42]).unwrap();
+    t.write_all(&bad_ping).unwrap();
+    t.write_all(&feetech::encode(1, feetech::instr::PING, &[]).unwrap())
+        .unwrap();
+    let reply = feetech::read_packet(&mut t, 1, TIMEOUT).unwrap();
+    assert_eq!(
+        reply,
+        feetech::Packet {
+            id: 1,
+            code: 0,
+            params: vec![]
+        }
+    );
+    assert_eq!((emu.requests(), emu.bad_requests()), (1, 1));
+    // Nothing else was sent.
+    let mut rest = [0u8; 1];
+    assert_eq!(t.read_exact_timeout(&mut rest, TIMEOUT).unwrap(), 0);
+}
+
+#[test]
 fn feetech_recovers_from_each_single_fault() {
     for fault in RECOVERABLE {
         let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
