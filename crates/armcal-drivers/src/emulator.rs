@@ -3,8 +3,8 @@
 //! the pty's path) is tested byte for byte. Faults can be injected into its replies.
 //!
 //! Behaviour: a goal position write moves the present position there at once (Dynamixel: only while torque
-//! is on; Feetech: and switches torque on, as the STS does). Sync writes get no reply; a Dynamixel sync read
-//! gets one status per listed servo, in order.
+//! is on; Feetech: and switches torque on, as the STS does). Sync writes get no reply; a sync read (Dynamixel,
+//! Feetech STS; an SCS bus ignores it) gets one status per listed servo, in order.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{ErrorKind, Read, Write};
@@ -307,15 +307,30 @@ fn feetech_write(table: &mut [u8], addr: usize, data: &[u8]) {
 
 fn feetech_handle(s: &mut Shared, id: u8, code: u8, params: &[u8]) -> Vec<Reply> {
     if id == feetech::BROADCAST_ID {
-        if let (feetech::instr::SYNC_WRITE, [addr, len, items @ ..]) = (code, params) {
-            let len = usize::from(*len);
-            for item in items.chunks_exact(len + 1) {
-                if let Some(t) = s.servos.get_mut(&item[0]) {
-                    feetech_write(t, usize::from(*addr), &item[1..]);
+        return match (code, params) {
+            (feetech::instr::SYNC_WRITE, [addr, len, items @ ..]) => {
+                let len = usize::from(*len);
+                for item in items.chunks_exact(len + 1) {
+                    if let Some(t) = s.servos.get_mut(&item[0]) {
+                        feetech_write(t, usize::from(*addr), &item[1..]);
+                    }
                 }
+                vec![]
             }
-        }
-        return vec![];
+            (feetech::instr::SYNC_READ, [addr, len, ids @ ..])
+                if s.protocol == Protocol::Feetech(Family::Sts) =>
+            {
+                ids.iter()
+                    .filter_map(|i| {
+                        s.servos
+                            .get(i)
+                            .and_then(|t| load(t, usize::from(*addr), usize::from(*len)))
+                            .map(|d| (*i, 0, d))
+                    })
+                    .collect()
+            }
+            _ => vec![],
+        };
     }
     let Some(t) = s.servos.get_mut(&id) else {
         return vec![];

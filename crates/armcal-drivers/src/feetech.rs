@@ -17,6 +17,8 @@ pub mod instr {
     pub const READ: u8 = 0x02;
     /// Write registers.
     pub const WRITE: u8 = 0x03;
+    /// Read the same registers of several servos, each replies in turn (STS).
+    pub const SYNC_READ: u8 = 0x82;
     /// Write the same registers of several servos, no reply.
     pub const SYNC_WRITE: u8 = 0x83;
 }
@@ -257,23 +259,61 @@ impl<T: Transport> FeetechBus<T> {
     /// Send a request and wait for the status of servo `id`, retrying lost, truncated or corrupted replies.
     /// A status whose error byte is set is returned as [`DriverError::ServoStatus`] without retrying.
     pub fn transact(&mut self, id: u8, code: u8, params: &[u8]) -> Result<Packet, DriverError> {
+        let mut out = self.transact_many(id, code, params, &[id])?;
+        out.pop().ok_or(DriverError::Timeout {
+            id,
+            expected: 6,
+            got: 0,
+        })
+    }
+
+    /// Read one status from servo `id`.
+    fn status(&mut self, id: u8) -> Result<Packet, DriverError> {
+        let p = read_packet(&mut self.transport, id, self.timeout)?;
+        if p.id != id {
+            return Err(DriverError::WrongId {
+                expected: id,
+                got: p.id,
+            });
+        }
+        if p.code != 0 {
+            return Err(DriverError::ServoStatus { id, error: p.code });
+        }
+        Ok(p)
+    }
+
+    /// Send a request to `id` and read the statuses of `ids` in order, retrying the whole exchange on a
+    /// lost, truncated or corrupted reply. A servo error is returned without retrying.
+    fn transact_many(
+        &mut self,
+        id: u8,
+        code: u8,
+        params: &[u8],
+        ids: &[u8],
+    ) -> Result<Vec<Packet>, DriverError> {
         let request = encode(id, code, params)?;
         let mut last = None;
-        for _ in 0..self.attempts {
+        'attempt: for _ in 0..self.attempts {
             self.transport.flush_input()?;
             self.transport.write_all(&request)?;
-            match read_packet(&mut self.transport, id, self.timeout) {
-                Ok(p) if p.id != id => {
-                    last = Some(DriverError::WrongId {
-                        expected: id,
-                        got: p.id,
-                    })
+            let mut out = Vec::with_capacity(ids.len());
+            for &i in ids {
+                match self.status(i) {
+                    Ok(p) => out.push(p),
+                    Err(
+                        e @ (DriverError::ServoStatus { .. }
+                        | DriverError::Io { .. }
+                        | DriverError::Serial { .. }),
+                    ) => {
+                        return Err(e);
+                    }
+                    Err(e) => {
+                        last = Some(e);
+                        continue 'attempt;
+                    }
                 }
-                Ok(p) if p.code != 0 => return Err(DriverError::ServoStatus { id, error: p.code }),
-                Ok(p) => return Ok(p),
-                Err(e @ (DriverError::Io { .. } | DriverError::Serial { .. })) => return Err(e),
-                Err(e) => last = Some(e),
             }
+            return Ok(out);
         }
         let last = last.unwrap_or(DriverError::Timeout {
             id,
@@ -285,6 +325,45 @@ impl<T: Transport> FeetechBus<T> {
             attempts: self.attempts,
             last: Box::new(last),
         })
+    }
+
+    /// Read `len` bytes at `addr` of several servos in one request (STS only; SCS servos do not answer it).
+    pub fn sync_read(
+        &mut self,
+        addr: u8,
+        len: u8,
+        ids: &[u8],
+    ) -> Result<Vec<Vec<u8>>, DriverError> {
+        let mut params = vec![addr, len];
+        params.extend_from_slice(ids);
+        let out = self.transact_many(BROADCAST_ID, instr::SYNC_READ, &params, ids)?;
+        if let Some((id, p)) = ids
+            .iter()
+            .zip(&out)
+            .find(|(_, p)| p.params.len() != len as usize)
+        {
+            return Err(DriverError::Malformed {
+                reason: format!("servo {id}: {} bytes, not {len}", p.params.len()),
+            });
+        }
+        Ok(out.into_iter().map(|p| p.params).collect())
+    }
+
+    /// Present positions of several servos: one sync read on STS, one read each on SCS.
+    pub fn present_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
+        match self.family {
+            Family::Sts => {
+                let out = self.sync_read(reg::PRESENT_POSITION, 2, ids)?;
+                Ok(out
+                    .iter()
+                    .map(|d| self.family.position_from([d[0], d[1]]))
+                    .collect())
+            }
+            Family::Scs => ids
+                .iter()
+                .map(|&id| self.present_position_ticks(id))
+                .collect(),
+        }
     }
 
     /// Ping servo `id`.
@@ -406,6 +485,24 @@ mod tests {
             0xFF, 0xFF, 0xFE, 0x0A, 0x83, 0x2A, 0x02, 0x01, 0x00, 0x08, 0x02, 0x00, 0x04, 0x39,
         ];
         assert_eq!(bus.transport().written(), want);
+    }
+
+    #[test]
+    fn golden_sync_read_and_replies_in_order() {
+        let mut t = MemoryTransport::new();
+        let mut replies = encode(1, 0, &[0x00, 0x08]).unwrap();
+        replies.extend(encode(2, 0, &[0x05, 0x80]).unwrap());
+        t.push_reply(replies);
+        let mut bus = FeetechBus::new(t, Family::Sts);
+        assert_eq!(
+            bus.present_positions_ticks(&[1, 2]).unwrap(),
+            vec![2048, -5]
+        );
+        // LEN = 2 ids + 4 = 6; sum = FE+06+82+38+02+01+02 = 0x1C3 → !0xC3 = 0x3C.
+        assert_eq!(
+            bus.transport().written(),
+            [0xFF, 0xFF, 0xFE, 0x06, 0x82, 0x38, 0x02, 0x01, 0x02, 0x3C]
+        );
     }
 
     #[test]

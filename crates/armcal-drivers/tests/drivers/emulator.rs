@@ -131,6 +131,32 @@ fn feetech_gives_up_after_persistent_faults() {
 }
 
 #[test]
+fn feetech_sync_read_retries_when_one_servo_reply_is_bad() {
+    for fault in [
+        Fault::NoReply,
+        Fault::CorruptChecksum,
+        Fault::Truncate { keep: 4 },
+        Fault::WrongId,
+    ] {
+        let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1, 2, 3]).unwrap();
+        emu.set_registers(
+            3,
+            usize::from(feetech::reg::PRESENT_POSITION),
+            &77u16.to_le_bytes(),
+        );
+        let mut bus = feetech_bus(&emu);
+        emu.inject(Fault::None);
+        emu.inject(fault);
+        assert_eq!(
+            bus.present_positions_ticks(&[1, 2, 3]).unwrap(),
+            vec![0, 0, 77],
+            "{fault:?}"
+        );
+        assert_eq!(emu.requests(), 2, "{fault:?}");
+    }
+}
+
+#[test]
 fn feetech_servo_error_byte_is_not_retried() {
     let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
     let mut bus = feetech_bus(&emu);
@@ -153,6 +179,9 @@ fn scs_big_endian_over_pty() {
     bus.write_goal_position_ticks(5, 0x0123).unwrap();
     assert_eq!(emu.registers(5, 42, 2).unwrap(), vec![0x01, 0x23]);
     assert_eq!(bus.present_position_ticks(5).unwrap(), 0x0123);
+    // SCS reads one servo at a time.
+    assert_eq!(bus.present_positions_ticks(&[5]).unwrap(), vec![0x0123]);
+    assert_eq!(emu.requests(), 3);
 }
 
 #[test]
