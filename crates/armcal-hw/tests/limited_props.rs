@@ -51,7 +51,7 @@ fn violation(q: &[f64], cfg: &SafetyConfig) -> Option<String> {
     None
 }
 
-/// Targets anywhere (mostly refused), non-finite ones, and plausible ones (mostly accepted).
+/// Targets anywhere (mostly refused), non-finite ones, plausible ones (mostly accepted) and low ones.
 fn target() -> impl Strategy<Value = Vec<f64>> {
     let anywhere = prop_oneof![
         10 => -3.5..3.5f64,
@@ -61,6 +61,8 @@ fn target() -> impl Strategy<Value = Vec<f64>> {
     prop_oneof![
         proptest::collection::vec(anywhere, 3),
         (-1.0..1.0f64, 0.3..2.0f64, -1.2..0.8f64).prop_map(|(a, b, c)| vec![a, b, c]),
+        // Low poses, near and below the table.
+        (-1.0..1.0f64, -0.25..0.4f64, -2.4..-0.3f64).prop_map(|(a, b, c)| vec![a, b, c]),
     ]
 }
 
@@ -75,7 +77,7 @@ fn the_independent_check_catches_a_bad_command() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 1024, ..ProptestConfig::default() })]
 
     #[test]
     fn no_unsafe_command_reaches_the_arm(
