@@ -95,6 +95,12 @@ pub enum DriverError {
         /// What is wrong.
         reason: String,
     },
+    /// The bus or servo cannot do this.
+    #[error("unsupported: {what}")]
+    Unsupported {
+        /// What was asked.
+        what: String,
+    },
     /// A webcam could not be opened or did not give a frame.
     #[error("camera {index}: {reason}")]
     Camera {

@@ -15,6 +15,32 @@ pub trait ServoBus {
     fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError>;
     /// Switch torque on or off.
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError>;
+    /// Cap the servo's own speed (a second safety layer under [`armcal_hw::Limited`]'s step splitting).
+    /// Never writes the register value that means "unlimited".
+    fn set_max_speed(&mut self, id: u8, ticks_per_sec: f64) -> Result<(), DriverError>;
+}
+
+/// Positions per revolution of the STS3215 and the XM430: their speed registers count in these ticks.
+pub const TICKS_PER_REV: f64 = 4096.0;
+/// Dynamixel X profile-velocity unit: 0.229 rpm.
+const DXL_VELOCITY_UNIT_RPM: f64 = 0.229;
+
+/// The speed register value for `ticks_per_sec` in `unit_ticks_per_sec` units, rounded down (slower) but at
+/// least 1, since 0 means "no limit" on both Feetech and Dynamixel.
+fn speed_raw(
+    id: u8,
+    ticks_per_sec: f64,
+    unit_ticks_per_sec: f64,
+    max_raw: f64,
+) -> Result<f64, DriverError> {
+    if !(ticks_per_sec.is_finite() && ticks_per_sec > 0.0) {
+        return Err(DriverError::Encode {
+            reason: format!("servo {id}: speed {ticks_per_sec} ticks/s must be positive"),
+        });
+    }
+    Ok((ticks_per_sec / unit_ticks_per_sec)
+        .floor()
+        .clamp(1.0, max_raw))
 }
 
 impl<T: Transport> ServoBus for FeetechBus<T> {
@@ -22,13 +48,21 @@ impl<T: Transport> ServoBus for FeetechBus<T> {
         self.sync_write_goal_positions_ticks(goals)
     }
     fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
-        ids.iter()
-            .map(|&id| self.present_position_ticks(id))
-            .collect()
+        self.present_positions_ticks(ids)
     }
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
         ids.iter()
             .try_for_each(|&id| FeetechBus::set_torque(self, id, on))
+    }
+    /// STS goal speed counts in steps (ticks) per second.
+    fn set_max_speed(&mut self, id: u8, ticks_per_sec: f64) -> Result<(), DriverError> {
+        if self.family() != Family::Sts {
+            return Err(DriverError::Unsupported {
+                what: "speed limit on SCS servos (unit not known here)".into(),
+            });
+        }
+        let raw = speed_raw(id, ticks_per_sec, 1.0, f64::from(i16::MAX))?;
+        self.write_goal_speed_raw(id, raw as u16)
     }
 }
 
@@ -42,6 +76,12 @@ impl<T: Transport> ServoBus for DynamixelBus<T> {
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
         ids.iter()
             .try_for_each(|&id| DynamixelBus::set_torque(self, id, on))
+    }
+    /// Profile velocity counts in 0.229 rpm.
+    fn set_max_speed(&mut self, id: u8, ticks_per_sec: f64) -> Result<(), DriverError> {
+        let unit_ticks_per_sec = DXL_VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0;
+        let raw = speed_raw(id, ticks_per_sec, unit_ticks_per_sec, f64::from(i32::MAX))?;
+        self.write_profile_velocity_raw(id, raw as u32)
     }
 }
 
@@ -62,6 +102,11 @@ impl<I: I2cBus> ServoBus for OpenServoBus<I> {
     }
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
         ids.iter().try_for_each(|&a| self.set_pwm(a, on))
+    }
+    fn set_max_speed(&mut self, _id: u8, _ticks_per_sec: f64) -> Result<(), DriverError> {
+        Err(DriverError::Unsupported {
+            what: "speed limit on OpenServo (seek velocity unit not known here)".into(),
+        })
     }
 }
 
@@ -112,6 +157,20 @@ impl<B: ServoBus> ServoArm<B> {
     /// The bus, mutably (servo set-up such as speed registers).
     pub fn bus_mut(&mut self) -> &mut B {
         &mut self.bus
+    }
+
+    /// Cap each servo's own speed at the joint's top speed (rad/s), e.g. from [`armcal_hw::JointLimits`].
+    pub fn limit_speeds(&mut self, max_speed_rad_s: &[f64]) -> Result<(), DriverError> {
+        if max_speed_rad_s.len() != self.ids.len() {
+            return Err(DriverError::WrongJointCount {
+                expected: self.ids.len(),
+                got: max_speed_rad_s.len(),
+            });
+        }
+        for (j, &v) in self.mapping.joints.iter().zip(max_speed_rad_s) {
+            self.bus.set_max_speed(j.id, v * j.map.ticks_per_rad)?;
+        }
+        Ok(())
     }
 
     fn goals(&self, q: &[f64]) -> Result<Vec<(u8, i32)>, DriverError> {

@@ -303,6 +303,12 @@ fn servo_arm_over_both_emulated_buses() {
         Box::new(ServoArm::new(feetech_bus(&fee), so101_like_mapping(&[1, 2, 3])).unwrap()),
         Box::new(ServoArm::new(dxl_bus(&dxl), so101_like_mapping(&[11, 12, 13])).unwrap()),
     ];
+    // Reading all joints is one sync read on both buses.
+    for (arm, emu) in arms.iter_mut().zip([&fee, &dxl]) {
+        let before = emu.requests();
+        arm.read_joints().unwrap();
+        assert_eq!(emu.requests(), before + 1);
+    }
     for arm in &mut arms {
         arm.move_to(&q).unwrap();
         let got = arm
@@ -327,6 +333,36 @@ fn servo_arm_over_both_emulated_buses() {
             vec![0]
         );
     }
+}
+
+#[test]
+fn servo_speed_limits_are_written_and_never_unlimited() {
+    let fee = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1, 2]).unwrap();
+    let mut arm = ServoArm::new(feetech_bus(&fee), so101_like_mapping(&[1, 2])).unwrap();
+    // 1 rad/s = 651.9 ticks/s → 651 steps/s; a tiny speed still writes 1, never 0 (= unlimited).
+    arm.limit_speeds(&[1.0, 1e-6]).unwrap();
+    assert_eq!(
+        fee.registers(1, usize::from(feetech::reg::GOAL_SPEED), 2)
+            .unwrap(),
+        651u16.to_le_bytes()
+    );
+    assert_eq!(
+        fee.registers(2, usize::from(feetech::reg::GOAL_SPEED), 2)
+            .unwrap(),
+        1u16.to_le_bytes()
+    );
+    assert!(arm.limit_speeds(&[1.0, 0.0]).is_err());
+    assert!(arm.limit_speeds(&[1.0]).is_err());
+
+    let dxl = BusEmulator::start(Protocol::Dynamixel, &[1]).unwrap();
+    let mut arm = ServoArm::new(dxl_bus(&dxl), so101_like_mapping(&[1])).unwrap();
+    // 1 rad/s = 9.549 rpm = 41.7 units of 0.229 rpm → 41.
+    arm.limit_speeds(&[1.0]).unwrap();
+    assert_eq!(
+        dxl.registers(1, usize::from(dynamixel::reg::PROFILE_VELOCITY), 4)
+            .unwrap(),
+        41u32.to_le_bytes()
+    );
 }
 
 #[test]
