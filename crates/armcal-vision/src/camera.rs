@@ -3,7 +3,7 @@
 //! Pixel convention: the centre of the top-left pixel is (0, 0), as in OpenCV.
 //! Points are in the camera frame (x right, y down, z forward, metres).
 
-use nalgebra::{Point2, Point3, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::VisionError;
@@ -35,7 +35,15 @@ pub struct CameraModel {
 impl CameraModel {
     /// A camera without distortion.
     pub fn pinhole(width_px: u32, height_px: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
-        Self { width_px, height_px, fx, fy, cx, cy, dist: [0.0; 5] }
+        Self {
+            width_px,
+            height_px,
+            fx,
+            fy,
+            cx,
+            cy,
+            dist: [0.0; 5],
+        }
     }
 
     /// The public camera of the Manus platform (640×480), without distortion.
@@ -45,8 +53,12 @@ impl CameraModel {
 
     /// Checks that the intrinsics are usable (positive focal lengths, finite values, a non-empty image).
     pub fn validate(&self) -> Result<(), VisionError> {
-        let finite = [self.fx, self.fy, self.cx, self.cy].iter().chain(self.dist.iter()).all(|v| v.is_finite());
-        if !finite || self.fx <= 0.0 || self.fy <= 0.0 || self.width_px == 0 || self.height_px == 0 {
+        let finite = [self.fx, self.fy, self.cx, self.cy]
+            .iter()
+            .chain(self.dist.iter())
+            .all(|v| v.is_finite());
+        if !finite || self.fx <= 0.0 || self.fy <= 0.0 || self.width_px == 0 || self.height_px == 0
+        {
             return Err(VisionError::InvalidCamera {
                 reason: format!(
                     "fx={} fy={} cx={} cy={} size={}x{} dist={:?}",
@@ -65,6 +77,39 @@ impl CameraModel {
         let xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn);
         let yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn;
         (xd, yd)
+    }
+
+    /// Jacobian of [`Self::distort_normalized`] with respect to `(xn, yn)`.
+    pub fn distortion_jacobian(&self, xn: f64, yn: f64) -> Matrix2<f64> {
+        let [k1, k2, p1, p2, k3] = self.dist;
+        let r2 = xn * xn + yn * yn;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let d_radial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
+        let dxx = radial + 2.0 * xn * xn * d_radial + 2.0 * p1 * yn + 6.0 * p2 * xn;
+        let dxy = 2.0 * xn * yn * d_radial + 2.0 * p1 * xn + 2.0 * p2 * yn;
+        let dyx = 2.0 * xn * yn * d_radial + 2.0 * p1 * xn + 2.0 * p2 * yn;
+        let dyy = radial + 2.0 * yn * yn * d_radial + 6.0 * p1 * yn + 2.0 * p2 * xn;
+        Matrix2::new(dxx, dxy, dyx, dyy)
+    }
+
+    /// Projects a point in the camera frame and returns the 2×3 Jacobian d(pixel)/d(point); `None` behind the camera.
+    pub fn project_with_jacobian(
+        &self,
+        p_in_camera: &Point3<f64>,
+    ) -> Option<(Point2<f64>, Matrix2x3<f64>)> {
+        let z = p_in_camera.z;
+        if z <= MIN_DEPTH_M {
+            return None;
+        }
+        let (xn, yn) = (p_in_camera.x / z, p_in_camera.y / z);
+        let (xd, yd) = self.distort_normalized(xn, yn);
+        let d_norm = Matrix2x3::new(1.0 / z, 0.0, -xn / z, 0.0, 1.0 / z, -yn / z);
+        let d_dist = self.distortion_jacobian(xn, yn);
+        let focal = Matrix2::new(self.fx, 0.0, 0.0, self.fy);
+        Some((
+            Point2::new(self.fx * xd + self.cx, self.fy * yd + self.cy),
+            focal * d_dist * d_norm,
+        ))
     }
 
     /// Inverts [`Self::distort_normalized`] by fixed-point iteration.
@@ -90,7 +135,8 @@ impl CameraModel {
         if p_in_camera.z <= MIN_DEPTH_M {
             return None;
         }
-        let (xd, yd) = self.distort_normalized(p_in_camera.x / p_in_camera.z, p_in_camera.y / p_in_camera.z);
+        let (xd, yd) =
+            self.distort_normalized(p_in_camera.x / p_in_camera.z, p_in_camera.y / p_in_camera.z);
         Some(Point2::new(self.fx * xd + self.cx, self.fy * yd + self.cy))
     }
 
@@ -139,6 +185,29 @@ mod tests {
             let expected = p.coords.normalize();
             assert_relative_eq!(ray, expected, epsilon = 1e-10);
         }
+    }
+
+    #[test]
+    fn projection_jacobian_matches_central_differences() -> Result<(), &'static str> {
+        let mut cam = CameraModel::manus_default();
+        cam.dist = [-0.2, 0.08, 0.002, -0.001, -0.02];
+        let p = Point3::new(0.12, -0.09, 0.45);
+        let (_, jac) = cam
+            .project_with_jacobian(&p)
+            .ok_or("point in front must project")?;
+        let h = 1e-7;
+        for k in 0..3 {
+            let mut plus = p;
+            let mut minus = p;
+            plus[k] += h;
+            minus[k] -= h;
+            let a = cam.project(&plus).ok_or("perturbed point must project")?;
+            let b = cam.project(&minus).ok_or("perturbed point must project")?;
+            let numeric = (a - b) / (2.0 * h);
+            assert_relative_eq!(jac[(0, k)], numeric.x, epsilon = 1e-4, max_relative = 1e-6);
+            assert_relative_eq!(jac[(1, k)], numeric.y, epsilon = 1e-4, max_relative = 1e-6);
+        }
+        Ok(())
     }
 
     #[test]

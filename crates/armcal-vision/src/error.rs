@@ -35,4 +35,34 @@ pub enum VisionError {
         /// How many there were.
         got: usize,
     },
+    /// Two inputs that must correspond one to one have different lengths.
+    #[error("mismatched lengths: {what} ({left} vs {right})")]
+    MismatchedLengths {
+        /// Which inputs.
+        what: &'static str,
+        /// Length of the first.
+        left: usize,
+        /// Length of the second.
+        right: usize,
+    },
+    /// An input value is NaN or infinite.
+    #[error("non-finite input: {what}")]
+    NonFinite {
+        /// Which input.
+        what: String,
+    },
+    /// A pose or calibration estimate could not be computed (degenerate geometry, divergence).
+    #[error("estimation failed: {reason}")]
+    EstimationFailed {
+        /// Why.
+        reason: String,
+    },
+    /// A board description that cannot be used.
+    #[error("invalid board: {key}: {reason}")]
+    InvalidBoard {
+        /// The offending key.
+        key: String,
+        /// What is wrong.
+        reason: String,
+    },
 }
