@@ -1,1 +1,635 @@
-//! (to be written)
+//! The ChArUco board on the table: its description (TOML), its exact printed layout, its detection,
+//! and the camera pose `camera_from_base` (the seed's W) it gives.
+//!
+//! Board frame (as OpenCV ≥ 4.6): origin at the outer top-left corner of the printed squares, x to the right
+//! along `squares_x`, y down along `squares_y`, z = x × y into the board (away from a viewer of the print).
+//! Square `(i, j)` covers `[i·s, (i+1)·s) × [j·s, (j+1)·s)`; ChArUco corner `id` sits at
+//! `((id mod (squares_x−1)) + 1, (id div (squares_x−1)) + 1)·s`.
+//!
+//! TOML example (units at the edge: metres for the board, millimetres and degrees for its pose):
+//! ```toml
+//! squares_x = 7
+//! squares_y = 5
+//! square_length_m = 0.03
+//! marker_length_m = 0.022
+//! dictionary = "DICT_4X4_50"
+//! legacy = false
+//! [base_from_board]
+//! xyz_mm = [150.0, -100.0, 0.0]
+//! rpy_deg = [180.0, 0.0, 90.0]   # R = Rz(yaw)·Ry(pitch)·Rx(roll)
+//! ```
+
+use std::path::Path;
+
+use calib_targets::aruco::Dictionary;
+use calib_targets::charuco::{CharucoBoardSpec, CharucoParams};
+use image::GrayImage;
+use nalgebra::{Isometry3, Matrix6, Point2, Point3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::CameraModel;
+use crate::error::VisionError;
+use crate::pnp::solve_pnp;
+
+/// Fewer corners than this give a PnP pose too weakly determined to calibrate with (6 unknowns, margin for noise).
+pub const MIN_BOARD_CORNERS: usize = 6;
+/// A board pose whose corners reproject worse than this (RMS) is a wrong detection or a moving board.
+pub const MAX_BOARD_RMS_PX: f64 = 2.0;
+/// Shift from calib-targets 0.16 corner coordinates to ours (OpenCV: top-left pixel centre at (0, 0)).
+/// calib-targets-core documents "pixel centers sit at integer coordinates", and the rendered-board test
+/// measures a mean offset below 0.05 px with no shift (and ≈ 0.5 px with a −0.5 shift): so zero.
+pub const CALIB_TARGETS_TO_OPENCV_PX: f64 = 0.0;
+/// ArUco marker border width in bits (OpenCV's `borderBits`, 1 on every standard board).
+const MARKER_BORDER_BITS: usize = 1;
+/// White margin around the printed board in the SVG, millimetres.
+const SVG_MARGIN_MM: f64 = 10.0;
+
+/// A ChArUco board and where it lies in the robot base frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardSpec {
+    /// Number of squares along x.
+    pub squares_x: u32,
+    /// Number of squares along y.
+    pub squares_y: u32,
+    /// Side of a chessboard square, metres.
+    pub square_length_m: f64,
+    /// Side of an ArUco marker (black border included), metres.
+    pub marker_length_m: f64,
+    /// OpenCV dictionary name, e.g. `DICT_4X4_50`.
+    pub dictionary: String,
+    /// OpenCV's `setLegacyPattern(true)` layout (differs from the current one only for an even `squares_y`).
+    pub legacy: bool,
+    /// Pose of the board frame in the robot base frame.
+    pub base_from_board: Isometry3<f64>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoardFile {
+    squares_x: u32,
+    squares_y: u32,
+    square_length_m: f64,
+    marker_length_m: f64,
+    dictionary: String,
+    #[serde(default)]
+    legacy: bool,
+    base_from_board: PoseFile,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PoseFile {
+    xyz_mm: [f64; 3],
+    rpy_deg: [f64; 3],
+}
+
+impl BoardSpec {
+    /// Parses the TOML description; `path` only names the source in errors.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, VisionError> {
+        let parse = |message: String| VisionError::Parse {
+            path: path.to_path_buf(),
+            message,
+        };
+        let file: BoardFile = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let [x, y, z] = file.base_from_board.xyz_mm;
+        let [roll, pitch, yaw] = file.base_from_board.rpy_deg.map(f64::to_radians);
+        let spec = Self {
+            squares_x: file.squares_x,
+            squares_y: file.squares_y,
+            square_length_m: file.square_length_m,
+            marker_length_m: file.marker_length_m,
+            dictionary: file.dictionary,
+            legacy: file.legacy,
+            base_from_board: Isometry3::from_parts(
+                Translation3::new(x * 1e-3, y * 1e-3, z * 1e-3),
+                UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+            ),
+        };
+        spec.validate().map_err(|e| parse(e.to_string()))?;
+        Ok(spec)
+    }
+
+    /// Reads a board TOML file.
+    pub fn load(path: &Path) -> Result<Self, VisionError> {
+        let text = std::fs::read_to_string(path).map_err(|source| VisionError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// The TOML description (round-trips through [`Self::from_toml_str`]).
+    pub fn to_toml(&self) -> Result<String, VisionError> {
+        let t = self.base_from_board.translation.vector * 1e3;
+        let (roll, pitch, yaw) = self.base_from_board.rotation.euler_angles();
+        let file = BoardFile {
+            squares_x: self.squares_x,
+            squares_y: self.squares_y,
+            square_length_m: self.square_length_m,
+            marker_length_m: self.marker_length_m,
+            dictionary: self.dictionary.clone(),
+            legacy: self.legacy,
+            base_from_board: PoseFile {
+                xyz_mm: [t.x, t.y, t.z],
+                rpy_deg: [roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees()],
+            },
+        };
+        toml::to_string(&file).map_err(|e| VisionError::EstimationFailed {
+            reason: format!("board to TOML: {e}"),
+        })
+    }
+
+    /// Checks the geometry and the dictionary, naming the offending key.
+    pub fn validate(&self) -> Result<(), VisionError> {
+        let bad = |key: &str, why: String| {
+            Err(VisionError::InvalidBoard {
+                key: key.to_string(),
+                reason: why,
+            })
+        };
+        if self.squares_x < 2 || self.squares_y < 2 {
+            return bad(
+                "squares_x/squares_y",
+                format!(
+                    "need ≥ 2 squares, got {}×{}",
+                    self.squares_x, self.squares_y
+                ),
+            );
+        }
+        if !(self.square_length_m.is_finite() && self.square_length_m > 0.0) {
+            return bad(
+                "square_length_m",
+                format!("must be > 0, got {}", self.square_length_m),
+            );
+        }
+        if !(self.marker_length_m.is_finite()
+            && self.marker_length_m > 0.0
+            && self.marker_length_m < self.square_length_m)
+        {
+            return bad(
+                "marker_length_m",
+                format!(
+                    "must be in (0, square_length_m), got {}",
+                    self.marker_length_m
+                ),
+            );
+        }
+        let dict = self.resolved_dictionary()?;
+        let needed = self.marker_count();
+        if dict.codes().len() < needed {
+            return bad(
+                "dictionary",
+                format!(
+                    "{} has {} markers, board needs {needed}",
+                    self.dictionary,
+                    dict.codes().len()
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// The calib-targets ArUco dictionary named by [`Self::dictionary`].
+    pub fn resolved_dictionary(&self) -> Result<Dictionary, VisionError> {
+        calib_targets::aruco::builtins::builtin_dictionary(&self.dictionary).ok_or_else(|| {
+            VisionError::InvalidBoard {
+                key: "dictionary".into(),
+                reason: format!(
+                    "unknown dictionary {:?} (expected e.g. DICT_4X4_50)",
+                    self.dictionary
+                ),
+            }
+        })
+    }
+
+    /// Whether square `(i, j)` carries a marker (white square) in this layout.
+    fn is_marker_square(&self, i: u32, j: u32) -> bool {
+        (i + j + self.parity_offset()) % 2 == 1
+    }
+
+    fn parity_offset(&self) -> u32 {
+        u32::from(self.legacy && self.squares_y.is_multiple_of(2))
+    }
+
+    /// Number of markers (white squares) on the board.
+    pub fn marker_count(&self) -> usize {
+        (0..self.squares_y)
+            .map(|j| self.markers_in_row_before(j, self.squares_x) as usize)
+            .sum()
+    }
+
+    fn markers_in_row_before(&self, j: u32, n: u32) -> u32 {
+        let first_marker_column = (1 + j + self.parity_offset()) % 2;
+        (n + 1 - first_marker_column) / 2
+    }
+
+    /// Marker id on square `(i, j)`, if it carries one (ids run row-major over white squares, as OpenCV).
+    pub fn marker_id_at(&self, i: u32, j: u32) -> Option<u32> {
+        if i >= self.squares_x || j >= self.squares_y || !self.is_marker_square(i, j) {
+            return None;
+        }
+        let before: u32 = (0..j)
+            .map(|row| self.markers_in_row_before(row, self.squares_x))
+            .sum();
+        Some(before + self.markers_in_row_before(j, i))
+    }
+
+    /// Board-frame position (metres, z = 0) of ChArUco corner `id`; `None` for an id not on the board.
+    pub fn corner_position(&self, id: u32) -> Option<Point3<f64>> {
+        let inner_x = self.squares_x.checked_sub(1)?;
+        if id >= inner_x * self.squares_y.checked_sub(1)? {
+            return None;
+        }
+        let s = self.square_length_m;
+        Some(Point3::new(
+            f64::from(id % inner_x + 1) * s,
+            f64::from(id / inner_x + 1) * s,
+            0.0,
+        ))
+    }
+
+    /// Width and height of the printed squares, metres.
+    pub fn size_m(&self) -> (f64, f64) {
+        (
+            f64::from(self.squares_x) * self.square_length_m,
+            f64::from(self.squares_y) * self.square_length_m,
+        )
+    }
+
+    /// A layout with the dictionary resolved once, for rendering many samples.
+    pub fn layout(&self) -> Result<BoardLayout<'_>, VisionError> {
+        self.validate()?;
+        Ok(BoardLayout {
+            spec: self,
+            dictionary: self.resolved_dictionary()?,
+        })
+    }
+}
+
+/// A validated board with its dictionary, answering intensity queries quickly.
+#[derive(Debug, Clone)]
+pub struct BoardLayout<'a> {
+    spec: &'a BoardSpec,
+    dictionary: Dictionary,
+}
+
+impl BoardLayout<'_> {
+    /// Printed intensity at a board-frame point (metres): 1 white, 0 black, `None` outside the squares.
+    pub fn intensity_at(&self, p_in_board: Point2<f64>) -> Option<f64> {
+        let spec = self.spec;
+        let s = spec.square_length_m;
+        let (w, h) = spec.size_m();
+        if !(p_in_board.x >= 0.0 && p_in_board.y >= 0.0 && p_in_board.x < w && p_in_board.y < h) {
+            return None;
+        }
+        let i = ((p_in_board.x / s).floor() as u32).min(spec.squares_x - 1);
+        let j = ((p_in_board.y / s).floor() as u32).min(spec.squares_y - 1);
+        let Some(id) = spec.marker_id_at(i, j) else {
+            return Some(0.0);
+        };
+        let m = spec.marker_length_m;
+        let offset = 0.5 * (s - m);
+        let (mx, my) = (
+            p_in_board.x - f64::from(i) * s - offset,
+            p_in_board.y - f64::from(j) * s - offset,
+        );
+        if mx < 0.0 || my < 0.0 || mx >= m || my >= m {
+            return Some(1.0);
+        }
+        let bits = self.dictionary.marker_size();
+        let cells = bits + 2 * MARKER_BORDER_BITS;
+        let cell = m / cells as f64;
+        let cx = ((mx / cell).floor() as usize).min(cells - 1);
+        let cy = ((my / cell).floor() as usize).min(cells - 1);
+        let inner = MARKER_BORDER_BITS..MARKER_BORDER_BITS + bits;
+        if !inner.contains(&cx) || !inner.contains(&cy) {
+            return Some(0.0);
+        }
+        let code = self.dictionary.codes().get(id as usize).copied()?;
+        let index = (cy - MARKER_BORDER_BITS) * bits + (cx - MARKER_BORDER_BITS);
+        // Codes store black = 1, row-major from the marker's top-left bit.
+        Some(if (code >> index) & 1 == 1 { 0.0 } else { 1.0 })
+    }
+}
+
+/// Printed intensity of the board at a board-frame point (metres): 1.0 white, 0.0 black, `None` outside the
+/// printed squares or for an invalid spec. For many samples use [`BoardSpec::layout`].
+pub fn board_intensity_at(spec: &BoardSpec, p_in_board: Point2<f64>) -> Option<f64> {
+    spec.layout().ok()?.intensity_at(p_in_board)
+}
+
+/// ChArUco corners found in one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardCorners {
+    /// ChArUco corner ids (OpenCV numbering).
+    pub ids: Vec<u32>,
+    /// Corner positions, pixels, OpenCV convention.
+    pub image_px: Vec<Point2<f64>>,
+    /// The same corners in the board frame, metres.
+    pub object_points: Vec<Point3<f64>>,
+}
+
+/// The table board's pose in one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardPose {
+    /// The robot base in the camera frame: `camera_from_board · board_from_base`.
+    pub camera_from_base: Isometry3<f64>,
+    /// The board in the camera frame (the PnP result).
+    pub camera_from_board: Isometry3<f64>,
+    /// Covariance of `(δt [m], δω [rad])` of `camera_from_base`, with `t ← t + δt`, `R ← exp(δω)·R` (camera frame).
+    pub covariance: Matrix6<f64>,
+    /// RMS corner reprojection error, pixels.
+    pub rms_px: f64,
+    /// Corners used.
+    pub n_corners: usize,
+    /// The corners used.
+    pub corners: BoardCorners,
+}
+
+/// Why a frame gave no board pose (a result, not an error).
+#[derive(Debug, Clone, PartialEq)]
+pub enum BoardRejection {
+    /// The detector found no board.
+    NotFound {
+        /// The detector's reason.
+        reason: String,
+    },
+    /// Too few corners for a reliable pose (e.g. the arm hides most of the board).
+    TooFewCorners {
+        /// [`MIN_BOARD_CORNERS`].
+        needed: usize,
+        /// Corners found.
+        got: usize,
+    },
+    /// PnP failed on the corners.
+    PoseFailed {
+        /// Why.
+        reason: String,
+    },
+    /// The corners do not fit one rigid board pose.
+    HighResidual {
+        /// RMS reprojection error, pixels.
+        rms_px: f64,
+        /// [`MAX_BOARD_RMS_PX`].
+        max_px: f64,
+    },
+}
+
+/// The board in one frame: its pose, or why there is none.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BoardDetection {
+    /// A pose was estimated.
+    Found(Box<BoardPose>),
+    /// No usable pose.
+    Rejected(BoardRejection),
+}
+
+/// Sub-pixel localisation of the chessboard corners.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CornerRefiner {
+    /// calib-targets' default: centre of mass of the ChESS response (0.26 px RMS on the rendered test board).
+    CenterOfMass,
+    /// Quadratic saddle-point fit on the image (0.05 px RMS on the rendered test board).
+    #[default]
+    SaddlePoint,
+}
+
+fn charuco_params(spec: &BoardSpec, refiner: CornerRefiner) -> Result<CharucoParams, VisionError> {
+    spec.validate()?;
+    if spec.parity_offset() != 0 {
+        return Err(VisionError::InvalidBoard {
+            key: "legacy".into(),
+            reason: "the legacy layout with an even squares_y cannot be detected (calib-targets supports the current layout)".into(),
+        });
+    }
+    let board = CharucoBoardSpec::new(
+        spec.squares_y,
+        spec.squares_x,
+        (spec.square_length_m * 1e3) as f32,
+        (spec.marker_length_m / spec.square_length_m) as f32,
+        spec.resolved_dictionary()?,
+    );
+    let mut params = CharucoParams::for_board(board);
+    if refiner == CornerRefiner::SaddlePoint {
+        params.chess = params
+            .chess
+            .with_refiner(calib_targets::detect::ImageRefiner::saddle_point());
+    }
+    Ok(params)
+}
+
+/// Detects the ChArUco corners of `spec` in a grayscale image (pixels in the OpenCV convention) with the
+/// default [`CornerRefiner`]. `Err` only for an unusable spec; a missing board is `Ok(Err(rejection))`.
+pub fn detect_corners(
+    spec: &BoardSpec,
+    image: &GrayImage,
+) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
+    detect_corners_with(spec, image, CornerRefiner::default())
+}
+
+/// [`detect_corners`] with a chosen sub-pixel refiner.
+pub fn detect_corners_with(
+    spec: &BoardSpec,
+    image: &GrayImage,
+    refiner: CornerRefiner,
+) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
+    let params = charuco_params(spec, refiner)?;
+    let detection = match calib_targets::detect::detect_charuco(image, &params) {
+        Ok(d) => d,
+        Err(e) => {
+            return Ok(Err(BoardRejection::NotFound {
+                reason: e.to_string(),
+            }));
+        }
+    };
+    let mut corners = BoardCorners {
+        ids: Vec::new(),
+        image_px: Vec::new(),
+        object_points: Vec::new(),
+    };
+    for c in &detection.corners {
+        let Some(object) = spec.corner_position(c.id) else {
+            continue;
+        };
+        corners.ids.push(c.id);
+        corners.image_px.push(Point2::new(
+            f64::from(c.position.x) + CALIB_TARGETS_TO_OPENCV_PX,
+            f64::from(c.position.y) + CALIB_TARGETS_TO_OPENCV_PX,
+        ));
+        corners.object_points.push(object);
+    }
+    Ok(Ok(corners))
+}
+
+/// Detects the board and estimates `camera_from_base`. Partial views (the arm in front) are fine
+/// as long as [`MIN_BOARD_CORNERS`] corners remain.
+pub fn detect_board(
+    spec: &BoardSpec,
+    camera: &CameraModel,
+    image: &GrayImage,
+) -> Result<BoardDetection, VisionError> {
+    camera.validate()?;
+    let corners = match detect_corners(spec, image)? {
+        Ok(c) => c,
+        Err(rejection) => return Ok(BoardDetection::Rejected(rejection)),
+    };
+    Ok(board_pose_from_corners(spec, camera, corners))
+}
+
+/// PnP on detected corners, then `camera_from_base = camera_from_board · board_from_base`.
+pub fn board_pose_from_corners(
+    spec: &BoardSpec,
+    camera: &CameraModel,
+    corners: BoardCorners,
+) -> BoardDetection {
+    let n = corners.ids.len();
+    if n < MIN_BOARD_CORNERS {
+        return BoardDetection::Rejected(BoardRejection::TooFewCorners {
+            needed: MIN_BOARD_CORNERS,
+            got: n,
+        });
+    }
+    let sol = match solve_pnp(camera, &corners.object_points, &corners.image_px, None) {
+        Ok(s) => s,
+        Err(e) => {
+            return BoardDetection::Rejected(BoardRejection::PoseFailed {
+                reason: e.to_string(),
+            });
+        }
+    };
+    if sol.rms_px > MAX_BOARD_RMS_PX {
+        return BoardDetection::Rejected(BoardRejection::HighResidual {
+            rms_px: sol.rms_px,
+            max_px: MAX_BOARD_RMS_PX,
+        });
+    }
+    let camera_from_board = sol.camera_from_object;
+    let board_from_base = spec.base_from_board.inverse();
+    let camera_from_base = camera_from_board * board_from_base;
+    // t_cb' = t_cb + δt, R_cb' = exp(δω)R_cb ⇒ t' ≈ t + δt − [R_cb·t_bb]×δω, R' = exp(δω)R.
+    let lever: Vector3<f64> = camera_from_board.rotation * board_from_base.translation.vector;
+    let mut a = Matrix6::identity();
+    a.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-lever.cross_matrix()));
+    let covariance = a * sol.covariance * a.transpose();
+    BoardDetection::Found(Box::new(BoardPose {
+        camera_from_base,
+        camera_from_board,
+        covariance,
+        rms_px: sol.rms_px,
+        n_corners: n,
+        corners,
+    }))
+}
+
+/// A printable SVG of the board at true scale (millimetres), with the robot base origin and axes marked
+/// (projected onto the board plane). Print at 100 % and check the scale bar.
+pub fn board_svg(spec: &BoardSpec) -> Result<String, VisionError> {
+    let layout = spec.layout()?;
+    let (w_m, h_m) = spec.size_m();
+    let (w, h) = (w_m * 1e3, h_m * 1e3);
+    let board_from_base = spec.base_from_board.inverse();
+    let base = board_from_base * Point3::origin();
+    let axis = |v: Vector3<f64>| board_from_base * Point3::from(v * 0.03);
+    let (bx, by) = (base.x * 1e3, base.y * 1e3);
+    let min_x = (-SVG_MARGIN_MM).min(bx - 2.0 * SVG_MARGIN_MM);
+    let min_y = (-SVG_MARGIN_MM).min(by - 2.0 * SVG_MARGIN_MM);
+    let max_x = (w + SVG_MARGIN_MM).max(bx + 2.0 * SVG_MARGIN_MM);
+    let max_y = (h + 2.0 * SVG_MARGIN_MM).max(by + 2.0 * SVG_MARGIN_MM);
+    let (vw, vh) = (max_x - min_x, max_y - min_y);
+    let mut svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{vw:.3}mm\" height=\"{vh:.3}mm\" viewBox=\"{min_x:.3} {min_y:.3} {vw:.3} {vh:.3}\">\n\
+         <rect x=\"{min_x:.3}\" y=\"{min_y:.3}\" width=\"{vw:.3}\" height=\"{vh:.3}\" fill=\"white\"/>\n"
+    );
+    // Sample each marker cell / square at its centre; the layout is piecewise constant on this grid.
+    let s = spec.square_length_m;
+    let bits = layout.dictionary.marker_size() + 2 * MARKER_BORDER_BITS;
+    let cell = spec.marker_length_m / bits as f64;
+    let offset = 0.5 * (s - spec.marker_length_m);
+    for j in 0..spec.squares_y {
+        for i in 0..spec.squares_x {
+            let (x0, y0) = (f64::from(i) * s, f64::from(j) * s);
+            if spec.marker_id_at(i, j).is_none() {
+                svg.push_str(&rect_mm(x0, y0, s, s));
+                continue;
+            }
+            for cy in 0..bits {
+                for cx in 0..bits {
+                    let (x, y) = (
+                        x0 + offset + cx as f64 * cell,
+                        y0 + offset + cy as f64 * cell,
+                    );
+                    if layout.intensity_at(Point2::new(x + 0.5 * cell, y + 0.5 * cell)) == Some(0.0)
+                    {
+                        svg.push_str(&rect_mm(x, y, cell, cell));
+                    }
+                }
+            }
+        }
+    }
+    let (ax, ay) = (axis(Vector3::x()), axis(Vector3::y()));
+    svg.push_str(&format!(
+        "<g stroke=\"red\" stroke-width=\"0.5\" fill=\"none\">\n<circle cx=\"{bx:.3}\" cy=\"{by:.3}\" r=\"4\"/>\n\
+         <line x1=\"{bx:.3}\" y1=\"{by:.3}\" x2=\"{:.3}\" y2=\"{:.3}\"/>\n<line x1=\"{bx:.3}\" y1=\"{by:.3}\" x2=\"{:.3}\" y2=\"{:.3}\" stroke-dasharray=\"1,1\"/>\n</g>\n\
+         <text x=\"{:.3}\" y=\"{:.3}\" font-size=\"3\" fill=\"red\">robot base (solid: x, dashed: y)</text>\n",
+        ax.x * 1e3, ax.y * 1e3, ay.x * 1e3, ay.y * 1e3, bx + 5.0, by - 5.0
+    ));
+    svg.push_str(&format!(
+        "<text x=\"0\" y=\"{:.3}\" font-size=\"3\">{}x{} squares of {:.3} mm, markers {:.3} mm, {}{}; scale bar 50 mm:</text>\n\
+         <line x1=\"0\" y1=\"{:.3}\" x2=\"50\" y2=\"{:.3}\" stroke=\"black\" stroke-width=\"0.5\"/>\n</svg>\n",
+        h + 5.0, spec.squares_x, spec.squares_y, s * 1e3, spec.marker_length_m * 1e3, spec.dictionary,
+        if spec.legacy { " legacy" } else { "" }, h + 8.0, h + 8.0
+    ));
+    Ok(svg)
+}
+
+fn rect_mm(x_m: f64, y_m: f64, w_m: f64, h_m: f64) -> String {
+    format!(
+        "<rect x=\"{:.4}\" y=\"{:.4}\" width=\"{:.4}\" height=\"{:.4}\" fill=\"black\"/>\n",
+        x_m * 1e3,
+        y_m * 1e3,
+        w_m * 1e3,
+        h_m * 1e3
+    )
+}
+
+/// Renders the board as seen by `camera` at `camera_from_board` (ray casting, `supersample`² samples per pixel,
+/// `background` outside the printed squares). For tests, benches and demos; not a photometric renderer.
+pub fn render_board(
+    spec: &BoardSpec,
+    camera: &CameraModel,
+    camera_from_board: &Isometry3<f64>,
+    supersample: u32,
+    background: f64,
+) -> Result<GrayImage, VisionError> {
+    camera.validate()?;
+    let layout = spec.layout()?;
+    let n = supersample.max(1);
+    let board_from_camera = camera_from_board.inverse();
+    let origin = board_from_camera.translation.vector;
+    let mut img = GrayImage::new(camera.width_px, camera.height_px);
+    for (u, v, pixel) in img.enumerate_pixels_mut() {
+        let mut sum = 0.0;
+        for sy in 0..n {
+            for sx in 0..n {
+                let px = Point2::new(
+                    f64::from(u) + (f64::from(sx) + 0.5) / f64::from(n) - 0.5,
+                    f64::from(v) + (f64::from(sy) + 0.5) / f64::from(n) - 0.5,
+                );
+                let d = board_from_camera.rotation * camera.unproject(&px);
+                let t = -origin.z / d.z;
+                sum += if d.z.abs() > f64::EPSILON && t > 0.0 {
+                    let p = origin + d * t;
+                    layout
+                        .intensity_at(Point2::new(p.x, p.y))
+                        .unwrap_or(background)
+                } else {
+                    background
+                };
+            }
+        }
+        let mean = sum / f64::from(n * n);
+        pixel.0 = [(mean * 255.0).round().clamp(0.0, 255.0) as u8];
+    }
+    Ok(img)
+}

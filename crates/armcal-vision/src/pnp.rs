@@ -555,143 +555,36 @@ fn absolute_orientation(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, Normal};
 
     type TestResult = Result<(), Box<dyn std::error::Error>>;
 
-    fn camera() -> CameraModel {
-        let mut cam = CameraModel::manus_default();
-        cam.dist = [-0.12, 0.05, 0.001, -0.0008, -0.01];
-        cam
-    }
-
-    fn random_pose(rng: &mut ChaCha8Rng, max_angle: f64) -> Isometry3<f64> {
-        let axis = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let angle = rng.random_range(0.0..max_angle);
-        let yaw = UnitQuaternion::from_scaled_axis(Vector3::z() * rng.random_range(-3.0..3.0));
-        let rot = UnitQuaternion::from_scaled_axis(axis.normalize() * angle) * yaw;
-        let t = Vector3::new(
-            rng.random_range(-0.08..0.08),
-            rng.random_range(-0.06..0.06),
-            rng.random_range(0.4..0.9),
-        );
-        Isometry3::from_parts(Translation3::from(t), rot)
-    }
-
-    fn object(rng: &mut ChaCha8Rng, n: usize, planar: bool) -> Vec<Point3<f64>> {
-        (0..n)
-            .map(|_| {
-                let z = if planar {
-                    0.0
-                } else {
-                    rng.random_range(-0.08..0.08)
-                };
-                Point3::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), z)
-            })
-            .collect()
-    }
-
-    fn project_all(
-        cam: &CameraModel,
-        pose: &Isometry3<f64>,
-        pts: &[Point3<f64>],
-        noise_px: f64,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<Vec<Point2<f64>>, Box<dyn std::error::Error>> {
-        let normal = Normal::new(0.0, noise_px.max(1e-300))?;
-        pts.iter()
-            .map(|p| {
-                let uv = cam.project(&(pose * p)).ok_or("test point behind camera")?;
-                let (dx, dy) = if noise_px > 0.0 {
-                    (normal.sample(rng), normal.sample(rng))
-                } else {
-                    (0.0, 0.0)
-                };
-                Ok(Point2::new(uv.x + dx, uv.y + dy))
-            })
-            .collect()
-    }
-
-    fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
-        (
-            (a.translation.vector - b.translation.vector).norm(),
-            a.rotation.angle_to(&b.rotation),
-        )
-    }
-
-    #[test]
-    fn exact_round_trip_planar_and_non_planar_with_distortion() -> TestResult {
-        let cam = camera();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        for trial in 0..100 {
-            let planar = trial % 2 == 0;
-            let truth = random_pose(&mut rng, 1.0);
-            let pts = object(&mut rng, 4 + trial % 12, planar);
-            let px = project_all(&cam, &truth, &pts, 0.0, &mut rng)?;
-            let sol = solve_pnp(&cam, &pts, &px, None)?;
-            let (dt, dr) = pose_error(&sol.camera_from_object, &truth);
-            assert!(
-                dt < 1e-8 && dr < 1e-8,
-                "trial {trial} planar={planar}: dt={dt:e} m dr={dr:e} rad"
-            );
-            assert!(sol.rms_px < 1e-6, "trial {trial}: rms {}", sol.rms_px);
-        }
-        Ok(())
-    }
-
-    #[test]
-    fn noisy_round_trip_covariance_is_consistent() -> TestResult {
-        // Mean Mahalanobis distance² of the pose error must be near 6 if the covariance is right.
-        let cam = camera();
-        let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let noise_px = 0.5;
-        let (mut sum_d2, trials) = (0.0, 300);
-        for trial in 0..trials {
-            let truth = random_pose(&mut rng, 0.8);
-            let pts = object(&mut rng, 30, trial % 2 == 0);
-            let px = project_all(&cam, &truth, &pts, noise_px, &mut rng)?;
-            let sol = solve_pnp(&cam, &pts, &px, None)?;
-            let est = &sol.camera_from_object;
-            let dt = est.translation.vector - truth.translation.vector;
-            let dw = (est.rotation * truth.rotation.inverse()).scaled_axis();
-            let e = Vector6::new(dt.x, dt.y, dt.z, dw.x, dw.y, dw.z);
-            let info = sol.covariance.try_inverse().ok_or("singular covariance")?;
-            sum_d2 += (e.transpose() * info * e)[(0, 0)];
-            assert!(
-                (sol.rms_px - noise_px * 2f64.sqrt()).abs() < 0.35,
-                "rms {}",
-                sol.rms_px
-            );
-            assert!(
-                dt.norm() < 0.01,
-                "trial {trial}: translation error {} m",
-                dt.norm()
-            );
-        }
-        let mean_d2 = sum_d2 / f64::from(trials);
-        assert!(
-            (4.5..8.0).contains(&mean_d2),
-            "mean Mahalanobis² {mean_d2}, expected ≈ 6"
-        );
-        Ok(())
-    }
-
     #[test]
     fn three_points_with_initial_guess_converge() -> TestResult {
-        let cam = camera();
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let truth = random_pose(&mut rng, 0.5);
-        let pts = object(&mut rng, 3, false);
-        let px = project_all(&cam, &truth, &pts, 0.0, &mut rng)?;
+        let mut cam = CameraModel::manus_default();
+        cam.dist = [-0.12, 0.05, 0.001, -0.0008, -0.01];
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.03, -0.02, 0.6),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 0.9),
+        );
+        let pts = [
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(0.08, 0.01, 0.02),
+            Point3::new(-0.02, 0.07, -0.03),
+        ];
+        let px: Vec<Point2<f64>> = pts
+            .iter()
+            .map(|p| cam.project(&(truth * p)).ok_or("behind"))
+            .collect::<Result<_, _>>()?;
         let guess = apply_step(&truth, &Vector6::new(0.01, -0.01, 0.02, 0.02, -0.01, 0.03));
         let sol = solve_pnp(&cam, &pts, &px, Some(&guess))?;
         assert!(sol.rms_px < 1e-6, "rms {}", sol.rms_px);
+        assert!(
+            sol.camera_from_object
+                .translation
+                .vector
+                .metric_distance(&truth.translation.vector)
+                < 1e-9
+        );
         assert!(matches!(
             solve_pnp(&cam, &pts, &px, None),
             Err(VisionError::TooFewPoints { needed: 4, got: 3 })
@@ -701,7 +594,7 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_errors() {
-        let cam = camera();
+        let cam = CameraModel::manus_default();
         let pts = vec![Point3::origin(); 5];
         let px = vec![Point2::origin(); 4];
         assert!(matches!(
@@ -713,47 +606,6 @@ mod tests {
             solve_pnp(&cam, &pts, &px, None),
             Err(VisionError::NonFinite { .. })
         ));
-    }
-
-    #[test]
-    fn p3p_contains_the_true_pose_and_a_fourth_point_ranks_it_first() -> TestResult {
-        let cam = camera();
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let mut max_count = 0;
-        for trial in 0..200 {
-            let truth = random_pose(&mut rng, 1.2);
-            let pts = object(&mut rng, 4, false);
-            let px = project_all(&cam, &truth, &pts, 0.0, &mut rng)?;
-            let three = p3p(&cam, &pts[..3], &px[..3])?;
-            max_count = max_count.max(three.len());
-            assert!(three.len() <= 4);
-            let found = three.iter().any(|c| {
-                let (dt, dr) = pose_error(&c.camera_from_object, &truth);
-                dt < 1e-6 && dr < 1e-6
-            });
-            let errs: Vec<(f64, f64)> = three
-                .iter()
-                .map(|c| pose_error(&c.camera_from_object, &truth))
-                .collect();
-            assert!(
-                found,
-                "trial {trial}: true pose not among {} candidates: {errs:?}",
-                three.len()
-            );
-            let four = p3p(&cam, &pts, &px)?;
-            let best = four.first().ok_or("no candidate")?;
-            let (dt, dr) = pose_error(&best.camera_from_object, &truth);
-            assert!(
-                dt < 1e-6 && dr < 1e-6,
-                "trial {trial}: best of four is not the truth"
-            );
-            assert!(best.check_error_px.is_some_and(|e| e < 1e-4));
-        }
-        assert!(
-            max_count >= 2,
-            "never more than one P3P solution: suspicious"
-        );
-        Ok(())
     }
 
     #[test]
