@@ -1,1 +1,632 @@
-//! (to be written)
+//! Camera intrinsics files of other tools: OpenCV FileStorage YAML (`%YAML:1.0`, `!!opencv-matrix`) and XML,
+//! with either key layout (`camera_matrix`/`distortion_coefficients` or `cameraMatrix`/`dist_coeffs`), the Manus
+//! platform's `intrinsic`/`distortion` keys, and ROS `camera_info` YAML (`camera_matrix: {rows, cols, data}`).
+//!
+//! A small hand parser reads the YAML subset these tools write (block maps, block and flow sequences that may span
+//! lines, OpenCV's `%YAML:1.0` header and `!!` tags, which general YAML parsers reject or need patching for) and
+//! the flat XML of OpenCV FileStorage. Errors name the file and the line or key.
+
+use std::path::Path;
+
+use crate::camera::CameraModel;
+use crate::error::VisionError;
+
+/// Skew or last-row entries of a camera matrix larger than this are not a pinhole camera matrix.
+const MATRIX_TOLERANCE: f64 = 1e-9;
+
+/// A parsed document: the shape shared by the YAML and XML readers.
+#[derive(Debug, Clone, PartialEq)]
+enum Node {
+    Scalar(String, usize),
+    Seq(Vec<Node>, usize),
+    Map(Vec<(String, Node)>, usize),
+}
+
+impl Node {
+    fn line(&self) -> usize {
+        match self {
+            Node::Scalar(_, l) | Node::Seq(_, l) | Node::Map(_, l) => *l,
+        }
+    }
+
+    fn get(&self, key: &str) -> Option<&Node> {
+        match self {
+            Node::Map(entries, _) => entries.iter().find(|(k, _)| k == key).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+
+    /// All numbers of a node: a scalar (possibly several whitespace-separated numbers, as in XML),
+    /// a sequence (nested sequences flattened) or an OpenCV/ROS matrix map (its `data`).
+    fn numbers(&self, key: &str) -> Result<Vec<f64>, String> {
+        match self {
+            Node::Scalar(s, line) => s
+                .split(|c: char| c.is_whitespace() || c == ',')
+                .filter(|t| !t.is_empty())
+                .map(|t| {
+                    t.parse::<f64>()
+                        .map_err(|_| format!("line {line}: key `{key}`: `{t}` is not a number"))
+                })
+                .collect(),
+            Node::Seq(items, _) => {
+                let mut out = Vec::new();
+                for item in items {
+                    out.extend(item.numbers(key)?);
+                }
+                Ok(out)
+            }
+            Node::Map(_, line) => {
+                let data = self
+                    .get("data")
+                    .ok_or_else(|| format!("line {line}: key `{key}`: matrix without `data`"))?;
+                let values = data.numbers(key)?;
+                if let (Some(rows), Some(cols)) = (self.get("rows"), self.get("cols")) {
+                    let (r, c) = (rows.numbers(key)?, cols.numbers(key)?);
+                    let expected =
+                        r.first().copied().unwrap_or(0.0) * c.first().copied().unwrap_or(0.0);
+                    if (expected - values.len() as f64).abs() > 0.5 {
+                        return Err(format!(
+                            "line {}: key `{key}`: rows×cols = {expected} but data has {} values",
+                            data.line(),
+                            values.len()
+                        ));
+                    }
+                }
+                Ok(values)
+            }
+        }
+    }
+
+    fn text(&self) -> Option<&str> {
+        match self {
+            Node::Scalar(s, _) => Some(s.as_str()),
+            _ => None,
+        }
+    }
+}
+
+struct Line {
+    indent: usize,
+    text: String,
+    number: usize,
+}
+
+/// Lines without comments, directives and document markers; flow sequences joined onto one line.
+fn yaml_lines(text: &str) -> Result<Vec<Line>, String> {
+    let mut out: Vec<Line> = Vec::new();
+    let mut open_brackets = 0_i32;
+    for (i, raw) in text.lines().enumerate() {
+        let number = i + 1;
+        let without_comment = strip_comment(raw);
+        let trimmed = without_comment.trim_end();
+        if open_brackets > 0 {
+            if let Some(last) = out.last_mut() {
+                last.text.push(' ');
+                last.text.push_str(trimmed.trim_start());
+            }
+        } else {
+            let content = trimmed.trim_start();
+            if content.is_empty()
+                || content.starts_with('%')
+                || content == "---"
+                || content == "..."
+            {
+                continue;
+            }
+            if raw.starts_with('\t') {
+                return Err(format!(
+                    "line {number}: tabs are not allowed for indentation"
+                ));
+            }
+            out.push(Line {
+                indent: trimmed.len() - content.len(),
+                text: content.to_string(),
+                number,
+            });
+        }
+        open_brackets +=
+            trimmed.matches(['[', '{']).count() as i32 - trimmed.matches([']', '}']).count() as i32;
+        if open_brackets < 0 {
+            return Err(format!("line {number}: unbalanced `]`"));
+        }
+    }
+    if open_brackets > 0 {
+        return Err("unterminated `[` at the end of the file".into());
+    }
+    Ok(out)
+}
+
+fn strip_comment(line: &str) -> &str {
+    let mut in_quote = None;
+    let mut prev_space = true;
+    for (i, c) in line.char_indices() {
+        match (c, in_quote) {
+            ('"' | '\'', None) => in_quote = Some(c),
+            (q, Some(open)) if q == open => in_quote = None,
+            ('#', None) if prev_space => return &line[..i],
+            _ => {}
+        }
+        prev_space = c.is_whitespace();
+    }
+    line
+}
+
+fn parse_yaml(text: &str) -> Result<Node, String> {
+    let lines = yaml_lines(text)?;
+    let mut pos = 0;
+    let root = if lines.is_empty() {
+        Node::Map(Vec::new(), 1)
+    } else {
+        parse_block(&lines, &mut pos, lines[0].indent)?
+    };
+    if let Some(extra) = lines.get(pos) {
+        return Err(format!(
+            "line {}: unexpected content `{}`",
+            extra.number, extra.text
+        ));
+    }
+    Ok(root)
+}
+
+fn parse_block(lines: &[Line], pos: &mut usize, indent: usize) -> Result<Node, String> {
+    let first_line = lines.get(*pos).map_or(0, |l| l.number);
+    if lines.get(*pos).is_some_and(|l| is_seq_item(&l.text)) {
+        let mut items = Vec::new();
+        while let Some(line) = lines
+            .get(*pos)
+            .filter(|l| l.indent == indent && is_seq_item(&l.text))
+        {
+            let rest = line.text[1..].trim_start().to_string();
+            let number = line.number;
+            *pos += 1;
+            if rest.is_empty() {
+                let child_indent = lines.get(*pos).map_or(indent + 1, |l| l.indent);
+                if child_indent <= indent {
+                    return Err(format!("line {number}: empty sequence item"));
+                }
+                items.push(parse_block(lines, pos, child_indent)?);
+            } else {
+                items.push(parse_inline(&rest, number)?);
+            }
+        }
+        return Ok(Node::Seq(items, first_line));
+    }
+    let mut entries = Vec::new();
+    while let Some(line) = lines.get(*pos) {
+        if line.indent < indent || (line.indent == indent && is_seq_item(&line.text)) {
+            break;
+        }
+        if line.indent > indent {
+            return Err(format!("line {}: unexpected indentation", line.number));
+        }
+        let (key, value) = split_key(&line.text)
+            .ok_or_else(|| format!("line {}: expected `key: value`", line.number))?;
+        let number = line.number;
+        *pos += 1;
+        let value = strip_tag(value);
+        let node = if value.is_empty() {
+            match lines.get(*pos) {
+                Some(next) if next.indent > indent => parse_block(lines, pos, next.indent)?,
+                Some(next) if next.indent == indent && is_seq_item(&next.text) => {
+                    parse_block(lines, pos, indent)?
+                }
+                _ => Node::Scalar(String::new(), number),
+            }
+        } else {
+            parse_inline(value, number)?
+        };
+        entries.push((key.to_string(), node));
+    }
+    Ok(Node::Map(entries, first_line))
+}
+
+fn is_seq_item(text: &str) -> bool {
+    text == "-" || text.starts_with("- ")
+}
+
+fn split_key(text: &str) -> Option<(&str, &str)> {
+    let (key, rest) = if let Some(quoted) = text.strip_prefix('"') {
+        let end = quoted.find('"')?;
+        (&quoted[..end], quoted[end + 1..].strip_prefix(':')?)
+    } else {
+        let i = text
+            .find(": ")
+            .or_else(|| text.ends_with(':').then(|| text.len() - 1))?;
+        (text[..i].trim_end(), &text[i + 1..])
+    };
+    Some((key, rest.trim()))
+}
+
+/// Drops a leading `!!opencv-matrix` (or any `!tag`).
+fn strip_tag(value: &str) -> &str {
+    if value.starts_with('!') {
+        value
+            .find(char::is_whitespace)
+            .map_or("", |i| value[i..].trim_start())
+    } else {
+        value
+    }
+}
+
+/// A scalar, a flow sequence `[a, [b, c]]` or a flow map `{k: v, ...}` on one (joined) line.
+fn parse_inline(text: &str, line: usize) -> Result<Node, String> {
+    let text = strip_tag(text.trim());
+    let inner = |open: char, close: char| {
+        text.strip_prefix(open)
+            .and_then(|t| t.strip_suffix(close))
+            .ok_or_else(|| format!("line {line}: unterminated `{open}`"))
+    };
+    if text.starts_with('[') {
+        let items = split_top_level(inner('[', ']')?);
+        let nodes = items
+            .iter()
+            .map(|s| parse_inline(s, line))
+            .collect::<Result<_, _>>()?;
+        Ok(Node::Seq(nodes, line))
+    } else if text.starts_with('{') {
+        let mut entries = Vec::new();
+        for item in split_top_level(inner('{', '}')?) {
+            let (k, v) = item
+                .split_once(':')
+                .ok_or_else(|| format!("line {line}: expected `key: value` in `{{...}}`"))?;
+            entries.push((k.trim().to_string(), parse_inline(v, line)?));
+        }
+        Ok(Node::Map(entries, line))
+    } else {
+        let unquoted = text.trim_matches(|c| c == '"' || c == '\'');
+        Ok(Node::Scalar(unquoted.to_string(), line))
+    }
+}
+
+fn split_top_level(text: &str) -> Vec<String> {
+    let (mut out, mut depth, mut current) = (Vec::new(), 0_i32, String::new());
+    for c in text.chars() {
+        match c {
+            '[' | '{' => depth += 1,
+            ']' | '}' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(std::mem::take(&mut current));
+                continue;
+            }
+            _ => {}
+        }
+        current.push(c);
+    }
+    out.push(current);
+    out.into_iter()
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect()
+}
+
+/// An XML element being read: name, children, text, start line.
+type OpenElement = (String, Vec<(String, Node)>, String, usize);
+
+/// OpenCV FileStorage XML: nested elements become maps, leaf text becomes scalars.
+fn parse_xml(text: &str) -> Result<Node, String> {
+    let line_at = |offset: usize| text[..offset].matches('\n').count() + 1;
+    let mut stack: Vec<OpenElement> = vec![("".into(), Vec::new(), String::new(), 1)];
+    let mut rest = 0;
+    while let Some(open) = text[rest..].find('<').map(|i| i + rest) {
+        if let Some(top) = stack.last_mut() {
+            top.2.push_str(&text[rest..open]);
+        }
+        let (end_marker, skip) = if text[open..].starts_with("<!--") {
+            ("-->", true)
+        } else if text[open..].starts_with("<?") || text[open..].starts_with("<!") {
+            (">", true)
+        } else {
+            (">", false)
+        };
+        let close = text[open..]
+            .find(end_marker)
+            .map(|i| i + open)
+            .ok_or_else(|| format!("line {}: unterminated tag", line_at(open)))?;
+        rest = close + end_marker.len();
+        if skip {
+            continue;
+        }
+        let tag = &text[open + 1..close];
+        let line = line_at(open);
+        if let Some(name) = tag.strip_prefix('/') {
+            let (open_name, children, body, start) = stack
+                .pop()
+                .ok_or_else(|| format!("line {line}: stray `</{name}>`"))?;
+            if open_name != name.trim() {
+                return Err(format!(
+                    "line {line}: `</{}>` closes `<{open_name}>`",
+                    name.trim()
+                ));
+            }
+            let node = if children.is_empty() {
+                Node::Scalar(body.trim().to_string(), start)
+            } else {
+                Node::Map(children, start)
+            };
+            let parent = stack
+                .last_mut()
+                .ok_or_else(|| format!("line {line}: unbalanced `</{name}>`"))?;
+            parent.1.push((open_name, node));
+        } else {
+            let self_closing = tag.ends_with('/');
+            let name = tag
+                .trim_end_matches('/')
+                .split_whitespace()
+                .next()
+                .unwrap_or("")
+                .to_string();
+            if self_closing {
+                if let Some(top) = stack.last_mut() {
+                    top.1.push((name, Node::Scalar(String::new(), line)));
+                }
+            } else {
+                stack.push((name, Vec::new(), String::new(), line));
+            }
+        }
+    }
+    let (_, mut children, _, _) = match stack.pop() {
+        Some(root) if stack.is_empty() => root,
+        _ => return Err("unclosed XML element at the end of the file".into()),
+    };
+    // Unwrap the document element (`<opencv_storage>`).
+    match children.len() {
+        1 => Ok(children.remove(0).1),
+        _ => Err("expected one root element".into()),
+    }
+}
+
+/// Reads intrinsics from an OpenCV YAML/XML, Manus or ROS `camera_info` file. The image size comes from the file
+/// (`image_width`/`image_height`, `width`/`height` or `image_size`) or else from `default_size`.
+pub fn load_intrinsics(
+    path: &Path,
+    default_size: Option<(u32, u32)>,
+) -> Result<CameraModel, VisionError> {
+    let text = std::fs::read_to_string(path).map_err(|source| VisionError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_intrinsics(&text, default_size).map_err(|message| VisionError::Parse {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+/// [`load_intrinsics`] on file content; the error is a message naming the line or key.
+pub fn parse_intrinsics(
+    text: &str,
+    default_size: Option<(u32, u32)>,
+) -> Result<CameraModel, String> {
+    let root = if text.trim_start().starts_with('<') {
+        parse_xml(text)?
+    } else {
+        parse_yaml(text)?
+    };
+    let find = |keys: &[&'static str]| find_key(&root, keys);
+    let (k_key, k_node) = find(&["camera_matrix", "cameraMatrix", "intrinsic", "K"])
+        .ok_or("missing key `camera_matrix` (or `cameraMatrix`, `intrinsic`, `K`)")?;
+    let k = k_node.numbers(k_key)?;
+    if k.len() != 9 {
+        return Err(format!(
+            "line {}: key `{k_key}`: expected 9 values, got {}",
+            k_node.line(),
+            k.len()
+        ));
+    }
+    if k[1].abs() > MATRIX_TOLERANCE
+        || k[3].abs() > MATRIX_TOLERANCE
+        || k[6].abs() > MATRIX_TOLERANCE
+        || k[7].abs() > MATRIX_TOLERANCE
+        || (k[8] - 1.0).abs() > MATRIX_TOLERANCE
+    {
+        return Err(format!(
+            "line {}: key `{k_key}`: not a pinhole matrix [fx 0 cx; 0 fy cy; 0 0 1]: {k:?}",
+            k_node.line()
+        ));
+    }
+    let mut dist = [0.0; 5];
+    if let Some((d_key, d_node)) = find(&[
+        "distortion_coefficients",
+        "dist_coeffs",
+        "distCoeffs",
+        "distortion_coeffs",
+        "distortion",
+        "D",
+    ]) {
+        let d = d_node.numbers(d_key)?;
+        if !matches!(d.len(), 0 | 4 | 5 | 8 | 12 | 14) {
+            return Err(format!(
+                "line {}: key `{d_key}`: {} coefficients (expected 4, 5, 8, 12 or 14)",
+                d_node.line(),
+                d.len()
+            ));
+        }
+        if d.iter().skip(5).any(|v| v.abs() > 0.0) {
+            return Err(format!(
+                "line {}: key `{d_key}`: terms beyond k3 are not supported: {d:?}",
+                d_node.line()
+            ));
+        }
+        for (slot, v) in dist.iter_mut().zip(&d) {
+            *slot = *v;
+        }
+    }
+    if let Some(model) = root.get("distortion_model").and_then(Node::text)
+        && !matches!(model, "plumb_bob" | "rational_polynomial" | "radtan")
+    {
+        return Err(format!(
+            "key `distortion_model`: `{model}` is not the radial-tangential model"
+        ));
+    }
+    let size = image_size(&root)?
+        .or(default_size)
+        .ok_or("missing `image_width`/`image_height` (and no default size)")?;
+    let camera = CameraModel {
+        width_px: size.0,
+        height_px: size.1,
+        fx: k[0],
+        fy: k[4],
+        cx: k[2],
+        cy: k[5],
+        dist,
+    };
+    camera.validate().map_err(|e| e.to_string())?;
+    Ok(camera)
+}
+
+fn find_key<'a>(root: &'a Node, keys: &[&'static str]) -> Option<(&'static str, &'a Node)> {
+    keys.iter().find_map(|k| root.get(k).map(|n| (*k, n)))
+}
+
+fn image_size(root: &Node) -> Result<Option<(u32, u32)>, String> {
+    let int = |key: &str, node: &Node| -> Result<u32, String> {
+        let v = node.numbers(key)?;
+        match v.as_slice() {
+            [x] if *x >= 1.0 && x.fract() == 0.0 && *x <= f64::from(u32::MAX) => Ok(*x as u32),
+            _ => Err(format!(
+                "line {}: key `{key}`: expected a positive integer",
+                node.line()
+            )),
+        }
+    };
+    for (wk, hk) in [
+        ("image_width", "image_height"),
+        ("width", "height"),
+        ("imageWidth", "imageHeight"),
+    ] {
+        if let (Some(w), Some(h)) = (root.get(wk), root.get(hk)) {
+            return Ok(Some((int(wk, w)?, int(hk, h)?)));
+        }
+    }
+    for key in ["image_size", "imageSize", "resolution"] {
+        if let Some(node) = root.get(key) {
+            let v = node.numbers(key)?;
+            return match v.as_slice() {
+                [w, h] if *w >= 1.0 && *h >= 1.0 => Ok(Some((*w as u32, *h as u32))),
+                _ => Err(format!(
+                    "line {}: key `{key}`: expected [width, height]",
+                    node.line()
+                )),
+            };
+        }
+    }
+    Ok(None)
+}
+
+/// Which file layout to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IntrinsicsFormat {
+    /// OpenCV FileStorage YAML, `camera_matrix`/`distortion_coefficients`.
+    OpenCvYaml,
+    /// OpenCV FileStorage XML, `camera_matrix`/`distortion_coefficients`.
+    OpenCvXml,
+    /// ROS `camera_info` YAML (plumb_bob).
+    RosCameraInfo,
+}
+
+/// The file content for `camera` in `format` (`%.17g`-equivalent precision: round trips exactly).
+pub fn format_intrinsics(camera: &CameraModel, format: IntrinsicsFormat) -> String {
+    let c = camera;
+    let k = [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0];
+    let list = |v: &[f64], sep: &str| {
+        v.iter()
+            .map(|x| format!("{x:e}"))
+            .collect::<Vec<_>>()
+            .join(sep)
+    };
+    match format {
+        IntrinsicsFormat::OpenCvYaml => format!(
+            "%YAML:1.0\n---\nimage_width: {}\nimage_height: {}\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ {} ]\n\
+             distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ {} ]\n",
+            c.width_px,
+            c.height_px,
+            list(&k, ", "),
+            list(&c.dist, ", ")
+        ),
+        IntrinsicsFormat::OpenCvXml => format!(
+            "<?xml version=\"1.0\"?>\n<opencv_storage>\n<image_width>{}</image_width>\n<image_height>{}</image_height>\n\
+             <camera_matrix type_id=\"opencv-matrix\">\n  <rows>3</rows>\n  <cols>3</cols>\n  <dt>d</dt>\n  <data>\n    {}</data></camera_matrix>\n\
+             <distortion_coefficients type_id=\"opencv-matrix\">\n  <rows>1</rows>\n  <cols>5</cols>\n  <dt>d</dt>\n  <data>\n    {}</data></distortion_coefficients>\n</opencv_storage>\n",
+            c.width_px,
+            c.height_px,
+            list(&k, " "),
+            list(&c.dist, " ")
+        ),
+        IntrinsicsFormat::RosCameraInfo => format!(
+            "image_width: {}\nimage_height: {}\ncamera_name: armcal\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\n\
+             distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}]\n\
+             rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\nprojection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}]\n",
+            c.width_px,
+            c.height_px,
+            list(&k, ", "),
+            list(&c.dist, ", "),
+            list(
+                &[
+                    c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0
+                ],
+                ", "
+            )
+        ),
+    }
+}
+
+/// Writes `camera` to `path` in `format`.
+pub fn save_intrinsics(
+    path: &Path,
+    camera: &CameraModel,
+    format: IntrinsicsFormat,
+) -> Result<(), VisionError> {
+    std::fs::write(path, format_intrinsics(camera, format)).map_err(|source| VisionError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaml_subset_parses_nested_blocks_flow_lists_and_comments() -> Result<(), String> {
+        let doc = "%YAML:1.0\n---\na: 1 # comment\nm: !!opencv-matrix\n   rows: 1\n   cols: 3\n   data: [ 1., 2.,\n      3. ]\nl:\n  - 4\n  - [5, 6]\nq: \"x # y\"\n";
+        let root = parse_yaml(doc)?;
+        assert_eq!(root.get("a"), Some(&Node::Scalar("1".into(), 3)));
+        assert_eq!(root.get("m").ok_or("m")?.numbers("m")?, vec![1.0, 2.0, 3.0]);
+        assert_eq!(root.get("l").ok_or("l")?.numbers("l")?, vec![4.0, 5.0, 6.0]);
+        assert_eq!(root.get("q").and_then(Node::text), Some("x # y"));
+        assert!(parse_yaml("a: [1, 2\n").is_err());
+        let bad = parse_yaml("a: 1\n    b: 2\n").err().ok_or("must fail")?;
+        assert!(bad.contains("line 2"), "{bad}");
+        Ok(())
+    }
+
+    #[test]
+    fn every_written_format_reads_back_exactly() -> Result<(), String> {
+        let mut cam = CameraModel::manus_default();
+        cam.dist = [-0.41, 0.2, 1e-3, -2.5e-4, -0.0512345678901234];
+        cam.fx = 657.123_456_789_012_3;
+        for format in [
+            IntrinsicsFormat::OpenCvYaml,
+            IntrinsicsFormat::OpenCvXml,
+            IntrinsicsFormat::RosCameraInfo,
+        ] {
+            let back = parse_intrinsics(&format_intrinsics(&cam, format), None)?;
+            assert_eq!(back, cam, "{format:?}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn wrong_sizes_name_the_key_and_line() -> Result<(), String> {
+        let text = "image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 2, 0, 1, 2, 0, 0]\n";
+        let err = parse_intrinsics(text, None).err().ok_or("must fail")?;
+        assert!(
+            err.contains("camera_matrix") && err.contains("line 6"),
+            "{err}"
+        );
+        let err = parse_intrinsics("camera_matrix: [1, 0, 2, 0, 1, 2, 0, 0, 1]\n", None)
+            .err()
+            .ok_or("must fail")?;
+        assert!(err.contains("image_width"), "{err}");
+        Ok(())
+    }
+}

@@ -372,3 +372,55 @@ fn intensity_layout() -> TestResult {
     assert_eq!(code, dict.codes()[0]);
     Ok(())
 }
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+#[test]
+fn intrinsics_golden_files_written_by_opencv_and_ros_layout() -> TestResult {
+    use armcal_vision::intrinsics::load_intrinsics;
+    let expected: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(fixture(
+        "intrinsics/expected.json",
+    ))?)?;
+    let num = |k: &str| expected[k].as_f64().ok_or(format!("expected.json: {k}"));
+    let files = [
+        "opencv_snake.yml",
+        "opencv_camel.yml",
+        "opencv_snake.xml",
+        "opencv_camel.xml",
+        "ros_camera_info.yaml",
+        "manus.yml",
+    ];
+    for name in files {
+        let default_size = (name == "manus.yml").then_some((640, 480));
+        let cam = load_intrinsics(&fixture(&format!("intrinsics/{name}")), default_size)?;
+        assert_eq!((cam.width_px, cam.height_px), (640, 480), "{name}");
+        for (got, key) in [
+            (cam.fx, "fx"),
+            (cam.fy, "fy"),
+            (cam.cx, "cx"),
+            (cam.cy, "cy"),
+        ] {
+            assert_eq!(got, num(key)?, "{name}: {key}");
+        }
+        for (i, got) in cam.dist.iter().enumerate() {
+            assert_eq!(
+                Some(*got),
+                expected["dist"][i].as_f64(),
+                "{name}: dist[{i}]"
+            );
+        }
+    }
+    let manus = fixture("intrinsics/manus.yml");
+    let err = load_intrinsics(&manus, None)
+        .err()
+        .ok_or("manus.yml has no size")?;
+    assert!(
+        err.to_string().contains("manus.yml") && err.to_string().contains("image_width"),
+        "{err}"
+    );
+    Ok(())
+}
