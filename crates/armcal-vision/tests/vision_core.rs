@@ -424,3 +424,90 @@ fn intrinsics_golden_files_written_by_opencv_and_ros_layout() -> TestResult {
     );
     Ok(())
 }
+
+fn synthetic_views(
+    cam: &CameraModel,
+    n_views: usize,
+    noise_px: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<armcal_vision::camcal::CalibrationView>, Box<dyn std::error::Error>> {
+    let grid: Vec<Point3<f64>> = (0..9)
+        .flat_map(|j| (0..12).map(move |i| Point3::new(i as f64 * 0.02, j as f64 * 0.02, 0.0)))
+        .collect();
+    let centre = Vector3::new(0.11, 0.08, 0.0);
+    let mut views = Vec::new();
+    while views.len() < n_views {
+        let tilt = UnitQuaternion::from_euler_angles(
+            rng.random_range(-0.6..0.6),
+            rng.random_range(-0.6..0.6),
+            rng.random_range(-3.0..3.0),
+        );
+        let t = Vector3::new(
+            rng.random_range(-0.08..0.08),
+            rng.random_range(-0.06..0.06),
+            rng.random_range(0.45..0.8),
+        );
+        // Rotate the board about its centre, then place the centre at t.
+        let pose = Isometry3::from_parts(Translation3::from(t - tilt * centre), tilt);
+        let px = project_all(cam, &pose, &grid, noise_px, rng)?;
+        if px.iter().all(|p| cam.contains(p, 0.0)) {
+            views.push(armcal_vision::camcal::CalibrationView {
+                object_points: grid.clone(),
+                image_px: px,
+            });
+        }
+    }
+    Ok(views)
+}
+
+#[test]
+fn camcal_recovers_a_known_camera_from_synthetic_views() -> TestResult {
+    use armcal_vision::camcal::{CamcalOptions, calibrate_camera};
+    let mut truth = CameraModel::pinhole(1280, 1024, 1510.0, 1495.0, 652.0, 498.0);
+    truth.dist = [-0.21, 0.12, 0.0012, -0.0007, -0.03];
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    // 0.05 px: the corner RMS measured on the rendered board with the saddle-point refiner.
+    let views = synthetic_views(&truth, 25, 0.05, &mut rng)?;
+    let cal = calibrate_camera(&views, 1280, 1024, &CamcalOptions::default())?;
+    let c = &cal.camera;
+    let pairs = [
+        (c.fx, truth.fx),
+        (c.fy, truth.fy),
+        (c.cx, truth.cx),
+        (c.cy, truth.cy),
+    ];
+    for (k, (got, want)) in pairs.into_iter().enumerate() {
+        let (err, sigma) = (got - want, cal.intrinsics_std[k]);
+        assert!(
+            err.abs() < 0.5,
+            "param {k}: {got} vs {want} (start {:?})",
+            cal.initial_fx_fy_cx_cy
+        );
+        assert!(
+            err.abs() < 3.0 * sigma,
+            "param {k}: error {err} > 3σ = {}",
+            3.0 * sigma
+        );
+    }
+    assert!(cal.used.iter().all(|u| *u));
+    assert!(
+        (cal.rms_px - 0.05 * 2f64.sqrt()).abs() < 0.015,
+        "rms {}",
+        cal.rms_px
+    );
+    // The model over the image area the views cover, not the coefficients: pixel → normalised ray.
+    let mut worst = 0.0_f64;
+    for px in views.iter().flat_map(|v| v.image_px.iter()) {
+        let (a, b) = (truth.pixel_to_normalized(px), c.pixel_to_normalized(px));
+        worst = worst.max((a - b).norm() * truth.fx);
+    }
+    assert!(worst < 1.0, "undistortion differs by {worst} px");
+    assert!(
+        cal.intrinsics_std[0] > 0.0 && cal.intrinsics_std[0] < 0.5,
+        "σ(fx) {}",
+        cal.intrinsics_std[0]
+    );
+    // Too few views is an error, not a guess.
+    assert!(calibrate_camera(&views[..2], 1280, 1024, &CamcalOptions::default()).is_err());
+    Ok(())
+}
