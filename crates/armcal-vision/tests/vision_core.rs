@@ -890,3 +890,46 @@ fn cross_reprojection_rms(
     }
     Ok((sq / n.max(1) as f64).sqrt())
 }
+
+#[test]
+fn board_layout_matches_opencv_generate_image() -> TestResult {
+    // cv2.aruco.CharucoBoard(...).generateImage at 40 px per square, no margin (tools/opencv/charuco_reference.py).
+    for (file, squares_y, legacy) in [
+        ("board_7x5_4x4_50.png", 5, false),
+        ("board_7x6_legacy.png", 6, true),
+    ] {
+        let spec = BoardSpec {
+            squares_y,
+            legacy,
+            ..small()?
+        };
+        let layout = spec.layout()?;
+        let img = image::open(fixture(&format!("opencv/{file}")))?.to_luma8();
+        assert_eq!((img.width(), img.height()), (7 * 40, squares_y * 40));
+        let px_m = spec.square_length_m / 40.0;
+        let (mut interior, mut mismatches) = (0, 0);
+        for v in 1..img.height() - 1 {
+            for u in 1..img.width() - 1 {
+                let value = img.get_pixel(u, v).0[0];
+                // Pixels on an edge are rasterisation choices; compare the ones inside a uniform 3×3 patch.
+                let uniform = (0..3)
+                    .all(|dv| (0..3).all(|du| img.get_pixel(u + du - 1, v + dv - 1).0[0] == value));
+                if !uniform {
+                    continue;
+                }
+                interior += 1;
+                let p = Point2::new((f64::from(u) + 0.5) * px_m, (f64::from(v) + 0.5) * px_m);
+                let ours = layout.intensity_at(p).ok_or("inside the board")?;
+                if (ours > 0.5) != (value > 127) {
+                    mismatches += 1;
+                }
+            }
+        }
+        assert!(interior > 40_000, "{file}: only {interior} interior pixels");
+        assert_eq!(
+            mismatches, 0,
+            "{file}: {mismatches} of {interior} interior pixels differ from OpenCV"
+        );
+    }
+    Ok(())
+}
