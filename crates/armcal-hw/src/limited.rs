@@ -107,8 +107,9 @@ impl SafetyConfig {
 /// raised, the arm is held or relaxed ([`OnFault`]).
 ///
 /// A refused target is refused whole, before any step is sent: the arm stays where it was.
-/// The path is checked at every step; steps are short (top speed × step period), so the margins cover
-/// the body between two checked steps.
+/// The path is checked at every step, not between steps: keep `max_speed · step_period · reach` below the
+/// body margin (1.5 rad/s × 20 ms × 0.3 m ≈ 9 mm against the default 20 mm) so the margin covers the body
+/// between two checked steps.
 pub struct Limited<A: Arm> {
     arm: A,
     limits: JointLimits,
