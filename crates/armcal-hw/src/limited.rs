@@ -10,6 +10,8 @@ use crate::{Arm, BodyModel, HwError, JointLimits, StopFlag};
 
 /// Longest move, in steps, before a plan is refused: at 20 ms a step this is over three minutes.
 pub const MAX_STEPS: usize = 10_000;
+/// Most body checks for one move: 2π rad at the default 0.01 rad spacing needs 629.
+pub const MAX_CHECKS: usize = 100_000;
 
 /// An axis-aligned box in the robot base frame that every body point must stay inside.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -45,6 +47,8 @@ pub struct SafetyConfig {
     pub step_period: Duration,
     /// What to do after an error or a stop request.
     pub on_fault: OnFault,
+    /// The body is also checked between steps, at points no more than this apart in every joint (rad).
+    pub check_step_rad: f64,
 }
 
 impl SafetyConfig {
@@ -54,6 +58,8 @@ impl SafetyConfig {
     pub const DEFAULT_BODY_MARGIN_M: f64 = 0.02;
     /// Default step period: 50 Hz, what a servo bus sustains for six joints.
     pub const DEFAULT_STEP_PERIOD: Duration = Duration::from_millis(20);
+    /// Default check spacing: 0.01 rad moves a point 1 cm at 1 m reach, half the default body margin.
+    pub const DEFAULT_CHECK_STEP_RAD: f64 = 0.01;
 
     /// Settings with the default margins, step period and [`OnFault::Hold`].
     pub fn new(table_z_m: f64, workspace: Workspace) -> Self {
@@ -64,6 +70,7 @@ impl SafetyConfig {
             workspace,
             step_period: Self::DEFAULT_STEP_PERIOD,
             on_fault: OnFault::Hold,
+            check_step_rad: Self::DEFAULT_CHECK_STEP_RAD,
         }
     }
 
@@ -87,6 +94,12 @@ impl SafetyConfig {
         }) {
             return bad("workspace box is empty once the body margin is taken off".into());
         }
+        if !(self.check_step_rad.is_finite() && self.check_step_rad > 0.0) {
+            return bad(format!(
+                "check step {} rad must be positive",
+                self.check_step_rad
+            ));
+        }
         if self.step_period.is_zero() {
             return bad("step period must be positive".into());
         }
@@ -107,9 +120,9 @@ impl SafetyConfig {
 /// raised, the arm is held or relaxed ([`OnFault`]).
 ///
 /// A refused target is refused whole, before any step is sent: the arm stays where it was.
-/// The path is checked at every step, not between steps: keep `max_speed · step_period · reach` below the
-/// body margin (1.5 rad/s × 20 ms × 0.3 m ≈ 9 mm against the default 20 mm) so the margin covers the body
-/// between two checked steps.
+/// Every step is checked against the joint limits and the body checks; between steps the body is checked
+/// too, at points no more than [`SafetyConfig::check_step_rad`] apart, so a straight joint-space path that
+/// swings through the table between two steps is refused as well.
 pub struct Limited<A: Arm> {
     arm: A,
     limits: JointLimits,
@@ -180,6 +193,11 @@ impl<A: Arm> Limited<A> {
     /// table plus the margin and inside the workspace box less the margin.
     pub fn check_target(&self, q: &[f64]) -> Result<(), HwError> {
         self.limits.check(q, self.config.joint_margin_rad)?;
+        self.check_body(q)
+    }
+
+    /// The table and workspace checks alone.
+    fn check_body(&self, q: &[f64]) -> Result<(), HwError> {
         let m = self.config.body_margin_m;
         let min_z_m = self.config.table_z_m + m;
         let (lo, hi) = (self.config.workspace.min_m, self.config.workspace.max_m);
@@ -227,14 +245,29 @@ impl<A: Arm> Limited<A> {
                 reason: format!("move needs {steps_f} steps, more than {MAX_STEPS}"),
             });
         }
+        let max_delta = from
+            .iter()
+            .zip(to)
+            .fold(0.0_f64, |m, (a, b)| m.max((b - a).abs()));
+        let checks_f = (max_delta / self.config.check_step_rad).ceil();
+        if checks_f > MAX_CHECKS as f64 {
+            return Err(HwError::InvalidConfig {
+                reason: format!("move needs {checks_f} body checks, more than {MAX_CHECKS}"),
+            });
+        }
+        let lerp =
+            |t: f64| -> Vec<f64> { from.iter().zip(to).map(|(a, b)| a + (b - a) * t).collect() };
+        let checks = checks_f as usize;
+        for i in 1..checks {
+            self.check_body(&lerp(i as f64 / checks as f64))?;
+        }
         let steps = steps_f as usize;
         let mut path = Vec::with_capacity(steps);
         for k in 1..=steps {
-            let q: Vec<f64> = if k == steps {
+            let q = if k == steps {
                 to.to_vec()
             } else {
-                let t = k as f64 / steps as f64;
-                from.iter().zip(to).map(|(a, b)| a + (b - a) * t).collect()
+                lerp(k as f64 / steps as f64)
             };
             self.check_target(&q)?;
             path.push(q);
@@ -410,6 +443,31 @@ mod tests {
             Err(HwError::OutsideWorkspace { .. })
         ));
         assert!(a.inner().commands().is_empty());
+    }
+
+    #[test]
+    fn refuses_a_swing_through_the_wall_between_two_steps() {
+        // 0.9 s steps at 1 rad/s: the sweep from yaw −1 to 1 takes ⌈2 / 0.9⌉ = 3 steps, −1/3, 1/3, 1, all
+        // inside the narrow box; the body at yaw 0, between two steps, is not.
+        let mut a = limited(FakeArm::new(vec![-1.0, 0.5, 0.0]));
+        a.config.workspace.max_m.x = 0.22;
+        a.config.step_period = Duration::from_millis(900);
+        for q in [
+            [-1.0 / 3.0, 0.5, 0.0],
+            [1.0 / 3.0, 0.5, 0.0],
+            [1.0, 0.5, 0.0],
+        ] {
+            assert!(a.check_target(&q).is_ok());
+        }
+        assert!(matches!(
+            a.move_to(&[1.0, 0.5, 0.0]),
+            Err(HwError::OutsideWorkspace { .. })
+        ));
+        assert!(a.inner().commands().is_empty());
+        // Control: with checks only at the steps, the same move goes through.
+        a.config.check_step_rad = 10.0;
+        assert!(a.move_to(&[1.0, 0.5, 0.0]).is_ok());
+        assert_eq!(a.inner().move_targets().len(), 3);
     }
 
     #[test]
