@@ -8,6 +8,7 @@ use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Point2, Point3, SMatrix, Translation3, UnitQuaternion,
 };
 
+use crate::board::{BoardRejection, BoardSpec, detect_corners};
 use crate::camera::CameraModel;
 use crate::error::VisionError;
 use crate::pnp::solve_pnp;
@@ -82,7 +83,37 @@ pub struct CameraCalibration {
     pub iterations: usize,
 }
 
-/// Calibrates a camera of `width_px × height_px` from views of a planar target.
+/// Detects the board in each image: one view per image (empty when the board was rejected, so indices match)
+/// and the rejection reason of each image, if any.
+pub fn views_from_images(
+    spec: &BoardSpec,
+    images: &[image::GrayImage],
+) -> Result<(Vec<CalibrationView>, Vec<Option<BoardRejection>>), VisionError> {
+    let mut views = Vec::with_capacity(images.len());
+    let mut rejections = Vec::with_capacity(images.len());
+    for img in images {
+        match detect_corners(spec, img)? {
+            Ok(c) => {
+                views.push(CalibrationView {
+                    object_points: c.object_points,
+                    image_px: c.image_px,
+                });
+                rejections.push(None);
+            }
+            Err(r) => {
+                views.push(CalibrationView {
+                    object_points: Vec::new(),
+                    image_px: Vec::new(),
+                });
+                rejections.push(Some(r));
+            }
+        }
+    }
+    Ok((views, rejections))
+}
+
+/// Calibrates a camera of `width_px × height_px` from views of a planar target. Views with fewer than
+/// [`MIN_POINTS_PER_VIEW`] points (e.g. empty ones) are marked unused.
 pub fn calibrate_camera(
     views: &[CalibrationView],
     width_px: u32,

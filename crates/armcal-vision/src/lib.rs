@@ -10,6 +10,13 @@
 //! - Transforms are `nalgebra::Isometry3<f64>` named `a_from_b` (`camera_from_base * p_in_base = p_in_camera`).
 //! - Camera frame: x right, y down, z forward (OpenCV).
 //! - Errors are [`VisionError`]; a rejected frame is a result with a reason, never an error.
+//!
+//! ## Main entry points
+//! - [`pnp::solve_pnp`] (SQPnP start + LM, covariance) and [`pnp::p3p`] (up to 4 closed-form poses).
+//! - [`board::BoardSpec`] (TOML), [`board::board_intensity_at`], [`board::detect_board`] → `camera_from_base`,
+//!   [`board::board_svg`], [`board::render_board`].
+//! - [`intrinsics::load_intrinsics`] / [`intrinsics::save_intrinsics`] (OpenCV YAML/XML, Manus, ROS).
+//! - [`camcal::calibrate_camera`] from [`camcal::CalibrationView`]s (e.g. [`board::detect_corners`] per image).
 
 pub mod board;
 pub mod camcal;

@@ -933,3 +933,23 @@ fn board_layout_matches_opencv_generate_image() -> TestResult {
     }
     Ok(())
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// PnP round trip over poses, point counts and planarity (distortion on, no noise).
+    #[test]
+    fn pnp_round_trip_property(
+        rx in -1.0..1.0_f64, ry in -1.0..1.0_f64, rz in -3.1..3.1_f64,
+        tx in -0.08..0.08_f64, ty in -0.06..0.06_f64, tz in 0.4..0.9_f64,
+        n in 4_usize..20, planar: bool, seed: u64,
+    ) {
+        let cam = camera();
+        let truth = Isometry3::from_parts(Translation3::new(tx, ty, tz), UnitQuaternion::from_euler_angles(rx, ry, rz));
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let pts = object(&mut rng, n, planar);
+        let px = project_all(&cam, &truth, &pts, 0.0, &mut rng).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+        let sol = solve_pnp(&cam, &pts, &px, None).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+        let (dt, dr) = pose_error(&sol.camera_from_object, &truth);
+        proptest::prop_assert!(dt < 1e-7 && dr < 1e-7, "dt {dt:e} dr {dr:e}");
+    }
+}
