@@ -105,7 +105,7 @@ fn noisy_round_trip_covariance_is_consistent() -> TestResult {
     let cam = camera();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let noise_px = 0.5;
-    let (mut sum_d2, trials) = (0.0, 300);
+    let (mut sum_d2, mut sum_dt2, mut sum_dw2, trials) = (0.0, 0.0, 0.0, 300);
     for trial in 0..trials {
         let truth = random_pose(&mut rng, 0.8);
         let pts = object(&mut rng, 30, trial % 2 == 0);
@@ -117,6 +117,8 @@ fn noisy_round_trip_covariance_is_consistent() -> TestResult {
         let e = Vector6::new(dt.x, dt.y, dt.z, dw.x, dw.y, dw.z);
         let info = sol.covariance.try_inverse().ok_or("singular covariance")?;
         sum_d2 += (e.transpose() * info * e)[(0, 0)];
+        sum_dt2 += dt.norm_squared();
+        sum_dw2 += dw.norm_squared();
         assert!(
             (sol.rms_px - noise_px * 2f64.sqrt()).abs() < 0.35,
             "rms {}",
@@ -129,6 +131,11 @@ fn noisy_round_trip_covariance_is_consistent() -> TestResult {
         );
     }
     let mean_d2 = sum_d2 / f64::from(trials);
+    eprintln!(
+        "PnP, 30 points, {noise_px} px noise: rms translation error {:.3} mm, rotation {:.4} deg, mean Mahalanobis² {mean_d2:.2}",
+        (sum_dt2 / f64::from(trials)).sqrt() * 1e3,
+        (sum_dw2 / f64::from(trials)).sqrt().to_degrees()
+    );
     assert!(
         (4.5..8.0).contains(&mean_d2),
         "mean Mahalanobis² {mean_d2}, expected ≈ 6"
@@ -227,6 +234,12 @@ fn rendered_board_is_detected_at_the_true_pose_even_half_hidden() -> TestResult 
     };
     let dt =
         (pose.camera_from_board.translation.vector - camera_from_board.translation.vector).norm();
+    eprintln!(
+        "rendered board: {} corners, PnP rms {:.3} px, translation error {:.3} mm",
+        pose.n_corners,
+        pose.rms_px,
+        dt * 1e3
+    );
     assert!(dt < 1e-3, "translation error {dt} m");
     let expected_base = camera_from_board * spec.base_from_board.inverse();
     assert!(
