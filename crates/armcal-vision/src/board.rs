@@ -35,6 +35,10 @@ use crate::pnp::solve_pnp;
 pub const MIN_BOARD_CORNERS: usize = 6;
 /// A board pose whose corners reproject worse than this (RMS) is a wrong detection or a moving board.
 pub const MAX_BOARD_RMS_PX: f64 = 2.0;
+/// A corner whose PnP residual exceeds this multiple of the RMS is an outlier (partly hidden, mislabelled)…
+const OUTLIER_CORNER_FACTOR: f64 = 3.0;
+/// …unless its residual is below this: with sub-pixel corners, a small absolute residual is never an outlier.
+const OUTLIER_CORNER_FLOOR_PX: f64 = 1.0;
 /// Shift from calib-targets 0.16 corner coordinates to ours (OpenCV: top-left pixel centre at (0, 0)).
 /// calib-targets-core documents "pixel centers sit at integer coordinates", and the rendered-board test
 /// measures a mean offset below 0.05 px with no shift (and ≈ 0.5 px with a −0.5 shift): so zero.
@@ -489,7 +493,7 @@ pub fn board_pose_from_corners(
             got: n,
         });
     }
-    let sol = match solve_pnp(camera, &corners.object_points, &corners.image_px, None) {
+    let first = match solve_pnp(camera, &corners.object_points, &corners.image_px, None) {
         Ok(s) => s,
         Err(e) => {
             return BoardDetection::Rejected(BoardRejection::PoseFailed {
@@ -497,6 +501,57 @@ pub fn board_pose_from_corners(
             });
         }
     };
+    // Drop corners far off the fitted pose (a half-hidden or mislabelled corner), then solve again from there.
+    let limit = (OUTLIER_CORNER_FACTOR * first.rms_px).max(OUTLIER_CORNER_FLOOR_PX);
+    let keep: Vec<bool> = first.residuals_px.iter().map(|r| *r <= limit).collect();
+    let (corners, sol) = if keep.iter().all(|k| *k) {
+        (corners, first)
+    } else {
+        let pick = |v: &[Point2<f64>]| {
+            v.iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(p, _)| *p)
+                .collect()
+        };
+        let kept = BoardCorners {
+            ids: corners
+                .ids
+                .iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(i, _)| *i)
+                .collect(),
+            image_px: pick(&corners.image_px),
+            object_points: corners
+                .object_points
+                .iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(p, _)| *p)
+                .collect(),
+        };
+        if kept.ids.len() < MIN_BOARD_CORNERS {
+            return BoardDetection::Rejected(BoardRejection::TooFewCorners {
+                needed: MIN_BOARD_CORNERS,
+                got: kept.ids.len(),
+            });
+        }
+        match solve_pnp(
+            camera,
+            &kept.object_points,
+            &kept.image_px,
+            Some(&first.camera_from_object),
+        ) {
+            Ok(s) => (kept, s),
+            Err(e) => {
+                return BoardDetection::Rejected(BoardRejection::PoseFailed {
+                    reason: e.to_string(),
+                });
+            }
+        }
+    };
+    let n = corners.ids.len();
     if sol.rms_px > MAX_BOARD_RMS_PX {
         return BoardDetection::Rejected(BoardRejection::HighResidual {
             rms_px: sol.rms_px,

@@ -966,3 +966,29 @@ proptest::proptest! {
         proptest::prop_assert!(dt < 1e-7 && dr < 1e-7, "dt {dt:e} dr {dr:e}");
     }
 }
+
+#[test]
+fn a_wrong_corner_is_dropped_before_the_board_pose() -> TestResult {
+    let spec = small()?;
+    let camera = CameraModel::manus_default();
+    let truth = Isometry3::from_parts(
+        Translation3::new(-0.1, -0.06, 0.45),
+        UnitQuaternion::from_euler_angles(0.35, -0.2, 0.1),
+    );
+    let img = render_board(&spec, &camera, &truth, 3, 1.0)?;
+    let mut corners = detect_corners(&spec, &img)?.map_err(|r| format!("{r:?}"))?;
+    let n = corners.ids.len();
+    corners.image_px[3].x += 8.0; // e.g. the arm's edge taken for a corner
+    let BoardDetection::Found(pose) = board_pose_from_corners(&spec, &camera, corners) else {
+        return Err("no pose".into());
+    };
+    assert_eq!(
+        pose.n_corners,
+        n - 1,
+        "the displaced corner must be dropped"
+    );
+    assert!(pose.rms_px < 0.15, "rms {}", pose.rms_px);
+    let dt = (pose.camera_from_board.translation.vector - truth.translation.vector).norm();
+    assert!(dt < 1e-3, "translation error {dt} m");
+    Ok(())
+}
