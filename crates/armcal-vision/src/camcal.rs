@@ -21,6 +21,10 @@ pub const MIN_VIEWS: usize = 3;
 const OUTLIER_VIEW_FACTOR: f64 = 4.0;
 /// …but never for an RMS below this: sub-pixel spreads between good views are normal.
 const OUTLIER_VIEW_FLOOR_PX: f64 = 1.0;
+/// A point whose residual exceeds this multiple of the total RMS is an outlier (mislocated corner)…
+const OUTLIER_POINT_FACTOR: f64 = 3.0;
+/// …but never below this residual.
+const OUTLIER_POINT_FLOOR_PX: f64 = 1.0;
 /// Global LM iterations; ~20 views converge in a few dozen.
 const MAX_ITERATIONS: usize = 200;
 /// Relative cost decrease below which LM has converged.
@@ -50,6 +54,8 @@ pub struct CamcalOptions {
     pub fix_tangential: bool,
     /// Drop views whose RMS is far above the median and solve again.
     pub reject_outlier_views: bool,
+    /// Then drop single points far off the fit (residual > 3 × RMS, floor 1 px) and solve again.
+    pub reject_outlier_points: bool,
 }
 
 impl Default for CamcalOptions {
@@ -58,6 +64,7 @@ impl Default for CamcalOptions {
             fix_k3: false,
             fix_tangential: false,
             reject_outlier_views: true,
+            reject_outlier_points: true,
         }
     }
 }
@@ -81,6 +88,8 @@ pub struct CameraCalibration {
     pub initial_fx_fy_cx_cy: [f64; 4],
     /// LM iterations of the last solve.
     pub iterations: usize,
+    /// Points of each view left out as outliers (see [`CamcalOptions::reject_outlier_points`]).
+    pub points_rejected: Vec<usize>,
 }
 
 /// Detects the board in each image: one view per image (empty when the board was rejected, so indices match)
@@ -179,8 +188,56 @@ pub fn calibrate_camera(
             solved = bundle(views, &used, &mut camera, &mut poses, &mask)?;
         }
     }
+    let mut points_rejected = vec![0; views.len()];
+    if options.reject_outlier_points {
+        let limit = (OUTLIER_POINT_FACTOR * solved.rms_px).max(OUTLIER_POINT_FLOOR_PX);
+        let mut kept_views = Vec::with_capacity(views.len());
+        for (i, v) in views.iter().enumerate() {
+            let Some(pose) = poses[i] else {
+                kept_views.push(v.clone());
+                continue;
+            };
+            let keep: Vec<bool> = v
+                .object_points
+                .iter()
+                .zip(&v.image_px)
+                .map(|(p, m)| {
+                    camera
+                        .project(&(pose * p))
+                        .is_some_and(|uv| (uv - m).norm() <= limit)
+                })
+                .collect();
+            points_rejected[i] = keep.iter().filter(|k| !**k).count();
+            kept_views.push(CalibrationView {
+                object_points: v
+                    .object_points
+                    .iter()
+                    .zip(&keep)
+                    .filter(|(_, k)| **k)
+                    .map(|(p, _)| *p)
+                    .collect(),
+                image_px: v
+                    .image_px
+                    .iter()
+                    .zip(&keep)
+                    .filter(|(_, k)| **k)
+                    .map(|(p, _)| *p)
+                    .collect(),
+            });
+        }
+        if points_rejected.iter().any(|n| *n > 0) {
+            for (i, v) in kept_views.iter().enumerate() {
+                if poses[i].is_some() && !usable(v) {
+                    used[i] = false;
+                    poses[i] = None;
+                }
+            }
+            solved = bundle(&kept_views, &used, &mut camera, &mut poses, &mask)?;
+        }
+    }
     let used_final: Vec<bool> = poses.iter().map(Option::is_some).collect();
     Ok(CameraCalibration {
+        points_rejected,
         camera,
         rms_px: solved.rms_px,
         per_view_rms_px: solved.per_view,

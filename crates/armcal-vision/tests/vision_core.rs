@@ -651,6 +651,7 @@ fn camcal_on_opencv_corners_matches_cv_calibrate_camera() -> TestResult {
     let (names, views) = views_from_opencv(&corners, &photo_board())?;
     let options = CamcalOptions {
         reject_outlier_views: false,
+        reject_outlier_points: false,
         ..CamcalOptions::default()
     };
     let cal = calibrate_camera(&views, 1280, 1024, &options)?;
