@@ -993,3 +993,46 @@ fn a_wrong_corner_is_dropped_before_the_board_pose() -> TestResult {
     assert!(dt < 1e-3, "translation error {dt} m");
     Ok(())
 }
+
+#[test]
+fn camera_from_base_covariance_matches_the_scatter() -> TestResult {
+    // Noisy corners → many board poses: the Mahalanobis² of the camera_from_base error averages 6 only if the
+    // PnP covariance and its propagation through board_from_base (a 0.18 m lever arm here) are right.
+    use armcal_vision::board::BoardCorners;
+    let spec = small()?;
+    let camera = camera();
+    let camera_from_board = Isometry3::from_parts(
+        Translation3::new(-0.1, -0.06, 0.5),
+        UnitQuaternion::from_euler_angles(0.4, -0.25, 0.3),
+    );
+    let truth = camera_from_board * spec.base_from_board.inverse();
+    let ids: Vec<u32> = (0..24).collect();
+    let object_points: Vec<Point3<f64>> = ids
+        .iter()
+        .map(|i| spec.corner_position(*i).ok_or("id"))
+        .collect::<Result<_, _>>()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut sum_d2, trials) = (0.0, 300);
+    for _ in 0..trials {
+        let image_px = project_all(&camera, &camera_from_board, &object_points, 0.3, &mut rng)?;
+        let corners = BoardCorners {
+            ids: ids.clone(),
+            image_px,
+            object_points: object_points.clone(),
+        };
+        let BoardDetection::Found(pose) = board_pose_from_corners(&spec, &camera, corners) else {
+            return Err("no pose".into());
+        };
+        let dt = pose.camera_from_base.translation.vector - truth.translation.vector;
+        let dw = (pose.camera_from_base.rotation * truth.rotation.inverse()).scaled_axis();
+        let e = Vector6::new(dt.x, dt.y, dt.z, dw.x, dw.y, dw.z);
+        let info = pose.covariance.try_inverse().ok_or("singular covariance")?;
+        sum_d2 += (e.transpose() * info * e)[(0, 0)];
+    }
+    let mean = sum_d2 / f64::from(trials);
+    assert!(
+        (4.8..7.5).contains(&mean),
+        "mean Mahalanobis² {mean}, expected ≈ 6"
+    );
+    Ok(())
+}
