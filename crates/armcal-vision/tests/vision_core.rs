@@ -1036,3 +1036,27 @@ fn camera_from_base_covariance_matches_the_scatter() -> TestResult {
     );
     Ok(())
 }
+
+#[test]
+fn legacy_board_with_even_rows_cannot_be_detected_and_says_so() -> TestResult {
+    let spec = BoardSpec {
+        squares_y: 6,
+        legacy: true,
+        ..small()?
+    };
+    let img = GrayImage::from_pixel(64, 64, image::Luma([128]));
+    let err = detect_corners(&spec, &img)
+        .err()
+        .ok_or("legacy even-row detection must be refused")?;
+    assert!(
+        matches!(err, VisionError::InvalidBoard { ref key, .. } if key == "legacy"),
+        "{err}"
+    );
+    // Odd rows: the legacy layout equals the current one and is detected normally.
+    let odd = BoardSpec {
+        legacy: true,
+        ..small()?
+    };
+    assert!(detect_corners(&odd, &img).is_ok());
+    Ok(())
+}
