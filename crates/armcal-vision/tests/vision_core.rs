@@ -105,7 +105,7 @@ fn noisy_round_trip_covariance_is_consistent() -> TestResult {
     let cam = camera();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let noise_px = 0.5;
-    let (mut sum_d2, trials) = (0.0, 300);
+    let (mut sum_d2, mut sum_dt2, mut sum_dw2, trials) = (0.0, 0.0, 0.0, 300);
     for trial in 0..trials {
         let truth = random_pose(&mut rng, 0.8);
         let pts = object(&mut rng, 30, trial % 2 == 0);
@@ -117,6 +117,8 @@ fn noisy_round_trip_covariance_is_consistent() -> TestResult {
         let e = Vector6::new(dt.x, dt.y, dt.z, dw.x, dw.y, dw.z);
         let info = sol.covariance.try_inverse().ok_or("singular covariance")?;
         sum_d2 += (e.transpose() * info * e)[(0, 0)];
+        sum_dt2 += dt.norm_squared();
+        sum_dw2 += dw.norm_squared();
         assert!(
             (sol.rms_px - noise_px * 2f64.sqrt()).abs() < 0.35,
             "rms {}",
@@ -129,6 +131,11 @@ fn noisy_round_trip_covariance_is_consistent() -> TestResult {
         );
     }
     let mean_d2 = sum_d2 / f64::from(trials);
+    eprintln!(
+        "PnP, 30 points, {noise_px} px noise: rms translation error {:.3} mm, rotation {:.4} deg, mean Mahalanobis² {mean_d2:.2}",
+        (sum_dt2 / f64::from(trials)).sqrt() * 1e3,
+        (sum_dw2 / f64::from(trials)).sqrt().to_degrees()
+    );
     assert!(
         (4.5..8.0).contains(&mean_d2),
         "mean Mahalanobis² {mean_d2}, expected ≈ 6"
@@ -227,6 +234,12 @@ fn rendered_board_is_detected_at_the_true_pose_even_half_hidden() -> TestResult 
     };
     let dt =
         (pose.camera_from_board.translation.vector - camera_from_board.translation.vector).norm();
+    eprintln!(
+        "rendered board: {} corners, PnP rms {:.3} px, translation error {:.3} mm",
+        pose.n_corners,
+        pose.rms_px,
+        dt * 1e3
+    );
     assert!(dt < 1e-3, "translation error {dt} m");
     let expected_base = camera_from_board * spec.base_from_board.inverse();
     assert!(
@@ -638,6 +651,7 @@ fn camcal_on_opencv_corners_matches_cv_calibrate_camera() -> TestResult {
     let (names, views) = views_from_opencv(&corners, &photo_board())?;
     let options = CamcalOptions {
         reject_outlier_views: false,
+        reject_outlier_points: false,
         ..CamcalOptions::default()
     };
     let cal = calibrate_camera(&views, 1280, 1024, &options)?;
@@ -931,5 +945,118 @@ fn board_layout_matches_opencv_generate_image() -> TestResult {
             "{file}: {mismatches} of {interior} interior pixels differ from OpenCV"
         );
     }
+    Ok(())
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// PnP round trip over poses, point counts and planarity (distortion on, no noise).
+    #[test]
+    fn pnp_round_trip_property(
+        rx in -1.0..1.0_f64, ry in -1.0..1.0_f64, rz in -3.1..3.1_f64,
+        tx in -0.08..0.08_f64, ty in -0.06..0.06_f64, tz in 0.4..0.9_f64,
+        n in 4_usize..20, planar: bool, seed: u64,
+    ) {
+        let cam = camera();
+        let truth = Isometry3::from_parts(Translation3::new(tx, ty, tz), UnitQuaternion::from_euler_angles(rx, ry, rz));
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let pts = object(&mut rng, n, planar);
+        let px = project_all(&cam, &truth, &pts, 0.0, &mut rng).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+        let sol = solve_pnp(&cam, &pts, &px, None).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+        let (dt, dr) = pose_error(&sol.camera_from_object, &truth);
+        proptest::prop_assert!(dt < 1e-7 && dr < 1e-7, "dt {dt:e} dr {dr:e}");
+    }
+}
+
+#[test]
+fn a_wrong_corner_is_dropped_before_the_board_pose() -> TestResult {
+    let spec = small()?;
+    let camera = CameraModel::manus_default();
+    let truth = Isometry3::from_parts(
+        Translation3::new(-0.1, -0.06, 0.45),
+        UnitQuaternion::from_euler_angles(0.35, -0.2, 0.1),
+    );
+    let img = render_board(&spec, &camera, &truth, 3, 1.0)?;
+    let mut corners = detect_corners(&spec, &img)?.map_err(|r| format!("{r:?}"))?;
+    let n = corners.ids.len();
+    corners.image_px[3].x += 8.0; // e.g. the arm's edge taken for a corner
+    let BoardDetection::Found(pose) = board_pose_from_corners(&spec, &camera, corners) else {
+        return Err("no pose".into());
+    };
+    assert_eq!(
+        pose.n_corners,
+        n - 1,
+        "the displaced corner must be dropped"
+    );
+    assert!(pose.rms_px < 0.15, "rms {}", pose.rms_px);
+    let dt = (pose.camera_from_board.translation.vector - truth.translation.vector).norm();
+    assert!(dt < 1e-3, "translation error {dt} m");
+    Ok(())
+}
+
+#[test]
+fn camera_from_base_covariance_matches_the_scatter() -> TestResult {
+    // Noisy corners → many board poses: the Mahalanobis² of the camera_from_base error averages 6 only if the
+    // PnP covariance and its propagation through board_from_base (a 0.18 m lever arm here) are right.
+    use armcal_vision::board::BoardCorners;
+    let spec = small()?;
+    let camera = camera();
+    let camera_from_board = Isometry3::from_parts(
+        Translation3::new(-0.1, -0.06, 0.5),
+        UnitQuaternion::from_euler_angles(0.4, -0.25, 0.3),
+    );
+    let truth = camera_from_board * spec.base_from_board.inverse();
+    let ids: Vec<u32> = (0..24).collect();
+    let object_points: Vec<Point3<f64>> = ids
+        .iter()
+        .map(|i| spec.corner_position(*i).ok_or("id"))
+        .collect::<Result<_, _>>()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut sum_d2, trials) = (0.0, 300);
+    for _ in 0..trials {
+        let image_px = project_all(&camera, &camera_from_board, &object_points, 0.3, &mut rng)?;
+        let corners = BoardCorners {
+            ids: ids.clone(),
+            image_px,
+            object_points: object_points.clone(),
+        };
+        let BoardDetection::Found(pose) = board_pose_from_corners(&spec, &camera, corners) else {
+            return Err("no pose".into());
+        };
+        let dt = pose.camera_from_base.translation.vector - truth.translation.vector;
+        let dw = (pose.camera_from_base.rotation * truth.rotation.inverse()).scaled_axis();
+        let e = Vector6::new(dt.x, dt.y, dt.z, dw.x, dw.y, dw.z);
+        let info = pose.covariance.try_inverse().ok_or("singular covariance")?;
+        sum_d2 += (e.transpose() * info * e)[(0, 0)];
+    }
+    let mean = sum_d2 / f64::from(trials);
+    assert!(
+        (4.8..7.5).contains(&mean),
+        "mean Mahalanobis² {mean}, expected ≈ 6"
+    );
+    Ok(())
+}
+
+#[test]
+fn legacy_board_with_even_rows_cannot_be_detected_and_says_so() -> TestResult {
+    let spec = BoardSpec {
+        squares_y: 6,
+        legacy: true,
+        ..small()?
+    };
+    let img = GrayImage::from_pixel(64, 64, image::Luma([128]));
+    let err = detect_corners(&spec, &img)
+        .err()
+        .ok_or("legacy even-row detection must be refused")?;
+    assert!(
+        matches!(err, VisionError::InvalidBoard { ref key, .. } if key == "legacy"),
+        "{err}"
+    );
+    // Odd rows: the legacy layout equals the current one and is detected normally.
+    let odd = BoardSpec {
+        legacy: true,
+        ..small()?
+    };
+    assert!(detect_corners(&odd, &img).is_ok());
     Ok(())
 }
