@@ -55,9 +55,9 @@ enum Command {
         /// Random seed
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Also write each report into this folder
-        #[arg(long)]
-        out: Option<PathBuf>,
+        /// Folder for the reports, grasp.json and report.html
+        #[arg(long, default_value = "armcal-demo")]
+        out: PathBuf,
     },
     /// Make simulated robots and measurement datasets (train, test, noise-free truth, true model)
     Simulate(cmd_sim::SimulateArgs),
@@ -133,7 +133,7 @@ enum Command {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Demo { arms, n, seed, out } => demo(arms, n, seed, out.as_deref()),
+        Command::Demo { arms, n, seed, out } => demo(arms, n, seed, &out),
         Command::Simulate(args) => cmd_sim::simulate(&args),
         Command::Calibrate {
             model,
@@ -330,39 +330,20 @@ fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-fn demo(arms: usize, n: usize, seed: u64, out: Option<&Path>) -> Result<()> {
+fn demo(arms: usize, n: usize, seed: u64, out: &Path) -> Result<()> {
     let nominal = armcal_kinematics::builtin("manus")?;
-    let cfg = SimConfig {
-        n_train: n,
-        n_test: n,
-        seed,
-        tolerances: Tolerances::default(),
-        ..SimConfig::default()
-    };
-    println!(
-        "armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})"
-    );
+    let cfg = SimConfig { n_train: n, n_test: n, seed, tolerances: Tolerances::default(), ..SimConfig::default() };
+    println!("armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})");
     let t0 = Instant::now();
     let result = armcal_pipeline::demo::run_demo(&nominal, &cfg, arms, |msg| println!("  {msg}"))?;
     println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
     print!("{}", table1(&armcal_pipeline::demo::demo_rows(&result)));
-    println!(
-        "noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth"
-    );
-    if let Some(dir) = out {
-        for a in &result {
-            for r in &a.reports {
-                let d = dir.join(format!(
-                    "arm{}-{}",
-                    a.arm,
-                    method_name(r.calibration.solver.method)
-                ));
-                armcal_pipeline::calibrate::write(r, &d)?;
-            }
-        }
-        println!("reports written under {}", dir.display());
-    }
+    println!("noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth");
+    let table = armcal_pipeline::grasp::GraspTable { arms: result.iter().map(|a| a.grasp.clone()).collect() };
+    println!("\nTable 2 analogue (successful grasps of a 20 mm cube, nominal vs lm-calibrated model):");
+    print!("{}", armcal_pipeline::grasp::table2(&table));
+    let html = armcal_pipeline::demo::write_demo(&result, &table, out)?;
+    println!("\nreport: {}", html.display());
     println!("done in {:.2} s", t0.elapsed().as_secs_f64());
-    let _ = serde_json::Value::Null;
     Ok(())
 }

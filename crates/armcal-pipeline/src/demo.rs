@@ -7,6 +7,7 @@ use armcal_sim::{SimConfig, simulate_robot};
 
 use crate::calibrate::{CalibrationReport, method_name, run};
 use crate::error::PipelineError;
+use crate::grasp::{GraspConfig, GraspOutcome, grasp_trials};
 use crate::tables::Table1Row;
 
 /// One arm of the demo.
@@ -16,6 +17,8 @@ pub struct DemoArm {
     pub arm: usize,
     /// Reports per method (`paper`, `lm`).
     pub reports: Vec<CalibrationReport>,
+    /// The grasping experiment with the nominal and the `lm`-calibrated model.
+    pub grasp: GraspOutcome,
 }
 
 /// Runs the calibration demo; `progress` is told each finished step.
@@ -49,10 +52,17 @@ pub fn run_demo(
             ));
             reports.push(rep);
         }
-        arms.push(DemoArm {
-            arm: i + 1,
-            reports,
-        });
+        let lm_model = reports.last().map(|r| r.calibration.model.clone()).unwrap_or_else(|| nominal.clone());
+        let grasp = grasp_trials(nominal, &lm_model, &robot.truth, i + 1, &GraspConfig::default())?;
+        progress(&format!(
+            "arm {} grasping: {}/{} nominal, {}/{} calibrated",
+            i + 1,
+            grasp.nominal_successes,
+            grasp.attempts,
+            grasp.calibrated_successes,
+            grasp.attempts
+        ));
+        arms.push(DemoArm { arm: i + 1, reports, grasp });
     }
     Ok(arms)
 }
@@ -80,4 +90,18 @@ pub fn demo_rows(arms: &[DemoArm]) -> Vec<Table1Row> {
 /// Mean of a statistic over arms (for summaries).
 pub fn mean_of(stats: &[ErrorStats]) -> f64 {
     stats.iter().map(|s| s.mean_mm).sum::<f64>() / stats.len().max(1) as f64
+}
+
+/// Writes each arm's reports (`arm<i>-<method>/`), `grasp.json`, and the HTML report; returns the page.
+pub fn write_demo(arms: &[DemoArm], table: &crate::grasp::GraspTable, out: &std::path::Path) -> Result<std::path::PathBuf, PipelineError> {
+    for a in arms {
+        for r in &a.reports {
+            let d = out.join(format!("arm{}-{}", a.arm, method_name(r.calibration.solver.method)));
+            crate::calibrate::write(r, &d)?;
+        }
+    }
+    let gpath = out.join("grasp.json");
+    let text = serde_json::to_string_pretty(table).map_err(|e| PipelineError::Json { path: gpath.clone(), message: e.to_string() })?;
+    std::fs::write(&gpath, text).map_err(crate::error::io_err(&gpath))?;
+    Ok(out.join("report.html"))
 }

@@ -1,0 +1,154 @@
+//! The grasping experiment (the seed's Table 2), simulated: a 20 mm cube lies at set places on the table,
+//! the camera measures where it is, the arm plans a top grasp by inverse kinematics with a given model
+//! (nominal or calibrated), and the arm's *true* kinematics (with its servo dead band) decide whether
+//! the gripper centre ends up close enough to the cube to grasp it.
+//!
+//! The cube position comes from the camera noise model of the simulator (σ across the view ray on the
+//! table plane); finding the cube in a rendered frame is the vision stage's job and not used here yet.
+
+use armcal_kinematics::{IkOptions, IkTarget, Kinematics, Model, solve_ik};
+use nalgebra::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::error::PipelineError;
+
+/// Edge of the seed's cube, metres.
+pub const CUBE_SIZE_M: f64 = 0.020;
+/// The gripper closes on the cube if its centre is within this horizontal distance of the cube's
+/// centre (fingers open to 36 mm around a 20 mm cube: 8 mm to spare on each side).
+pub const GRIPPER_LATERAL_TOLERANCE_M: f64 = 0.008;
+/// …and within this height of the cube's centre (the fingers must hold it between its top and bottom
+/// with 4 mm of finger pad on it).
+pub const GRIPPER_VERTICAL_TOLERANCE_M: f64 = 0.006;
+/// σ of the camera's cube position on the table plane, metres.
+pub const CUBE_SIGMA_M: f64 = 0.0005;
+
+/// Settings of the experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GraspConfig {
+    /// Attempts per arm (the seed: 100).
+    pub attempts: usize,
+    /// Servo dead band of the true arm, radians (uniform ±).
+    pub deadband_rad: f64,
+    /// Inner and outer radius of the set places around the base, metres.
+    pub radius_m: (f64, f64),
+    /// Half-angle of the sector of set places, radians.
+    pub half_angle_rad: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for GraspConfig {
+    fn default() -> Self {
+        GraspConfig {
+            attempts: 100,
+            deadband_rad: 0.4f64.to_radians(),
+            radius_m: (0.14, 0.24),
+            half_angle_rad: 60f64.to_radians(),
+            seed: 7,
+        }
+    }
+}
+
+/// The result for one arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspOutcome {
+    /// Arm number (1-based).
+    pub arm: usize,
+    /// Attempts made.
+    pub attempts: usize,
+    /// Successes with the nominal model.
+    pub nominal_successes: usize,
+    /// Successes with the calibrated model.
+    pub calibrated_successes: usize,
+    /// Mean distance of the gripper centre from the cube centre with the nominal model, mm.
+    pub nominal_mean_miss_mm: f64,
+    /// Same with the calibrated model, mm.
+    pub calibrated_mean_miss_mm: f64,
+}
+
+/// What `grasp.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspTable {
+    /// One entry per arm.
+    pub arms: Vec<GraspOutcome>,
+}
+
+/// The set places: a deterministic spread over the sector, each reachable pointing down by the nominal model.
+fn places(nominal: &Kinematics, cfg: &GraspConfig, rng: &mut ChaCha8Rng) -> Result<Vec<Point3<f64>>, PipelineError> {
+    let mut out = Vec::with_capacity(cfg.attempts);
+    let mut tries = 0;
+    while out.len() < cfg.attempts && tries < 100 * cfg.attempts.max(1) {
+        tries += 1;
+        let r = rng.random_range(cfg.radius_m.0..=cfg.radius_m.1);
+        let a = rng.random_range(-cfg.half_angle_rad..=cfg.half_angle_rad);
+        let c = Point3::new(r * a.cos(), r * a.sin(), CUBE_SIZE_M / 2.0);
+        if plan(nominal, &c)?.is_some() {
+            out.push(c);
+        }
+    }
+    Ok(out)
+}
+
+fn plan(k: &Kinematics, target: &Point3<f64>) -> Result<Option<Vec<f64>>, PipelineError> {
+    let seed: Vec<f64> = k.model().joint_limits().iter().map(|(lo, hi)| 0.5 * (lo + hi)).collect();
+    let t = IkTarget::PositionApproach { position: *target, approach: -Vector3::z() };
+    let sol = solve_ik(k, &t, &seed, &IkOptions::default())?;
+    Ok(if sol.converged() { Some(sol.q) } else { None })
+}
+
+/// Runs the experiment for one arm: the same places and noise for both models.
+pub fn grasp_trials(nominal: &Model, calibrated: &Model, truth: &Model, arm: usize, cfg: &GraspConfig) -> Result<GraspOutcome, PipelineError> {
+    let kn = Kinematics::new(nominal)?;
+    let kc = Kinematics::new(calibrated)?;
+    let kt = Kinematics::new(truth)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(arm as u64));
+    let spots = places(&kn, cfg, &mut rng)?;
+    let mut succ = [0usize; 2];
+    let mut miss = [0.0f64; 2];
+    for cube in &spots {
+        let seen = cube + Vector3::new(gauss(&mut rng), gauss(&mut rng), 0.0) * CUBE_SIGMA_M;
+        let deadband: Vec<f64> = (0..kt.n_joints()).map(|_| rng.random_range(-cfg.deadband_rad..=cfg.deadband_rad)).collect();
+        for (m, k) in [&kn, &kc].into_iter().enumerate() {
+            let Some(q) = plan(k, &seen)? else {
+                miss[m] += 1000.0 * CUBE_SIZE_M;
+                continue;
+            };
+            let reached: Vec<f64> = q.iter().zip(&deadband).map(|(a, b)| a + b).collect();
+            let g = kt.tool_position(&reached)?;
+            let d = g - cube;
+            miss[m] += d.norm() * 1000.0;
+            if d.xy().norm() <= GRIPPER_LATERAL_TOLERANCE_M && d.z.abs() <= GRIPPER_VERTICAL_TOLERANCE_M {
+                succ[m] += 1;
+            }
+        }
+    }
+    let n = spots.len().max(1) as f64;
+    Ok(GraspOutcome {
+        arm,
+        attempts: spots.len(),
+        nominal_successes: succ[0],
+        calibrated_successes: succ[1],
+        nominal_mean_miss_mm: miss[0] / n,
+        calibrated_mean_miss_mm: miss[1] / n,
+    })
+}
+
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+/// The seed's Table 2 as text.
+pub fn table2(t: &GraspTable) -> String {
+    let mut s = format!("{:<6} {:>14} {:>14} {:>18} {:>18}\n", "arm", "uncalibrated", "calibrated", "miss nominal mm", "miss calibrated mm");
+    for a in &t.arms {
+        s.push_str(&format!(
+            "{:<6} {:>10}/{:<3} {:>10}/{:<3} {:>18.2} {:>18.2}\n",
+            a.arm, a.nominal_successes, a.attempts, a.calibrated_successes, a.attempts, a.nominal_mean_miss_mm, a.calibrated_mean_miss_mm
+        ));
+    }
+    s
+}
