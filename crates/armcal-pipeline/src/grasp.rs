@@ -23,6 +23,12 @@ pub const GRIPPER_LATERAL_TOLERANCE_M: f64 = 0.008;
 /// …and within this height of the cube's centre (the fingers must hold it between its top and bottom
 /// with 4 mm of finger pad on it).
 pub const GRIPPER_VERTICAL_TOLERANCE_M: f64 = 0.006;
+/// A 5-DOF arm cannot point exactly down everywhere once its geometry is calibrated (its axes are not
+/// exactly coplanar); a top grasp tolerates this much tilt of the approach.
+pub const GRASP_APPROACH_TOLERANCE_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
+/// The planned gripper centre must match the target to this, metres (the IK trades a few µm of position
+/// for the tilt it cannot remove; 0.1 mm is far below the gripper's tolerance).
+pub const GRASP_POSITION_TOLERANCE_M: f64 = 1e-4;
 /// σ of the camera's cube position on the table plane, metres.
 pub const CUBE_SIGMA_M: f64 = 0.0005;
 
@@ -95,8 +101,19 @@ fn places(nominal: &Kinematics, cfg: &GraspConfig, rng: &mut ChaCha8Rng) -> Resu
 
 fn plan(k: &Kinematics, target: &Point3<f64>) -> Result<Option<Vec<f64>>, PipelineError> {
     let seed: Vec<f64> = k.model().joint_limits().iter().map(|(lo, hi)| 0.5 * (lo + hi)).collect();
+    plan_from(k, target, &seed)
+}
+
+/// Plans a top grasp starting the IK from `seed` (the calibrated plan starts from the nominal one, as a
+/// controller refining its nominal plan would).
+fn plan_from(k: &Kinematics, target: &Point3<f64>, seed: &[f64]) -> Result<Option<Vec<f64>>, PipelineError> {
     let t = IkTarget::PositionApproach { position: *target, approach: -Vector3::z() };
-    let sol = solve_ik(k, &t, &seed, &IkOptions::default())?;
+    let opts = IkOptions {
+        position_tolerance_m: GRASP_POSITION_TOLERANCE_M,
+        angle_tolerance_rad: GRASP_APPROACH_TOLERANCE_RAD,
+        ..IkOptions::default()
+    };
+    let sol = solve_ik(k, &t, seed, &opts)?;
     Ok(if sol.converged() { Some(sol.q) } else { None })
 }
 
@@ -112,8 +129,14 @@ pub fn grasp_trials(nominal: &Model, calibrated: &Model, truth: &Model, arm: usi
     for cube in &spots {
         let seen = cube + Vector3::new(gauss(&mut rng), gauss(&mut rng), 0.0) * CUBE_SIGMA_M;
         let deadband: Vec<f64> = (0..kt.n_joints()).map(|_| rng.random_range(-cfg.deadband_rad..=cfg.deadband_rad)).collect();
+        let nominal_plan = plan(&kn, &seen)?;
         for (m, k) in [&kn, &kc].into_iter().enumerate() {
-            let Some(q) = plan(k, &seen)? else {
+            let planned = match (m, &nominal_plan) {
+                (0, p) => p.clone(),
+                (_, Some(seed)) => plan_from(k, &seen, seed)?,
+                (_, None) => plan(k, &seen)?,
+            };
+            let Some(q) = planned else {
                 miss[m] += 1000.0 * CUBE_SIZE_M;
                 continue;
             };
