@@ -30,6 +30,14 @@ pub enum PipelineError {
         /// What is wrong.
         message: String,
     },
+    /// The HTML report could not be made (no `report.json` found, a plot failed).
+    #[error("report {path}: {message}")]
+    Report {
+        /// The folder or the plot.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 pub(crate) fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> PipelineError + '_ {

@@ -15,6 +15,7 @@
 pub mod calibrate;
 pub mod demo;
 pub mod error;
+pub mod report;
 pub mod simulate;
 pub mod tables;
 

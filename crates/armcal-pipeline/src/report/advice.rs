@@ -1,0 +1,253 @@
+//! "What to do next": plain-words actions derived from the numbers of a calibration report.
+
+use armcal_calib::Method;
+use armcal_kinematics::{JointKind, Model, RowGeometry};
+use serde::{Deserialize, Serialize};
+
+use crate::calibrate::CalibrationReport;
+
+/// A joint zero corrected by more than this (degrees) is worth re-zeroing the servo (a hobby servo horn
+/// can be set to about one spline tooth, ≈ 1°).
+pub const JOINT_ZERO_DEG: f64 = 1.0;
+/// A length corrected by more than this (mm) points at a part or a nominal dimension to check
+/// (printed parts are usually within ±0.5 mm; the seed's repeatability is ±3 mm).
+pub const LENGTH_MM: f64 = 2.0;
+/// A fixed angle (twist, base, tool) corrected by more than this (degrees) is worth a mechanical look.
+pub const ANGLE_DEG: f64 = 2.0;
+/// A joint gain corrected by more than this (%) means the servo's scale is off.
+pub const GAIN_PERCENT: f64 = 1.0;
+/// Calibrated test error above this multiple of the training error suggests overfitting.
+pub const OVERFIT_RATIO: f64 = 1.3;
+/// ... and only when the gap is at least this large (mm), to ignore noise on small errors.
+pub const OVERFIT_MIN_GAP_MM: f64 = 0.5;
+/// Calibrated error above this multiple of the noise floor: the model misses something.
+pub const ABOVE_FLOOR_RATIO: f64 = 1.5;
+/// A largest error above this multiple of the median flags outlying measurements.
+pub const OUTLIER_MAX_OVER_MEDIAN: f64 = 5.0;
+/// The seed's method still improving by more than this fraction of the loss over its last tenth of steps.
+pub const STILL_IMPROVING_FRACTION: f64 = 0.01;
+/// Predicted 1-σ position uncertainty (mm) above which more poses are worth adding.
+pub const UNCERTAINTY_MM: f64 = 1.0;
+
+/// How urgent an item is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Level {
+    /// Something to do.
+    Action,
+    /// Worth knowing.
+    Note,
+    /// The numbers look good.
+    Good,
+}
+
+/// One item of "what to do next".
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Advice {
+    /// How urgent.
+    pub level: Level,
+    /// The advice in plain words.
+    pub text: String,
+}
+
+fn item(level: Level, text: String) -> Advice {
+    Advice { level, text }
+}
+
+/// For a 1-based row number, the 1-based joint number and its kind, if the row has a joint.
+fn joint_of_row(model: &Model, row1: usize) -> Option<(usize, JointKind)> {
+    let row = model.rows.get(row1.checked_sub(1)?)?;
+    let joint = row.joint.as_ref()?;
+    let number = model.rows[..row1 - 1]
+        .iter()
+        .filter(|r| r.joint.is_some())
+        .count()
+        + 1;
+    Some((number, joint.kind))
+}
+
+/// Splits `row3.theta` into (3, "theta").
+fn row_field(name: &str) -> Option<(usize, &str)> {
+    let rest = name.strip_prefix("row")?;
+    let (num, field) = rest.split_once('.')?;
+    Some((num.parse().ok()?, field))
+}
+
+fn is_dh_row(model: &Model, row1: usize) -> bool {
+    matches!(
+        model.rows.get(row1.wrapping_sub(1)).map(|r| &r.geometry),
+        Some(RowGeometry::Dh(_))
+    )
+}
+
+fn parameter_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
+    let model = &r.calibration.model;
+    for p in r.parameters.iter().filter(|p| p.estimated) {
+        let c = p.correction;
+        let rf = row_field(&p.name);
+        let joint = rf.and_then(|(row, _)| joint_of_row(model, row));
+        match (p.unit.as_str(), rf, joint) {
+            ("deg", Some((row, "theta")), Some((j, JointKind::Revolute))) if is_dh_row(model, row) && c.abs() > JOINT_ZERO_DEG => {
+                out.push(item(
+                    Level::Action,
+                    format!(
+                        "joint {j} zero is off by {c:+.1}° ({}): re-zero servo {j} (or keep using the calibrated model)",
+                        p.name
+                    ),
+                ));
+            }
+            ("mm", _, _) if c.abs() > LENGTH_MM => out.push(item(
+                Level::Action,
+                format!(
+                    "{} differs from the nominal model by {c:+.1} mm: measure that part and fix the nominal dimension or the print",
+                    p.name
+                ),
+            )),
+            ("deg", _, _) if c.abs() > ANGLE_DEG => out.push(item(
+                Level::Action,
+                format!("{} differs from the nominal model by {c:+.1}°: check that the part is mounted square", p.name),
+            )),
+            ("ratio", _, _) if (c.abs() * 100.0) > GAIN_PERCENT => out.push(item(
+                Level::Action,
+                format!("{} is off by {:+.1} %: the servo's scale differs from nominal; keep the gain in the model", p.name, c * 100.0),
+            )),
+            _ => {}
+        }
+    }
+}
+
+fn error_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
+    let train = r.train.after.mean_mm;
+    if let Some(test) = r.test {
+        let (before, after) = (test.before.mean_mm, test.after.mean_mm);
+        if after >= before {
+            out.push(item(
+                Level::Action,
+                format!("calibration did not help on the test set ({before:.2} → {after:.2} mm): check the measurements and the nominal model"),
+            ));
+        }
+        if after > OVERFIT_RATIO * train && after - train > OVERFIT_MIN_GAP_MM {
+            out.push(item(
+                Level::Action,
+                format!(
+                    "test error {after:.2} mm ≫ training error {train:.2} mm: the model overfits; take more measurements spread over the workspace or free fewer parameters"
+                ),
+            ));
+        }
+        if test.after.median_mm > 0.0
+            && test.after.max_mm > OUTLIER_MAX_OVER_MEDIAN * test.after.median_mm
+        {
+            out.push(item(
+                Level::Note,
+                format!(
+                    "a few test measurements are far off (largest {:.1} mm, median {:.1} mm): look for wrong optical measurements",
+                    test.after.max_mm, test.after.median_mm
+                ),
+            ));
+        }
+        match r.noise_floor {
+            Some(floor) if after > ABOVE_FLOOR_RATIO * floor.mean_mm => out.push(item(
+                Level::Action,
+                format!(
+                    "calibrated test error {after:.2} mm is well above the noise floor {:.2} mm: the model misses an effect (try joint gains, Hayati β, an unknown base pose)",
+                    floor.mean_mm
+                ),
+            )),
+            Some(floor) => out.push(item(
+                Level::Good,
+                format!(
+                    "calibrated test error {after:.2} mm is near the noise floor {:.2} mm: only better measurements can improve it",
+                    floor.mean_mm
+                ),
+            )),
+            None => {}
+        }
+    }
+}
+
+fn solver_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
+    let cal = &r.calibration;
+    match cal.solver.method {
+        Method::Lm if !cal.solver.termination.converged() => out.push(item(
+            Level::Action,
+            format!(
+                "the solver stopped without converging ({:?} after {} iterations): raise the iteration limit or check the data",
+                cal.solver.termination, cal.solver.iterations
+            ),
+        )),
+        Method::Paper => {
+            let n = cal.curve.len();
+            if n >= 10 {
+                let tail = &cal.curve[n - 1 - n / 10..];
+                let (first, last) = (tail[0].loss, tail[tail.len() - 1].loss);
+                if first > 0.0 && (first - last) / first > STILL_IMPROVING_FRACTION {
+                    out.push(item(
+                        Level::Note,
+                        format!(
+                            "the seed's gradient descent was still improving at step {} (loss {first:.2} → {last:.2} over the last tenth): run more steps or use LM",
+                            n - 1
+                        ),
+                    ));
+                }
+            }
+        }
+        Method::Lm => {}
+    }
+    for c in &cal.correlations {
+        out.push(item(
+            Level::Action,
+            format!(
+                "{} and {} are strongly correlated (ρ = {:+.2}): add poses that move them differently (wider joint ranges, other arm configurations)",
+                c.a, c.b, c.rho
+            ),
+        ));
+    }
+    if let Some(u) = &cal.workspace_uncertainty {
+        if u.max_mm > UNCERTAINTY_MM {
+            out.push(item(
+                Level::Note,
+                format!(
+                    "predicted model uncertainty reaches {:.2} mm (mean {:.2} mm): add poses where it is largest",
+                    u.max_mm, u.mean_mm
+                ),
+            ));
+        }
+    }
+    if let Some(id) = &cal.identifiability {
+        if !id.findings.is_empty() {
+            out.push(item(
+                Level::Note,
+                format!(
+                    "{} parameter(s) cannot be identified from these poses and were kept at their nominal value (see the findings); this is expected for DH redundancies",
+                    id.findings.len()
+                ),
+            ));
+        }
+    }
+}
+
+/// What to do next after this calibration, most urgent first.
+pub fn advise(r: &CalibrationReport) -> Vec<Advice> {
+    let mut out = Vec::new();
+    parameter_advice(r, &mut out);
+    error_advice(r, &mut out);
+    solver_advice(r, &mut out);
+    let rank = |l: Level| match l {
+        Level::Action => 0,
+        Level::Note => 1,
+        Level::Good => 2,
+    };
+    out.sort_by_key(|a| rank(a.level));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_field_parses_names() {
+        assert_eq!(row_field("row3.theta"), Some((3, "theta")));
+        assert_eq!(row_field("base.x"), None);
+        assert_eq!(row_field("rowx.a"), None);
+    }
+}
