@@ -1,6 +1,7 @@
 //! The HTML report, built from freshly computed calibrations of a simulated arm, and checked in headless
 //! Chromium when it is installed (`tools/chromium/install.sh`; `ARMCAL_REQUIRE_CHROMIUM=1` makes its
 //! absence a failure). `ARMCAL_REPORT_OUT=<dir>` keeps the page of the first test there.
+#![allow(clippy::unwrap_used, clippy::panic)] // tests may: a failure is the test's verdict
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

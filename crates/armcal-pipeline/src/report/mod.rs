@@ -7,6 +7,7 @@
 //! `plots/*.svg`, `plots/*.png`.
 
 mod advice;
+mod charts;
 mod html;
 pub mod plots;
 mod residuals;
