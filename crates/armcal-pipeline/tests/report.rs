@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use armcal_calib::{CalibOptions, Method, evaluate};
-use armcal_kinematics::{Kinematics, builtin};
+use armcal_kinematics::{Kinematics, Model, RowGeometry, builtin};
 use armcal_pipeline::PipelineError;
 use armcal_pipeline::calibrate::{CalibrationReport, method_name, run, write};
 use armcal_pipeline::report::{
@@ -19,6 +19,14 @@ const CHROMIUM: &str = "/usr/bin/chromium";
 
 /// Calibrates one simulated Manus arm with each method into `dir/arm1-<method>/`, with residuals.
 fn calibrate_into(dir: &Path, n: usize, methods: &[Method]) -> Vec<CalibrationReport> {
+    calibrate_with_truth(dir, n, methods).0
+}
+
+fn calibrate_with_truth(
+    dir: &Path,
+    n: usize,
+    methods: &[Method],
+) -> (Vec<CalibrationReport>, Model) {
     let nominal = builtin("manus").unwrap();
     let cfg = SimConfig {
         n_train: n,
@@ -46,7 +54,7 @@ fn calibrate_into(dir: &Path, n: usize, methods: &[Method]) -> Vec<CalibrationRe
         write_residuals(&sub, &res).unwrap();
         reports.push(rep);
     }
-    reports
+    (reports, robot.truth)
 }
 
 fn out_dir() -> (Option<tempfile::TempDir>, PathBuf) {
@@ -231,5 +239,57 @@ fn a_large_joint_zero_correction_says_which_servo_to_re_zero() {
     assert!(
         !texts.iter().any(|t| t.starts_with("joint 2 zero")),
         "{texts:?}"
+    );
+}
+
+fn theta(m: &Model, row: usize) -> f64 {
+    match &m.rows[row].geometry {
+        RowGeometry::Dh(d) => d.theta,
+        RowGeometry::Rigid(_) => f64::NAN,
+    }
+}
+
+#[test]
+fn re_zero_advice_matches_the_simulated_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let (reports, truth) = calibrate_with_truth(dir.path(), 300, &[Method::Lm]);
+    let rep = &reports[0];
+    let nominal = builtin("manus").unwrap();
+    let texts: Vec<String> = advise(rep).into_iter().map(|a| a.text).collect();
+    let mut checked = 0;
+    for t in texts
+        .iter()
+        .filter(|t| t.starts_with("joint ") && t.contains("re-zero") && !t.contains("stands for"))
+    {
+        // "joint J zero is off by +X.X° (rowR.theta): …"
+        let row: usize = t
+            .split("(row")
+            .nth(1)
+            .unwrap()
+            .split('.')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let said: f64 = t
+            .split("off by ")
+            .nth(1)
+            .unwrap()
+            .split('°')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let true_deg = (theta(&truth, row - 1) - theta(&nominal, row - 1)).to_degrees();
+        eprintln!("{t}  [true offset {true_deg:+.2}°]");
+        assert!(
+            (said - true_deg).abs() < 0.5,
+            "advised {said:+.1}° but the simulated servo is off by {true_deg:+.2}°"
+        );
+        checked += 1;
+    }
+    assert!(
+        checked > 0,
+        "the simulated arm has joint-zero errors up to ±3.5°, yet no servo was named: {texts:?}"
     );
 }

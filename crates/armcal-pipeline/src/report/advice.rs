@@ -79,10 +79,41 @@ fn is_dh_row(model: &Model, row1: usize) -> bool {
     )
 }
 
+/// The fixed parameters whose effect `name` stands in for (from the identifiability findings).
+fn absorbed(r: &CalibrationReport, name: &str) -> Vec<String> {
+    let Some(id) = &r.calibration.identifiability else {
+        return Vec::new();
+    };
+    id.findings
+        .iter()
+        .filter(|f| f.partners.iter().any(|(p, _)| p == name))
+        .map(|f| f.fixed.clone())
+        .collect()
+}
+
+/// "; it also stands for x, y, which these poses cannot tell apart from it" or "".
+fn stands_for(list: &[String]) -> String {
+    if list.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; it also stands for {}, which these poses cannot tell apart from it",
+            list.join(", ")
+        )
+    }
+}
+
 fn parameter_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
     let model = &r.calibration.model;
     for p in r.parameters.iter().filter(|p| p.estimated) {
         let c = p.correction;
+        let others = absorbed(r, &p.name);
+        let also = stands_for(&others);
+        let parts = if others.is_empty() {
+            "that part"
+        } else {
+            "those parts"
+        };
         let rf = row_field(&p.name);
         let joint = rf.and_then(|(row, _)| joint_of_row(model, row));
         match (p.unit.as_str(), rf, joint) {
@@ -90,7 +121,7 @@ fn parameter_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
                 out.push(item(
                     Level::Action,
                     format!(
-                        "joint {j} zero is off by {c:+.1}° ({}): re-zero servo {j} (or keep using the calibrated model)",
+                        "joint {j} zero is off by {c:+.1}° ({}{also}): re-zero servo {j} (or keep using the calibrated model)",
                         p.name
                     ),
                 ));
@@ -98,13 +129,13 @@ fn parameter_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
             ("mm", _, _) if c.abs() > LENGTH_MM => out.push(item(
                 Level::Action,
                 format!(
-                    "{} differs from the nominal model by {c:+.1} mm: measure that part and fix the nominal dimension or the print",
+                    "{} differs from the nominal model by {c:+.1} mm{also}: measure {parts} and fix the nominal dimensions or the print",
                     p.name
                 ),
             )),
             ("deg", _, _) if c.abs() > ANGLE_DEG => out.push(item(
                 Level::Action,
-                format!("{} differs from the nominal model by {c:+.1}°: check that the part is mounted square", p.name),
+                format!("{} differs from the nominal model by {c:+.1}°{also}: check that {parts} are mounted square", p.name),
             )),
             ("ratio", _, _) if (c.abs() * 100.0) > GAIN_PERCENT => out.push(item(
                 Level::Action,
