@@ -15,7 +15,14 @@ use armcal_pipeline::report::{
 };
 use armcal_sim::{SimConfig, simulate_robot};
 
+/// Where Debian puts Chromium; `ARMCAL_CHROMIUM` overrides it (e.g. to check the "absent" path).
 const CHROMIUM: &str = "/usr/bin/chromium";
+
+fn chromium() -> PathBuf {
+    std::env::var_os("ARMCAL_CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(CHROMIUM))
+}
 
 /// Calibrates one simulated Manus arm with each method into `dir/arm1-<method>/`, with residuals.
 fn calibrate_into(dir: &Path, n: usize, methods: &[Method]) -> Vec<CalibrationReport> {
@@ -74,9 +81,11 @@ fn out_dir() -> (Option<tempfile::TempDir>, PathBuf) {
 
 /// Runs headless Chromium on the page and returns the DOM, or `None` if Chromium is not installed.
 fn dump_dom(page: &Path) -> Option<String> {
-    if !Path::new(CHROMIUM).exists() {
+    let chromium = chromium();
+    if !chromium.exists() {
         let msg = format!(
-            "{CHROMIUM} not found: the HTML report was not checked in a browser (run tools/chromium/install.sh)"
+            "{} not found: the HTML report was not checked in a browser (run tools/chromium/install.sh)",
+            chromium.display()
         );
         if std::env::var("ARMCAL_REQUIRE_CHROMIUM").as_deref() == Ok("1") {
             panic!("{msg}, and ARMCAL_REQUIRE_CHROMIUM=1");
@@ -86,7 +95,7 @@ fn dump_dom(page: &Path) -> Option<String> {
     }
     let profile = tempfile::tempdir().unwrap();
     let url = format!("file://{}", page.canonicalize().unwrap().display());
-    let out = Command::new(CHROMIUM)
+    let out = Command::new(&chromium)
         .args([
             "--headless",
             "--no-sandbox",

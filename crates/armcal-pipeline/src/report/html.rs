@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use armcal_calib::{BeforeAfter, ErrorStats};
+use armcal_calib::{BeforeAfter, ErrorStats, Method};
 
 use crate::calibrate::{CalibrationReport, method_name};
 use crate::report::plots::Figure;
@@ -200,17 +200,17 @@ fn params_table(o: &mut String, rep: &CalibrationReport) {
 fn findings(o: &mut String, rep: &CalibrationReport) {
     let cal = &rep.calibration;
     o.push_str("<h3>Identifiability and solver</h3><ul>\n");
+    let status = match (cal.solver.method, cal.solver.termination.converged()) {
+        (Method::Paper, _) => " (the seed's method always runs its fixed number of steps)",
+        (Method::Lm, true) => " (converged)",
+        (Method::Lm, false) => " (<b>not converged</b>)",
+    };
     let _ = writeln!(
         o,
-        "<li>Solver: {} ended with <b>{:?}</b> after {} iterations{}; final cost {}; residual σ per axis {} mm.</li>",
+        "<li>Solver: {} ended with <b>{:?}</b> after {} iterations{status}; final cost {}; residual σ per axis {} mm.</li>",
         method_name(cal.solver.method),
         cal.solver.termination,
         cal.solver.iterations,
-        if cal.solver.termination.converged() {
-            " (converged)"
-        } else {
-            " (not converged)"
-        },
         num(cal.solver.final_cost, 4),
         num(cal.solver.residual_sigma_mm, 3)
     );
