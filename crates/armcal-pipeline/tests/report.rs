@@ -302,3 +302,49 @@ fn re_zero_advice_matches_the_simulated_truth() {
         "the simulated arm has joint-zero errors up to ±3.5°, yet no servo was named: {texts:?}"
     );
 }
+
+#[test]
+fn overfitting_and_non_convergence_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rep = calibrate_into(dir.path(), 60, &[Method::Lm]).remove(0);
+    let texts =
+        |r: &CalibrationReport| -> Vec<String> { advise(r).into_iter().map(|a| a.text).collect() };
+    let before = texts(&rep);
+    assert!(
+        !before
+            .iter()
+            .any(|t| t.contains("overfits") || t.contains("without converging")),
+        "{before:?}"
+    );
+    let mut test = rep.test.unwrap();
+    test.after.mean_mm = 3.0 * rep.train.after.mean_mm + 1.0;
+    rep.test = Some(test);
+    rep.calibration.solver.termination = armcal_calib::Termination::MaxIterations;
+    let after = texts(&rep);
+    assert!(after.iter().any(|t| t.contains("overfits")), "{after:?}");
+    assert!(
+        after
+            .iter()
+            .any(|t| t.contains("stopped without converging (MaxIterations")),
+        "{after:?}"
+    );
+}
+
+#[test]
+fn a_calibration_without_test_set_or_residuals_still_renders() {
+    let dir = tempfile::tempdir().unwrap();
+    let nominal = builtin("manus").unwrap();
+    let cfg = SimConfig {
+        n_train: 60,
+        n_test: 10,
+        ..SimConfig::default()
+    };
+    let robot = simulate_robot(&nominal, &cfg, 3).unwrap();
+    let rep = run(&nominal, &robot.train, None, &CalibOptions::default()).unwrap();
+    write(&rep, dir.path()).unwrap();
+    let html = std::fs::read_to_string(write_report(dir.path()).unwrap()).unwrap();
+    assert!(html.contains("id=\"table1\""));
+    assert!(html.contains("No residuals.json beside this report"));
+    assert!(!html.contains("id=\"figure4\""), "LM has no per-step curve");
+    assert!(html.contains("Noise floor: unknown"));
+}
