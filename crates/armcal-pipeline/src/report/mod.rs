@@ -5,6 +5,9 @@
 //!
 //! Written next to `report.html`: `report-data.json` (everything the page was made from) and
 //! `plots/*.svg`, `plots/*.png`.
+//!
+//! `report.json` has no per-measurement errors; a stage that still has the datasets writes them with
+//! `write_residuals(out, &residuals_of(&nominal, &report.calibration.model, &test, "test")?)`.
 
 mod advice;
 mod charts;
