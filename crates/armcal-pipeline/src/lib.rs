@@ -16,6 +16,7 @@ pub mod calibrate;
 pub mod demo;
 pub mod error;
 pub mod grasp;
+pub mod report;
 pub mod simulate;
 pub mod tables;
 

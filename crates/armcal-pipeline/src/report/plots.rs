@@ -1,0 +1,311 @@
+//! The report's plots, drawn with plotters into SVG (inlined in the HTML) and PNG (files beside it).
+//! Text uses the vendored DejaVu Sans (`assets/DejaVuSans.ttf`), registered with ab_glyph.
+
+use std::error::Error;
+use std::sync::OnceLock;
+
+use armcal_calib::CurvePoint;
+use image::{ExtendedColorType, ImageEncoder, codecs::png::PngEncoder};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use crate::calibrate::ParamRow;
+use crate::error::PipelineError;
+use crate::report::charts::{draw_histogram, draw_joints, draw_params, draw_workspace};
+use crate::report::residuals::Residuals;
+
+/// The vendored font (DejaVu Sans, Bitstream Vera licence: `assets/DejaVuSans-LICENSE.txt`).
+static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+/// The family name the font is registered under (and that the SVG text asks the browser for).
+pub(super) const FONT: &str = "sans-serif";
+static FONT_READY: OnceLock<bool> = OnceLock::new();
+
+/// Bins of the error histograms.
+pub(super) const HISTOGRAM_BINS: usize = 30;
+/// Width of every plot, pixels.
+pub const PLOT_WIDTH: u32 = 900;
+
+/// Colours for arms and series (a colour-blind friendly set).
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(230, 159, 0),
+    RGBColor(120, 120, 120),
+    RGBColor(0, 0, 0),
+];
+/// Grid lines: light enough not to compete with the data.
+pub(super) const LIGHT_GRID: RGBColor = RGBColor(242, 242, 242);
+pub(super) const GRID: RGBColor = RGBColor(205, 205, 205);
+pub(super) const BEFORE: RGBColor = RGBColor(213, 94, 0);
+pub(super) const AFTER: RGBColor = RGBColor(0, 114, 178);
+
+pub(super) type Drawn = Result<(), Box<dyn Error>>;
+
+/// One arm's curve of the seed's method, for Figure 4.
+#[derive(Debug, Clone)]
+pub struct CurveSeries<'a> {
+    /// Legend label (`arm1-paper`).
+    pub label: String,
+    /// The per-step curve.
+    pub curve: &'a [CurvePoint],
+}
+
+/// What to draw.
+#[derive(Debug, Clone)]
+pub enum Plot<'a> {
+    /// Figure 4: mean distance per optimisation step, train and test, every arm.
+    Curves(&'a [CurveSeries<'a>]),
+    /// Figure 5: per-measurement error before and after, sorted by the error before.
+    Sorted(&'a Residuals),
+    /// Figure 5b: measured positions over the workspace x–y, coloured by the calibrated error.
+    Workspace(&'a Residuals),
+    /// Error histograms before and after.
+    Histogram(&'a Residuals),
+    /// Calibrated error against each joint value.
+    Joints(&'a Residuals),
+    /// Parameter corrections with ± 1 σ bars, all rows of one unit.
+    Params {
+        /// Display unit (`mm`, `deg`, `ratio`).
+        unit: &'a str,
+        /// The rows to draw.
+        rows: &'a [&'a ParamRow],
+    },
+}
+
+/// A drawn plot.
+#[derive(Debug, Clone)]
+pub struct Figure {
+    /// File stem (`figure4`, `arm1-lm-histogram`).
+    pub name: String,
+    /// SVG text.
+    pub svg: String,
+    /// PNG bytes.
+    pub png: Vec<u8>,
+}
+
+fn plot_err(name: &str, e: impl std::fmt::Display) -> PipelineError {
+    PipelineError::Report {
+        path: name.into(),
+        message: e.to_string(),
+    }
+}
+
+fn ensure_font() -> Result<(), PipelineError> {
+    let ok = *FONT_READY.get_or_init(|| register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err(plot_err(
+            "font",
+            "the vendored DejaVu Sans could not be read",
+        ))
+    }
+}
+
+impl Plot<'_> {
+    /// Height in pixels that suits the content.
+    pub fn height(&self) -> u32 {
+        match self {
+            Plot::Joints(r) => 260 * (r.joints.len().div_ceil(3).max(1) as u32) + 40,
+            Plot::Params { rows, .. } => 110 + 22 * rows.len() as u32,
+            _ => 420,
+        }
+    }
+
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Drawn
+    where
+        DB::ErrorType: 'static,
+    {
+        area.fill(&WHITE)?;
+        match self {
+            Plot::Curves(s) => draw_curves(area, s),
+            Plot::Sorted(r) => draw_sorted(area, r),
+            Plot::Workspace(r) => draw_workspace(area, r),
+            Plot::Histogram(r) => draw_histogram(area, r),
+            Plot::Joints(r) => draw_joints(area, r),
+            Plot::Params { unit, rows } => draw_params(area, unit, rows),
+        }
+    }
+
+    /// Draws into SVG and PNG.
+    pub fn render(&self, name: &str) -> Result<Figure, PipelineError> {
+        ensure_font()?;
+        let size = (PLOT_WIDTH, self.height());
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+            self.draw(&root).map_err(|e| plot_err(name, e))?;
+            root.present().map_err(|e| plot_err(name, e))?;
+        }
+        let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+            self.draw(&root).map_err(|e| plot_err(name, e))?;
+            root.present().map_err(|e| plot_err(name, e))?;
+        }
+        let mut png = Vec::new();
+        PngEncoder::new(&mut png)
+            .write_image(&rgb, size.0, size.1, ExtendedColorType::Rgb8)
+            .map_err(|e| plot_err(name, e))?;
+        Ok(Figure {
+            name: name.to_string(),
+            svg,
+            png,
+        })
+    }
+}
+
+/// Tick labels without needless decimals (`100`, `2.5`, `0.25`).
+pub(super) fn tick(v: &f64) -> String {
+    let a = v.abs();
+    if (v - v.round()).abs() < 1e-9 * a.max(1.0) {
+        format!("{v:.0}")
+    } else if a >= 10.0 || (v * 10.0 - (v * 10.0).round()).abs() < 1e-9 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+pub(super) fn max_of(v: impl Iterator<Item = f64>) -> f64 {
+    v.filter(|x| x.is_finite()).fold(0.0, f64::max)
+}
+
+pub(super) fn legend_line(c: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+}
+
+pub(super) fn legend_dot(c: RGBColor) -> impl Fn((i32, i32)) -> Circle<(i32, i32), i32> {
+    move |(x, y)| Circle::new((x + 10, y), 4, c.filled())
+}
+
+fn draw_curves<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, series: &[CurveSeries]) -> Drawn
+where
+    DB::ErrorType: 'static,
+{
+    let steps = series
+        .iter()
+        .filter_map(|s| s.curve.last())
+        .map(|p| p.step)
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let ymax = max_of(
+        series
+            .iter()
+            .flat_map(|s| s.curve.iter())
+            .flat_map(|p| [Some(p.train_mean_mm), p.test_mean_mm])
+            .flatten(),
+    );
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            "Figure 4: mean distance per step of the seed's method (solid train, dashed test)",
+            (FONT, 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0f64..steps as f64, 0f64..(ymax * 1.05).max(1.0))?;
+    chart
+        .configure_mesh()
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .light_line_style(LIGHT_GRID)
+        .bold_line_style(GRID)
+        .x_desc("optimisation step")
+        .y_desc("mean distance (mm)")
+        .label_style((FONT, 13))
+        .draw()?;
+    for (i, s) in series.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                s.curve.iter().map(|p| (p.step as f64, p.train_mean_mm)),
+                c.stroke_width(2),
+            ))?
+            .label(format!("{} train", s.label))
+            .legend(legend_line(c));
+        let test: Vec<(f64, f64)> = s
+            .curve
+            .iter()
+            .filter_map(|p| p.test_mean_mm.map(|t| (p.step as f64, t)))
+            .collect();
+        if !test.is_empty() {
+            chart
+                .draw_series(DashedLineSeries::new(test, 6, 4, c.stroke_width(2)))?
+                .label(format!("{} test", s.label))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2))
+                });
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 13))
+        .draw()?;
+    Ok(())
+}
+
+fn draw_sorted<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn
+where
+    DB::ErrorType: 'static,
+{
+    let mut order: Vec<usize> = (0..r.len()).collect();
+    order.sort_by(|&a, &b| r.before_mm[a].total_cmp(&r.before_mm[b]));
+    let ymax = max_of(r.before_mm.iter().chain(&r.after_mm).copied());
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!(
+                "Figure 5: error of each {} measurement before and after calibration",
+                r.set
+            ),
+            (FONT, 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0f64..r.len().max(1) as f64, 0f64..(ymax * 1.05).max(1.0))?;
+    chart
+        .configure_mesh()
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .light_line_style(LIGHT_GRID)
+        .bold_line_style(GRID)
+        .x_desc("measurement, sorted by the uncalibrated error")
+        .y_desc("distance (mm)")
+        .label_style((FONT, 13))
+        .draw()?;
+    chart
+        .draw_series(
+            order
+                .iter()
+                .enumerate()
+                .map(|(i, &k)| Circle::new((i as f64, r.before_mm[k]), 2, BEFORE.filled())),
+        )?
+        .label("uncalibrated")
+        .legend(legend_dot(BEFORE));
+    chart
+        .draw_series(
+            order
+                .iter()
+                .enumerate()
+                .map(|(i, &k)| Circle::new((i as f64, r.after_mm[k]), 2, AFTER.filled())),
+        )?
+        .label("calibrated")
+        .legend(legend_dot(AFTER));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 13))
+        .draw()?;
+    Ok(())
+}
