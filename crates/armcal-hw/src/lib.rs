@@ -17,6 +17,7 @@
 //! - Thresholds are named consts with a one-line reason.
 
 pub mod arm;
+pub mod body;
 pub mod camera;
 pub mod error;
 pub mod fake;

@@ -14,6 +14,7 @@
 pub mod error;
 pub mod measure;
 pub mod render;
+pub mod rig;
 
 pub use error::SimError;
 pub use measure::{NoiseModel, SimConfig, SimulatedRobot, Tolerances, Workspace, perturb, simulate_robot};
