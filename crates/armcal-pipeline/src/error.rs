@@ -22,6 +22,25 @@ pub enum PipelineError {
         /// The cause.
         source: std::io::Error,
     },
+    /// From the hardware layer (the arm refused, failed or was stopped).
+    #[error(transparent)]
+    Hw(#[from] armcal_hw::HwError),
+    /// A line of a text file (plan CSV, session log) that cannot be read.
+    #[error("{path}:{line}: {message}")]
+    BadLine {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// Settings or inputs that leave nothing to do.
+    #[error("invalid input: {reason}")]
+    InvalidInput {
+        /// What is wrong.
+        reason: String,
+    },
     /// A JSON file could not be made or read.
     #[error("{path}: {message}")]
     Json {

@@ -15,6 +15,8 @@
 pub mod calibrate;
 pub mod demo;
 pub mod error;
+pub mod plan;
+pub mod session;
 pub mod simulate;
 pub mod tables;
 

@@ -1,0 +1,655 @@
+//! The `plan` stage: which joint states to capture, and in which order.
+//!
+//! 1. **Candidates**: seeded random joint states inside the joint limits (less a margin) where every body
+//!    point of the nominal model is clear of the table, the tool is inside the camera's view cone (less a
+//!    margin) and in range, and, if a pattern normal is given, the pattern faces the camera.
+//! 2. **Identifiable parameters**: calib's [`default_free`] set (on the model with Hayati β where calib adds
+//!    them), reduced by [`armcal_calib::identify::analyse`] on the candidates.
+//! 3. **Greedy D-optimal selection**: each pose contributes `AᵢᵀAᵢ`, with `Aᵢ = Lᵢ·Jᵢ` its 3 × F position
+//!    Jacobian over the identifiable parameters whitened by the expected measurement covariance
+//!    (`LᵢᵀLᵢ = Σᵢ⁻¹`: anisotropic camera noise plus the servo dead band). Poses are added one by one, each
+//!    maximising `log det(Σ AᵀA + εI)`; the gain of candidate `i` is `log det(I₃ + Aᵢ M⁻¹ Aᵢᵀ)` (the matrix
+//!    determinant lemma), and `M` is re-factored by Cholesky after each rank-3 update. Selection stops at
+//!    `max_poses`, or once the predicted mean position std over the candidates improves by less than
+//!    `min_relative_gain` per pose.
+//! 4. **Order**: nearest neighbour then 2-opt on the largest joint difference (the time of a move when all
+//!    joints have the same top speed).
+
+use std::path::{Path, PathBuf};
+
+use armcal_calib::calibrate::HAYATI_MAX_ANGLE_DEG;
+use armcal_calib::{default_free, identify};
+use armcal_kinematics::{Kinematics, Model, Scratch};
+use nalgebra::{DMatrix, Matrix3, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PipelineError, io_err};
+
+/// Attempts per wanted candidate before the workspace is declared too small.
+const MAX_ATTEMPTS_PER_CANDIDATE: usize = 500;
+/// Regularisation of the information matrix (columns are normalised to unit mean information per pose):
+/// small enough not to bias the choice once the parameters are determined, large enough to keep the first,
+/// rank-deficient steps finite.
+const INFO_REGULARISATION: f64 = 1e-6;
+/// 2-opt passes over the tour at most (each pass is O(n²); the tour converges in a few).
+const MAX_TWO_OPT_PASSES: usize = 50;
+
+/// The camera's view: a cone from the camera towards `look_at_m`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ViewCone {
+    /// Camera position in the world (robot base) frame, metres.
+    pub camera_position_m: [f64; 3],
+    /// The point the camera looks at, metres.
+    pub look_at_m: [f64; 3],
+    /// Half-angle of the view cone, radians.
+    pub half_angle_rad: f64,
+    /// Kept away from the cone's edge (the nominal model's error and the pattern's size), radians.
+    pub margin_rad: f64,
+    /// Largest distance from the camera, metres.
+    pub max_range_m: f64,
+}
+
+impl ViewCone {
+    /// Default margin: 3°, about 3 cm at 0.6 m, more than an uncalibrated arm's error.
+    pub const DEFAULT_MARGIN_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
+
+    /// Whether `p` is inside the cone less the margin and within range.
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        let cam = Point3::from(self.camera_position_m);
+        let axis = Point3::from(self.look_at_m) - cam;
+        let ray = p - cam;
+        let (dist, axis_len) = (ray.norm(), axis.norm());
+        if dist <= 0.0 || axis_len <= 0.0 || dist > self.max_range_m {
+            return false;
+        }
+        let cos = ray.dot(&axis) / (dist * axis_len);
+        cos >= (self.half_angle_rad - self.margin_rad).max(0.0).cos()
+    }
+}
+
+/// Settings of the planner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfig {
+    /// Random candidates to choose from.
+    pub n_candidates: usize,
+    /// Most poses in the plan.
+    pub max_poses: usize,
+    /// Fewest poses before the stopping rule may stop (0: the number of identifiable parameters).
+    pub min_poses: usize,
+    /// Stop once one more pose improves the predicted mean position std by less than this fraction.
+    pub min_relative_gain: f64,
+    /// Table plane height, metres.
+    pub table_z_m: f64,
+    /// Every body point stays this high above the table, metres.
+    pub clearance_m: f64,
+    /// Distance kept from the joint limits, radians.
+    pub joint_margin_rad: f64,
+    /// The camera's view.
+    pub view: ViewCone,
+    /// Normal of the measured pattern in the tool frame, if it must face the camera.
+    pub pattern_normal_in_tool: Option<[f64; 3]>,
+    /// Largest angle between the pattern normal and the direction to the camera, radians.
+    pub max_pattern_tilt_rad: f64,
+    /// Camera noise across the view ray (σ), metres.
+    pub sigma_across_m: f64,
+    /// Camera noise along the view ray (σ), metres.
+    pub sigma_along_m: f64,
+    /// Servo dead band (uniform ±), radians; adds `J_q J_qᵀ·band²/3` to the expected covariance.
+    pub joint_deadband_rad: f64,
+    /// Also plan for the joint gains.
+    pub free_gains: bool,
+    /// Add Hayati β on nearly parallel axes, as calib does by default.
+    pub hayati: bool,
+    /// Where the arm starts (the tour begins near it), if known.
+    pub start: Option<Vec<f64>>,
+    /// Seed of the candidates.
+    pub seed: u64,
+}
+
+impl PlanConfig {
+    /// Default candidates: 2000, enough that the greedy choice hardly improves with more.
+    pub const DEFAULT_CANDIDATES: usize = 2000;
+    /// Default stopping fraction: a pose that improves the predicted accuracy by under 1 % is not worth a capture.
+    pub const DEFAULT_MIN_RELATIVE_GAIN: f64 = 0.01;
+    /// Default tilt: beyond 60° the pattern's apparent size halves and detection becomes unreliable.
+    pub const DEFAULT_MAX_PATTERN_TILT_RAD: f64 = 60.0 * std::f64::consts::PI / 180.0;
+    /// Default clearance: 2 cm, the body margin of the hardware safety layer.
+    pub const DEFAULT_CLEARANCE_M: f64 = 0.02;
+    /// Default joint margin: 4°, a little more than the safety layer's 3° so no plan is refused.
+    pub const DEFAULT_JOINT_MARGIN_RAD: f64 = 4.0 * std::f64::consts::PI / 180.0;
+
+    /// Settings matching a simulation's camera, noise and workspace (table at z = 0).
+    pub fn from_sim(noise: &armcal_sim::NoiseModel, ws: &armcal_sim::Workspace) -> Self {
+        Self {
+            n_candidates: Self::DEFAULT_CANDIDATES,
+            max_poses: 50,
+            min_poses: 0,
+            min_relative_gain: Self::DEFAULT_MIN_RELATIVE_GAIN,
+            table_z_m: 0.0,
+            clearance_m: ws.min_height_m.max(Self::DEFAULT_CLEARANCE_M),
+            joint_margin_rad: Self::DEFAULT_JOINT_MARGIN_RAD,
+            view: ViewCone {
+                camera_position_m: noise.camera_position,
+                look_at_m: ws.look_at,
+                half_angle_rad: ws.view_half_angle_rad,
+                margin_rad: ViewCone::DEFAULT_MARGIN_RAD,
+                max_range_m: ws.max_range_m,
+            },
+            pattern_normal_in_tool: None,
+            max_pattern_tilt_rad: Self::DEFAULT_MAX_PATTERN_TILT_RAD,
+            sigma_across_m: noise.sigma_across_m,
+            sigma_along_m: noise.sigma_along_m,
+            joint_deadband_rad: noise.joint_deadband_rad,
+            free_gains: false,
+            hayati: true,
+            start: None,
+            seed: 1,
+        }
+    }
+}
+
+/// Why the selection stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// `max_poses` reached.
+    MaxPoses,
+    /// The last pose improved the prediction by less than `min_relative_gain`.
+    SmallGain,
+    /// Every candidate was chosen.
+    OutOfCandidates,
+}
+
+/// The predicted figures after each added pose (in the order of selection).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SelectionStep {
+    /// Poses chosen so far.
+    pub n_poses: usize,
+    /// log det of the regularised, column-normalised information matrix.
+    pub log_det: f64,
+    /// Predicted mean position std over the candidates, millimetres.
+    pub mean_position_std_mm: f64,
+}
+
+/// What the planner found, for the JSON summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanSummary {
+    /// The model planned for.
+    pub model: String,
+    /// Candidates that passed the checks.
+    pub n_candidates: usize,
+    /// Parameters planned for (identifiable on the candidates).
+    pub identifiable: Vec<String>,
+    /// Free parameters the candidates cannot identify.
+    pub not_identifiable: Vec<String>,
+    /// Poses in the plan.
+    pub n_poses: usize,
+    /// Why the selection stopped.
+    pub stop_reason: StopReason,
+    /// Predicted mean position std over the candidates after the last pose, millimetres.
+    pub predicted_mean_position_std_mm: f64,
+    /// Predicted std of each identifiable parameter (metres, radians or unitless), in `identifiable` order.
+    pub predicted_param_std: Vec<f64>,
+    /// Sum over the tour of the largest joint difference of each move, radians.
+    pub joint_travel_rad: f64,
+    /// The same for the poses in selection order, before the tour was optimised, radians.
+    pub unordered_joint_travel_rad: f64,
+    /// Figures after each pose.
+    pub history: Vec<SelectionStep>,
+    /// The settings.
+    pub config: PlanConfig,
+}
+
+/// A plan: joint states in capture order, and the predicted figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Joint states, radians, in capture order.
+    pub poses: Vec<Vec<f64>>,
+    /// The predicted figures.
+    pub summary: PlanSummary,
+}
+
+/// Expected measurement covariance at `p`: camera noise along and across the view ray, plus the dead band.
+fn expected_covariance(
+    p: &Point3<f64>,
+    jq: &[f64],
+    n_joints: usize,
+    cfg: &PlanConfig,
+) -> Matrix3<f64> {
+    let u = (p - Point3::from(cfg.view.camera_position_m)).normalize();
+    let along = u * u.transpose();
+    let mut c = along * cfg.sigma_along_m.powi(2)
+        + (Matrix3::identity() - along) * cfg.sigma_across_m.powi(2);
+    let var = cfg.joint_deadband_rad.powi(2) / 3.0;
+    for j in 0..n_joints {
+        let col = Vector3::new(jq[3 * j], jq[3 * j + 1], jq[3 * j + 2]);
+        c += col * col.transpose() * var;
+    }
+    c
+}
+
+/// Whether `q` passes the candidate checks on the nominal kinematics.
+fn acceptable(k: &Kinematics, q: &[f64], cfg: &PlanConfig) -> Result<bool, PipelineError> {
+    let frames = k.frames(q)?;
+    let min_z = cfg.table_z_m + cfg.clearance_m;
+    if frames
+        .iter()
+        .skip(1)
+        .any(|f| f.translation.vector.z < min_z)
+    {
+        return Ok(false);
+    }
+    let Some(tool) = frames.last() else {
+        return Ok(false);
+    };
+    let p = Point3::from(tool.translation.vector);
+    if !cfg.view.contains(&p) {
+        return Ok(false);
+    }
+    if let Some(n) = cfg.pattern_normal_in_tool {
+        let n_world = tool.rotation * Vector3::from(n);
+        let to_cam = Point3::from(cfg.view.camera_position_m) - p;
+        let cos = n_world.dot(&to_cam) / (n_world.norm() * to_cam.norm()).max(f64::MIN_POSITIVE);
+        if cos < cfg.max_pattern_tilt_rad.cos() {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// Seeded random joint states that pass the candidate checks.
+pub fn candidates(k: &Kinematics, cfg: &PlanConfig) -> Result<Vec<Vec<f64>>, PipelineError> {
+    let limits = k.model().joint_limits();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut out = Vec::with_capacity(cfg.n_candidates);
+    let max_attempts = MAX_ATTEMPTS_PER_CANDIDATE * (cfg.n_candidates + 1);
+    let mut attempts = 0;
+    while out.len() < cfg.n_candidates {
+        attempts += 1;
+        if attempts > max_attempts {
+            return Err(PipelineError::InvalidInput {
+                reason: format!(
+                    "only {} of {} candidate poses are clear of the table and in the camera's view",
+                    out.len(),
+                    cfg.n_candidates
+                ),
+            });
+        }
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| {
+                let (a, b) = (lo + cfg.joint_margin_rad, hi - cfg.joint_margin_rad);
+                if b > a {
+                    rng.random_range(a..=b)
+                } else {
+                    0.5 * (lo + hi)
+                }
+            })
+            .collect();
+        if acceptable(k, &q, cfg)? {
+            out.push(q);
+        }
+    }
+    Ok(out)
+}
+
+/// Per candidate: the whitened Jacobian `L·J` and the plain `J`, both 3 × F over `free`.
+fn candidate_jacobians(
+    k: &Kinematics,
+    states: &[Vec<f64>],
+    free: &[usize],
+    cfg: &PlanConfig,
+) -> Result<(Vec<DMatrix<f64>>, Vec<DMatrix<f64>>), PipelineError> {
+    let mut scratch = Scratch::default();
+    let mut jac = vec![0.0; 3 * k.n_params()];
+    let mut jq = vec![0.0; 3 * k.n_joints()];
+    let (mut white, mut plain) = (Vec::new(), Vec::new());
+    for q in states {
+        let p = k.position_and_jacobian_into(q, &mut scratch, &mut jac, Some(&mut jq))?;
+        let cov = expected_covariance(&p, &jq, k.n_joints(), cfg);
+        let info = cov.try_inverse().unwrap_or_else(Matrix3::zeros);
+        let l = match info.cholesky() {
+            Some(ch) => ch.l().transpose(),
+            None => Matrix3::zeros(),
+        };
+        let j = DMatrix::from_fn(3, free.len(), |r, c| jac[3 * free[c] + r]);
+        let lm = DMatrix::from_fn(3, 3, |r, c| l[(r, c)]);
+        white.push(&lm * &j);
+        plain.push(j);
+    }
+    Ok((white, plain))
+}
+
+fn tour_length(poses: &[Vec<f64>], order: &[usize], start: Option<&[f64]>) -> f64 {
+    let mut total = 0.0;
+    if let (Some(s), Some(&first)) = (start, order.first()) {
+        total += joint_distance(s, &poses[first]);
+    }
+    for w in order.windows(2) {
+        total += joint_distance(&poses[w[0]], &poses[w[1]]);
+    }
+    total
+}
+
+/// The largest joint difference (the duration of a move when all joints share one top speed).
+pub fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0, |m, (x, y)| m.max((x - y).abs()))
+}
+
+/// A short open tour through `poses`: nearest neighbour from `start` (or the first pose), then 2-opt.
+pub fn order_poses(poses: &[Vec<f64>], start: Option<&[f64]>) -> Vec<usize> {
+    let n = poses.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let mut left: Vec<usize> = (0..n).collect();
+    let mut order = Vec::with_capacity(n);
+    let mut here: Vec<f64> = match start {
+        Some(s) => s.to_vec(),
+        None => poses[0].clone(),
+    };
+    while !left.is_empty() {
+        let mut best = 0;
+        for i in 1..left.len() {
+            if joint_distance(&here, &poses[left[i]]) < joint_distance(&here, &poses[left[best]]) {
+                best = i;
+            }
+        }
+        let next = left.swap_remove(best);
+        here.clone_from(&poses[next]);
+        order.push(next);
+    }
+    // 2-opt on the open path: reverse order[i..=j] when that shortens it. With a start, the path's first
+    // edge runs from the start; without one, either end may move.
+    let d = |a: Option<usize>, b: Option<usize>| -> f64 {
+        match (a, b) {
+            (Some(a), Some(b)) => joint_distance(&poses[a], &poses[b]),
+            (None, Some(b)) => start.map_or(0.0, |s| joint_distance(s, &poses[b])),
+            _ => 0.0,
+        }
+    };
+    for _ in 0..MAX_TWO_OPT_PASSES {
+        let mut improved = false;
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let before = if i == 0 { None } else { Some(order[i - 1]) };
+                let after = order.get(j + 1).copied();
+                let old =
+                    d(before, Some(order[i])) + after.map_or(0.0, |a| d(Some(order[j]), Some(a)));
+                let new =
+                    d(before, Some(order[j])) + after.map_or(0.0, |a| d(Some(order[i]), Some(a)));
+                if new + 1e-12 < old {
+                    order[i..=j].reverse();
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    order
+}
+
+/// Mean over `probe` of √trace(B C Bᵀ), with `c` the (normalised) parameter covariance, in millimetres.
+fn mean_position_std_mm(probe: &[DMatrix<f64>], c: &DMatrix<f64>) -> f64 {
+    let sum: f64 = probe
+        .iter()
+        .map(|b| (b * c * b.transpose()).trace().max(0.0).sqrt())
+        .sum();
+    1000.0 * sum / probe.len().max(1) as f64
+}
+
+/// Plans the poses for `nominal` (see the module docs).
+pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineError> {
+    if cfg.n_candidates == 0 || cfg.max_poses == 0 {
+        return Err(PipelineError::InvalidInput {
+            reason: "need at least one candidate and one pose".into(),
+        });
+    }
+    let mut model = nominal.clone();
+    if cfg.hayati {
+        model.add_hayati_beta_where_parallel(HAYATI_MAX_ANGLE_DEG.to_radians());
+    }
+    let k = Kinematics::new(&model)?;
+    let states = candidates(&k, cfg)?;
+    let free = default_free(&k, cfg.free_gains, false);
+    let (white_all, _) = candidate_jacobians(&k, &states, &free, cfg)?;
+    let f_all = free.len();
+    let mut jtj = DMatrix::zeros(f_all, f_all);
+    for a in &white_all {
+        jtj += a.transpose() * a;
+    }
+    let ident = identify::analyse(&k, &free, &jtj);
+    let kept = ident.kept.clone();
+    let names =
+        |idx: &[usize]| -> Vec<String> { idx.iter().map(|&i| k.param_ids()[i].name()).collect() };
+    let not_identifiable: Vec<usize> = free.iter().copied().filter(|i| !kept.contains(i)).collect();
+    let (white, plain) = candidate_jacobians(&k, &states, &kept, cfg)?;
+    let f = kept.len();
+    if f == 0 {
+        return Err(PipelineError::InvalidInput {
+            reason: "no parameter moves the tool in the candidate poses".into(),
+        });
+    }
+    // Column scales: unit mean information per pose for every parameter.
+    let n = states.len() as f64;
+    let mut info_diag = vec![0.0; f];
+    for a in &white {
+        for c in 0..f {
+            info_diag[c] += a.column(c).norm_squared();
+        }
+    }
+    let scale: Vec<f64> = info_diag
+        .iter()
+        .map(|&s| if s > 0.0 { (n / s).sqrt() } else { 1.0 })
+        .collect();
+    let scale_cols = |m: &DMatrix<f64>| DMatrix::from_fn(m.nrows(), f, |r, c| m[(r, c)] * scale[c]);
+    let a_n: Vec<DMatrix<f64>> = white.iter().map(scale_cols).collect();
+    let b_n: Vec<DMatrix<f64>> = plain.iter().map(scale_cols).collect();
+
+    let min_poses = if cfg.min_poses == 0 { f } else { cfg.min_poses };
+    let mut m = DMatrix::<f64>::identity(f, f) * INFO_REGULARISATION;
+    let mut m_inv = DMatrix::<f64>::identity(f, f) / INFO_REGULARISATION;
+    let mut log_det = f as f64 * INFO_REGULARISATION.ln();
+    let mut chosen: Vec<usize> = Vec::new();
+    let mut taken = vec![false; states.len()];
+    let mut history = Vec::new();
+    let mut last_std = f64::INFINITY;
+    let stop_reason = loop {
+        if chosen.len() >= cfg.max_poses {
+            break StopReason::MaxPoses;
+        }
+        let mut best: Option<(usize, f64)> = None;
+        for (i, a) in a_n.iter().enumerate() {
+            if taken[i] {
+                continue;
+            }
+            let g = a * &m_inv * a.transpose() + DMatrix::<f64>::identity(3, 3);
+            let gain = g.determinant().max(f64::MIN_POSITIVE).ln();
+            if best.is_none_or(|(_, b)| gain > b) {
+                best = Some((i, gain));
+            }
+        }
+        let Some((i, gain)) = best else {
+            break StopReason::OutOfCandidates;
+        };
+        taken[i] = true;
+        chosen.push(i);
+        log_det += gain;
+        m += a_n[i].transpose() * &a_n[i];
+        m_inv = match m.clone().cholesky() {
+            Some(ch) => ch.inverse(),
+            None => {
+                return Err(PipelineError::InvalidInput {
+                    reason: "information matrix lost positive definiteness".into(),
+                });
+            }
+        };
+        let std_mm = mean_position_std_mm(&b_n, &m_inv);
+        history.push(SelectionStep {
+            n_poses: chosen.len(),
+            log_det,
+            mean_position_std_mm: std_mm,
+        });
+        let improvement = (last_std - std_mm) / last_std;
+        last_std = std_mm;
+        if chosen.len() >= min_poses && improvement < cfg.min_relative_gain {
+            break StopReason::SmallGain;
+        }
+    };
+    let poses: Vec<Vec<f64>> = chosen.iter().map(|&i| states[i].clone()).collect();
+    let identity_order: Vec<usize> = (0..poses.len()).collect();
+    let unordered = tour_length(&poses, &identity_order, cfg.start.as_deref());
+    let order = order_poses(&poses, cfg.start.as_deref());
+    let travel = tour_length(&poses, &order, cfg.start.as_deref());
+    let predicted_param_std = (0..f)
+        .map(|c| m_inv[(c, c)].max(0.0).sqrt() * scale[c])
+        .collect();
+    Ok(Plan {
+        poses: order.iter().map(|&i| poses[i].clone()).collect(),
+        summary: PlanSummary {
+            model: nominal.name.clone(),
+            n_candidates: states.len(),
+            identifiable: names(&kept),
+            not_identifiable: names(&not_identifiable),
+            n_poses: chosen.len(),
+            stop_reason,
+            predicted_mean_position_std_mm: last_std,
+            predicted_param_std,
+            joint_travel_rad: travel,
+            unordered_joint_travel_rad: unordered,
+            history,
+            config: cfg.clone(),
+        },
+    })
+}
+
+/// `q1..qN` CSV text of joint states (full precision).
+pub fn poses_to_csv(poses: &[Vec<f64>]) -> String {
+    let n = poses.first().map_or(0, Vec::len);
+    let mut s: String = (1..=n)
+        .map(|i| format!("q{i}"))
+        .collect::<Vec<_>>()
+        .join(",");
+    s.push('\n');
+    for q in poses {
+        s.push_str(&q.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// Reads `q1..qN` CSV joint states (header required; all rows the same length).
+pub fn read_poses_csv(path: &Path) -> Result<Vec<Vec<f64>>, PipelineError> {
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let bad = |line: usize, message: String| PipelineError::BadLine {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut lines = text.lines().enumerate();
+    let n = match lines.next() {
+        Some((_, h)) => {
+            let cols: Vec<&str> = h.split(',').map(str::trim).collect();
+            for (i, c) in cols.iter().enumerate() {
+                if !c.eq_ignore_ascii_case(&format!("q{}", i + 1)) {
+                    return Err(bad(
+                        1,
+                        format!("header column {} is `{c}`, expected q{}", i + 1, i + 1),
+                    ));
+                }
+            }
+            cols.len()
+        }
+        None => return Err(bad(1, "empty file: expected a q1..qN header".into())),
+    };
+    let mut poses = Vec::new();
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let q: Vec<f64> = line
+            .split(',')
+            .map(|v| {
+                v.trim()
+                    .parse::<f64>()
+                    .map_err(|e| bad(i + 1, format!("`{v}`: {e}")))
+            })
+            .collect::<Result<_, _>>()?;
+        if q.len() != n {
+            return Err(bad(
+                i + 1,
+                format!("{} values, the header has {n}", q.len()),
+            ));
+        }
+        if !q.iter().all(|v| v.is_finite()) {
+            return Err(bad(i + 1, "joint value is not finite".into()));
+        }
+        poses.push(q);
+    }
+    Ok(poses)
+}
+
+/// Writes `<dir>/plan.csv` (`q1..qN`, radians) and `<dir>/plan.json` (the summary); returns both paths.
+pub fn write_plan(dir: &Path, plan: &Plan) -> Result<(PathBuf, PathBuf), PipelineError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let csv = dir.join("plan.csv");
+    std::fs::write(&csv, poses_to_csv(&plan.poses)).map_err(io_err(&csv))?;
+    let json = dir.join("plan.json");
+    let text = serde_json::to_string_pretty(&plan.summary).map_err(|e| PipelineError::Json {
+        path: json.clone(),
+        message: e.to_string(),
+    })?;
+    std::fs::write(&json, text).map_err(io_err(&json))?;
+    Ok((csv, json))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_opt_untangles_a_crossed_tour() {
+        let poses: Vec<Vec<f64>> = [0.0, 3.0, 1.0, 2.0, 4.0]
+            .iter()
+            .map(|&v| vec![v, 0.0])
+            .collect();
+        let order = order_poses(&poses, Some(&[0.0, 0.0]));
+        assert_eq!(tour_length(&poses, &order, Some(&[0.0, 0.0])), 4.0);
+    }
+
+    #[test]
+    fn plan_is_inside_limits_in_view_and_identifies_the_parameters() {
+        let nominal = armcal_kinematics::builtin("manus").unwrap();
+        let mut cfg = PlanConfig::from_sim(
+            &armcal_sim::NoiseModel::default(),
+            &armcal_sim::Workspace::default(),
+        );
+        cfg.n_candidates = 400;
+        cfg.max_poses = 30;
+        let plan = plan_poses(&nominal, &cfg).unwrap();
+        let k = Kinematics::new(&nominal).unwrap();
+        assert!(!plan.poses.is_empty() && plan.poses.len() <= 30);
+        for q in &plan.poses {
+            for (v, (lo, hi)) in q.iter().zip(nominal.joint_limits()) {
+                assert!(*v >= lo + cfg.joint_margin_rad && *v <= hi - cfg.joint_margin_rad);
+            }
+            assert!(cfg.view.contains(&k.tool_position(q).unwrap()));
+        }
+        let h = &plan.summary.history;
+        assert!(h.windows(2).all(|w| w[1].log_det >= w[0].log_det));
+        assert!(plan.summary.joint_travel_rad <= plan.summary.unordered_joint_travel_rad + 1e-9);
+        assert!(!plan.summary.identifiable.is_empty());
+        let text = poses_to_csv(&plan.poses);
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("p.csv"), text).unwrap();
+        assert_eq!(
+            read_poses_csv(&dir.path().join("p.csv")).unwrap(),
+            plan.poses
+        );
+    }
+}
