@@ -25,6 +25,14 @@ pub enum PipelineError {
     /// From the hardware layer (the arm refused, failed or was stopped).
     #[error(transparent)]
     Hw(#[from] armcal_hw::HwError),
+    /// An error during a capture, after which holding or relaxing the arm failed too.
+    #[error("{original}; then putting the arm into a safe state failed: {safe_stop}")]
+    SafeStopFailed {
+        /// The first error.
+        original: Box<PipelineError>,
+        /// The error of the hold or relax that followed.
+        safe_stop: armcal_hw::HwError,
+    },
     /// A line of a text file (plan CSV, session log) that cannot be read.
     #[error("{path}:{line}: {message}")]
     BadLine {

@@ -13,6 +13,7 @@
 //! - Errors are [`PipelineError`].
 
 pub mod calibrate;
+pub mod capture;
 pub mod demo;
 pub mod error;
 pub mod plan;

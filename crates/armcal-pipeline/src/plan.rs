@@ -115,8 +115,8 @@ impl PlanConfig {
     pub const DEFAULT_MIN_RELATIVE_GAIN: f64 = 0.01;
     /// Default tilt: beyond 60° the pattern's apparent size halves and detection becomes unreliable.
     pub const DEFAULT_MAX_PATTERN_TILT_RAD: f64 = 60.0 * std::f64::consts::PI / 180.0;
-    /// Default clearance: 2 cm, the body margin of the hardware safety layer.
-    pub const DEFAULT_CLEARANCE_M: f64 = 0.02;
+    /// Default clearance: 3 cm, 1 cm more than the safety layer's body margin so no planned pose is refused.
+    pub const DEFAULT_CLEARANCE_M: f64 = 0.03;
     /// Default joint margin: 4°, a little more than the safety layer's 3° so no plan is refused.
     pub const DEFAULT_JOINT_MARGIN_RAD: f64 = 4.0 * std::f64::consts::PI / 180.0;
 

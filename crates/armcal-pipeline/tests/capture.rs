@@ -1,0 +1,331 @@
+//! Integration tests of the planning, capture and session stages on the simulated rig.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use armcal_calib::{CalibOptions, calibrate, evaluate};
+use armcal_kinematics::{Kinematics, Model, builtin};
+use armcal_pipeline::capture::{
+    CaptureConfig, CaptureEnd, SimCameraConfig, SimSetupConfig, run_capture, sim_setup,
+};
+use armcal_pipeline::plan::{Plan, PlanConfig, plan_poses};
+use armcal_pipeline::session::{LOG_FILE, Session, Status, read_log};
+use armcal_sim::rig::{RigConfig, measure_states};
+use armcal_sim::{NoiseModel, SimConfig, Tolerances, Workspace, simulate_robot};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The planned 50 poses may leave a test error at most this much above that of 500 random poses.
+const PLANNED_VS_RANDOM_TOLERANCE: f64 = 0.10;
+/// Poses in the plan under test.
+const PLANNED_POSES: usize = 50;
+/// Seeds (robots) the acceptance is measured on.
+const ACCEPTANCE_SEEDS: [u64; 3] = [0, 1, 2];
+
+#[test]
+fn planned_50_poses_reach_the_test_error_of_500_random_poses() {
+    let nominal = builtin("manus").unwrap();
+    let sim = SimConfig::default();
+    let opts = CalibOptions::default();
+    let mut failures = Vec::new();
+    for seed in ACCEPTANCE_SEEDS {
+        let robot = simulate_robot(&nominal, &sim, seed).unwrap();
+        let truth = Kinematics::new(&robot.truth).unwrap();
+        let mut cfg = PlanConfig::from_sim(&sim.noise, &sim.workspace);
+        cfg.max_poses = PLANNED_POSES;
+        cfg.min_relative_gain = 0.0;
+        cfg.seed = 1000 + seed;
+        let plan = plan_poses(&nominal, &cfg).unwrap();
+        assert_eq!(plan.poses.len(), PLANNED_POSES);
+        let mut rng = ChaCha8Rng::seed_from_u64(2000 + seed);
+        let (planned, _) = measure_states(&truth, &plan.poses, &sim.noise, &mut rng).unwrap();
+        let random50 = armcal_kinematics::Dataset {
+            measurements: robot.train.measurements[..PLANNED_POSES].to_vec(),
+        };
+        let mut row = Vec::new();
+        for (name, train) in [
+            ("planned50", &planned),
+            ("random500", &robot.train),
+            ("random50", &random50),
+        ] {
+            let cal = calibrate(&nominal, train, Some(&robot.test_truth), &opts).unwrap();
+            let k = Kinematics::new(&cal.model).unwrap();
+            let clean = cal.test.as_ref().unwrap().after;
+            let noisy = evaluate(&k, &robot.test).unwrap();
+            println!(
+                "seed {seed} {name:>9}: test vs truth mean {:.3} mm rms {:.3} mm max {:.3} mm | noisy test mean {:.3} mm",
+                clean.mean_mm, clean.rms_mm, clean.max_mm, noisy.mean_mm
+            );
+            row.push((clean.mean_mm, noisy.mean_mm));
+        }
+        println!(
+            "seed {seed} plan: {} candidates, {} identifiable, predicted mean position std {:.3} mm, travel {:.2} rad (unordered {:.2})",
+            plan.summary.n_candidates,
+            plan.summary.identifiable.len(),
+            plan.summary.predicted_mean_position_std_mm,
+            plan.summary.joint_travel_rad,
+            plan.summary.unordered_joint_travel_rad
+        );
+        let (planned_err, random_err) = (row[0].0, row[1].0);
+        if planned_err > random_err * (1.0 + PLANNED_VS_RANDOM_TOLERANCE) {
+            failures.push(format!(
+                "seed {seed}: planned {planned_err:.3} mm vs random-500 {random_err:.3} mm"
+            ));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "planned poses worse than the tolerance: {failures:?}"
+    );
+}
+
+/// Kill-and-resume rounds.
+const KILL_TRIALS: u64 = 20;
+/// The kill comes this many milliseconds after the start, uniformly (the brief's 5–200 ms).
+const KILL_AFTER_MS: (u64, u64) = (5, 200);
+/// Real time per simulated frame in the child, so that a capture lasts longer than the latest kill.
+const CHILD_FRAME_DELAY_MS: u64 = 2;
+/// At least this many kills must land mid-capture, or the test proves nothing.
+const MIN_MID_CAPTURE_KILLS: usize = 10;
+/// Poses in the kill test's plan.
+const KILL_PLAN_POSES: usize = 40;
+
+fn small_plan(nominal: &Model, n: usize, seed: u64) -> Plan {
+    let mut cfg = PlanConfig::from_sim(&NoiseModel::default(), &Workspace::default());
+    cfg.n_candidates = 500;
+    cfg.max_poses = n;
+    cfg.min_relative_gain = 0.0;
+    cfg.seed = seed;
+    plan_poses(nominal, &cfg).unwrap()
+}
+
+/// The newline-terminated lines of the log, as bytes.
+fn complete_lines(path: &Path) -> Vec<Vec<u8>> {
+    let bytes = std::fs::read(path).unwrap();
+    let end = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    bytes[..end]
+        .split_inclusive(|&b| b == b'\n')
+        .map(<[u8]>::to_vec)
+        .collect()
+}
+
+fn run_child(dir: &Path, trial: u64) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_armcal-capture-child"))
+        .arg(dir)
+        .args(["5", &trial.to_string(), &CHILD_FRAME_DELAY_MS.to_string()])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn sigkill_at_random_moments_loses_no_accepted_record_and_resume_completes() {
+    let nominal = builtin("manus").unwrap();
+    let plan = small_plan(&nominal, KILL_PLAN_POSES, 7);
+    let n = plan.poses.len();
+    let root = tempfile::tempdir().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let (mut before_first, mut mid, mut after_end, mut torn_real, mut torn_added) = (0, 0, 0, 0, 0);
+    let mut accepted_total = 0;
+    for trial in 0..KILL_TRIALS {
+        let dir = root.path().join(format!("trial{trial}"));
+        drop(Session::create(&dir, &plan.poses).unwrap());
+        let mut child = run_child(&dir, trial);
+        std::thread::sleep(Duration::from_millis(
+            rng.random_range(KILL_AFTER_MS.0..=KILL_AFTER_MS.1),
+        ));
+        child.kill().unwrap(); // SIGKILL on Unix
+        child.wait().unwrap();
+        let log = dir.join(LOG_FILE);
+        // Every complete line parses; indices are unique; accepted records are whole.
+        let contents = read_log(&log).unwrap();
+        if contents.torn_bytes > 0 {
+            torn_real += 1;
+        }
+        let mut seen = BTreeMap::new();
+        for r in &contents.records {
+            assert!(
+                seen.insert(r.index, ()).is_none(),
+                "trial {trial}: pose {} twice",
+                r.index
+            );
+            if r.status == Status::Accepted {
+                assert!(r.position_m.is_some() && r.covariance.is_some() && r.q_read.is_some());
+            }
+        }
+        match contents.records.len() {
+            0 => before_first += 1,
+            k if k < n => mid += 1,
+            _ => after_end += 1,
+        }
+        let before = complete_lines(&log);
+        let accepted_before: Vec<usize> = contents
+            .records
+            .iter()
+            .filter(|r| r.status == Status::Accepted)
+            .map(|r| r.index)
+            .collect();
+        // Odd trials: also leave a torn last line, as a kill inside `write_all` would.
+        if trial % 2 == 1 && contents.records.len() < n {
+            let mut f = std::fs::OpenOptions::new().append(true).open(&log).unwrap();
+            f.write_all(br#"{"index":3,"q_commanded":[0.1,"#).unwrap();
+            torn_added += 1;
+        }
+        // Resume to completion.
+        let status = run_child(&dir, 100 + trial).wait().unwrap();
+        assert!(status.success(), "trial {trial}: resume failed");
+        let after = read_log(&log).unwrap();
+        assert_eq!(
+            after.torn_bytes, 0,
+            "trial {trial}: torn tail left after resume"
+        );
+        let mut indices: Vec<usize> = after.records.iter().map(|r| r.index).collect();
+        indices.sort_unstable();
+        assert_eq!(
+            indices,
+            (0..n).collect::<Vec<_>>(),
+            "trial {trial}: each plan index exactly once"
+        );
+        let lines_after = complete_lines(&log);
+        assert_eq!(
+            &lines_after[..before.len()],
+            &before[..],
+            "trial {trial}: earlier records changed"
+        );
+        for i in &accepted_before {
+            assert!(
+                after
+                    .records
+                    .iter()
+                    .any(|r| r.index == *i && r.status == Status::Accepted)
+            );
+        }
+        accepted_total += after
+            .records
+            .iter()
+            .filter(|r| r.status == Status::Accepted)
+            .count();
+    }
+    println!(
+        "{KILL_TRIALS} SIGKILLs: {before_first} before the first record, {mid} mid-capture, {after_end} after the end; \
+         torn last lines: {torn_real} from the kills, {torn_added} appended on purpose; all resumed to {n} records \
+         ({accepted_total} accepted in total)"
+    );
+    assert!(
+        mid >= MIN_MID_CAPTURE_KILLS,
+        "only {mid} kills landed mid-capture"
+    );
+}
+
+fn sim_config(view: armcal_pipeline::plan::ViewCone) -> SimSetupConfig {
+    SimSetupConfig {
+        robot_seed: 11,
+        tolerances: Tolerances::default(),
+        rig: RigConfig::default(),
+        camera: SimCameraConfig {
+            noise: NoiseModel::default(),
+            view,
+            reject_probability: 0.1,
+            frame_delay: Duration::ZERO,
+            seed: 12,
+        },
+        start: vec![0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0],
+    }
+}
+
+#[test]
+fn stop_flag_interrupts_and_resume_finishes_without_repeats() {
+    /// Records before the stop is requested.
+    const STOP_AFTER: usize = 10;
+    let nominal = builtin("manus").unwrap();
+    let plan = small_plan(&nominal, 30, 9);
+    let n = plan.poses.len();
+    let cfg = sim_config(plan.summary.config.view);
+    let mut setup = sim_setup(&nominal, &cfg).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let ccfg = CaptureConfig {
+        retreat: Some(cfg.start.clone()),
+        ..CaptureConfig::default()
+    };
+    let mut session = Session::create(dir.path(), &plan.poses).unwrap();
+    let stop = setup.stop.clone();
+    let mut last = None;
+    let summary = run_capture(
+        &mut setup.arm,
+        &mut *setup.measure,
+        &mut session,
+        &ccfg,
+        &setup.stop,
+        &mut |p| {
+            if p.done == STOP_AFTER {
+                stop.request_stop();
+            }
+            last = Some(p.clone());
+        },
+    )
+    .unwrap();
+    assert_eq!(summary.end, CaptureEnd::Stopped);
+    assert_eq!(summary.recorded_now, STOP_AFTER);
+    let p = last.unwrap();
+    assert_eq!(
+        (p.done, p.total, p.accepted + p.rejected),
+        (STOP_AFTER, n, STOP_AFTER)
+    );
+    let first: Vec<_> = session.records().to_vec();
+    drop(session);
+
+    setup.stop.clear();
+    let (mut session, report) = Session::resume(dir.path()).unwrap();
+    assert_eq!((report.records, report.truncated_bytes), (STOP_AFTER, 0));
+    let summary = run_capture(
+        &mut setup.arm,
+        &mut *setup.measure,
+        &mut session,
+        &ccfg,
+        &setup.stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(
+        (summary.end, summary.recorded_now, summary.remaining),
+        (CaptureEnd::Completed, n - STOP_AFTER, 0)
+    );
+    assert_eq!(&session.records()[..STOP_AFTER], &first[..]);
+    let mut indices: Vec<usize> = session.records().iter().map(|r| r.index).collect();
+    indices.sort_unstable();
+    assert_eq!(indices, (0..n).collect::<Vec<_>>());
+    let mut reasons: BTreeMap<String, usize> = BTreeMap::new();
+    for r in session
+        .records()
+        .iter()
+        .filter(|r| r.status == Status::Rejected)
+    {
+        *reasons
+            .entry(r.reason.clone().unwrap_or_default())
+            .or_default() += 1;
+    }
+    println!(
+        "{n} poses: {} accepted, {} rejected {reasons:?}",
+        summary.accepted, summary.rejected
+    );
+
+    // The exported dataset calibrates: the true robot's error shrinks on the planned poses.
+    let csv = dir.path().join("dataset.csv");
+    assert_eq!(
+        session.export_dataset(&csv, true).unwrap(),
+        summary.accepted
+    );
+    let data = armcal_kinematics::read_dataset(&csv, Some(nominal.n_joints())).unwrap();
+    let cal = calibrate(&nominal, &data, None, &CalibOptions::default()).unwrap();
+    println!(
+        "calibrated on {} captured poses: train mean {:.3} mm -> {:.3} mm",
+        data.len(),
+        cal.train.before.mean_mm,
+        cal.train.after.mean_mm
+    );
+    assert!(cal.train.after.mean_mm < 0.5 * cal.train.before.mean_mm);
+}
