@@ -33,6 +33,9 @@ const MAX_ATTEMPTS_PER_CANDIDATE: usize = 500;
 /// small enough not to bias the choice once the parameters are determined, large enough to keep the first,
 /// rank-deficient steps finite.
 const INFO_REGULARISATION: f64 = 1e-6;
+/// I-optimal selection starts after this many times the poses needed for full rank (F/3), chosen D-optimally:
+/// before that the regularised covariance says nothing about the workspace.
+const I_OPTIMAL_WARM_UP_FACTOR: usize = 2;
 /// 2-opt passes over the tour at most (each pass is O(n²); the tour converges in a few).
 const MAX_TWO_OPT_PASSES: usize = 50;
 
@@ -67,6 +70,16 @@ impl ViewCone {
         let cos = ray.dot(&axis) / (dist * axis_len);
         cos >= (self.half_angle_rad - self.margin_rad).max(0.0).cos()
     }
+}
+
+/// Which figure the greedy selection improves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Criterion {
+    /// Largest log det of the information matrix (the default).
+    DOptimal,
+    /// Smallest mean predicted position variance over the candidates (after a D-optimal warm-up).
+    IOptimal,
 }
 
 /// Settings of the planner.
@@ -104,6 +117,8 @@ pub struct PlanConfig {
     pub hayati: bool,
     /// Where the arm starts (the tour begins near it), if known.
     pub start: Option<Vec<f64>>,
+    /// The selection criterion.
+    pub criterion: Criterion,
     /// Seed of the candidates.
     pub seed: u64,
 }
@@ -145,6 +160,7 @@ impl PlanConfig {
             free_gains: false,
             hayati: true,
             start: None,
+            criterion: Criterion::DOptimal,
             seed: 1,
         }
     }
@@ -402,11 +418,18 @@ fn mean_position_std_mm(probe: &[DMatrix<f64>], c: &DMatrix<f64>) -> f64 {
     1000.0 * sum / probe.len().max(1) as f64
 }
 
-/// Plans the poses for `nominal` (see the module docs).
-pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineError> {
-    if cfg.n_candidates == 0 || cfg.max_poses == 0 {
+/// The candidates and the parameters to plan for.
+struct Design {
+    k: Kinematics,
+    states: Vec<Vec<f64>>,
+    free: Vec<usize>,
+    kept: Vec<usize>,
+}
+
+fn design(nominal: &Model, cfg: &PlanConfig) -> Result<Design, PipelineError> {
+    if cfg.n_candidates == 0 {
         return Err(PipelineError::InvalidInput {
-            reason: "need at least one candidate and one pose".into(),
+            reason: "need at least one candidate".into(),
         });
     }
     let mut model = nominal.clone();
@@ -417,23 +440,63 @@ pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineErr
     let states = candidates(&k, cfg)?;
     let free = default_free(&k, cfg.free_gains, false);
     let (white_all, _) = candidate_jacobians(&k, &states, &free, cfg)?;
-    let f_all = free.len();
-    let mut jtj = DMatrix::zeros(f_all, f_all);
+    let mut jtj = DMatrix::zeros(free.len(), free.len());
     for a in &white_all {
         jtj += a.transpose() * a;
     }
-    let ident = identify::analyse(&k, &free, &jtj);
-    let kept = ident.kept.clone();
+    let kept = identify::analyse(&k, &free, &jtj).kept;
+    if kept.is_empty() {
+        return Err(PipelineError::InvalidInput {
+            reason: "no parameter moves the tool in the candidate poses".into(),
+        });
+    }
+    Ok(Design {
+        k,
+        states,
+        free,
+        kept,
+    })
+}
+
+/// The planner's prediction for any set of `poses`: the mean position std (mm) over the candidates of
+/// `cfg` after calibrating the identifiable parameters on `poses` (infinite if they do not determine them).
+pub fn predicted_mean_position_std_mm(
+    nominal: &Model,
+    cfg: &PlanConfig,
+    poses: &[Vec<f64>],
+) -> Result<f64, PipelineError> {
+    let d = design(nominal, cfg)?;
+    let (white, _) = candidate_jacobians(&d.k, poses, &d.kept, cfg)?;
+    let (_, probe) = candidate_jacobians(&d.k, &d.states, &d.kept, cfg)?;
+    let f = d.kept.len();
+    let mut m = DMatrix::<f64>::zeros(f, f);
+    for a in &white {
+        m += a.transpose() * a;
+    }
+    Ok(match m.cholesky() {
+        Some(ch) => mean_position_std_mm(&probe, &ch.inverse()),
+        None => f64::INFINITY,
+    })
+}
+
+/// Plans the poses for `nominal` (see the module docs).
+pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineError> {
+    if cfg.max_poses == 0 {
+        return Err(PipelineError::InvalidInput {
+            reason: "need at least one pose".into(),
+        });
+    }
+    let Design {
+        k,
+        states,
+        free,
+        kept,
+    } = design(nominal, cfg)?;
     let names =
         |idx: &[usize]| -> Vec<String> { idx.iter().map(|&i| k.param_ids()[i].name()).collect() };
     let not_identifiable: Vec<usize> = free.iter().copied().filter(|i| !kept.contains(i)).collect();
     let (white, plain) = candidate_jacobians(&k, &states, &kept, cfg)?;
     let f = kept.len();
-    if f == 0 {
-        return Err(PipelineError::InvalidInput {
-            reason: "no parameter moves the tool in the candidate poses".into(),
-        });
-    }
     // Column scales: unit mean information per pose for every parameter.
     let n = states.len() as f64;
     let mut info_diag = vec![0.0; f];
@@ -449,6 +512,12 @@ pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineErr
     let scale_cols = |m: &DMatrix<f64>| DMatrix::from_fn(m.nrows(), f, |r, c| m[(r, c)] * scale[c]);
     let a_n: Vec<DMatrix<f64>> = white.iter().map(scale_cols).collect();
     let b_n: Vec<DMatrix<f64>> = plain.iter().map(scale_cols).collect();
+    let mut q_mat = DMatrix::<f64>::zeros(f, f);
+    for b in &b_n {
+        q_mat += b.transpose() * b;
+    }
+    q_mat /= n;
+    let warm_up = I_OPTIMAL_WARM_UP_FACTOR * f.div_ceil(3);
 
     let min_poses = if cfg.min_poses == 0 { f } else { cfg.min_poses };
     let mut m = DMatrix::<f64>::identity(f, f) * INFO_REGULARISATION;
@@ -462,20 +531,34 @@ pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineErr
         if chosen.len() >= cfg.max_poses {
             break StopReason::MaxPoses;
         }
+        let i_phase = cfg.criterion == Criterion::IOptimal && chosen.len() >= warm_up;
+        let r = i_phase.then(|| &m_inv * &q_mat * &m_inv);
         let mut best: Option<(usize, f64)> = None;
         for (i, a) in a_n.iter().enumerate() {
             if taken[i] {
                 continue;
             }
-            let g = a * &m_inv * a.transpose() + DMatrix::<f64>::identity(3, 3);
-            let gain = g.determinant().max(f64::MIN_POSITIVE).ln();
-            if best.is_none_or(|(_, b)| gain > b) {
-                best = Some((i, gain));
+            let p = a * &m_inv;
+            let g = &p * a.transpose() + DMatrix::<f64>::identity(3, 3);
+            let score = match &r {
+                // Reduction of trace(Q·C) by the rank-3 update (Woodbury).
+                Some(r) => match g.clone().try_inverse() {
+                    Some(g_inv) => (g_inv * (a * r * a.transpose())).trace(),
+                    None => f64::NEG_INFINITY,
+                },
+                None => g.determinant().max(f64::MIN_POSITIVE).ln(),
+            };
+            if best.is_none_or(|(_, b)| score > b) {
+                best = Some((i, score));
             }
         }
-        let Some((i, gain)) = best else {
+        let Some((i, _)) = best else {
             break StopReason::OutOfCandidates;
         };
+        let gain = (&a_n[i] * &m_inv * a_n[i].transpose() + DMatrix::<f64>::identity(3, 3))
+            .determinant()
+            .max(f64::MIN_POSITIVE)
+            .ln();
         taken[i] = true;
         chosen.push(i);
         log_det += gain;
