@@ -152,6 +152,114 @@ mod tests {
     use crate::capture::{CaptureConfig, CaptureEnd, run_capture};
     use crate::plan::{PlanConfig, plan_poses};
     use crate::session::Session;
+    use armcal_hw::OnFault;
+
+    fn setup_for(n: usize, failure: f64) -> (Model, Vec<Vec<f64>>, SimSetupConfig) {
+        let nominal = armcal_kinematics::builtin("manus").unwrap();
+        let noise = NoiseModel::default();
+        let mut pc = PlanConfig::from_sim(&noise, &armcal_sim::Workspace::default());
+        pc.n_candidates = 300;
+        pc.max_poses = n;
+        pc.min_relative_gain = 0.0;
+        let plan = plan_poses(&nominal, &pc).unwrap();
+        let cfg = SimSetupConfig {
+            robot_seed: 3,
+            tolerances: Tolerances::default(),
+            rig: RigConfig {
+                move_failure_probability: failure,
+                ..RigConfig::default()
+            },
+            camera: SimCameraConfig {
+                noise,
+                view: pc.view,
+                reject_probability: 0.1,
+                frame_delay: Duration::ZERO,
+                seed: 4,
+            },
+            start: vec![0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0],
+        };
+        (nominal, plan.poses, cfg)
+    }
+
+    #[test]
+    fn failed_moves_are_rejected_records_and_the_capture_goes_on() {
+        let (nominal, poses, cfg) = setup_for(5, 1.0);
+        let mut s = sim_setup(&nominal, &cfg).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let mut session = Session::create(dir.path(), &poses).unwrap();
+        let summary = run_capture(
+            &mut s.arm,
+            &mut *s.measure,
+            &mut session,
+            &CaptureConfig::default(),
+            &s.stop,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(
+            (summary.end, summary.rejected, summary.accepted),
+            (CaptureEnd::Completed, 5, 0)
+        );
+        for r in session.records() {
+            assert!(
+                r.reason.as_deref().unwrap_or("").starts_with("move failed"),
+                "{r:?}"
+            );
+            assert!(r.q_read.is_none());
+        }
+        assert!(s.arm.inner().torque_on(), "held, not relaxed");
+    }
+
+    #[test]
+    fn a_measurement_error_stops_the_capture_and_puts_the_arm_safe() {
+        let (nominal, poses, cfg) = setup_for(4, 0.0);
+        for (on_fault, torque_on) in [(OnFault::Hold, true), (OnFault::Relax, false)] {
+            let mut s = sim_setup(&nominal, &cfg).unwrap();
+            let mut safety = *s.arm.config();
+            safety.on_fault = on_fault;
+            let rig = SimRig::new(cfg.start.clone(), cfg.rig);
+            let sleeper = rig.sleeper();
+            let mut arm = Limited::new(
+                rig,
+                s.arm.limits().clone(),
+                Box::new(KinematicsBody::new(&nominal).unwrap()),
+                safety,
+                s.stop.clone(),
+            )
+            .unwrap()
+            .with_sleeper(sleeper);
+            let dir = tempfile::tempdir().unwrap();
+            let mut session = Session::create(dir.path(), &poses).unwrap();
+            let mut calls = 0;
+            let mut measure = |q: &[f64]| {
+                calls += 1;
+                if calls > 3 {
+                    return Err(PipelineError::InvalidInput {
+                        reason: "camera unplugged".into(),
+                    });
+                }
+                (s.measure)(q)
+            };
+            let r = run_capture(
+                &mut arm,
+                &mut measure,
+                &mut session,
+                &CaptureConfig::default(),
+                &s.stop,
+                &mut |_| {},
+            );
+            assert!(
+                matches!(r, Err(PipelineError::InvalidInput { .. })),
+                "{r:?}"
+            );
+            assert_eq!(
+                session.records().len(),
+                1,
+                "the pose measured before the error is kept"
+            );
+            assert_eq!(arm.inner().torque_on(), torque_on);
+        }
+    }
 
     #[test]
     fn a_small_plan_is_captured_and_exported() {

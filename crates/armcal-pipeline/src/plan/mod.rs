@@ -15,8 +15,6 @@
 //! 4. **Order**: nearest neighbour then 2-opt on the largest joint difference (the time of a move when all
 //!    joints have the same top speed).
 
-use std::path::{Path, PathBuf};
-
 use armcal_calib::calibrate::HAYATI_MAX_ANGLE_DEG;
 use armcal_calib::{default_free, identify};
 use armcal_kinematics::{Kinematics, Model, Scratch};
@@ -25,7 +23,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{PipelineError, io_err};
+use crate::error::PipelineError;
+
+mod files;
+mod tour;
+
+pub use files::{poses_to_csv, read_poses_csv, write_plan};
+pub use tour::{joint_distance, order_poses, tour_length};
 
 /// Attempts per wanted candidate before the workspace is declared too small.
 const MAX_ATTEMPTS_PER_CANDIDATE: usize = 500;
@@ -36,8 +40,6 @@ const INFO_REGULARISATION: f64 = 1e-6;
 /// I-optimal selection starts after this many times the poses needed for full rank (F/3), chosen D-optimally:
 /// before that the regularised covariance says nothing about the workspace.
 const I_OPTIMAL_WARM_UP_FACTOR: usize = 2;
-/// 2-opt passes over the tour at most (each pass is O(n²); the tour converges in a few).
-const MAX_TWO_OPT_PASSES: usize = 50;
 
 /// The camera's view: a cone from the camera towards `look_at_m`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -338,77 +340,6 @@ fn candidate_jacobians(
     Ok((white, plain))
 }
 
-fn tour_length(poses: &[Vec<f64>], order: &[usize], start: Option<&[f64]>) -> f64 {
-    let mut total = 0.0;
-    if let (Some(s), Some(&first)) = (start, order.first()) {
-        total += joint_distance(s, &poses[first]);
-    }
-    for w in order.windows(2) {
-        total += joint_distance(&poses[w[0]], &poses[w[1]]);
-    }
-    total
-}
-
-/// The largest joint difference (the duration of a move when all joints share one top speed).
-pub fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).fold(0.0, |m, (x, y)| m.max((x - y).abs()))
-}
-
-/// A short open tour through `poses`: nearest neighbour from `start` (or the first pose), then 2-opt.
-pub fn order_poses(poses: &[Vec<f64>], start: Option<&[f64]>) -> Vec<usize> {
-    let n = poses.len();
-    if n == 0 {
-        return Vec::new();
-    }
-    let mut left: Vec<usize> = (0..n).collect();
-    let mut order = Vec::with_capacity(n);
-    let mut here: Vec<f64> = match start {
-        Some(s) => s.to_vec(),
-        None => poses[0].clone(),
-    };
-    while !left.is_empty() {
-        let mut best = 0;
-        for i in 1..left.len() {
-            if joint_distance(&here, &poses[left[i]]) < joint_distance(&here, &poses[left[best]]) {
-                best = i;
-            }
-        }
-        let next = left.swap_remove(best);
-        here.clone_from(&poses[next]);
-        order.push(next);
-    }
-    // 2-opt on the open path: reverse order[i..=j] when that shortens it. With a start, the path's first
-    // edge runs from the start; without one, either end may move.
-    let d = |a: Option<usize>, b: Option<usize>| -> f64 {
-        match (a, b) {
-            (Some(a), Some(b)) => joint_distance(&poses[a], &poses[b]),
-            (None, Some(b)) => start.map_or(0.0, |s| joint_distance(s, &poses[b])),
-            _ => 0.0,
-        }
-    };
-    for _ in 0..MAX_TWO_OPT_PASSES {
-        let mut improved = false;
-        for i in 0..n {
-            for j in (i + 1)..n {
-                let before = if i == 0 { None } else { Some(order[i - 1]) };
-                let after = order.get(j + 1).copied();
-                let old =
-                    d(before, Some(order[i])) + after.map_or(0.0, |a| d(Some(order[j]), Some(a)));
-                let new =
-                    d(before, Some(order[j])) + after.map_or(0.0, |a| d(Some(order[i]), Some(a)));
-                if new + 1e-12 < old {
-                    order[i..=j].reverse();
-                    improved = true;
-                }
-            }
-        }
-        if !improved {
-            break;
-        }
-    }
-    order
-}
-
 /// Mean over `probe` of √trace(B C Bᵀ), with `c` the (normalised) parameter covariance, in millimetres.
 fn mean_position_std_mm(probe: &[DMatrix<f64>], c: &DMatrix<f64>) -> f64 {
     let sum: f64 = probe
@@ -610,100 +541,10 @@ pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineErr
     })
 }
 
-/// `q1..qN` CSV text of joint states (full precision).
-pub fn poses_to_csv(poses: &[Vec<f64>]) -> String {
-    let n = poses.first().map_or(0, Vec::len);
-    let mut s: String = (1..=n)
-        .map(|i| format!("q{i}"))
-        .collect::<Vec<_>>()
-        .join(",");
-    s.push('\n');
-    for q in poses {
-        s.push_str(&q.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
-        s.push('\n');
-    }
-    s
-}
-
-/// Reads `q1..qN` CSV joint states (header required; all rows the same length).
-pub fn read_poses_csv(path: &Path) -> Result<Vec<Vec<f64>>, PipelineError> {
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    let bad = |line: usize, message: String| PipelineError::BadLine {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
-    let mut lines = text.lines().enumerate();
-    let n = match lines.next() {
-        Some((_, h)) => {
-            let cols: Vec<&str> = h.split(',').map(str::trim).collect();
-            for (i, c) in cols.iter().enumerate() {
-                if !c.eq_ignore_ascii_case(&format!("q{}", i + 1)) {
-                    return Err(bad(
-                        1,
-                        format!("header column {} is `{c}`, expected q{}", i + 1, i + 1),
-                    ));
-                }
-            }
-            cols.len()
-        }
-        None => return Err(bad(1, "empty file: expected a q1..qN header".into())),
-    };
-    let mut poses = Vec::new();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let q: Vec<f64> = line
-            .split(',')
-            .map(|v| {
-                v.trim()
-                    .parse::<f64>()
-                    .map_err(|e| bad(i + 1, format!("`{v}`: {e}")))
-            })
-            .collect::<Result<_, _>>()?;
-        if q.len() != n {
-            return Err(bad(
-                i + 1,
-                format!("{} values, the header has {n}", q.len()),
-            ));
-        }
-        if !q.iter().all(|v| v.is_finite()) {
-            return Err(bad(i + 1, "joint value is not finite".into()));
-        }
-        poses.push(q);
-    }
-    Ok(poses)
-}
-
-/// Writes `<dir>/plan.csv` (`q1..qN`, radians) and `<dir>/plan.json` (the summary); returns both paths.
-pub fn write_plan(dir: &Path, plan: &Plan) -> Result<(PathBuf, PathBuf), PipelineError> {
-    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    let csv = dir.join("plan.csv");
-    std::fs::write(&csv, poses_to_csv(&plan.poses)).map_err(io_err(&csv))?;
-    let json = dir.join("plan.json");
-    let text = serde_json::to_string_pretty(&plan.summary).map_err(|e| PipelineError::Json {
-        path: json.clone(),
-        message: e.to_string(),
-    })?;
-    std::fs::write(&json, text).map_err(io_err(&json))?;
-    Ok((csv, json))
-}
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn two_opt_untangles_a_crossed_tour() {
-        let poses: Vec<Vec<f64>> = [0.0, 3.0, 1.0, 2.0, 4.0]
-            .iter()
-            .map(|&v| vec![v, 0.0])
-            .collect();
-        let order = order_poses(&poses, Some(&[0.0, 0.0]));
-        assert_eq!(tour_length(&poses, &order, Some(&[0.0, 0.0])), 4.0);
-    }
 
     #[test]
     fn plan_is_inside_limits_in_view_and_identifies_the_parameters() {
@@ -734,5 +575,10 @@ mod tests {
             read_poses_csv(&dir.path().join("p.csv")).unwrap(),
             plan.poses
         );
+        let (csv, json) = write_plan(dir.path(), &plan).unwrap();
+        assert_eq!(read_poses_csv(&csv).unwrap(), plan.poses);
+        let summary: PlanSummary =
+            serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+        assert_eq!(summary, plan.summary);
     }
 }
