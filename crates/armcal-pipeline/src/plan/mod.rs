@@ -581,4 +581,38 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
         assert_eq!(summary, plan.summary);
     }
+
+    #[test]
+    fn pattern_faces_the_camera_and_selection_stops_on_small_gain() {
+        let nominal = armcal_kinematics::builtin("manus").unwrap();
+        let mut cfg = PlanConfig::from_sim(
+            &armcal_sim::NoiseModel::default(),
+            &armcal_sim::Workspace::default(),
+        );
+        cfg.n_candidates = 300;
+        cfg.max_poses = 300;
+        cfg.pattern_normal_in_tool = Some([0.0, 0.0, 1.0]);
+        let plan = plan_poses(&nominal, &cfg).unwrap();
+        assert_eq!(plan.summary.stop_reason, StopReason::SmallGain);
+        println!(
+            "stopped after {} poses at {:.3} mm predicted mean position std",
+            plan.poses.len(),
+            plan.summary.predicted_mean_position_std_mm
+        );
+        assert!(plan.poses.len() < 300 && plan.poses.len() >= plan.summary.identifiable.len());
+        let h = &plan.summary.history;
+        let (a, b) = (
+            h[h.len() - 2].mean_position_std_mm,
+            h[h.len() - 1].mean_position_std_mm,
+        );
+        assert!((a - b) / a < cfg.min_relative_gain);
+        let k = Kinematics::new(&nominal).unwrap();
+        for q in &plan.poses {
+            let tool = k.tool_pose(q).unwrap();
+            let n = tool.rotation * Vector3::z();
+            let to_cam =
+                Point3::from(cfg.view.camera_position_m) - Point3::from(tool.translation.vector);
+            assert!(n.dot(&to_cam.normalize()) >= cfg.max_pattern_tilt_rad.cos() - 1e-12);
+        }
+    }
 }
