@@ -208,6 +208,7 @@ fn sigkill_at_random_moments_loses_no_accepted_record_and_resume_completes() {
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     let (mut before_first, mut mid, mut after_end, mut torn_real, mut torn_added) = (0, 0, 0, 0, 0);
     let mut accepted_total = 0;
+    let mut at_kill = Vec::new();
     for trial in 0..KILL_TRIALS {
         let dir = root.path().join(format!("trial{trial}"));
         drop(Session::create(&dir, &plan.poses).unwrap());
@@ -234,6 +235,7 @@ fn sigkill_at_random_moments_loses_no_accepted_record_and_resume_completes() {
                 assert!(r.position_m.is_some() && r.covariance.is_some() && r.q_read.is_some());
             }
         }
+        at_kill.push(contents.records.len());
         match contents.records.len() {
             0 => before_first += 1,
             k if k < n => mid += 1,
@@ -288,7 +290,7 @@ fn sigkill_at_random_moments_loses_no_accepted_record_and_resume_completes() {
             .count();
     }
     println!(
-        "{KILL_TRIALS} SIGKILLs: {before_first} before the first record, {mid} mid-capture, {after_end} after the end; \
+        "{KILL_TRIALS} SIGKILLs (records at the kill: {at_kill:?}): {before_first} before the first record, {mid} mid-capture, {after_end} after the end; \
          torn last lines: {torn_real} from the kills, {torn_added} appended on purpose; all resumed to {n} records \
          ({accepted_total} accepted in total)"
     );
