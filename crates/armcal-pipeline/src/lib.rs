@@ -13,10 +13,13 @@
 //! - Errors are [`PipelineError`].
 
 pub mod calibrate;
+pub mod capture;
 pub mod demo;
 pub mod error;
 pub mod grasp;
+pub mod plan;
 pub mod report;
+pub mod session;
 pub mod simulate;
 pub mod tables;
 
