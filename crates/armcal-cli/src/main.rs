@@ -13,6 +13,7 @@ use armcal_pipeline::tables::{Table1Row, table1};
 use armcal_sim::{SimConfig, Tolerances};
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod cmd_capture;
 mod cmd_export;
 mod cmd_sim;
 
@@ -116,6 +117,12 @@ enum Command {
     Export(cmd_export::ExportArgs),
     /// Inverse kinematics of a model for a target position (optionally pointing down)
     Ik(cmd_export::IkArgs),
+    /// Plan informative, safe, visible poses (greedy D-optimal on the identification Jacobian)
+    Plan(cmd_capture::PlanArgs),
+    /// Move through a plan, measure, and append each result durably to a session (--resume continues)
+    Capture(cmd_capture::CaptureArgs),
+    /// Write a self-contained HTML report of a calibration folder (plots, tables, what to do next)
+    Report(cmd_capture::ReportArgs),
     /// Tool positions of a model for joint states: writes x,y,z (m) per row
     Predict {
         /// Built-in model name or model file
@@ -219,6 +226,15 @@ fn main() -> Result<()> {
                 report.noise_floor = Some(evaluate(&Kinematics::new(&truth)?, t)?);
             }
             armcal_pipeline::calibrate::write(&report, &out)?;
+            if let Some(t) = test_d.as_ref() {
+                let r = armcal_pipeline::report::residuals_of(
+                    &nominal,
+                    &report.calibration.model,
+                    t,
+                    "test",
+                )?;
+                armcal_pipeline::report::write_residuals(&out, &r)?;
+            }
             print_report(&report, secs);
             println!(
                 "wrote {} and {}",
@@ -229,6 +245,9 @@ fn main() -> Result<()> {
         }
         Command::Predict { model, joints, out } => predict(&model, &joints, &out),
         Command::Export(a) => cmd_export::export(&a),
+        Command::Plan(a) => cmd_capture::plan(&a),
+        Command::Capture(a) => cmd_capture::capture(&a),
+        Command::Report(a) => cmd_capture::report(&a),
         Command::Ik(a) => cmd_export::ik(&a),
     }
 }
@@ -332,15 +351,29 @@ fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
 
 fn demo(arms: usize, n: usize, seed: u64, out: &Path) -> Result<()> {
     let nominal = armcal_kinematics::builtin("manus")?;
-    let cfg = SimConfig { n_train: n, n_test: n, seed, tolerances: Tolerances::default(), ..SimConfig::default() };
-    println!("armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})");
+    let cfg = SimConfig {
+        n_train: n,
+        n_test: n,
+        seed,
+        tolerances: Tolerances::default(),
+        ..SimConfig::default()
+    };
+    println!(
+        "armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})"
+    );
     let t0 = Instant::now();
     let result = armcal_pipeline::demo::run_demo(&nominal, &cfg, arms, |msg| println!("  {msg}"))?;
     println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
     print!("{}", table1(&armcal_pipeline::demo::demo_rows(&result)));
-    println!("noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth");
-    let table = armcal_pipeline::grasp::GraspTable { arms: result.iter().map(|a| a.grasp.clone()).collect() };
-    println!("\nTable 2 analogue (successful grasps of a 20 mm cube, nominal vs lm-calibrated model):");
+    println!(
+        "noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth"
+    );
+    let table = armcal_pipeline::grasp::GraspTable {
+        arms: result.iter().map(|a| a.grasp.clone()).collect(),
+    };
+    println!(
+        "\nTable 2 analogue (successful grasps of a 20 mm cube, nominal vs lm-calibrated model):"
+    );
     print!("{}", armcal_pipeline::grasp::table2(&table));
     let html = armcal_pipeline::demo::write_demo(&result, &table, out)?;
     println!("\nreport: {}", html.display());

@@ -19,6 +19,8 @@ pub struct DemoArm {
     pub reports: Vec<CalibrationReport>,
     /// The grasping experiment with the nominal and the `lm`-calibrated model.
     pub grasp: GraspOutcome,
+    /// Per-measurement test errors before and after, one per report.
+    pub residuals: Vec<crate::report::Residuals>,
 }
 
 /// Runs the calibration demo; `progress` is told each finished step.
@@ -52,8 +54,17 @@ pub fn run_demo(
             ));
             reports.push(rep);
         }
-        let lm_model = reports.last().map(|r| r.calibration.model.clone()).unwrap_or_else(|| nominal.clone());
-        let grasp = grasp_trials(nominal, &lm_model, &robot.truth, i + 1, &GraspConfig::default())?;
+        let lm_model = reports
+            .last()
+            .map(|r| r.calibration.model.clone())
+            .unwrap_or_else(|| nominal.clone());
+        let grasp = grasp_trials(
+            nominal,
+            &lm_model,
+            &robot.truth,
+            i + 1,
+            &GraspConfig::default(),
+        )?;
         progress(&format!(
             "arm {} grasping: {}/{} nominal, {}/{} calibrated",
             i + 1,
@@ -62,7 +73,18 @@ pub fn run_demo(
             grasp.calibrated_successes,
             grasp.attempts
         ));
-        arms.push(DemoArm { arm: i + 1, reports, grasp });
+        let residuals = reports
+            .iter()
+            .map(|r| {
+                crate::report::residuals_of(nominal, &r.calibration.model, &robot.test, "test")
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        arms.push(DemoArm {
+            arm: i + 1,
+            reports,
+            grasp,
+            residuals,
+        });
     }
     Ok(arms)
 }
@@ -93,15 +115,27 @@ pub fn mean_of(stats: &[ErrorStats]) -> f64 {
 }
 
 /// Writes each arm's reports (`arm<i>-<method>/`), `grasp.json`, and the HTML report; returns the page.
-pub fn write_demo(arms: &[DemoArm], table: &crate::grasp::GraspTable, out: &std::path::Path) -> Result<std::path::PathBuf, PipelineError> {
+pub fn write_demo(
+    arms: &[DemoArm],
+    table: &crate::grasp::GraspTable,
+    out: &std::path::Path,
+) -> Result<std::path::PathBuf, PipelineError> {
     for a in arms {
-        for r in &a.reports {
-            let d = out.join(format!("arm{}-{}", a.arm, method_name(r.calibration.solver.method)));
+        for (r, res) in a.reports.iter().zip(&a.residuals) {
+            let d = out.join(format!(
+                "arm{}-{}",
+                a.arm,
+                method_name(r.calibration.solver.method)
+            ));
             crate::calibrate::write(r, &d)?;
+            crate::report::write_residuals(&d, res)?;
         }
     }
     let gpath = out.join("grasp.json");
-    let text = serde_json::to_string_pretty(table).map_err(|e| PipelineError::Json { path: gpath.clone(), message: e.to_string() })?;
+    let text = serde_json::to_string_pretty(table).map_err(|e| PipelineError::Json {
+        path: gpath.clone(),
+        message: e.to_string(),
+    })?;
     std::fs::write(&gpath, text).map_err(crate::error::io_err(&gpath))?;
-    Ok(out.join("report.html"))
+    crate::report::write_report(out)
 }

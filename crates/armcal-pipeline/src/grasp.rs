@@ -84,7 +84,11 @@ pub struct GraspTable {
 }
 
 /// The set places: a deterministic spread over the sector, each reachable pointing down by the nominal model.
-fn places(nominal: &Kinematics, cfg: &GraspConfig, rng: &mut ChaCha8Rng) -> Result<Vec<Point3<f64>>, PipelineError> {
+fn places(
+    nominal: &Kinematics,
+    cfg: &GraspConfig,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<Point3<f64>>, PipelineError> {
     let mut out = Vec::with_capacity(cfg.attempts);
     let mut tries = 0;
     while out.len() < cfg.attempts && tries < 100 * cfg.attempts.max(1) {
@@ -100,14 +104,26 @@ fn places(nominal: &Kinematics, cfg: &GraspConfig, rng: &mut ChaCha8Rng) -> Resu
 }
 
 fn plan(k: &Kinematics, target: &Point3<f64>) -> Result<Option<Vec<f64>>, PipelineError> {
-    let seed: Vec<f64> = k.model().joint_limits().iter().map(|(lo, hi)| 0.5 * (lo + hi)).collect();
+    let seed: Vec<f64> = k
+        .model()
+        .joint_limits()
+        .iter()
+        .map(|(lo, hi)| 0.5 * (lo + hi))
+        .collect();
     plan_from(k, target, &seed)
 }
 
 /// Plans a top grasp starting the IK from `seed` (the calibrated plan starts from the nominal one, as a
 /// controller refining its nominal plan would).
-fn plan_from(k: &Kinematics, target: &Point3<f64>, seed: &[f64]) -> Result<Option<Vec<f64>>, PipelineError> {
-    let t = IkTarget::PositionApproach { position: *target, approach: -Vector3::z() };
+fn plan_from(
+    k: &Kinematics,
+    target: &Point3<f64>,
+    seed: &[f64],
+) -> Result<Option<Vec<f64>>, PipelineError> {
+    let t = IkTarget::PositionApproach {
+        position: *target,
+        approach: -Vector3::z(),
+    };
     let opts = IkOptions {
         position_tolerance_m: GRASP_POSITION_TOLERANCE_M,
         angle_tolerance_rad: GRASP_APPROACH_TOLERANCE_RAD,
@@ -118,7 +134,13 @@ fn plan_from(k: &Kinematics, target: &Point3<f64>, seed: &[f64]) -> Result<Optio
 }
 
 /// Runs the experiment for one arm: the same places and noise for both models.
-pub fn grasp_trials(nominal: &Model, calibrated: &Model, truth: &Model, arm: usize, cfg: &GraspConfig) -> Result<GraspOutcome, PipelineError> {
+pub fn grasp_trials(
+    nominal: &Model,
+    calibrated: &Model,
+    truth: &Model,
+    arm: usize,
+    cfg: &GraspConfig,
+) -> Result<GraspOutcome, PipelineError> {
     let kn = Kinematics::new(nominal)?;
     let kc = Kinematics::new(calibrated)?;
     let kt = Kinematics::new(truth)?;
@@ -128,7 +150,9 @@ pub fn grasp_trials(nominal: &Model, calibrated: &Model, truth: &Model, arm: usi
     let mut miss = [0.0f64; 2];
     for cube in &spots {
         let seen = cube + Vector3::new(gauss(&mut rng), gauss(&mut rng), 0.0) * CUBE_SIGMA_M;
-        let deadband: Vec<f64> = (0..kt.n_joints()).map(|_| rng.random_range(-cfg.deadband_rad..=cfg.deadband_rad)).collect();
+        let deadband: Vec<f64> = (0..kt.n_joints())
+            .map(|_| rng.random_range(-cfg.deadband_rad..=cfg.deadband_rad))
+            .collect();
         let nominal_plan = plan(&kn, &seen)?;
         for (m, k) in [&kn, &kc].into_iter().enumerate() {
             let planned = match (m, &nominal_plan) {
@@ -144,7 +168,9 @@ pub fn grasp_trials(nominal: &Model, calibrated: &Model, truth: &Model, arm: usi
             let g = kt.tool_position(&reached)?;
             let d = g - cube;
             miss[m] += d.norm() * 1000.0;
-            if d.xy().norm() <= GRIPPER_LATERAL_TOLERANCE_M && d.z.abs() <= GRIPPER_VERTICAL_TOLERANCE_M {
+            if d.xy().norm() <= GRIPPER_LATERAL_TOLERANCE_M
+                && d.z.abs() <= GRIPPER_VERTICAL_TOLERANCE_M
+            {
                 succ[m] += 1;
             }
         }
@@ -166,11 +192,20 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
 
 /// The seed's Table 2 as text.
 pub fn table2(t: &GraspTable) -> String {
-    let mut s = format!("{:<6} {:>14} {:>14} {:>18} {:>18}\n", "arm", "uncalibrated", "calibrated", "miss nominal mm", "miss calibrated mm");
+    let mut s = format!(
+        "{:<6} {:>14} {:>14} {:>18} {:>18}\n",
+        "arm", "uncalibrated", "calibrated", "miss nominal mm", "miss calibrated mm"
+    );
     for a in &t.arms {
         s.push_str(&format!(
             "{:<6} {:>10}/{:<3} {:>10}/{:<3} {:>18.2} {:>18.2}\n",
-            a.arm, a.nominal_successes, a.attempts, a.calibrated_successes, a.attempts, a.nominal_mean_miss_mm, a.calibrated_mean_miss_mm
+            a.arm,
+            a.nominal_successes,
+            a.attempts,
+            a.calibrated_successes,
+            a.attempts,
+            a.nominal_mean_miss_mm,
+            a.calibrated_mean_miss_mm
         ));
     }
     s

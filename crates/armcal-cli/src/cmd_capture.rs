@@ -1,0 +1,191 @@
+//! `armcal plan`, `armcal capture` and `armcal report`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use armcal_kinematics::load_model;
+use armcal_pipeline::capture::{
+    CaptureConfig, CaptureEnd, SimCameraConfig, SimSetupConfig, run_capture, sim_setup,
+};
+use armcal_pipeline::plan::{PlanConfig, plan_poses, read_poses_csv, write_plan};
+use armcal_pipeline::session::Session;
+use armcal_sim::rig::RigConfig;
+use armcal_sim::{NoiseModel, Tolerances, Workspace};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Fraction of simulated frames in which the pattern is not found (blur, glare), as on a real bench.
+const SIM_REJECT_PROBABILITY: f64 = 0.02;
+
+/// Arguments of `armcal plan`.
+#[derive(Args)]
+pub struct PlanArgs {
+    /// Nominal model (built-in name or file)
+    #[arg(long, default_value = "manus")]
+    model: String,
+    /// Largest number of poses (the planner stops earlier when the predicted uncertainty stops improving)
+    #[arg(long, default_value_t = 50)]
+    max_poses: usize,
+    /// Random candidates to choose from
+    #[arg(long, default_value_t = 2000)]
+    candidates: usize,
+    /// Seed
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder (plan.csv, plan.json)
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `armcal plan`.
+pub fn plan(a: &PlanArgs) -> Result<()> {
+    let nominal = load_model(&a.model)?;
+    let mut cfg = PlanConfig::from_sim(&NoiseModel::default(), &Workspace::default());
+    cfg.max_poses = a.max_poses;
+    cfg.n_candidates = a.candidates;
+    cfg.seed = a.seed;
+    let p = plan_poses(&nominal, &cfg)?;
+    let (csv, json) = write_plan(&a.out, &p)?;
+    let s = &p.summary;
+    println!(
+        "{} poses from {} candidates ({:?}); predicted mean position std {:.3} mm; joint travel {:.1} rad (unordered {:.1})",
+        s.n_poses,
+        s.n_candidates,
+        s.stop_reason,
+        s.predicted_mean_position_std_mm,
+        s.joint_travel_rad,
+        s.unordered_joint_travel_rad
+    );
+    println!("wrote {} and {}", csv.display(), json.display());
+    Ok(())
+}
+
+/// Which rig captures.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Rig {
+    /// The simulated arm and camera (true perturbed kinematics, dead band, settling, failed moves)
+    Sim,
+}
+
+/// Arguments of `armcal capture`.
+#[derive(Args)]
+pub struct CaptureArgs {
+    /// Rig
+    #[arg(long, value_enum, default_value_t = Rig::Sim)]
+    rig: Rig,
+    /// Nominal model (built-in name or file); the safety checks use it
+    #[arg(long, default_value = "manus")]
+    model: String,
+    /// Plan CSV (q1..qN), e.g. from `armcal plan`; required for a new session
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Session folder (session.jsonl, plan.csv, measurements.csv)
+    #[arg(long)]
+    session: PathBuf,
+    /// Continue an interrupted session without repeating or losing anything
+    #[arg(long)]
+    resume: bool,
+    /// Seed of the simulated true robot
+    #[arg(long, default_value_t = 0)]
+    robot_seed: u64,
+}
+
+/// Runs `armcal capture`.
+pub fn capture(a: &CaptureArgs) -> Result<()> {
+    let Rig::Sim = a.rig;
+    let nominal = load_model(&a.model)?;
+    let mut session = if a.resume {
+        let (s, r) = Session::resume(&a.session)?;
+        println!(
+            "resumed: {} records kept, {} torn bytes cut",
+            r.records, r.truncated_bytes
+        );
+        s
+    } else {
+        let plan = a
+            .plan
+            .as_ref()
+            .context("--plan <plan.csv> is needed for a new session (or --resume)")?;
+        Session::create(&a.session, &read_poses_csv(plan)?)?
+    };
+    let noise = NoiseModel::default();
+    let start: Vec<f64> = nominal
+        .joint_limits()
+        .iter()
+        .map(|(lo, hi)| (0.5 * (lo + hi)).clamp(*lo, *hi))
+        .collect();
+    let cfg = SimSetupConfig {
+        robot_seed: a.robot_seed,
+        tolerances: Tolerances::default(),
+        rig: RigConfig::default(),
+        camera: SimCameraConfig {
+            noise,
+            view: PlanConfig::from_sim(&noise, &Workspace::default()).view,
+            reject_probability: SIM_REJECT_PROBABILITY,
+            frame_delay: std::time::Duration::from_millis(0),
+            seed: a.robot_seed.wrapping_add(1),
+        },
+        start: start.clone(),
+    };
+    let mut setup = sim_setup(&nominal, &cfg)?;
+    let stop = setup.stop.clone();
+    ctrlc::set_handler(move || stop.request_stop()).context("installing the Ctrl-C handler")?;
+    let total = session.plan().len() as u64;
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let ccfg = CaptureConfig {
+        retreat: Some(start),
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(
+        &mut setup.arm,
+        &mut *setup.measure,
+        &mut session,
+        &ccfg,
+        &setup.stop,
+        &mut |p| {
+            bar.set_position(p.done as u64);
+            let eta = p
+                .eta
+                .map(|d| format!("{:.0} s left", d.as_secs_f64()))
+                .unwrap_or_default();
+            bar.set_message(format!(
+                "{} accepted, {} rejected, {:.0}/min {eta}",
+                p.accepted, p.rejected, p.rate_per_min
+            ));
+        },
+    )?;
+    bar.finish();
+    let out = a.session.join("measurements.csv");
+    let n = session.export_dataset(&out, false)?;
+    println!(
+        "{:?}: {} accepted, {} rejected, {} remaining; {} measurements in {}",
+        summary.end,
+        summary.accepted,
+        summary.rejected,
+        summary.remaining,
+        n,
+        out.display()
+    );
+    if matches!(summary.end, CaptureEnd::Stopped) {
+        bail!("stopped before the plan was finished: run again with --resume");
+    }
+    Ok(())
+}
+
+/// Arguments of `armcal report`.
+#[derive(Args)]
+pub struct ReportArgs {
+    /// Folder with report.json (or subfolders with one each), optional residuals.json and grasp.json
+    dir: PathBuf,
+}
+
+/// Runs `armcal report`.
+pub fn report(a: &ReportArgs) -> Result<()> {
+    let html = armcal_pipeline::report::write_report(&a.dir)?;
+    println!("report: {}", html.display());
+    Ok(())
+}
