@@ -1,5 +1,7 @@
 //! Seeded end-to-end calibration tests on simulated arms and on the real UR5 laser-tracker data.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 use std::path::Path;
 
 use armcal_calib::*;

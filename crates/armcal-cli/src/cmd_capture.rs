@@ -128,6 +128,8 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         start: start.clone(),
     };
     let mut setup = sim_setup(&nominal, &cfg)?;
+    // The simulated rig's true kinematics, so that results can be checked against the truth.
+    armcal_kinematics::save_model(&setup.truth, &a.session.join("truth.toml"))?;
     let stop = setup.stop.clone();
     ctrlc::set_handler(move || stop.request_stop()).context("installing the Ctrl-C handler")?;
     let total = session.plan().len() as u64;
