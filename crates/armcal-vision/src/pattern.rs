@@ -1,1 +1,381 @@
-//! (to be written)
+//! The sphere pattern fixed to the robot's tool: its geometry, colour and mount, read from TOML.
+//!
+//! File units are millimetres and degrees (`_mm`, `_deg`); the accessors return metres and radians.
+//!
+//! ```toml
+//! name = "armcal-5"
+//! sphere_diameter_mm = 20.0
+//! centres_mm = [[0, 0, 0], [55, 5, 10], [5, 45, 22], [-38, -30, 34], [42, 52, 46]]
+//! [colour]
+//! hue_min_deg = 5.0
+//! hue_max_deg = 45.0
+//! saturation_min = 0.45
+//! value_min = 0.12
+//! [flange_from_pattern]
+//! xyz_mm = [0, 0, 30]
+//! rpy_deg = [0, 0, 0]
+//! ```
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+use crate::error::VisionError;
+
+/// Two sphere centres closer than this many diameters would touch or merge in most views.
+const MIN_CENTRE_SEPARATION_DIAMETERS: f64 = 1.5;
+/// Pairwise distances closer than this (mm) make the correspondence search ambiguous.
+const MIN_DISTANCE_DIFFERENCE_MM: f64 = 2.0;
+
+/// A colour range in HSV (hue in degrees, wrapping through 0; saturation and value in 0..1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HsvRange {
+    /// Lowest hue, degrees (may be greater than `hue_max_deg` for a range through red at 0°).
+    pub hue_min_deg: f64,
+    /// Highest hue, degrees.
+    pub hue_max_deg: f64,
+    /// Lowest saturation (0..1).
+    pub saturation_min: f64,
+    /// Lowest value (brightness, 0..1).
+    pub value_min: f64,
+}
+
+impl HsvRange {
+    /// The orange of common PLA filament, under indoor light.
+    pub fn orange() -> Self {
+        Self {
+            hue_min_deg: 5.0,
+            hue_max_deg: 45.0,
+            saturation_min: 0.45,
+            value_min: 0.12,
+        }
+    }
+
+    /// Whether an HSV colour (hue degrees, saturation and value 0..1) lies in the range.
+    pub fn contains(&self, hue_deg: f64, saturation: f64, value: f64) -> bool {
+        if saturation < self.saturation_min || value < self.value_min {
+            return false;
+        }
+        if self.hue_min_deg <= self.hue_max_deg {
+            hue_deg >= self.hue_min_deg && hue_deg <= self.hue_max_deg
+        } else {
+            hue_deg >= self.hue_min_deg || hue_deg <= self.hue_max_deg
+        }
+    }
+}
+
+/// A rigid transform as written in files: translation in millimetres, roll–pitch–yaw in degrees
+/// (`R = Rz(yaw)·Ry(pitch)·Rx(roll)`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseMmDeg {
+    /// Translation, millimetres.
+    pub xyz_mm: [f64; 3],
+    /// Roll, pitch, yaw, degrees.
+    pub rpy_deg: [f64; 3],
+}
+
+impl PoseMmDeg {
+    /// The transform in SI units.
+    pub fn to_isometry(&self) -> Isometry3<f64> {
+        let [x, y, z] = self.xyz_mm;
+        let [r, p, yaw] = self.rpy_deg;
+        Isometry3::from_parts(
+            Translation3::new(x * 1e-3, y * 1e-3, z * 1e-3),
+            UnitQuaternion::from_euler_angles(r.to_radians(), p.to_radians(), yaw.to_radians()),
+        )
+    }
+}
+
+/// The sphere pattern: identical spheres at known centres in the pattern frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PatternSpec {
+    /// A name for reports.
+    pub name: String,
+    /// Sphere diameter, millimetres.
+    pub sphere_diameter_mm: f64,
+    /// Sphere centres in the pattern frame, millimetres (their number is the number of spheres).
+    pub centres_mm: Vec<[f64; 3]>,
+    /// The colour of the spheres.
+    pub colour: HsvRange,
+    /// Where the pattern frame sits on the robot's flange.
+    pub flange_from_pattern: PoseMmDeg,
+}
+
+impl Default for PatternSpec {
+    /// Five 20 mm orange spheres at five heights on a 110 mm plate: every pairwise distance is
+    /// different, so the correspondence of identical spheres is unique.
+    fn default() -> Self {
+        Self {
+            name: "armcal-5".to_owned(),
+            sphere_diameter_mm: 20.0,
+            centres_mm: vec![
+                [0.0, 0.0, 0.0],
+                [55.0, 5.0, 10.0],
+                [5.0, 45.0, 22.0],
+                [-38.0, -30.0, 34.0],
+                [42.0, 52.0, 46.0],
+            ],
+            colour: HsvRange::orange(),
+            flange_from_pattern: PoseMmDeg {
+                xyz_mm: [0.0, 0.0, 30.0],
+                rpy_deg: [0.0, 0.0, 0.0],
+            },
+        }
+    }
+}
+
+impl PatternSpec {
+    /// Parses a pattern from TOML text; `path` names the source in errors.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, VisionError> {
+        let spec: Self = toml::from_str(text).map_err(|e| VisionError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        spec.validate().map_err(|message| VisionError::Parse {
+            path: path.to_owned(),
+            message,
+        })?;
+        Ok(spec)
+    }
+
+    /// Reads a pattern file.
+    pub fn load(path: &Path) -> Result<Self, VisionError> {
+        let text = std::fs::read_to_string(path).map_err(|source| VisionError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// The pattern as TOML text.
+    pub fn to_toml_string(&self) -> Result<String, VisionError> {
+        toml::to_string(self).map_err(|e| VisionError::Parse {
+            path: Path::new("<pattern>").to_owned(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Checks the geometry; the message says what is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        let d = self.sphere_diameter_mm;
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!("sphere_diameter_mm must be positive, got {d}"));
+        }
+        if self.centres_mm.len() < 4 {
+            return Err(format!(
+                "need at least 4 spheres, got {}",
+                self.centres_mm.len()
+            ));
+        }
+        if self.centres_mm.iter().flatten().any(|v| !v.is_finite()) {
+            return Err("centres_mm must be finite".to_owned());
+        }
+        let c = self.centres();
+        let mut distances = Vec::new();
+        for i in 0..c.len() {
+            for j in i + 1..c.len() {
+                let dist_mm = (c[i] - c[j]).norm() * 1e3;
+                if dist_mm < MIN_CENTRE_SEPARATION_DIAMETERS * d {
+                    return Err(format!(
+                        "spheres {i} and {j} are only {dist_mm:.1} mm apart"
+                    ));
+                }
+                distances.push(dist_mm);
+            }
+        }
+        distances.sort_by(f64::total_cmp);
+        if distances
+            .windows(2)
+            .any(|w| w[1] - w[0] < MIN_DISTANCE_DIFFERENCE_MM)
+        {
+            return Err(
+                "two pairwise sphere distances are (nearly) equal: the pattern is \
+                        symmetric and the correspondence ambiguous"
+                    .to_owned(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Number of spheres.
+    pub fn sphere_count(&self) -> usize {
+        self.centres_mm.len()
+    }
+
+    /// Sphere radius, metres.
+    pub fn radius(&self) -> f64 {
+        self.sphere_diameter_mm * 0.5e-3
+    }
+
+    /// Sphere centres in the pattern frame, metres.
+    pub fn centres(&self) -> Vec<Point3<f64>> {
+        self.centres_mm
+            .iter()
+            .map(|&[x, y, z]| Point3::new(x, y, z) * 1e-3)
+            .collect()
+    }
+
+    /// The pattern frame in the flange frame.
+    pub fn flange_from_pattern(&self) -> Isometry3<f64> {
+        self.flange_from_pattern.to_isometry()
+    }
+}
+
+/// Plate thickness of the printed model, mm.
+const PLATE_THICKNESS_MM: f64 = 6.0;
+/// Post diameter of the printed model, mm (thin, so posts hide little of the spheres).
+const POST_DIAMETER_MM: f64 = 6.0;
+/// Margin of the plate around the outermost post, mm.
+const PLATE_MARGIN_MM: f64 = 14.0;
+/// Flange bolt circle (ISO 9409-1-31.5-4-M5 style small flange), mm.
+const FLANGE_BOLT_CIRCLE_MM: f64 = 31.5;
+/// Bolt hole diameter for M5 with clearance, mm.
+const BOLT_HOLE_MM: f64 = 5.5;
+
+/// A printable OpenSCAD model of the pattern: spheres on posts standing on a plate, with a flange
+/// mount (bolt circle) centred under the pattern origin. The pattern frame is the model frame, in mm;
+/// the plate lies below the lowest sphere.
+pub fn pattern_openscad(spec: &PatternSpec) -> String {
+    let r = spec.sphere_diameter_mm / 2.0;
+    let z_low = spec
+        .centres_mm
+        .iter()
+        .map(|c| c[2])
+        .fold(f64::INFINITY, f64::min);
+    let plate_top = z_low - r - 4.0;
+    let plate_bottom = plate_top - PLATE_THICKNESS_MM;
+    let (mut x0, mut x1, mut y0, mut y1) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for c in &spec.centres_mm {
+        x0 = x0.min(c[0]);
+        x1 = x1.max(c[0]);
+        y0 = y0.min(c[1]);
+        y1 = y1.max(c[1]);
+    }
+    let m = PLATE_MARGIN_MM;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "// armcal sphere pattern \"{}\" (generated; units mm)",
+        spec.name
+    );
+    let _ = writeln!(
+        s,
+        "// Print the spheres in orange, the plate and posts in any dark colour."
+    );
+    let _ = writeln!(
+        s,
+        "// Pattern frame = model frame. Sphere diameter {:.2} mm.",
+        2.0 * r
+    );
+    let _ = writeln!(s, "$fn = 64;");
+    let _ = writeln!(s, "module sphere_on_post(c) {{");
+    let _ = writeln!(s, "  translate(c) sphere(d = {:.3});", 2.0 * r);
+    let _ = writeln!(s, "  translate([c[0], c[1], {plate_top:.3} - 0.01])");
+    let _ = writeln!(
+        s,
+        "    cylinder(d = {POST_DIAMETER_MM:.3}, h = c[2] - {plate_top:.3});"
+    );
+    let _ = writeln!(s, "}}");
+    let _ = writeln!(s, "difference() {{");
+    let _ = writeln!(s, "  union() {{");
+    let _ = writeln!(
+        s,
+        "    translate([{:.3}, {:.3}, {plate_bottom:.3}]) cube([{:.3}, {:.3}, {PLATE_THICKNESS_MM:.3}]);",
+        x0 - m,
+        y0 - m,
+        x1 - x0 + 2.0 * m,
+        y1 - y0 + 2.0 * m
+    );
+    for c in &spec.centres_mm {
+        let _ = writeln!(
+            s,
+            "    sphere_on_post([{:.3}, {:.3}, {:.3}]);",
+            c[0], c[1], c[2]
+        );
+    }
+    let _ = writeln!(s, "  }}");
+    let _ = writeln!(
+        s,
+        "  // flange mount: four bolt holes and a centring recess"
+    );
+    for k in 0..4 {
+        let a = (45.0 + 90.0 * f64::from(k)).to_radians();
+        let (bx, by) = (
+            0.5 * FLANGE_BOLT_CIRCLE_MM * a.cos(),
+            0.5 * FLANGE_BOLT_CIRCLE_MM * a.sin(),
+        );
+        let _ = writeln!(
+            s,
+            "  translate([{bx:.3}, {by:.3}, {:.3}]) cylinder(d = {BOLT_HOLE_MM:.3}, h = {:.3});",
+            plate_bottom - 1.0,
+            PLATE_THICKNESS_MM + 2.0
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  translate([0, 0, {:.3}]) cylinder(d = 20.0, h = 2.0);",
+        plate_bottom - 0.01
+    );
+    let _ = writeln!(s, "}}");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_pattern_is_valid_and_round_trips_through_toml() {
+        let spec = PatternSpec::default();
+        assert_eq!(spec.validate(), Ok(()));
+        let text = spec.to_toml_string().unwrap_or_default();
+        let back = PatternSpec::from_toml_str(&text, Path::new("mem")).ok();
+        assert_eq!(back, Some(spec));
+    }
+
+    #[test]
+    fn symmetric_pattern_is_refused() {
+        let mut spec = PatternSpec::default();
+        spec.centres_mm = vec![
+            [0.0, 0.0, 0.0],
+            [50.0, 0.0, 0.0],
+            [50.0, 50.0, 0.0],
+            [0.0, 50.0, 0.0],
+        ];
+        assert!(spec.validate().is_err());
+    }
+
+    #[test]
+    fn toml_errors_name_the_file() {
+        let err = PatternSpec::from_toml_str("sphere_diameter_mm = 'x'", Path::new("p.toml"));
+        assert!(
+            matches!(err, Err(VisionError::Parse { ref path, .. }) if path == Path::new("p.toml"))
+        );
+    }
+
+    #[test]
+    fn openscad_has_one_sphere_per_centre() {
+        let spec = PatternSpec::default();
+        let scad = pattern_openscad(&spec);
+        assert_eq!(
+            scad.matches("sphere_on_post([").count(),
+            spec.sphere_count()
+        );
+        assert_eq!(scad.matches('{').count(), scad.matches('}').count());
+    }
+
+    #[test]
+    fn hue_range_wraps_through_red() {
+        let r = HsvRange {
+            hue_min_deg: 350.0,
+            hue_max_deg: 10.0,
+            saturation_min: 0.3,
+            value_min: 0.1,
+        };
+        assert!(
+            r.contains(355.0, 0.8, 0.8) && r.contains(5.0, 0.8, 0.8) && !r.contains(30.0, 0.8, 0.8)
+        );
+    }
+}

@@ -1,0 +1,180 @@
+//! What the renderer draws: the table with its board, the sphere pattern, the arm body, distractors.
+
+use armcal_vision::pattern::PatternSpec;
+use nalgebra::{Isometry3, Point2, Point3, Vector3};
+
+/// Linear RGB reflectance (0..1 per channel).
+pub type Albedo = [f64; 3];
+
+/// Reflectance of orange PLA in linear RGB.
+pub const ORANGE: Albedo = [0.95, 0.42, 0.06];
+/// Reflectance of the grey arm body.
+pub const ARM_GREY: Albedo = [0.42, 0.42, 0.44];
+/// Reflectance of a wooden table (desaturated, so it is not taken for orange).
+pub const TABLE: Albedo = [0.50, 0.47, 0.43];
+/// Reflectance of the board's white squares.
+pub const BOARD_WHITE: f64 = 0.88;
+/// Reflectance of the board's black squares.
+pub const BOARD_BLACK: f64 = 0.06;
+
+/// The picture printed on the board: intensity 1 white, 0 black, `None` outside the board.
+pub enum BoardTexture {
+    /// A plain checkerboard of `cols × rows` squares with its corner at the board origin,
+    /// x along the columns and y along the rows (a stand-in until the ChArUco texture is wired in).
+    Checker {
+        /// Squares along x.
+        cols: u32,
+        /// Squares along y.
+        rows: u32,
+        /// Square side, metres.
+        square: f64,
+    },
+    /// Any texture function of the point in the board plane (metres).
+    Custom(Box<dyn Fn(Point2<f64>) -> Option<f64> + Send + Sync>),
+}
+
+impl BoardTexture {
+    /// Intensity at a point of the board plane (metres, board frame).
+    pub fn intensity_at(&self, p: Point2<f64>) -> Option<f64> {
+        match self {
+            Self::Checker { cols, rows, square } => {
+                let (i, j) = ((p.x / square).floor(), (p.y / square).floor());
+                if i < 0.0 || j < 0.0 || i >= f64::from(*cols) || j >= f64::from(*rows) {
+                    return None;
+                }
+                // i and j are small non-negative integers here.
+                Some(if (i + j).rem_euclid(2.0) < 0.5 {
+                    0.0
+                } else {
+                    1.0
+                })
+            }
+            Self::Custom(f) => f(p),
+        }
+    }
+}
+
+/// A capsule (cylinder with hemispherical ends) between two points: one link of the arm body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Capsule {
+    /// One end, world frame.
+    pub a: Point3<f64>,
+    /// The other end, world frame.
+    pub b: Point3<f64>,
+    /// Radius, metres.
+    pub radius: f64,
+    /// Reflectance.
+    pub albedo: Albedo,
+}
+
+/// A ball that is not part of the pattern (e.g. a second orange ball on the table).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ball {
+    /// Centre, world frame.
+    pub centre: Point3<f64>,
+    /// Radius, metres.
+    pub radius: f64,
+    /// Reflectance.
+    pub albedo: Albedo,
+}
+
+/// One distant light plus ambient light, with a Blinn–Phong highlight on the spheres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Light {
+    /// Direction towards the light, world frame (need not be unit).
+    pub towards_light_in_world: Vector3<f64>,
+    /// Ambient term (fraction of the albedo seen everywhere).
+    pub ambient: f64,
+    /// Diffuse strength.
+    pub diffuse: f64,
+    /// Specular strength on the spheres (white).
+    pub specular: f64,
+    /// Blinn–Phong exponent.
+    pub shininess: f64,
+}
+
+impl Default for Light {
+    fn default() -> Self {
+        Self {
+            towards_light_in_world: Vector3::new(0.3, -0.4, 1.0),
+            ambient: 0.35,
+            diffuse: 0.65,
+            specular: 0.5,
+            shininess: 40.0,
+        }
+    }
+}
+
+/// The whole scene. The world frame is the robot base; the table is the board's z = 0 plane.
+pub struct Scene {
+    /// The board on the table (its z = 0 plane is the table surface).
+    pub world_from_board: Isometry3<f64>,
+    /// What is printed on the board.
+    pub board: BoardTexture,
+    /// Table colour outside the board.
+    pub table_albedo: Albedo,
+    /// Pose of the sphere pattern.
+    pub world_from_pattern: Isometry3<f64>,
+    /// Sphere centres in the pattern frame, metres.
+    pub sphere_centres: Vec<Point3<f64>>,
+    /// Sphere radius, metres.
+    pub sphere_radius: f64,
+    /// Sphere reflectance.
+    pub sphere_albedo: Albedo,
+    /// The arm body (occluders), world frame.
+    pub capsules: Vec<Capsule>,
+    /// Other balls, world frame.
+    pub distractors: Vec<Ball>,
+    /// Lighting.
+    pub light: Light,
+}
+
+impl Scene {
+    /// A scene with the given pattern and board poses, orange spheres, default light, no arm body.
+    pub fn new(
+        pattern: &PatternSpec,
+        world_from_pattern: Isometry3<f64>,
+        world_from_board: Isometry3<f64>,
+        board: BoardTexture,
+    ) -> Self {
+        Self {
+            world_from_board,
+            board,
+            table_albedo: TABLE,
+            world_from_pattern,
+            sphere_centres: pattern.centres(),
+            sphere_radius: pattern.radius(),
+            sphere_albedo: ORANGE,
+            capsules: Vec::new(),
+            distractors: Vec::new(),
+            light: Light::default(),
+        }
+    }
+}
+
+/// Rendering options.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderSettings {
+    /// Samples per pixel side at object edges (4 → 16 samples).
+    pub supersample: usize,
+    /// Standard deviation of the Gaussian sensor noise, in 8-bit grey levels.
+    pub noise_sigma: f64,
+    /// Standard deviation of the Gaussian defocus blur, pixels (0: sharp).
+    pub defocus_sigma_px: f64,
+    /// Motion blur: image displacement during the exposure, pixels (zero: none).
+    pub motion_blur_px: [f64; 2],
+    /// Scale of the light reaching the sensor (1 normal; 0 black; large saturates).
+    pub exposure: f64,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            supersample: 4,
+            noise_sigma: 2.0,
+            defocus_sigma_px: 0.0,
+            motion_blur_px: [0.0, 0.0],
+            exposure: 1.0,
+        }
+    }
+}
