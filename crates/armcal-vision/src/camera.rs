@@ -35,7 +35,15 @@ pub struct CameraModel {
 impl CameraModel {
     /// A camera without distortion.
     pub fn pinhole(width_px: u32, height_px: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
-        Self { width_px, height_px, fx, fy, cx, cy, dist: [0.0; 5] }
+        Self {
+            width_px,
+            height_px,
+            fx,
+            fy,
+            cx,
+            cy,
+            dist: [0.0; 5],
+        }
     }
 
     /// The public camera of the Manus platform (640×480), without distortion.
@@ -45,8 +53,12 @@ impl CameraModel {
 
     /// Checks that the intrinsics are usable (positive focal lengths, finite values, a non-empty image).
     pub fn validate(&self) -> Result<(), VisionError> {
-        let finite = [self.fx, self.fy, self.cx, self.cy].iter().chain(self.dist.iter()).all(|v| v.is_finite());
-        if !finite || self.fx <= 0.0 || self.fy <= 0.0 || self.width_px == 0 || self.height_px == 0 {
+        let finite = [self.fx, self.fy, self.cx, self.cy]
+            .iter()
+            .chain(self.dist.iter())
+            .all(|v| v.is_finite());
+        if !finite || self.fx <= 0.0 || self.fy <= 0.0 || self.width_px == 0 || self.height_px == 0
+        {
             return Err(VisionError::InvalidCamera {
                 reason: format!(
                     "fx={} fy={} cx={} cy={} size={}x{} dist={:?}",
@@ -90,7 +102,8 @@ impl CameraModel {
         if p_in_camera.z <= MIN_DEPTH_M {
             return None;
         }
-        let (xd, yd) = self.distort_normalized(p_in_camera.x / p_in_camera.z, p_in_camera.y / p_in_camera.z);
+        let (xd, yd) =
+            self.distort_normalized(p_in_camera.x / p_in_camera.z, p_in_camera.y / p_in_camera.z);
         Some(Point2::new(self.fx * xd + self.cx, self.fy * yd + self.cy))
     }
 

@@ -1,1 +1,339 @@
-//! (to be written)
+//! The measured tool pose `M = W⁻¹·G` with propagated covariance, and the per-frame verdict.
+//!
+//! `W = camera_from_base` (the table board), `G = camera_from_pattern` (the sphere pattern). Every
+//! covariance is of `(δt [m], δω [rad])` with `t ← t + δt`, `R ← exp(δω)·R` in the frame on the left
+//! of the transform's name (camera for W and G, base for the results).
+
+use std::path::Path;
+
+use image::RgbImage;
+use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, SMatrix};
+
+use crate::CameraModel;
+use crate::error::VisionError;
+use crate::pattern::PatternSpec;
+use crate::spheres::{self, PatternPose, PatternResult, pose};
+
+/// A frame whose mean grey level is below this (of 255) is black (lens cap, lights off).
+const BLACK_MEAN_LEVEL: f64 = 8.0;
+/// A frame with more than this fraction of clipped pixels is over-exposed.
+const MAX_SATURATED_FRACTION: f64 = 0.25;
+/// A pixel with a channel at or above this level is clipped.
+const SATURATED_LEVEL: u8 = 254;
+/// Step of the numerical covariance propagation (metres and radians).
+const PROPAGATION_STEP: f64 = 1e-6;
+
+/// Why a frame gives no measurement.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rejection {
+    /// The file could not be decoded as an image.
+    CorruptFile {
+        /// The decoder's message.
+        reason: String,
+    },
+    /// The image is (nearly) black.
+    ImageBlack {
+        /// Mean grey level, 0..255.
+        mean_level: f64,
+    },
+    /// Too much of the image is clipped.
+    ImageSaturated {
+        /// Fraction of clipped pixels.
+        saturated_fraction: f64,
+    },
+    /// The table board was not found (or gave no reliable pose).
+    BoardNotFound {
+        /// The board detector's reason.
+        reason: String,
+    },
+    /// Fewer clean spheres than the pattern has (hidden, out of view, partly occluded).
+    MissingSpheres {
+        /// Clean spheres found.
+        found: usize,
+        /// Spheres in the pattern.
+        expected: usize,
+    },
+    /// Spheres touch in the image and form one blob.
+    MergedSpheres {
+        /// Blob area over one sphere's area.
+        area_ratio: f64,
+    },
+    /// More sphere-like blobs of the pattern's colour than the pattern has.
+    ExtraBlobs {
+        /// Clean spheres found.
+        found: usize,
+        /// Spheres in the pattern.
+        expected: usize,
+    },
+    /// Sphere boundaries too wide: motion blur or defocus.
+    MotionBlur {
+        /// Widest boundary (80th percentile of a blob), pixels.
+        edge_width_px: f64,
+        /// The limit, pixels.
+        max_px: f64,
+    },
+    /// The best correspondence is not clearly better than the second.
+    AmbiguousCorrespondence {
+        /// Second-best over best reprojection RMS.
+        ratio: f64,
+        /// The limit.
+        min_ratio: f64,
+    },
+    /// The pattern pose does not fit the sphere centres well enough.
+    ResidualTooLarge {
+        /// Reprojection RMS, pixels.
+        rms_px: f64,
+        /// The limit, pixels.
+        max_px: f64,
+    },
+    /// The pose refinement failed (degenerate geometry).
+    PoseFailed,
+    /// The pattern has too many spheres for the exhaustive correspondence search.
+    TooManySpheres {
+        /// Spheres in the pattern.
+        spheres: usize,
+        /// The limit.
+        max: usize,
+    },
+}
+
+/// The measured pattern, flange and tool point in the robot base frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ToolMeasurement {
+    /// `W⁻¹·G`.
+    pub base_from_pattern: Isometry3<f64>,
+    /// Its covariance (base frame).
+    pub base_from_pattern_covariance: Matrix6<f64>,
+    /// `W⁻¹·G·pattern_from_flange`: the measured flange pose.
+    pub base_from_flange: Isometry3<f64>,
+    /// Its covariance (base frame).
+    pub base_from_flange_covariance: Matrix6<f64>,
+    /// The tool point in the base frame, metres.
+    pub tool_in_base: Point3<f64>,
+    /// Its covariance, m².
+    pub tool_covariance: Matrix3<f64>,
+}
+
+/// `base_from_pattern = W⁻¹·G`, the flange and the tool point, with first-order covariance
+/// propagation from the (independent) covariances of W and G.
+pub fn measure_tool(
+    camera_from_base: &Isometry3<f64>,
+    camera_from_base_covariance: &Matrix6<f64>,
+    camera_from_pattern: &Isometry3<f64>,
+    camera_from_pattern_covariance: &Matrix6<f64>,
+    flange_from_pattern: &Isometry3<f64>,
+    tool_in_flange: &Point3<f64>,
+) -> ToolMeasurement {
+    let pattern_from_flange = flange_from_pattern.inverse();
+    let eval = |x: &SMatrix<f64, 12, 1>| {
+        let w = pose::perturb(camera_from_base, &x.fixed_rows::<6>(0).into_owned());
+        let g = pose::perturb(camera_from_pattern, &x.fixed_rows::<6>(6).into_owned());
+        let m = w.inverse() * g;
+        let f = m * pattern_from_flange;
+        (m, f, f * tool_in_flange)
+    };
+    let (m0, f0, p0) = eval(&SMatrix::zeros());
+    let mut jm = SMatrix::<f64, 6, 12>::zeros();
+    let mut jf = SMatrix::<f64, 6, 12>::zeros();
+    let mut jp = SMatrix::<f64, 3, 12>::zeros();
+    for k in 0..12 {
+        let mut x = SMatrix::<f64, 12, 1>::zeros();
+        x[k] = PROPAGATION_STEP;
+        let (mp, fp, pp) = eval(&x);
+        x[k] = -PROPAGATION_STEP;
+        let (mm, fm, pm) = eval(&x);
+        let h = 2.0 * PROPAGATION_STEP;
+        jm.set_column(
+            k,
+            &((pose::difference(&mp, &m0) - pose::difference(&mm, &m0)) / h),
+        );
+        jf.set_column(
+            k,
+            &((pose::difference(&fp, &f0) - pose::difference(&fm, &f0)) / h),
+        );
+        jp.set_column(k, &((pp - pm) / h));
+    }
+    let mut cov = SMatrix::<f64, 12, 12>::zeros();
+    cov.fixed_view_mut::<6, 6>(0, 0)
+        .copy_from(camera_from_base_covariance);
+    cov.fixed_view_mut::<6, 6>(6, 6)
+        .copy_from(camera_from_pattern_covariance);
+    ToolMeasurement {
+        base_from_pattern: m0,
+        base_from_pattern_covariance: jm * cov * jm.transpose(),
+        base_from_flange: f0,
+        base_from_flange_covariance: jf * cov * jf.transpose(),
+        tool_in_base: p0,
+        tool_covariance: jp * cov * jp.transpose(),
+    }
+}
+
+/// The board's pose in a frame, as the board detector gives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardObservation {
+    /// `W`.
+    pub camera_from_base: Isometry3<f64>,
+    /// Its covariance (camera frame).
+    pub covariance: Matrix6<f64>,
+    /// RMS corner reprojection error, pixels.
+    pub rms_px: f64,
+    /// Corners used.
+    pub n_corners: usize,
+}
+
+/// One accepted frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameMeasurement {
+    /// The measured tool.
+    pub tool: ToolMeasurement,
+    /// The pattern pose and its sphere observations (quality: `rms_px`, `ambiguity_ratio`).
+    pub pattern: PatternPose,
+    /// The board pose used.
+    pub board: BoardObservation,
+}
+
+/// A frame's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FrameResult {
+    /// A measurement.
+    Accepted(Box<FrameMeasurement>),
+    /// No measurement, and why.
+    Rejected(Rejection),
+}
+
+/// Black or saturated frames, judged before any detection.
+pub fn check_exposure(image: &RgbImage) -> Option<Rejection> {
+    let n = (image.width() as usize * image.height() as usize).max(1) as f64;
+    let (mut sum, mut clipped) = (0.0, 0usize);
+    for p in image.pixels() {
+        sum += (f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])) / 3.0;
+        if p.0.iter().any(|&c| c >= SATURATED_LEVEL) {
+            clipped += 1;
+        }
+    }
+    let mean_level = sum / n;
+    let saturated_fraction = clipped as f64 / n;
+    if mean_level < BLACK_MEAN_LEVEL {
+        Some(Rejection::ImageBlack { mean_level })
+    } else if saturated_fraction > MAX_SATURATED_FRACTION {
+        Some(Rejection::ImageSaturated { saturated_fraction })
+    } else {
+        None
+    }
+}
+
+/// Decodes an image file's bytes (PNG or JPEG); a file that does not decode is a rejected frame.
+pub fn decode_frame(bytes: &[u8]) -> Result<RgbImage, Rejection> {
+    image::load_from_memory(bytes)
+        .map(|i| i.to_rgb8())
+        .map_err(|e| Rejection::CorruptFile {
+            reason: e.to_string(),
+        })
+}
+
+/// Reads and decodes a frame; `Err` only when the file cannot be read at all.
+pub fn read_frame(path: &Path) -> Result<Result<RgbImage, Rejection>, VisionError> {
+    let bytes = std::fs::read(path).map_err(|source| VisionError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(decode_frame(&bytes))
+}
+
+/// The whole frame given the board's pose (`Err(reason)` when the board detector found none):
+/// exposure checks, the sphere pattern, then `M = W⁻¹·G`.
+pub fn process_frame_with_board(
+    image: &RgbImage,
+    camera: &CameraModel,
+    board: Result<BoardObservation, String>,
+    pattern: &PatternSpec,
+    hint: Option<&Isometry3<f64>>,
+) -> FrameResult {
+    if let Some(r) = check_exposure(image) {
+        return FrameResult::Rejected(r);
+    }
+    let board = match board {
+        Ok(b) => b,
+        Err(reason) => return FrameResult::Rejected(Rejection::BoardNotFound { reason }),
+    };
+    let pattern_pose = match spheres::detect_pattern(image, camera, pattern, hint) {
+        PatternResult::Found(p) => *p,
+        PatternResult::Rejected(r) => return FrameResult::Rejected(r),
+    };
+    let tool = measure_tool(
+        &board.camera_from_base,
+        &board.covariance,
+        &pattern_pose.camera_from_pattern,
+        &pattern_pose.covariance,
+        &pattern.flange_from_pattern(),
+        &pattern.tool_point_in_flange(),
+    );
+    FrameResult::Accepted(Box::new(FrameMeasurement {
+        tool,
+        pattern: pattern_pose,
+        board,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    #[test]
+    fn measure_tool_composes_and_propagates() {
+        let w = Isometry3::from_parts(
+            Translation3::new(0.1, -0.2, 0.8),
+            UnitQuaternion::from_euler_angles(2.5, 0.1, 0.3),
+        );
+        let g = Isometry3::from_parts(
+            Translation3::new(0.0, 0.05, 0.5),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
+        );
+        let fp = Isometry3::translation(0.0, 0.0, 0.03);
+        let tool = Point3::new(0.0, 0.0, 0.1);
+        let zero = Matrix6::zeros();
+        let mut gcov = Matrix6::zeros();
+        gcov[(2, 2)] = 1e-6; // 1 mm along the camera z of G only.
+        let m = measure_tool(&w, &zero, &g, &gcov, &fp, &tool);
+        assert!(
+            (m.base_from_pattern.to_homogeneous() - (w.inverse() * g).to_homogeneous()).norm()
+                < 1e-12
+        );
+        let expected = w.inverse() * g * fp.inverse() * tool;
+        assert!((m.tool_in_base - expected).norm() < 1e-12);
+        // A pure translation of G along camera z moves the tool by 1 mm along W⁻¹'s image of z.
+        let dir = w.inverse().rotation * nalgebra::Vector3::z();
+        let predicted = dir * dir.transpose() * 1e-6;
+        assert!(
+            (m.tool_covariance - predicted).norm() < 1e-12,
+            "{}",
+            m.tool_covariance
+        );
+        assert!((m.base_from_pattern_covariance.trace() - 1e-6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn black_and_saturated_frames_are_rejected() {
+        let black = RgbImage::new(64, 48);
+        assert!(matches!(
+            check_exposure(&black),
+            Some(Rejection::ImageBlack { .. })
+        ));
+        let white = RgbImage::from_pixel(64, 48, image::Rgb([255, 255, 255]));
+        assert!(matches!(
+            check_exposure(&white),
+            Some(Rejection::ImageSaturated { .. })
+        ));
+        let grey = RgbImage::from_pixel(64, 48, image::Rgb([128, 128, 128]));
+        assert_eq!(check_exposure(&grey), None);
+    }
+
+    #[test]
+    fn garbage_bytes_are_a_corrupt_file() {
+        assert!(matches!(
+            decode_frame(b"\x89PNG\r\n\x1a\nnot really"),
+            Err(Rejection::CorruptFile { .. })
+        ));
+    }
+}

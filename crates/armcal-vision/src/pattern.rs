@@ -5,7 +5,7 @@
 //! ```toml
 //! name = "armcal-5"
 //! sphere_diameter_mm = 20.0
-//! centres_mm = [[0, 0, 0], [55, 5, 10], [5, 45, 22], [-38, -30, 34], [42, 52, 46]]
+//! centres_mm = [[0, 0, 0], [47, -3, 10], [-1, 51, 22], [-44, -30, 34], [35, 54, 46]]
 //! [colour]
 //! hue_min_deg = 5.0
 //! hue_max_deg = 45.0
@@ -27,7 +27,7 @@ use crate::error::VisionError;
 /// Two sphere centres closer than this many diameters would touch or merge in most views.
 const MIN_CENTRE_SEPARATION_DIAMETERS: f64 = 1.5;
 /// Pairwise distances closer than this (mm) make the correspondence search ambiguous.
-const MIN_DISTANCE_DIFFERENCE_MM: f64 = 2.0;
+const MIN_DISTANCE_DIFFERENCE_MM: f64 = 3.0;
 
 /// A colour range in HSV (hue in degrees, wrapping through 0; saturation and value in 0..1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -101,6 +101,9 @@ pub struct PatternSpec {
     pub colour: HsvRange,
     /// Where the pattern frame sits on the robot's flange.
     pub flange_from_pattern: PoseMmDeg,
+    /// The tool point (TCP) in the flange frame, millimetres (default: the flange centre).
+    #[serde(default)]
+    pub tool_point_in_flange_mm: [f64; 3],
 }
 
 impl Default for PatternSpec {
@@ -112,16 +115,17 @@ impl Default for PatternSpec {
             sphere_diameter_mm: 20.0,
             centres_mm: vec![
                 [0.0, 0.0, 0.0],
-                [55.0, 5.0, 10.0],
-                [5.0, 45.0, 22.0],
-                [-38.0, -30.0, 34.0],
-                [42.0, 52.0, 46.0],
+                [47.0, -3.0, 10.0],
+                [-1.0, 51.0, 22.0],
+                [-44.0, -30.0, 34.0],
+                [35.0, 54.0, 46.0],
             ],
             colour: HsvRange::orange(),
             flange_from_pattern: PoseMmDeg {
                 xyz_mm: [0.0, 0.0, 30.0],
                 rpy_deg: [0.0, 0.0, 0.0],
             },
+            tool_point_in_flange_mm: [0.0, 0.0, 0.0],
         }
     }
 }
@@ -220,6 +224,12 @@ impl PatternSpec {
     /// The pattern frame in the flange frame.
     pub fn flange_from_pattern(&self) -> Isometry3<f64> {
         self.flange_from_pattern.to_isometry()
+    }
+
+    /// The tool point in the flange frame, metres.
+    pub fn tool_point_in_flange(&self) -> Point3<f64> {
+        let [x, y, z] = self.tool_point_in_flange_mm;
+        Point3::new(x, y, z) * 1e-3
     }
 }
 

@@ -1,1 +1,400 @@
-//! (to be written)
+//! The sphere pattern in one image: colour segmentation, sub-pixel boundaries, sphere centres with
+//! perspective bias correction, correspondence of identical spheres, and the pattern pose.
+//!
+//! 1. HSV segmentation ([`segment`]) and 8-connected blobs.
+//! 2. Boundary points along rays from each blob's centroid ([`edges`]), at the half level of the
+//!    red-minus-blue signal between the local inside and outside levels.
+//! 3. Per blob, a direct ellipse fit in pixels (shape checks, and the naive centre) and a robust fit
+//!    of the sphere's tangent cone to the undistorted boundary rays ([`fit`]): its axis is the true
+//!    centre direction (the ellipse centre is biased by perspective), its half-angle gives the depth.
+//! 4. Correspondence: every assignment of blobs to pattern spheres is scored by absolute orientation
+//!    of the 3D centres; the best few are refined on reprojection ([`pose`]); the best must beat the
+//!    second by a ratio, else the hint pose breaks the tie, else the frame is ambiguous.
+
+pub mod edges;
+pub mod fit;
+pub mod pose;
+pub mod segment;
+
+use image::RgbImage;
+use nalgebra::{Isometry3, Matrix6, Point2, Point3, Vector3};
+
+use crate::CameraModel;
+use crate::measure::Rejection;
+use crate::pattern::PatternSpec;
+use fit::Ellipse;
+
+/// A blob is a clean sphere when at least this fraction of its rays gave cone inliers.
+const MIN_INLIER_FRACTION: f64 = 0.8;
+/// RMS of a clean sphere's boundary about its cone, pixels (noise gives ≈ 0.05).
+const MAX_CONE_RMS_PX: f64 = 0.4;
+/// A blob this much larger than its fitted sphere holds more than one sphere.
+const MERGED_AREA_RATIO: f64 = 1.3;
+/// Boundary 20–80 % widths above this (pixels, 80th percentile) mean motion blur or bad focus.
+const MAX_EDGE_WIDTH_PX: f64 = 3.0;
+/// Best-vs-second reprojection RMS ratio below which the correspondence is ambiguous.
+pub const MIN_AMBIGUITY_RATIO: f64 = 4.0;
+/// Reprojection RMS floor in the ratio (pixels), so two excellent fits are not called ambiguous.
+const RATIO_FLOOR_PX: f64 = 0.1;
+/// Largest pattern-pose reprojection RMS accepted, pixels.
+pub const MAX_POSE_RMS_PX: f64 = 0.5;
+/// Correspondence candidates (by 3D fit) refined on reprojection.
+const REFINED_CANDIDATES: usize = 4;
+/// The hint breaks a tie only if the chosen candidate is within this rotation of it (radians).
+const HINT_MAX_ANGLE_RAD: f64 = 0.35;
+/// Most spheres for the exhaustive correspondence search (7! = 5040 assignments).
+pub const MAX_SPHERES: usize = 7;
+
+/// One sphere found in the image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SphereObservation {
+    /// Projection of the sphere centre, pixels (bias-corrected).
+    pub centre_px: Point2<f64>,
+    /// Centre of the boundary ellipse, pixels (the naive, perspective-biased estimate).
+    pub ellipse_centre_px: Point2<f64>,
+    /// Sphere centre in the camera frame from the tangent cone (depth from the apparent size).
+    pub centre_in_camera: Point3<f64>,
+    /// The boundary ellipse in pixels.
+    pub ellipse: Ellipse,
+    /// RMS of the boundary about the fitted cone, pixels.
+    pub cone_rms_px: f64,
+    /// Boundary points used / rays cast.
+    pub inliers: usize,
+    /// Blob area, pixels.
+    pub area_px: usize,
+    /// 80th percentile of the boundary 20–80 % widths, pixels.
+    pub edge_width_px: f64,
+}
+
+/// Why a coloured blob is not a clean sphere.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BlobDefect {
+    /// Too few clean boundary points (occluded, cut by the image border, or not a sphere).
+    Partial {
+        /// Blob centroid, pixels.
+        centroid_px: Point2<f64>,
+        /// Fraction of rays that gave inliers.
+        inlier_fraction: f64,
+    },
+    /// More area than one sphere: two or more spheres (or a sphere and something orange) touch.
+    Merged {
+        /// Blob centroid, pixels.
+        centroid_px: Point2<f64>,
+        /// Blob area over the fitted sphere's image area.
+        area_ratio: f64,
+    },
+    /// Boundaries too wide.
+    Blurred {
+        /// Blob centroid, pixels.
+        centroid_px: Point2<f64>,
+        /// 80th percentile boundary width, pixels.
+        edge_width_px: f64,
+    },
+}
+
+/// All coloured blobs of one image, sorted into clean spheres and defects.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SphereDetections {
+    /// Clean spheres.
+    pub spheres: Vec<SphereObservation>,
+    /// Blobs that are not clean spheres.
+    pub defects: Vec<BlobDefect>,
+}
+
+/// Finds the pattern-coloured spheres of radius `pattern.radius()` in the image.
+pub fn detect_spheres(
+    image: &RgbImage,
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+) -> SphereDetections {
+    let mask = segment::colour_mask(image, &pattern.colour);
+    let blobs = segment::connected_components(
+        &mask,
+        image.width(),
+        image.height(),
+        segment::MIN_BLOB_AREA_PX,
+    );
+    let score = edges::ScoreImage::new(image);
+    let focal = 0.5 * (camera.fx + camera.fy);
+    let mut out = SphereDetections::default();
+    for blob in &blobs {
+        let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
+        let points = edges::edge_points(&score, blob);
+        let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
+        let cone = fit::fit_cone(&rays, focal);
+        let inliers = cone
+            .as_ref()
+            .map_or(0, |c| c.inliers.iter().filter(|k| **k).count());
+        let inlier_fraction = inliers as f64 / edges::RAYS_PER_BLOB as f64;
+        let mut widths: Vec<f64> = points.iter().map(|e| e.width_px).collect();
+        widths.sort_by(f64::total_cmp);
+        let edge_width_px = widths
+            .get(widths.len() * 4 / 5)
+            .copied()
+            .unwrap_or(f64::INFINITY);
+        if widths.len() >= fit::MIN_FIT_POINTS && edge_width_px > MAX_EDGE_WIDTH_PX {
+            out.defects.push(BlobDefect::Blurred {
+                centroid_px,
+                edge_width_px,
+            });
+            continue;
+        }
+        let Some(cone) =
+            cone.filter(|c| inlier_fraction >= MIN_INLIER_FRACTION && c.rms_px <= MAX_CONE_RMS_PX)
+        else {
+            out.defects.push(BlobDefect::Partial {
+                centroid_px,
+                inlier_fraction,
+            });
+            continue;
+        };
+        let inlier_px: Vec<Point2<f64>> = points
+            .iter()
+            .zip(&cone.inliers)
+            .filter(|(_, k)| **k)
+            .map(|(e, _)| e.px)
+            .collect();
+        let Some(ellipse) = fit::fit_ellipse(&inlier_px) else {
+            out.defects.push(BlobDefect::Partial {
+                centroid_px,
+                inlier_fraction,
+            });
+            continue;
+        };
+        let area_ratio =
+            blob.area_px as f64 / (std::f64::consts::PI * ellipse.axes[0] * ellipse.axes[1]);
+        if area_ratio > MERGED_AREA_RATIO {
+            out.defects.push(BlobDefect::Merged {
+                centroid_px,
+                area_ratio,
+            });
+            continue;
+        }
+        let centre_in_camera = cone.sphere_centre(pattern.radius());
+        let Some(centre_px) = camera.project(&centre_in_camera) else {
+            out.defects.push(BlobDefect::Partial {
+                centroid_px,
+                inlier_fraction,
+            });
+            continue;
+        };
+        out.spheres.push(SphereObservation {
+            centre_px,
+            ellipse_centre_px: ellipse.centre,
+            centre_in_camera,
+            ellipse,
+            cone_rms_px: cone.rms_px,
+            inliers,
+            area_px: blob.area_px,
+            edge_width_px,
+        });
+    }
+    out
+}
+
+/// The pattern's pose in one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatternPose {
+    /// The pattern in the camera frame (the seed's G).
+    pub camera_from_pattern: Isometry3<f64>,
+    /// Covariance of `(δt [m], δω [rad])`, camera frame (see [`pose`]).
+    pub covariance: Matrix6<f64>,
+    /// RMS reprojection distance of the sphere centres, pixels.
+    pub rms_px: f64,
+    /// Reprojection distance per pattern sphere, pixels.
+    pub residuals_px: Vec<f64>,
+    /// Second-best over best correspondence RMS (with a floor); `f64::INFINITY` if only one fits.
+    pub ambiguity_ratio: f64,
+    /// Whether the hint pose was needed to choose the correspondence.
+    pub decided_by_hint: bool,
+    /// The observation of each pattern sphere, in pattern order.
+    pub spheres: Vec<SphereObservation>,
+}
+
+/// A pattern pose, or why there is none.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PatternResult {
+    /// The pose was estimated.
+    Found(Box<PatternPose>),
+    /// The frame gives no reliable pose.
+    Rejected(Rejection),
+}
+
+/// Detects the pattern and estimates `camera_from_pattern`; `hint` is a predicted pose used only to
+/// break correspondence ties.
+pub fn detect_pattern(
+    image: &RgbImage,
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+    hint: Option<&Isometry3<f64>>,
+) -> PatternResult {
+    let detections = detect_spheres(image, camera, pattern);
+    pattern_from_detections(camera, pattern, &detections, hint)
+}
+
+/// The frame-level verdict on the blobs, then the correspondence and pose.
+pub fn pattern_from_detections(
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+    detections: &SphereDetections,
+    hint: Option<&Isometry3<f64>>,
+) -> PatternResult {
+    let n = pattern.sphere_count();
+    let found = detections.spheres.len();
+    let blurred: Vec<f64> = detections
+        .defects
+        .iter()
+        .filter_map(|d| match d {
+            BlobDefect::Blurred { edge_width_px, .. } => Some(*edge_width_px),
+            _ => None,
+        })
+        .collect();
+    if !blurred.is_empty() && blurred.len() * 2 >= blurred.len() + found {
+        let edge_width_px = blurred.iter().copied().fold(0.0, f64::max);
+        return PatternResult::Rejected(Rejection::MotionBlur {
+            edge_width_px,
+            max_px: MAX_EDGE_WIDTH_PX,
+        });
+    }
+    if let Some(BlobDefect::Merged { area_ratio, .. }) = detections
+        .defects
+        .iter()
+        .find(|d| matches!(d, BlobDefect::Merged { .. }))
+        && found < n
+    {
+        return PatternResult::Rejected(Rejection::MergedSpheres {
+            area_ratio: *area_ratio,
+        });
+    }
+    if found > n {
+        return PatternResult::Rejected(Rejection::ExtraBlobs { found, expected: n });
+    }
+    if found < n {
+        return PatternResult::Rejected(Rejection::MissingSpheres { found, expected: n });
+    }
+    if n > MAX_SPHERES {
+        return PatternResult::Rejected(Rejection::TooManySpheres {
+            spheres: n,
+            max: MAX_SPHERES,
+        });
+    }
+    solve_correspondence(camera, pattern, &detections.spheres, hint)
+}
+
+/// All permutations of `0..n` (Heap's algorithm).
+fn permutations(n: usize) -> Vec<Vec<usize>> {
+    let mut a: Vec<usize> = (0..n).collect();
+    let mut c = vec![0usize; n];
+    let mut out = vec![a.clone()];
+    let mut i = 0;
+    while i < n {
+        if c[i] < i {
+            if i % 2 == 0 {
+                a.swap(0, i);
+            } else {
+                a.swap(c[i], i);
+            }
+            out.push(a.clone());
+            c[i] += 1;
+            i = 0;
+        } else {
+            c[i] = 0;
+            i += 1;
+        }
+    }
+    out
+}
+
+fn solve_correspondence(
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+    spheres: &[SphereObservation],
+    hint: Option<&Isometry3<f64>>,
+) -> PatternResult {
+    let model = pattern.centres();
+    // Score every assignment (perm[j] = observation of pattern sphere j) by 3D absolute orientation.
+    let mut scored: Vec<(f64, Vec<usize>, Isometry3<f64>)> = Vec::new();
+    for perm in permutations(model.len()) {
+        let observed: Vec<Point3<f64>> =
+            perm.iter().map(|&k| spheres[k].centre_in_camera).collect();
+        let Some(pose) = pose::kabsch(&model, &observed) else {
+            continue;
+        };
+        let sq: f64 = model
+            .iter()
+            .zip(&observed)
+            .map(|(m, o)| (pose * m - o).norm_squared())
+            .sum();
+        scored.push((sq, perm, pose));
+    }
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut refined: Vec<(pose::RefinedPose, Vec<usize>)> = Vec::new();
+    for (_, perm, start) in scored.into_iter().take(REFINED_CANDIDATES) {
+        let img: Vec<Point2<f64>> = perm.iter().map(|&k| spheres[k].centre_px).collect();
+        if let Some(r) = pose::refine_pose(camera, &model, &img, &start) {
+            refined.push((r, perm));
+        }
+    }
+    refined.sort_by(|a, b| a.0.rms_px.total_cmp(&b.0.rms_px));
+    let Some(best) = refined.first() else {
+        return PatternResult::Rejected(Rejection::PoseFailed);
+    };
+    let ratio = refined.get(1).map_or(f64::INFINITY, |second| {
+        second.0.rms_px / best.0.rms_px.max(RATIO_FLOOR_PX)
+    });
+    let mut chosen = 0;
+    let mut decided_by_hint = false;
+    if ratio < MIN_AMBIGUITY_RATIO {
+        let angle_to_hint = |i: usize| {
+            hint.map_or(f64::INFINITY, |h| {
+                refined[i]
+                    .0
+                    .camera_from_object
+                    .rotation
+                    .angle_to(&h.rotation)
+            })
+        };
+        let (a0, a1) = (angle_to_hint(0), angle_to_hint(1));
+        let pick = if a0 <= a1 { 0 } else { 1 };
+        let (near, far) = if pick == 0 { (a0, a1) } else { (a1, a0) };
+        if near <= HINT_MAX_ANGLE_RAD && far > 2.0 * near {
+            chosen = pick;
+            decided_by_hint = true;
+        } else {
+            return PatternResult::Rejected(Rejection::AmbiguousCorrespondence {
+                ratio,
+                min_ratio: MIN_AMBIGUITY_RATIO,
+            });
+        }
+    }
+    let (r, perm) = &refined[chosen];
+    if r.rms_px > MAX_POSE_RMS_PX {
+        return PatternResult::Rejected(Rejection::ResidualTooLarge {
+            rms_px: r.rms_px,
+            max_px: MAX_POSE_RMS_PX,
+        });
+    }
+    PatternResult::Found(Box::new(PatternPose {
+        camera_from_pattern: r.camera_from_object,
+        covariance: r.covariance,
+        rms_px: r.rms_px,
+        residuals_px: r.residuals_px.clone(),
+        ambiguity_ratio: ratio,
+        decided_by_hint,
+        spheres: perm.iter().map(|&k| spheres[k].clone()).collect(),
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permutations_are_all_distinct() {
+        let mut p = permutations(4);
+        assert_eq!(p.len(), 24);
+        p.sort();
+        p.dedup();
+        assert_eq!(p.len(), 24);
+    }
+}

@@ -1,0 +1,163 @@
+//! Sub-pixel boundary points of a blob, along rays from its centroid.
+//!
+//! The edge signal is red minus blue: about zero on the board (black or white), the grey arm and
+//! the table, and large on orange; in a linear image it mixes linearly with the pixel coverage,
+//! so its half-level crossing between the local inside and outside levels is the boundary.
+
+use image::RgbImage;
+use nalgebra::Point2;
+
+use super::segment::Blob;
+
+/// Rays per blob (every 5°): enough points to average noise, few enough to stay fast.
+pub const RAYS_PER_BLOB: usize = 72;
+/// Rays reach this multiple of the blob's equivalent radius (plus `RAY_EXTRA_PX`).
+const RAY_REACH: f64 = 1.5;
+/// Extra reach of the rays, pixels (blur, small blobs).
+const RAY_EXTRA_PX: f64 = 4.0;
+/// Step of the coarse search along a ray, pixels.
+const COARSE_STEP_PX: f64 = 0.25;
+/// Step of the fine search along a ray, pixels.
+const FINE_STEP_PX: f64 = 0.05;
+/// Distance from the coarse edge at which the inside and outside levels are read, pixels.
+const LEVEL_OFFSET_PX: f64 = 2.5;
+/// Distance inside the coarse edge at which the inside level is read, pixels (close: the shading
+/// of a sphere changes fast near its limb).
+const INSIDE_OFFSET_PX: f64 = 1.5;
+/// Edges with less red-minus-blue contrast than this (8-bit levels) are too weak to locate.
+const MIN_CONTRAST: f32 = 25.0;
+/// The boundary is where the signal has risen this fraction from the outside to the inside level.
+/// Low, because a lit sphere darkens towards its limb (Lambert), unevenly round it: the darker the
+/// limb, the further inwards a crossing moves, and a low crossing moves least. A uniform offset of
+/// all crossings changes only the apparent size, not the centre.
+const EDGE_FRACTION: f32 = 0.25;
+
+/// Red minus blue of an RGB image, as f32 for bilinear sampling.
+pub struct ScoreImage {
+    width: usize,
+    height: usize,
+    data: Vec<f32>,
+}
+
+impl ScoreImage {
+    /// The score of every pixel.
+    pub fn new(image: &RgbImage) -> Self {
+        let data = image
+            .pixels()
+            .map(|p| f32::from(p[0]) - f32::from(p[2]))
+            .collect();
+        Self {
+            width: image.width() as usize,
+            height: image.height() as usize,
+            data,
+        }
+    }
+
+    /// Bilinear sample; `None` outside the image.
+    pub fn sample(&self, x: f64, y: f64) -> Option<f32> {
+        if x < 0.0 || y < 0.0 || x > (self.width - 1) as f64 || y > (self.height - 1) as f64 {
+            return None;
+        }
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+        let at = |xx: usize, yy: usize| self.data[yy * self.width + xx];
+        Some(
+            (at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx) * (1.0 - fy)
+                + (at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx) * fy,
+        )
+    }
+}
+
+/// One boundary point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgePoint {
+    /// Position, pixels (distorted image).
+    pub px: Point2<f64>,
+    /// 20 %–80 % width of the edge profile along the ray, pixels (sharpness).
+    pub width_px: f64,
+    /// Ray angle, radians.
+    pub angle: f64,
+}
+
+/// Boundary points of a blob, one per ray where the edge is clear (rays that leave the image,
+/// run into another orange region, or see too little contrast give none).
+pub fn edge_points(score: &ScoreImage, blob: &Blob) -> Vec<EdgePoint> {
+    let r0 = blob.equivalent_radius();
+    let t_max = RAY_REACH * r0 + RAY_EXTRA_PX;
+    let [cx, cy] = blob.centroid;
+    let mut out = Vec::with_capacity(RAYS_PER_BLOB);
+    let mut inside = Vec::new();
+    for k in 0..RAYS_PER_BLOB {
+        let angle = std::f64::consts::TAU * k as f64 / RAYS_PER_BLOB as f64;
+        let (ux, uy) = (angle.cos(), angle.sin());
+        let at = |t: f64| score.sample(cx + t * ux, cy + t * uy);
+        // Inside level: the median along the inner part of the ray (robust to the highlight).
+        inside.clear();
+        let mut t = 0.0;
+        while t < 0.8 * r0 {
+            if let Some(s) = at(t) {
+                inside.push(s);
+            }
+            t += COARSE_STEP_PX;
+        }
+        if inside.is_empty() {
+            continue;
+        }
+        inside.sort_by(f32::total_cmp);
+        let level_in = inside[inside.len() / 2];
+        let coarse_threshold = 0.5 * level_in;
+        // Coarse: walk inwards from outside the blob to the first coloured sample.
+        let Some(s_out) = at(t_max) else { continue };
+        if s_out >= coarse_threshold {
+            continue;
+        }
+        let mut t = t_max;
+        let mut t_coarse = None;
+        while t > 0.0 {
+            match at(t) {
+                Some(s) if s >= coarse_threshold => {
+                    t_coarse = Some(t);
+                    break;
+                }
+                Some(_) => {}
+                None => break,
+            }
+            t -= COARSE_STEP_PX;
+        }
+        let Some(tc) = t_coarse else { continue };
+        // Fine: local levels on both sides, then the 20/50/80 % crossings walking inwards.
+        let (Some(a), Some(b)) = (at(tc - INSIDE_OFFSET_PX), at(tc + LEVEL_OFFSET_PX)) else {
+            continue;
+        };
+        if a - b < MIN_CONTRAST {
+            continue;
+        }
+        let crossing = |fraction: f32| -> Option<f64> {
+            let level = b + fraction * (a - b);
+            let mut t = tc + LEVEL_OFFSET_PX;
+            let mut prev = at(t)?;
+            while t > tc - LEVEL_OFFSET_PX {
+                let tn = t - FINE_STEP_PX;
+                let s = at(tn)?;
+                if s >= level {
+                    let f = f64::from((level - prev) / (s - prev).max(1e-6));
+                    return Some(t - f * FINE_STEP_PX);
+                }
+                prev = s;
+                t = tn;
+            }
+            None
+        };
+        let (Some(t50), Some(t20), Some(t80)) = (crossing(EDGE_FRACTION), crossing(0.2), crossing(0.8))
+        else {
+            continue;
+        };
+        out.push(EdgePoint {
+            px: Point2::new(cx + t50 * ux, cy + t50 * uy),
+            width_px: t20 - t80,
+            angle,
+        });
+    }
+    out
+}

@@ -1,0 +1,174 @@
+//! Colour segmentation (HSV) and connected components.
+
+use image::RgbImage;
+
+use crate::pattern::HsvRange;
+
+/// Blobs smaller than this are noise or specks (a 20 mm sphere at 1.5 m covers ≈ 60 px).
+pub const MIN_BLOB_AREA_PX: usize = 30;
+
+/// Hue (degrees), saturation and value (0..1) of an 8-bit RGB colour.
+pub fn rgb_to_hsv(r: u8, g: u8, b: u8) -> (f64, f64, f64) {
+    let (r, g, b) = (
+        f64::from(r) / 255.0,
+        f64::from(g) / 255.0,
+        f64::from(b) / 255.0,
+    );
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let delta = max - min;
+    let s = if max > 0.0 { delta / max } else { 0.0 };
+    if delta <= 0.0 {
+        return (0.0, s, max);
+    }
+    let h = if max == r {
+        60.0 * ((g - b) / delta).rem_euclid(6.0)
+    } else if max == g {
+        60.0 * ((b - r) / delta + 2.0)
+    } else {
+        60.0 * ((r - g) / delta + 4.0)
+    };
+    (h, s, max)
+}
+
+/// A connected region of pattern-coloured pixels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blob {
+    /// Pixel count.
+    pub area_px: usize,
+    /// Centroid, pixels.
+    pub centroid: [f64; 2],
+    /// Second central moments `[μxx, μxy, μyy]`, pixels².
+    pub moments: [f64; 3],
+    /// Bounding box `[x0, y0, x1, y1]`, inclusive.
+    pub bbox: [u32; 4],
+    /// Whether the blob touches the image border.
+    pub touches_border: bool,
+}
+
+impl Blob {
+    /// Ratio of the major to the minor axis of the moment ellipse (1 for a disc).
+    pub fn elongation(&self) -> f64 {
+        let [a, b, c] = self.moments;
+        let tr = a + c;
+        let disc = ((a - c) * (a - c) + 4.0 * b * b).sqrt();
+        let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
+        if l2 <= 1e-12 {
+            f64::INFINITY
+        } else {
+            (l1 / l2).sqrt()
+        }
+    }
+
+    /// Radius of the disc of the same area, pixels.
+    pub fn equivalent_radius(&self) -> f64 {
+        (self.area_px as f64 / std::f64::consts::PI).sqrt()
+    }
+}
+
+/// The mask of pixels in the colour range.
+pub fn colour_mask(image: &RgbImage, range: &HsvRange) -> Vec<bool> {
+    image
+        .pixels()
+        .map(|p| {
+            let (h, s, v) = rgb_to_hsv(p[0], p[1], p[2]);
+            range.contains(h, s, v)
+        })
+        .collect()
+}
+
+/// 8-connected components of the mask with at least `min_area` pixels, largest first.
+pub fn connected_components(mask: &[bool], width: u32, height: u32, min_area: usize) -> Vec<Blob> {
+    let (w, h) = (width as usize, height as usize);
+    let mut seen = vec![false; mask.len()];
+    let mut stack = Vec::new();
+    let mut blobs = Vec::new();
+    for start in 0..mask.len().min(w * h) {
+        if !mask[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        let (mut n, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+        while let Some(i) = stack.pop() {
+            let (x, y) = (i % w, i / w);
+            let (fx, fy) = (x as f64, y as f64);
+            n += 1;
+            sx += fx;
+            sy += fy;
+            sxx += fx * fx;
+            sxy += fx * fy;
+            syy += fy * fy;
+            x0 = x0.min(x);
+            y0 = y0.min(y);
+            x1 = x1.max(x);
+            y1 = y1.max(y);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                        continue;
+                    }
+                    let j = ny as usize * w + nx as usize;
+                    if mask[j] && !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        if n < min_area {
+            continue;
+        }
+        let nf = n as f64;
+        let (mx, my) = (sx / nf, sy / nf);
+        blobs.push(Blob {
+            area_px: n,
+            centroid: [mx, my],
+            moments: [sxx / nf - mx * mx, sxy / nf - mx * my, syy / nf - my * my],
+            bbox: [x0 as u32, y0 as u32, x1 as u32, y1 as u32],
+            touches_border: x0 == 0 || y0 == 0 || x1 + 1 == w || y1 + 1 == h,
+        });
+    }
+    blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px));
+    blobs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hsv_of_primaries_and_orange() {
+        assert_eq!(rgb_to_hsv(255, 0, 0), (0.0, 1.0, 1.0));
+        let (h, s, v) = rgb_to_hsv(0, 0, 255);
+        assert!((h - 240.0).abs() < 1e-9 && s == 1.0 && v == 1.0);
+        let (h, s, _) = rgb_to_hsv(240, 110, 15);
+        assert!(HsvRange::orange().contains(h, s, 0.9), "h={h} s={s}");
+        let (_, s, _) = rgb_to_hsv(128, 120, 110);
+        assert!(s < HsvRange::orange().saturation_min);
+    }
+
+    #[test]
+    fn two_discs_give_two_components_with_their_centroids() {
+        let (w, h) = (60u32, 30u32);
+        let mut mask = vec![false; (w * h) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                let (fx, fy) = (f64::from(x), f64::from(y));
+                if (fx - 12.0).hypot(fy - 15.0) < 8.0 || (fx - 44.0).hypot(fy - 14.0) < 6.0 {
+                    mask[(y * w + x) as usize] = true;
+                }
+            }
+        }
+        let blobs = connected_components(&mask, w, h, 10);
+        assert_eq!(blobs.len(), 2);
+        assert!(
+            (blobs[0].centroid[0] - 12.0).abs() < 1e-9
+                && (blobs[0].centroid[1] - 15.0).abs() < 1e-9
+        );
+        assert!((blobs[1].centroid[0] - 44.0).abs() < 1e-9);
+        assert!(blobs[0].elongation() < 1.05);
+    }
+}

@@ -1,0 +1,425 @@
+//! Sphere detection, pattern pose and frame verdicts on rendered frames (armcal-sim's renderer).
+//!
+//! Scenes: 640×480, lens distortion, sensor noise and slight defocus on; the pattern 0.4–0.8 m from
+//! the camera, turned towards it by up to ±30°.
+
+use armcal_sim::render::{self, Ball, BoardTexture, Capsule, RenderSettings, RenderedFrame, Scene};
+use armcal_vision::CameraModel;
+use armcal_vision::measure::{self, BoardObservation, FrameResult, Rejection};
+use armcal_vision::pattern::PatternSpec;
+use armcal_vision::spheres::{self, PatternResult};
+use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+type TestResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Required RMS error of the bias-corrected sphere centres, pixels.
+const MAX_CENTRE_RMS_PX: f64 = 0.1;
+/// Required RMS error of the measured tool position, metres.
+const MAX_TOOL_RMS_M: f64 = 1e-3;
+
+fn camera() -> CameraModel {
+    let mut c = CameraModel::manus_default();
+    c.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
+    c
+}
+
+/// The camera 0.55 m above the table, looking down at about 50°, as `world_from_camera`.
+fn world_from_camera() -> Isometry3<f64> {
+    let eye = Point3::new(0.2, -0.35, 0.55);
+    let target = Point3::new(0.2, 0.15, 0.0);
+    // OpenCV camera axes: z forward, x right, y down.
+    let z = (target - eye).normalize();
+    let x = z.cross(&Vector3::z()).normalize();
+    let y = z.cross(&x);
+    let rot = nalgebra::Rotation3::from_basis_unchecked(&[x, y, z]);
+    Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
+}
+
+fn board() -> BoardTexture {
+    BoardTexture::Checker {
+        cols: 10,
+        rows: 7,
+        square: 0.03,
+    }
+}
+
+/// A random pattern pose in the camera frame with the spheres well inside the image, separated,
+/// and above the table. `None` if the draw failed these checks.
+fn random_pattern_pose(rng: &mut ChaCha8Rng, pattern: &PatternSpec) -> Option<Isometry3<f64>> {
+    let cam = camera();
+    let z = rng.random_range(0.4..0.8);
+    let u = rng.random_range(100.0..540.0);
+    let v = rng.random_range(80.0..400.0);
+    let ray = cam.unproject(&nalgebra::Point2::new(u, v));
+    let centre = ray * (z / ray.z);
+    // Pattern z towards the camera, tilted and spun.
+    let towards = -centre.normalize();
+    let base = UnitQuaternion::rotation_between(&Vector3::z(), &towards)?;
+    let tilt = UnitQuaternion::from_euler_angles(
+        rng.random_range(-0.5..0.5),
+        rng.random_range(-0.5..0.5),
+        0.0,
+    );
+    let spin = UnitQuaternion::from_axis_angle(
+        &Vector3::z_axis(),
+        rng.random_range(0.0..std::f64::consts::TAU),
+    );
+    let camera_from_pattern = Isometry3::from_parts(Translation3::from(centre), base * tilt * spin);
+    let world_from_pattern = world_from_camera() * camera_from_pattern;
+    let r_px = cam.fx * pattern.radius() / 0.4;
+    let px: Vec<_> = pattern
+        .centres()
+        .iter()
+        .map(|c| cam.project(&(camera_from_pattern * c)))
+        .collect();
+    for (i, p) in px.iter().enumerate() {
+        let p = (*p)?;
+        if !cam.contains(&p, 3.0 * r_px) || (world_from_pattern * pattern.centres()[i]).z < 0.05 {
+            return None;
+        }
+        for q in px.iter().skip(i + 1) {
+            if (p - (*q)?).norm() < 3.0 * r_px {
+                return None;
+            }
+        }
+    }
+    Some(camera_from_pattern)
+}
+
+fn settings() -> RenderSettings {
+    RenderSettings {
+        noise_sigma: 2.0,
+        defocus_sigma_px: 0.5,
+        ..RenderSettings::default()
+    }
+}
+
+fn render_pose(
+    camera_from_pattern: &Isometry3<f64>,
+    edit: impl FnOnce(&mut Scene),
+    seed: u64,
+) -> Result<RenderedFrame, Box<dyn std::error::Error>> {
+    let pattern = PatternSpec::default();
+    let wfc = world_from_camera();
+    let mut scene = Scene::new(
+        &pattern,
+        wfc * camera_from_pattern,
+        Isometry3::translation(0.05, 0.0, 0.0),
+        board(),
+    );
+    edit(&mut scene);
+    Ok(render::render(
+        &camera(),
+        &wfc.inverse(),
+        &scene,
+        &settings(),
+        seed,
+    )?)
+}
+
+fn poses(n: usize, seed: u64) -> Vec<Isometry3<f64>> {
+    let pattern = PatternSpec::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::new();
+    while out.len() < n {
+        if let Some(p) = random_pattern_pose(&mut rng, &pattern) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// The true board observation (until board detection is wired in): the world is the robot base.
+fn true_board(frame: &RenderedFrame) -> BoardObservation {
+    let _ = frame;
+    BoardObservation {
+        camera_from_base: world_from_camera().inverse(),
+        covariance: Matrix6::zeros(),
+        rms_px: 0.0,
+        n_corners: 0,
+    }
+}
+
+#[test]
+fn sphere_centres_are_sub_tenth_pixel_after_bias_correction() -> TestResult {
+    let pattern = PatternSpec::default();
+    let cam = camera();
+    let (mut sq, mut sq_naive, mut max_naive, mut n) = (0.0, 0.0, 0.0f64, 0usize);
+    for (k, pose) in poses(12, 11).iter().enumerate() {
+        let frame = render_pose(pose, |_| {}, k as u64)?;
+        let det = spheres::detect_spheres(&frame.image, &cam, &pattern);
+        assert_eq!(
+            det.spheres.len(),
+            pattern.sphere_count(),
+            "frame {k}: {:?}",
+            det.defects
+        );
+        for s in &frame.truth.spheres {
+            let truth = s.centre_px.ok_or("behind camera")?;
+            let obs = det
+                .spheres
+                .iter()
+                .min_by(|a, b| {
+                    (a.centre_px - truth)
+                        .norm()
+                        .total_cmp(&(b.centre_px - truth).norm())
+                })
+                .ok_or("no sphere")?;
+            let e = (obs.centre_px - truth).norm();
+            let e_naive = (obs.ellipse_centre_px - truth).norm();
+            sq += e * e;
+            sq_naive += e_naive * e_naive;
+            max_naive = max_naive.max(e_naive);
+            n += 1;
+        }
+    }
+    let rms = (sq / n as f64).sqrt();
+    let rms_naive = (sq_naive / n as f64).sqrt();
+    println!(
+        "sphere centre error over {n} spheres: bias-corrected RMS {rms:.4} px; \
+         ellipse centre (no correction) RMS {rms_naive:.4} px, max {max_naive:.4} px"
+    );
+    assert!(rms <= MAX_CENTRE_RMS_PX, "centre RMS {rms} px");
+    Ok(())
+}
+
+#[test]
+fn tool_position_is_within_a_millimetre_rms() -> TestResult {
+    let pattern = PatternSpec::default();
+    let cam = camera();
+    let (mut sq, mut n, mut max_err) = (0.0, 0usize, 0.0f64);
+    let (mut sq_rot, mut sigma_sum) = (0.0, 0.0);
+    for (k, pose) in poses(16, 23).iter().enumerate() {
+        let frame = render_pose(pose, |_| {}, 100 + k as u64)?;
+        let result = measure::process_frame_with_board(
+            &frame.image,
+            &cam,
+            Ok(true_board(&frame)),
+            &pattern,
+            None,
+        );
+        let FrameResult::Accepted(m) = result else {
+            return Err(format!("frame {k} rejected: {result:?}").into());
+        };
+        let world_from_pattern = world_from_camera() * frame.truth.camera_from_pattern;
+        let truth = world_from_pattern
+            * pattern.flange_from_pattern().inverse()
+            * pattern.tool_point_in_flange();
+        let e = (m.tool.tool_in_base - truth).norm();
+        sq += e * e;
+        max_err = max_err.max(e);
+        sq_rot += m
+            .pattern
+            .camera_from_pattern
+            .rotation
+            .angle_to(&frame.truth.camera_from_pattern.rotation)
+            .powi(2);
+        sigma_sum += m.tool.tool_covariance.trace().sqrt();
+        n += 1;
+    }
+    let rms = (sq / n as f64).sqrt();
+    println!(
+        "tool position error over {n} frames: RMS {:.3} mm, max {:.3} mm; rotation RMS {:.4}°; \
+         mean predicted σ {:.3} mm",
+        rms * 1e3,
+        max_err * 1e3,
+        (sq_rot / n as f64).sqrt().to_degrees(),
+        sigma_sum / n as f64 * 1e3
+    );
+    assert!(rms <= MAX_TOOL_RMS_M, "tool RMS {rms} m");
+    Ok(())
+}
+
+fn reject_reason(
+    frame: &RenderedFrame,
+    board: Result<BoardObservation, String>,
+) -> Option<Rejection> {
+    match measure::process_frame_with_board(
+        &frame.image,
+        &camera(),
+        board,
+        &PatternSpec::default(),
+        None,
+    ) {
+        FrameResult::Rejected(r) => Some(r),
+        FrameResult::Accepted(_) => None,
+    }
+}
+
+#[test]
+fn black_frame_is_rejected_as_black() -> TestResult {
+    let pose = poses(1, 5)[0];
+    let pattern = PatternSpec::default();
+    let wfc = world_from_camera();
+    let scene = Scene::new(&pattern, wfc * pose, Isometry3::identity(), board());
+    let s = RenderSettings {
+        exposure: 0.0,
+        ..settings()
+    };
+    let frame = render::render(&camera(), &wfc.inverse(), &scene, &s, 1)?;
+    let r = reject_reason(&frame, Ok(true_board(&frame)));
+    assert!(matches!(r, Some(Rejection::ImageBlack { .. })), "{r:?}");
+    Ok(())
+}
+
+#[test]
+fn saturated_frame_is_rejected_as_saturated() -> TestResult {
+    let pose = poses(1, 5)[0];
+    let pattern = PatternSpec::default();
+    let wfc = world_from_camera();
+    let scene = Scene::new(&pattern, wfc * pose, Isometry3::identity(), board());
+    let s = RenderSettings {
+        exposure: 6.0,
+        ..settings()
+    };
+    let frame = render::render(&camera(), &wfc.inverse(), &scene, &s, 1)?;
+    let r = reject_reason(&frame, Ok(true_board(&frame)));
+    assert!(matches!(r, Some(Rejection::ImageSaturated { .. })), "{r:?}");
+    Ok(())
+}
+
+#[test]
+fn arm_body_hiding_half_the_spheres_is_rejected_as_missing_spheres() -> TestResult {
+    let pose = poses(1, 7)[0];
+    let pattern = PatternSpec::default();
+    let wfc = world_from_camera();
+    let eye = wfc.translation.vector;
+    // A thick link just in front of spheres 0, 1 and 3, across the line of sight.
+    let centres: Vec<Point3<f64>> = pattern.centres().iter().map(|c| wfc * pose * c).collect();
+    let front = |c: &Point3<f64>| c + (eye - c.coords).normalize() * 0.12;
+    let (a, b) = (front(&centres[0]), front(&centres[1]));
+    let d = front(&centres[3]);
+    let frame = render_pose(
+        &pose,
+        |s| {
+            for (p, q) in [(a, b), (a, d)] {
+                s.capsules.push(Capsule {
+                    a: p,
+                    b: q,
+                    radius: 0.02,
+                    albedo: render::scene::ARM_GREY,
+                });
+            }
+        },
+        3,
+    )?;
+    let hidden = frame
+        .truth
+        .spheres
+        .iter()
+        .filter(|s| s.visible_fraction < 0.5)
+        .count();
+    assert!(
+        hidden >= 2,
+        "the arm should hide at least two spheres: {:?}",
+        frame.truth.spheres
+    );
+    let r = reject_reason(&frame, Ok(true_board(&frame)));
+    assert!(
+        matches!(r, Some(Rejection::MissingSpheres { found, expected: 5 }) if found <= 3),
+        "{r:?}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_second_orange_ball_is_rejected_as_an_extra_blob() -> TestResult {
+    let pose = poses(1, 9)[0];
+    let ball = Ball {
+        centre: Point3::new(0.05, 0.25, 0.02),
+        radius: 0.02,
+        albedo: render::scene::ORANGE,
+    };
+    let frame = render_pose(&pose, |s| s.distractors.push(ball), 4)?;
+    let r = reject_reason(&frame, Ok(true_board(&frame)));
+    assert!(
+        matches!(
+            r,
+            Some(Rejection::ExtraBlobs {
+                found: 6,
+                expected: 5
+            })
+        ),
+        "{r:?}"
+    );
+    Ok(())
+}
+
+#[test]
+fn no_board_is_rejected_as_board_not_found() -> TestResult {
+    let pose = poses(1, 13)[0];
+    let frame = render_pose(&pose, |_| {}, 5)?;
+    let r = reject_reason(&frame, Err("no markers".into()));
+    assert!(matches!(r, Some(Rejection::BoardNotFound { .. })), "{r:?}");
+    Ok(())
+}
+
+#[test]
+fn motion_blurred_frame_is_rejected_as_blurred() -> TestResult {
+    let pose = poses(1, 17)[0];
+    let pattern = PatternSpec::default();
+    let wfc = world_from_camera();
+    let scene = Scene::new(&pattern, wfc * pose, Isometry3::identity(), board());
+    let s = RenderSettings {
+        motion_blur_px: [9.0, 4.0],
+        ..settings()
+    };
+    let frame = render::render(&camera(), &wfc.inverse(), &scene, &s, 1)?;
+    let r = reject_reason(&frame, Ok(true_board(&frame)));
+    assert!(matches!(r, Some(Rejection::MotionBlur { .. })), "{r:?}");
+    Ok(())
+}
+
+#[test]
+fn corrupt_file_is_rejected_as_corrupt() -> TestResult {
+    let dir = std::env::temp_dir().join(format!("armcal-spheres-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let path = dir.join("frame.png");
+    // A PNG signature followed by garbage, as left by an interrupted write.
+    std::fs::write(&path, b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR garbage")?;
+    let r = measure::read_frame(&path)?;
+    assert!(matches!(r, Err(Rejection::CorruptFile { .. })), "{r:?}");
+    std::fs::remove_dir_all(&dir)?;
+    Ok(())
+}
+
+#[test]
+fn correspondence_is_unique_with_a_clear_ratio() -> TestResult {
+    let pattern = PatternSpec::default();
+    for (k, pose) in poses(4, 31).iter().enumerate() {
+        let frame = render_pose(pose, |_| {}, 40 + k as u64)?;
+        let PatternResult::Found(p) =
+            spheres::detect_pattern(&frame.image, &camera(), &pattern, None)
+        else {
+            return Err(format!("frame {k}: no pattern").into());
+        };
+        assert!(p.ambiguity_ratio >= spheres::MIN_AMBIGUITY_RATIO && !p.decided_by_hint);
+        let err = p.camera_from_pattern.translation.vector
+            - frame.truth.camera_from_pattern.translation.vector;
+        assert!(err.norm() < 2e-3, "frame {k}: translation error {err:?}");
+    }
+    Ok(())
+}
+
+#[test]
+fn zz_debug() -> TestResult {
+    let pattern = PatternSpec::default();
+    let cam = camera();
+    for (k, pose) in poses(12, 11).iter().enumerate() {
+        let flat = std::env::var("DBG_FLAT").is_ok();
+        let frame = render_pose(pose, |s| if flat { s.light.ambient = 0.6; s.light.diffuse = 0.4; }, k as u64)?;
+        frame.image.save(format!("/tmp/dbg{k}.png"))?;
+        let det = spheres::detect_spheres(&frame.image, &cam, &pattern);
+        println!("frame {k}: defects {:?}", det.defects);
+        for s in &det.spheres {
+            let truth = frame.truth.spheres.iter().filter_map(|t| t.centre_px).min_by(|a, b| (a - s.centre_px).norm().total_cmp(&(b - s.centre_px).norm())).ok_or("x")?;
+            println!("  c {:.3?} err {:.4} naive {:.4} rms {:.3} inl {} w {:.2} axes {:.2?}", s.centre_px, (s.centre_px - truth).norm(), (s.ellipse_centre_px - truth).norm(), s.cone_rms_px, s.inliers, s.edge_width_px, s.ellipse.axes);
+        }
+    }
+    Ok(())
+}
