@@ -71,6 +71,8 @@ enum HitId {
 
 struct Tracer<'a> {
     scene: &'a Scene,
+    /// The ChArUco layout resolved once (when the board is one).
+    layout: Option<armcal_vision::board::BoardLayout<'a>>,
     objects: Vec<Object>,
     /// Table plane in the camera frame: unit normal and offset (`n·p = offset`).
     plane_n: Vector3<f64>,
@@ -90,7 +92,12 @@ impl Tracer<'_> {
             return None;
         }
         let p = self.board_from_camera * Point3::from(d * t);
-        Some((t, self.scene.board.intensity_at(Point2::new(p.x, p.y))))
+        let q = Point2::new(p.x, p.y);
+        let tex = match &self.layout {
+            Some(layout) => layout.intensity_at(q),
+            None => self.scene.board.intensity_at(q),
+        };
+        Some((t, tex))
     }
 
     /// Nearest hit among the objects listed in `cand`, then the plane.
@@ -207,8 +214,13 @@ pub fn render(
         });
     }
     let plane_n = camera_from_board.rotation * Vector3::z();
+    let layout = match &scene.board {
+        BoardTexture::Charuco(spec) => Some(spec.layout()?),
+        _ => None,
+    };
     let tracer = Tracer {
         scene,
+        layout,
         plane_offset: plane_n.dot(&camera_from_board.translation.vector),
         plane_n,
         board_from_camera: camera_from_board.inverse(),

@@ -10,6 +10,7 @@ use image::RgbImage;
 use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, SMatrix};
 
 use crate::CameraModel;
+use crate::board::{self, BoardDetection, BoardSpec};
 use crate::error::VisionError;
 use crate::pattern::PatternSpec;
 use crate::spheres::{self, PatternPose, PatternResult, pose};
@@ -240,6 +241,75 @@ pub fn read_frame(path: &Path) -> Result<Result<RgbImage, Rejection>, VisionErro
     Ok(decode_frame(&bytes))
 }
 
+/// The whole frame: exposure checks, the sphere pattern, the table board (detected in the grey
+/// image), then `M = W⁻¹·G`. `Err` only for an unusable camera or board description.
+pub fn process_frame(
+    image: &RgbImage,
+    camera: &CameraModel,
+    board: &BoardSpec,
+    pattern: &PatternSpec,
+    hint: Option<&Isometry3<f64>>,
+) -> Result<FrameResult, VisionError> {
+    camera.validate()?;
+    if let Some(r) = check_exposure(image) {
+        return Ok(FrameResult::Rejected(r));
+    }
+    let pattern_pose = match spheres::detect_pattern(image, camera, pattern, hint) {
+        PatternResult::Found(p) => *p,
+        PatternResult::Rejected(r) => return Ok(FrameResult::Rejected(r)),
+    };
+    let gray = image::imageops::grayscale(image);
+    let board_obs = match board::detect_board(board, camera, &gray)? {
+        BoardDetection::Found(p) => BoardObservation {
+            camera_from_base: p.camera_from_base,
+            covariance: p.covariance,
+            rms_px: p.rms_px,
+            n_corners: p.n_corners,
+        },
+        BoardDetection::Rejected(r) => {
+            return Ok(FrameResult::Rejected(Rejection::BoardNotFound {
+                reason: format!("{r:?}"),
+            }));
+        }
+    };
+    Ok(finish(board_obs, pattern_pose, pattern))
+}
+
+/// [`process_frame`] on an image file; a file that does not decode is a rejected frame, and `Err`
+/// means the file could not be read (or the camera or board description is unusable).
+pub fn process_frame_file(
+    path: &Path,
+    camera: &CameraModel,
+    board: &BoardSpec,
+    pattern: &PatternSpec,
+    hint: Option<&Isometry3<f64>>,
+) -> Result<FrameResult, VisionError> {
+    match read_frame(path)? {
+        Ok(image) => process_frame(&image, camera, board, pattern, hint),
+        Err(r) => Ok(FrameResult::Rejected(r)),
+    }
+}
+
+fn finish(
+    board: BoardObservation,
+    pattern_pose: PatternPose,
+    pattern: &PatternSpec,
+) -> FrameResult {
+    let tool = measure_tool(
+        &board.camera_from_base,
+        &board.covariance,
+        &pattern_pose.camera_from_pattern,
+        &pattern_pose.covariance,
+        &pattern.flange_from_pattern(),
+        &pattern.tool_point_in_flange(),
+    );
+    FrameResult::Accepted(Box::new(FrameMeasurement {
+        tool,
+        pattern: pattern_pose,
+        board,
+    }))
+}
+
 /// The whole frame given the board's pose (`Err(reason)` when the board detector found none):
 /// exposure checks, the sphere pattern, then `M = W⁻¹·G`.
 pub fn process_frame_with_board(
@@ -260,19 +330,7 @@ pub fn process_frame_with_board(
         PatternResult::Found(p) => *p,
         PatternResult::Rejected(r) => return FrameResult::Rejected(r),
     };
-    let tool = measure_tool(
-        &board.camera_from_base,
-        &board.covariance,
-        &pattern_pose.camera_from_pattern,
-        &pattern_pose.covariance,
-        &pattern.flange_from_pattern(),
-        &pattern.tool_point_in_flange(),
-    );
-    FrameResult::Accepted(Box::new(FrameMeasurement {
-        tool,
-        pattern: pattern_pose,
-        board,
-    }))
+    finish(board, pattern_pose, pattern)
 }
 
 #[cfg(test)]

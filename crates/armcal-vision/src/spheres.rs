@@ -30,8 +30,10 @@ const MIN_INLIER_FRACTION: f64 = 0.8;
 const MAX_CONE_RMS_PX: f64 = 0.4;
 /// A blob this much larger than its fitted sphere holds more than one sphere.
 const MERGED_AREA_RATIO: f64 = 1.3;
-/// Boundary 20–80 % widths above this (pixels, 80th percentile) mean motion blur or bad focus.
-const MAX_EDGE_WIDTH_PX: f64 = 3.0;
+/// Edge widths (contrast over steepest slope, 80th percentile of a blob) above this (pixels) mean
+/// motion blur or bad focus: sharp, anti-aliased sphere edges measure 2–3 px (rendered, soft to
+/// harsh light), 3 px of motion blur 3.5–4.2 px.
+const MAX_EDGE_WIDTH_PX: f64 = 3.3;
 /// Best-vs-second reprojection RMS ratio below which the correspondence is ambiguous.
 pub const MIN_AMBIGUITY_RATIO: f64 = 4.0;
 /// Reprojection RMS floor in the ratio (pixels), so two excellent fits are not called ambiguous.
@@ -119,14 +121,15 @@ pub fn detect_spheres(
     let mut out = SphereDetections::default();
     for blob in &blobs {
         let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
-        let points = edges::edge_points(&score, blob);
+        let scan = edges::edge_points(&score, blob);
+        let points = scan.points;
         let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
         let cone = fit::fit_cone(&rays, focal);
         let inliers = cone
             .as_ref()
             .map_or(0, |c| c.inliers.iter().filter(|k| **k).count());
         let inlier_fraction = inliers as f64 / edges::RAYS_PER_BLOB as f64;
-        let mut widths: Vec<f64> = points.iter().map(|e| e.width_px).collect();
+        let mut widths = scan.widths_px;
         widths.sort_by(f64::total_cmp);
         let edge_width_px = widths
             .get(widths.len() * 4 / 5)

@@ -1,5 +1,6 @@
 //! What the renderer draws: the table with its board, the sphere pattern, the arm body, distractors.
 
+use armcal_vision::board::BoardSpec;
 use armcal_vision::pattern::PatternSpec;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
@@ -29,14 +30,21 @@ pub enum BoardTexture {
         /// Square side, metres.
         square: f64,
     },
+    /// A ChArUco board (its printed layout, via `armcal_vision::board`).
+    Charuco(BoardSpec),
+    /// No board: the bare table.
+    None,
     /// Any texture function of the point in the board plane (metres).
     Custom(Box<dyn Fn(Point2<f64>) -> Option<f64> + Send + Sync>),
 }
 
 impl BoardTexture {
-    /// Intensity at a point of the board plane (metres, board frame).
+    /// Intensity at a point of the board plane (metres, board frame). For many samples of a
+    /// ChArUco board use the renderer, which resolves the layout once.
     pub fn intensity_at(&self, p: Point2<f64>) -> Option<f64> {
         match self {
+            Self::Charuco(spec) => armcal_vision::board::board_intensity_at(spec, p),
+            Self::None => None,
             Self::Checker { cols, rows, square } => {
                 let (i, j) = ((p.x / square).floor(), (p.y / square).floor());
                 if i < 0.0 || j < 0.0 || i >= f64::from(*cols) || j >= f64::from(*rows) {

@@ -69,6 +69,24 @@ impl ScoreImage {
     }
 }
 
+/// Reach of the slope search on both sides of the coarse edge, pixels (covers strong blur).
+const SLOPE_REACH_PX: f64 = 8.0;
+/// Distance from the coarse edge of the levels whose difference is the contrast of the width,
+/// pixels: near, so the shading of the sphere's interior does not count as blur.
+const WIDTH_LEVEL_OFFSET_PX: f64 = 3.0;
+/// Spacing of the samples whose differences give the slope, pixels.
+const SLOPE_STEP_PX: f64 = 0.5;
+
+/// The boundary points of a blob, and the edge width of every ray that crossed an edge.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct EdgeScan {
+    /// Sub-pixel boundary points.
+    pub points: Vec<EdgePoint>,
+    /// Contrast over steepest slope, pixels, one per ray with an edge (sharpness even where the
+    /// sub-pixel location failed).
+    pub widths_px: Vec<f64>,
+}
+
 /// One boundary point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgePoint {
@@ -82,11 +100,11 @@ pub struct EdgePoint {
 
 /// Boundary points of a blob, one per ray where the edge is clear (rays that leave the image,
 /// run into another orange region, or see too little contrast give none).
-pub fn edge_points(score: &ScoreImage, blob: &Blob) -> Vec<EdgePoint> {
+pub fn edge_points(score: &ScoreImage, blob: &Blob) -> EdgeScan {
     let r0 = blob.equivalent_radius();
     let t_max = RAY_REACH * r0 + RAY_EXTRA_PX;
     let [cx, cy] = blob.centroid;
-    let mut out = Vec::with_capacity(RAYS_PER_BLOB);
+    let mut out = EdgeScan::default();
     let mut inside = Vec::new();
     for k in 0..RAYS_PER_BLOB {
         let angle = std::f64::consts::TAU * k as f64 / RAYS_PER_BLOB as f64;
@@ -126,6 +144,23 @@ pub fn edge_points(score: &ScoreImage, blob: &Blob) -> Vec<EdgePoint> {
             t -= COARSE_STEP_PX;
         }
         let Some(tc) = t_coarse else { continue };
+        // Sharpness: full contrast over the steepest descent near the edge.
+        let mut max_slope = 0.0f32;
+        let mut t = (tc - SLOPE_REACH_PX).max(0.0);
+        while t < tc + SLOPE_REACH_PX {
+            if let (Some(p), Some(q)) = (at(t), at(t + SLOPE_STEP_PX)) {
+                max_slope = max_slope.max((p - q) / SLOPE_STEP_PX as f32);
+            }
+            t += SLOPE_STEP_PX;
+        }
+        if let (Some(p), Some(q)) = (
+            at(tc - WIDTH_LEVEL_OFFSET_PX),
+            at(tc + WIDTH_LEVEL_OFFSET_PX),
+        ) && p - q >= MIN_CONTRAST
+            && max_slope > 0.0
+        {
+            out.widths_px.push(f64::from((p - q) / max_slope));
+        }
         // Fine: local levels on both sides, then the 20/50/80 % crossings walking inwards.
         let (Some(a), Some(b)) = (at(tc - INSIDE_OFFSET_PX), at(tc + LEVEL_OFFSET_PX)) else {
             continue;
@@ -149,11 +184,12 @@ pub fn edge_points(score: &ScoreImage, blob: &Blob) -> Vec<EdgePoint> {
             }
             None
         };
-        let (Some(t50), Some(t20), Some(t80)) = (crossing(EDGE_FRACTION), crossing(0.2), crossing(0.8))
+        let (Some(t50), Some(t20), Some(t80)) =
+            (crossing(EDGE_FRACTION), crossing(0.2), crossing(0.8))
         else {
             continue;
         };
-        out.push(EdgePoint {
+        out.points.push(EdgePoint {
             px: Point2::new(cx + t50 * ux, cy + t50 * uy),
             width_px: t20 - t80,
             angle,
