@@ -1,61 +1,71 @@
-//! Integration tests of the renderer: geometry of the ground truth, anti-aliasing, noise, speed.
+//! Integration tests of the renderer: ground truth geometry, visibility, anti-aliasing, noise
+//! seeding, a detectable ChArUco board, and the time per frame.
 
 use armcal_sim::render::{self, BoardTexture, Capsule, RenderSettings, Scene};
 use armcal_vision::CameraModel;
+use armcal_vision::board::{self, BoardDetection, BoardSpec};
 use armcal_vision::pattern::PatternSpec;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-/// A camera 0.6 m above the table looking down at it obliquely, and the pattern in front of it.
-fn setup() -> (CameraModel, Isometry3<f64>, Scene) {
+type TestResult = Result<(), Box<dyn std::error::Error>>;
+
+/// A camera 0.55 m above the table looking down obliquely, as `camera_from_world`.
+fn camera_from_world() -> Isometry3<f64> {
+    let eye = Point3::new(0.2, -0.35, 0.55);
+    let z = (Point3::new(0.2, 0.15, 0.0) - eye).normalize();
+    let x = z.cross(&Vector3::z()).normalize();
+    let y = z.cross(&x);
+    let rot = nalgebra::Rotation3::from_basis_unchecked(&[x, y, z]);
+    Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
+    .inverse()
+}
+
+fn camera() -> CameraModel {
     let mut camera = CameraModel::manus_default();
     camera.dist = [-0.08, 0.03, 0.0005, -0.0004, 0.0];
-    let world_from_camera = Isometry3::look_at_rh(
-        &Point3::new(0.15, -0.45, 0.55),
-        &Point3::new(0.15, 0.1, 0.0),
-        &Vector3::z(),
-    )
-    .inverse();
-    // look_at_rh gives a camera looking along −z with y up; turn it to OpenCV (z forward, y down).
-    let world_from_camera = world_from_camera
-        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-    let camera_from_world = world_from_camera.inverse();
+    camera
+}
+
+/// The pattern 0.5 m in front of the camera, turned towards it, over a checkerboard.
+fn scene() -> Scene {
     let pattern = PatternSpec::default();
-    let world_from_pattern = Isometry3::from_parts(
-        Translation3::new(0.15, 0.05, 0.15),
-        UnitQuaternion::from_euler_angles(-0.6, 0.0, 0.3),
-    );
+    let world_from_camera = camera_from_world().inverse();
+    let centre = Vector3::new(0.02, -0.03, 0.5);
+    let rot = UnitQuaternion::rotation_between(&Vector3::z(), &-centre).unwrap_or_default()
+        * UnitQuaternion::from_euler_angles(0.2, -0.1, 0.5);
+    let world_from_pattern =
+        world_from_camera * Isometry3::from_parts(Translation3::from(centre), rot);
     let board = BoardTexture::Checker {
         cols: 9,
         rows: 7,
         square: 0.03,
     };
-    let scene = Scene::new(
+    Scene::new(
         &pattern,
         world_from_pattern,
-        Isometry3::translation(0.02, 0.0, 0.0),
+        Isometry3::translation(0.05, 0.15, 0.0),
         board,
-    );
-    (camera, camera_from_world, scene)
+    )
 }
 
 #[test]
-fn ground_truth_centres_project_inside_and_spheres_are_visible() {
-    let (camera, camera_from_world, scene) = setup();
+fn ground_truth_centres_project_inside_and_spheres_are_visible() -> TestResult {
+    let camera = camera();
     let frame = render::render(
         &camera,
-        &camera_from_world,
-        &scene,
+        &camera_from_world(),
+        &scene(),
         &RenderSettings::default(),
         1,
-    );
-    let Ok(frame) = frame else {
-        panic!("render failed: {frame:?}")
-    };
+    )?;
     if let Ok(path) = std::env::var("ARMCAL_SAVE_RENDER") {
-        let _ = frame.image.save(path);
+        frame.image.save(path)?;
     }
     for s in &frame.truth.spheres {
-        let px = s.centre_px.unwrap_or_default();
+        let px = s.centre_px.ok_or("behind the camera")?;
         assert!(camera.contains(&px, 20.0), "{px:?}");
         assert!(s.visible_fraction > 0.99, "{s:?}");
         let pixel = frame
@@ -63,18 +73,19 @@ fn ground_truth_centres_project_inside_and_spheres_are_visible() {
             .get_pixel(px.x.round() as u32, px.y.round() as u32)
             .0;
         assert!(
-            pixel[0] > 100 && pixel[2] < 60,
+            pixel[0] > 100 && pixel[2] < 80,
             "centre pixel not orange: {pixel:?}"
         );
     }
+    Ok(())
 }
 
 #[test]
-fn arm_body_hides_spheres_in_the_ground_truth() {
-    let (camera, camera_from_world, mut scene) = setup();
+fn arm_body_hides_spheres_in_the_ground_truth() -> TestResult {
+    let mut scene = scene();
     let c0 = scene.world_from_pattern * scene.sphere_centres[0];
-    let towards_camera = (camera_from_world.inverse().translation.vector - c0.coords).normalize();
-    let front = c0 + towards_camera * 0.08;
+    let eye = camera_from_world().inverse().translation.vector;
+    let front = c0 + (eye - c0.coords).normalize() * 0.08;
     scene.capsules.push(Capsule {
         a: front - Vector3::new(0.0, 0.0, 0.1),
         b: front + Vector3::new(0.0, 0.0, 0.1),
@@ -82,75 +93,116 @@ fn arm_body_hides_spheres_in_the_ground_truth() {
         albedo: render::scene::ARM_GREY,
     });
     let frame = render::render(
-        &camera,
-        &camera_from_world,
+        &camera(),
+        &camera_from_world(),
         &scene,
         &RenderSettings::default(),
         1,
-    );
-    let Ok(frame) = frame else {
-        panic!("render failed")
-    };
+    )?;
     assert!(
         frame.truth.spheres[0].visible_fraction < 0.5,
         "{:?}",
         frame.truth.spheres[0]
     );
+    Ok(())
 }
 
-#[test]
-fn sphere_edges_are_anti_aliased() {
-    let (camera, camera_from_world, scene) = setup();
+/// Pixels around sphere 0 whose red-minus-blue lies strictly between the background's (< 20) and
+/// the darkest sphere shading's (> 70): only partial coverage makes such values.
+fn mixed_edge_pixels(supersample: usize) -> Result<usize, Box<dyn std::error::Error>> {
     let settings = RenderSettings {
         noise_sigma: 0.0,
+        supersample,
         ..RenderSettings::default()
     };
-    let Ok(frame) = render::render(&camera, &camera_from_world, &scene, &settings, 1) else {
-        panic!("render failed")
-    };
-    // Along a row through a sphere centre, intermediate red-minus-blue values appear at the edge.
-    let s = &frame.truth.spheres[0];
-    let c = s.centre_px.unwrap_or_default();
-    let y = c.y.round() as u32;
-    let mut intermediate = 0;
-    for x in (c.x as u32).saturating_sub(30)..(c.x as u32 + 30) {
-        let p = frame.image.get_pixel(x, y).0;
-        let rb = i32::from(p[0]) - i32::from(p[2]);
-        if rb > 20 && rb < 100 {
-            intermediate += 1;
+    let frame = render::render(&camera(), &camera_from_world(), &scene(), &settings, 1)?;
+    let c = frame.truth.spheres[0]
+        .centre_px
+        .ok_or("behind the camera")?;
+    let (cx, cy) = (c.x.round() as u32, c.y.round() as u32);
+    let mut mixed = 0;
+    for y in cy - 6..=cy + 6 {
+        for x in cx - 25..=cx + 25 {
+            let p = frame.image.get_pixel(x, y).0;
+            let rb = i32::from(p[0]) - i32::from(p[2]);
+            if rb > 20 && rb < 70 {
+                mixed += 1;
+            }
         }
     }
-    assert!(intermediate >= 2, "no anti-aliased edge pixels");
+    Ok(mixed)
 }
 
 #[test]
-fn same_seed_same_image_other_seed_other_noise() {
-    let (camera, camera_from_world, scene) = setup();
+fn sphere_edges_are_anti_aliased() -> TestResult {
+    let (with, without) = (mixed_edge_pixels(4)?, mixed_edge_pixels(1)?);
+    assert!(
+        with >= 6 && without <= 1,
+        "mixed edge pixels: {with} with 4x4 supersampling, {without} without"
+    );
+    Ok(())
+}
+
+#[test]
+fn same_seed_same_image_other_seed_other_noise() -> TestResult {
+    let (camera, cfw, scene) = (camera(), camera_from_world(), scene());
     let s = RenderSettings::default();
-    let a = render::render(&camera, &camera_from_world, &scene, &s, 7).map(|f| f.image);
-    let b = render::render(&camera, &camera_from_world, &scene, &s, 7).map(|f| f.image);
-    let c = render::render(&camera, &camera_from_world, &scene, &s, 8).map(|f| f.image);
-    let (Ok(a), Ok(b), Ok(c)) = (a, b, c) else {
-        panic!("render failed")
-    };
+    let a = render::render(&camera, &cfw, &scene, &s, 7)?.image;
+    let b = render::render(&camera, &cfw, &scene, &s, 7)?.image;
+    let c = render::render(&camera, &cfw, &scene, &s, 8)?.image;
     assert_eq!(a, b);
     assert_ne!(a, c);
+    Ok(())
 }
 
 #[test]
-fn render_time_is_reported() {
-    let (camera, camera_from_world, scene) = setup();
-    let t = std::time::Instant::now();
+fn rendered_charuco_board_is_detected_at_its_true_pose() -> TestResult {
+    let text = r#"
+        squares_x = 8
+        squares_y = 6
+        square_length_m = 0.03
+        marker_length_m = 0.022
+        dictionary = "DICT_4X4_50"
+        [base_from_board]
+        xyz_mm = [80.0, 300.0, 0.0]
+        rpy_deg = [180.0, 0.0, 0.0]
+    "#;
+    let spec = BoardSpec::from_toml_str(text, std::path::Path::new("board.toml"))?;
+    let mut scene = scene();
+    scene.world_from_board = spec.base_from_board;
+    scene.board = BoardTexture::Charuco(spec.clone());
+    let camera = camera();
     let frame = render::render(
         &camera,
-        &camera_from_world,
+        &camera_from_world(),
         &scene,
         &RenderSettings::default(),
-        1,
+        3,
+    )?;
+    let gray = image::imageops::grayscale(&frame.image);
+    let BoardDetection::Found(pose) = board::detect_board(&spec, &camera, &gray)? else {
+        return Err("board not found".into());
+    };
+    let err = (pose.camera_from_board.translation.vector
+        - frame.truth.camera_from_board.translation.vector)
+        .norm();
+    println!(
+        "board translation error {:.3} mm, {} corners",
+        err * 1e3,
+        pose.n_corners
     );
-    assert!(frame.is_ok());
+    assert!(err < 3e-3, "board translation error {err} m");
+    Ok(())
+}
+
+#[test]
+fn render_time_is_reported() -> TestResult {
+    let (camera, cfw, scene) = (camera(), camera_from_world(), scene());
+    let t = std::time::Instant::now();
+    render::render(&camera, &cfw, &scene, &RenderSettings::default(), 1)?;
     println!(
         "render 640x480: {:.1} ms (test profile)",
         t.elapsed().as_secs_f64() * 1e3
     );
+    Ok(())
 }

@@ -347,14 +347,20 @@ mod tests {
 
     #[test]
     fn symmetric_pattern_is_refused() {
-        let mut spec = PatternSpec::default();
-        spec.centres_mm = vec![
-            [0.0, 0.0, 0.0],
-            [50.0, 0.0, 0.0],
-            [50.0, 50.0, 0.0],
-            [0.0, 50.0, 0.0],
-        ];
-        assert!(spec.validate().is_err());
+        let spec = PatternSpec {
+            centres_mm: vec![
+                [0.0, 0.0, 0.0],
+                [50.0, 0.0, 0.0],
+                [50.0, 50.0, 0.0],
+                [0.0, 50.0, 0.0],
+            ],
+            ..PatternSpec::default()
+        };
+        let err = spec.validate();
+        assert!(
+            err.as_ref().is_err_and(|m| m.contains("symmetric")),
+            "{err:?}"
+        );
     }
 
     #[test]

@@ -131,7 +131,7 @@ pub fn connected_components(mask: &[bool], width: u32, height: u32, min_area: us
             touches_border: x0 == 0 || y0 == 0 || x1 + 1 == w || y1 + 1 == h,
         });
     }
-    blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px));
+    blobs.sort_by_key(|b| std::cmp::Reverse(b.area_px));
     blobs
 }
 
