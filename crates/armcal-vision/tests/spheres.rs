@@ -383,10 +383,6 @@ fn correspondence_is_unique_with_a_clear_ratio() -> TestResult {
     Ok(())
 }
 
-/// Centre error bound under a harsh directional light (ambient 0.35, diffuse 0.65): Lambertian limb
-/// darkening, uneven round the sphere, moves the boundary inwards on the dark side (a known limit).
-const MAX_CENTRE_RMS_HARSH_LIGHT_PX: f64 = 0.25;
-
 /// Bias-corrected and naive centre errors (RMS, max of naive) over rendered frames.
 fn centre_errors(
     n_frames: usize,
@@ -428,12 +424,13 @@ fn centre_errors(
 }
 
 #[test]
-fn harsh_directional_light_biases_centres_within_a_known_bound() -> TestResult {
+fn sphere_centres_are_sub_tenth_pixel_under_harsh_directional_light() -> TestResult {
+    // Ambient 0.35, diffuse 0.65: the limb is dark on the side away from the light.
     let (rms, rms_naive, max_naive, n) = centre_errors(6, Light::default())?;
     println!(
         "harsh light, {n} spheres: bias-corrected RMS {rms:.4} px; ellipse centre RMS {rms_naive:.4} px, \
          max {max_naive:.4} px"
     );
-    assert!(rms <= MAX_CENTRE_RMS_HARSH_LIGHT_PX, "centre RMS {rms} px");
+    assert!(rms <= MAX_CENTRE_RMS_PX, "centre RMS {rms} px");
     Ok(())
 }

@@ -1,8 +1,12 @@
 //! Sub-pixel boundary points of a blob, along rays from its centroid.
 //!
 //! The edge signal is red minus blue: about zero on the board (black or white), the grey arm and
-//! the table, and large on orange; in a linear image it mixes linearly with the pixel coverage,
-//! so its half-level crossing between the local inside and outside levels is the boundary.
+//! the table, and large on orange. Along each ray a coarse search from outside finds the blob, a
+//! low threshold crossing between the local outside and inside levels brackets the boundary, and
+//! the boundary is the steepest descent of the signal there (sub-pixel by a parabola). The gradient
+//! peak, unlike a threshold crossing, barely moves when the sphere's limb is darker on one side
+//! (Lambert shading under directional light): thresholds gave 0.17 px RMS centre errors under a
+//! harsh light where the gradient peak gives 0.05 px.
 
 use image::RgbImage;
 use nalgebra::Point2;
@@ -26,10 +30,8 @@ const LEVEL_OFFSET_PX: f64 = 2.5;
 const INSIDE_OFFSET_PX: f64 = 1.5;
 /// Edges with less red-minus-blue contrast than this (8-bit levels) are too weak to locate.
 const MIN_CONTRAST: f32 = 25.0;
-/// The boundary is where the signal has risen this fraction from the outside to the inside level.
-/// Low, because a lit sphere darkens towards its limb (Lambert), unevenly round it: the darker the
-/// limb, the further inwards a crossing moves, and a low crossing moves least. A uniform offset of
-/// all crossings changes only the apparent size, not the centre.
+/// The gradient search starts where the signal has risen this fraction from the outside to the
+/// inside level: low, since a lit sphere darkens towards its limb, unevenly round it.
 const EDGE_FRACTION: f32 = 0.25;
 
 /// Red minus blue of an RGB image, as f32 for bilinear sampling.
@@ -69,6 +71,12 @@ impl ScoreImage {
     }
 }
 
+/// Half-span of the central differences of the boundary gradient, pixels.
+const GRADIENT_STEP_PX: f64 = 0.5;
+/// Spacing of the gradient samples, pixels.
+const GRADIENT_SAMPLE_PX: f64 = 0.25;
+/// The gradient peak is searched this far on both sides of the threshold crossing, pixels.
+const GRADIENT_SEARCH_PX: f64 = 2.0;
 /// Reach of the slope search on both sides of the coarse edge, pixels (covers strong blur).
 const SLOPE_REACH_PX: f64 = 8.0;
 /// Distance from the coarse edge of the levels whose difference is the contrast of the width,
@@ -96,6 +104,34 @@ pub struct EdgePoint {
     pub width_px: f64,
     /// Ray angle, radians.
     pub angle: f64,
+}
+
+/// Where the signal falls fastest within `GRADIENT_SEARCH_PX` of `t0` along the ray (central
+/// differences over `GRADIENT_STEP_PX`, refined by a parabola through the peak and its neighbours).
+fn steepest_descent(at: &impl Fn(f64) -> Option<f32>, t0: f64) -> Option<f64> {
+    let h = GRADIENT_STEP_PX;
+    let slope = |t: f64| Some(f64::from(at(t - h)? - at(t + h)?));
+    let n = (GRADIENT_SEARCH_PX / GRADIENT_SAMPLE_PX).round() as i32;
+    let mut best: Option<(f64, f64)> = None;
+    for k in -n..=n {
+        let t = t0 + f64::from(k) * GRADIENT_SAMPLE_PX;
+        if let Some(g) = slope(t)
+            && best.is_none_or(|(bg, _)| g > bg)
+        {
+            best = Some((g, t));
+        }
+    }
+    let (g0, t) = best?;
+    let (gm, gp) = (
+        slope(t - GRADIENT_SAMPLE_PX)?,
+        slope(t + GRADIENT_SAMPLE_PX)?,
+    );
+    let den = gm - 2.0 * g0 + gp;
+    if den >= 0.0 {
+        return Some(t);
+    }
+    let offset = (0.5 * (gm - gp) / den).clamp(-1.0, 1.0);
+    Some(t + offset * GRADIENT_SAMPLE_PX)
 }
 
 /// Boundary points of a blob, one per ray where the edge is clear (rays that leave the image,
@@ -189,8 +225,9 @@ pub fn edge_points(score: &ScoreImage, blob: &Blob) -> EdgeScan {
         else {
             continue;
         };
+        let t_edge = steepest_descent(&at, t50).unwrap_or(t50);
         out.points.push(EdgePoint {
-            px: Point2::new(cx + t50 * ux, cy + t50 * uy),
+            px: Point2::new(cx + t_edge * ux, cy + t_edge * uy),
             width_px: t20 - t80,
             angle,
         });
