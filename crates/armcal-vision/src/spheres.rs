@@ -40,8 +40,9 @@ pub const MIN_AMBIGUITY_RATIO: f64 = 4.0;
 const RATIO_FLOOR_PX: f64 = 0.1;
 /// Largest pattern-pose reprojection RMS accepted, pixels.
 pub const MAX_POSE_RMS_PX: f64 = 0.5;
-/// Correspondence candidates (by 3D fit) refined on reprojection.
-const REFINED_CANDIDATES: usize = 4;
+/// Correspondence candidates (by 3D fit) refined on reprojection (a symmetric pattern has up to
+/// four equally good ones, a rectangle for instance).
+const REFINED_CANDIDATES: usize = 6;
 /// The hint breaks a tie only if the chosen candidate is within this rotation of it (radians).
 const HINT_MAX_ANGLE_RAD: f64 = 0.35;
 /// Most spheres for the exhaustive correspondence search (7! = 5040 assignments).
@@ -348,18 +349,23 @@ fn solve_correspondence(
     let mut chosen = 0;
     let mut decided_by_hint = false;
     if ratio < MIN_AMBIGUITY_RATIO {
-        let angle_to_hint = |i: usize| {
-            hint.map_or(f64::INFINITY, |h| {
-                refined[i]
-                    .0
-                    .camera_from_object
-                    .rotation
-                    .angle_to(&h.rotation)
+        // Every candidate that fits about as well as the best is a contender; the hint must be
+        // near exactly one of them.
+        let floor = best.0.rms_px.max(RATIO_FLOOR_PX) * MIN_AMBIGUITY_RATIO;
+        let mut angles: Vec<(f64, usize)> = refined
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.0.rms_px < floor)
+            .map(|(i, c)| {
+                let angle = hint.map_or(f64::INFINITY, |h| {
+                    c.0.camera_from_object.rotation.angle_to(&h.rotation)
+                });
+                (angle, i)
             })
-        };
-        let (a0, a1) = (angle_to_hint(0), angle_to_hint(1));
-        let pick = if a0 <= a1 { 0 } else { 1 };
-        let (near, far) = if pick == 0 { (a0, a1) } else { (a1, a0) };
+            .collect();
+        angles.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (near, pick) = angles.first().copied().unwrap_or((f64::INFINITY, 0));
+        let far = angles.get(1).map_or(f64::INFINITY, |a| a.0);
         if near <= HINT_MAX_ANGLE_RAD && far > 2.0 * near {
             chosen = pick;
             decided_by_hint = true;
@@ -399,5 +405,93 @@ mod tests {
         p.sort();
         p.dedup();
         assert_eq!(p.len(), 24);
+    }
+
+    /// Observations of a pattern at a pose, exact (no image).
+    fn observe(
+        camera: &CameraModel,
+        pattern: &PatternSpec,
+        pose: &Isometry3<f64>,
+    ) -> SphereDetections {
+        let spheres = pattern
+            .centres()
+            .iter()
+            .rev()
+            .map(|c| {
+                let p = pose * c;
+                let px = camera.project(&p).unwrap_or(Point2::origin());
+                SphereObservation {
+                    centre_px: px,
+                    ellipse_centre_px: px,
+                    centre_in_camera: p,
+                    ellipse: Ellipse {
+                        centre: px,
+                        axes: [10.0, 10.0],
+                        angle: 0.0,
+                        rms: 0.0,
+                    },
+                    cone_rms_px: 0.0,
+                    inliers: 72,
+                    area_px: 300,
+                    edge_width_px: 2.0,
+                }
+            })
+            .collect();
+        SphereDetections {
+            spheres,
+            defects: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn symmetric_pattern_is_ambiguous_unless_the_hint_decides() {
+        let camera = CameraModel::manus_default();
+        // A rectangle: turning it by 180° about its normal maps it onto itself.
+        let pattern = PatternSpec {
+            centres_mm: vec![
+                [-40.0, -25.0, 0.0],
+                [40.0, -25.0, 0.0],
+                [40.0, 25.0, 0.0],
+                [-40.0, 25.0, 0.0],
+            ],
+            ..PatternSpec::default()
+        };
+        let truth = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.02, -0.01, 0.5),
+            nalgebra::UnitQuaternion::from_euler_angles(3.0, 0.2, 0.4),
+        );
+        let det = observe(&camera, &pattern, &truth);
+        let without = pattern_from_detections(&camera, &pattern, &det, None);
+        assert!(
+            matches!(
+                without,
+                PatternResult::Rejected(Rejection::AmbiguousCorrespondence { .. })
+            ),
+            "{without:?}"
+        );
+        let hint = truth * nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.05, 0.1);
+        let with = pattern_from_detections(&camera, &pattern, &det, Some(&hint));
+        assert!(
+            matches!(&with, PatternResult::Found(p) if p.decided_by_hint
+                && p.camera_from_pattern.rotation.angle_to(&truth.rotation) < 1e-6),
+            "{with:?}"
+        );
+    }
+
+    #[test]
+    fn asymmetric_default_pattern_needs_no_hint() {
+        let camera = CameraModel::manus_default();
+        let pattern = PatternSpec::default();
+        let truth = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.02, -0.01, 0.5),
+            nalgebra::UnitQuaternion::from_euler_angles(3.0, 0.2, 0.4),
+        );
+        let det = observe(&camera, &pattern, &truth);
+        let found = pattern_from_detections(&camera, &pattern, &det, None);
+        assert!(
+            matches!(&found, PatternResult::Found(p) if !p.decided_by_hint
+                && p.camera_from_pattern.rotation.angle_to(&truth.rotation) < 1e-6),
+            "{found:?}"
+        );
     }
 }

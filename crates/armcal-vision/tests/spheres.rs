@@ -434,3 +434,30 @@ fn sphere_centres_are_sub_tenth_pixel_under_harsh_directional_light() -> TestRes
     assert!(rms <= MAX_CENTRE_RMS_PX, "centre RMS {rms} px");
     Ok(())
 }
+
+#[test]
+fn pattern_pose_agrees_with_vision_core_pnp_on_the_same_centres() -> TestResult {
+    let pattern = PatternSpec::default();
+    let frame = render_pose(&poses(1, 41)[0], |_| {}, 9)?;
+    let result = spheres::detect_pattern(&frame.image, &camera(), &pattern, None);
+    let PatternResult::Found(p) = result else {
+        return Err(format!("{result:?}").into());
+    };
+    let image_px: Vec<_> = p.spheres.iter().map(|s| s.centre_px).collect();
+    let pnp = armcal_vision::pnp::solve_pnp(&camera(), &pattern.centres(), &image_px, None)?;
+    let dt = (pnp.camera_from_object.translation.vector - p.camera_from_pattern.translation.vector)
+        .norm();
+    let dr = pnp
+        .camera_from_object
+        .rotation
+        .angle_to(&p.camera_from_pattern.rotation);
+    assert!(
+        dt < 1e-6 && dr < 1e-6,
+        "translation differs by {dt} m, rotation by {dr} rad"
+    );
+    let rel = (pnp.covariance - p.covariance).norm() / pnp.covariance.norm();
+    println!(
+        "PnP cross-check: Δt {dt:.2e} m, Δr {dr:.2e} rad, covariance relative difference {rel:.3}"
+    );
+    Ok(())
+}

@@ -261,4 +261,39 @@ mod tests {
         let err = fit.map(|f| (f.sphere_centre(radius).coords - c).norm());
         assert!(err.is_some_and(|e| e < 1e-9), "{err:?}");
     }
+
+    #[test]
+    fn ellipse_centre_is_biased_where_the_cone_axis_is_not() {
+        // A 20 mm sphere 0.4 m away, seen 30° off the optical axis (an image corner).
+        let camera = crate::CameraModel::manus_default();
+        let radius: f64 = 0.01;
+        let c: Vector3<f64> = Vector3::new(0.2, 0.12, 0.4);
+        let axis = c.normalize();
+        let alpha = (radius / c.norm()).asin();
+        let u = axis.cross(&Vector3::x()).normalize();
+        let v = axis.cross(&u);
+        let rays: Vec<Vector3<f64>> = (0..72)
+            .map(|k| {
+                let t = k as f64 * std::f64::consts::TAU / 72.0;
+                axis * alpha.cos() + (u * t.cos() + v * t.sin()) * alpha.sin()
+            })
+            .collect();
+        let px: Vec<Point2<f64>> = rays
+            .iter()
+            .filter_map(|r| camera.project(&Point3::from(*r)))
+            .collect();
+        let truth = camera.project(&Point3::from(c));
+        let ellipse = fit_ellipse(&px);
+        let bias = truth.zip(ellipse).map(|(t, e)| (e.centre - t).norm());
+        let cone = fit_cone(&rays, camera.fx).map(|f| f.sphere_centre(radius));
+        let corrected = cone
+            .and_then(|p| camera.project(&p))
+            .zip(truth)
+            .map(|(a, b)| (a - b).norm());
+        println!(
+            "perspective bias of the ellipse centre: {bias:?} px; after correction {corrected:?} px"
+        );
+        assert!(bias.is_some_and(|b| b > 0.2), "{bias:?}");
+        assert!(corrected.is_some_and(|e| e < 1e-6), "{corrected:?}");
+    }
 }
