@@ -28,6 +28,9 @@ use fit::Ellipse;
 const MIN_INLIER_FRACTION: f64 = 0.8;
 /// RMS of a clean sphere's boundary about its cone, pixels (noise gives ≈ 0.05).
 const MAX_CONE_RMS_PX: f64 = 0.4;
+/// A blob more elongated than this (moment axes ratio) holds more than one sphere: one sphere's
+/// image is at most 1/cos 35° ≈ 1.22 times longer than wide at this camera's image corners.
+const MERGED_ELONGATION: f64 = 1.4;
 /// A blob this much larger than its fitted sphere holds more than one sphere.
 const MERGED_AREA_RATIO: f64 = 1.3;
 /// Edge widths (contrast over steepest slope, 80th percentile of a blob) above this (pixels) mean
@@ -121,79 +124,92 @@ pub fn detect_spheres(
     let focal = 0.5 * (camera.fx + camera.fy);
     let mut out = SphereDetections::default();
     for blob in &blobs {
-        let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
-        let scan = edges::edge_points(&score, blob);
-        let points = scan.points;
-        let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
-        let cone = fit::fit_cone(&rays, focal);
-        let inliers = cone
-            .as_ref()
-            .map_or(0, |c| c.inliers.iter().filter(|k| **k).count());
-        let inlier_fraction = inliers as f64 / edges::RAYS_PER_BLOB as f64;
-        let mut widths = scan.widths_px;
-        widths.sort_by(f64::total_cmp);
-        let edge_width_px = widths
-            .get(widths.len() * 4 / 5)
-            .copied()
-            .unwrap_or(f64::INFINITY);
-        if widths.len() >= fit::MIN_FIT_POINTS && edge_width_px > MAX_EDGE_WIDTH_PX {
-            out.defects.push(BlobDefect::Blurred {
-                centroid_px,
-                edge_width_px,
-            });
-            continue;
+        match classify_blob(blob, &score, camera, focal, pattern.radius()) {
+            Ok(sphere) => out.spheres.push(sphere),
+            Err(defect) => out.defects.push(defect),
         }
-        let Some(cone) =
-            cone.filter(|c| inlier_fraction >= MIN_INLIER_FRACTION && c.rms_px <= MAX_CONE_RMS_PX)
-        else {
-            out.defects.push(BlobDefect::Partial {
-                centroid_px,
-                inlier_fraction,
-            });
-            continue;
-        };
-        let inlier_px: Vec<Point2<f64>> = points
-            .iter()
-            .zip(&cone.inliers)
-            .filter(|(_, k)| **k)
-            .map(|(e, _)| e.px)
-            .collect();
-        let Some(ellipse) = fit::fit_ellipse(&inlier_px) else {
-            out.defects.push(BlobDefect::Partial {
-                centroid_px,
-                inlier_fraction,
-            });
-            continue;
-        };
-        let area_ratio =
-            blob.area_px as f64 / (std::f64::consts::PI * ellipse.axes[0] * ellipse.axes[1]);
-        if area_ratio > MERGED_AREA_RATIO {
-            out.defects.push(BlobDefect::Merged {
-                centroid_px,
-                area_ratio,
-            });
-            continue;
-        }
-        let centre_in_camera = cone.sphere_centre(pattern.radius());
-        let Some(centre_px) = camera.project(&centre_in_camera) else {
-            out.defects.push(BlobDefect::Partial {
-                centroid_px,
-                inlier_fraction,
-            });
-            continue;
-        };
-        out.spheres.push(SphereObservation {
-            centre_px,
-            ellipse_centre_px: ellipse.centre,
-            centre_in_camera,
-            ellipse,
-            cone_rms_px: cone.rms_px,
-            inliers,
-            area_px: blob.area_px,
+    }
+    out
+}
+
+/// One blob: a clean sphere, or what is wrong with it (blur first, then merged, then partial).
+fn classify_blob(
+    blob: &segment::Blob,
+    score: &edges::ScoreImage,
+    camera: &CameraModel,
+    focal: f64,
+    radius: f64,
+) -> Result<SphereObservation, BlobDefect> {
+    let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
+    let scan = edges::edge_points(score, blob);
+    let mut widths = scan.widths_px;
+    widths.sort_by(f64::total_cmp);
+    let edge_width_px = widths
+        .get(widths.len() * 4 / 5)
+        .copied()
+        .unwrap_or(f64::INFINITY);
+    if widths.len() >= fit::MIN_FIT_POINTS && edge_width_px > MAX_EDGE_WIDTH_PX {
+        return Err(BlobDefect::Blurred {
+            centroid_px,
             edge_width_px,
         });
     }
-    out
+    let points = scan.points;
+    let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
+    let cone = fit::fit_cone(&rays, focal);
+    let inliers = cone
+        .as_ref()
+        .map_or(0, |c| c.inliers.iter().filter(|k| **k).count());
+    let inlier_fraction = inliers as f64 / edges::RAYS_PER_BLOB as f64;
+    let partial = BlobDefect::Partial {
+        centroid_px,
+        inlier_fraction,
+    };
+    let ellipse = cone.as_ref().and_then(|c| {
+        let inlier_px: Vec<Point2<f64>> = points
+            .iter()
+            .zip(&c.inliers)
+            .filter(|(_, k)| **k)
+            .map(|(e, _)| e.px)
+            .collect();
+        fit::fit_ellipse(&inlier_px)
+    });
+    let (Some(cone), Some(ellipse)) = (cone, ellipse) else {
+        // No sphere fits at all: an elongated blob is two touching spheres, else a fragment.
+        let elongation = blob.elongation();
+        return Err(if elongation > MERGED_ELONGATION {
+            BlobDefect::Merged {
+                centroid_px,
+                area_ratio: elongation,
+            }
+        } else {
+            partial
+        });
+    };
+    let area_ratio =
+        blob.area_px as f64 / (std::f64::consts::PI * ellipse.axes[0] * ellipse.axes[1]);
+    if area_ratio > MERGED_AREA_RATIO || (area_ratio > 1.0 && blob.elongation() > MERGED_ELONGATION)
+    {
+        return Err(BlobDefect::Merged {
+            centroid_px,
+            area_ratio,
+        });
+    }
+    if inlier_fraction < MIN_INLIER_FRACTION || cone.rms_px > MAX_CONE_RMS_PX {
+        return Err(partial);
+    }
+    let centre_in_camera = cone.sphere_centre(radius);
+    let centre_px = camera.project(&centre_in_camera).ok_or(partial)?;
+    Ok(SphereObservation {
+        centre_px,
+        ellipse_centre_px: ellipse.centre,
+        centre_in_camera,
+        ellipse,
+        cone_rms_px: cone.rms_px,
+        inliers,
+        area_px: blob.area_px,
+        edge_width_px,
+    })
 }
 
 /// The pattern's pose in one image.

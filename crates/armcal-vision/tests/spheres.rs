@@ -461,3 +461,25 @@ fn pattern_pose_agrees_with_vision_core_pnp_on_the_same_centres() -> TestResult 
     );
     Ok(())
 }
+
+#[test]
+fn touching_spheres_are_rejected_as_merged() -> TestResult {
+    let pose = poses(1, 19)[0];
+    let pattern = PatternSpec::default();
+    let wfc = world_from_camera();
+    // A second ball of the same size beside sphere 2, overlapping it in the image, 3 cm behind.
+    let c = wfc * pose * pattern.centres()[2];
+    let eye = wfc.translation.vector;
+    let view = (c.coords - eye).normalize();
+    let side = view.cross(&Vector3::z()).normalize();
+    let centre = c + side * (1.3 * pattern.radius()) + view * 0.03;
+    let ball = Ball {
+        centre,
+        radius: pattern.radius(),
+        albedo: render::scene::ORANGE,
+    };
+    let frame = render_pose(&pose, |s| s.distractors.push(ball), 6)?;
+    let r = reject_reason(&frame)?;
+    assert!(matches!(r, Some(Rejection::MergedSpheres { .. })), "{r:?}");
+    Ok(())
+}
