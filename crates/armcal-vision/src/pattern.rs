@@ -394,4 +394,26 @@ mod tests {
             r.contains(355.0, 0.8, 0.8) && r.contains(5.0, 0.8, 0.8) && !r.contains(30.0, 0.8, 0.8)
         );
     }
+
+    #[test]
+    fn module_doc_example_parses_to_the_default_pattern() {
+        let text = r#"
+            name = "armcal-5"
+            sphere_diameter_mm = 20.0
+            centres_mm = [[0, 0, 0], [47, -3, 10], [-1, 51, 22], [-44, -30, 34], [35, 54, 46]]
+            [colour]
+            hue_min_deg = 5.0
+            hue_max_deg = 45.0
+            saturation_min = 0.45
+            value_min = 0.12
+            [flange_from_pattern]
+            xyz_mm = [0, 0, 30]
+            rpy_deg = [0, 0, 0]
+        "#;
+        let spec = PatternSpec::from_toml_str(text, Path::new("doc"));
+        assert!(
+            matches!(&spec, Ok(s) if *s == PatternSpec::default()),
+            "{spec:?}"
+        );
+    }
 }
