@@ -11,6 +11,7 @@
 
 pub mod geometry;
 pub mod post;
+pub mod rays;
 pub mod scene;
 
 use armcal_vision::{CameraModel, VisionError};
@@ -231,13 +232,7 @@ pub fn render(
     };
 
     // Undistorted normalised coordinates at the pixel corners (x − 0.5, y − 0.5).
-    let mut corners = Vec::with_capacity((w + 1) * (h + 1));
-    for y in 0..=h {
-        for x in 0..=w {
-            let n = camera.pixel_to_normalized(&Point2::new(x as f64 - 0.5, y as f64 - 0.5));
-            corners.push([n.x, n.y]);
-        }
-    }
+    let corners = rays::corner_grid(camera);
     let ray_at = |x: usize, y: usize, fx: f64, fy: f64| -> Vector3<f64> {
         let c00 = corners[y * (w + 1) + x];
         let c10 = corners[y * (w + 1) + x + 1];
