@@ -8,6 +8,8 @@
 //! blur, exposure, seeded Gaussian noise and 8-bit quantisation (with clipping).
 //!
 //! Shading is linear: Lambert plus ambient light, and a Blinn–Phong highlight on the balls.
+//! The board texture is the exact printed ChArUco layout ([`BoardTexture::Charuco`]) or a plain
+//! checkerboard. No shadows, no inter-reflections, no gamma curve.
 
 pub mod geometry;
 pub mod post;

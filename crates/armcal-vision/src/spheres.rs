@@ -510,4 +510,22 @@ mod tests {
             "{found:?}"
         );
     }
+
+    #[test]
+    fn a_displaced_centre_is_rejected_as_residual_too_large() {
+        let camera = CameraModel::manus_default();
+        let pattern = PatternSpec::default();
+        let truth = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.02, -0.01, 0.5),
+            nalgebra::UnitQuaternion::from_euler_angles(3.0, 0.2, 0.4),
+        );
+        let mut det = observe(&camera, &pattern, &truth);
+        // A reflection or a half-hidden sphere: one centre 3 px off.
+        det.spheres[1].centre_px.x += 3.0;
+        let r = pattern_from_detections(&camera, &pattern, &det, None);
+        assert!(
+            matches!(r, PatternResult::Rejected(Rejection::ResidualTooLarge { rms_px, .. }) if rms_px > MAX_POSE_RMS_PX),
+            "{r:?}"
+        );
+    }
 }

@@ -21,7 +21,7 @@ pub const BOARD_BLACK: f64 = 0.06;
 /// The picture printed on the board: intensity 1 white, 0 black, `None` outside the board.
 pub enum BoardTexture {
     /// A plain checkerboard of `cols × rows` squares with its corner at the board origin,
-    /// x along the columns and y along the rows (a stand-in until the ChArUco texture is wired in).
+    /// x along the columns and y along the rows (for tests that need no board detection).
     Checker {
         /// Squares along x.
         cols: u32,
