@@ -1,1 +1,531 @@
-//! (to be written)
+//! The sphere pattern in one image: colour segmentation, sub-pixel boundaries, sphere centres with
+//! perspective bias correction, correspondence of identical spheres, and the pattern pose.
+//!
+//! 1. HSV segmentation ([`segment`]) and 8-connected blobs.
+//! 2. Boundary points along rays from each blob's centroid ([`edges`]), at the half level of the
+//!    red-minus-blue signal between the local inside and outside levels.
+//! 3. Per blob, a direct ellipse fit in pixels (shape checks, and the naive centre) and a robust fit
+//!    of the sphere's tangent cone to the undistorted boundary rays ([`fit`]): its axis is the true
+//!    centre direction (the ellipse centre is biased by perspective), its half-angle gives the depth.
+//! 4. Correspondence: every assignment of blobs to pattern spheres is scored by absolute orientation
+//!    of the 3D centres; the best few are refined on reprojection ([`pose`]); the best must beat the
+//!    second by a ratio, else the hint pose breaks the tie, else the frame is ambiguous.
+
+pub mod edges;
+pub mod fit;
+pub mod pose;
+pub mod segment;
+
+use image::RgbImage;
+use nalgebra::{Isometry3, Matrix6, Point2, Point3, Vector3};
+
+use crate::CameraModel;
+use crate::measure::Rejection;
+use crate::pattern::PatternSpec;
+use fit::Ellipse;
+
+/// A blob is a clean sphere when at least this fraction of its rays gave cone inliers.
+const MIN_INLIER_FRACTION: f64 = 0.8;
+/// RMS of a clean sphere's boundary about its cone, pixels (noise gives ≈ 0.05).
+const MAX_CONE_RMS_PX: f64 = 0.4;
+/// A blob more elongated than this (moment axes ratio) holds more than one sphere: one sphere's
+/// image is at most 1/cos 35° ≈ 1.22 times longer than wide at this camera's image corners.
+const MERGED_ELONGATION: f64 = 1.4;
+/// A blob this much larger than its fitted sphere holds more than one sphere.
+const MERGED_AREA_RATIO: f64 = 1.3;
+/// Edge widths (contrast over steepest slope, 80th percentile of a blob) above this (pixels) mean
+/// motion blur or bad focus: sharp, anti-aliased sphere edges measure 2–3 px (rendered, soft to
+/// harsh light), 3 px of motion blur 3.5–4.2 px.
+const MAX_EDGE_WIDTH_PX: f64 = 3.3;
+/// Best-vs-second reprojection RMS ratio below which the correspondence is ambiguous.
+pub const MIN_AMBIGUITY_RATIO: f64 = 4.0;
+/// Reprojection RMS floor in the ratio (pixels), so two excellent fits are not called ambiguous.
+const RATIO_FLOOR_PX: f64 = 0.1;
+/// Largest pattern-pose reprojection RMS accepted, pixels.
+pub const MAX_POSE_RMS_PX: f64 = 0.5;
+/// Correspondence candidates (by 3D fit) refined on reprojection (a symmetric pattern has up to
+/// four equally good ones, a rectangle for instance).
+const REFINED_CANDIDATES: usize = 6;
+/// The hint breaks a tie only if the chosen candidate is within this rotation of it (radians).
+const HINT_MAX_ANGLE_RAD: f64 = 0.35;
+/// Most spheres for the exhaustive correspondence search (7! = 5040 assignments).
+pub const MAX_SPHERES: usize = 7;
+
+/// One sphere found in the image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SphereObservation {
+    /// Projection of the sphere centre, pixels (bias-corrected).
+    pub centre_px: Point2<f64>,
+    /// Centre of the boundary ellipse, pixels (the naive, perspective-biased estimate).
+    pub ellipse_centre_px: Point2<f64>,
+    /// Sphere centre in the camera frame from the tangent cone (depth from the apparent size).
+    pub centre_in_camera: Point3<f64>,
+    /// The boundary ellipse in pixels.
+    pub ellipse: Ellipse,
+    /// RMS of the boundary about the fitted cone, pixels.
+    pub cone_rms_px: f64,
+    /// Boundary points used / rays cast.
+    pub inliers: usize,
+    /// Blob area, pixels.
+    pub area_px: usize,
+    /// 80th percentile of the boundary 20–80 % widths, pixels.
+    pub edge_width_px: f64,
+}
+
+/// Why a coloured blob is not a clean sphere.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BlobDefect {
+    /// Too few clean boundary points (occluded, cut by the image border, or not a sphere).
+    Partial {
+        /// Blob centroid, pixels.
+        centroid_px: Point2<f64>,
+        /// Fraction of rays that gave inliers.
+        inlier_fraction: f64,
+    },
+    /// More area than one sphere: two or more spheres (or a sphere and something orange) touch.
+    Merged {
+        /// Blob centroid, pixels.
+        centroid_px: Point2<f64>,
+        /// Blob area over the fitted sphere's image area.
+        area_ratio: f64,
+    },
+    /// Boundaries too wide.
+    Blurred {
+        /// Blob centroid, pixels.
+        centroid_px: Point2<f64>,
+        /// 80th percentile boundary width, pixels.
+        edge_width_px: f64,
+    },
+}
+
+/// All coloured blobs of one image, sorted into clean spheres and defects.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SphereDetections {
+    /// Clean spheres.
+    pub spheres: Vec<SphereObservation>,
+    /// Blobs that are not clean spheres.
+    pub defects: Vec<BlobDefect>,
+}
+
+/// Finds the pattern-coloured spheres of radius `pattern.radius()` in the image.
+pub fn detect_spheres(
+    image: &RgbImage,
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+) -> SphereDetections {
+    let mask = segment::colour_mask(image, &pattern.colour);
+    let blobs = segment::connected_components(
+        &mask,
+        image.width(),
+        image.height(),
+        segment::MIN_BLOB_AREA_PX,
+    );
+    let score = edges::ScoreImage::new(image);
+    let focal = 0.5 * (camera.fx + camera.fy);
+    let mut out = SphereDetections::default();
+    for blob in &blobs {
+        match classify_blob(blob, &score, camera, focal, pattern.radius()) {
+            Ok(sphere) => out.spheres.push(sphere),
+            Err(defect) => out.defects.push(defect),
+        }
+    }
+    out
+}
+
+/// One blob: a clean sphere, or what is wrong with it (blur first, then merged, then partial).
+fn classify_blob(
+    blob: &segment::Blob,
+    score: &edges::ScoreImage,
+    camera: &CameraModel,
+    focal: f64,
+    radius: f64,
+) -> Result<SphereObservation, BlobDefect> {
+    let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
+    let scan = edges::edge_points(score, blob);
+    let mut widths = scan.widths_px;
+    widths.sort_by(f64::total_cmp);
+    let edge_width_px = widths
+        .get(widths.len() * 4 / 5)
+        .copied()
+        .unwrap_or(f64::INFINITY);
+    if widths.len() >= fit::MIN_FIT_POINTS && edge_width_px > MAX_EDGE_WIDTH_PX {
+        return Err(BlobDefect::Blurred {
+            centroid_px,
+            edge_width_px,
+        });
+    }
+    let points = scan.points;
+    let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
+    let cone = fit::fit_cone(&rays, focal);
+    let inliers = cone
+        .as_ref()
+        .map_or(0, |c| c.inliers.iter().filter(|k| **k).count());
+    let inlier_fraction = inliers as f64 / edges::RAYS_PER_BLOB as f64;
+    let partial = BlobDefect::Partial {
+        centroid_px,
+        inlier_fraction,
+    };
+    let ellipse = cone.as_ref().and_then(|c| {
+        let inlier_px: Vec<Point2<f64>> = points
+            .iter()
+            .zip(&c.inliers)
+            .filter(|(_, k)| **k)
+            .map(|(e, _)| e.px)
+            .collect();
+        fit::fit_ellipse(&inlier_px)
+    });
+    let (Some(cone), Some(ellipse)) = (cone, ellipse) else {
+        // No sphere fits at all: an elongated blob is two touching spheres, else a fragment.
+        let elongation = blob.elongation();
+        return Err(if elongation > MERGED_ELONGATION {
+            BlobDefect::Merged {
+                centroid_px,
+                area_ratio: elongation,
+            }
+        } else {
+            partial
+        });
+    };
+    let area_ratio =
+        blob.area_px as f64 / (std::f64::consts::PI * ellipse.axes[0] * ellipse.axes[1]);
+    if area_ratio > MERGED_AREA_RATIO || (area_ratio > 1.0 && blob.elongation() > MERGED_ELONGATION)
+    {
+        return Err(BlobDefect::Merged {
+            centroid_px,
+            area_ratio,
+        });
+    }
+    if inlier_fraction < MIN_INLIER_FRACTION || cone.rms_px > MAX_CONE_RMS_PX {
+        return Err(partial);
+    }
+    let centre_in_camera = cone.sphere_centre(radius);
+    let centre_px = camera.project(&centre_in_camera).ok_or(partial)?;
+    Ok(SphereObservation {
+        centre_px,
+        ellipse_centre_px: ellipse.centre,
+        centre_in_camera,
+        ellipse,
+        cone_rms_px: cone.rms_px,
+        inliers,
+        area_px: blob.area_px,
+        edge_width_px,
+    })
+}
+
+/// The pattern's pose in one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatternPose {
+    /// The pattern in the camera frame (the seed's G).
+    pub camera_from_pattern: Isometry3<f64>,
+    /// Covariance of `(δt [m], δω [rad])`, camera frame (see [`pose`]).
+    pub covariance: Matrix6<f64>,
+    /// RMS reprojection distance of the sphere centres, pixels.
+    pub rms_px: f64,
+    /// Reprojection distance per pattern sphere, pixels.
+    pub residuals_px: Vec<f64>,
+    /// Second-best over best correspondence RMS (with a floor); `f64::INFINITY` if only one fits.
+    pub ambiguity_ratio: f64,
+    /// Whether the hint pose was needed to choose the correspondence.
+    pub decided_by_hint: bool,
+    /// The observation of each pattern sphere, in pattern order.
+    pub spheres: Vec<SphereObservation>,
+}
+
+/// A pattern pose, or why there is none.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PatternResult {
+    /// The pose was estimated.
+    Found(Box<PatternPose>),
+    /// The frame gives no reliable pose.
+    Rejected(Rejection),
+}
+
+/// Detects the pattern and estimates `camera_from_pattern`; `hint` is a predicted pose used only to
+/// break correspondence ties.
+pub fn detect_pattern(
+    image: &RgbImage,
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+    hint: Option<&Isometry3<f64>>,
+) -> PatternResult {
+    let detections = detect_spheres(image, camera, pattern);
+    pattern_from_detections(camera, pattern, &detections, hint)
+}
+
+/// The frame-level verdict on the blobs, then the correspondence and pose.
+pub fn pattern_from_detections(
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+    detections: &SphereDetections,
+    hint: Option<&Isometry3<f64>>,
+) -> PatternResult {
+    let n = pattern.sphere_count();
+    let found = detections.spheres.len();
+    let blurred: Vec<f64> = detections
+        .defects
+        .iter()
+        .filter_map(|d| match d {
+            BlobDefect::Blurred { edge_width_px, .. } => Some(*edge_width_px),
+            _ => None,
+        })
+        .collect();
+    if !blurred.is_empty() && blurred.len() * 2 >= blurred.len() + found {
+        let edge_width_px = blurred.iter().copied().fold(0.0, f64::max);
+        return PatternResult::Rejected(Rejection::MotionBlur {
+            edge_width_px,
+            max_px: MAX_EDGE_WIDTH_PX,
+        });
+    }
+    if let Some(BlobDefect::Merged { area_ratio, .. }) = detections
+        .defects
+        .iter()
+        .find(|d| matches!(d, BlobDefect::Merged { .. }))
+        && found < n
+    {
+        return PatternResult::Rejected(Rejection::MergedSpheres {
+            area_ratio: *area_ratio,
+        });
+    }
+    if found > n {
+        return PatternResult::Rejected(Rejection::ExtraBlobs { found, expected: n });
+    }
+    if found < n {
+        return PatternResult::Rejected(Rejection::MissingSpheres { found, expected: n });
+    }
+    if n > MAX_SPHERES {
+        return PatternResult::Rejected(Rejection::TooManySpheres {
+            spheres: n,
+            max: MAX_SPHERES,
+        });
+    }
+    solve_correspondence(camera, pattern, &detections.spheres, hint)
+}
+
+/// All permutations of `0..n` (Heap's algorithm).
+fn permutations(n: usize) -> Vec<Vec<usize>> {
+    let mut a: Vec<usize> = (0..n).collect();
+    let mut c = vec![0usize; n];
+    let mut out = vec![a.clone()];
+    let mut i = 0;
+    while i < n {
+        if c[i] < i {
+            if i % 2 == 0 {
+                a.swap(0, i);
+            } else {
+                a.swap(c[i], i);
+            }
+            out.push(a.clone());
+            c[i] += 1;
+            i = 0;
+        } else {
+            c[i] = 0;
+            i += 1;
+        }
+    }
+    out
+}
+
+fn solve_correspondence(
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+    spheres: &[SphereObservation],
+    hint: Option<&Isometry3<f64>>,
+) -> PatternResult {
+    let model = pattern.centres();
+    // Score every assignment (perm[j] = observation of pattern sphere j) by 3D absolute orientation.
+    let mut scored: Vec<(f64, Vec<usize>, Isometry3<f64>)> = Vec::new();
+    for perm in permutations(model.len()) {
+        let observed: Vec<Point3<f64>> =
+            perm.iter().map(|&k| spheres[k].centre_in_camera).collect();
+        let Some(pose) = pose::kabsch(&model, &observed) else {
+            continue;
+        };
+        let sq: f64 = model
+            .iter()
+            .zip(&observed)
+            .map(|(m, o)| (pose * m - o).norm_squared())
+            .sum();
+        scored.push((sq, perm, pose));
+    }
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut refined: Vec<(pose::RefinedPose, Vec<usize>)> = Vec::new();
+    for (_, perm, start) in scored.into_iter().take(REFINED_CANDIDATES) {
+        let img: Vec<Point2<f64>> = perm.iter().map(|&k| spheres[k].centre_px).collect();
+        if let Some(r) = pose::refine_pose(camera, &model, &img, &start) {
+            refined.push((r, perm));
+        }
+    }
+    refined.sort_by(|a, b| a.0.rms_px.total_cmp(&b.0.rms_px));
+    let Some(best) = refined.first() else {
+        return PatternResult::Rejected(Rejection::PoseFailed);
+    };
+    let ratio = refined.get(1).map_or(f64::INFINITY, |second| {
+        second.0.rms_px / best.0.rms_px.max(RATIO_FLOOR_PX)
+    });
+    let mut chosen = 0;
+    let mut decided_by_hint = false;
+    if ratio < MIN_AMBIGUITY_RATIO {
+        // Every candidate that fits about as well as the best is a contender; the hint must be
+        // near exactly one of them.
+        let floor = best.0.rms_px.max(RATIO_FLOOR_PX) * MIN_AMBIGUITY_RATIO;
+        let mut angles: Vec<(f64, usize)> = refined
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.0.rms_px < floor)
+            .map(|(i, c)| {
+                let angle = hint.map_or(f64::INFINITY, |h| {
+                    c.0.camera_from_object.rotation.angle_to(&h.rotation)
+                });
+                (angle, i)
+            })
+            .collect();
+        angles.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (near, pick) = angles.first().copied().unwrap_or((f64::INFINITY, 0));
+        let far = angles.get(1).map_or(f64::INFINITY, |a| a.0);
+        if near <= HINT_MAX_ANGLE_RAD && far > 2.0 * near {
+            chosen = pick;
+            decided_by_hint = true;
+        } else {
+            return PatternResult::Rejected(Rejection::AmbiguousCorrespondence {
+                ratio,
+                min_ratio: MIN_AMBIGUITY_RATIO,
+            });
+        }
+    }
+    let (r, perm) = &refined[chosen];
+    if r.rms_px > MAX_POSE_RMS_PX {
+        return PatternResult::Rejected(Rejection::ResidualTooLarge {
+            rms_px: r.rms_px,
+            max_px: MAX_POSE_RMS_PX,
+        });
+    }
+    PatternResult::Found(Box::new(PatternPose {
+        camera_from_pattern: r.camera_from_object,
+        covariance: r.covariance,
+        rms_px: r.rms_px,
+        residuals_px: r.residuals_px.clone(),
+        ambiguity_ratio: ratio,
+        decided_by_hint,
+        spheres: perm.iter().map(|&k| spheres[k].clone()).collect(),
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permutations_are_all_distinct() {
+        let mut p = permutations(4);
+        assert_eq!(p.len(), 24);
+        p.sort();
+        p.dedup();
+        assert_eq!(p.len(), 24);
+    }
+
+    /// Observations of a pattern at a pose, exact (no image).
+    fn observe(
+        camera: &CameraModel,
+        pattern: &PatternSpec,
+        pose: &Isometry3<f64>,
+    ) -> SphereDetections {
+        let spheres = pattern
+            .centres()
+            .iter()
+            .rev()
+            .map(|c| {
+                let p = pose * c;
+                let px = camera.project(&p).unwrap_or(Point2::origin());
+                SphereObservation {
+                    centre_px: px,
+                    ellipse_centre_px: px,
+                    centre_in_camera: p,
+                    ellipse: Ellipse {
+                        centre: px,
+                        axes: [10.0, 10.0],
+                        angle: 0.0,
+                        rms: 0.0,
+                    },
+                    cone_rms_px: 0.0,
+                    inliers: 72,
+                    area_px: 300,
+                    edge_width_px: 2.0,
+                }
+            })
+            .collect();
+        SphereDetections {
+            spheres,
+            defects: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn symmetric_pattern_is_ambiguous_unless_the_hint_decides() {
+        let camera = CameraModel::manus_default();
+        // A rectangle: turning it by 180° about its normal maps it onto itself.
+        let pattern = PatternSpec {
+            centres_mm: vec![
+                [-40.0, -25.0, 0.0],
+                [40.0, -25.0, 0.0],
+                [40.0, 25.0, 0.0],
+                [-40.0, 25.0, 0.0],
+            ],
+            ..PatternSpec::default()
+        };
+        let truth = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.02, -0.01, 0.5),
+            nalgebra::UnitQuaternion::from_euler_angles(3.0, 0.2, 0.4),
+        );
+        let det = observe(&camera, &pattern, &truth);
+        let without = pattern_from_detections(&camera, &pattern, &det, None);
+        assert!(
+            matches!(
+                without,
+                PatternResult::Rejected(Rejection::AmbiguousCorrespondence { .. })
+            ),
+            "{without:?}"
+        );
+        let hint = truth * nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.05, 0.1);
+        let with = pattern_from_detections(&camera, &pattern, &det, Some(&hint));
+        assert!(
+            matches!(&with, PatternResult::Found(p) if p.decided_by_hint
+                && p.camera_from_pattern.rotation.angle_to(&truth.rotation) < 1e-6),
+            "{with:?}"
+        );
+    }
+
+    #[test]
+    fn asymmetric_default_pattern_needs_no_hint() {
+        let camera = CameraModel::manus_default();
+        let pattern = PatternSpec::default();
+        let truth = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.02, -0.01, 0.5),
+            nalgebra::UnitQuaternion::from_euler_angles(3.0, 0.2, 0.4),
+        );
+        let det = observe(&camera, &pattern, &truth);
+        let found = pattern_from_detections(&camera, &pattern, &det, None);
+        assert!(
+            matches!(&found, PatternResult::Found(p) if !p.decided_by_hint
+                && p.camera_from_pattern.rotation.angle_to(&truth.rotation) < 1e-6),
+            "{found:?}"
+        );
+    }
+
+    #[test]
+    fn a_displaced_centre_is_rejected_as_residual_too_large() {
+        let camera = CameraModel::manus_default();
+        let pattern = PatternSpec::default();
+        let truth = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.02, -0.01, 0.5),
+            nalgebra::UnitQuaternion::from_euler_angles(3.0, 0.2, 0.4),
+        );
+        let mut det = observe(&camera, &pattern, &truth);
+        // A reflection or a half-hidden sphere: one centre 3 px off.
+        det.spheres[1].centre_px.x += 3.0;
+        let r = pattern_from_detections(&camera, &pattern, &det, None);
+        assert!(
+            matches!(r, PatternResult::Rejected(Rejection::ResidualTooLarge { rms_px, .. }) if rms_px > MAX_POSE_RMS_PX),
+            "{r:?}"
+        );
+    }
+}
