@@ -339,15 +339,18 @@ impl Kinematics {
                 });
             }
         }
+        // Forward: the world axis and origin of every motion. Backward: its column.
+        let n = self.elems.len();
         scratch.axes.clear();
+        scratch.axes.resize(n, (Vector3::zeros(), Vector3::zeros()));
         let mut f = Frame::identity();
-        for e in &self.elems {
-            let (v, c, s) = self.elem_value(e, q);
+        for (e, slot) in self.elems.iter().zip(scratch.axes.iter_mut()) {
             let k = match e.motion {
                 Motion::Trans(k) | Motion::Rot(k) => k,
             };
-            scratch.axes.push((f.cols[k], f.origin));
+            *slot = (f.cols[k], f.origin);
             if !e.identity {
+                let (v, c, s) = self.elem_value(e, q);
                 f.apply(e.motion, v, c, s);
             }
         }
@@ -356,7 +359,7 @@ impl Kinematics {
         if let Some(jq) = jac_q.as_deref_mut() {
             jq.fill(0.0);
         }
-        for (e, (u, o)) in self.elems.iter().zip(&scratch.axes) {
+        for (e, (u, o)) in self.elems.iter().zip(scratch.axes.iter()) {
             let col = match e.motion {
                 Motion::Trans(_) => *u,
                 Motion::Rot(_) => u.cross(&(p - o)),
