@@ -16,6 +16,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 mod cmd_capture;
 mod cmd_export;
 mod cmd_sim;
+mod cmd_vision;
 
 #[derive(Parser)]
 #[command(
@@ -117,6 +118,15 @@ enum Command {
     Export(cmd_export::ExportArgs),
     /// Inverse kinematics of a model for a target position (optionally pointing down)
     Ik(cmd_export::IkArgs),
+    /// Camera tools
+    #[command(subcommand)]
+    Camera(cmd_vision::CameraCommand),
+    /// Write a printable SVG of the table board at true scale, with the robot base marked
+    Board(cmd_vision::BoardArgs),
+    /// Write an OpenSCAD model of the sphere pattern to print
+    Pattern(cmd_vision::PatternArgs),
+    /// Find the board and the sphere pattern in frames: tool pose per frame, or the reason for rejecting it
+    Detect(cmd_vision::DetectArgs),
     /// Plan informative, safe, visible poses (greedy D-optimal on the identification Jacobian)
     Plan(cmd_capture::PlanArgs),
     /// Move through a plan, measure, and append each result durably to a session (--resume continues)
@@ -246,6 +256,10 @@ fn main() -> Result<()> {
         Command::Predict { model, joints, out } => predict(&model, &joints, &out),
         Command::Export(a) => cmd_export::export(&a),
         Command::Plan(a) => cmd_capture::plan(&a),
+        Command::Camera(c) => cmd_vision::camera(&c),
+        Command::Board(a) => cmd_vision::board(&a),
+        Command::Pattern(a) => cmd_vision::pattern(&a),
+        Command::Detect(a) => cmd_vision::detect(&a),
         Command::Capture(a) => cmd_capture::capture(&a),
         Command::Report(a) => cmd_capture::report(&a),
         Command::Ik(a) => cmd_export::ik(&a),
