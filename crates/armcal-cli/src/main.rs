@@ -57,6 +57,9 @@ enum Command {
         /// Random seed
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Rendered camera frames per arm that also go through the whole vision chain (0: skip)
+        #[arg(long, default_value_t = 60)]
+        frames: usize,
         /// Folder for the reports, grasp.json and report.html
         #[arg(long, default_value = "armcal-demo")]
         out: PathBuf,
@@ -150,7 +153,13 @@ enum Command {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Demo { arms, n, seed, out } => demo(arms, n, seed, &out),
+        Command::Demo {
+            arms,
+            n,
+            seed,
+            frames,
+            out,
+        } => demo(arms, n, seed, frames, &out),
         Command::Simulate(args) => cmd_sim::simulate(&args),
         Command::Calibrate {
             model,
@@ -363,7 +372,7 @@ fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-fn demo(arms: usize, n: usize, seed: u64, out: &Path) -> Result<()> {
+fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<()> {
     let nominal = armcal_kinematics::builtin("manus")?;
     let cfg = SimConfig {
         n_train: n,
@@ -376,7 +385,8 @@ fn demo(arms: usize, n: usize, seed: u64, out: &Path) -> Result<()> {
         "armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})"
     );
     let t0 = Instant::now();
-    let result = armcal_pipeline::demo::run_demo(&nominal, &cfg, arms, |msg| println!("  {msg}"))?;
+    let result =
+        armcal_pipeline::demo::run_demo(&nominal, &cfg, arms, frames, |msg| println!("  {msg}"))?;
     println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
     print!("{}", table1(&armcal_pipeline::demo::demo_rows(&result)));
     println!(

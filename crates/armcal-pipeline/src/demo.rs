@@ -23,11 +23,14 @@ pub struct DemoArm {
     pub residuals: Vec<crate::report::Residuals>,
 }
 
-/// Runs the calibration demo; `progress` is told each finished step.
+/// Runs the demo for `n_arms` simulated arms: simulated datasets calibrated with `paper` and `lm`,
+/// `frames` rendered camera frames through the whole vision chain and calibrated (0 skips it), and the
+/// grasping experiment; `progress` is told each finished step.
 pub fn run_demo(
     nominal: &Model,
     cfg: &SimConfig,
     n_arms: usize,
+    frames: usize,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<DemoArm>, PipelineError> {
     let mut arms = Vec::with_capacity(n_arms);
@@ -54,6 +57,56 @@ pub fn run_demo(
             ));
             reports.push(rep);
         }
+        let mut rendered_test = None;
+        if frames > 0 {
+            let bench = crate::capture::rendered::RenderedBench::default_bench()?;
+            let truth = bench.true_model_with_pattern_tool(&robot.truth);
+            let cap = crate::capture::rendered::capture_rendered(
+                &bench,
+                nominal,
+                &truth,
+                frames,
+                cfg.noise.joint_deadband_rad,
+                cfg.seed.wrapping_add(i as u64),
+            )?;
+            progress(&format!(
+                "arm {} rendered: {} frames, {} measured, rejected {:?}",
+                i + 1,
+                cap.frames,
+                cap.data.len(),
+                cap.rejections
+            ));
+            let kt = Kinematics::new(&truth)?;
+            let test_truth = armcal_kinematics::Dataset {
+                measurements: robot
+                    .test
+                    .measurements
+                    .iter()
+                    .map(|m| {
+                        Ok(armcal_kinematics::Measurement::position(
+                            m.q.clone(),
+                            kt.tool_position(&m.q)?,
+                        ))
+                    })
+                    .collect::<Result<_, PipelineError>>()?,
+            };
+            let mut rep = run(
+                nominal,
+                &cap.data,
+                Some(&test_truth),
+                &CalibOptions::default(),
+            )?;
+            rep.vs_truth = rep.test.map(|t| t.after);
+            rep.model = format!("{} (rendered frames)", nominal.name);
+            progress(&format!(
+                "arm {} rendered lm: vs truth {:.2} mm (uncalibrated {:.2} mm)",
+                i + 1,
+                rep.test.map(|t| t.after.mean_mm).unwrap_or(f64::NAN),
+                rep.test.map(|t| t.before.mean_mm).unwrap_or(f64::NAN)
+            ));
+            reports.push(rep);
+            rendered_test = Some(test_truth);
+        }
         let lm_model = reports
             .last()
             .map(|r| r.calibration.model.clone())
@@ -73,12 +126,20 @@ pub fn run_demo(
             grasp.calibrated_successes,
             grasp.attempts
         ));
-        let residuals = reports
-            .iter()
-            .map(|r| {
-                crate::report::residuals_of(nominal, &r.calibration.model, &robot.test, "test")
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let mut residuals = Vec::with_capacity(reports.len());
+        for (k, r) in reports.iter().enumerate() {
+            let test = if k < 2 {
+                &robot.test
+            } else {
+                rendered_test.as_ref().unwrap_or(&robot.test)
+            };
+            residuals.push(crate::report::residuals_of(
+                nominal,
+                &r.calibration.model,
+                test,
+                "test",
+            )?);
+        }
         arms.push(DemoArm {
             arm: i + 1,
             reports,
@@ -94,7 +155,11 @@ pub fn demo_rows(arms: &[DemoArm]) -> Vec<Table1Row> {
     let mut rows = Vec::new();
     for a in arms {
         for r in &a.reports {
-            let m = method_name(r.calibration.solver.method);
+            let m = if r.model.contains("rendered") {
+                "lm, rendered"
+            } else {
+                method_name(r.calibration.solver.method)
+            };
             rows.push(Table1Row {
                 label: format!("{} ({m})", a.arm),
                 train_before: r.train.before,

@@ -11,6 +11,9 @@ pub enum PipelineError {
     /// From the calibration.
     #[error(transparent)]
     Calib(#[from] armcal_calib::CalibError),
+    /// From the vision crate (camera, board, pattern, renderer).
+    #[error(transparent)]
+    Vision(#[from] armcal_vision::VisionError),
     /// From the simulator.
     #[error(transparent)]
     Sim(#[from] armcal_sim::SimError),

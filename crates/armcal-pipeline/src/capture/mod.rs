@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::PipelineError;
 
+pub mod rendered;
 pub mod sim;
 
 use crate::session::{Record, Session, Status, covariance_to_array};

@@ -1,0 +1,314 @@
+//! The simulated camera that renders frames: for each joint state the true arm carries the sphere
+//! pattern, the renderer draws the table board, the pattern and the arm body as the webcam would see
+//! them (noise, defocus, lens distortion), and the vision stage measures the tool from that image
+//! alone (`M = W⁻¹·G`). Frames the vision rejects are rejected with its reason.
+
+use armcal_kinematics::{Kinematics, Model, Tool};
+use armcal_sim::render::{self, BoardTexture, Capsule, RenderSettings, Scene};
+use armcal_vision::CameraModel;
+use armcal_vision::board::BoardSpec;
+use armcal_vision::measure::{FrameResult, process_frame};
+use armcal_vision::pattern::PatternSpec;
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+use super::MeasureOutcome;
+use crate::error::PipelineError;
+
+/// Radius of the simulated arm links (a 3D-printed hobby arm), metres.
+const LINK_RADIUS_M: f64 = 0.012;
+/// Sphere images must stay this many sphere radii inside the image and apart from each other.
+const VISIBILITY_MARGIN_RADII: f64 = 3.0;
+/// Sphere centres must be at least this high above the table, metres.
+const MIN_SPHERE_HEIGHT_M: f64 = 0.03;
+/// Sight lines must clear a link by this many sphere radii (the nominal model is a few mm off).
+const OCCLUSION_MARGIN: f64 = 2.0;
+/// Samples per segment in the distance between two segments.
+const SEGMENT_SAMPLES: usize = 32;
+/// Range of pattern distances the detector is specified for, metres.
+const PATTERN_RANGE_M: (f64, f64) = (0.3, 0.9);
+
+/// The bench: camera, its pose, the table board and the pattern.
+#[derive(Debug, Clone)]
+pub struct RenderedBench {
+    /// Intrinsics (the Manus webcam with some distortion).
+    pub camera: CameraModel,
+    /// Camera pose in the world (= robot base) frame.
+    pub world_from_camera: Isometry3<f64>,
+    /// The table board; its `base_from_board` puts it on the table.
+    pub board: BoardSpec,
+    /// The sphere pattern on the flange.
+    pub pattern: PatternSpec,
+    /// Noise, blur and supersampling of the renderer.
+    pub settings: RenderSettings,
+}
+
+fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let x = z.cross(&Vector3::z()).normalize();
+    let y = z.cross(&x);
+    let rot = Rotation3::from_basis_unchecked(&[x, y, z]);
+    Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
+}
+
+impl RenderedBench {
+    /// A webcam 0.6 m from the arm looking down at the workspace, a ChArUco board beside the base.
+    pub fn default_bench() -> Result<Self, PipelineError> {
+        let mut camera = CameraModel::manus_default();
+        camera.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
+        let board = BoardSpec::from_toml_str(
+            "squares_x = 8\nsquares_y = 6\nsquare_length_m = 0.03\nmarker_length_m = 0.022\ndictionary = \"DICT_4X4_50\"\n[base_from_board]\nxyz_mm = [60.0, -120.0, 0.0]\nrpy_deg = [180.0, 0.0, 0.0]\n",
+            std::path::Path::new("default bench board"),
+        )
+        .map_err(PipelineError::from)?;
+        Ok(RenderedBench {
+            camera,
+            world_from_camera: look_at(
+                Point3::new(0.15, -0.55, 0.45),
+                Point3::new(0.15, -0.05, 0.08),
+            ),
+            board,
+            pattern: PatternSpec::default(),
+            settings: RenderSettings {
+                noise_sigma: 2.0,
+                defocus_sigma_px: 0.5,
+                ..RenderSettings::default()
+            },
+        })
+    }
+
+    /// The flange pose of a model at `q` (the frame after the last row).
+    fn world_from_flange(
+        &self,
+        k: &Kinematics,
+        q: &[f64],
+    ) -> Result<Isometry3<f64>, PipelineError> {
+        let frames = k.frames(q)?;
+        let n = k.model().rows.len();
+        frames
+            .get(n)
+            .copied()
+            .ok_or_else(|| PipelineError::InvalidInput {
+                reason: "model has no flange frame".into(),
+            })
+    }
+
+    /// Whether the nominal model predicts the pattern well visible at `q` (all spheres in the image with a
+    /// margin, apart from each other, above the table, at a usable distance).
+    pub fn predicted_visible(
+        &self,
+        nominal: &Kinematics,
+        q: &[f64],
+    ) -> Result<bool, PipelineError> {
+        let wfp = self.world_from_flange(nominal, q)? * self.pattern.flange_from_pattern();
+        let cfw = self.world_from_camera.inverse();
+        let r = self.pattern.radius();
+        let mut px = Vec::new();
+        for c in self.pattern.centres() {
+            let w = wfp * c;
+            let in_cam = cfw * w;
+            if w.z < MIN_SPHERE_HEIGHT_M
+                || in_cam.z < PATTERN_RANGE_M.0
+                || in_cam.z > PATTERN_RANGE_M.1
+            {
+                return Ok(false);
+            }
+            let Some(p) = self.camera.project(&in_cam) else {
+                return Ok(false);
+            };
+            let r_px = self.camera.fx * r / in_cam.z;
+            if !self.camera.contains(&p, VISIBILITY_MARGIN_RADII * r_px) {
+                return Ok(false);
+            }
+            if px.iter().any(|(o, ro): &(nalgebra::Point2<f64>, f64)| {
+                (p - o).norm() < VISIBILITY_MARGIN_RADII * r_px.max(*ro)
+            }) {
+                return Ok(false);
+            }
+            px.push((p, r_px));
+        }
+        // Not hidden by the arm: the sight line to each sphere keeps clear of every link.
+        let eye = Point3::from(self.world_from_camera.translation.vector);
+        let links = self.links(nominal, q)?;
+        for c in self.pattern.centres() {
+            let s = wfp * c;
+            // Only what lies in front of the sphere can hide it: stop the sight line short of it.
+            let front = s + (eye - s).normalize() * (r * (1.0 + OCCLUSION_MARGIN) + LINK_RADIUS_M);
+            for (a, b) in &links {
+                if segment_distance(&eye, &front, a, b) < LINK_RADIUS_M + r * OCCLUSION_MARGIN {
+                    return Ok(false);
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    /// The arm's link segments (joint origins in the world) of a model at `q`.
+    fn links(
+        &self,
+        k: &Kinematics,
+        q: &[f64],
+    ) -> Result<Vec<(Point3<f64>, Point3<f64>)>, PipelineError> {
+        let frames = k.frames(q)?;
+        let n = k.model().rows.len().min(frames.len().saturating_sub(1));
+        Ok(frames[..=n]
+            .windows(2)
+            .map(|w| {
+                (
+                    Point3::from(w[0].translation.vector),
+                    Point3::from(w[1].translation.vector),
+                )
+            })
+            .filter(|(a, b)| (b - a).norm() > 1e-6)
+            .collect())
+    }
+
+    /// The true model the bench measures: the pattern's tool point on the true flange.
+    pub fn true_model_with_pattern_tool(&self, truth: &Model) -> Model {
+        let mut t = truth.clone();
+        let p = self.pattern.tool_point_in_flange();
+        t.tool = Tool::Point([p.x, p.y, p.z]);
+        t
+    }
+
+    /// Renders the frame of the true arm at `q` and measures the tool from it.
+    pub fn measure(
+        &self,
+        truth: &Kinematics,
+        q: &[f64],
+        seed: u64,
+    ) -> Result<MeasureOutcome, PipelineError> {
+        let wff = self.world_from_flange(truth, q)?;
+        let mut scene = Scene::new(
+            &self.pattern,
+            wff * self.pattern.flange_from_pattern(),
+            self.board.base_from_board,
+            BoardTexture::Charuco(self.board.clone()),
+        );
+        for (a, b) in self.links(truth, q)? {
+            scene.capsules.push(Capsule {
+                a,
+                b,
+                radius: LINK_RADIUS_M,
+                albedo: render::scene::ARM_GREY,
+            });
+        }
+        let frame = render::render(
+            &self.camera,
+            &self.world_from_camera.inverse(),
+            &scene,
+            &self.settings,
+            seed,
+        )?;
+        Ok(
+            match process_frame(&frame.image, &self.camera, &self.board, &self.pattern, None)? {
+                FrameResult::Accepted(m) => MeasureOutcome::Accepted {
+                    position_m: m.tool.tool_in_base,
+                    covariance: Some(m.tool.tool_covariance),
+                    quality: Some(m.pattern.rms_px),
+                },
+                FrameResult::Rejected(r) => MeasureOutcome::Rejected {
+                    reason: format!("{r:?}"),
+                },
+            },
+        )
+    }
+}
+
+/// What a rendered capture gathered.
+#[derive(Debug, Clone)]
+pub struct RenderedCapture {
+    /// Accepted measurements (commanded joints, measured tool position with covariance).
+    pub data: armcal_kinematics::Dataset,
+    /// Frames rendered.
+    pub frames: usize,
+    /// Rejections by reason (the reason's variant name) and count.
+    pub rejections: Vec<(String, usize)>,
+}
+
+/// Random joint states within the limits whose pattern the nominal model predicts visible; the true arm
+/// (with its servo dead band) goes there, each frame is rendered and measured.
+pub fn capture_rendered(
+    bench: &RenderedBench,
+    nominal: &Model,
+    truth: &Model,
+    n_poses: usize,
+    deadband_rad: f64,
+    seed: u64,
+) -> Result<RenderedCapture, PipelineError> {
+    use rand::{Rng, SeedableRng};
+    let kn = Kinematics::new(nominal)?;
+    let kt = Kinematics::new(truth)?;
+    let limits = nominal.joint_limits();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut data = armcal_kinematics::Dataset::default();
+    let mut rejections: Vec<(String, usize)> = Vec::new();
+    let (mut frames, mut tries) = (0, 0);
+    while frames < n_poses && tries < 1000 * n_poses.max(1) {
+        tries += 1;
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| {
+                if hi > lo {
+                    rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
+            })
+            .collect();
+        if !bench.predicted_visible(&kn, &q)? {
+            continue;
+        }
+        let reached: Vec<f64> = q
+            .iter()
+            .map(|v| v + rng.random_range(-deadband_rad..=deadband_rad))
+            .collect();
+        frames += 1;
+        match bench.measure(
+            &kt,
+            &reached,
+            seed.wrapping_mul(1000).wrapping_add(frames as u64),
+        )? {
+            MeasureOutcome::Accepted {
+                position_m,
+                covariance,
+                ..
+            } => {
+                let mut m = armcal_kinematics::Measurement::position(q, position_m);
+                m.covariance = covariance;
+                data.measurements.push(m);
+            }
+            MeasureOutcome::Rejected { reason } => {
+                let key = reason
+                    .split([' ', '{', '('])
+                    .next()
+                    .unwrap_or("?")
+                    .to_string();
+                match rejections.iter_mut().find(|(k, _)| *k == key) {
+                    Some((_, n)) => *n += 1,
+                    None => rejections.push((key, 1)),
+                }
+            }
+        }
+    }
+    Ok(RenderedCapture {
+        data,
+        frames,
+        rejections,
+    })
+}
+
+/// Distance between segments `p0–p1` and `q0–q1` (sampled along the first, exact to the second).
+fn segment_distance(p0: &Point3<f64>, p1: &Point3<f64>, q0: &Point3<f64>, q1: &Point3<f64>) -> f64 {
+    let d = q1 - q0;
+    let len2 = d.norm_squared().max(f64::MIN_POSITIVE);
+    (0..=SEGMENT_SAMPLES)
+        .map(|i| {
+            let p = p0 + (p1 - p0) * (i as f64 / SEGMENT_SAMPLES as f64);
+            let t = ((p - q0).dot(&d) / len2).clamp(0.0, 1.0);
+            (p - (q0 + d * t)).norm()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
