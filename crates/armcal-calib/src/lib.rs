@@ -4,7 +4,7 @@
 //! parameters (DH numbers, Hayati β, joint zeros and gains, base and tool) that make the model predict the
 //! measurements, and say how good the result is.
 //!
-//! - [`calibrate`] with [`Method::Lm`] (default): Hayati β on nearly parallel axes, automatic
+//! - [`calibrate()`] with [`Method::Lm`] (default): Hayati β on nearly parallel axes, automatic
 //!   identifiability ([`identify`]), robust Levenberg–Marquardt ([`lm`]) with Huber or Cauchy loss,
 //!   optional Gaussian priors, per-measurement weights and 3×3 covariances, parameter covariance,
 //!   correlations and the predicted position uncertainty over the workspace.

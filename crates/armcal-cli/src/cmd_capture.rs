@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use armcal_kinematics::load_model;
+use armcal_pipeline::capture::rendered::RenderedBench;
 use armcal_pipeline::capture::{
     CaptureConfig, CaptureEnd, SimCameraConfig, SimSetupConfig, run_capture, sim_setup,
 };
@@ -32,6 +33,12 @@ pub struct PlanArgs {
     /// Seed
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Skip the rendered bench's visibility check (all spheres in the image, none hidden by the arm)
+    #[arg(long)]
+    no_render_check: bool,
+    /// Take exactly --max-poses poses (no early stop when the predicted uncertainty stops improving)
+    #[arg(long)]
+    no_early_stop: bool,
     /// Output folder (plan.csv, plan.json)
     #[arg(long)]
     out: PathBuf,
@@ -44,7 +51,18 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
     cfg.max_poses = a.max_poses;
     cfg.n_candidates = a.candidates;
     cfg.seed = a.seed;
-    let p = plan_poses(&nominal, &cfg)?;
+    if a.no_early_stop {
+        cfg.min_relative_gain = 0.0;
+        cfg.min_poses = a.max_poses;
+    }
+    let p = if a.no_render_check {
+        plan_poses(&nominal, &cfg)?
+    } else {
+        let bench = RenderedBench::default_bench()?;
+        let kn = armcal_kinematics::Kinematics::new(&nominal)?;
+        let visible = |q: &[f64]| bench.predicted_visible(&kn, q).unwrap_or(false);
+        armcal_pipeline::plan::plan_poses_with(&nominal, &cfg, &visible)?
+    };
     let (csv, json) = write_plan(&a.out, &p)?;
     let s = &p.summary;
     println!(
@@ -88,6 +106,9 @@ pub struct CaptureArgs {
     /// Seed of the simulated true robot
     #[arg(long, default_value_t = 0)]
     robot_seed: u64,
+    /// Measure with the camera noise model instead of rendering and detecting each frame (fast)
+    #[arg(long)]
+    no_render: bool,
 }
 
 /// Runs `armcal capture`.
@@ -128,8 +149,20 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         start: start.clone(),
     };
     let mut setup = sim_setup(&nominal, &cfg)?;
+    let mut truth = setup.truth.clone();
+    if !a.no_render {
+        // The simulated webcam: each frame rendered (board, pattern, arm body) and measured by the vision stage.
+        let bench = RenderedBench::default_bench()?;
+        truth = bench.true_model_with_pattern_tool(&setup.truth);
+        let kt = armcal_kinematics::Kinematics::new(&truth)?;
+        let mut frame = a.robot_seed.wrapping_mul(1_000_003);
+        setup.measure = Box::new(move |q: &[f64]| {
+            frame = frame.wrapping_add(1);
+            bench.measure(&kt, q, frame)
+        });
+    }
     // The simulated rig's true kinematics, so that results can be checked against the truth.
-    armcal_kinematics::save_model(&setup.truth, &a.session.join("truth.toml"))?;
+    armcal_kinematics::save_model(&truth, &a.session.join("truth.toml"))?;
     let stop = setup.stop.clone();
     ctrlc::set_handler(move || stop.request_stop()).context("installing the Ctrl-C handler")?;
     let total = session.plan().len() as u64;

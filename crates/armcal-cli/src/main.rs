@@ -1,5 +1,8 @@
 //! The `armcal` command: one subcommand per stage, plus `demo`.
 
+// Doc comments here are the CLI help text (clap), written for a terminal: `<dir>` and `[,gain]` are not HTML or links.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 

@@ -61,11 +61,20 @@ pub fn run_demo(
         if frames > 0 {
             let bench = crate::capture::rendered::RenderedBench::default_bench()?;
             let truth = bench.true_model_with_pattern_tool(&robot.truth);
-            let cap = crate::capture::rendered::capture_rendered(
+            // Plan: informative poses among those the bench predicts fully visible and unhidden.
+            let kn = Kinematics::new(nominal)?;
+            let mut pcfg = crate::plan::PlanConfig::from_sim(&cfg.noise, &cfg.workspace);
+            pcfg.max_poses = frames;
+            pcfg.min_poses = frames;
+            pcfg.min_relative_gain = 0.0;
+            pcfg.seed = cfg.seed.wrapping_add(i as u64);
+            let visible = |q: &[f64]| bench.predicted_visible(&kn, q).unwrap_or(false);
+            let plan = crate::plan::plan_poses_with(nominal, &pcfg, &visible)?;
+            let kt = Kinematics::new(&truth)?;
+            let cap = crate::capture::rendered::capture_rendered_poses(
                 &bench,
-                nominal,
-                &truth,
-                frames,
+                &kt,
+                &plan.poses,
                 cfg.noise.joint_deadband_rad,
                 cfg.seed.wrapping_add(i as u64),
             )?;
@@ -76,7 +85,6 @@ pub fn run_demo(
                 cap.data.len(),
                 cap.rejections
             ));
-            let kt = Kinematics::new(&truth)?;
             let test_truth = armcal_kinematics::Dataset {
                 measurements: robot
                     .test

@@ -3,9 +3,11 @@
 //! The stages of armcal, each a function on the previous stage's saved value:
 //!
 //! ```text
-//! simulate ─► calibrate ─► evaluate ─► report
+//! plan::plan_poses ─► capture::run_capture (session.jsonl, each frame measured by the vision stage:
+//!   capture::rendered for rendered frames, capture::sim for the noise-model stand-in) ─► session.dataset()
+//!   ─► calibrate::run ─► (evaluate inside: report.json) ─► grasp::grasp_trials ─► report::write_report
 //! ```
-//! (`plan → capture → detect → measure` join as the hardware and vision stages land.)
+//! `simulate` makes datasets directly from the noise model; `demo` runs the chain on simulated arms.
 //!
 //! ## Conventions
 //! - f64, SI units and radians inside; files carry units in their key names; transforms `a_from_b`.

@@ -21,7 +21,9 @@ const VISIBILITY_MARGIN_RADII: f64 = 3.0;
 /// Sphere centres must be at least this high above the table, metres.
 const MIN_SPHERE_HEIGHT_M: f64 = 0.03;
 /// Sight lines must clear a link by this many sphere radii (the nominal model is a few mm off).
-const OCCLUSION_MARGIN: f64 = 2.0;
+const OCCLUSION_MARGIN: f64 = 1.0;
+/// How far behind a sphere the sight line is kept clear, metres.
+const SIGHT_BEYOND_M: f64 = 0.5;
 /// Samples per segment in the distance between two segments.
 const SEGMENT_SAMPLES: usize = 32;
 /// Range of pattern distances the detector is specified for, metres.
@@ -134,10 +136,13 @@ impl RenderedBench {
         let links = self.links(nominal, q)?;
         for c in self.pattern.centres() {
             let s = wfp * c;
-            // Only what lies in front of the sphere can hide it: stop the sight line short of it.
-            let front = s + (eye - s).normalize() * (r * (1.0 + OCCLUSION_MARGIN) + LINK_RADIUS_M);
+            // A link in front hides the sphere; one just behind it touches its outline in the image, and the
+            // detector no longer sees a clean sphere either: keep the whole sight line clear, and beyond.
+            let beyond = s + (s - eye).normalize() * SIGHT_BEYOND_M;
             for (a, b) in &links {
-                if segment_distance(&eye, &front, a, b) < LINK_RADIUS_M + r * OCCLUSION_MARGIN {
+                if segment_distance(&eye, &beyond, a, b)
+                    < LINK_RADIUS_M + r * (1.0 + OCCLUSION_MARGIN)
+                {
                     return Ok(false);
                 }
             }
@@ -243,10 +248,9 @@ pub fn capture_rendered(
     let kt = Kinematics::new(truth)?;
     let limits = nominal.joint_limits();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut data = armcal_kinematics::Dataset::default();
-    let mut rejections: Vec<(String, usize)> = Vec::new();
-    let (mut frames, mut tries) = (0, 0);
-    while frames < n_poses && tries < 1000 * n_poses.max(1) {
+    let mut poses = Vec::with_capacity(n_poses);
+    let mut tries = 0;
+    while poses.len() < n_poses && tries < 1000 * n_poses.max(1) {
         tries += 1;
         let q: Vec<f64> = limits
             .iter()
@@ -258,25 +262,40 @@ pub fn capture_rendered(
                 }
             })
             .collect();
-        if !bench.predicted_visible(&kn, &q)? {
-            continue;
+        if bench.predicted_visible(&kn, &q)? {
+            poses.push(q);
         }
+    }
+    capture_rendered_poses(bench, &kt, &poses, deadband_rad, seed)
+}
+
+/// The true arm (with its servo dead band) goes to each of `poses`; each frame is rendered and measured.
+pub fn capture_rendered_poses(
+    bench: &RenderedBench,
+    truth: &Kinematics,
+    poses: &[Vec<f64>],
+    deadband_rad: f64,
+    seed: u64,
+) -> Result<RenderedCapture, PipelineError> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5a5a);
+    let mut data = armcal_kinematics::Dataset::default();
+    let mut rejections: Vec<(String, usize)> = Vec::new();
+    let mut frames = 0;
+    for q in poses {
         let reached: Vec<f64> = q
             .iter()
             .map(|v| v + rng.random_range(-deadband_rad..=deadband_rad))
             .collect();
         frames += 1;
-        match bench.measure(
-            &kt,
-            &reached,
-            seed.wrapping_mul(1000).wrapping_add(frames as u64),
-        )? {
+        let frame_seed = seed.wrapping_mul(1000).wrapping_add(frames as u64);
+        match bench.measure(truth, &reached, frame_seed)? {
             MeasureOutcome::Accepted {
                 position_m,
                 covariance,
                 ..
             } => {
-                let mut m = armcal_kinematics::Measurement::position(q, position_m);
+                let mut m = armcal_kinematics::Measurement::position(q.clone(), position_m);
                 m.covariance = covariance;
                 data.measurements.push(m);
             }

@@ -279,6 +279,18 @@ fn acceptable(k: &Kinematics, q: &[f64], cfg: &PlanConfig) -> Result<bool, Pipel
 
 /// Seeded random joint states that pass the candidate checks.
 pub fn candidates(k: &Kinematics, cfg: &PlanConfig) -> Result<Vec<Vec<f64>>, PipelineError> {
+    candidates_with(k, cfg, &|_| true)
+}
+
+/// A further test a candidate must pass (e.g. a renderer's prediction that no sphere is hidden).
+pub type PoseFilter<'a> = &'a dyn Fn(&[f64]) -> bool;
+
+/// [`candidates`] that also pass `filter`.
+pub fn candidates_with(
+    k: &Kinematics,
+    cfg: &PlanConfig,
+    filter: PoseFilter,
+) -> Result<Vec<Vec<f64>>, PipelineError> {
     let limits = k.model().joint_limits();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut out = Vec::with_capacity(cfg.n_candidates);
@@ -287,6 +299,10 @@ pub fn candidates(k: &Kinematics, cfg: &PlanConfig) -> Result<Vec<Vec<f64>>, Pip
     while out.len() < cfg.n_candidates {
         attempts += 1;
         if attempts > max_attempts {
+            // Fewer candidates than asked for still make a plan if there are more than the poses wanted.
+            if out.len() >= 2 * cfg.max_poses.max(1) {
+                return Ok(out);
+            }
             return Err(PipelineError::InvalidInput {
                 reason: format!(
                     "only {} of {} candidate poses are clear of the table and in the camera's view",
@@ -306,7 +322,7 @@ pub fn candidates(k: &Kinematics, cfg: &PlanConfig) -> Result<Vec<Vec<f64>>, Pip
                 }
             })
             .collect();
-        if acceptable(k, &q, cfg)? {
+        if acceptable(k, &q, cfg)? && filter(&q) {
             out.push(q);
         }
     }
@@ -357,7 +373,7 @@ struct Design {
     kept: Vec<usize>,
 }
 
-fn design(nominal: &Model, cfg: &PlanConfig) -> Result<Design, PipelineError> {
+fn design(nominal: &Model, cfg: &PlanConfig, filter: PoseFilter) -> Result<Design, PipelineError> {
     if cfg.n_candidates == 0 {
         return Err(PipelineError::InvalidInput {
             reason: "need at least one candidate".into(),
@@ -368,7 +384,7 @@ fn design(nominal: &Model, cfg: &PlanConfig) -> Result<Design, PipelineError> {
         model.add_hayati_beta_where_parallel(HAYATI_MAX_ANGLE_DEG.to_radians());
     }
     let k = Kinematics::new(&model)?;
-    let states = candidates(&k, cfg)?;
+    let states = candidates_with(&k, cfg, filter)?;
     let free = default_free(&k, cfg.free_gains, false);
     let (white_all, _) = candidate_jacobians(&k, &states, &free, cfg)?;
     let mut jtj = DMatrix::zeros(free.len(), free.len());
@@ -396,7 +412,7 @@ pub fn predicted_mean_position_std_mm(
     cfg: &PlanConfig,
     poses: &[Vec<f64>],
 ) -> Result<f64, PipelineError> {
-    let d = design(nominal, cfg)?;
+    let d = design(nominal, cfg, &|_| true)?;
     let (white, _) = candidate_jacobians(&d.k, poses, &d.kept, cfg)?;
     let (_, probe) = candidate_jacobians(&d.k, &d.states, &d.kept, cfg)?;
     let f = d.kept.len();
@@ -412,6 +428,15 @@ pub fn predicted_mean_position_std_mm(
 
 /// Plans the poses for `nominal` (see the module docs).
 pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineError> {
+    plan_poses_with(nominal, cfg, &|_| true)
+}
+
+/// [`plan_poses`] choosing only among candidates that also pass `filter`.
+pub fn plan_poses_with(
+    nominal: &Model,
+    cfg: &PlanConfig,
+    filter: PoseFilter,
+) -> Result<Plan, PipelineError> {
     if cfg.max_poses == 0 {
         return Err(PipelineError::InvalidInput {
             reason: "need at least one pose".into(),
@@ -422,7 +447,7 @@ pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineErr
         states,
         free,
         kept,
-    } = design(nominal, cfg)?;
+    } = design(nominal, cfg, filter)?;
     let names =
         |idx: &[usize]| -> Vec<String> { idx.iter().map(|&i| k.param_ids()[i].name()).collect() };
     let not_identifiable: Vec<usize> = free.iter().copied().filter(|i| !kept.contains(i)).collect();
