@@ -1,0 +1,158 @@
+//! The command-line contract: simulate → calibrate → predict → export → report, and clear errors.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
+use std::path::Path;
+use std::process::Command;
+
+fn armcal(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_armcal"))
+        .args(args)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = armcal(args);
+    assert!(
+        out.status.success(),
+        "armcal {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn simulate_calibrate_predict_export_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    ok(&[
+        "simulate",
+        "--robots",
+        "1",
+        "--n",
+        "200",
+        "--out",
+        &d("sim"),
+    ]);
+    let text = ok(&[
+        "calibrate",
+        "--model",
+        "manus",
+        "--train",
+        &d("sim/robot1/train.csv"),
+        "--test",
+        &d("sim/robot1/test.csv"),
+        "--truth-model",
+        &d("sim/robot1/truth.toml"),
+        "--out",
+        &d("cal"),
+    ]);
+    assert!(text.contains("Table 1"), "{text}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d("cal/report.json")).unwrap()).unwrap();
+    for set in ["train", "test"] {
+        for when in ["before", "after"] {
+            for key in ["mean_mm", "std_mm", "median_mm", "p95_mm", "max_mm", "n"] {
+                assert!(
+                    report[set][when][key].is_number(),
+                    "report.json lacks {set}.{when}.{key}"
+                );
+            }
+        }
+    }
+    let after = report["test"]["after"]["mean_mm"].as_f64().unwrap();
+    let floor = report["noise_floor"]["mean_mm"].as_f64().unwrap();
+    assert!(after < floor * 1.1, "{after} vs floor {floor}");
+    assert!(report["parameters"].as_array().unwrap().len() > 20);
+    ok(&[
+        "predict",
+        "--model",
+        &d("cal/model.toml"),
+        "--joints",
+        &d("sim/robot1/test.csv"),
+        "--out",
+        &d("pred.csv"),
+    ]);
+    let pred = std::fs::read_to_string(d("pred.csv")).unwrap();
+    assert_eq!(pred.lines().count(), 201);
+    assert!(pred.starts_with("q1,q2,q3,q4,q5,x,y,z"));
+    ok(&[
+        "export",
+        "--model",
+        &d("cal/model.toml"),
+        "--format",
+        "urdf",
+        "--out",
+        &d("arm.urdf"),
+    ]);
+    // The exported URDF loads as a model and predicts the same tool positions.
+    ok(&[
+        "predict",
+        "--model",
+        &d("arm.urdf"),
+        "--joints",
+        &d("sim/robot1/test.csv"),
+        "--out",
+        &d("pred_urdf.csv"),
+    ]);
+    let a: Vec<f64> = pred
+        .lines()
+        .skip(1)
+        .flat_map(|l| {
+            l.split(',')
+                .skip(5)
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let b_text = std::fs::read_to_string(d("pred_urdf.csv")).unwrap();
+    let b: Vec<f64> = b_text
+        .lines()
+        .skip(1)
+        .flat_map(|l| {
+            l.split(',')
+                .skip(5)
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert_eq!(a.len(), b.len());
+    assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9));
+    let html = ok(&["report", &d("cal")]);
+    assert!(html.contains("report.html") && Path::new(&d("cal/report.html")).exists());
+}
+
+#[test]
+fn bad_input_names_file_line_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(
+        &bad,
+        "q1,q2,q3,q4,q5,x,y,z\n0,0,0,0,0,0.3,0,0.1\n0,nan,0,0,0,0.3,0,0.1\n",
+    )
+    .unwrap();
+    let out = armcal(&[
+        "calibrate",
+        "--model",
+        "manus",
+        "--train",
+        &bad.display().to_string(),
+        "--out",
+        &dir.path().join("o").display().to_string(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.csv:3") && err.contains("q2"), "{err}");
+    let out = armcal(&[
+        "calibrate",
+        "--model",
+        "nosuchrobot",
+        "--train",
+        &bad.display().to_string(),
+        "--out",
+        "x",
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown built-in model"));
+}
