@@ -1,9 +1,7 @@
 //! The calibration: parameter selection, identifiability, robust LM or the seed's gradient descent,
 //! uncertainty, and the evaluation before and after.
 
-use armcal_kinematics::{
-    Dataset, DhField, Kinematics, Model, ParamId, ParamKind, Pose6, PoseField, Tool,
-};
+use armcal_kinematics::{Dataset, Kinematics, Model, ParamId, ParamKind, Pose6, PoseField, Tool};
 use nalgebra::{DMatrix, Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
@@ -347,21 +345,7 @@ pub fn calibrate(
         Method::Paper => {
             let curve = gradient_descent(&mut k, train, test, &opts.paper)?;
             let final_cost = curve.last().map(|c| c.loss).unwrap_or(0.0);
-            let free: Vec<usize> = k
-                .param_ids()
-                .iter()
-                .enumerate()
-                .filter(|(_, id)| {
-                    matches!(
-                        id,
-                        ParamId::Dh {
-                            field: DhField::A | DhField::D | DhField::Alpha | DhField::Theta,
-                            ..
-                        }
-                    )
-                })
-                .map(|(i, _)| i)
-                .collect();
+            let free = crate::paper::paper_free(&k);
             let solver = SolverReport {
                 method: Method::Paper,
                 termination: Termination::MaxIterations,

@@ -63,6 +63,24 @@ fn mean_mm(k: &Kinematics, data: &Dataset) -> Result<f64, CalibError> {
     Ok(d.iter().sum::<f64>() / d.len().max(1) as f64 * 1000.0)
 }
 
+/// The parameters the seed's method frees: the four DH numbers of every row (indices into `k`'s parameters).
+pub fn paper_free(k: &Kinematics) -> Vec<usize> {
+    k.param_ids()
+        .iter()
+        .enumerate()
+        .filter(|(_, id)| {
+            matches!(
+                id,
+                ParamId::Dh {
+                    field: DhField::A | DhField::D | DhField::Alpha | DhField::Theta,
+                    ..
+                }
+            )
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
 /// Runs the seed's gradient descent from `k`'s parameters (updated in place); returns the curve.
 pub fn gradient_descent(
     k: &mut Kinematics,
@@ -76,20 +94,7 @@ pub fn gradient_descent(
         });
     }
     let ids = k.param_ids().to_vec();
-    let free: Vec<usize> = ids
-        .iter()
-        .enumerate()
-        .filter(|(_, id)| {
-            matches!(
-                id,
-                ParamId::Dh {
-                    field: DhField::A | DhField::D | DhField::Alpha | DhField::Theta,
-                    ..
-                }
-            )
-        })
-        .map(|(i, _)| i)
-        .collect();
+    let free = paper_free(k);
     let scale: Vec<f64> = free.iter().map(|&i| unit_scale(&ids[i])).collect();
     let nominal: Vec<f64> = k.params().to_vec();
     // Corrections Δ in mm / degrees.
