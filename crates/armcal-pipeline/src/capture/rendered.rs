@@ -178,21 +178,21 @@ impl RenderedBench {
         t
     }
 
-    /// Renders the frame of the true arm at `q` and measures the tool from it.
-    pub fn measure(
+    /// Renders the frame of an arm at `q`.
+    pub fn render(
         &self,
-        truth: &Kinematics,
+        arm: &Kinematics,
         q: &[f64],
         seed: u64,
-    ) -> Result<MeasureOutcome, PipelineError> {
-        let wff = self.world_from_flange(truth, q)?;
+    ) -> Result<render::RenderedFrame, PipelineError> {
+        let wff = self.world_from_flange(arm, q)?;
         let mut scene = Scene::new(
             &self.pattern,
             wff * self.pattern.flange_from_pattern(),
             self.board.base_from_board,
             BoardTexture::Charuco(self.board.clone()),
         );
-        for (a, b) in self.links(truth, q)? {
+        for (a, b) in self.links(arm, q)? {
             scene.capsules.push(Capsule {
                 a,
                 b,
@@ -200,13 +200,40 @@ impl RenderedBench {
                 albedo: render::scene::ARM_GREY,
             });
         }
-        let frame = render::render(
+        Ok(render::render(
             &self.camera,
             &self.world_from_camera.inverse(),
             &scene,
             &self.settings,
             seed,
-        )?;
+        )?)
+    }
+
+    /// Renders the frame of an arm at `q` into a PNG file.
+    pub fn render_to_file(
+        &self,
+        arm: &Kinematics,
+        q: &[f64],
+        seed: u64,
+        path: &std::path::Path,
+    ) -> Result<(), PipelineError> {
+        let frame = self.render(arm, q, seed)?;
+        frame
+            .image
+            .save(path)
+            .map_err(|e| PipelineError::InvalidInput {
+                reason: format!("{}: {e}", path.display()),
+            })
+    }
+
+    /// Renders the frame of the true arm at `q` and measures the tool from it.
+    pub fn measure(
+        &self,
+        truth: &Kinematics,
+        q: &[f64],
+        seed: u64,
+    ) -> Result<MeasureOutcome, PipelineError> {
+        let frame = self.render(truth, q, seed)?;
         Ok(
             match process_frame(&frame.image, &self.camera, &self.board, &self.pattern, None)? {
                 FrameResult::Accepted(m) => MeasureOutcome::Accepted {

@@ -1,0 +1,78 @@
+//! Renders frames of the simulated bench (board + sphere pattern + arm), writes them as PNG with the camera
+//! and board, and times armcal's whole frame processing (decode, exposure check, board → W, spheres → G,
+//! M = W⁻¹·G) on them, for `tools/opencv/frame_timing.py` to compare with OpenCV on the same files.
+//! `cargo run --release -p armcal-pipeline --example frame_timing -- <dir> [n]`
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use armcal_kinematics::{Kinematics, builtin};
+use armcal_pipeline::capture::rendered::RenderedBench;
+use armcal_vision::intrinsics::{IntrinsicsFormat, save_intrinsics};
+use armcal_vision::measure::{FrameResult, process_frame_file};
+use rand::{Rng, SeedableRng};
+
+/// Timed passes over the frames (the median per frame is reported).
+const PASSES: usize = 5;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let dir = PathBuf::from(
+        std::env::args()
+            .nth(1)
+            .unwrap_or_else(|| "target/frames".into()),
+    );
+    let n: usize = std::env::args()
+        .nth(2)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(20);
+    std::fs::create_dir_all(&dir)?;
+    let bench = RenderedBench::default_bench()?;
+    let nominal = builtin("manus")?;
+    let k = Kinematics::new(&nominal)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let limits = nominal.joint_limits();
+    let mut files = Vec::new();
+    while files.len() < n {
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| rng.random_range(lo..=hi))
+            .collect();
+        if !bench.predicted_visible(&k, &q)? {
+            continue;
+        }
+        let path = dir.join(format!("frame{:03}.png", files.len()));
+        bench.render_to_file(&k, &q, files.len() as u64, &path)?;
+        files.push(path);
+    }
+    save_intrinsics(
+        &dir.join("camera.yaml"),
+        &bench.camera,
+        IntrinsicsFormat::OpenCvYaml,
+    )?;
+    std::fs::write(dir.join("board.toml"), bench.board.to_toml()?)?;
+    std::fs::write(dir.join("pattern.toml"), bench.pattern.to_toml_string()?)?;
+    let mut per_frame = Vec::new();
+    let mut accepted = 0;
+    for pass in 0..PASSES {
+        for f in &files {
+            let t0 = Instant::now();
+            let r = process_frame_file(f, &bench.camera, &bench.board, &bench.pattern, None)?;
+            per_frame.push(t0.elapsed().as_secs_f64());
+            if pass == 0 && matches!(r, FrameResult::Accepted(_)) {
+                accepted += 1;
+            }
+        }
+    }
+    per_frame.sort_by(f64::total_cmp);
+    let median = per_frame[per_frame.len() / 2];
+    std::fs::write(
+        dir.join("armcal_timing.json"),
+        format!("{{\"median_frame_s\": {median}, \"frames\": {n}, \"accepted\": {accepted}}}"),
+    )?;
+    println!(
+        "armcal: {n} frames, {accepted} accepted; whole frame (PNG decode + board + spheres + M) median {:.2} ms",
+        median * 1e3
+    );
+    Ok(())
+}
