@@ -9,7 +9,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use armcal_calib::{CalibOptions, LossKind, Method, Priors, WorldFrame, evaluate};
 use armcal_kinematics::{
-    Dataset, Kinematics, Measurement, Pose6, load_model, read_dataset, write_dataset,
+    Dataset, Kinematics, Measurement, Pose6, load_model, read_dataset, read_joint_states,
+    write_dataset,
 };
 use armcal_pipeline::calibrate::{CalibrationReport, method_name};
 use armcal_pipeline::tables::{Table1Row, table1};
@@ -311,64 +312,11 @@ fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
     let m = load_model(model)?;
     let k = Kinematics::new(&m)?;
     let n = m.n_joints();
-    let text =
-        std::fs::read_to_string(joints).with_context(|| format!("reading {}", joints.display()))?;
-    // Joint files need only q1..qN: read them as a dataset with dummy positions when x,y,z are absent.
-    let data = match read_dataset(joints, Some(n)) {
-        Ok(d) => d,
-        Err(_) => {
-            let mut lines = text.lines();
-            let head: Vec<String> = lines
-                .next()
-                .unwrap_or("")
-                .split(',')
-                .map(|h| h.trim().to_ascii_lowercase())
-                .collect();
-            let idx: Vec<usize> = (1..=n)
-                .map(|i| {
-                    head.iter()
-                        .position(|h| *h == format!("q{i}"))
-                        .with_context(|| {
-                            format!("{}: line 1: missing column q{i}", joints.display())
-                        })
-                })
-                .collect::<Result<_>>()?;
-            let mut d = Dataset::default();
-            for (ln, line) in lines.enumerate() {
-                let f: Vec<&str> = line.split(',').collect();
-                let q = idx
-                    .iter()
-                    .map(|&i| {
-                        let s = f.get(i).copied().unwrap_or("").trim();
-                        let v: f64 = s.parse().with_context(|| {
-                            format!(
-                                "{}: line {}: column q{}: '{s}' is not a number",
-                                joints.display(),
-                                ln + 2,
-                                i + 1
-                            )
-                        })?;
-                        if !v.is_finite() {
-                            bail!(
-                                "{}: line {}: column q{}: not finite",
-                                joints.display(),
-                                ln + 2,
-                                i + 1
-                            );
-                        }
-                        Ok(v)
-                    })
-                    .collect::<Result<Vec<f64>>>()?;
-                d.measurements
-                    .push(Measurement::position(q, Default::default()));
-            }
-            d
-        }
-    };
+    let states = read_joint_states(joints, Some(n))?;
     let mut outd = Dataset::default();
-    for m in &data.measurements {
+    for q in &states {
         outd.measurements
-            .push(Measurement::position(m.q.clone(), k.tool_position(&m.q)?));
+            .push(Measurement::position(q.clone(), k.tool_position(q)?));
     }
     write_dataset(out, &outd)?;
     println!("wrote {} tool positions to {}", outd.len(), out.display());

@@ -74,7 +74,8 @@ impl Dataset {
 
 struct Columns {
     q: Vec<usize>,
-    xyz: [usize; 3],
+    /// `None` only when reading joint states alone and the file has no position columns.
+    xyz: Option<[usize; 3]>,
     quat: Option<[usize; 4]>,
     weight: Option<usize>,
     cov: Option<[usize; 6]>,
@@ -93,6 +94,7 @@ fn find_columns(
     headers: &[String],
     path: &Path,
     expected_joints: Option<usize>,
+    positions_required: bool,
 ) -> Result<Columns, KinError> {
     let find = |name: &str| {
         headers
@@ -132,11 +134,16 @@ fn find_columns(
             ));
         }
     }
-    let mut xyz = [0; 3];
-    for (k, name) in ["x", "y", "z"].iter().enumerate() {
-        xyz[k] = find(name)
-            .ok_or_else(|| data_err(path, 1, name, "missing position column (metres)"))?;
-    }
+    let xyz = if positions_required || ["x", "y", "z"].iter().any(|n| find(n).is_some()) {
+        let mut xyz = [0; 3];
+        for (k, name) in ["x", "y", "z"].iter().enumerate() {
+            xyz[k] = find(name)
+                .ok_or_else(|| data_err(path, 1, name, "missing position column (metres)"))?;
+        }
+        Some(xyz)
+    } else {
+        None
+    };
     let group = |names: &[&str]| -> Result<Option<Vec<usize>>, KinError> {
         let found: Vec<Option<usize>> = names.iter().map(|n| find(n)).collect();
         if found.iter().all(Option::is_none) {
@@ -170,6 +177,41 @@ pub fn parse_dataset(
     path: &Path,
     expected_joints: Option<usize>,
 ) -> Result<Dataset, KinError> {
+    parse(bytes, path, expected_joints, true)
+}
+
+/// Parses only the joint states `q1..qN` of a CSV (positions need not be there; other columns are ignored),
+/// with the same checks and messages as [`parse_dataset`].
+pub fn parse_joint_states(
+    bytes: &[u8],
+    path: &Path,
+    expected_joints: Option<usize>,
+) -> Result<Vec<Vec<f64>>, KinError> {
+    Ok(parse(bytes, path, expected_joints, false)?
+        .measurements
+        .into_iter()
+        .map(|m| m.q)
+        .collect())
+}
+
+/// Reads the joint states `q1..qN` of a CSV file (see [`parse_joint_states`]).
+pub fn read_joint_states(
+    path: &Path,
+    expected_joints: Option<usize>,
+) -> Result<Vec<Vec<f64>>, KinError> {
+    let bytes = std::fs::read(path).map_err(|source| KinError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_joint_states(&bytes, path, expected_joints)
+}
+
+fn parse(
+    bytes: &[u8],
+    path: &Path,
+    expected_joints: Option<usize>,
+    positions_required: bool,
+) -> Result<Dataset, KinError> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
@@ -189,7 +231,7 @@ pub fn parse_dataset(
             "empty file: expected a header q1..qN,x,y,z",
         ));
     }
-    let cols = find_columns(&headers, path, expected_joints)?;
+    let cols = find_columns(&headers, path, expected_joints, positions_required)?;
     let mut out = Dataset::default();
     for (k, rec) in rdr.records().enumerate() {
         let line = k + 2;
@@ -218,11 +260,10 @@ pub fn parse_dataset(
             .iter()
             .map(|&i| field(i))
             .collect::<Result<Vec<_>, _>>()?;
-        let position = Point3::new(
-            field(cols.xyz[0])?,
-            field(cols.xyz[1])?,
-            field(cols.xyz[2])?,
-        );
+        let position = match cols.xyz {
+            Some(ix) => Point3::new(field(ix[0])?, field(ix[1])?, field(ix[2])?),
+            None => Point3::origin(),
+        };
         let orientation = match cols.quat {
             None => None,
             Some(ix) => {

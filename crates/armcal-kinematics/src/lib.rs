@@ -29,7 +29,10 @@ pub mod urdf;
 
 pub use builtin::{BUILTIN_NAMES, builtin};
 pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
-pub use dataset::{Dataset, Measurement, parse_dataset, read_dataset, write_dataset};
+pub use dataset::{
+    Dataset, Measurement, parse_dataset, parse_joint_states, read_dataset, read_joint_states,
+    write_dataset,
+};
 pub use error::KinError;
 pub use export::lerobot::{
     LerobotCalibration, LerobotExport, LerobotMotor, apply_lerobot_calibration,

@@ -496,3 +496,24 @@ fn hayati_beta_is_added_only_on_parallel_axes() {
     let q = [0.2, 1.0, -0.4, 0.3, 0.1];
     assert!((k0.tool_position(&q).unwrap() - k1.tool_position(&q).unwrap()).norm() < 1e-15);
 }
+
+#[test]
+fn joint_states_read_without_positions_with_the_same_checks() {
+    let ok = parse_joint_states(
+        b"note,q2,q1\nhi,0.2,0.1\nx,0.4,0.3\n",
+        Path::new("j.csv"),
+        Some(2),
+    )
+    .unwrap();
+    assert_eq!(ok, vec![vec![0.1, 0.2], vec![0.3, 0.4]]);
+    let e = parse_joint_states(b"q1,q2\n0.1,inf\n", Path::new("j.csv"), Some(2))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("j.csv:2: column 'q2'"), "{e}");
+    let e = parse_joint_states(b"q1\n0.1\n", Path::new("j.csv"), Some(2))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("column 'q2'"), "{e}");
+    // A partial position block is still an error.
+    assert!(parse_joint_states(b"q1,x\n0.1,0.2\n", Path::new("j.csv"), Some(1)).is_err());
+}
