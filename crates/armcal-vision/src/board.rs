@@ -19,10 +19,16 @@
 //! rpy_deg = [180.0, 0.0, 90.0]   # R = Rz(yaw)·Ry(pitch)·Rx(roll)
 //! ```
 
+mod detect;
+pub mod roi;
+
+pub use detect::{
+    CornerRefiner, detect_corners, detect_corners_in_whole_frame, detect_corners_with,
+};
+
 use std::path::Path;
 
 use calib_targets::aruco::Dictionary;
-use calib_targets::charuco::{CharucoBoardSpec, CharucoParams};
 use image::GrayImage;
 use nalgebra::{Isometry3, Matrix6, Point2, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -386,83 +392,6 @@ pub enum BoardDetection {
     Found(Box<BoardPose>),
     /// No usable pose.
     Rejected(BoardRejection),
-}
-
-/// Sub-pixel localisation of the chessboard corners.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum CornerRefiner {
-    /// calib-targets' default: centre of mass of the ChESS response (0.26 px RMS on the rendered test board).
-    CenterOfMass,
-    /// Quadratic saddle-point fit on the image (0.05 px RMS on the rendered test board).
-    #[default]
-    SaddlePoint,
-}
-
-fn charuco_params(spec: &BoardSpec, refiner: CornerRefiner) -> Result<CharucoParams, VisionError> {
-    spec.validate()?;
-    if spec.parity_offset() != 0 {
-        return Err(VisionError::InvalidBoard {
-            key: "legacy".into(),
-            reason: "the legacy layout with an even squares_y cannot be detected (calib-targets supports the current layout)".into(),
-        });
-    }
-    let board = CharucoBoardSpec::new(
-        spec.squares_y,
-        spec.squares_x,
-        (spec.square_length_m * 1e3) as f32,
-        (spec.marker_length_m / spec.square_length_m) as f32,
-        spec.resolved_dictionary()?,
-    );
-    let mut params = CharucoParams::for_board(board);
-    if refiner == CornerRefiner::SaddlePoint {
-        params.chess = params
-            .chess
-            .with_refiner(calib_targets::detect::ImageRefiner::saddle_point());
-    }
-    Ok(params)
-}
-
-/// Detects the ChArUco corners of `spec` in a grayscale image (pixels in the OpenCV convention) with the
-/// default [`CornerRefiner`]. `Err` only for an unusable spec; a missing board is `Ok(Err(rejection))`.
-pub fn detect_corners(
-    spec: &BoardSpec,
-    image: &GrayImage,
-) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
-    detect_corners_with(spec, image, CornerRefiner::default())
-}
-
-/// [`detect_corners`] with a chosen sub-pixel refiner.
-pub fn detect_corners_with(
-    spec: &BoardSpec,
-    image: &GrayImage,
-    refiner: CornerRefiner,
-) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
-    let params = charuco_params(spec, refiner)?;
-    let detection = match calib_targets::detect::detect_charuco(image, &params) {
-        Ok(d) => d,
-        Err(e) => {
-            return Ok(Err(BoardRejection::NotFound {
-                reason: e.to_string(),
-            }));
-        }
-    };
-    let mut corners = BoardCorners {
-        ids: Vec::new(),
-        image_px: Vec::new(),
-        object_points: Vec::new(),
-    };
-    for c in &detection.corners {
-        let Some(object) = spec.corner_position(c.id) else {
-            continue;
-        };
-        corners.ids.push(c.id);
-        corners.image_px.push(Point2::new(
-            f64::from(c.position.x) + CALIB_TARGETS_TO_OPENCV_PX,
-            f64::from(c.position.y) + CALIB_TARGETS_TO_OPENCV_PX,
-        ));
-        corners.object_points.push(object);
-    }
-    Ok(Ok(corners))
 }
 
 /// Detects the board and estimates `camera_from_base`. Partial views (the arm in front) are fine

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use image::RgbImage;
+use image::{GrayImage, RgbImage};
 use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, SMatrix};
 
 use crate::CameraModel;
@@ -205,14 +205,12 @@ pub enum FrameResult {
 /// Black or saturated frames, judged before any detection.
 pub fn check_exposure(image: &RgbImage) -> Option<Rejection> {
     let n = (image.width() as usize * image.height() as usize).max(1) as f64;
-    let (mut sum, mut clipped) = (0.0, 0usize);
-    for p in image.pixels() {
-        sum += (f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])) / 3.0;
-        if p.0.iter().any(|&c| c >= SATURATED_LEVEL) {
-            clipped += 1;
-        }
+    let (mut sum, mut clipped) = (0u64, 0usize);
+    for p in image.as_raw().chunks_exact(3) {
+        sum += u64::from(p[0]) + u64::from(p[1]) + u64::from(p[2]);
+        clipped += usize::from(p[0].max(p[1]).max(p[2]) >= SATURATED_LEVEL);
     }
-    let mean_level = sum / n;
+    let mean_level = sum as f64 / 3.0 / n;
     let saturated_fraction = clipped as f64 / n;
     if mean_level < BLACK_MEAN_LEVEL {
         Some(Rejection::ImageBlack { mean_level })
@@ -223,10 +221,25 @@ pub fn check_exposure(image: &RgbImage) -> Option<Rejection> {
     }
 }
 
+/// The grey image the board is detected in: the same sRGB luma as `image::imageops::grayscale`
+/// (`(2126·R + 7152·G + 722·B) / 10000`, truncated), in one pass over the bytes.
+pub fn grayscale(image: &RgbImage) -> GrayImage {
+    let data: Vec<u8> = image
+        .as_raw()
+        .chunks_exact(3)
+        .map(|p| {
+            let l = 2126 * u32::from(p[0]) + 7152 * u32::from(p[1]) + 722 * u32::from(p[2]);
+            (l / 10_000) as u8
+        })
+        .collect();
+    GrayImage::from_raw(image.width(), image.height(), data)
+        .unwrap_or_else(|| GrayImage::new(image.width(), image.height()))
+}
+
 /// Decodes an image file's bytes (PNG or JPEG); a file that does not decode is a rejected frame.
 pub fn decode_frame(bytes: &[u8]) -> Result<RgbImage, Rejection> {
     image::load_from_memory(bytes)
-        .map(|i| i.to_rgb8())
+        .map(image::DynamicImage::into_rgb8)
         .map_err(|e| Rejection::CorruptFile {
             reason: e.to_string(),
         })
@@ -258,7 +271,7 @@ pub fn process_frame(
         PatternResult::Found(p) => *p,
         PatternResult::Rejected(r) => return Ok(FrameResult::Rejected(r)),
     };
-    let gray = image::imageops::grayscale(image);
+    let gray = grayscale(image);
     let board_obs = match board::detect_board(board, camera, &gray)? {
         BoardDetection::Found(p) => BoardObservation {
             camera_from_base: p.camera_from_base,
@@ -385,6 +398,15 @@ mod tests {
         ));
         let grey = RgbImage::from_pixel(64, 48, image::Rgb([128, 128, 128]));
         assert_eq!(check_exposure(&grey), None);
+    }
+
+    #[test]
+    fn grayscale_equals_the_image_crate_luma() {
+        let mut image = RgbImage::new(256, 64);
+        for (i, p) in image.pixels_mut().enumerate() {
+            *p = image::Rgb([(i % 256) as u8, (i * 7 % 251) as u8, (i * 13 % 253) as u8]);
+        }
+        assert_eq!(grayscale(&image), image::imageops::grayscale(&image));
     }
 
     #[test]

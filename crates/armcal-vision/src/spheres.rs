@@ -135,7 +135,7 @@ pub fn detect_spheres(
 /// One blob: a clean sphere, or what is wrong with it (blur first, then merged, then partial).
 fn classify_blob(
     blob: &segment::Blob,
-    score: &edges::ScoreImage,
+    score: &edges::ScoreImage<'_>,
     camera: &CameraModel,
     focal: f64,
     radius: f64,

@@ -2,7 +2,11 @@
 //! and `camera_from_base` accuracy over a spread of board poses.
 
 use armcal_vision::CameraModel;
-use armcal_vision::board::{BoardDetection, BoardSpec, detect_board, render_board};
+use armcal_vision::board::roi::board_region;
+use armcal_vision::board::{
+    BoardDetection, BoardSpec, CornerRefiner, MIN_BOARD_CORNERS, detect_board, detect_corners,
+    detect_corners_in_whole_frame, render_board,
+};
 use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images};
 use image::GrayImage;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -156,5 +160,53 @@ fn camera_from_base_is_accurate_over_many_board_poses() -> TestResult {
         worst_r
     );
     assert!(worst_t <= W_TRANSLATION_M && worst_r <= W_ROTATION_DEG);
+    Ok(())
+}
+
+/// Searching the board's region of the frame finds exactly the corners the whole-frame search finds,
+/// on boards far and near, with bright specks (specular highlights) elsewhere in the frame.
+#[test]
+fn the_region_search_finds_the_same_corners_as_the_whole_frame() -> TestResult {
+    let spec = board()?;
+    let cam = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let (mut cropped, mut compared) = (0, 0);
+    for k in 0..12 {
+        let mut p = pose(&mut rng, &spec);
+        // Push every other board further away, so it fills only part of the frame.
+        if k % 2 == 0 {
+            p.translation.vector.z += 0.25;
+        }
+        let mut img = noisy(render_board(&spec, &cam, &p, 2, 0.55)?, &mut rng)?;
+        for _ in 0..4 {
+            let (cx, cy) = (rng.random_range(10..620u32), rng.random_range(10..460u32));
+            for y in cy..cy + 4 {
+                for x in cx..cx + 4 {
+                    img.put_pixel(x, y, image::Luma([255]));
+                }
+            }
+        }
+        let whole = detect_corners_in_whole_frame(&spec, &img, CornerRefiner::default())?;
+        let region = detect_corners(&spec, &img)?;
+        let (Ok(whole), Ok(region)) = (whole, region) else {
+            continue;
+        };
+        if whole.ids.len() < MIN_BOARD_CORNERS {
+            continue;
+        }
+        compared += 1;
+        if board_region(&img).is_some() {
+            cropped += 1;
+        }
+        assert_eq!(whole.ids, region.ids, "view {k}");
+        for (a, b) in whole.image_px.iter().zip(&region.image_px) {
+            assert!((a - b).norm() < 1e-3, "view {k}: {a} vs {b}");
+        }
+    }
+    println!("{compared} views compared, {cropped} searched in a region");
+    assert!(
+        compared >= 10 && cropped >= 5,
+        "{compared} compared, {cropped} cropped"
+    );
     Ok(())
 }

@@ -34,39 +34,51 @@ const MIN_CONTRAST: f32 = 25.0;
 /// inside level: low, since a lit sphere darkens towards its limb, unevenly round it.
 const EDGE_FRACTION: f32 = 0.25;
 
-/// Red minus blue of an RGB image, as f32 for bilinear sampling.
-pub struct ScoreImage {
+/// Red minus blue of an RGB image, sampled bilinearly where the rays need it (only a few
+/// thousand samples per blob, so no whole-image copy is made).
+pub struct ScoreImage<'a> {
+    image: &'a RgbImage,
     width: usize,
     height: usize,
-    data: Vec<f32>,
 }
 
-impl ScoreImage {
-    /// The score of every pixel.
-    pub fn new(image: &RgbImage) -> Self {
-        let data = image
-            .pixels()
-            .map(|p| f32::from(p[0]) - f32::from(p[2]))
-            .collect();
+impl<'a> ScoreImage<'a> {
+    /// The score of `image`.
+    pub fn new(image: &'a RgbImage) -> Self {
         Self {
+            image,
             width: image.width() as usize,
             height: image.height() as usize,
-            data,
+        }
+    }
+
+    fn at(&self, x: usize, y: usize) -> f32 {
+        let i = 3 * (y * self.width + x);
+        let raw = self.image.as_raw();
+        match (raw.get(i), raw.get(i + 2)) {
+            (Some(&r), Some(&b)) => f32::from(r) - f32::from(b),
+            _ => 0.0,
         }
     }
 
     /// Bilinear sample; `None` outside the image.
     pub fn sample(&self, x: f64, y: f64) -> Option<f32> {
-        if x < 0.0 || y < 0.0 || x > (self.width - 1) as f64 || y > (self.height - 1) as f64 {
+        if self.width == 0
+            || self.height == 0
+            || x < 0.0
+            || y < 0.0
+            || x > (self.width - 1) as f64
+            || y > (self.height - 1) as f64
+        {
             return None;
         }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        // x, y ≥ 0 here, so truncation is the floor (and needs no libm call).
+        let (x0, y0) = (x as usize, y as usize);
         let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
         let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let at = |xx: usize, yy: usize| self.data[yy * self.width + xx];
         Some(
-            (at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx) * (1.0 - fy)
-                + (at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx) * fy,
+            (self.at(x0, y0) * (1.0 - fx) + self.at(x1, y0) * fx) * (1.0 - fy)
+                + (self.at(x0, y1) * (1.0 - fx) + self.at(x1, y1) * fx) * fy,
         )
     }
 }
@@ -136,7 +148,7 @@ fn steepest_descent(at: &impl Fn(f64) -> Option<f32>, t0: f64) -> Option<f64> {
 
 /// Boundary points of a blob, one per ray where the edge is clear (rays that leave the image,
 /// run into another orange region, or see too little contrast give none).
-pub fn edge_points(score: &ScoreImage, blob: &Blob) -> EdgeScan {
+pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
     let r0 = blob.equivalent_radius();
     let t_max = RAY_REACH * r0 + RAY_EXTRA_PX;
     let [cx, cy] = blob.centroid;

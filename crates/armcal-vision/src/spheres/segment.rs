@@ -66,15 +66,27 @@ impl Blob {
     }
 }
 
-/// The mask of pixels in the colour range.
+/// The mask of pixels in the colour range: exactly [`rgb_to_hsv`] followed by
+/// [`HsvRange::contains`], after a conservative integer pre-test of value and saturation (with a
+/// margin of one level) that rejects most pixels of a scene (grey, black, white) without floating
+/// point.
 pub fn colour_mask(image: &RgbImage, range: &HsvRange) -> Vec<bool> {
-    image
-        .pixels()
-        .map(|p| {
-            let (h, s, v) = rgb_to_hsv(p[0], p[1], p[2]);
-            range.contains(h, s, v)
-        })
-        .collect()
+    // max < v_floor means v < value_min; delta·1024 < s_num·max − 1024 means s < saturation_min.
+    let v_floor = (range.value_min * 255.0 - 1.0).floor().max(0.0) as i32;
+    let s_num = (range.saturation_min * 1024.0).floor().max(0.0) as i32;
+    let raw = image.as_raw();
+    let mut mask = vec![false; raw.len() / 3];
+    for (m, p) in mask.iter_mut().zip(raw.chunks_exact(3)) {
+        let (r, g, b) = (p[0], p[1], p[2]);
+        let max = i32::from(r.max(g).max(b));
+        let min = i32::from(r.min(g).min(b));
+        if max < v_floor || (max - min) * 1024 < s_num * max - 1024 {
+            continue;
+        }
+        let (h, s, v) = rgb_to_hsv(r, g, b);
+        *m = range.contains(h, s, v);
+    }
+    mask
 }
 
 /// 8-connected components of the mask with at least `min_area` pixels, largest first.
@@ -148,6 +160,33 @@ mod tests {
         assert!(HsvRange::orange().contains(h, s, 0.9), "h={h} s={s}");
         let (_, s, _) = rgb_to_hsv(128, 120, 110);
         assert!(s < HsvRange::orange().saturation_min);
+    }
+
+    #[test]
+    fn fast_mask_equals_the_plain_definition_on_every_colour_step() {
+        let mut image = RgbImage::new(64, 64 * 16);
+        for (i, p) in image.pixels_mut().enumerate() {
+            let (r, g, b) = (i % 64 * 4, i / 64 % 64 * 4, i / 4096 * 17);
+            *p = image::Rgb([r as u8, g as u8, (b.min(255)) as u8]);
+        }
+        for range in [
+            HsvRange::orange(),
+            HsvRange {
+                hue_min_deg: 340.0,
+                hue_max_deg: 20.0,
+                saturation_min: 0.0,
+                value_min: 0.0,
+            },
+        ] {
+            let plain: Vec<bool> = image
+                .pixels()
+                .map(|p| {
+                    let (h, s, v) = rgb_to_hsv(p[0], p[1], p[2]);
+                    range.contains(h, s, v)
+                })
+                .collect();
+            assert_eq!(colour_mask(&image, &range), plain);
+        }
     }
 
     #[test]

@@ -1,0 +1,127 @@
+//! ChArUco corner detection (calib-targets), in the board's region of the frame when it has one.
+
+use calib_targets::charuco::{CharucoBoardSpec, CharucoParams};
+use image::GrayImage;
+use nalgebra::Point2;
+
+use super::roi::{board_region, crop};
+use super::{
+    BoardCorners, BoardRejection, BoardSpec, CALIB_TARGETS_TO_OPENCV_PX, MIN_BOARD_CORNERS,
+};
+use crate::error::VisionError;
+
+/// Sub-pixel localisation of the chessboard corners.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CornerRefiner {
+    /// calib-targets' default: centre of mass of the ChESS response (0.26 px RMS on the rendered test board).
+    CenterOfMass,
+    /// Quadratic saddle-point fit on the image (0.05 px RMS on the rendered test board).
+    #[default]
+    SaddlePoint,
+}
+
+fn charuco_params(spec: &BoardSpec, refiner: CornerRefiner) -> Result<CharucoParams, VisionError> {
+    spec.validate()?;
+    if spec.parity_offset() != 0 {
+        return Err(VisionError::InvalidBoard {
+            key: "legacy".into(),
+            reason: "the legacy layout with an even squares_y cannot be detected (calib-targets supports the current layout)".into(),
+        });
+    }
+    let board = CharucoBoardSpec::new(
+        spec.squares_y,
+        spec.squares_x,
+        (spec.square_length_m * 1e3) as f32,
+        (spec.marker_length_m / spec.square_length_m) as f32,
+        spec.resolved_dictionary()?,
+    );
+    let mut params = CharucoParams::for_board(board);
+    if refiner == CornerRefiner::SaddlePoint {
+        params.chess = params
+            .chess
+            .with_refiner(calib_targets::detect::ImageRefiner::saddle_point());
+    }
+    Ok(params)
+}
+
+/// Detects the ChArUco corners of `spec` in a grayscale image (pixels in the OpenCV convention) with the
+/// default [`CornerRefiner`]. `Err` only for an unusable spec; a missing board is `Ok(Err(rejection))`.
+pub fn detect_corners(
+    spec: &BoardSpec,
+    image: &GrayImage,
+) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
+    detect_corners_with(spec, image, CornerRefiner::default())
+}
+
+/// [`detect_corners`] with a chosen sub-pixel refiner.
+pub fn detect_corners_with(
+    spec: &BoardSpec,
+    image: &GrayImage,
+    refiner: CornerRefiner,
+) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
+    let params = charuco_params(spec, refiner)?;
+    // The board's region first (most frames show the board in part of the image); the whole frame
+    // when that finds too few corners, so the crop never loses a board.
+    if let Some(region) = board_region(image) {
+        let crop = crop(image, region);
+        if let Ok(d) = calib_targets::detect::detect_charuco(&crop, &params)
+            && d.corners.len() >= MIN_BOARD_CORNERS
+        {
+            let offset = (f64::from(region.x0), f64::from(region.y0));
+            return Ok(Ok(corners_of(spec, &d, offset)));
+        }
+    }
+    whole_frame(spec, image, &params)
+}
+
+/// [`detect_corners_with`] searching the whole frame, without first looking for the board's
+/// region (the reference the region search is tested against).
+pub fn detect_corners_in_whole_frame(
+    spec: &BoardSpec,
+    image: &GrayImage,
+    refiner: CornerRefiner,
+) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
+    whole_frame(spec, image, &charuco_params(spec, refiner)?)
+}
+
+fn whole_frame(
+    spec: &BoardSpec,
+    image: &GrayImage,
+    params: &CharucoParams,
+) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
+    let detection = match calib_targets::detect::detect_charuco(image, params) {
+        Ok(d) => d,
+        Err(e) => {
+            return Ok(Err(BoardRejection::NotFound {
+                reason: e.to_string(),
+            }));
+        }
+    };
+    Ok(Ok(corners_of(spec, &detection, (0.0, 0.0))))
+}
+
+/// The detected corners with their board positions, in full-frame OpenCV pixels (`offset` is the
+/// top-left of the searched region).
+fn corners_of(
+    spec: &BoardSpec,
+    detection: &calib_targets::charuco::CharucoDetection,
+    offset: (f64, f64),
+) -> BoardCorners {
+    let mut corners = BoardCorners {
+        ids: Vec::new(),
+        image_px: Vec::new(),
+        object_points: Vec::new(),
+    };
+    for c in &detection.corners {
+        let Some(object) = spec.corner_position(c.id) else {
+            continue;
+        };
+        corners.ids.push(c.id);
+        corners.image_px.push(Point2::new(
+            f64::from(c.position.x) + CALIB_TARGETS_TO_OPENCV_PX + offset.0,
+            f64::from(c.position.y) + CALIB_TARGETS_TO_OPENCV_PX + offset.1,
+        ));
+        corners.object_points.push(object);
+    }
+    corners
+}

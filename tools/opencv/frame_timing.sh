@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# armcal's whole frame processing against OpenCV's board detection + solvePnP, on the same rendered
+# 640x480 frames, in one run, both pinned to one core; prints both medians and the ratio.
+# Usage: bash tools/opencv/frame_timing.sh [dir] [frames]
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+dir="${1:-target/frames}"
+n="${2:-20}"
+[ -x tools/.venv/bin/python ] || bash tools/opencv/setup.sh
+cargo build --release -q -p armcal-pipeline --example frame_timing
+pin=()
+command -v taskset >/dev/null && pin=(taskset -c 0)
+"${pin[@]}" target/release/examples/frame_timing "$dir" "$n"
+"${pin[@]}" tools/.venv/bin/python tools/opencv/frame_timing.py "$dir"
