@@ -109,6 +109,11 @@ pub struct CaptureArgs {
     /// Measure with the camera noise model instead of rendering and detecting each frame (fast)
     #[arg(long)]
     no_render: bool,
+    /// Keep every rendered frame in <session>/frames (PNG, numbered in capture order; a resumed
+    /// session continues the numbering), with the camera.yaml, board.toml and pattern.toml that
+    /// `armcal detect` needs to process them again
+    #[arg(long, conflicts_with = "no_render")]
+    save_frames: bool,
 }
 
 /// Runs `armcal capture`.
@@ -155,10 +160,34 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         let bench = RenderedBench::default_bench()?;
         truth = bench.true_model_with_pattern_tool(&setup.truth);
         let kt = armcal_kinematics::Kinematics::new(&truth)?;
-        let mut frame = a.robot_seed.wrapping_mul(1_000_003);
+        let frames_dir = a.session.join("frames");
+        let mut saved = 0usize;
+        if a.save_frames {
+            bench.write_setup_files(&a.session)?;
+            std::fs::create_dir_all(&frames_dir)
+                .with_context(|| format!("creating {}", frames_dir.display()))?;
+            saved = std::fs::read_dir(&frames_dir)
+                .with_context(|| format!("reading {}", frames_dir.display()))?
+                .filter(|e| {
+                    e.as_ref()
+                        .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))
+                })
+                .count();
+        }
+        let save_frames = a.save_frames;
+        let mut frame = a
+            .robot_seed
+            .wrapping_mul(1_000_003)
+            .wrapping_add(saved as u64);
         setup.measure = Box::new(move |q: &[f64]| {
             frame = frame.wrapping_add(1);
-            bench.measure(&kt, q, frame)
+            if save_frames {
+                saved += 1;
+                let path = frames_dir.join(format!("frame{saved:06}.png"));
+                bench.measure_saving(&kt, q, frame, Some(&path))
+            } else {
+                bench.measure(&kt, q, frame)
+            }
         });
     }
     // The simulated rig's true kinematics, so that results can be checked against the truth.

@@ -7,7 +7,8 @@ use anyhow::{Context, Result, bail};
 use armcal_vision::board::{BoardSpec, board_svg};
 use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images};
 use armcal_vision::intrinsics::{IntrinsicsFormat, load_intrinsics, save_intrinsics};
-use armcal_vision::measure::{FrameResult, process_frame_file};
+use armcal_vision::measure::{FrameResult, process_frame, read_frame};
+use armcal_vision::overlay::draw_overlay;
 use armcal_vision::pattern::{PatternSpec, pattern_openscad};
 use clap::{Args, Subcommand, ValueEnum};
 use nalgebra::{Isometry3, UnitQuaternion};
@@ -212,6 +213,11 @@ pub struct DetectArgs {
     /// Output: one JSON line per frame (accepted with the tool position and covariance, or the rejection reason)
     #[arg(long, default_value = "detections.jsonl")]
     out: PathBuf,
+    /// Also write an overlay image per frame into this folder (`<name>.overlay.png`): green border
+    /// accepted, red rejected; board corners yellow; sphere ellipses and centres green, defective
+    /// blobs red; base axes from W and the pattern re-projected from G (cyan) on accepted frames
+    #[arg(long, value_name = "DIR")]
+    overlay: Option<PathBuf>,
     /// Frames (PNG/JPEG) or folders of them
     #[arg(required = true)]
     images: Vec<PathBuf>,
@@ -228,8 +234,24 @@ pub fn detect(a: &DetectArgs) -> Result<()> {
     let (mut acc, mut rej) = (0, 0);
     // No nominal prediction of the pattern pose is known here: the correspondence must be unique by itself.
     let hint: Option<Isometry3<f64>> = None;
+    if let Some(dir) = &a.overlay {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     for f in &files {
-        let r = process_frame_file(f, &camera, &board, &pattern, hint.as_ref())?;
+        let frame = read_frame(f)?;
+        let r = match &frame {
+            Ok(image) => process_frame(image, &camera, &board, &pattern, hint.as_ref())?,
+            Err(rejection) => FrameResult::Rejected(rejection.clone()),
+        };
+        if let (Some(dir), Ok(image)) = (&a.overlay, &frame) {
+            let stem = f
+                .file_stem()
+                .map_or_else(|| "frame".into(), |s| s.to_string_lossy());
+            let path = dir.join(format!("{stem}.overlay.png"));
+            draw_overlay(image, &camera, &board, &pattern, &r)
+                .save(&path)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
         let line = match &r {
             FrameResult::Accepted(m) => {
                 acc += 1;

@@ -156,3 +156,64 @@ fn bad_input_names_file_line_and_column() {
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown built-in model"));
 }
+
+/// plan → capture on the simulated rig keeping its frames → detect those frames again with overlays.
+#[test]
+fn captured_frames_are_detected_again_with_overlays() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let plan = dir.path().join("plan.csv");
+    // Three poses the default bench sees well (the middle of the manus arm's range).
+    std::fs::write(
+        &plan,
+        "q1,q2,q3,q4,q5\n0.2,0.3,-0.4,0.2,0.1\n-0.1,0.2,-0.3,0.3,-0.2\n0.3,0.1,-0.2,0.4,0.3\n",
+    )
+    .unwrap();
+    ok(&[
+        "capture",
+        "--plan",
+        &plan.display().to_string(),
+        "--session",
+        &d("session"),
+        "--save-frames",
+    ]);
+    let frames: Vec<_> = std::fs::read_dir(dir.path().join("session/frames"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert!(frames.len() >= 3, "{} frames saved", frames.len());
+    let s = d("session");
+    let text = ok(&[
+        "detect",
+        "--camera",
+        &format!("{s}/camera.yaml"),
+        "--board",
+        &format!("{s}/board.toml"),
+        "--pattern",
+        &format!("{s}/pattern.toml"),
+        "--out",
+        &d("detections.jsonl"),
+        "--overlay",
+        &d("overlays"),
+        &format!("{s}/frames"),
+    ]);
+    let lines = std::fs::read_to_string(dir.path().join("detections.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), frames.len(), "{text}");
+    let overlays = std::fs::read_dir(dir.path().join("overlays")).unwrap().count();
+    assert_eq!(overlays, frames.len());
+    // Every overlay carries its verdict in the border colour.
+    for (line, frame) in lines.lines().zip({
+        let mut f = frames.clone();
+        f.sort();
+        f
+    }) {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let stem = frame.file_stem().unwrap().to_string_lossy().into_owned();
+        let img = image::open(dir.path().join(format!("overlays/{stem}.overlay.png")))
+            .unwrap()
+            .to_rgb8();
+        let corner = img.get_pixel(1, 1).0;
+        let accepted = v["status"] == "accepted";
+        assert_eq!(corner[1] > corner[0], accepted, "{line}: border {corner:?}");
+    }
+}

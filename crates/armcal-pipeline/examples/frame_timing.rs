@@ -1,7 +1,7 @@
 //! Renders frames of the simulated bench (board + sphere pattern + arm), writes them as PNG with the camera
 //! and board, and times armcal's whole frame processing (decode, exposure check, board → W, spheres → G,
 //! M = W⁻¹·G) on them, for `tools/opencv/frame_timing.py` to compare with OpenCV on the same files.
-//! `cargo run --release -p armcal-pipeline --example frame_timing -- <dir> [n]`
+//! `cargo run --release -p armcal-pipeline --example frame_timing -- <dir> [n]` (or `bash tools/opencv/frame_timing.sh`)
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -16,6 +16,7 @@
 //! - [`board::BoardSpec`] (TOML), [`board::board_intensity_at`], [`board::detect_board`] → `camera_from_base`,
 //!   [`board::board_svg`], [`board::render_board`].
 //! - [`intrinsics::load_intrinsics`] / [`intrinsics::save_intrinsics`] (OpenCV YAML/XML, Manus, ROS).
+//! - [`overlay::draw_overlay`]: what a frame's detection found, drawn over it.
 //! - [`camcal::calibrate_camera`] from [`camcal::CalibrationView`]s (e.g. [`board::detect_corners`] per image).
 
 pub mod board;
@@ -24,6 +25,7 @@ pub mod camera;
 pub mod error;
 pub mod intrinsics;
 pub mod measure;
+pub mod overlay;
 pub mod pattern;
 pub mod pnp;
 pub mod spheres;

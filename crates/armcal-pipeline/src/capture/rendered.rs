@@ -226,6 +226,27 @@ impl RenderedBench {
             })
     }
 
+    /// Writes what `armcal detect` needs to process this bench's frames into `dir`: `camera.yaml`
+    /// (OpenCV), `board.toml` and `pattern.toml`.
+    pub fn write_setup_files(&self, dir: &std::path::Path) -> Result<(), PipelineError> {
+        let io = |path: std::path::PathBuf| {
+            move |e: std::io::Error| PipelineError::InvalidInput {
+                reason: format!("{}: {e}", path.display()),
+            }
+        };
+        std::fs::create_dir_all(dir).map_err(io(dir.to_path_buf()))?;
+        armcal_vision::intrinsics::save_intrinsics(
+            &dir.join("camera.yaml"),
+            &self.camera,
+            armcal_vision::intrinsics::IntrinsicsFormat::OpenCvYaml,
+        )?;
+        let board = dir.join("board.toml");
+        std::fs::write(&board, self.board.to_toml()?).map_err(io(board.clone()))?;
+        let pattern = dir.join("pattern.toml");
+        std::fs::write(&pattern, self.pattern.to_toml_string()?).map_err(io(pattern.clone()))?;
+        Ok(())
+    }
+
     /// Renders the frame of the true arm at `q` and measures the tool from it.
     pub fn measure(
         &self,
@@ -233,7 +254,26 @@ impl RenderedBench {
         q: &[f64],
         seed: u64,
     ) -> Result<MeasureOutcome, PipelineError> {
+        self.measure_saving(truth, q, seed, None)
+    }
+
+    /// [`Self::measure`], also writing the rendered frame to `save` (PNG) when given.
+    pub fn measure_saving(
+        &self,
+        truth: &Kinematics,
+        q: &[f64],
+        seed: u64,
+        save: Option<&std::path::Path>,
+    ) -> Result<MeasureOutcome, PipelineError> {
         let frame = self.render(truth, q, seed)?;
+        if let Some(path) = save {
+            frame
+                .image
+                .save(path)
+                .map_err(|e| PipelineError::InvalidInput {
+                    reason: format!("{}: {e}", path.display()),
+                })?;
+        }
         Ok(
             match process_frame(&frame.image, &self.camera, &self.board, &self.pattern, None)? {
                 FrameResult::Accepted(m) => MeasureOutcome::Accepted {
