@@ -8,7 +8,6 @@ use std::time::Instant;
 
 use armcal_kinematics::{Kinematics, builtin};
 use armcal_pipeline::capture::rendered::RenderedBench;
-use armcal_vision::intrinsics::{IntrinsicsFormat, save_intrinsics};
 use armcal_vision::measure::{FrameResult, process_frame_file};
 use rand::{Rng, SeedableRng};
 
@@ -45,13 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         bench.render_to_file(&k, &q, files.len() as u64, &path)?;
         files.push(path);
     }
-    save_intrinsics(
-        &dir.join("camera.yaml"),
-        &bench.camera,
-        IntrinsicsFormat::OpenCvYaml,
-    )?;
-    std::fs::write(dir.join("board.toml"), bench.board.to_toml()?)?;
-    std::fs::write(dir.join("pattern.toml"), bench.pattern.to_toml_string()?)?;
+    bench.write_setup_files(&dir)?;
     let mut per_frame = Vec::new();
     let mut accepted = 0;
     for pass in 0..PASSES {
