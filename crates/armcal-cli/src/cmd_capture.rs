@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use armcal_kinematics::load_model;
-use armcal_pipeline::capture::rendered::RenderedBench;
+use armcal_pipeline::capture::rendered::{RenderedBench, rendered_measurement};
 use armcal_pipeline::capture::{
     CaptureConfig, CaptureEnd, SimCameraConfig, SimSetupConfig, run_capture, sim_setup,
 };
@@ -59,8 +59,12 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         plan_poses(&nominal, &cfg)?
     } else {
         let bench = RenderedBench::default_bench()?;
-        let kn = armcal_kinematics::Kinematics::new(&nominal)?;
-        let visible = |q: &[f64]| bench.predicted_visible(&kn, q).unwrap_or(false);
+        let check = bench.visibility_check(
+            &nominal,
+            &Tolerances::default(),
+            NoiseModel::default().joint_deadband_rad,
+        )?;
+        let visible = |q: &[f64]| bench.predicted_visible_with(&check, q).unwrap_or(false);
         armcal_pipeline::plan::plan_poses_with(&nominal, &cfg, &visible)?
     };
     let (csv, json) = write_plan(&a.out, &p)?;
@@ -114,6 +118,19 @@ pub struct CaptureArgs {
     /// `armcal detect` needs to process them again
     #[arg(long, conflicts_with = "no_render")]
     save_frames: bool,
+    /// Joint values written to measurements.csv: those the servos read back after settling (bus
+    /// servos with encoders), or those commanded (servos that cannot report their position)
+    #[arg(long, value_enum, default_value_t = JointSource::Read)]
+    joints: JointSource,
+}
+
+/// Which joint values go with each measurement.
+#[derive(Clone, Copy, ValueEnum)]
+enum JointSource {
+    /// Read back from the servos after settling.
+    Read,
+    /// As commanded.
+    Commanded,
 }
 
 /// Runs `armcal capture`.
@@ -159,36 +176,19 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         // The simulated webcam: each frame rendered (board, pattern, arm body) and measured by the vision stage.
         let bench = RenderedBench::default_bench()?;
         truth = bench.true_model_with_pattern_tool(&setup.truth);
-        let kt = armcal_kinematics::Kinematics::new(&truth)?;
-        let frames_dir = a.session.join("frames");
-        let mut saved = 0usize;
-        if a.save_frames {
+        let save = if a.save_frames {
             bench.write_setup_files(&a.session)?;
-            std::fs::create_dir_all(&frames_dir)
-                .with_context(|| format!("creating {}", frames_dir.display()))?;
-            saved = std::fs::read_dir(&frames_dir)
-                .with_context(|| format!("reading {}", frames_dir.display()))?
-                .filter(|e| {
-                    e.as_ref()
-                        .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))
-                })
-                .count();
-        }
-        let save_frames = a.save_frames;
-        let mut frame = a
-            .robot_seed
-            .wrapping_mul(1_000_003)
-            .wrapping_add(saved as u64);
-        setup.measure = Box::new(move |q: &[f64]| {
-            frame = frame.wrapping_add(1);
-            if save_frames {
-                saved += 1;
-                let path = frames_dir.join(format!("frame{saved:06}.png"));
-                bench.measure_saving(&kt, q, frame, Some(&path))
-            } else {
-                bench.measure(&kt, q, frame)
-            }
-        });
+            Some(a.session.join("frames"))
+        } else {
+            None
+        };
+        setup.measure = Box::new(rendered_measurement(
+            bench,
+            &truth,
+            setup.probe.clone(),
+            a.robot_seed.wrapping_mul(1_000_003),
+            save,
+        )?);
     }
     // The simulated rig's true kinematics, so that results can be checked against the truth.
     armcal_kinematics::save_model(&truth, &a.session.join("truth.toml"))?;
@@ -224,7 +224,7 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
     )?;
     bar.finish();
     let out = a.session.join("measurements.csv");
-    let n = session.export_dataset(&out, false)?;
+    let n = session.export_dataset(&out, matches!(a.joints, JointSource::Read))?;
     println!(
         "{:?}: {} accepted, {} rejected, {} remaining; {} measurements in {}",
         summary.end,

@@ -245,8 +245,17 @@ fn main() -> Result<()> {
                 armcal_pipeline::calibrate::run(&nominal, &train_d, test_d.as_ref(), &opts)?;
             let secs = t0.elapsed().as_secs_f64();
             if let (Some(tm), Some(t)) = (truth_model, test_d.as_ref()) {
-                let truth = load_model(&tm)?;
-                report.noise_floor = Some(evaluate(&Kinematics::new(&truth)?, t)?);
+                let truth = Kinematics::new(&load_model(&tm)?)?;
+                report.noise_floor = Some(evaluate(&truth, t)?);
+                // The calibrated model against the noise-free truth at the test joint states.
+                let mut exact = t.clone();
+                for m in &mut exact.measurements {
+                    m.position = truth.tool_position(&m.q)?;
+                }
+                report.vs_truth = Some(evaluate(
+                    &Kinematics::new(&report.calibration.model)?,
+                    &exact,
+                )?);
             }
             armcal_pipeline::calibrate::write(&report, &out)?;
             if let Some(t) = test_d.as_ref() {

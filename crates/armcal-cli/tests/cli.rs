@@ -199,7 +199,9 @@ fn captured_frames_are_detected_again_with_overlays() {
     ]);
     let lines = std::fs::read_to_string(dir.path().join("detections.jsonl")).unwrap();
     assert_eq!(lines.lines().count(), frames.len(), "{text}");
-    let overlays = std::fs::read_dir(dir.path().join("overlays")).unwrap().count();
+    let overlays = std::fs::read_dir(dir.path().join("overlays"))
+        .unwrap()
+        .count();
     assert_eq!(overlays, frames.len());
     // Every overlay carries its verdict in the border colour.
     for (line, frame) in lines.lines().zip({

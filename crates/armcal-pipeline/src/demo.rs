@@ -62,13 +62,14 @@ pub fn run_demo(
             let bench = crate::capture::rendered::RenderedBench::default_bench()?;
             let truth = bench.true_model_with_pattern_tool(&robot.truth);
             // Plan: informative poses among those the bench predicts fully visible and unhidden.
-            let kn = Kinematics::new(nominal)?;
+            let check =
+                bench.visibility_check(nominal, &cfg.tolerances, cfg.noise.joint_deadband_rad)?;
             let mut pcfg = crate::plan::PlanConfig::from_sim(&cfg.noise, &cfg.workspace);
             pcfg.max_poses = frames;
             pcfg.min_poses = frames;
             pcfg.min_relative_gain = 0.0;
             pcfg.seed = cfg.seed.wrapping_add(i as u64);
-            let visible = |q: &[f64]| bench.predicted_visible(&kn, q).unwrap_or(false);
+            let visible = |q: &[f64]| bench.predicted_visible_with(&check, q).unwrap_or(false);
             let plan = crate::plan::plan_poses_with(nominal, &pcfg, &visible)?;
             let kt = Kinematics::new(&truth)?;
             let cap = crate::capture::rendered::capture_rendered_poses(

@@ -408,3 +408,87 @@ fn stop_flag_interrupts_and_resume_finishes_without_repeats() {
     );
     assert!(cal.train.after.mean_mm < 0.5 * cal.train.before.mean_mm);
 }
+
+/// Planned poses in the rendered-capture test (`armcal capture --rig sim` takes 500; see the note).
+const RENDERED_POSES: usize = 100;
+/// Share of planned poses that must give a measurement (the brief's acceptance).
+const MIN_ACCEPTED_FRACTION: f64 = 0.95;
+/// Mean distance of the calibrated model to the noise-free truth, mm, after a rendered capture of
+/// `RENDERED_POSES` poses with the joints read back (the calibration issue reaches 0.14–0.19 mm with
+/// 500 noise-model measurements).
+const RENDERED_VS_TRUTH_MM: f64 = 0.2;
+
+/// `armcal capture --rig sim` in small: poses planned with the uncertainty-aware visibility check,
+/// every frame rendered (board, pattern, arm) and detected, the read-back joints exported, then a
+/// calibration checked against the true robot.
+#[test]
+fn rendered_capture_of_planned_poses_is_accepted_and_calibrates_to_the_truth() {
+    use armcal_pipeline::capture::rendered::{RenderedBench, rendered_measurement};
+    let nominal = builtin("manus").unwrap();
+    let bench = RenderedBench::default_bench().unwrap();
+    let noise = NoiseModel::default();
+    let check = bench
+        .visibility_check(&nominal, &Tolerances::default(), noise.joint_deadband_rad)
+        .unwrap();
+    let mut pcfg = PlanConfig::from_sim(&noise, &Workspace::default());
+    pcfg.max_poses = RENDERED_POSES;
+    pcfg.min_poses = RENDERED_POSES;
+    pcfg.min_relative_gain = 0.0;
+    pcfg.n_candidates = 4000;
+    pcfg.seed = 3;
+    let visible = |q: &[f64]| bench.predicted_visible_with(&check, q).unwrap_or(false);
+    let plan = armcal_pipeline::plan::plan_poses_with(&nominal, &pcfg, &visible).unwrap();
+    assert_eq!(plan.poses.len(), RENDERED_POSES);
+    let mut cfg = sim_config(plan.summary.config.view);
+    cfg.camera.reject_probability = 0.0;
+    let mut setup = sim_setup(&nominal, &cfg).unwrap();
+    let truth = bench.true_model_with_pattern_tool(&setup.truth);
+    setup.measure =
+        Box::new(rendered_measurement(bench, &truth, setup.probe.clone(), 77, None).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let mut session = Session::create(dir.path(), &plan.poses).unwrap();
+    let ccfg = CaptureConfig {
+        retreat: Some(cfg.start.clone()),
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(
+        &mut setup.arm,
+        &mut *setup.measure,
+        &mut session,
+        &ccfg,
+        &setup.stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(summary.end, CaptureEnd::Completed);
+    let accepted = summary.accepted as f64 / RENDERED_POSES as f64;
+    let data = session.dataset(true);
+    // The true robot at random joint states inside the limits, noise-free.
+    let kt = Kinematics::new(&truth).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let test_truth = armcal_kinematics::Dataset {
+        measurements: (0..200)
+            .map(|_| {
+                let q: Vec<f64> = nominal
+                    .joint_limits()
+                    .iter()
+                    .map(|&(lo, hi)| rng.random_range(lo..=hi))
+                    .collect();
+                let p = kt.tool_position(&q).unwrap();
+                armcal_kinematics::Measurement::position(q, p)
+            })
+            .collect(),
+    };
+    let cal = calibrate(&nominal, &data, Some(&test_truth), &CalibOptions::default()).unwrap();
+    let t = cal.test.unwrap();
+    println!(
+        "rendered capture: {}/{RENDERED_POSES} accepted; vs truth {:.3} mm before, {:.3} mm after calibration",
+        summary.accepted, t.before.mean_mm, t.after.mean_mm
+    );
+    assert!(accepted >= MIN_ACCEPTED_FRACTION, "{accepted:.3} accepted");
+    assert!(
+        t.after.mean_mm <= RENDERED_VS_TRUTH_MM,
+        "{:.3} mm",
+        t.after.mean_mm
+    );
+}

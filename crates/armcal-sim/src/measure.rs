@@ -165,19 +165,26 @@ pub fn perturb(nominal: &Model, tol: &Tolerances, rng: &mut ChaCha8Rng) -> Resul
     let mut m = nominal.clone();
     for id in nominal.params() {
         let v = nominal.get(id).unwrap_or(0.0);
-        let joint_zero = matches!(id, ParamId::Dh { row, field: DhField::Theta } if nominal.rows[row].joint.is_some());
-        let d = match id.kind() {
-            ParamKind::Scale => sym(rng, tol.gain),
-            ParamKind::Length if matches!(id, ParamId::Base(_)) => sym(rng, tol.base_length_m),
-            ParamKind::Angle if matches!(id, ParamId::Base(_)) => sym(rng, tol.base_angle_rad),
-            _ if joint_zero => sym(rng, tol.joint_zero_rad),
-            ParamKind::Length => sym(rng, tol.length_m),
-            ParamKind::Angle => sym(rng, tol.angle_rad),
-        };
-        m.set(id, v + d)?;
+        m.set(id, v + sym(rng, tol.half_range(nominal, id)))?;
     }
     m.name = format!("{} (true)", nominal.name);
     Ok(m)
+}
+
+impl Tolerances {
+    /// Half-width of the uniform error of parameter `id` of `model` (its unit: metres, radians, or
+    /// relative for gains); the standard deviation is this over √3.
+    pub fn half_range(&self, model: &Model, id: ParamId) -> f64 {
+        let joint_zero = matches!(id, ParamId::Dh { row, field: DhField::Theta } if model.rows.get(row).is_some_and(|r| r.joint.is_some()));
+        match id.kind() {
+            ParamKind::Scale => self.gain,
+            ParamKind::Length if matches!(id, ParamId::Base(_)) => self.base_length_m,
+            ParamKind::Angle if matches!(id, ParamId::Base(_)) => self.base_angle_rad,
+            _ if joint_zero => self.joint_zero_rad,
+            ParamKind::Length => self.length_m,
+            ParamKind::Angle => self.angle_rad,
+        }
+    }
 }
 
 fn visible(p: &Point3<f64>, noise: &NoiseModel, ws: &Workspace) -> bool {

@@ -24,6 +24,8 @@ const MIN_SPHERE_HEIGHT_M: f64 = 0.03;
 const OCCLUSION_MARGIN: f64 = 1.0;
 /// How far behind a sphere the sight line is kept clear, metres.
 const SIGHT_BEYOND_M: f64 = 0.5;
+/// Standard deviations of the predicted tool position added to the image and table margins.
+pub const UNCERTAINTY_SIGMAS: f64 = 2.5;
 /// Samples per segment in the distance between two segments.
 const SEGMENT_SAMPLES: usize = 32;
 /// Range of pattern distances the detector is specified for, metres.
@@ -97,6 +99,64 @@ impl RenderedBench {
             })
     }
 
+    /// The visibility check of a nominal model built within `tolerances`, its joints within the
+    /// servo dead band `deadband_rad` (see [`VisibilityCheck`]).
+    pub fn visibility_check(
+        &self,
+        nominal: &Model,
+        tolerances: &armcal_sim::Tolerances,
+        deadband_rad: f64,
+    ) -> Result<VisibilityCheck, PipelineError> {
+        let model = self.true_model_with_pattern_tool(nominal);
+        let kinematics = Kinematics::new(&model)?;
+        let param_std = kinematics
+            .param_ids()
+            .iter()
+            .map(|&id| tolerances.half_range(&model, id) / 3f64.sqrt())
+            .collect();
+        Ok(VisibilityCheck {
+            kinematics,
+            param_std,
+            joint_std: deadband_rad / 3f64.sqrt(),
+        })
+    }
+
+    /// Whether the pattern is predicted well visible at `q` for the arm as it may be built: the
+    /// checks of [`Self::visibility_failure`] with the image and table margins grown by
+    /// [`UNCERTAINTY_SIGMAS`] times the predicted tool position's standard deviation.
+    pub fn predicted_visible_with(
+        &self,
+        check: &VisibilityCheck,
+        q: &[f64],
+    ) -> Result<bool, PipelineError> {
+        // Most candidates fail without any margin: no Jacobian for them.
+        if self.visibility_failure(&check.kinematics, q)?.is_some() {
+            return Ok(false);
+        }
+        let j = check.kinematics.jacobians(q)?;
+        let mut cov = nalgebra::Matrix3::<f64>::zeros();
+        for (k, s) in check.param_std.iter().enumerate() {
+            let c = j.d_position_d_params.column(k);
+            cov += c * c.transpose() * (s * s);
+        }
+        for k in 0..j.d_position_d_joints.ncols() {
+            let c = j.d_position_d_joints.column(k);
+            cov += c * c.transpose() * (check.joint_std * check.joint_std);
+        }
+        let sigma_m = cov.symmetric_eigenvalues().max().max(0.0).sqrt();
+        let tool_in_camera =
+            self.world_from_camera.inverse() * j.world_from_tool.translation.vector;
+        let sigma_px = self.camera.fx * sigma_m / tool_in_camera.z.max(PATTERN_RANGE_M.0);
+        Ok(self
+            .visibility_failure_with_margins(
+                &check.kinematics,
+                q,
+                UNCERTAINTY_SIGMAS * sigma_px,
+                UNCERTAINTY_SIGMAS * sigma_m,
+            )?
+            .is_none())
+    }
+
     /// Whether the nominal model predicts the pattern well visible at `q` (all spheres in the image with a
     /// margin, apart from each other, above the table, at a usable distance).
     pub fn predicted_visible(
@@ -104,6 +164,27 @@ impl RenderedBench {
         nominal: &Kinematics,
         q: &[f64],
     ) -> Result<bool, PipelineError> {
+        Ok(self.visibility_failure(nominal, q)?.is_none())
+    }
+
+    /// Why the model predicts the pattern not well visible at `q`, or `None` when it is.
+    pub fn visibility_failure(
+        &self,
+        nominal: &Kinematics,
+        q: &[f64],
+    ) -> Result<Option<VisibilityFailure>, PipelineError> {
+        self.visibility_failure_with_margins(nominal, q, 0.0, 0.0)
+    }
+
+    /// [`Self::visibility_failure`] with the image-border margin grown by `extra_px` and the table
+    /// clearance by `extra_m`.
+    fn visibility_failure_with_margins(
+        &self,
+        nominal: &Kinematics,
+        q: &[f64],
+        extra_px: f64,
+        extra_m: f64,
+    ) -> Result<Option<VisibilityFailure>, PipelineError> {
         let wfp = self.world_from_flange(nominal, q)? * self.pattern.flange_from_pattern();
         let cfw = self.world_from_camera.inverse();
         let r = self.pattern.radius();
@@ -111,23 +192,26 @@ impl RenderedBench {
         for c in self.pattern.centres() {
             let w = wfp * c;
             let in_cam = cfw * w;
-            if w.z < MIN_SPHERE_HEIGHT_M
-                || in_cam.z < PATTERN_RANGE_M.0
-                || in_cam.z > PATTERN_RANGE_M.1
-            {
-                return Ok(false);
+            if w.z < MIN_SPHERE_HEIGHT_M + extra_m {
+                return Ok(Some(VisibilityFailure::NearTable));
+            }
+            if in_cam.z < PATTERN_RANGE_M.0 || in_cam.z > PATTERN_RANGE_M.1 {
+                return Ok(Some(VisibilityFailure::OutOfRange));
             }
             let Some(p) = self.camera.project(&in_cam) else {
-                return Ok(false);
+                return Ok(Some(VisibilityFailure::OutsideImage));
             };
             let r_px = self.camera.fx * r / in_cam.z;
-            if !self.camera.contains(&p, VISIBILITY_MARGIN_RADII * r_px) {
-                return Ok(false);
+            if !self
+                .camera
+                .contains(&p, VISIBILITY_MARGIN_RADII * r_px + extra_px)
+            {
+                return Ok(Some(VisibilityFailure::OutsideImage));
             }
             if px.iter().any(|(o, ro): &(nalgebra::Point2<f64>, f64)| {
                 (p - o).norm() < VISIBILITY_MARGIN_RADII * r_px.max(*ro)
             }) {
-                return Ok(false);
+                return Ok(Some(VisibilityFailure::SpheresOverlap));
             }
             px.push((p, r_px));
         }
@@ -143,11 +227,11 @@ impl RenderedBench {
                 if segment_distance(&eye, &beyond, a, b)
                     < LINK_RADIUS_M + r * (1.0 + OCCLUSION_MARGIN)
                 {
-                    return Ok(false);
+                    return Ok(Some(VisibilityFailure::HiddenByArm));
                 }
             }
         }
-        Ok(true)
+        Ok(None)
     }
 
     /// The arm's link segments (joint origins in the world) of a model at `q`.
@@ -287,6 +371,75 @@ impl RenderedBench {
             },
         )
     }
+}
+
+/// A nominal model with the uncertainty of the arm it stands for: the visibility check of
+/// [`RenderedBench::predicted_visible_with`] (the margin for the model's uncertainty).
+#[derive(Debug, Clone)]
+pub struct VisibilityCheck {
+    /// The nominal model, its tool at the pattern's tool point.
+    kinematics: Kinematics,
+    /// Standard deviation of each parameter (model order), from the build tolerances.
+    param_std: Vec<f64>,
+    /// Standard deviation of each joint (the servo dead band).
+    joint_std: f64,
+}
+
+/// Why a pose is predicted not to give a clean view of the pattern.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum VisibilityFailure {
+    /// A sphere is too close to the table.
+    NearTable,
+    /// The pattern is nearer or further than the detector's range.
+    OutOfRange,
+    /// A sphere is outside the image or too close to its edge.
+    OutsideImage,
+    /// Two spheres' images are too close (one may hide the other).
+    SpheresOverlap,
+    /// An arm link is near the sight line to a sphere.
+    HiddenByArm,
+}
+
+/// The simulated webcam of a capture on the simulated rig: each call renders the frame of the true
+/// arm `truth` (its tool at the pattern, see [`RenderedBench::true_model_with_pattern_tool`]) where
+/// the rig really is (`probe`, not the encoder reading the capture passes in) and measures it.
+/// With `save_dir`, every frame is also kept there as `frameNNNNNN.png`, numbered on from the
+/// frames already in it (so a resumed session loses none); frame seeds start at `seed`.
+pub fn rendered_measurement(
+    bench: RenderedBench,
+    truth: &Model,
+    probe: armcal_sim::rig::RigProbe,
+    seed: u64,
+    save_dir: Option<std::path::PathBuf>,
+) -> Result<impl FnMut(&[f64]) -> Result<MeasureOutcome, PipelineError> + use<>, PipelineError> {
+    let kt = Kinematics::new(truth)?;
+    let mut saved = 0usize;
+    if let Some(dir) = &save_dir {
+        let io = |e: std::io::Error| PipelineError::InvalidInput {
+            reason: format!("{}: {e}", dir.display()),
+        };
+        std::fs::create_dir_all(dir).map_err(io)?;
+        saved = std::fs::read_dir(dir)
+            .map_err(io)?
+            .filter(|e| {
+                e.as_ref()
+                    .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))
+            })
+            .count();
+    }
+    let mut frame = seed.wrapping_add(saved as u64);
+    Ok(move |_q_read: &[f64]| {
+        frame = frame.wrapping_add(1);
+        let q = probe.true_joints();
+        match &save_dir {
+            Some(dir) => {
+                saved += 1;
+                let path = dir.join(format!("frame{saved:06}.png"));
+                bench.measure_saving(&kt, &q, frame, Some(&path))
+            }
+            None => bench.measure(&kt, &q, frame),
+        }
+    })
 }
 
 /// What a rendered capture gathered.

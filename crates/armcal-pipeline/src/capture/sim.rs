@@ -100,6 +100,8 @@ pub struct SimSetup {
     pub truth: Model,
     /// The stop flag `arm` checks.
     pub stop: StopFlag,
+    /// The rig's true joint values (what a simulated camera sees).
+    pub probe: RigProbe,
 }
 
 /// Builds the true robot, the rig behind [`Limited`] (joint limits of the nominal model, the default
@@ -136,12 +138,17 @@ pub fn sim_setup(nominal: &Model, cfg: &SimSetupConfig) -> Result<SimSetup, Pipe
         stop.clone(),
     )?
     .with_sleeper(sleeper);
-    let measure = Box::new(sim_measurement(Kinematics::new(&truth)?, probe, cfg.camera));
+    let measure = Box::new(sim_measurement(
+        Kinematics::new(&truth)?,
+        probe.clone(),
+        cfg.camera,
+    ));
     Ok(SimSetup {
         arm,
         measure,
         truth,
         stop,
+        probe,
     })
 }
 
