@@ -338,11 +338,11 @@ fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<(
         n_train: n,
         n_test: n,
         seed,
-        tolerances: Tolerances::default(),
+        tolerances: Tolerances::seed_like(),
         ..SimConfig::default()
     };
     println!(
-        "armcal demo: {arms} simulated Manus arms, {n} train + {n} test measurements each (seed {seed})"
+        "armcal demo: {arms} simulated Manus arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°), {n} train + {n} test measurements each (seed {seed})"
     );
     let t0 = Instant::now();
     let result =
@@ -350,7 +350,9 @@ fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<(
     println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
     print!("{}", table1(&armcal_pipeline::demo::demo_rows(&result)));
     println!(
-        "noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth"
+        "noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth\n\
+         paper, lm: the camera noise model and commanded joints (±0.4° dead band unknown, as the seed's servos);\n\
+         lm, rendered: {frames} planned poses rendered and detected, joints read back from the encoders"
     );
     let table = armcal_pipeline::grasp::GraspTable {
         arms: result.iter().map(|a| a.grasp.clone()).collect(),

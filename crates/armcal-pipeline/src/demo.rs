@@ -7,7 +7,7 @@ use armcal_sim::{SimConfig, simulate_robot};
 
 use crate::calibrate::{CalibrationReport, method_name, run};
 use crate::error::PipelineError;
-use crate::grasp::{GraspConfig, GraspOutcome, grasp_trials};
+use crate::grasp::{CubeSensing, GraspConfig, GraspOutcome, grasp_trials_with, park_pose};
 use crate::tables::Table1Row;
 
 /// One arm of the demo.
@@ -34,6 +34,11 @@ pub fn run_demo(
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<DemoArm>, PipelineError> {
     let mut arms = Vec::with_capacity(n_arms);
+    let bench = if frames > 0 {
+        Some(crate::capture::rendered::RenderedBench::default_bench()?)
+    } else {
+        None
+    };
     for i in 0..n_arms {
         let robot = simulate_robot(nominal, cfg, i as u64)?;
         let k_true = Kinematics::new(&robot.truth)?;
@@ -58,12 +63,16 @@ pub fn run_demo(
             reports.push(rep);
         }
         let mut rendered_test = None;
-        if frames > 0 {
-            let bench = crate::capture::rendered::RenderedBench::default_bench()?;
+        if let Some(bench) = &bench {
             let truth = bench.true_model_with_pattern_tool(&robot.truth);
             // Plan: informative poses among those the bench predicts fully visible and unhidden.
-            let check =
-                bench.visibility_check(nominal, &cfg.tolerances, cfg.noise.joint_deadband_rad)?;
+            // The planner assumes a typically built arm (the default tolerances), not the demo's
+            // far-off ones: margins for ±7° joint zeros would leave almost no pose in view.
+            let check = bench.visibility_check(
+                nominal,
+                &armcal_sim::Tolerances::default(),
+                cfg.noise.joint_deadband_rad,
+            )?;
             let mut pcfg = crate::plan::PlanConfig::from_sim(&cfg.noise, &cfg.workspace);
             pcfg.max_poses = frames;
             pcfg.min_poses = frames;
@@ -73,7 +82,7 @@ pub fn run_demo(
             let plan = crate::plan::plan_poses_with(nominal, &pcfg, &visible)?;
             let kt = Kinematics::new(&truth)?;
             let cap = crate::capture::rendered::capture_rendered_poses(
-                &bench,
+                bench,
                 &kt,
                 &plan.poses,
                 cfg.noise.joint_deadband_rad,
@@ -120,12 +129,21 @@ pub fn run_demo(
             .last()
             .map(|r| r.calibration.model.clone())
             .unwrap_or_else(|| nominal.clone());
-        let grasp = grasp_trials(
+        // The cube is found in a rendered frame when the demo renders, else by the noise model.
+        let sensing = match &bench {
+            Some(bench) => CubeSensing::Rendered {
+                bench,
+                park_q: park_pose(nominal),
+            },
+            None => CubeSensing::NoiseModel,
+        };
+        let grasp = grasp_trials_with(
             nominal,
             &lm_model,
             &robot.truth,
             i + 1,
             &GraspConfig::default(),
+            &sensing,
         )?;
         progress(&format!(
             "arm {} grasping: {}/{} nominal, {}/{} calibrated",

@@ -3,8 +3,11 @@
 //! (nominal or calibrated), and the arm's *true* kinematics (with its servo dead band) decide whether
 //! the gripper centre ends up close enough to the cube to grasp it.
 //!
-//! The cube position comes from the camera noise model of the simulator (σ across the view ray on the
-//! table plane); finding the cube in a rendered frame is the vision stage's job and not used here yet.
+//! The cube is found one of two ways ([`CubeSensing`]): in a rendered camera frame of the bench (the
+//! arm parked, the board → W, the cube's colour segmented and its blob's sight line met with the
+//! table plane through W), or from the simulator's camera noise model (σ on the table plane).
+//! The seed's cube was black; the rendered cube is blue, since black would merge with the board's
+//! black squares in a colour segmentation.
 
 use armcal_kinematics::{IkOptions, IkTarget, Kinematics, Model, solve_ik};
 use nalgebra::{Point3, Vector3};
@@ -31,6 +34,94 @@ pub const GRASP_APPROACH_TOLERANCE_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0
 pub const GRASP_POSITION_TOLERANCE_M: f64 = 1e-4;
 /// σ of the camera's cube position on the table plane, metres.
 pub const CUBE_SIGMA_M: f64 = 0.0005;
+
+/// Colour of the rendered cube (blue PLA under indoor light).
+pub fn cube_colour() -> armcal_vision::pattern::HsvRange {
+    armcal_vision::pattern::HsvRange {
+        hue_min_deg: 200.0,
+        hue_max_deg: 250.0,
+        saturation_min: 0.45,
+        value_min: 0.12,
+    }
+}
+
+/// Reflectance of the rendered cube (linear RGB).
+const CUBE_ALBEDO: [f64; 3] = [0.06, 0.16, 0.62];
+
+/// Where the arm waits while the camera looks for the cube: turned away from the places (the first
+/// joint half a turn from the middle of its range, or as far as it goes), upper arm up, the rest
+/// in the middle of their ranges.
+pub fn park_pose(model: &Model) -> Vec<f64> {
+    model
+        .joint_limits()
+        .iter()
+        .enumerate()
+        .map(|(j, &(lo, hi))| {
+            let mid = 0.5 * (lo + hi);
+            match j {
+                0 => (mid + std::f64::consts::PI).clamp(lo, hi),
+                1 => std::f64::consts::FRAC_PI_2.clamp(lo, hi),
+                _ => mid,
+            }
+        })
+        .collect()
+}
+
+/// How the camera finds the cube.
+pub enum CubeSensing<'a> {
+    /// The simulator's camera noise model: the true place plus [`CUBE_SIGMA_M`] on the table plane.
+    NoiseModel,
+    /// A rendered frame of `bench` with the true arm parked at `park_q`: board → W, then the cube's
+    /// colour ([`cube_colour`]) located on the table through W.
+    Rendered {
+        /// The simulated camera bench.
+        bench: &'a crate::capture::rendered::RenderedBench,
+        /// Where the arm waits while the camera looks (out of the way of the places).
+        park_q: Vec<f64>,
+    },
+}
+
+/// Where the camera sees the cube at `cube` (rotated by `yaw` about the vertical), or why not.
+fn sense_cube(
+    sensing: &CubeSensing<'_>,
+    truth: &Kinematics,
+    cube: &Point3<f64>,
+    yaw: f64,
+    frame_seed: u64,
+    rng: &mut ChaCha8Rng,
+) -> Result<Result<Point3<f64>, String>, PipelineError> {
+    match sensing {
+        CubeSensing::NoiseModel => {
+            let e = Vector3::new(gauss(rng), gauss(rng), 0.0) * CUBE_SIGMA_M;
+            Ok(Ok(cube + e))
+        }
+        CubeSensing::Rendered { bench, park_q } => {
+            let half = 0.5 * CUBE_SIZE_M;
+            let cuboid = armcal_sim::render::Cuboid {
+                world_from_box: nalgebra::Isometry3::new(cube.coords, Vector3::z() * yaw),
+                half_extents_m: Vector3::new(half, half, half),
+                albedo: CUBE_ALBEDO,
+            };
+            let frame = bench.render_with_boxes(truth, park_q, frame_seed, &[cuboid])?;
+            let gray = armcal_vision::measure::grayscale(&frame.image);
+            let w = match armcal_vision::board::detect_board(&bench.board, &bench.camera, &gray)? {
+                armcal_vision::board::BoardDetection::Found(p) => p.camera_from_base,
+                armcal_vision::board::BoardDetection::Rejected(r) => {
+                    return Ok(Err(format!("board not found: {r:?}")));
+                }
+            };
+            Ok(armcal_vision::object::locate_on_table(
+                &frame.image,
+                &bench.camera,
+                &w,
+                &cube_colour(),
+                CUBE_SIZE_M,
+            )
+            .map(|o| o.centre_in_base)
+            .map_err(|r| format!("cube not found: {r:?}")))
+        }
+    }
+}
 
 /// Settings of the experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -70,6 +161,12 @@ pub struct GraspOutcome {
     pub nominal_successes: usize,
     /// Successes with the calibrated model.
     pub calibrated_successes: usize,
+    /// Attempts where the camera did not find the cube (failed for both models).
+    #[serde(default)]
+    pub cube_not_seen: usize,
+    /// Mean horizontal error of the camera's cube position, mm (attempts where it was seen).
+    #[serde(default)]
+    pub cube_error_mm: f64,
     /// Mean distance of the gripper centre from the cube centre with the nominal model, mm.
     pub nominal_mean_miss_mm: f64,
     /// Same with the calibrated model, mm.
@@ -133,13 +230,34 @@ fn plan_from(
     Ok(if sol.converged() { Some(sol.q) } else { None })
 }
 
-/// Runs the experiment for one arm: the same places and noise for both models.
+/// Runs the experiment for one arm with the camera noise model: the same places and noise for both
+/// models (see [`grasp_trials_with`]).
 pub fn grasp_trials(
     nominal: &Model,
     calibrated: &Model,
     truth: &Model,
     arm: usize,
     cfg: &GraspConfig,
+) -> Result<GraspOutcome, PipelineError> {
+    grasp_trials_with(
+        nominal,
+        calibrated,
+        truth,
+        arm,
+        cfg,
+        &CubeSensing::NoiseModel,
+    )
+}
+
+/// Runs the experiment for one arm, the cube found by `sensing`: the same places, cube sightings
+/// and dead-band errors for both models. A cube the camera does not find fails both.
+pub fn grasp_trials_with(
+    nominal: &Model,
+    calibrated: &Model,
+    truth: &Model,
+    arm: usize,
+    cfg: &GraspConfig,
+    sensing: &CubeSensing<'_>,
 ) -> Result<GraspOutcome, PipelineError> {
     let kn = Kinematics::new(nominal)?;
     let kc = Kinematics::new(calibrated)?;
@@ -148,11 +266,28 @@ pub fn grasp_trials(
     let spots = places(&kn, cfg, &mut rng)?;
     let mut succ = [0usize; 2];
     let mut miss = [0.0f64; 2];
-    for cube in &spots {
-        let seen = cube + Vector3::new(gauss(&mut rng), gauss(&mut rng), 0.0) * CUBE_SIGMA_M;
+    let (mut not_seen, mut cube_err, mut seen_n) = (0usize, 0.0f64, 0usize);
+    for (k, cube) in spots.iter().enumerate() {
+        let yaw = rng.random_range(0.0..std::f64::consts::FRAC_PI_2);
+        let frame_seed = cfg
+            .seed
+            .wrapping_mul(7919)
+            .wrapping_add((arm * 1000 + k) as u64);
         let deadband: Vec<f64> = (0..kt.n_joints())
             .map(|_| rng.random_range(-cfg.deadband_rad..=cfg.deadband_rad))
             .collect();
+        let seen = match sense_cube(sensing, &kt, cube, yaw, frame_seed, &mut rng)? {
+            Ok(p) => Point3::new(p.x, p.y, cube.z),
+            Err(_) => {
+                not_seen += 1;
+                for m in &mut miss {
+                    *m += 1000.0 * CUBE_SIZE_M;
+                }
+                continue;
+            }
+        };
+        cube_err += (seen - cube).xy().norm() * 1000.0;
+        seen_n += 1;
         let nominal_plan = plan(&kn, &seen)?;
         for (m, k) in [&kn, &kc].into_iter().enumerate() {
             let planned = match (m, &nominal_plan) {
@@ -181,6 +316,8 @@ pub fn grasp_trials(
         attempts: spots.len(),
         nominal_successes: succ[0],
         calibrated_successes: succ[1],
+        cube_not_seen: not_seen,
+        cube_error_mm: cube_err / seen_n.max(1) as f64,
         nominal_mean_miss_mm: miss[0] / n,
         calibrated_mean_miss_mm: miss[1] / n,
     })

@@ -172,6 +172,18 @@ pub fn perturb(nominal: &Model, tol: &Tolerances, rng: &mut ChaCha8Rng) -> Resul
 }
 
 impl Tolerances {
+    /// Arms as far off their drawings as the seed's four Manus arms, whose uncalibrated mean errors
+    /// were about 20–25 mm: lengths ±3 mm, angles ±1.5°, joint zeros ±7°, no gain errors, the base
+    /// where the board says it is.
+    pub fn seed_like() -> Self {
+        Tolerances {
+            length_m: 3e-3,
+            angle_rad: 1.5f64.to_radians(),
+            joint_zero_rad: 7f64.to_radians(),
+            ..Tolerances::default()
+        }
+    }
+
     /// Half-width of the uniform error of parameter `id` of `model` (its unit: metres, radians, or
     /// relative for gains); the standard deviation is this over √3.
     pub fn half_range(&self, model: &Model, id: ParamId) -> f64 {

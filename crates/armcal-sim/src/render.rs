@@ -21,7 +21,7 @@ use image::RgbImage;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
 use geometry::{Kind, Object, Shape};
-pub use scene::{Ball, BoardTexture, Capsule, Light, RenderSettings, Scene};
+pub use scene::{Ball, BoardTexture, Capsule, Cuboid, Light, RenderSettings, Scene};
 
 /// Largest supported supersampling factor per pixel side.
 const MAX_SUPERSAMPLE: usize = 16;
@@ -214,6 +214,19 @@ pub fn render(
             albedo: cap.albedo,
             glossy: false,
             bbox: geometry::capsule_bbox(camera, &a, &b, cap.radius),
+        });
+    }
+    for b in &scene.boxes {
+        let camera_from_box = camera_from_world * b.world_from_box;
+        objects.push(Object {
+            shape: Shape::Cuboid {
+                camera_from_box,
+                half: b.half_extents_m,
+            },
+            kind: Kind::Box,
+            albedo: b.albedo,
+            glossy: false,
+            bbox: geometry::box_bbox(camera, &camera_from_box, &b.half_extents_m),
         });
     }
     let plane_n = camera_from_board.rotation * Vector3::z();

@@ -25,6 +25,7 @@ pub mod camera;
 pub mod error;
 pub mod intrinsics;
 pub mod measure;
+pub mod object;
 pub mod overlay;
 pub mod pattern;
 pub mod pnp;

@@ -269,6 +269,17 @@ impl RenderedBench {
         q: &[f64],
         seed: u64,
     ) -> Result<render::RenderedFrame, PipelineError> {
+        self.render_with_boxes(arm, q, seed, &[])
+    }
+
+    /// Renders the frame of an arm at `q` with boxes on the table (e.g. the grasping cube).
+    pub fn render_with_boxes(
+        &self,
+        arm: &Kinematics,
+        q: &[f64],
+        seed: u64,
+        boxes: &[render::Cuboid],
+    ) -> Result<render::RenderedFrame, PipelineError> {
         let wff = self.world_from_flange(arm, q)?;
         let mut scene = Scene::new(
             &self.pattern,
@@ -284,6 +295,7 @@ impl RenderedBench {
                 albedo: render::scene::ARM_GREY,
             });
         }
+        scene.boxes.extend_from_slice(boxes);
         Ok(render::render(
             &self.camera,
             &self.world_from_camera.inverse(),
@@ -489,7 +501,8 @@ pub fn capture_rendered(
     capture_rendered_poses(bench, &kt, &poses, deadband_rad, seed)
 }
 
-/// The true arm (with its servo dead band) goes to each of `poses`; each frame is rendered and measured.
+/// The true arm (with its servo dead band) goes to each of `poses`; each frame is rendered and measured,
+/// and paired with the joints the encoders read back there (4096 counts per turn).
 pub fn capture_rendered_poses(
     bench: &RenderedBench,
     truth: &Kinematics,
@@ -509,13 +522,16 @@ pub fn capture_rendered_poses(
             .collect();
         frames += 1;
         let frame_seed = seed.wrapping_mul(1000).wrapping_add(frames as u64);
+        // What the servos' encoders read back (as `armcal capture --joints read` records).
+        let step = armcal_sim::rig::RigConfig::DEFAULT_ENCODER_RESOLUTION_RAD;
+        let read: Vec<f64> = reached.iter().map(|v| (v / step).round() * step).collect();
         match bench.measure(truth, &reached, frame_seed)? {
             MeasureOutcome::Accepted {
                 position_m,
                 covariance,
                 ..
             } => {
-                let mut m = armcal_kinematics::Measurement::position(q.clone(), position_m);
+                let mut m = armcal_kinematics::Measurement::position(read, position_m);
                 m.covariance = covariance;
                 data.measurements.push(m);
             }

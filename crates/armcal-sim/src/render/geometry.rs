@@ -2,7 +2,7 @@
 //! conservative image bounding boxes for culling.
 
 use armcal_vision::CameraModel;
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::scene::Albedo;
 
@@ -24,6 +24,8 @@ pub enum Kind {
     Ball,
     /// A link of the arm body.
     Arm,
+    /// A box on the table (the grasping experiment's cube).
+    Box,
 }
 
 /// A shape in the camera frame.
@@ -44,6 +46,13 @@ pub enum Shape {
         b: Point3<f64>,
         /// Radius.
         r: f64,
+    },
+    /// A box: `camera_from_box` and its half extents along the box axes.
+    Cuboid {
+        /// The box frame (centre, axes) in the camera frame.
+        camera_from_box: Isometry3<f64>,
+        /// Half extents along the box's x, y, z.
+        half: Vector3<f64>,
     },
 }
 
@@ -68,6 +77,10 @@ impl Object {
         match self.shape {
             Shape::Sphere { c, r } => ray_sphere(d, &c, r),
             Shape::Capsule { a, b, r } => ray_capsule(d, &a, &b, r),
+            Shape::Cuboid {
+                camera_from_box,
+                half,
+            } => ray_box(d, &camera_from_box, &half),
         }
     }
 
@@ -79,6 +92,22 @@ impl Object {
                 let ba = b - a;
                 let h = ((p - a).dot(&ba) / ba.norm_squared()).clamp(0.0, 1.0);
                 (p - (a + ba * h)).normalize()
+            }
+            Shape::Cuboid {
+                camera_from_box,
+                half,
+            } => {
+                // The face whose plane the point is nearest, relative to the box's size.
+                let local = camera_from_box.inverse_transform_point(p);
+                let mut axis = 0;
+                for k in 1..3 {
+                    if (local[k] / half[k]).abs() > (local[axis] / half[axis]).abs() {
+                        axis = k;
+                    }
+                }
+                let mut n = Vector3::zeros();
+                n[axis] = local[axis].signum();
+                camera_from_box.rotation * n
             }
         }
     }
@@ -134,6 +163,55 @@ pub fn ray_capsule(d: &Vector3<f64>, pa: &Point3<f64>, pb: &Point3<f64>, r: f64)
         }
     }
     best
+}
+
+/// Nearest positive intersection of the unit ray `d` from the origin with a box (slab method in
+/// the box frame).
+pub fn ray_box(
+    d: &Vector3<f64>,
+    camera_from_box: &Isometry3<f64>,
+    half: &Vector3<f64>,
+) -> Option<f64> {
+    let o = camera_from_box.inverse_transform_point(&Point3::origin());
+    let dir = camera_from_box.inverse_transform_vector(d);
+    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for k in 0..3 {
+        if dir[k].abs() < 1e-15 {
+            if o[k].abs() > half[k] {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((-half[k] - o[k]) / dir[k], (half[k] - o[k]) / dir[k]);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+    }
+    if t0 > t1 || t1 <= 0.0 {
+        None
+    } else if t0 > 0.0 {
+        Some(t0)
+    } else {
+        Some(t1)
+    }
+}
+
+/// Conservative pixel bounding box of a box: the union of spheres round its corners.
+pub fn box_bbox(
+    camera: &CameraModel,
+    camera_from_box: &Isometry3<f64>,
+    half: &Vector3<f64>,
+) -> [i64; 4] {
+    let mut out = empty();
+    let r = 0.05 * half.norm();
+    for k in 0..8 {
+        let corner = Point3::new(
+            if k & 1 == 0 { -half.x } else { half.x },
+            if k & 2 == 0 { -half.y } else { half.y },
+            if k & 4 == 0 { -half.z } else { half.z },
+        );
+        out = union(out, sphere_bbox(camera, &(camera_from_box * corner), r));
+    }
+    out
 }
 
 /// Conservative pixel bounding box of a sphere, or the whole image if it is near the camera.
@@ -255,6 +333,36 @@ mod tests {
         let t_sphere = ray_sphere(&d, &b, 0.05);
         assert!(t_end.is_some() && t_sphere.is_some());
         assert!(ray_capsule(&Vector3::new(0.0, 0.2, 1.0).normalize(), &a, &b, 0.05).is_none());
+    }
+
+    #[test]
+    fn box_hits_its_near_face_with_that_face_normal() {
+        let pose = Isometry3::translation(0.0, 0.0, 1.0);
+        let half = Vector3::new(0.01, 0.02, 0.03);
+        let t = ray_box(&Vector3::z(), &pose, &half);
+        assert!(t.is_some_and(|t| (t - 0.97).abs() < 1e-12), "{t:?}");
+        let obj = Object {
+            shape: Shape::Cuboid {
+                camera_from_box: pose,
+                half,
+            },
+            kind: Kind::Box,
+            albedo: [0.1, 0.2, 0.8],
+            glossy: false,
+            bbox: [0, 0, 1, 1],
+        };
+        let n = obj.normal(&Point3::new(0.0, 0.0, 0.97));
+        assert!((n - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+        assert!(ray_box(&Vector3::new(0.1, 0.0, 1.0).normalize(), &pose, &half).is_none());
+        let cam = CameraModel::manus_default();
+        let bb = box_bbox(&cam, &pose, &half);
+        let px = cam.project(&Point3::new(0.0, 0.0, 1.0)).unwrap_or_default();
+        assert!(
+            px.x > bb[0] as f64
+                && px.x < bb[2] as f64
+                && px.y > bb[1] as f64
+                && px.y < bb[3] as f64
+        );
     }
 
     #[test]

@@ -86,6 +86,17 @@ pub struct Ball {
     pub albedo: Albedo,
 }
 
+/// A box resting on the table (e.g. the grasping experiment's 20 mm cube).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cuboid {
+    /// Its frame (centre, axes), world frame.
+    pub world_from_box: Isometry3<f64>,
+    /// Half extents along its axes, metres.
+    pub half_extents_m: Vector3<f64>,
+    /// Reflectance.
+    pub albedo: Albedo,
+}
+
 /// One distant light plus ambient light, with a Blinn–Phong highlight on the spheres.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Light {
@@ -133,6 +144,8 @@ pub struct Scene {
     pub capsules: Vec<Capsule>,
     /// Other balls, world frame.
     pub distractors: Vec<Ball>,
+    /// Boxes on the table, world frame.
+    pub boxes: Vec<Cuboid>,
     /// Lighting.
     pub light: Light,
 }
@@ -155,6 +168,7 @@ impl Scene {
             sphere_albedo: ORANGE,
             capsules: Vec::new(),
             distractors: Vec::new(),
+            boxes: Vec::new(),
             light: Light::default(),
         }
     }

@@ -1,0 +1,66 @@
+//! The seed's Table 2 on four simulated seed-like arms: the cube found in rendered frames, grasps
+//! planned with the nominal and the lm-calibrated model, judged by the true arm.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use armcal_calib::{CalibOptions, calibrate};
+use armcal_kinematics::builtin;
+use armcal_pipeline::capture::rendered::RenderedBench;
+use armcal_pipeline::grasp::{CubeSensing, GraspConfig, grasp_trials_with, park_pose};
+use armcal_sim::{SimConfig, Tolerances, simulate_robot};
+
+/// Arms in the table (the seed's four).
+const ARMS: u64 = 4;
+/// Calibrated successes out of 100 every arm must reach (the brief's acceptance).
+const MIN_CALIBRATED_SUCCESSES: usize = 99;
+/// The nominal model must fail at least this many more grasps than the calibrated one on every arm.
+const MIN_NOMINAL_SHORTFALL: usize = 20;
+/// Mean horizontal error of the cube position found in the rendered frames, mm.
+const MAX_CUBE_ERROR_MM: f64 = 1.0;
+
+#[test]
+fn calibrated_models_grasp_the_rendered_cube_and_nominal_ones_miss() {
+    let nominal = builtin("manus").unwrap();
+    let bench = RenderedBench::default_bench().unwrap();
+    let cfg = SimConfig {
+        n_train: 500,
+        n_test: 10,
+        tolerances: Tolerances::seed_like(),
+        seed: 1,
+        ..SimConfig::default()
+    };
+    let sensing = CubeSensing::Rendered {
+        bench: &bench,
+        park_q: park_pose(&nominal),
+    };
+    for arm in 0..ARMS {
+        let robot = simulate_robot(&nominal, &cfg, arm).unwrap();
+        let cal = calibrate(&nominal, &robot.train, None, &CalibOptions::default()).unwrap();
+        let g = grasp_trials_with(
+            &nominal,
+            &cal.model,
+            &robot.truth,
+            arm as usize + 1,
+            &GraspConfig::default(),
+            &sensing,
+        )
+        .unwrap();
+        println!(
+            "arm {}: nominal {}/{}, calibrated {}/{}; cube not seen {}, cube error {:.3} mm",
+            g.arm,
+            g.nominal_successes,
+            g.attempts,
+            g.calibrated_successes,
+            g.attempts,
+            g.cube_not_seen,
+            g.cube_error_mm
+        );
+        assert_eq!(g.attempts, 100);
+        assert_eq!(g.cube_not_seen, 0);
+        assert!(g.cube_error_mm <= MAX_CUBE_ERROR_MM, "{g:?}");
+        assert!(g.calibrated_successes >= MIN_CALIBRATED_SUCCESSES, "{g:?}");
+        assert!(
+            g.nominal_successes + MIN_NOMINAL_SHORTFALL <= g.calibrated_successes,
+            "{g:?}"
+        );
+    }
+}
