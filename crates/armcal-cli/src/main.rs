@@ -19,6 +19,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 mod cmd_capture;
 mod cmd_export;
+mod cmd_grasp;
 mod cmd_sim;
 mod cmd_vision;
 
@@ -140,6 +141,9 @@ enum Command {
     Capture(cmd_capture::CaptureArgs),
     /// Write a self-contained HTML report of a calibration folder (plots, tables, what to do next)
     Report(cmd_capture::ReportArgs),
+    /// The seed's grasping experiment: a 20 mm cube at set places, found by the camera, grasped with the
+    /// nominal and the calibrated model; the simulated arm's true kinematics decide (Table 2)
+    Grasp(cmd_grasp::GraspArgs),
     /// Tool positions of a model for joint states: writes x,y,z (m) per row
     Predict {
         /// Built-in model name or model file
@@ -284,6 +288,7 @@ fn main() -> Result<()> {
         Command::Detect(a) => cmd_vision::detect(&a),
         Command::Capture(a) => cmd_capture::capture(&a),
         Command::Report(a) => cmd_capture::report(&a),
+        Command::Grasp(a) => cmd_grasp::grasp(&a),
         Command::Ik(a) => cmd_export::ik(&a),
     }
 }

@@ -66,6 +66,30 @@ fn simulate_calibrate_predict_export_report() {
     let floor = report["noise_floor"]["mean_mm"].as_f64().unwrap();
     assert!(after < floor * 1.1, "{after} vs floor {floor}");
     assert!(report["parameters"].as_array().unwrap().len() > 20);
+    let vs_truth = report["vs_truth"]["mean_mm"].as_f64().unwrap();
+    assert!(vs_truth < after, "vs truth {vs_truth} mm, test {after} mm");
+    // Table 2 for this arm (cube from the noise model, to keep the test fast).
+    let text = ok(&[
+        "grasp",
+        "--calibrated",
+        &d("cal/model.toml"),
+        "--truth",
+        &d("sim/robot1/truth.toml"),
+        "--attempts",
+        "30",
+        "--no-render",
+        "--out",
+        &d("cal"),
+    ]);
+    assert!(text.contains("Table 2"), "{text}");
+    let grasp: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d("cal/grasp.json")).unwrap()).unwrap();
+    let arm = &grasp["arms"][0];
+    assert_eq!(arm["attempts"], 30);
+    assert!(
+        arm["calibrated_successes"].as_u64().unwrap() >= arm["nominal_successes"].as_u64().unwrap(),
+        "{text}"
+    );
     ok(&[
         "predict",
         "--model",
