@@ -87,6 +87,8 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
 pub enum Rig {
     /// The simulated arm and camera (true perturbed kinematics, dead band, settling, failed moves)
     Sim,
+    /// A real arm and camera, described by --rig-file (servo bus, joint mapping, webcam, vision files)
+    Real,
 }
 
 /// Arguments of `armcal capture`.
@@ -95,6 +97,9 @@ pub struct CaptureArgs {
     /// Rig
     #[arg(long, value_enum, default_value_t = Rig::Sim)]
     rig: Rig,
+    /// The real rig's TOML file (bus, joints, camera, vision files; see armcal_drivers::rig)
+    #[arg(long, required_if_eq("rig", "real"))]
+    rig_file: Option<PathBuf>,
     /// Nominal model (built-in name or file); the safety checks use it
     #[arg(long, default_value = "manus")]
     model: String,
@@ -135,7 +140,6 @@ enum JointSource {
 
 /// Runs `armcal capture`.
 pub fn capture(a: &CaptureArgs) -> Result<()> {
-    let Rig::Sim = a.rig;
     let nominal = load_model(&a.model)?;
     let mut session = if a.resume {
         let (s, r) = Session::resume(&a.session)?;
@@ -151,6 +155,46 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
             .context("--plan <plan.csv> is needed for a new session (or --resume)")?;
         Session::create(&a.session, &read_poses_csv(plan)?)?
     };
+    match a.rig {
+        Rig::Sim => capture_sim(a, &nominal, &mut session),
+        Rig::Real => capture_real(a, &nominal, &mut session),
+    }
+}
+
+/// `armcal capture --rig real`: the rig file's arm behind the safety layer, its camera through the
+/// vision stage.
+fn capture_real(
+    a: &CaptureArgs,
+    nominal: &armcal_kinematics::Model,
+    session: &mut Session,
+) -> Result<()> {
+    use armcal_pipeline::capture::camera::{VisionSetup, camera_measurement, guarded_arm};
+    let path = a
+        .rig_file
+        .as_ref()
+        .context("--rig real needs --rig-file <rig.toml>")?;
+    let rig = armcal_drivers::rig::RigFile::load(path)?;
+    let vision = VisionSetup {
+        camera: armcal_vision::intrinsics::load_intrinsics(&rig.vision.intrinsics, None)?,
+        board: armcal_vision::board::BoardSpec::load(&rig.vision.board)?,
+        pattern: armcal_vision::pattern::PatternSpec::load(&rig.vision.pattern)?,
+    };
+    let stop = armcal_hw::StopFlag::new();
+    let mut arm = guarded_arm(nominal, rig.open_arm()?, rig.max_speed_rad_s, stop.clone())?;
+    // Where the arm was found: the safe pose moves are routed through when a direct path is refused.
+    let start = armcal_hw::Arm::read_joints(&mut arm)?;
+    let save = a.save_frames.then(|| a.session.join("frames"));
+    let mut measure = camera_measurement(rig.open_camera()?, vision, save)?;
+    run_session(a, &mut arm, &mut measure, session, start, &stop)
+}
+
+/// `armcal capture --rig sim`.
+fn capture_sim(
+    a: &CaptureArgs,
+    nominal: &armcal_kinematics::Model,
+    session: &mut Session,
+) -> Result<()> {
+    let nominal = nominal.clone();
     let noise = NoiseModel::default();
     let start: Vec<f64> = nominal
         .joint_limits()
@@ -192,7 +236,31 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
     }
     // The simulated rig's true kinematics, so that results can be checked against the truth.
     armcal_kinematics::save_model(&truth, &a.session.join("truth.toml"))?;
-    let stop = setup.stop.clone();
+    run_session(
+        a,
+        &mut setup.arm,
+        &mut *setup.measure,
+        session,
+        start,
+        &setup.stop,
+    )
+}
+
+/// Runs the plan of `session` with a progress bar, then writes measurements.csv.
+fn run_session<A: armcal_hw::Arm>(
+    a: &CaptureArgs,
+    arm: &mut armcal_hw::Limited<A>,
+    measure: &mut dyn FnMut(
+        &[f64],
+    ) -> Result<
+        armcal_pipeline::capture::MeasureOutcome,
+        armcal_pipeline::PipelineError,
+    >,
+    session: &mut Session,
+    start: Vec<f64>,
+    stop_flag: &armcal_hw::StopFlag,
+) -> Result<()> {
+    let stop = stop_flag.clone();
     ctrlc::set_handler(move || stop.request_stop()).context("installing the Ctrl-C handler")?;
     let total = session.plan().len() as u64;
     let bar = ProgressBar::new(total);
@@ -204,24 +272,17 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         retreat: Some(start),
         ..CaptureConfig::default()
     };
-    let summary = run_capture(
-        &mut setup.arm,
-        &mut *setup.measure,
-        &mut session,
-        &ccfg,
-        &setup.stop,
-        &mut |p| {
-            bar.set_position(p.done as u64);
-            let eta = p
-                .eta
-                .map(|d| format!("{:.0} s left", d.as_secs_f64()))
-                .unwrap_or_default();
-            bar.set_message(format!(
-                "{} accepted, {} rejected, {:.0}/min {eta}",
-                p.accepted, p.rejected, p.rate_per_min
-            ));
-        },
-    )?;
+    let summary = run_capture(arm, measure, session, &ccfg, stop_flag, &mut |p| {
+        bar.set_position(p.done as u64);
+        let eta = p
+            .eta
+            .map(|d| format!("{:.0} s left", d.as_secs_f64()))
+            .unwrap_or_default();
+        bar.set_message(format!(
+            "{} accepted, {} rejected, {:.0}/min {eta}",
+            p.accepted, p.rejected, p.rate_per_min
+        ));
+    })?;
     bar.finish();
     let out = a.session.join("measurements.csv");
     let n = session.export_dataset(&out, matches!(a.joints, JointSource::Read))?;

@@ -43,7 +43,12 @@ pub struct GraspArgs {
 
 /// Runs `armcal grasp`.
 pub fn grasp(a: &GraspArgs) -> Result<()> {
-    let Rig::Sim = a.rig;
+    if let Rig::Real = a.rig {
+        anyhow::bail!(
+            "grasping on a real rig is not implemented yet (it needs the gripper servo in the rig file); \
+             run it on the simulated rig, or drive the arm with `armcal ik` and the calibrated model"
+        );
+    }
     let nominal = load_model(&a.model)?;
     let calibrated = load_model(&a.calibrated.display().to_string())?;
     let truth = load_model(&a.truth.display().to_string())?;

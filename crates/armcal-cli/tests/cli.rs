@@ -243,3 +243,71 @@ fn captured_frames_are_detected_again_with_overlays() {
         assert_eq!(corner[1] > corner[0], accepted, "{line}: border {corner:?}");
     }
 }
+
+/// `capture --rig real` end to end without hardware: the real Feetech serial code talks to the
+/// emulated bus on a pseudo-terminal, and the camera replays frames rendered by a simulated capture.
+#[test]
+fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
+    use armcal_drivers::emulator::{BusEmulator, Protocol};
+    use armcal_drivers::feetech::{Family, reg};
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let plan = dir.path().join("plan.csv");
+    std::fs::write(
+        &plan,
+        "q1,q2,q3,q4,q5\n0.2,0.3,-0.4,0.2,0.1\n-0.1,0.2,-0.3,0.3,-0.2\n0.3,0.1,-0.2,0.4,0.3\n",
+    )
+    .unwrap();
+    ok(&[
+        "capture",
+        "--plan",
+        &plan.display().to_string(),
+        "--session",
+        &d("sim"),
+        "--save-frames",
+    ]);
+    let ids = [1u8, 2, 3, 4, 5];
+    let bus = BusEmulator::start(Protocol::Feetech(Family::Sts), &ids).unwrap();
+    // The arm starts at the middle of the manus joint ranges: ticks = 2048 + 651.9·q.
+    let start_rad = [0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
+    for (id, q) in ids.iter().zip(start_rad) {
+        let ticks = (2048.0 + 651.9 * q).round() as u16;
+        bus.set_registers(*id, reg::PRESENT_POSITION as usize, &ticks.to_le_bytes());
+    }
+    let mut rig = format!(
+        "max_speed_rad_s = 20.0\n[bus]\nprotocol = \"feetech\"\nport = \"{}\"\n\n[camera]\nframes_dir = \"sim/frames\"\n\n\
+         [vision]\nintrinsics = \"sim/camera.yaml\"\nboard = \"sim/board.toml\"\npattern = \"sim/pattern.toml\"\n",
+        bus.path()
+    );
+    for id in ids {
+        rig.push_str(&format!(
+            "\n[[joints]]\nid = {id}\nmap = {{ zero_ticks = 2048.0, direction = \"forward\", ticks_per_rad = 651.9, min_ticks = 0, max_ticks = 4095 }}\n"
+        ));
+    }
+    std::fs::write(dir.path().join("rig.toml"), rig).unwrap();
+    let text = ok(&[
+        "capture",
+        "--rig",
+        "real",
+        "--rig-file",
+        &d("rig.toml"),
+        "--plan",
+        &plan.display().to_string(),
+        "--session",
+        &d("real"),
+    ]);
+    assert!(text.contains("Completed"), "{text}");
+    let log = std::fs::read_to_string(dir.path().join("real/session.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 3, "{log}");
+    assert!(bus.requests() > 10 && bus.bad_requests() == 0);
+    // The arm ended at the plan's last pose: servo 2's goal holds its ticks.
+    let goal = bus.registers(2, reg::GOAL_POSITION as usize, 2).unwrap();
+    let goal = u16::from_le_bytes([goal[0], goal[1]]);
+    assert!(
+        (f64::from(goal) - (2048.0 + 651.9 * 0.1)).abs() <= 1.0,
+        "goal {goal}"
+    );
+    // The replayed frames are real renders of the bench: they are measured, not all rejected.
+    let accepted = log.lines().filter(|l| l.contains("\"accepted\"")).count();
+    assert!(accepted >= 1, "{log}");
+}

@@ -109,6 +109,14 @@ pub enum DriverError {
         /// The camera library's message.
         reason: String,
     },
+    /// A rig file that cannot be read or is wrong (the message names the line and the field).
+    #[error("{path}: {reason}")]
+    RigFile {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong, with the line and column where known.
+        reason: String,
+    },
     /// A joint vector of the wrong length.
     #[error("expected {expected} joint values, got {got}")]
     WrongJointCount {

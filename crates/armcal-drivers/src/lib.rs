@@ -9,6 +9,8 @@
 //! - [`mapping`]: servo ticks ↔ joint radians per joint, serialisable, with calibrated corrections;
 //! - [`servo_arm`]: [`ServoArm`], an [`armcal_hw::Arm`] over any of the buses. Wrap it in
 //!   [`armcal_hw::Limited`] before commanding it.
+//! - [`rig`]: a real rig in a TOML file (bus, joint mapping, camera or replayed frames, vision files),
+//!   opened as a boxed [`armcal_hw::Arm`] and [`armcal_hw::Camera`];
 //! - `webcam` (feature `camera`, off by default): V4L2 webcams through `nokhwa`, an [`armcal_hw::Camera`].
 //!   It needs `libclang-dev clang` (`install-system-deps.sh`).
 //!
@@ -26,6 +28,7 @@ pub mod feetech;
 pub mod i2c;
 pub mod mapping;
 pub mod openservo;
+pub mod rig;
 pub mod serial;
 pub mod servo_arm;
 pub mod transport;

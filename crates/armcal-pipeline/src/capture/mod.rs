@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::PipelineError;
 
+pub mod camera;
 pub mod rendered;
 pub mod sim;
 

@@ -425,20 +425,10 @@ pub fn rendered_measurement(
     save_dir: Option<std::path::PathBuf>,
 ) -> Result<impl FnMut(&[f64]) -> Result<MeasureOutcome, PipelineError> + use<>, PipelineError> {
     let kt = Kinematics::new(truth)?;
-    let mut saved = 0usize;
-    if let Some(dir) = &save_dir {
-        let io = |e: std::io::Error| PipelineError::InvalidInput {
-            reason: format!("{}: {e}", dir.display()),
-        };
-        std::fs::create_dir_all(dir).map_err(io)?;
-        saved = std::fs::read_dir(dir)
-            .map_err(io)?
-            .filter(|e| {
-                e.as_ref()
-                    .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))
-            })
-            .count();
-    }
+    let mut saved = match &save_dir {
+        Some(dir) => count_frames(dir)?,
+        None => 0,
+    };
     let mut frame = seed.wrapping_add(saved as u64);
     Ok(move |_q_read: &[f64]| {
         frame = frame.wrapping_add(1);
@@ -452,6 +442,21 @@ pub fn rendered_measurement(
             None => bench.measure(&kt, &q, frame),
         }
     })
+}
+
+/// Creates `dir` if needed and counts the PNG frames already in it (a resumed session numbers on).
+pub fn count_frames(dir: &std::path::Path) -> Result<usize, PipelineError> {
+    let io = |e: std::io::Error| PipelineError::InvalidInput {
+        reason: format!("{}: {e}", dir.display()),
+    };
+    std::fs::create_dir_all(dir).map_err(io)?;
+    Ok(std::fs::read_dir(dir)
+        .map_err(io)?
+        .filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))
+        })
+        .count())
 }
 
 /// What a rendered capture gathered.
