@@ -311,3 +311,63 @@ fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
     let accepted = log.lines().filter(|l| l.contains("\"accepted\"")).count();
     assert!(accepted >= 1, "{log}");
 }
+
+/// `grasp --rig real` without hardware: the loop drives the emulated Feetech bus (five joints and a
+/// gripper servo) and judges with replayed frames of the cube rendered by `grasp --rig sim`.
+#[test]
+fn real_rig_grasp_loop_drives_joints_and_gripper_on_an_emulated_bus() {
+    use armcal_drivers::emulator::{BusEmulator, Protocol};
+    use armcal_drivers::feetech::{Family, reg};
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    ok(&["simulate", "--robots", "1", "--n", "50", "--out", &d("sim")]);
+    ok(&[
+        "grasp",
+        "--calibrated",
+        &d("sim/robot1/truth.toml"),
+        "--truth",
+        &d("sim/robot1/truth.toml"),
+        "--attempts",
+        "2",
+        "--save-frames",
+        &d("cube"),
+    ]);
+    let ids = [1u8, 2, 3, 4, 5, 6];
+    let bus = BusEmulator::start(Protocol::Feetech(Family::Sts), &ids).unwrap();
+    // Parked as the simulated frames show it: turned away, upper arm up.
+    let park = [3.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0];
+    for (id, q) in ids.iter().zip(park) {
+        let ticks = (2048.0 + 651.9 * q).round() as u16;
+        bus.set_registers(*id, reg::PRESENT_POSITION as usize, &ticks.to_le_bytes());
+    }
+    let mut rig = format!(
+        "max_speed_rad_s = 20.0\n[bus]\nprotocol = \"feetech\"\nport = \"{}\"\n\n[camera]\nframes_dir = \"cube\"\n\n\
+         [vision]\nintrinsics = \"cube/camera.yaml\"\nboard = \"cube/board.toml\"\npattern = \"cube/pattern.toml\"\n\n\
+         [gripper]\nid = 6\nopen_ticks = 2600\nclosed_ticks = 1900\n",
+        bus.path()
+    );
+    for id in 1..=5 {
+        rig.push_str(&format!(
+            "\n[[joints]]\nid = {id}\nmap = {{ zero_ticks = 2048.0, direction = \"forward\", ticks_per_rad = 651.9, min_ticks = 0, max_ticks = 4095 }}\n"
+        ));
+    }
+    std::fs::write(dir.path().join("rig.toml"), rig).unwrap();
+    let text = ok(&[
+        "grasp",
+        "--rig",
+        "real",
+        "--rig-file",
+        &d("rig.toml"),
+        "--calibrated",
+        &d("sim/robot1/truth.toml"),
+        "--attempts",
+        "2",
+        "--no-prompt",
+    ]);
+    assert!(text.contains("Table 2") && text.contains("/2"), "{text}");
+    assert_eq!(text.matches("placement ").count(), 4, "{text}");
+    assert!(bus.bad_requests() == 0 && bus.requests() > 20);
+    // The gripper servo was opened last (the cube put back).
+    let g = bus.registers(6, reg::GOAL_POSITION as usize, 2).unwrap();
+    assert_eq!(u16::from_le_bytes([g[0], g[1]]), 2600, "{text}");
+}

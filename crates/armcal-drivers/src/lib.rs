@@ -39,5 +39,5 @@ pub use error::DriverError;
 pub use i2c::{I2cBus, LinuxI2c};
 pub use mapping::{ArmMapping, Direction, JointMap, ServoJoint};
 pub use serial::SerialTransport;
-pub use servo_arm::{ServoArm, ServoBus};
+pub use servo_arm::{GripperServo, ServoArm, ServoBus};
 pub use transport::{MemoryTransport, Transport};

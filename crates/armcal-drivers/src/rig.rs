@@ -23,6 +23,11 @@
 //! board = "board.toml"
 //! pattern = "pattern.toml"
 //!
+//! [gripper]                     # optional: one more servo (armcal grasp --rig real)
+//! id = 6
+//! open_ticks = 2600
+//! closed_ticks = 1900
+//!
 //! [[joints]]                    # one per joint, in joint order
 //! id = 1
 //! map = { zero_ticks = 2048.0, direction = "forward", ticks_per_rad = 651.9, min_ticks = 0, max_ticks = 4095 }
@@ -30,7 +35,7 @@
 
 use std::path::{Path, PathBuf};
 
-use armcal_hw::{Arm, Camera, Frame, HwError};
+use armcal_hw::{Camera, Frame, GripperArm, HwError};
 use serde::{Deserialize, Serialize};
 
 use crate::feetech::Family;
@@ -133,6 +138,9 @@ pub struct RigFile {
     pub vision: VisionFiles,
     /// The servos, in joint order.
     pub joints: Vec<ServoJoint>,
+    /// The gripper servo, if the arm has one (`armcal grasp --rig real` needs it).
+    #[serde(default)]
+    pub gripper: Option<crate::servo_arm::GripperServo>,
     /// Top joint speed commanded, rad/s (default 0.5: slow enough to stop a hobby arm by hand).
     #[serde(default = "default_speed")]
     pub max_speed_rad_s: f64,
@@ -187,8 +195,9 @@ impl RigFile {
         }
     }
 
-    /// Opens the arm (wrap it in [`armcal_hw::Limited`] before commanding it).
-    pub fn open_arm(&self) -> Result<Box<dyn Arm + Send>, DriverError> {
+    /// Opens the arm, with its gripper if the file names one (wrap it in [`armcal_hw::Limited`]
+    /// before commanding it).
+    pub fn open_arm(&self) -> Result<Box<dyn GripperArm + Send>, DriverError> {
         let b = &self.bus;
         Ok(match b.protocol {
             BusProtocol::Feetech => {
@@ -196,18 +205,28 @@ impl RigFile {
                     Some(FamilyName::Scs) => Family::Scs,
                     _ => Family::Sts,
                 };
-                Box::new(ServoArm::open_feetech(
-                    &b.port,
-                    b.baud,
-                    family,
-                    self.mapping(),
-                )?)
+                let arm = ServoArm::open_feetech(&b.port, b.baud, family, self.mapping())?;
+                Box::new(self.with_gripper(arm)?)
             }
-            BusProtocol::Dynamixel => {
-                Box::new(ServoArm::open_dynamixel(&b.port, b.baud, self.mapping())?)
+            BusProtocol::Dynamixel => Box::new(self.with_gripper(ServoArm::open_dynamixel(
+                &b.port,
+                b.baud,
+                self.mapping(),
+            )?)?),
+            BusProtocol::Openservo => {
+                Box::new(self.with_gripper(ServoArm::open_openservo(&b.port, self.mapping())?)?)
             }
-            BusProtocol::Openservo => Box::new(ServoArm::open_openservo(&b.port, self.mapping())?),
         })
+    }
+
+    fn with_gripper<B: crate::ServoBus>(
+        &self,
+        arm: ServoArm<B>,
+    ) -> Result<ServoArm<B>, DriverError> {
+        match self.gripper {
+            Some(g) => arm.with_gripper(g),
+            None => Ok(arm),
+        }
     }
 
     /// Opens the camera: the replayed folder if given, else the webcam.

@@ -117,6 +117,19 @@ pub struct ServoArm<B: ServoBus> {
     mapping: ArmMapping,
     ids: Vec<u8>,
     torque_on: bool,
+    gripper: Option<GripperServo>,
+}
+
+/// A gripper driven by one more servo on the bus: two tick positions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperServo {
+    /// Bus id (not one of the joints').
+    pub id: u8,
+    /// Ticks with the fingers open.
+    pub open_ticks: i32,
+    /// Ticks with the fingers closed on a 20 mm cube (the servo stalls on it; pick a value just past).
+    pub closed_ticks: i32,
 }
 
 impl<B: ServoBus> ServoArm<B> {
@@ -129,7 +142,19 @@ impl<B: ServoBus> ServoArm<B> {
             mapping,
             ids,
             torque_on: false,
+            gripper: None,
         })
+    }
+
+    /// The arm with a gripper servo (its id must not be a joint's).
+    pub fn with_gripper(mut self, gripper: GripperServo) -> Result<Self, DriverError> {
+        if self.ids.contains(&gripper.id) {
+            return Err(DriverError::Mapping {
+                reason: format!("gripper servo id {} is also a joint's", gripper.id),
+            });
+        }
+        self.gripper = Some(gripper);
+        Ok(self)
     }
 
     /// The joint mapping.
@@ -219,6 +244,19 @@ impl ServoArm<OpenServoBus<LinuxI2c>> {
     /// OpenServo boards (the Manus arm) on a Linux I²C bus such as `/dev/i2c-1`; ids are the I²C addresses.
     pub fn open_openservo(i2c_path: &str, mapping: ArmMapping) -> Result<Self, DriverError> {
         Self::new(OpenServoBus::new(LinuxI2c::open(i2c_path)?), mapping)
+    }
+}
+
+impl<B: ServoBus> armcal_hw::Gripper for ServoArm<B> {
+    fn grip(&mut self, grip: armcal_hw::Grip) -> Result<(), HwError> {
+        let g = self.gripper.ok_or(HwError::NoGripper)?;
+        let ticks = match grip {
+            armcal_hw::Grip::Open => g.open_ticks,
+            armcal_hw::Grip::Closed => g.closed_ticks,
+        };
+        self.bus.write_goals_ticks(&[(g.id, ticks)])?;
+        self.bus.set_torque(&[g.id], true)?;
+        Ok(())
     }
 }
 

@@ -103,6 +103,9 @@ pub enum HwError {
         /// Which call of that operation failed (0-based).
         call: usize,
     },
+    /// The arm has no gripper.
+    #[error("this arm has no gripper")]
+    NoGripper,
     /// A device (driver) error, kept as its source.
     #[error("device error: {source}")]
     Device {

@@ -16,6 +16,16 @@ pub enum ArmCommand {
     Relax,
     /// `hold`.
     Hold,
+    /// `grip`.
+    Grip(crate::Grip),
+}
+
+/// The fake arm has a gripper that records its commands.
+impl crate::Gripper for FakeArm {
+    fn grip(&mut self, grip: crate::Grip) -> Result<(), HwError> {
+        self.commands.push(ArmCommand::Grip(grip));
+        Ok(())
+    }
 }
 
 /// An arm that moves instantly to every target, records every command, and can fail on a chosen call.

@@ -6,6 +6,7 @@
 //!   (with a margin), below the table or outside the workspace box (through a [`BodyModel`]), limits the
 //!   joint speed by splitting long moves, and holds or relaxes the arm on any error or when a [`StopFlag`]
 //!   is raised (the caller's Ctrl-C handler sets it; this crate installs no signal handler);
+//! - [`Gripper`] (open or close; [`GripperArm`] is an arm with one), passed through [`Limited`] unless stopped;
 //! - in-memory fakes: [`FakeArm`] (records every command, injects failures), [`FakeCamera`] (queued frames),
 //!   [`FakeBody`] (a toy yaw–pitch–pitch body model for tests).
 //!
@@ -45,6 +46,7 @@ pub mod body;
 pub mod camera;
 pub mod error;
 pub mod fake;
+pub mod gripper;
 pub mod limited;
 pub mod limits;
 pub mod stop;
@@ -53,6 +55,7 @@ pub use arm::{Arm, BodyModel};
 pub use camera::{Camera, Frame};
 pub use error::HwError;
 pub use fake::{ArmCommand, FakeArm, FakeBody, FakeCamera};
+pub use gripper::{Grip, Gripper, GripperArm};
 pub use limited::{Limited, OnFault, SafetyConfig, Workspace};
 pub use limits::{JointLimit, JointLimits};
 pub use stop::StopFlag;

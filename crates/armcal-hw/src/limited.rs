@@ -298,6 +298,14 @@ impl<A: Arm> Limited<A> {
     }
 }
 
+/// The gripper passes through, unless a stop was requested.
+impl<A: Arm + crate::Gripper> crate::Gripper for Limited<A> {
+    fn grip(&mut self, grip: crate::Grip) -> Result<(), HwError> {
+        self.check_stop()?;
+        self.arm.grip(grip)
+    }
+}
+
 impl<A: Arm> Arm for Limited<A> {
     fn n_joints(&self) -> usize {
         self.arm.n_joints()

@@ -134,6 +134,7 @@ pub fn run_demo(
             Some(bench) => CubeSensing::Rendered {
                 bench,
                 park_q: park_pose(nominal),
+                save_dir: None,
             },
             None => CubeSensing::NoiseModel,
         };

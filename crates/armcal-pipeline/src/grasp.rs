@@ -7,7 +7,10 @@
 //! arm parked, the board → W, the cube's colour segmented and its blob's sight line met with the
 //! table plane through W), or from the simulator's camera noise model (σ on the table plane).
 //! The seed's cube was black; the rendered cube is blue, since black would merge with the board's
-//! black squares in a colour segmentation.
+//! black squares in a colour segmentation. On a real rig, [`real`] runs the experiment with the arm's
+//! gripper, and the camera judges whether the cube was picked up.
+
+pub mod real;
 
 use armcal_kinematics::{IkOptions, IkTarget, Kinematics, Model, solve_ik};
 use nalgebra::{Point3, Vector3};
@@ -78,6 +81,8 @@ pub enum CubeSensing<'a> {
         bench: &'a crate::capture::rendered::RenderedBench,
         /// Where the arm waits while the camera looks (out of the way of the places).
         park_q: Vec<f64>,
+        /// Keep every rendered frame here (`cubeNNNN.png`), if given.
+        save_dir: Option<std::path::PathBuf>,
     },
 }
 
@@ -95,7 +100,11 @@ fn sense_cube(
             let e = Vector3::new(gauss(rng), gauss(rng), 0.0) * CUBE_SIGMA_M;
             Ok(Ok(cube + e))
         }
-        CubeSensing::Rendered { bench, park_q } => {
+        CubeSensing::Rendered {
+            bench,
+            park_q,
+            save_dir,
+        } => {
             let half = 0.5 * CUBE_SIZE_M;
             let cuboid = armcal_sim::render::Cuboid {
                 world_from_box: nalgebra::Isometry3::new(cube.coords, Vector3::z() * yaw),
@@ -103,6 +112,15 @@ fn sense_cube(
                 albedo: CUBE_ALBEDO,
             };
             let frame = bench.render_with_boxes(truth, park_q, frame_seed, &[cuboid])?;
+            if let Some(dir) = save_dir {
+                let path = dir.join(format!("cube{frame_seed:020}.png"));
+                frame
+                    .image
+                    .save(&path)
+                    .map_err(|e| PipelineError::InvalidInput {
+                        reason: format!("{}: {e}", path.display()),
+                    })?;
+            }
             let gray = armcal_vision::measure::grayscale(&frame.image);
             let w = match armcal_vision::board::detect_board(&bench.board, &bench.camera, &gray)? {
                 armcal_vision::board::BoardDetection::Found(p) => p.camera_from_base,
@@ -200,7 +218,10 @@ fn places(
     Ok(out)
 }
 
-fn plan(k: &Kinematics, target: &Point3<f64>) -> Result<Option<Vec<f64>>, PipelineError> {
+pub(crate) fn plan(
+    k: &Kinematics,
+    target: &Point3<f64>,
+) -> Result<Option<Vec<f64>>, PipelineError> {
     let seed: Vec<f64> = k
         .model()
         .joint_limits()
@@ -212,7 +233,7 @@ fn plan(k: &Kinematics, target: &Point3<f64>) -> Result<Option<Vec<f64>>, Pipeli
 
 /// Plans a top grasp starting the IK from `seed` (the calibrated plan starts from the nominal one, as a
 /// controller refining its nominal plan would).
-fn plan_from(
+pub(crate) fn plan_from(
     k: &Kinematics,
     target: &Point3<f64>,
     seed: &[f64],
@@ -327,22 +348,29 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
     StandardNormal.sample(rng)
 }
 
-/// The seed's Table 2 as text.
+/// The seed's Table 2 as text (a miss distance that is not known, on a real rig, is shown as –).
 pub fn table2(t: &GraspTable) -> String {
     let mut s = format!(
         "{:<6} {:>14} {:>14} {:>18} {:>18}\n",
         "arm", "uncalibrated", "calibrated", "miss nominal mm", "miss calibrated mm"
     );
+    let mm = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.2}")
+        } else {
+            "–".into()
+        }
+    };
     for a in &t.arms {
         s.push_str(&format!(
-            "{:<6} {:>10}/{:<3} {:>10}/{:<3} {:>18.2} {:>18.2}\n",
+            "{:<6} {:>10}/{:<3} {:>10}/{:<3} {:>18} {:>18}\n",
             a.arm,
             a.nominal_successes,
             a.attempts,
             a.calibrated_successes,
             a.attempts,
-            a.nominal_mean_miss_mm,
-            a.calibrated_mean_miss_mm
+            mm(a.nominal_mean_miss_mm),
+            mm(a.calibrated_mean_miss_mm)
         ));
     }
     s

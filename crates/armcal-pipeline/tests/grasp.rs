@@ -31,6 +31,7 @@ fn calibrated_models_grasp_the_rendered_cube_and_nominal_ones_miss() {
     let sensing = CubeSensing::Rendered {
         bench: &bench,
         park_q: park_pose(&nominal),
+        save_dir: None,
     };
     for arm in 0..ARMS {
         let robot = simulate_robot(&nominal, &cfg, arm).unwrap();

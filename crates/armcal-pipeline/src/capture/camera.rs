@@ -33,13 +33,34 @@ pub struct VisionSetup {
 }
 
 /// `arm` behind [`Limited`]: the nominal model's joint limits at `max_speed_rad_s`, its body kept
-/// above the table (z = 0 in the base frame) and inside the workspace box, `stop` checked every step.
+/// [`SafetyConfig::DEFAULT_BODY_MARGIN_M`] above the table (z = 0 in the base frame) and inside the
+/// workspace box, `stop` checked every step.
 pub fn guarded_arm<A: Arm>(
     nominal: &Model,
     arm: A,
     max_speed_rad_s: f64,
     stop: StopFlag,
 ) -> Result<Limited<A>, PipelineError> {
+    guarded_arm_with_margin(
+        nominal,
+        arm,
+        max_speed_rad_s,
+        stop,
+        SafetyConfig::DEFAULT_BODY_MARGIN_M,
+    )
+}
+
+/// [`guarded_arm`] with the body (by `model`, whose joint limits are used) kept `body_margin_m`
+/// from the table and the workspace walls: grasping needs the gripper near the table, with a model
+/// accurate enough for it (a calibrated one).
+pub fn guarded_arm_with_margin<A: Arm>(
+    model: &Model,
+    arm: A,
+    max_speed_rad_s: f64,
+    stop: StopFlag,
+    body_margin_m: f64,
+) -> Result<Limited<A>, PipelineError> {
+    let nominal = model;
     let limits = JointLimits::new(
         nominal
             .joint_limits()
@@ -56,11 +77,13 @@ pub fn guarded_arm<A: Arm>(
         min_m: Point3::new(-h, -h, -h),
         max_m: Point3::new(h, h, h),
     };
+    let mut config = SafetyConfig::new(0.0, workspace);
+    config.body_margin_m = body_margin_m;
     Ok(Limited::new(
         arm,
         limits,
         Box::new(KinematicsBody::new(nominal)?),
-        SafetyConfig::new(0.0, workspace),
+        config,
         stop,
     )?)
 }

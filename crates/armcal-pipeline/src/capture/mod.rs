@@ -145,7 +145,7 @@ fn unix_time() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-fn is_refusal(e: &HwError) -> bool {
+pub(crate) fn is_refusal(e: &HwError) -> bool {
     matches!(
         e,
         HwError::OutsideLimits { .. }
