@@ -214,11 +214,13 @@ pub fn write_demo(
     out: &std::path::Path,
 ) -> Result<std::path::PathBuf, PipelineError> {
     for a in arms {
-        for (r, res) in a.reports.iter().zip(&a.residuals) {
+        for (k, (r, res)) in a.reports.iter().zip(&a.residuals).enumerate() {
+            // The third report of an arm is the calibration from rendered frames.
             let d = out.join(format!(
-                "arm{}-{}",
+                "arm{}-{}{}",
                 a.arm,
-                method_name(r.calibration.solver.method)
+                method_name(r.calibration.solver.method),
+                if k >= 2 { "-rendered" } else { "" }
             ));
             crate::calibrate::write(r, &d)?;
             crate::report::write_residuals(&d, res)?;
