@@ -229,8 +229,9 @@ impl RigFile {
         }
     }
 
-    /// Opens the camera: the replayed folder if given, else the webcam.
-    pub fn open_camera(&self) -> Result<Box<dyn Camera + Send>, DriverError> {
+    /// Opens the camera: the replayed folder if given, else the webcam (not `Send`: V4L2 handles stay
+    /// on the thread that opened them).
+    pub fn open_camera(&self) -> Result<Box<dyn Camera>, DriverError> {
         let c = &self.camera;
         if let Some(dir) = &c.frames_dir {
             return Ok(Box::new(ReplayCamera::open(dir)?));

@@ -92,7 +92,7 @@ pub fn guarded_arm_with_margin<A: Arm>(
 /// stage rejects is a rejected measurement with its reason. With `save_dir`, every frame is also
 /// kept there as `frameNNNNNN.png`, numbered on from the frames already in it.
 pub fn camera_measurement(
-    mut camera: Box<dyn Camera + Send>,
+    mut camera: Box<dyn Camera>,
     vision: VisionSetup,
     save_dir: Option<PathBuf>,
 ) -> Result<impl FnMut(&[f64]) -> Result<MeasureOutcome, PipelineError>, PipelineError> {
