@@ -4,10 +4,13 @@
 //!
 //! ```text
 //! plan::plan_poses ─► capture::run_capture (session.jsonl, each frame measured by the vision stage:
-//!   capture::rendered for rendered frames, capture::sim for the noise-model stand-in) ─► session.dataset()
-//!   ─► calibrate::run ─► (evaluate inside: report.json) ─► grasp::grasp_trials ─► report::write_report
+//!   capture::rendered for rendered frames, capture::camera for a real camera, capture::sim for the
+//!   noise-model stand-in) ─► session.dataset() ─► calibrate::run ─► (evaluate inside: report.json)
+//!   ─► grasp::grasp_trials_with (simulated rig) or grasp::real::run_real_grasp ─► report::write_report
 //! ```
 //! `simulate` makes datasets directly from the noise model; `demo` runs the chain on simulated arms.
+//! Real hardware enters only through the `armcal-hw` traits (`Arm`, `Gripper`, `Camera`): the binary
+//! opens the servo bus and the webcam.
 //!
 //! ## Conventions
 //! - f64, SI units and radians inside; files carry units in their key names; transforms `a_from_b`.
