@@ -244,12 +244,39 @@ fn captured_frames_are_detected_again_with_overlays() {
     }
 }
 
+/// An emulated Feetech STS bus with one servo per value of `q_rad`, each at `2048 + 651.9·q` ticks.
+fn parked_feetech_bus(q_rad: &[f64]) -> armcal_drivers::emulator::BusEmulator {
+    use armcal_drivers::emulator::{BusEmulator, Protocol};
+    use armcal_drivers::feetech::{Family, reg};
+    let ids: Vec<u8> = (1..=q_rad.len() as u8).collect();
+    let bus = BusEmulator::start(Protocol::Feetech(Family::Sts), &ids).unwrap();
+    for (id, q) in ids.iter().zip(q_rad) {
+        let ticks = (2048.0 + 651.9 * q).round() as u16;
+        bus.set_registers(*id, reg::PRESENT_POSITION as usize, &ticks.to_le_bytes());
+    }
+    bus
+}
+
+/// `<dir>/rig.toml`: the bus at `port`, frames replayed from `<dir>/<frames>`, the vision files in
+/// `<dir>/<vision>`, `joints` servos (ids 1..) on the STS tick scale, and `extra` tables.
+fn write_rig(dir: &Path, port: &str, frames: &str, vision: &str, joints: u8, extra: &str) {
+    let mut rig = format!(
+        "max_speed_rad_s = 20.0\n[bus]\nprotocol = \"feetech\"\nport = \"{port}\"\n\n[camera]\nframes_dir = \"{frames}\"\n\n\
+         [vision]\nintrinsics = \"{vision}/camera.yaml\"\nboard = \"{vision}/board.toml\"\npattern = \"{vision}/pattern.toml\"\n\n{extra}"
+    );
+    for id in 1..=joints {
+        rig.push_str(&format!(
+            "\n[[joints]]\nid = {id}\nmap = {{ zero_ticks = 2048.0, direction = \"forward\", ticks_per_rad = 651.9, min_ticks = 0, max_ticks = 4095 }}\n"
+        ));
+    }
+    std::fs::write(dir.join("rig.toml"), rig).unwrap();
+}
+
 /// `capture --rig real` end to end without hardware: the real Feetech serial code talks to the
 /// emulated bus on a pseudo-terminal, and the camera replays frames rendered by a simulated capture.
 #[test]
 fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
-    use armcal_drivers::emulator::{BusEmulator, Protocol};
-    use armcal_drivers::feetech::{Family, reg};
+    use armcal_drivers::feetech::reg;
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).display().to_string();
     let plan = dir.path().join("plan.csv");
@@ -266,25 +293,9 @@ fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
         &d("sim"),
         "--save-frames",
     ]);
-    let ids = [1u8, 2, 3, 4, 5];
-    let bus = BusEmulator::start(Protocol::Feetech(Family::Sts), &ids).unwrap();
-    // The arm starts at the middle of the manus joint ranges: ticks = 2048 + 651.9·q.
     let start_rad = [0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
-    for (id, q) in ids.iter().zip(start_rad) {
-        let ticks = (2048.0 + 651.9 * q).round() as u16;
-        bus.set_registers(*id, reg::PRESENT_POSITION as usize, &ticks.to_le_bytes());
-    }
-    let mut rig = format!(
-        "max_speed_rad_s = 20.0\n[bus]\nprotocol = \"feetech\"\nport = \"{}\"\n\n[camera]\nframes_dir = \"sim/frames\"\n\n\
-         [vision]\nintrinsics = \"sim/camera.yaml\"\nboard = \"sim/board.toml\"\npattern = \"sim/pattern.toml\"\n",
-        bus.path()
-    );
-    for id in ids {
-        rig.push_str(&format!(
-            "\n[[joints]]\nid = {id}\nmap = {{ zero_ticks = 2048.0, direction = \"forward\", ticks_per_rad = 651.9, min_ticks = 0, max_ticks = 4095 }}\n"
-        ));
-    }
-    std::fs::write(dir.path().join("rig.toml"), rig).unwrap();
+    let bus = parked_feetech_bus(&start_rad);
+    write_rig(dir.path(), bus.path(), "sim/frames", "sim", 5, "");
     let text = ok(&[
         "capture",
         "--rig",
@@ -316,8 +327,7 @@ fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
 /// gripper servo) and judges with replayed frames of the cube rendered by `grasp --rig sim`.
 #[test]
 fn real_rig_grasp_loop_drives_joints_and_gripper_on_an_emulated_bus() {
-    use armcal_drivers::emulator::{BusEmulator, Protocol};
-    use armcal_drivers::feetech::{Family, reg};
+    use armcal_drivers::feetech::reg;
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).display().to_string();
     ok(&["simulate", "--robots", "1", "--n", "50", "--out", &d("sim")]);
@@ -332,26 +342,10 @@ fn real_rig_grasp_loop_drives_joints_and_gripper_on_an_emulated_bus() {
         "--save-frames",
         &d("cube"),
     ]);
-    let ids = [1u8, 2, 3, 4, 5, 6];
-    let bus = BusEmulator::start(Protocol::Feetech(Family::Sts), &ids).unwrap();
-    // Parked as the simulated frames show it: turned away, upper arm up.
-    let park = [3.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0];
-    for (id, q) in ids.iter().zip(park) {
-        let ticks = (2048.0 + 651.9 * q).round() as u16;
-        bus.set_registers(*id, reg::PRESENT_POSITION as usize, &ticks.to_le_bytes());
-    }
-    let mut rig = format!(
-        "max_speed_rad_s = 20.0\n[bus]\nprotocol = \"feetech\"\nport = \"{}\"\n\n[camera]\nframes_dir = \"cube\"\n\n\
-         [vision]\nintrinsics = \"cube/camera.yaml\"\nboard = \"cube/board.toml\"\npattern = \"cube/pattern.toml\"\n\n\
-         [gripper]\nid = 6\nopen_ticks = 2600\nclosed_ticks = 1900\n",
-        bus.path()
-    );
-    for id in 1..=5 {
-        rig.push_str(&format!(
-            "\n[[joints]]\nid = {id}\nmap = {{ zero_ticks = 2048.0, direction = \"forward\", ticks_per_rad = 651.9, min_ticks = 0, max_ticks = 4095 }}\n"
-        ));
-    }
-    std::fs::write(dir.path().join("rig.toml"), rig).unwrap();
+    // Parked as the simulated frames show it: turned away, upper arm up (servo 6 is the gripper).
+    let bus = parked_feetech_bus(&[3.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0]);
+    let gripper = "[gripper]\nid = 6\nopen_ticks = 2600\nclosed_ticks = 1900\n";
+    write_rig(dir.path(), bus.path(), "cube", "cube", 5, gripper);
     let text = ok(&[
         "grasp",
         "--rig",

@@ -9,7 +9,7 @@ use armcal_hw::{Arm, Camera, JointLimit, JointLimits, Limited, SafetyConfig, Sto
 use armcal_kinematics::Model;
 use armcal_vision::CameraModel;
 use armcal_vision::board::BoardSpec;
-use armcal_vision::measure::{FrameResult, process_frame};
+use armcal_vision::measure::process_frame;
 use armcal_vision::pattern::PatternSpec;
 use image::RgbImage;
 use nalgebra::Point3;
@@ -115,17 +115,12 @@ pub fn camera_measurement(
                 reason: format!("{}: {e}", path.display()),
             })?;
         }
-        Ok(
-            match process_frame(&image, &vision.camera, &vision.board, &vision.pattern, None)? {
-                FrameResult::Accepted(m) => MeasureOutcome::Accepted {
-                    position_m: m.tool.tool_in_base,
-                    covariance: Some(m.tool.tool_covariance),
-                    quality: Some(m.pattern.rms_px),
-                },
-                FrameResult::Rejected(r) => MeasureOutcome::Rejected {
-                    reason: format!("{r:?}"),
-                },
-            },
-        )
+        Ok(super::rendered::outcome_of(process_frame(
+            &image,
+            &vision.camera,
+            &vision.board,
+            &vision.pattern,
+            None,
+        )?))
     })
 }

@@ -370,18 +370,13 @@ impl RenderedBench {
                     reason: format!("{}: {e}", path.display()),
                 })?;
         }
-        Ok(
-            match process_frame(&frame.image, &self.camera, &self.board, &self.pattern, None)? {
-                FrameResult::Accepted(m) => MeasureOutcome::Accepted {
-                    position_m: m.tool.tool_in_base,
-                    covariance: Some(m.tool.tool_covariance),
-                    quality: Some(m.pattern.rms_px),
-                },
-                FrameResult::Rejected(r) => MeasureOutcome::Rejected {
-                    reason: format!("{r:?}"),
-                },
-            },
-        )
+        Ok(outcome_of(process_frame(
+            &frame.image,
+            &self.camera,
+            &self.board,
+            &self.pattern,
+            None,
+        )?))
     }
 }
 
@@ -442,6 +437,20 @@ pub fn rendered_measurement(
             None => bench.measure(&kt, &q, frame),
         }
     })
+}
+
+/// A capture's measurement from the vision stage's verdict on a frame.
+pub fn outcome_of(result: FrameResult) -> MeasureOutcome {
+    match result {
+        FrameResult::Accepted(m) => MeasureOutcome::Accepted {
+            position_m: m.tool.tool_in_base,
+            covariance: Some(m.tool.tool_covariance),
+            quality: Some(m.pattern.rms_px),
+        },
+        FrameResult::Rejected(r) => MeasureOutcome::Rejected {
+            reason: format!("{r:?}"),
+        },
+    }
 }
 
 /// Creates `dir` if needed and counts the PNG frames already in it (a resumed session numbers on).

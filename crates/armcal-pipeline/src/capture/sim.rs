@@ -3,13 +3,11 @@
 
 use std::time::Duration;
 
-use armcal_hw::body::KinematicsBody;
-use armcal_hw::{JointLimit, JointLimits, Limited, SafetyConfig, StopFlag, Workspace};
+use armcal_hw::{Limited, StopFlag};
 use armcal_kinematics::{Kinematics, Model};
 use armcal_sim::measure::camera_covariance;
 use armcal_sim::rig::{RigConfig, RigProbe, SimRig, camera_noise};
 use armcal_sim::{NoiseModel, Tolerances, perturb};
-use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -20,8 +18,6 @@ use crate::plan::ViewCone;
 
 /// Top joint speed of the simulated servos: 1.5 rad/s, a hobby servo under load.
 pub const SIM_MAX_SPEED_RAD_S: f64 = 1.5;
-/// Half-size of the simulated workspace box around the base: 1 m, beyond any hobby arm's reach.
-const SIM_WORKSPACE_HALF_M: f64 = 1.0;
 
 /// Settings of the simulated measurement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -109,35 +105,12 @@ pub struct SimSetup {
 pub fn sim_setup(nominal: &Model, cfg: &SimSetupConfig) -> Result<SimSetup, PipelineError> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.robot_seed);
     let truth = perturb(nominal, &cfg.tolerances, &mut rng)?;
-    let limits = JointLimits::new(
-        nominal
-            .joint_limits()
-            .into_iter()
-            .map(|(min_rad, max_rad)| JointLimit {
-                min_rad,
-                max_rad,
-                max_speed_rad_s: SIM_MAX_SPEED_RAD_S,
-            })
-            .collect(),
-    )?;
-    let h = SIM_WORKSPACE_HALF_M;
-    let workspace = Workspace {
-        min_m: Point3::new(-h, -h, -h),
-        max_m: Point3::new(h, h, h),
-    };
     let stop = StopFlag::new();
     let rig = SimRig::new(cfg.start.clone(), cfg.rig);
     let probe = rig.probe();
     let sleeper = rig.sleeper();
-    let body = KinematicsBody::new(nominal)?;
-    let arm = Limited::new(
-        rig,
-        limits,
-        Box::new(body),
-        SafetyConfig::new(0.0, workspace),
-        stop.clone(),
-    )?
-    .with_sleeper(sleeper);
+    let arm = super::camera::guarded_arm(nominal, rig, SIM_MAX_SPEED_RAD_S, stop.clone())?
+        .with_sleeper(sleeper);
     let measure = Box::new(sim_measurement(
         Kinematics::new(&truth)?,
         probe.clone(),
@@ -160,6 +133,7 @@ mod tests {
     use crate::plan::{PlanConfig, plan_poses};
     use crate::session::Session;
     use armcal_hw::OnFault;
+    use armcal_hw::body::KinematicsBody;
 
     fn setup_for(n: usize, failure: f64) -> (Model, Vec<Vec<f64>>, SimSetupConfig) {
         let nominal = armcal_kinematics::builtin("manus").unwrap();
