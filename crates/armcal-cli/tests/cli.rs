@@ -181,13 +181,11 @@ fn bad_input_names_file_line_and_column() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown built-in model"));
 }
 
-/// plan → capture on the simulated rig keeping its frames → detect those frames again with overlays.
-#[test]
-fn captured_frames_are_detected_again_with_overlays() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = |p: &str| dir.path().join(p).display().to_string();
-    let plan = dir.path().join("plan.csv");
-    // Three poses the default bench sees well (the middle of the manus arm's range).
+/// Writes `<dir>/plan.csv` (three poses the default bench sees well, in the middle of the manus arm's
+/// range) and captures it on the simulated rig into `<dir>/<session>`, keeping the frames; returns
+/// the plan's path.
+fn captured_sim_session(dir: &Path, session: &str) -> std::path::PathBuf {
+    let plan = dir.join("plan.csv");
     std::fs::write(
         &plan,
         "q1,q2,q3,q4,q5\n0.2,0.3,-0.4,0.2,0.1\n-0.1,0.2,-0.3,0.3,-0.2\n0.3,0.1,-0.2,0.4,0.3\n",
@@ -198,9 +196,18 @@ fn captured_frames_are_detected_again_with_overlays() {
         "--plan",
         &plan.display().to_string(),
         "--session",
-        &d("session"),
+        &dir.join(session).display().to_string(),
         "--save-frames",
     ]);
+    plan
+}
+
+/// plan → capture on the simulated rig keeping its frames → detect those frames again with overlays.
+#[test]
+fn captured_frames_are_detected_again_with_overlays() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    captured_sim_session(dir.path(), "session");
     let frames: Vec<_> = std::fs::read_dir(dir.path().join("session/frames"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -279,20 +286,7 @@ fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
     use armcal_drivers::feetech::reg;
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).display().to_string();
-    let plan = dir.path().join("plan.csv");
-    std::fs::write(
-        &plan,
-        "q1,q2,q3,q4,q5\n0.2,0.3,-0.4,0.2,0.1\n-0.1,0.2,-0.3,0.3,-0.2\n0.3,0.1,-0.2,0.4,0.3\n",
-    )
-    .unwrap();
-    ok(&[
-        "capture",
-        "--plan",
-        &plan.display().to_string(),
-        "--session",
-        &d("sim"),
-        "--save-frames",
-    ]);
+    let plan = captured_sim_session(dir.path(), "sim");
     let start_rad = [0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
     let bus = parked_feetech_bus(&start_rad);
     write_rig(dir.path(), bus.path(), "sim/frames", "sim", 5, "");

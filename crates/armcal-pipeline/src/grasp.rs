@@ -121,24 +121,30 @@ fn sense_cube(
                         reason: format!("{}: {e}", path.display()),
                     })?;
             }
-            let gray = armcal_vision::measure::grayscale(&frame.image);
-            let w = match armcal_vision::board::detect_board(&bench.board, &bench.camera, &gray)? {
-                armcal_vision::board::BoardDetection::Found(p) => p.camera_from_base,
-                armcal_vision::board::BoardDetection::Rejected(r) => {
-                    return Ok(Err(format!("board not found: {r:?}")));
-                }
-            };
-            Ok(armcal_vision::object::locate_on_table(
-                &frame.image,
-                &bench.camera,
-                &w,
-                &cube_colour(),
-                CUBE_SIZE_M,
-            )
-            .map(|o| o.centre_in_base)
-            .map_err(|r| format!("cube not found: {r:?}")))
+            Ok(locate_cube(&frame.image, &bench.camera, &bench.board)?)
         }
     }
+}
+
+/// The cube's centre in the base frame from one frame: the board gives W, then the cube's colour is
+/// located on the table through it; `Ok(Err(reason))` when the board or the cube is not found.
+pub fn locate_cube(
+    image: &image::RgbImage,
+    camera: &armcal_vision::CameraModel,
+    board: &armcal_vision::board::BoardSpec,
+) -> Result<Result<Point3<f64>, String>, PipelineError> {
+    let gray = armcal_vision::measure::grayscale(image);
+    let w = match armcal_vision::board::detect_board(board, camera, &gray)? {
+        armcal_vision::board::BoardDetection::Found(p) => p.camera_from_base,
+        armcal_vision::board::BoardDetection::Rejected(r) => {
+            return Ok(Err(format!("board not found: {r:?}")));
+        }
+    };
+    Ok(
+        armcal_vision::object::locate_on_table(image, camera, &w, &cube_colour(), CUBE_SIZE_M)
+            .map(|o| o.centre_in_base)
+            .map_err(|r| format!("cube not found: {r:?}")),
+    )
 }
 
 /// Settings of the experiment.

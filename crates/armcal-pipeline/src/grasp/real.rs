@@ -11,7 +11,7 @@ use armcal_kinematics::{Kinematics, Model};
 use image::RgbImage;
 use nalgebra::{Point3, Vector3};
 
-use super::{CUBE_SIZE_M, GraspOutcome, cube_colour, plan, plan_from};
+use super::{GraspOutcome, plan, plan_from};
 use crate::capture::camera::VisionSetup;
 use crate::error::PipelineError;
 
@@ -82,27 +82,9 @@ fn see_cube(
             "a {w}×{h} frame with the wrong number of bytes"
         )));
     };
-    let gray = armcal_vision::measure::grayscale(&image);
-    let w = match armcal_vision::board::detect_board(&vision.board, &vision.camera, &gray)? {
-        armcal_vision::board::BoardDetection::Found(p) => p.camera_from_base,
-        armcal_vision::board::BoardDetection::Rejected(r) => {
-            return Ok(Err(format!("board not found: {r:?}")));
-        }
-    };
-    Ok(armcal_vision::object::locate_on_table(
-        &image,
-        &vision.camera,
-        &w,
-        &cube_colour(),
-        CUBE_SIZE_M,
-    )
-    .map(|o| o.centre_in_base)
-    .map_err(|r| format!("cube not found: {r:?}")))
+    super::locate_cube(&image, &vision.camera, &vision.board)
 }
 
-/// Moves to `q` and waits until settled. A path the safety layer refuses is tried again through
-/// a waypoint (the present posture turned to the target's first joint, so the arm swings round
-/// at its present height first); `Ok(Err(reason))` when that is refused too (the arm has not moved).
 fn go<A: Arm>(
     arm: &mut Limited<A>,
     q: &[f64],
