@@ -436,29 +436,10 @@ pub fn board_pose_from_corners(
     let (corners, sol) = if keep.iter().all(|k| *k) {
         (corners, first)
     } else {
-        let pick = |v: &[Point2<f64>]| {
-            v.iter()
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(p, _)| *p)
-                .collect()
-        };
         let kept = BoardCorners {
-            ids: corners
-                .ids
-                .iter()
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(i, _)| *i)
-                .collect(),
-            image_px: pick(&corners.image_px),
-            object_points: corners
-                .object_points
-                .iter()
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(p, _)| *p)
-                .collect(),
+            ids: crate::pnp::kept(&corners.ids, &keep),
+            image_px: crate::pnp::kept(&corners.image_px, &keep),
+            object_points: crate::pnp::kept(&corners.object_points, &keep),
         };
         if kept.ids.len() < MIN_BOARD_CORNERS {
             return BoardDetection::Rejected(BoardRejection::TooFewCorners {

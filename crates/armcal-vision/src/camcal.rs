@@ -209,20 +209,8 @@ pub fn calibrate_camera(
                 .collect();
             points_rejected[i] = keep.iter().filter(|k| !**k).count();
             kept_views.push(CalibrationView {
-                object_points: v
-                    .object_points
-                    .iter()
-                    .zip(&keep)
-                    .filter(|(_, k)| **k)
-                    .map(|(p, _)| *p)
-                    .collect(),
-                image_px: v
-                    .image_px
-                    .iter()
-                    .zip(&keep)
-                    .filter(|(_, k)| **k)
-                    .map(|(p, _)| *p)
-                    .collect(),
+                object_points: crate::pnp::kept(&v.object_points, &keep),
+                image_px: crate::pnp::kept(&v.image_px, &keep),
             });
         }
         if points_rejected.iter().any(|n| *n > 0) {

@@ -552,6 +552,16 @@ fn absolute_orientation(
     ))
 }
 
+/// The values whose `keep` flag is set (correspondences that survived an outlier test).
+pub(crate) fn kept<T: Copy>(values: &[T], keep: &[bool]) -> Vec<T> {
+    values
+        .iter()
+        .zip(keep)
+        .filter(|(_, k)| **k)
+        .map(|(v, _)| *v)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

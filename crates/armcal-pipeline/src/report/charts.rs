@@ -5,7 +5,7 @@ use plotters::prelude::*;
 
 use crate::calibrate::ParamRow;
 use crate::report::plots::{
-    AFTER, BEFORE, Drawn, FONT, GRID, HISTOGRAM_BINS, LIGHT_GRID, max_of, tick,
+    AFTER, BEFORE, Drawn, FONT, GRID, HISTOGRAM_BINS, LIGHT_GRID, draw_legend, max_of, tick,
 };
 use crate::report::residuals::Residuals;
 
@@ -175,14 +175,7 @@ where
                 Rectangle::new([(x, y - 5), (x + 14, y + 5)], c.mix(0.55).filled())
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 13))
-        .draw()?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 pub(super) fn draw_joints<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn
