@@ -1,27 +1,19 @@
-//! Dynamixel Protocol 2.0 (OpenManipulator-X; XM430).
+//! Dynamixel Protocol 2.0 (OpenManipulator-X; XM430): the framing; the request/reply engine is
+//! [`crate::bus`].
 //!
 //! Packet: `FF FF FD 00 ID LEN_L LEN_H INSTR PARAMS… CRC_L CRC_H`, `LEN = instruction + params + 2`
 //! (after byte stuffing), CRC-16 with polynomial 0x8005 (the ROBOTIS table) over everything before it.
 //! Byte stuffing: in the instruction and parameters, `FF FF FD` becomes `FF FF FD FD`.
 //! A status packet has instruction 0x55, then the error byte, then the data.
 
-use std::time::Duration;
-
-use crate::transport::{Deadline, retime};
+use crate::bus::{Decoded, Expect, Framing, SerialBus, Status, need_for_header};
 use crate::{DriverError, Transport};
 
-/// Instruction codes.
+pub use crate::bus::{BROADCAST_ID, DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT};
+
+/// Instruction codes: those shared with Feetech, and the status.
 pub mod instr {
-    /// Ping.
-    pub const PING: u8 = 0x01;
-    /// Read.
-    pub const READ: u8 = 0x02;
-    /// Write.
-    pub const WRITE: u8 = 0x03;
-    /// Sync read: the same registers of several servos, each replies in turn.
-    pub const SYNC_READ: u8 = 0x82;
-    /// Sync write: the same registers of several servos, no reply.
-    pub const SYNC_WRITE: u8 = 0x83;
+    pub use crate::bus::instr::*;
     /// Status (a reply).
     pub const STATUS: u8 = 0x55;
 }
@@ -34,7 +26,9 @@ pub mod reg {
     pub const FIRMWARE_VERSION: u16 = 6;
     /// Torque enable, 1 byte.
     pub const TORQUE_ENABLE: u16 = 64;
-    /// Profile velocity, 4 bytes (0.229 rpm units).
+    /// Profile acceleration, 4 bytes (214.577 rev/min² units, 0 = no limit).
+    pub const PROFILE_ACCELERATION: u16 = 108;
+    /// Profile velocity, 4 bytes (0.229 rpm units, 0 = no limit).
     pub const PROFILE_VELOCITY: u16 = 112;
     /// Goal position, 4 bytes (signed).
     pub const GOAL_POSITION: u16 = 116;
@@ -44,14 +38,9 @@ pub mod reg {
 
 /// The packet header.
 pub const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
-/// The id every servo listens to.
-pub const BROADCAST_ID: u8 = 0xFE;
-/// Reply timeout: the X series' default return delay is 0.5 ms; the U2D2's FTDI latency timer adds up to 16 ms.
-pub const DEFAULT_TIMEOUT: Duration = Duration::from_millis(40);
-/// Attempts per request: a single lost reply is common on a half-duplex bus, three in a row is a fault.
-pub const DEFAULT_ATTEMPTS: usize = 3;
-/// Bytes skipped while looking for a header before giving up: more than a whole stale reply.
-const MAX_SYNC_SKIP: usize = 128;
+/// Bytes read while looking for one packet before giving up: noise (more than a whole stale reply)
+/// and the longest reply armcal asks for.
+const MAX_READ_BYTES: usize = 128 + 1024;
 
 const fn crc_table() -> [u16; 256] {
     let mut table = [0u16; 256];
@@ -160,16 +149,16 @@ fn finish(frame: &[u8]) -> Result<Packet, DriverError> {
     })
 }
 
-/// Decode the first packet in `bytes`: `Ok(None)` while incomplete, else the packet and the bytes consumed.
-pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
+/// The first packet in `bytes` (leading noise skipped), or how many bytes it still needs.
+pub fn decode_stream(bytes: &[u8]) -> Result<Decoded<Packet>, DriverError> {
     let Some(start) = bytes.windows(4).position(|w| w == HEADER) else {
-        return Ok(None);
+        return Ok(Decoded::Need(need_for_header(bytes, &HEADER, 3)));
     };
     let Some(len) = bytes
         .get(start + 5..start + 7)
         .map(|b| u16::from_le_bytes([b[0], b[1]]))
     else {
-        return Ok(None);
+        return Ok(Decoded::Need(start + 7 - bytes.len()));
     };
     if len < 3 {
         return Err(DriverError::Malformed {
@@ -178,180 +167,86 @@ pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
     }
     let end = start + 7 + len as usize;
     if bytes.len() < end {
-        return Ok(None);
+        return Ok(Decoded::Need(end - bytes.len()));
     }
-    Ok(Some((finish(&bytes[start..end])?, end)))
+    Ok(Decoded::Packet(finish(&bytes[start..end])?, end))
 }
 
-/// Read one packet from the transport within `timeout`.
-pub fn read_packet<T: Transport + ?Sized>(
-    t: &mut T,
-    id: u8,
-    timeout: Duration,
-) -> Result<Packet, DriverError> {
-    let deadline = Deadline::after(timeout);
-    let mut window: Vec<u8> = Vec::with_capacity(8);
-    let mut b = [0u8; 1];
-    let mut skipped = 0;
-    while !window.ends_with(&HEADER) {
-        deadline.read(t, &mut b, id).map_err(retime(id, 11, 0))?;
-        window.push(b[0]);
-        if window.len() > 4 {
-            window.remove(0);
-            skipped += 1;
-            if skipped > MAX_SYNC_SKIP {
-                return Err(DriverError::Malformed {
-                    reason: format!("no header in {MAX_SYNC_SKIP} bytes"),
-                });
-            }
+/// Decode the first packet in `bytes`: `Ok(None)` while incomplete, else the packet and the bytes consumed.
+pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
+    Ok(match decode_stream(bytes)? {
+        Decoded::Packet(p, used) => Some((p, used)),
+        Decoded::Need(_) => None,
+    })
+}
+
+/// The Dynamixel 2.0 framing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Dynamixel;
+
+impl Framing for Dynamixel {
+    type Packet = Packet;
+    const MIN_PACKET_BYTES: usize = 10;
+    const MAX_READ_BYTES: usize = MAX_READ_BYTES;
+    fn encode(&self, id: u8, instr: u8, params: &[u8]) -> Result<Vec<u8>, DriverError> {
+        encode(id, instr, params)
+    }
+    fn decode(&self, bytes: &[u8]) -> Result<Decoded<Packet>, DriverError> {
+        decode_stream(bytes)
+    }
+    /// A status has instruction 0x55 and the error byte first; anything else (an echoed
+    /// instruction) is no status.
+    fn status(&self, p: Packet) -> Option<Status> {
+        match (p.instr, p.params.split_first()) {
+            (instr::STATUS, Some((&error, data))) => Some(Status {
+                id: p.id,
+                error,
+                data: data.to_vec(),
+            }),
+            _ => None,
         }
     }
-    let mut head = [0u8; 3];
-    deadline.read(t, &mut head, id).map_err(retime(id, 11, 4))?;
-    let len = u16::from_le_bytes([head[1], head[2]]) as usize;
-    let mut rest = vec![0u8; len];
-    let got = t.read_exact_timeout(&mut rest, deadline.remaining())?;
-    if got < len {
-        return Err(DriverError::Timeout {
-            id,
-            expected: 7 + len,
-            got: 7 + got,
-        });
-    }
-    let mut frame = HEADER.to_vec();
-    frame.extend_from_slice(&head);
-    frame.extend_from_slice(&rest);
-    finish(&frame)
 }
 
 /// A Dynamixel 2.0 bus over a transport.
-pub struct DynamixelBus<T: Transport> {
-    transport: T,
-    timeout: Duration,
-    attempts: usize,
-}
+pub type DynamixelBus<T> = SerialBus<T, Dynamixel>;
 
-impl<T: Transport> DynamixelBus<T> {
+impl<T: Transport> SerialBus<T, Dynamixel> {
     /// A bus with the default timeout and attempts.
     pub fn new(transport: T) -> Self {
-        Self {
-            transport,
-            timeout: DEFAULT_TIMEOUT,
-            attempts: DEFAULT_ATTEMPTS,
-        }
+        Self::with_framing(transport, Dynamixel)
     }
 
-    /// Change the reply timeout and the attempts per request (at least one).
-    pub fn with_timing(mut self, timeout: Duration, attempts: usize) -> Self {
-        self.timeout = timeout;
-        self.attempts = attempts.max(1);
-        self
-    }
-
-    /// The transport.
-    pub fn transport(&self) -> &T {
-        &self.transport
-    }
-
-    /// Read one status from servo `id`; returns its data (error byte removed).
-    fn status(&mut self, id: u8) -> Result<Vec<u8>, DriverError> {
-        let p = read_packet(&mut self.transport, id, self.timeout)?;
-        if p.id != id {
-            return Err(DriverError::WrongId {
-                expected: id,
-                got: p.id,
-            });
-        }
-        if p.instr != instr::STATUS || p.params.is_empty() {
-            return Err(DriverError::Malformed {
-                reason: format!("instruction {:#04x} is no status", p.instr),
-            });
-        }
-        if p.params[0] != 0 {
-            return Err(DriverError::ServoStatus {
-                id,
-                error: p.params[0],
-            });
-        }
-        Ok(p.params[1..].to_vec())
-    }
-
-    /// Send a request and read the statuses of `ids` in order, retrying the whole exchange on a lost,
-    /// truncated or corrupted reply. A servo error is returned without retrying.
-    fn transact(
+    /// One request to servo `id` and its reply of `data_len` bytes.
+    fn one(
         &mut self,
         id: u8,
         code: u8,
         params: &[u8],
-        ids: &[u8],
-    ) -> Result<Vec<Vec<u8>>, DriverError> {
-        let request = encode(id, code, params)?;
-        let mut last = None;
-        'attempt: for _ in 0..self.attempts {
-            self.transport.flush_input()?;
-            self.transport.write_all(&request)?;
-            let mut out = Vec::with_capacity(ids.len());
-            for &i in ids {
-                match self.status(i) {
-                    Ok(d) => out.push(d),
-                    Err(
-                        e @ (DriverError::ServoStatus { .. }
-                        | DriverError::Io { .. }
-                        | DriverError::Serial { .. }),
-                    ) => {
-                        return Err(e);
-                    }
-                    Err(e) => {
-                        last = Some(e);
-                        continue 'attempt;
-                    }
-                }
-            }
-            return Ok(out);
-        }
-        let last = last.unwrap_or(DriverError::Timeout {
-            id,
-            expected: 11,
-            got: 0,
-        });
-        Err(DriverError::RetriesExhausted {
-            id,
-            attempts: self.attempts,
-            last: Box::new(last),
-        })
+        data_len: usize,
+    ) -> Result<Vec<u8>, DriverError> {
+        let want = Expect { id, data_len };
+        Ok(self.transact(id, code, params, &[want])?.concat())
     }
 
     /// Ping servo `id`: its model number and firmware version.
     pub fn ping(&mut self, id: u8) -> Result<(u16, u8), DriverError> {
-        let d = self.transact(id, instr::PING, &[], &[id])?.concat();
-        match d.as_slice() {
-            [lo, hi, fw] => Ok((u16::from_le_bytes([*lo, *hi]), *fw)),
-            _ => Err(DriverError::Malformed {
-                reason: format!("ping reply has {} data bytes, not 3", d.len()),
-            }),
-        }
+        let d = self.one(id, instr::PING, &[], 3)?;
+        Ok((u16::from_le_bytes([d[0], d[1]]), d[2]))
     }
 
     /// Read `len` bytes at `addr` of servo `id`.
     pub fn read(&mut self, id: u8, addr: u16, len: u16) -> Result<Vec<u8>, DriverError> {
         let [a0, a1] = addr.to_le_bytes();
         let [l0, l1] = len.to_le_bytes();
-        let d = self
-            .transact(id, instr::READ, &[a0, a1, l0, l1], &[id])?
-            .concat();
-        if d.len() != len as usize {
-            return Err(DriverError::Malformed {
-                reason: format!("asked {len} bytes, got {}", d.len()),
-            });
-        }
-        Ok(d)
+        self.one(id, instr::READ, &[a0, a1, l0, l1], len.into())
     }
 
     /// Write `data` at `addr` of servo `id` and wait for its status.
     pub fn write(&mut self, id: u8, addr: u16, data: &[u8]) -> Result<(), DriverError> {
         let mut params = addr.to_le_bytes().to_vec();
         params.extend_from_slice(data);
-        self.transact(id, instr::WRITE, &params, &[id]).map(|_| ())
+        self.one(id, instr::WRITE, &params, 0).map(|_| ())
     }
 
     /// Write `len` bytes at `addr` of several servos in one packet (no reply).
@@ -372,8 +267,7 @@ impl<T: Transport> DynamixelBus<T> {
             params.push(*id);
             params.extend_from_slice(data);
         }
-        let packet = encode(BROADCAST_ID, instr::SYNC_WRITE, &params)?;
-        self.transport.write_all(&packet)
+        self.send(BROADCAST_ID, instr::SYNC_WRITE, &params)
     }
 
     /// Read `len` bytes at `addr` of several servos in one request.
@@ -386,13 +280,14 @@ impl<T: Transport> DynamixelBus<T> {
         let mut params = addr.to_le_bytes().to_vec();
         params.extend_from_slice(&len.to_le_bytes());
         params.extend_from_slice(ids);
-        let out = self.transact(BROADCAST_ID, instr::SYNC_READ, &params, ids)?;
-        if let Some((id, d)) = ids.iter().zip(&out).find(|(_, d)| d.len() != len as usize) {
-            return Err(DriverError::Malformed {
-                reason: format!("servo {id}: {} bytes, not {len}", d.len()),
-            });
-        }
-        Ok(out)
+        let expect: Vec<_> = ids
+            .iter()
+            .map(|&id| Expect {
+                id,
+                data_len: len.into(),
+            })
+            .collect();
+        self.transact(BROADCAST_ID, instr::SYNC_READ, &params, &expect)
     }
 
     /// Switch the torque of servo `id` on or off.
@@ -403,6 +298,11 @@ impl<T: Transport> DynamixelBus<T> {
     /// Profile velocity of servo `id` (raw units of 0.229 rpm; 0 = unlimited).
     pub fn write_profile_velocity_raw(&mut self, id: u8, v: u32) -> Result<(), DriverError> {
         self.write(id, reg::PROFILE_VELOCITY, &v.to_le_bytes())
+    }
+
+    /// Profile acceleration of servo `id` (raw units of 214.577 rev/min²; 0 = unlimited).
+    pub fn write_profile_acceleration_raw(&mut self, id: u8, a: u32) -> Result<(), DriverError> {
+        self.write(id, reg::PROFILE_ACCELERATION, &a.to_le_bytes())
     }
 
     /// Goal positions of several servos in one sync write.
@@ -433,6 +333,8 @@ impl<T: Transport> DynamixelBus<T> {
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::panic)]
 mod tests {
+    use std::time::Duration;
+
     use super::*;
     use crate::MemoryTransport;
 
@@ -580,6 +482,22 @@ mod tests {
             bus.set_torque(1, true),
             Err(DriverError::ServoStatus { id: 1, error: 0x80 })
         ));
+        assert_eq!(bus.transport().writes().len(), 1);
+    }
+
+    #[test]
+    fn an_echoed_request_and_a_late_reply_are_discarded() {
+        // The adapter echoes the request; then servo 2's late status; then servo 1's answer.
+        let mut t = MemoryTransport::new();
+        let mut bytes = READ_1.to_vec();
+        bytes.extend(encode(2, instr::STATUS, &[0x00, 1, 2, 3, 4]).unwrap());
+        bytes.extend(READ_STATUS_1);
+        t.push_reply(bytes);
+        let mut bus = DynamixelBus::new(t).with_timing(Duration::from_millis(5), 3);
+        assert_eq!(
+            bus.read(1, reg::PRESENT_POSITION, 4).unwrap(),
+            vec![0xA6, 0, 0, 0]
+        );
         assert_eq!(bus.transport().writes().len(), 1);
     }
 }

@@ -58,6 +58,12 @@ pub enum Fault {
     WrongId,
     /// Send a few noise bytes before the reply.
     LeadingNoise,
+    /// Send the reply this late (the emulator answers nothing meanwhile), e.g. after the client's
+    /// timeout, so that it arrives while the client waits for its next request's reply.
+    Late {
+        /// Delay, milliseconds.
+        ms: u64,
+    },
     /// Send the reply correctly (a placeholder, to fault a later packet of a sync read).
     None,
 }
@@ -218,7 +224,7 @@ fn run(master: &mut TTYPort, shared: &Mutex<Shared>, stop: &AtomicBool) {
             match decoded {
                 Ok(Some(((id, code, params), used))) => {
                     rx.drain(..used);
-                    let out = {
+                    let (out, delay) = {
                         let mut s = lock(shared);
                         s.requests += 1;
                         let replies = match protocol {
@@ -227,6 +233,9 @@ fn run(master: &mut TTYPort, shared: &Mutex<Shared>, stop: &AtomicBool) {
                         };
                         encode_with_faults(&mut s, protocol, replies)
                     };
+                    if let Some(delay) = delay {
+                        std::thread::sleep(delay);
+                    }
                     if !out.is_empty() {
                         let _ = master.write_all(&out);
                         let _ = master.flush();
@@ -247,8 +256,14 @@ fn run(master: &mut TTYPort, shared: &Mutex<Shared>, stop: &AtomicBool) {
     }
 }
 
-fn encode_with_faults(s: &mut Shared, protocol: Protocol, replies: Vec<Reply>) -> Vec<u8> {
+/// The reply bytes, and how long to wait before sending them.
+fn encode_with_faults(
+    s: &mut Shared,
+    protocol: Protocol,
+    replies: Vec<Reply>,
+) -> (Vec<u8>, Option<Duration>) {
     let mut out = Vec::new();
+    let mut delay = None;
     for (id, err, data) in replies {
         let fault = s.faults.pop_front().unwrap_or(Fault::None);
         let (id, err) = match fault {
@@ -274,12 +289,13 @@ fn encode_with_faults(s: &mut Shared, protocol: Protocol, replies: Vec<Reply>) -
             }
             Fault::Truncate { keep } => packet.truncate(keep),
             Fault::LeadingNoise => out.extend_from_slice(&[0x00, 0x5A, 0xFF, 0x13]),
+            Fault::Late { ms } => delay = Some(Duration::from_millis(ms)),
             Fault::ErrorByte(_) | Fault::WrongId | Fault::None => {}
         }
         s.replies_sent += 1;
         out.extend_from_slice(&packet);
     }
-    out
+    (out, delay)
 }
 
 /// Write `data` at `addr` of a register table, ignoring bytes past its end.

@@ -45,13 +45,20 @@ pub enum DriverError {
         /// What is wrong.
         reason: String,
     },
-    /// A reply from another servo than the one asked.
-    #[error("asked servo {expected}, servo {got} answered")]
-    WrongId {
+    /// Replies came, but none from the servo asked with the shape its instruction gives (late replies
+    /// to earlier requests, other servos' replies): all were discarded.
+    #[error(
+        "servo {id}: no matching reply ({discarded} other replies discarded, the last from servo {last_id} with {last_len} data bytes)"
+    )]
+    Unmatched {
         /// The servo asked.
-        expected: u8,
-        /// The servo that answered.
-        got: u8,
+        id: u8,
+        /// Replies discarded.
+        discarded: usize,
+        /// The servo of the last reply discarded.
+        last_id: u8,
+        /// Its data bytes.
+        last_len: usize,
     },
     /// The servo reported an error in its status packet.
     #[error("servo {id} reports error {error:#04x}")]

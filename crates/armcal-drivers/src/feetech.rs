@@ -1,50 +1,33 @@
-//! Feetech STS/SCS serial servos (STS3215 in the SO-100 and SO-101).
+//! Feetech STS/SCS serial servos (STS3215 in the SO-100 and SO-101): the framing and the register
+//! encoding; the request/reply engine is [`crate::bus`].
 //!
 //! Packet: `FF FF ID LEN INSTR PARAMS… CHK`, `LEN = params + 2`, `CHK = !(ID + LEN + INSTR + Σparams) & 0xFF`.
 //! A status packet has the same frame with the error byte in place of the instruction.
 //! STS registers are little-endian, SCS registers big-endian.
 
-use std::time::Duration;
-
-use crate::transport::{Deadline, retime};
+use crate::bus::{Decoded, Expect, Framing, SerialBus, Status, need_for_header};
 use crate::{DriverError, Transport};
 
-/// Instruction codes.
-pub mod instr {
-    /// Ping.
-    pub const PING: u8 = 0x01;
-    /// Read registers.
-    pub const READ: u8 = 0x02;
-    /// Write registers.
-    pub const WRITE: u8 = 0x03;
-    /// Read the same registers of several servos, each replies in turn (STS).
-    pub const SYNC_READ: u8 = 0x82;
-    /// Write the same registers of several servos, no reply.
-    pub const SYNC_WRITE: u8 = 0x83;
-}
+pub use crate::bus::{BROADCAST_ID, DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT, instr};
 
 /// Register addresses (STS3215 / SCS memory table).
 pub mod reg {
     /// Torque enable, 1 byte.
     pub const TORQUE_ENABLE: u8 = 40;
+    /// Acceleration, 1 byte (STS: 100 steps/s² a unit, 0 = no limit).
+    pub const ACCELERATION: u8 = 41;
     /// Goal position, 2 bytes.
     pub const GOAL_POSITION: u8 = 42;
     /// Goal time, 2 bytes.
     pub const GOAL_TIME: u8 = 44;
-    /// Goal speed, 2 bytes.
+    /// Goal speed, 2 bytes (STS: steps per second, 0 = no limit).
     pub const GOAL_SPEED: u8 = 46;
     /// Present position, 2 bytes.
     pub const PRESENT_POSITION: u8 = 56;
 }
 
-/// The id every servo listens to; it never replies.
-pub const BROADCAST_ID: u8 = 0xFE;
-/// Reply timeout: the STS default return delay is 0.5 ms, but USB–serial adapters buffer up to 16 ms.
-pub const DEFAULT_TIMEOUT: Duration = Duration::from_millis(40);
-/// Attempts per request: one lost or corrupted reply on a noisy half-duplex bus is common, three in a row is a fault.
-pub const DEFAULT_ATTEMPTS: usize = 3;
-/// Bytes skipped while looking for a header before giving up: more than a whole stale reply.
-const MAX_SYNC_SKIP: usize = 64;
+/// Bytes read while looking for one packet before giving up: more than a whole stale reply.
+const MAX_READ_BYTES: usize = 64 + 2 + 255;
 
 /// Register byte order of the servo family.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -130,11 +113,12 @@ pub fn encode(id: u8, code: u8, params: &[u8]) -> Result<Vec<u8>, DriverError> {
     Ok(p)
 }
 
-/// Decode the first packet in `bytes`: `Ok(None)` while incomplete, else the packet and the bytes consumed
-/// (leading garbage included). A checksum error consumes the bad packet.
-pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
-    let Some(start) = bytes.windows(2).position(|w| w == [0xFF, 0xFF]) else {
-        return Ok(None);
+/// The first packet in `bytes` (leading noise and extra `FF` skipped), or how many bytes it still
+/// needs. A checksum error is an error.
+pub fn decode_stream(bytes: &[u8]) -> Result<Decoded<Packet>, DriverError> {
+    const HEADER: [u8; 2] = [0xFF, 0xFF];
+    let Some(start) = bytes.windows(2).position(|w| w == HEADER) else {
+        return Ok(Decoded::Need(need_for_header(bytes, &HEADER, 2)));
     };
     // Skip extra 0xFF before the id (an id is never 0xFF).
     let mut i = start + 2;
@@ -142,7 +126,7 @@ pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
         i += 1;
     }
     let (Some(&id), Some(&len)) = (bytes.get(i), bytes.get(i + 1)) else {
-        return Ok(None);
+        return Ok(Decoded::Need(i + 2 - bytes.len()));
     };
     if len < 2 {
         return Err(DriverError::Malformed {
@@ -151,7 +135,7 @@ pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
     }
     let end = i + 2 + len as usize;
     if bytes.len() < end {
-        return Ok(None);
+        return Ok(Decoded::Need(end - bytes.len()));
     }
     let body = &bytes[i..end - 1];
     let (expected, got) = (checksum(body), bytes[end - 1]);
@@ -162,169 +146,91 @@ pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
             got: got.into(),
         });
     }
-    Ok(Some((
-        Packet {
-            id,
-            code: bytes[i + 2],
-            params: bytes[i + 3..end - 1].to_vec(),
-        },
-        end,
-    )))
+    let packet = Packet {
+        id,
+        code: bytes[i + 2],
+        params: bytes[i + 3..end - 1].to_vec(),
+    };
+    Ok(Decoded::Packet(packet, end))
 }
 
-/// Read one packet from the transport within `timeout`.
-pub fn read_packet<T: Transport + ?Sized>(
-    t: &mut T,
-    id: u8,
-    timeout: Duration,
-) -> Result<Packet, DriverError> {
-    let deadline = Deadline::after(timeout);
-    let mut b = [0u8; 1];
-    let mut run = 0;
-    let mut skipped = 0;
-    // Find FF FF, then the first byte that is not FF: the id.
-    let got_id = loop {
-        deadline.read(t, &mut b, id).map_err(retime(id, 6, 0))?;
-        if b[0] == 0xFF {
-            run += 1;
-        } else if run >= 2 {
-            break b[0];
-        } else {
-            run = 0;
-            skipped += 1;
-            if skipped > MAX_SYNC_SKIP {
-                return Err(DriverError::Malformed {
-                    reason: format!("no header in {MAX_SYNC_SKIP} bytes"),
-                });
-            }
-        }
-    };
-    deadline.read(t, &mut b, id).map_err(retime(id, 6, 3))?;
-    let len = b[0];
-    let mut rest = vec![0u8; len as usize];
-    let got = t.read_exact_timeout(&mut rest, deadline.remaining())?;
-    if got < rest.len() {
-        return Err(DriverError::Timeout {
-            id,
-            expected: 4 + rest.len(),
-            got: 4 + got,
-        });
+/// Decode the first packet in `bytes`: `Ok(None)` while incomplete, else the packet and the bytes consumed
+/// (leading garbage included). A checksum error consumes the bad packet.
+pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
+    Ok(match decode_stream(bytes)? {
+        Decoded::Packet(p, used) => Some((p, used)),
+        Decoded::Need(_) => None,
+    })
+}
+
+/// The Feetech framing, with the servo family (register byte order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Feetech {
+    /// STS or SCS.
+    pub family: Family,
+}
+
+impl Framing for Feetech {
+    type Packet = Packet;
+    const MIN_PACKET_BYTES: usize = 6;
+    const MAX_READ_BYTES: usize = MAX_READ_BYTES;
+    fn encode(&self, id: u8, instr: u8, params: &[u8]) -> Result<Vec<u8>, DriverError> {
+        encode(id, instr, params)
     }
-    let mut frame = vec![0xFF, 0xFF, got_id, len];
-    frame.extend_from_slice(&rest);
-    match decode(&frame)? {
-        Some((p, _)) => Ok(p),
-        None => Err(DriverError::Malformed {
-            reason: "incomplete packet".into(),
-        }),
+    fn decode(&self, bytes: &[u8]) -> Result<Decoded<Packet>, DriverError> {
+        decode_stream(bytes)
+    }
+    /// Every Feetech packet reads as a status (the engine discards our own request echoed back).
+    fn status(&self, p: Packet) -> Option<Status> {
+        Some(Status {
+            id: p.id,
+            error: p.code,
+            data: p.params,
+        })
     }
 }
 
 /// A Feetech bus over a transport.
-pub struct FeetechBus<T: Transport> {
-    transport: T,
-    family: Family,
-    timeout: Duration,
-    attempts: usize,
-}
+pub type FeetechBus<T> = SerialBus<T, Feetech>;
 
-impl<T: Transport> FeetechBus<T> {
+impl<T: Transport> SerialBus<T, Feetech> {
     /// A bus with the default timeout and attempts.
     pub fn new(transport: T, family: Family) -> Self {
-        Self {
-            transport,
-            family,
-            timeout: DEFAULT_TIMEOUT,
-            attempts: DEFAULT_ATTEMPTS,
-        }
-    }
-
-    /// Change the reply timeout and the attempts per request (at least one).
-    pub fn with_timing(mut self, timeout: Duration, attempts: usize) -> Self {
-        self.timeout = timeout;
-        self.attempts = attempts.max(1);
-        self
+        Self::with_framing(transport, Feetech { family })
     }
 
     /// The servo family.
     pub fn family(&self) -> Family {
-        self.family
+        self.framing().family
     }
 
-    /// The transport (e.g. to inspect a script in tests).
-    pub fn transport(&self) -> &T {
-        &self.transport
+    /// Ping servo `id`.
+    pub fn ping(&mut self, id: u8) -> Result<(), DriverError> {
+        self.one(id, instr::PING, &[], 0).map(|_| ())
     }
 
-    /// Send a request and wait for the status of servo `id`, retrying lost, truncated or corrupted replies.
-    /// A status whose error byte is set is returned as [`DriverError::ServoStatus`] without retrying.
-    pub fn transact(&mut self, id: u8, code: u8, params: &[u8]) -> Result<Packet, DriverError> {
-        let mut out = self.transact_many(id, code, params, &[id])?;
-        out.pop().ok_or(DriverError::Timeout {
-            id,
-            expected: 6,
-            got: 0,
-        })
-    }
-
-    /// Read one status from servo `id`.
-    fn status(&mut self, id: u8) -> Result<Packet, DriverError> {
-        let p = read_packet(&mut self.transport, id, self.timeout)?;
-        if p.id != id {
-            return Err(DriverError::WrongId {
-                expected: id,
-                got: p.id,
-            });
-        }
-        if p.code != 0 {
-            return Err(DriverError::ServoStatus { id, error: p.code });
-        }
-        Ok(p)
-    }
-
-    /// Send a request to `id` and read the statuses of `ids` in order, retrying the whole exchange on a
-    /// lost, truncated or corrupted reply. A servo error is returned without retrying.
-    fn transact_many(
+    /// One request to servo `id` and its reply of `data_len` bytes.
+    fn one(
         &mut self,
         id: u8,
         code: u8,
         params: &[u8],
-        ids: &[u8],
-    ) -> Result<Vec<Packet>, DriverError> {
-        let request = encode(id, code, params)?;
-        let mut last = None;
-        'attempt: for _ in 0..self.attempts {
-            self.transport.flush_input()?;
-            self.transport.write_all(&request)?;
-            let mut out = Vec::with_capacity(ids.len());
-            for &i in ids {
-                match self.status(i) {
-                    Ok(p) => out.push(p),
-                    Err(
-                        e @ (DriverError::ServoStatus { .. }
-                        | DriverError::Io { .. }
-                        | DriverError::Serial { .. }),
-                    ) => {
-                        return Err(e);
-                    }
-                    Err(e) => {
-                        last = Some(e);
-                        continue 'attempt;
-                    }
-                }
-            }
-            return Ok(out);
-        }
-        let last = last.unwrap_or(DriverError::Timeout {
-            id,
-            expected: 6,
-            got: 0,
-        });
-        Err(DriverError::RetriesExhausted {
-            id,
-            attempts: self.attempts,
-            last: Box::new(last),
-        })
+        data_len: usize,
+    ) -> Result<Vec<u8>, DriverError> {
+        let want = Expect { id, data_len };
+        Ok(self.transact(id, code, params, &[want])?.concat())
+    }
+
+    /// Read `len` bytes from `addr` of servo `id`.
+    pub fn read(&mut self, id: u8, addr: u8, len: u8) -> Result<Vec<u8>, DriverError> {
+        self.one(id, instr::READ, &[addr, len], len.into())
+    }
+
+    /// Write `data` at `addr` of servo `id` and wait for its status.
+    pub fn write(&mut self, id: u8, addr: u8, data: &[u8]) -> Result<(), DriverError> {
+        let mut params = vec![addr];
+        params.extend_from_slice(data);
+        self.one(id, instr::WRITE, &params, 0).map(|_| ())
     }
 
     /// Read `len` bytes at `addr` of several servos in one request (STS only; SCS servos do not answer it).
@@ -336,27 +242,25 @@ impl<T: Transport> FeetechBus<T> {
     ) -> Result<Vec<Vec<u8>>, DriverError> {
         let mut params = vec![addr, len];
         params.extend_from_slice(ids);
-        let out = self.transact_many(BROADCAST_ID, instr::SYNC_READ, &params, ids)?;
-        if let Some((id, p)) = ids
+        let expect: Vec<_> = ids
             .iter()
-            .zip(&out)
-            .find(|(_, p)| p.params.len() != len as usize)
-        {
-            return Err(DriverError::Malformed {
-                reason: format!("servo {id}: {} bytes, not {len}", p.params.len()),
-            });
-        }
-        Ok(out.into_iter().map(|p| p.params).collect())
+            .map(|&id| Expect {
+                id,
+                data_len: len.into(),
+            })
+            .collect();
+        self.transact(BROADCAST_ID, instr::SYNC_READ, &params, &expect)
     }
 
     /// Present positions of several servos: one sync read on STS, one read each on SCS.
     pub fn present_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
-        match self.family {
+        let family = self.family();
+        match family {
             Family::Sts => {
                 let out = self.sync_read(reg::PRESENT_POSITION, 2, ids)?;
                 Ok(out
                     .iter()
-                    .map(|d| self.family.position_from([d[0], d[1]]))
+                    .map(|d| family.position_from([d[0], d[1]]))
                     .collect())
             }
             Family::Scs => ids
@@ -364,29 +268,6 @@ impl<T: Transport> FeetechBus<T> {
                 .map(|&id| self.present_position_ticks(id))
                 .collect(),
         }
-    }
-
-    /// Ping servo `id`.
-    pub fn ping(&mut self, id: u8) -> Result<(), DriverError> {
-        self.transact(id, instr::PING, &[]).map(|_| ())
-    }
-
-    /// Read `len` bytes from `addr` of servo `id`.
-    pub fn read(&mut self, id: u8, addr: u8, len: u8) -> Result<Vec<u8>, DriverError> {
-        let p = self.transact(id, instr::READ, &[addr, len])?;
-        if p.params.len() != len as usize {
-            return Err(DriverError::Malformed {
-                reason: format!("asked {len} bytes, got {}", p.params.len()),
-            });
-        }
-        Ok(p.params)
-    }
-
-    /// Write `data` at `addr` of servo `id` and wait for its status.
-    pub fn write(&mut self, id: u8, addr: u8, data: &[u8]) -> Result<(), DriverError> {
-        let mut params = vec![addr];
-        params.extend_from_slice(data);
-        self.transact(id, instr::WRITE, &params).map(|_| ())
     }
 
     /// Write `data_len` bytes at `addr` of several servos in one packet (no reply).
@@ -406,8 +287,7 @@ impl<T: Transport> FeetechBus<T> {
             params.push(*id);
             params.extend_from_slice(data);
         }
-        let packet = encode(BROADCAST_ID, instr::SYNC_WRITE, &params)?;
-        self.transport.write_all(&packet)
+        self.send(BROADCAST_ID, instr::SYNC_WRITE, &params)
     }
 
     /// Switch the torque of servo `id` on or off.
@@ -418,19 +298,24 @@ impl<T: Transport> FeetechBus<T> {
     /// Present position of servo `id`.
     pub fn present_position_ticks(&mut self, id: u8) -> Result<i32, DriverError> {
         let b = self.read(id, reg::PRESENT_POSITION, 2)?;
-        Ok(self.family.position_from([b[0], b[1]]))
+        Ok(self.family().position_from([b[0], b[1]]))
     }
 
     /// Goal position of servo `id`.
     pub fn write_goal_position_ticks(&mut self, id: u8, ticks: i32) -> Result<(), DriverError> {
-        let b = self.family.position_bytes(ticks)?;
+        let b = self.family().position_bytes(ticks)?;
         self.write(id, reg::GOAL_POSITION, &b)
     }
 
     /// Goal speed of servo `id` (raw register units: steps per second on the STS3215).
     pub fn write_goal_speed_raw(&mut self, id: u8, speed: u16) -> Result<(), DriverError> {
-        let b = self.family.u16_bytes(speed);
+        let b = self.family().u16_bytes(speed);
         self.write(id, reg::GOAL_SPEED, &b)
+    }
+
+    /// Acceleration of servo `id` (raw register units: 100 steps/s² on the STS3215).
+    pub fn write_acceleration_raw(&mut self, id: u8, acceleration: u8) -> Result<(), DriverError> {
+        self.write(id, reg::ACCELERATION, &[acceleration])
     }
 
     /// Goal positions of several servos in one sync write.
@@ -438,9 +323,10 @@ impl<T: Transport> FeetechBus<T> {
         &mut self,
         goals: &[(u8, i32)],
     ) -> Result<(), DriverError> {
+        let family = self.family();
         let items = goals
             .iter()
-            .map(|&(id, t)| Ok((id, self.family.position_bytes(t)?.to_vec())))
+            .map(|&(id, t)| Ok((id, family.position_bytes(t)?.to_vec())))
             .collect::<Result<Vec<_>, DriverError>>()?;
         self.sync_write(reg::GOAL_POSITION, 2, &items)
     }
@@ -449,6 +335,8 @@ impl<T: Transport> FeetechBus<T> {
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::panic)]
 mod tests {
+    use std::time::Duration;
+
     use super::*;
     use crate::MemoryTransport;
 
@@ -588,5 +476,79 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert_eq!(bus.transport().writes().len(), 3);
+    }
+
+    #[test]
+    fn a_late_reply_of_another_servo_or_request_is_discarded_not_taken() {
+        let mut t = MemoryTransport::new();
+        // Waiting for servo 1's write status: a late status of servo 2, then a late 2-byte read reply of
+        // servo 1 (another instruction's shape), then the real status.
+        let mut bytes = encode(2, 0, &[]).unwrap();
+        bytes.extend(encode(1, 0, &[0x00, 0x08]).unwrap());
+        bytes.extend(STATUS_OK_1);
+        t.push_reply(bytes);
+        let mut bus = FeetechBus::new(t, Family::Sts).with_timing(Duration::from_millis(5), 3);
+        bus.set_torque(1, true).unwrap();
+        assert_eq!(bus.transport().writes().len(), 1, "no retry needed");
+    }
+
+    #[test]
+    fn our_own_request_echoed_back_is_not_a_servo_error() {
+        // A half-duplex adapter without echo suppression: the request comes back before the reply.
+        // Read as a status it would be servo 1 reporting error byte 0x02.
+        let mut t = MemoryTransport::new();
+        let mut bytes = READ_POS_1.to_vec();
+        bytes.extend(encode(1, 0, &[0x00, 0x08]).unwrap());
+        t.push_reply(bytes);
+        let mut bus = FeetechBus::new(t, Family::Sts);
+        assert_eq!(bus.present_position_ticks(1).unwrap(), 2048);
+    }
+
+    #[test]
+    fn a_failed_sync_read_names_the_servo_not_the_broadcast_id() {
+        let mut t = MemoryTransport::new();
+        for _ in 0..2 {
+            // Servo 1 answers, servo 2 never does.
+            t.push_reply(encode(1, 0, &[0x00, 0x08]).unwrap());
+        }
+        let mut bus = FeetechBus::new(t, Family::Sts).with_timing(Duration::from_millis(1), 2);
+        let e = bus.present_positions_ticks(&[1, 2]).unwrap_err();
+        assert!(
+            matches!(
+                &e,
+                DriverError::RetriesExhausted {
+                    id: 2,
+                    attempts: 2,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        let text = e.to_string();
+        assert!(text.contains("servo 2") && !text.contains("254"), "{text}");
+    }
+
+    #[test]
+    fn only_foreign_replies_end_in_an_unmatched_error_naming_both_servos() {
+        let mut t = MemoryTransport::new();
+        t.push_reply(encode(3, 0, &[]).unwrap());
+        let mut bus = FeetechBus::new(t, Family::Sts).with_timing(Duration::from_millis(1), 1);
+        match bus.ping(1) {
+            Err(DriverError::RetriesExhausted { id: 1, last, .. }) => {
+                assert!(
+                    matches!(
+                        *last,
+                        DriverError::Unmatched {
+                            id: 1,
+                            discarded: 1,
+                            last_id: 3,
+                            last_len: 0
+                        }
+                    ),
+                    "{last:?}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }

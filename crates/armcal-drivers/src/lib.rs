@@ -21,6 +21,7 @@
 //! - No unwrap, expect or panic in library code. Timeouts and retry counts are named consts with a reason.
 //! - The only `unsafe` is the `I2C_SLAVE` ioctl in `i2c::sys`, with a SAFETY comment.
 
+pub mod bus;
 pub mod dynamixel;
 pub mod emulator;
 pub mod error;

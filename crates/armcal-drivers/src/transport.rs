@@ -20,23 +20,12 @@ pub trait Transport {
     fn flush_input(&mut self) -> Result<(), DriverError>;
 }
 
-impl<T: Transport + ?Sized> Transport for &mut T {
-    fn write_all(&mut self, bytes: &[u8]) -> Result<(), DriverError> {
-        (**self).write_all(bytes)
-    }
-    fn read_exact_timeout(
-        &mut self,
-        buf: &mut [u8],
-        timeout: Duration,
-    ) -> Result<usize, DriverError> {
-        (**self).read_exact_timeout(buf, timeout)
-    }
-    fn flush_input(&mut self) -> Result<(), DriverError> {
-        (**self).flush_input()
-    }
-}
-
-impl<T: Transport + ?Sized> Transport for Box<T> {
+/// Anything that derefs to a transport is one (`&mut T`, `Box<dyn Transport>`).
+impl<P> Transport for P
+where
+    P: std::ops::DerefMut,
+    P::Target: Transport,
+{
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), DriverError> {
         (**self).write_all(bytes)
     }
@@ -123,51 +112,23 @@ impl Transport for MemoryTransport {
     }
 }
 
-/// Restate a timeout in terms of the whole packet (`expected` bytes, `got` so far); other errors pass.
-pub(crate) fn retime(
-    id: u8,
-    expected: usize,
-    got: usize,
-) -> impl FnOnce(DriverError) -> DriverError {
-    move |e| match e {
-        DriverError::Timeout { .. } => DriverError::Timeout { id, expected, got },
-        other => other,
-    }
-}
-
-/// Reads against one deadline for a whole reply.
-pub(crate) struct Deadline {
+/// One deadline for a whole reply.
+pub struct Deadline {
     end: std::time::Instant,
 }
 
 impl Deadline {
-    pub(crate) fn after(timeout: Duration) -> Self {
+    /// `timeout` from now.
+    pub fn after(timeout: Duration) -> Self {
         Self {
             end: std::time::Instant::now() + timeout,
         }
     }
 
-    pub(crate) fn remaining(&self) -> Duration {
+    /// Time left (zero once passed).
+    pub fn remaining(&self) -> Duration {
         self.end
             .saturating_duration_since(std::time::Instant::now())
-    }
-
-    /// Read exactly `buf.len()` bytes or fail with a timeout naming `id`.
-    pub(crate) fn read<T: Transport + ?Sized>(
-        &self,
-        t: &mut T,
-        buf: &mut [u8],
-        id: u8,
-    ) -> Result<(), DriverError> {
-        let got = t.read_exact_timeout(buf, self.remaining())?;
-        if got < buf.len() {
-            return Err(DriverError::Timeout {
-                id,
-                expected: buf.len(),
-                got,
-            });
-        }
-        Ok(())
     }
 }
 

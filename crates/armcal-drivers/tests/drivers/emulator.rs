@@ -72,7 +72,11 @@ fn emulator_ignores_corrupted_and_partial_requests() {
     t.write_all(&bad_ping).unwrap();
     t.write_all(&feetech::encode(1, feetech::instr::PING, &[]).unwrap())
         .unwrap();
-    let reply = feetech::read_packet(&mut t, 1, TIMEOUT).unwrap();
+    let deadline = armcal_drivers::transport::Deadline::after(TIMEOUT);
+    let framing = feetech::Feetech {
+        family: Family::Sts,
+    };
+    let (reply, _) = armcal_drivers::bus::read_packet(&framing, &mut t, 1, &deadline).unwrap();
     assert_eq!(
         reply,
         feetech::Packet {
@@ -153,6 +157,40 @@ fn feetech_sync_read_retries_when_one_servo_reply_is_bad() {
             "{fault:?}"
         );
         assert_eq!(emu.requests(), 2, "{fault:?}");
+    }
+}
+
+#[test]
+fn a_late_reply_to_an_earlier_request_is_discarded_not_taken_as_the_next_answer() {
+    // Regression: "asked servo 2, servo 1 answered" — a reply arriving after its request gave up
+    // was read as the answer to the next request.
+    for protocol in [Protocol::Feetech(Family::Sts), Protocol::Dynamixel] {
+        let emu = BusEmulator::start(protocol, &[1, 2]).unwrap();
+        let t = SerialTransport::open(emu.path(), BAUD).unwrap();
+        // Servo 1's position reply comes 80 ms late, after the 30 ms timeout of the only attempt.
+        emu.inject(Fault::Late { ms: 80 });
+        let before = emu.requests();
+        let (first, second) = match protocol {
+            Protocol::Feetech(family) => {
+                let mut bus = FeetechBus::new(t, family).with_timing(TIMEOUT, 1);
+                let first = bus.present_position_ticks(1).map(|_| ());
+                let mut bus = bus.with_timing(Duration::from_millis(300), ATTEMPTS);
+                (first, bus.set_torque(2, true))
+            }
+            Protocol::Dynamixel => {
+                let mut bus = DynamixelBus::new(t).with_timing(TIMEOUT, 1);
+                let first = bus.read(1, dynamixel::reg::PRESENT_POSITION, 4).map(|_| ());
+                let mut bus = bus.with_timing(Duration::from_millis(300), ATTEMPTS);
+                (first, bus.set_torque(2, true))
+            }
+        };
+        assert!(
+            matches!(first, Err(DriverError::RetriesExhausted { id: 1, .. })),
+            "{protocol:?}: {first:?}"
+        );
+        // The late reply of servo 1 arrives while we wait for servo 2: discarded, no retry.
+        second.unwrap();
+        assert_eq!(emu.requests() - before, 2, "{protocol:?}");
     }
 }
 
