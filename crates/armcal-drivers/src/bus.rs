@@ -1,8 +1,9 @@
 //! The one engine of the serial servo buses ([`crate::feetech`], [`crate::dynamixel`]): send a request,
 //! read the status replies it asks for, match each reply to its request, retry.
 //!
-//! A protocol supplies only its [`Framing`]: how a packet is built (header, length, checksum or CRC)
-//! and how the bytes received so far decode. Everything else is here, once:
+//! A protocol supplies only its [`Framing`]: how a packet is built (header, length, checksum or CRC),
+//! how the bytes received so far decode, how addresses and register values are written, and its
+//! [`ControlTable`]. Everything else is here, once:
 //! - **timing**: one deadline per reply ([`SerialBus::with_timing`]), a bounded number of attempts;
 //! - **matching**: a reply is taken as the answer only if it comes from the servo asked and has the
 //!   shape the instruction gives (its data length). A late reply to an earlier request, a reply of
@@ -10,7 +11,9 @@
 //!   engine reads on until the deadline;
 //! - **retry**: a lost, truncated, corrupted or unmatched reply repeats the whole exchange (the input is
 //!   flushed first, so stale bytes are dropped); a servo's own error status and an I/O error end it
-//!   at once. Errors name the servo whose reply failed, never the broadcast id.
+//!   at once. Errors name the servo whose reply failed, never the broadcast id;
+//! - **registers**: reads, writes, sync reads and writes, and the control table's torque, goal,
+//!   position, speed and acceleration registers, for every protocol alike.
 
 use std::time::Duration;
 
@@ -61,7 +64,64 @@ pub enum Decoded<P> {
     Need(usize),
 }
 
-/// A serial servo protocol's framing: the only part of a bus that differs between protocols.
+/// A register: its address and width.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Register {
+    /// Address in the control table.
+    pub addr: u16,
+    /// Width in bytes.
+    pub bytes: u8,
+}
+
+/// A register that caps a motion: the raw value is ticks per second (or per second²) divided by
+/// `ticks_per_unit`, rounded down, between 1 and `max_raw`. Raw 0 means "no limit" on every family
+/// armcal knows, so it is never written.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cap {
+    /// The register.
+    pub reg: Register,
+    /// Ticks per second (speed) or per second² (acceleration) of one raw unit.
+    pub ticks_per_unit: f64,
+    /// Largest raw value.
+    pub max_raw: u32,
+}
+
+impl Cap {
+    /// The raw value for `ticks_per_s` (or per s²): rounded down (slower), at least 1.
+    pub fn raw(&self, id: u8, ticks_per_s: f64) -> Result<i32, DriverError> {
+        if !(ticks_per_s.is_finite() && ticks_per_s > 0.0) {
+            return Err(DriverError::Encode {
+                reason: format!("servo {id}: limit {ticks_per_s} ticks/s must be positive"),
+            });
+        }
+        let raw = (ticks_per_s / self.ticks_per_unit)
+            .floor()
+            .clamp(1.0, f64::from(self.max_raw));
+        Ok(raw as i32)
+    }
+}
+
+/// Where a servo family keeps what armcal reads and commands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlTable {
+    /// Torque on (1) or off (0).
+    pub torque_enable: Register,
+    /// Goal position (ticks).
+    pub goal_position: Register,
+    /// Present position (ticks).
+    pub present_position: Register,
+    /// The servo's own speed cap, if the family has one armcal knows the unit of.
+    pub speed: Option<Cap>,
+    /// The servo's own acceleration cap, likewise.
+    pub acceleration: Option<Cap>,
+    /// Whether the servos answer one sync read together (SCS servos do not).
+    pub sync_read: bool,
+    /// Data bytes of a status to a ping.
+    pub ping_bytes: usize,
+}
+
+/// A serial servo protocol: its framing and register encoding, the only part of a bus that differs
+/// between protocols.
 pub trait Framing {
     /// A decoded packet (instruction or status).
     type Packet;
@@ -75,6 +135,14 @@ pub trait Framing {
     fn decode(&self, bytes: &[u8]) -> Result<Decoded<Self::Packet>, DriverError>;
     /// The status a packet carries (`None`: the packet is no status, e.g. an instruction).
     fn status(&self, packet: Self::Packet) -> Option<Status>;
+    /// A register address (or a length) as instruction parameters.
+    fn word(&self, v: u16) -> Result<Vec<u8>, DriverError>;
+    /// A register value as its bytes.
+    fn value_bytes(&self, reg: Register, value: i32) -> Result<Vec<u8>, DriverError>;
+    /// A register value from its bytes (`bytes.len() == reg.bytes`).
+    fn value_from(&self, reg: Register, bytes: &[u8]) -> i32;
+    /// The control table.
+    fn table(&self) -> ControlTable;
 }
 
 /// One reply a request waits for: the servo, and the data length its instruction gives.
@@ -205,6 +273,176 @@ impl<T: Transport, F: Framing> SerialBus<T, F> {
             attempts: self.attempts,
             last: Box::new(last),
         })
+    }
+
+    /// One request to servo `id` and its reply of `data_len` bytes.
+    fn one(
+        &mut self,
+        id: u8,
+        instr: u8,
+        params: &[u8],
+        data_len: usize,
+    ) -> Result<Vec<u8>, DriverError> {
+        let want = Expect { id, data_len };
+        Ok(self.transact(id, instr, params, &[want])?.concat())
+    }
+
+    /// Ping servo `id`; returns the ping's data (Dynamixel: model number and firmware version).
+    pub fn ping(&mut self, id: u8) -> Result<Vec<u8>, DriverError> {
+        let n = self.framing.table().ping_bytes;
+        self.one(id, instr::PING, &[], n)
+    }
+
+    /// Read `len` bytes at `addr` of servo `id`.
+    pub fn read(&mut self, id: u8, addr: u16, len: u16) -> Result<Vec<u8>, DriverError> {
+        let mut params = self.framing.word(addr)?;
+        params.extend(self.framing.word(len)?);
+        self.one(id, instr::READ, &params, len.into())
+    }
+
+    /// Write `data` at `addr` of servo `id` and wait for its status.
+    pub fn write(&mut self, id: u8, addr: u16, data: &[u8]) -> Result<(), DriverError> {
+        let mut params = self.framing.word(addr)?;
+        params.extend_from_slice(data);
+        self.one(id, instr::WRITE, &params, 0).map(|_| ())
+    }
+
+    /// Read `len` bytes at `addr` of several servos in one request; each replies in turn.
+    pub fn sync_read(
+        &mut self,
+        addr: u16,
+        len: u16,
+        ids: &[u8],
+    ) -> Result<Vec<Vec<u8>>, DriverError> {
+        let mut params = self.framing.word(addr)?;
+        params.extend(self.framing.word(len)?);
+        params.extend_from_slice(ids);
+        let expect: Vec<_> = ids
+            .iter()
+            .map(|&id| Expect {
+                id,
+                data_len: len.into(),
+            })
+            .collect();
+        self.transact(BROADCAST_ID, instr::SYNC_READ, &params, &expect)
+    }
+
+    /// Write `len` bytes at `addr` of several servos in one packet (no reply).
+    pub fn sync_write(
+        &mut self,
+        addr: u16,
+        len: u16,
+        items: &[(u8, Vec<u8>)],
+    ) -> Result<(), DriverError> {
+        let mut params = self.framing.word(addr)?;
+        params.extend(self.framing.word(len)?);
+        for (id, data) in items {
+            if data.len() != usize::from(len) {
+                return Err(DriverError::Encode {
+                    reason: format!("servo {id}: {} bytes, not {len}", data.len()),
+                });
+            }
+            params.push(*id);
+            params.extend_from_slice(data);
+        }
+        self.send(BROADCAST_ID, instr::SYNC_WRITE, &params)
+    }
+
+    /// The value of register `reg` of servo `id`.
+    pub fn read_value(&mut self, id: u8, reg: Register) -> Result<i32, DriverError> {
+        let b = self.read(id, reg.addr, reg.bytes.into())?;
+        Ok(self.framing.value_from(reg, &b))
+    }
+
+    /// The value of register `reg` of several servos: one sync read where the family answers it,
+    /// else one read each.
+    pub fn read_values(&mut self, ids: &[u8], reg: Register) -> Result<Vec<i32>, DriverError> {
+        if !self.framing.table().sync_read {
+            return ids.iter().map(|&id| self.read_value(id, reg)).collect();
+        }
+        let out = self.sync_read(reg.addr, reg.bytes.into(), ids)?;
+        Ok(out
+            .iter()
+            .map(|d| self.framing.value_from(reg, d))
+            .collect())
+    }
+
+    /// Write `value` into register `reg` of servo `id`.
+    pub fn write_value(&mut self, id: u8, reg: Register, value: i32) -> Result<(), DriverError> {
+        let b = self.framing.value_bytes(reg, value)?;
+        self.write(id, reg.addr, &b)
+    }
+
+    /// Write a value into register `reg` of several servos in one sync write.
+    pub fn sync_write_values(
+        &mut self,
+        reg: Register,
+        items: &[(u8, i32)],
+    ) -> Result<(), DriverError> {
+        let items = items
+            .iter()
+            .map(|&(id, v)| Ok((id, self.framing.value_bytes(reg, v)?)))
+            .collect::<Result<Vec<_>, DriverError>>()?;
+        self.sync_write(reg.addr, reg.bytes.into(), &items)
+    }
+
+    /// Switch the torque of servo `id` on or off.
+    pub fn set_torque(&mut self, id: u8, on: bool) -> Result<(), DriverError> {
+        let reg = self.framing.table().torque_enable;
+        self.write_value(id, reg, i32::from(on))
+    }
+
+    /// Present position of servo `id`.
+    pub fn present_position_ticks(&mut self, id: u8) -> Result<i32, DriverError> {
+        let reg = self.framing.table().present_position;
+        self.read_value(id, reg)
+    }
+
+    /// Present positions of several servos (one sync read where the family answers it).
+    pub fn present_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
+        let reg = self.framing.table().present_position;
+        self.read_values(ids, reg)
+    }
+
+    /// Goal position of servo `id`.
+    pub fn write_goal_position_ticks(&mut self, id: u8, ticks: i32) -> Result<(), DriverError> {
+        let reg = self.framing.table().goal_position;
+        self.write_value(id, reg, ticks)
+    }
+
+    /// Goal positions of several servos in one sync write.
+    pub fn sync_write_goal_positions_ticks(
+        &mut self,
+        goals: &[(u8, i32)],
+    ) -> Result<(), DriverError> {
+        let reg = self.framing.table().goal_position;
+        self.sync_write_values(reg, goals)
+    }
+
+    /// Cap servo `id`'s own speed at `ticks_per_s` ([`ControlTable::speed`]).
+    pub fn limit_speed(&mut self, id: u8, ticks_per_s: f64) -> Result<(), DriverError> {
+        let cap = self.framing.table().speed;
+        self.write_cap(id, cap, "speed", ticks_per_s)
+    }
+
+    /// Cap servo `id`'s own acceleration at `ticks_per_s2` ([`ControlTable::acceleration`]).
+    pub fn limit_acceleration(&mut self, id: u8, ticks_per_s2: f64) -> Result<(), DriverError> {
+        let cap = self.framing.table().acceleration;
+        self.write_cap(id, cap, "acceleration", ticks_per_s2)
+    }
+
+    fn write_cap(
+        &mut self,
+        id: u8,
+        cap: Option<Cap>,
+        what: &str,
+        ticks: f64,
+    ) -> Result<(), DriverError> {
+        let cap = cap.ok_or_else(|| DriverError::Unsupported {
+            what: format!("servo {id}: a {what} limit on this servo family (no register armcal knows the unit of)"),
+        })?;
+        let raw = cap.raw(id, ticks)?;
+        self.write_value(id, cap.reg, raw)
     }
 
     /// The data of `want`'s reply to `request`, discarding every packet that does not match it.

@@ -6,7 +6,9 @@
 //! Byte stuffing: in the instruction and parameters, `FF FF FD` becomes `FF FF FD FD`.
 //! A status packet has instruction 0x55, then the error byte, then the data.
 
-use crate::bus::{Decoded, Expect, Framing, SerialBus, Status, need_for_header};
+use crate::bus::{
+    Cap, ControlTable, Decoded, Framing, Register, SerialBus, Status, need_for_header,
+};
 use crate::{DriverError, Transport};
 
 pub use crate::bus::{BROADCAST_ID, DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT};
@@ -35,6 +37,15 @@ pub mod reg {
     /// Present position, 4 bytes (signed).
     pub const PRESENT_POSITION: u16 = 132;
 }
+
+/// Ticks per revolution of the X series.
+const TICKS_PER_REV: f64 = 4096.0;
+/// Profile velocity unit: 0.229 rev/min, in ticks per second.
+const VELOCITY_TICKS_PER_UNIT: f64 = 0.229 * TICKS_PER_REV / 60.0;
+/// Profile acceleration unit: 214.577 rev/min², in ticks per second².
+const ACCELERATION_TICKS_PER_UNIT: f64 = 214.577 * TICKS_PER_REV / 3600.0;
+/// Largest profile velocity and acceleration (the X series' range).
+const MAX_PROFILE_RAW: u32 = 32_767;
 
 /// The packet header.
 pub const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
@@ -206,6 +217,56 @@ impl Framing for Dynamixel {
             _ => None,
         }
     }
+    /// Addresses and lengths are two bytes, little-endian.
+    fn word(&self, v: u16) -> Result<Vec<u8>, DriverError> {
+        Ok(v.to_le_bytes().to_vec())
+    }
+    /// Little-endian, two's complement.
+    fn value_bytes(&self, reg: Register, value: i32) -> Result<Vec<u8>, DriverError> {
+        let out_of_range = || DriverError::Encode {
+            reason: format!(
+                "{value} does not fit the {}-byte register {}",
+                reg.bytes, reg.addr
+            ),
+        };
+        match reg.bytes {
+            1 => u8::try_from(value)
+                .map(|b| vec![b])
+                .map_err(|_| out_of_range()),
+            2 => i16::try_from(value)
+                .map(|v| v.to_le_bytes().to_vec())
+                .map_err(|_| out_of_range()),
+            _ => Ok(value.to_le_bytes().to_vec()),
+        }
+    }
+    fn value_from(&self, _reg: Register, bytes: &[u8]) -> i32 {
+        match bytes {
+            [a] => i32::from(*a),
+            [a, b] => i32::from(i16::from_le_bytes([*a, *b])),
+            [a, b, c, d, ..] => i32::from_le_bytes([*a, *b, *c, *d]),
+            _ => 0,
+        }
+    }
+    fn table(&self) -> ControlTable {
+        let r = |addr, bytes| Register { addr, bytes };
+        ControlTable {
+            torque_enable: r(reg::TORQUE_ENABLE, 1),
+            goal_position: r(reg::GOAL_POSITION, 4),
+            present_position: r(reg::PRESENT_POSITION, 4),
+            speed: Some(Cap {
+                reg: r(reg::PROFILE_VELOCITY, 4),
+                ticks_per_unit: VELOCITY_TICKS_PER_UNIT,
+                max_raw: MAX_PROFILE_RAW,
+            }),
+            acceleration: Some(Cap {
+                reg: r(reg::PROFILE_ACCELERATION, 4),
+                ticks_per_unit: ACCELERATION_TICKS_PER_UNIT,
+                max_raw: MAX_PROFILE_RAW,
+            }),
+            sync_read: true,
+            ping_bytes: 3,
+        }
+    }
 }
 
 /// A Dynamixel 2.0 bus over a transport.
@@ -217,116 +278,10 @@ impl<T: Transport> SerialBus<T, Dynamixel> {
         Self::with_framing(transport, Dynamixel)
     }
 
-    /// One request to servo `id` and its reply of `data_len` bytes.
-    fn one(
-        &mut self,
-        id: u8,
-        code: u8,
-        params: &[u8],
-        data_len: usize,
-    ) -> Result<Vec<u8>, DriverError> {
-        let want = Expect { id, data_len };
-        Ok(self.transact(id, code, params, &[want])?.concat())
-    }
-
     /// Ping servo `id`: its model number and firmware version.
-    pub fn ping(&mut self, id: u8) -> Result<(u16, u8), DriverError> {
-        let d = self.one(id, instr::PING, &[], 3)?;
+    pub fn model(&mut self, id: u8) -> Result<(u16, u8), DriverError> {
+        let d = self.ping(id)?;
         Ok((u16::from_le_bytes([d[0], d[1]]), d[2]))
-    }
-
-    /// Read `len` bytes at `addr` of servo `id`.
-    pub fn read(&mut self, id: u8, addr: u16, len: u16) -> Result<Vec<u8>, DriverError> {
-        let [a0, a1] = addr.to_le_bytes();
-        let [l0, l1] = len.to_le_bytes();
-        self.one(id, instr::READ, &[a0, a1, l0, l1], len.into())
-    }
-
-    /// Write `data` at `addr` of servo `id` and wait for its status.
-    pub fn write(&mut self, id: u8, addr: u16, data: &[u8]) -> Result<(), DriverError> {
-        let mut params = addr.to_le_bytes().to_vec();
-        params.extend_from_slice(data);
-        self.one(id, instr::WRITE, &params, 0).map(|_| ())
-    }
-
-    /// Write `len` bytes at `addr` of several servos in one packet (no reply).
-    pub fn sync_write(
-        &mut self,
-        addr: u16,
-        len: u16,
-        items: &[(u8, Vec<u8>)],
-    ) -> Result<(), DriverError> {
-        let mut params = addr.to_le_bytes().to_vec();
-        params.extend_from_slice(&len.to_le_bytes());
-        for (id, data) in items {
-            if data.len() != len as usize {
-                return Err(DriverError::Encode {
-                    reason: format!("servo {id}: {} bytes, not {len}", data.len()),
-                });
-            }
-            params.push(*id);
-            params.extend_from_slice(data);
-        }
-        self.send(BROADCAST_ID, instr::SYNC_WRITE, &params)
-    }
-
-    /// Read `len` bytes at `addr` of several servos in one request.
-    pub fn sync_read(
-        &mut self,
-        addr: u16,
-        len: u16,
-        ids: &[u8],
-    ) -> Result<Vec<Vec<u8>>, DriverError> {
-        let mut params = addr.to_le_bytes().to_vec();
-        params.extend_from_slice(&len.to_le_bytes());
-        params.extend_from_slice(ids);
-        let expect: Vec<_> = ids
-            .iter()
-            .map(|&id| Expect {
-                id,
-                data_len: len.into(),
-            })
-            .collect();
-        self.transact(BROADCAST_ID, instr::SYNC_READ, &params, &expect)
-    }
-
-    /// Switch the torque of servo `id` on or off.
-    pub fn set_torque(&mut self, id: u8, on: bool) -> Result<(), DriverError> {
-        self.write(id, reg::TORQUE_ENABLE, &[u8::from(on)])
-    }
-
-    /// Profile velocity of servo `id` (raw units of 0.229 rpm; 0 = unlimited).
-    pub fn write_profile_velocity_raw(&mut self, id: u8, v: u32) -> Result<(), DriverError> {
-        self.write(id, reg::PROFILE_VELOCITY, &v.to_le_bytes())
-    }
-
-    /// Profile acceleration of servo `id` (raw units of 214.577 rev/min²; 0 = unlimited).
-    pub fn write_profile_acceleration_raw(&mut self, id: u8, a: u32) -> Result<(), DriverError> {
-        self.write(id, reg::PROFILE_ACCELERATION, &a.to_le_bytes())
-    }
-
-    /// Goal positions of several servos in one sync write.
-    pub fn sync_write_goal_positions_ticks(
-        &mut self,
-        goals: &[(u8, i32)],
-    ) -> Result<(), DriverError> {
-        let items: Vec<_> = goals
-            .iter()
-            .map(|&(id, t)| (id, t.to_le_bytes().to_vec()))
-            .collect();
-        self.sync_write(reg::GOAL_POSITION, 4, &items)
-    }
-
-    /// Present positions of several servos in one sync read.
-    pub fn sync_read_present_positions_ticks(
-        &mut self,
-        ids: &[u8],
-    ) -> Result<Vec<i32>, DriverError> {
-        let out = self.sync_read(reg::PRESENT_POSITION, 4, ids)?;
-        Ok(out
-            .iter()
-            .map(|d| i32::from_le_bytes([d[0], d[1], d[2], d[3]]))
-            .collect())
     }
 }
 
@@ -424,17 +379,14 @@ mod tests {
         two.extend(encode(2, instr::STATUS, &[0x00, 0xFF, 0xFF, 0xFF, 0xFF]).unwrap());
         t.push_reply(two);
         let mut bus = DynamixelBus::new(t);
-        assert_eq!(bus.ping(1).unwrap(), (1030, 0x26));
+        assert_eq!(bus.model(1).unwrap(), (1030, 0x26));
         assert_eq!(
             bus.read(1, reg::PRESENT_POSITION, 4).unwrap(),
             vec![0xA6, 0, 0, 0]
         );
         bus.write(1, reg::GOAL_POSITION, &512i32.to_le_bytes())
             .unwrap();
-        assert_eq!(
-            bus.sync_read_present_positions_ticks(&[1, 2]).unwrap(),
-            vec![166, -1]
-        );
+        assert_eq!(bus.present_positions_ticks(&[1, 2]).unwrap(), vec![166, -1]);
         let w = bus.transport().writes();
         assert_eq!(
             (&w[0][..], &w[1][..], &w[2][..], &w[3][..]),

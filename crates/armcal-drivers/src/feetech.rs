@@ -5,26 +5,35 @@
 //! A status packet has the same frame with the error byte in place of the instruction.
 //! STS registers are little-endian, SCS registers big-endian.
 
-use crate::bus::{Decoded, Expect, Framing, SerialBus, Status, need_for_header};
+use crate::bus::{
+    Cap, ControlTable, Decoded, Framing, Register, SerialBus, Status, need_for_header,
+};
 use crate::{DriverError, Transport};
 
 pub use crate::bus::{BROADCAST_ID, DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT, instr};
 
-/// Register addresses (STS3215 / SCS memory table).
+/// Register addresses (STS3215 / SCS memory table) armcal uses; widths in [`Feetech::table`].
 pub mod reg {
     /// Torque enable, 1 byte.
-    pub const TORQUE_ENABLE: u8 = 40;
+    pub const TORQUE_ENABLE: u16 = 40;
     /// Acceleration, 1 byte (STS: 100 steps/s² a unit, 0 = no limit).
-    pub const ACCELERATION: u8 = 41;
+    pub const ACCELERATION: u16 = 41;
     /// Goal position, 2 bytes.
-    pub const GOAL_POSITION: u8 = 42;
-    /// Goal time, 2 bytes.
-    pub const GOAL_TIME: u8 = 44;
+    pub const GOAL_POSITION: u16 = 42;
     /// Goal speed, 2 bytes (STS: steps per second, 0 = no limit).
-    pub const GOAL_SPEED: u8 = 46;
+    pub const GOAL_SPEED: u16 = 46;
     /// Present position, 2 bytes.
-    pub const PRESENT_POSITION: u8 = 56;
+    pub const PRESENT_POSITION: u16 = 56;
 }
+
+/// The STS3215's speed unit: one step (tick) per second.
+const STS_SPEED_TICKS_PER_UNIT: f64 = 1.0;
+/// The STS3215's acceleration unit: 100 steps per second² (8.7°/s²).
+const STS_ACCELERATION_TICKS_PER_UNIT: f64 = 100.0;
+/// Largest STS goal speed: 15 magnitude bits (bit 15 is the sign).
+const STS_MAX_SPEED_RAW: u32 = 0x7FFF;
+/// Largest STS acceleration value.
+const STS_MAX_ACCELERATION_RAW: u32 = 254;
 
 /// Bytes read while looking for one packet before giving up: more than a whole stale reply.
 const MAX_READ_BYTES: usize = 64 + 2 + 255;
@@ -188,6 +197,54 @@ impl Framing for Feetech {
             data: p.params,
         })
     }
+    /// Addresses and lengths are one byte.
+    fn word(&self, v: u16) -> Result<Vec<u8>, DriverError> {
+        u8::try_from(v)
+            .map(|b| vec![b])
+            .map_err(|_| DriverError::Encode {
+                reason: format!("address or length {v} does not fit one byte"),
+            })
+    }
+    /// Two-byte registers in the family's byte order, with the STS sign in bit 15.
+    fn value_bytes(&self, reg: Register, value: i32) -> Result<Vec<u8>, DriverError> {
+        match reg.bytes {
+            2 => Ok(self.family.position_bytes(value)?.to_vec()),
+            _ => u8::try_from(value)
+                .map(|b| vec![b])
+                .map_err(|_| DriverError::Encode {
+                    reason: format!("{value} does not fit the 1-byte register {}", reg.addr),
+                }),
+        }
+    }
+    fn value_from(&self, reg: Register, bytes: &[u8]) -> i32 {
+        match (reg.bytes, bytes) {
+            (2, [a, b, ..]) => self.family.position_from([*a, *b]),
+            (_, [a, ..]) => i32::from(*a),
+            _ => 0,
+        }
+    }
+    /// STS servos answer sync reads and have speed and acceleration caps; SCS servos neither.
+    fn table(&self) -> ControlTable {
+        let r = |addr, bytes| Register { addr, bytes };
+        let sts = self.family == Family::Sts;
+        ControlTable {
+            torque_enable: r(reg::TORQUE_ENABLE, 1),
+            goal_position: r(reg::GOAL_POSITION, 2),
+            present_position: r(reg::PRESENT_POSITION, 2),
+            speed: sts.then_some(Cap {
+                reg: r(reg::GOAL_SPEED, 2),
+                ticks_per_unit: STS_SPEED_TICKS_PER_UNIT,
+                max_raw: STS_MAX_SPEED_RAW,
+            }),
+            acceleration: sts.then_some(Cap {
+                reg: r(reg::ACCELERATION, 1),
+                ticks_per_unit: STS_ACCELERATION_TICKS_PER_UNIT,
+                max_raw: STS_MAX_ACCELERATION_RAW,
+            }),
+            sync_read: sts,
+            ping_bytes: 0,
+        }
+    }
 }
 
 /// A Feetech bus over a transport.
@@ -202,133 +259,6 @@ impl<T: Transport> SerialBus<T, Feetech> {
     /// The servo family.
     pub fn family(&self) -> Family {
         self.framing().family
-    }
-
-    /// Ping servo `id`.
-    pub fn ping(&mut self, id: u8) -> Result<(), DriverError> {
-        self.one(id, instr::PING, &[], 0).map(|_| ())
-    }
-
-    /// One request to servo `id` and its reply of `data_len` bytes.
-    fn one(
-        &mut self,
-        id: u8,
-        code: u8,
-        params: &[u8],
-        data_len: usize,
-    ) -> Result<Vec<u8>, DriverError> {
-        let want = Expect { id, data_len };
-        Ok(self.transact(id, code, params, &[want])?.concat())
-    }
-
-    /// Read `len` bytes from `addr` of servo `id`.
-    pub fn read(&mut self, id: u8, addr: u8, len: u8) -> Result<Vec<u8>, DriverError> {
-        self.one(id, instr::READ, &[addr, len], len.into())
-    }
-
-    /// Write `data` at `addr` of servo `id` and wait for its status.
-    pub fn write(&mut self, id: u8, addr: u8, data: &[u8]) -> Result<(), DriverError> {
-        let mut params = vec![addr];
-        params.extend_from_slice(data);
-        self.one(id, instr::WRITE, &params, 0).map(|_| ())
-    }
-
-    /// Read `len` bytes at `addr` of several servos in one request (STS only; SCS servos do not answer it).
-    pub fn sync_read(
-        &mut self,
-        addr: u8,
-        len: u8,
-        ids: &[u8],
-    ) -> Result<Vec<Vec<u8>>, DriverError> {
-        let mut params = vec![addr, len];
-        params.extend_from_slice(ids);
-        let expect: Vec<_> = ids
-            .iter()
-            .map(|&id| Expect {
-                id,
-                data_len: len.into(),
-            })
-            .collect();
-        self.transact(BROADCAST_ID, instr::SYNC_READ, &params, &expect)
-    }
-
-    /// Present positions of several servos: one sync read on STS, one read each on SCS.
-    pub fn present_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
-        let family = self.family();
-        match family {
-            Family::Sts => {
-                let out = self.sync_read(reg::PRESENT_POSITION, 2, ids)?;
-                Ok(out
-                    .iter()
-                    .map(|d| family.position_from([d[0], d[1]]))
-                    .collect())
-            }
-            Family::Scs => ids
-                .iter()
-                .map(|&id| self.present_position_ticks(id))
-                .collect(),
-        }
-    }
-
-    /// Write `data_len` bytes at `addr` of several servos in one packet (no reply).
-    pub fn sync_write(
-        &mut self,
-        addr: u8,
-        data_len: u8,
-        items: &[(u8, Vec<u8>)],
-    ) -> Result<(), DriverError> {
-        let mut params = vec![addr, data_len];
-        for (id, data) in items {
-            if data.len() != data_len as usize {
-                return Err(DriverError::Encode {
-                    reason: format!("servo {id}: {} bytes, not {data_len}", data.len()),
-                });
-            }
-            params.push(*id);
-            params.extend_from_slice(data);
-        }
-        self.send(BROADCAST_ID, instr::SYNC_WRITE, &params)
-    }
-
-    /// Switch the torque of servo `id` on or off.
-    pub fn set_torque(&mut self, id: u8, on: bool) -> Result<(), DriverError> {
-        self.write(id, reg::TORQUE_ENABLE, &[u8::from(on)])
-    }
-
-    /// Present position of servo `id`.
-    pub fn present_position_ticks(&mut self, id: u8) -> Result<i32, DriverError> {
-        let b = self.read(id, reg::PRESENT_POSITION, 2)?;
-        Ok(self.family().position_from([b[0], b[1]]))
-    }
-
-    /// Goal position of servo `id`.
-    pub fn write_goal_position_ticks(&mut self, id: u8, ticks: i32) -> Result<(), DriverError> {
-        let b = self.family().position_bytes(ticks)?;
-        self.write(id, reg::GOAL_POSITION, &b)
-    }
-
-    /// Goal speed of servo `id` (raw register units: steps per second on the STS3215).
-    pub fn write_goal_speed_raw(&mut self, id: u8, speed: u16) -> Result<(), DriverError> {
-        let b = self.family().u16_bytes(speed);
-        self.write(id, reg::GOAL_SPEED, &b)
-    }
-
-    /// Acceleration of servo `id` (raw register units: 100 steps/s² on the STS3215).
-    pub fn write_acceleration_raw(&mut self, id: u8, acceleration: u8) -> Result<(), DriverError> {
-        self.write(id, reg::ACCELERATION, &[acceleration])
-    }
-
-    /// Goal positions of several servos in one sync write.
-    pub fn sync_write_goal_positions_ticks(
-        &mut self,
-        goals: &[(u8, i32)],
-    ) -> Result<(), DriverError> {
-        let family = self.family();
-        let items = goals
-            .iter()
-            .map(|&(id, t)| Ok((id, family.position_bytes(t)?.to_vec())))
-            .collect::<Result<Vec<_>, DriverError>>()?;
-        self.sync_write(reg::GOAL_POSITION, 2, &items)
     }
 }
 
@@ -352,10 +282,7 @@ mod tests {
     #[test]
     fn golden_instruction_packets() {
         assert_eq!(encode(1, instr::PING, &[]).unwrap(), PING_1);
-        assert_eq!(
-            encode(1, instr::READ, &[reg::PRESENT_POSITION, 2]).unwrap(),
-            READ_POS_1
-        );
+        assert_eq!(encode(1, instr::READ, &[0x38, 2]).unwrap(), READ_POS_1);
         let params = [0x2A, 0x00, 0x08, 0x00, 0x00, 0xE8, 0x03];
         assert_eq!(
             encode(1, instr::WRITE, &params).unwrap(),

@@ -2,12 +2,13 @@
 
 use armcal_hw::{Arm, HwError};
 
+use crate::bus::{Framing, SerialBus};
 use crate::dynamixel::DynamixelBus;
 use crate::feetech::{Family, FeetechBus};
 use crate::openservo::OpenServoBus;
 use crate::{ArmMapping, DriverError, I2cBus, LinuxI2c, SerialTransport, Transport};
 
-/// What [`ServoArm`] needs from a bus: positions in ticks, torque on and off.
+/// What [`ServoArm`] needs from a bus: positions in ticks, torque on and off, the servos' own limits.
 pub trait ServoBus {
     /// Command goal positions.
     fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError>;
@@ -16,34 +17,15 @@ pub trait ServoBus {
     /// Switch torque on or off.
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError>;
     /// Cap the servo's own speed (a second safety layer under [`armcal_hw::Limited`]'s step splitting).
-    /// Never writes the register value that means "unlimited".
+    /// Never writes the register value that means "unlimited"; [`DriverError::Unsupported`] where
+    /// the servo has no such register.
     fn set_max_speed(&mut self, id: u8, ticks_per_sec: f64) -> Result<(), DriverError>;
+    /// Cap the servo's own acceleration, likewise.
+    fn set_max_acceleration(&mut self, id: u8, ticks_per_sec2: f64) -> Result<(), DriverError>;
 }
 
-/// Positions per revolution of the STS3215 and the XM430: their speed registers count in these ticks.
-pub const TICKS_PER_REV: f64 = 4096.0;
-/// Dynamixel X profile-velocity unit: 0.229 rpm.
-const DXL_VELOCITY_UNIT_RPM: f64 = 0.229;
-
-/// The speed register value for `ticks_per_sec` in `unit_ticks_per_sec` units, rounded down (slower) but at
-/// least 1, since 0 means "no limit" on both Feetech and Dynamixel.
-fn speed_raw(
-    id: u8,
-    ticks_per_sec: f64,
-    unit_ticks_per_sec: f64,
-    max_raw: f64,
-) -> Result<f64, DriverError> {
-    if !(ticks_per_sec.is_finite() && ticks_per_sec > 0.0) {
-        return Err(DriverError::Encode {
-            reason: format!("servo {id}: speed {ticks_per_sec} ticks/s must be positive"),
-        });
-    }
-    Ok((ticks_per_sec / unit_ticks_per_sec)
-        .floor()
-        .clamp(1.0, max_raw))
-}
-
-impl<T: Transport> ServoBus for FeetechBus<T> {
+/// Every serial bus (Feetech, Dynamixel) through its control table.
+impl<T: Transport, F: Framing> ServoBus for SerialBus<T, F> {
     fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError> {
         self.sync_write_goal_positions_ticks(goals)
     }
@@ -52,36 +34,13 @@ impl<T: Transport> ServoBus for FeetechBus<T> {
     }
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
         ids.iter()
-            .try_for_each(|&id| FeetechBus::set_torque(self, id, on))
+            .try_for_each(|&id| SerialBus::set_torque(self, id, on))
     }
-    /// STS goal speed counts in steps (ticks) per second.
     fn set_max_speed(&mut self, id: u8, ticks_per_sec: f64) -> Result<(), DriverError> {
-        if self.family() != Family::Sts {
-            return Err(DriverError::Unsupported {
-                what: "speed limit on SCS servos (unit not known here)".into(),
-            });
-        }
-        let raw = speed_raw(id, ticks_per_sec, 1.0, f64::from(i16::MAX))?;
-        self.write_goal_speed_raw(id, raw as u16)
+        self.limit_speed(id, ticks_per_sec)
     }
-}
-
-impl<T: Transport> ServoBus for DynamixelBus<T> {
-    fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError> {
-        self.sync_write_goal_positions_ticks(goals)
-    }
-    fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
-        self.sync_read_present_positions_ticks(ids)
-    }
-    fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
-        ids.iter()
-            .try_for_each(|&id| DynamixelBus::set_torque(self, id, on))
-    }
-    /// Profile velocity counts in 0.229 rpm.
-    fn set_max_speed(&mut self, id: u8, ticks_per_sec: f64) -> Result<(), DriverError> {
-        let unit_ticks_per_sec = DXL_VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0;
-        let raw = speed_raw(id, ticks_per_sec, unit_ticks_per_sec, f64::from(i32::MAX))?;
-        self.write_profile_velocity_raw(id, raw as u32)
+    fn set_max_acceleration(&mut self, id: u8, ticks_per_sec2: f64) -> Result<(), DriverError> {
+        self.limit_acceleration(id, ticks_per_sec2)
     }
 }
 
@@ -106,6 +65,11 @@ impl<I: I2cBus> ServoBus for OpenServoBus<I> {
     fn set_max_speed(&mut self, _id: u8, _ticks_per_sec: f64) -> Result<(), DriverError> {
         Err(DriverError::Unsupported {
             what: "speed limit on OpenServo (seek velocity unit not known here)".into(),
+        })
+    }
+    fn set_max_acceleration(&mut self, _id: u8, _ticks_per_sec2: f64) -> Result<(), DriverError> {
+        Err(DriverError::Unsupported {
+            what: "acceleration limit on OpenServo (no such register)".into(),
         })
     }
 }
@@ -186,14 +150,32 @@ impl<B: ServoBus> ServoArm<B> {
 
     /// Cap each servo's own speed at the joint's top speed (rad/s), e.g. from [`armcal_hw::JointLimits`].
     pub fn limit_speeds(&mut self, max_speed_rad_s: &[f64]) -> Result<(), DriverError> {
-        if max_speed_rad_s.len() != self.ids.len() {
+        self.each_joint(max_speed_rad_s, |bus, id, ticks| {
+            bus.set_max_speed(id, ticks)
+        })
+    }
+
+    /// Cap each servo's own acceleration at the joint's top acceleration (rad/s²).
+    pub fn limit_accelerations(&mut self, max_accel_rad_s2: &[f64]) -> Result<(), DriverError> {
+        self.each_joint(max_accel_rad_s2, |bus, id, ticks| {
+            bus.set_max_acceleration(id, ticks)
+        })
+    }
+
+    /// `write(bus, id, v · ticks_per_rad)` for each joint's value `v` (rad/s or rad/s²).
+    fn each_joint(
+        &mut self,
+        per_joint: &[f64],
+        mut write: impl FnMut(&mut B, u8, f64) -> Result<(), DriverError>,
+    ) -> Result<(), DriverError> {
+        if per_joint.len() != self.ids.len() {
             return Err(DriverError::WrongJointCount {
                 expected: self.ids.len(),
-                got: max_speed_rad_s.len(),
+                got: per_joint.len(),
             });
         }
-        for (j, &v) in self.mapping.joints.iter().zip(max_speed_rad_s) {
-            self.bus.set_max_speed(j.id, v * j.map.ticks_per_rad)?;
+        for (j, &v) in self.mapping.joints.iter().zip(per_joint) {
+            write(&mut self.bus, j.id, v * j.map.ticks_per_rad)?;
         }
         Ok(())
     }

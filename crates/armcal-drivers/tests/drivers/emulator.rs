@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use armcal_drivers::bus::Framing;
 use armcal_drivers::dynamixel::{self, DynamixelBus};
 use armcal_drivers::emulator::{BusEmulator, DXL_MODEL, Fault, Protocol};
 use armcal_drivers::feetech::{self, Family, FeetechBus};
@@ -226,7 +227,7 @@ fn scs_big_endian_over_pty() {
 fn dynamixel_ping_write_read_sync_over_pty() {
     let emu = BusEmulator::start(Protocol::Dynamixel, &[1, 2, 3]).unwrap();
     let mut bus = dxl_bus(&emu);
-    assert_eq!(bus.ping(2).unwrap().0, DXL_MODEL);
+    assert_eq!(bus.model(2).unwrap().0, DXL_MODEL);
     // Torque off: the goal is stored, the servo does not move.
     bus.write(1, dynamixel::reg::GOAL_POSITION, &1000i32.to_le_bytes())
         .unwrap();
@@ -237,13 +238,14 @@ fn dynamixel_ping_write_read_sync_over_pty() {
     for id in [1, 2, 3] {
         bus.set_torque(id, true).unwrap();
     }
-    bus.write_profile_velocity_raw(1, 50).unwrap();
+    bus.write_value(1, bus.framing().table().speed.unwrap().reg, 50)
+        .unwrap();
     assert_eq!(emu.registers(1, 112, 4).unwrap(), 50u32.to_le_bytes());
     bus.sync_write_goal_positions_ticks(&[(1, 1000), (2, -2000), (3, 0x00FD_FFFF)])
         .unwrap();
     // 0x00FDFFFF is FF FF FD 00 little-endian: the sync write and servo 3's status are byte-stuffed.
     assert_eq!(
-        bus.sync_read_present_positions_ticks(&[1, 2, 3]).unwrap(),
+        bus.present_positions_ticks(&[1, 2, 3]).unwrap(),
         vec![1000, -2000, 0x00FD_FFFF]
     );
     assert_eq!(emu.bad_requests(), 0);
@@ -285,7 +287,7 @@ fn dynamixel_sync_read_retries_when_one_servo_reply_is_bad() {
         emu.inject(Fault::None);
         emu.inject(fault);
         assert_eq!(
-            bus.sync_read_present_positions_ticks(&[1, 2, 3]).unwrap(),
+            bus.present_positions_ticks(&[1, 2, 3]).unwrap(),
             vec![0, 0, 77],
             "{fault:?}"
         );
@@ -391,6 +393,13 @@ fn servo_speed_limits_are_written_and_never_unlimited() {
     );
     assert!(arm.limit_speeds(&[1.0, 0.0]).is_err());
     assert!(arm.limit_speeds(&[1.0]).is_err());
+    // 2 rad/s² = 1303.8 ticks/s² → 13 units of 100 steps/s² (register 41); never 0 (= no limit).
+    arm.limit_accelerations(&[2.0, 1e-9]).unwrap();
+    let accel = |id| {
+        fee.registers(id, usize::from(feetech::reg::ACCELERATION), 1)
+            .unwrap()
+    };
+    assert_eq!((accel(1), accel(2)), (vec![13], vec![1]));
 
     let dxl = BusEmulator::start(Protocol::Dynamixel, &[1]).unwrap();
     let mut arm = ServoArm::new(dxl_bus(&dxl), so101_like_mapping(&[1])).unwrap();
@@ -400,6 +409,13 @@ fn servo_speed_limits_are_written_and_never_unlimited() {
         dxl.registers(1, usize::from(dynamixel::reg::PROFILE_VELOCITY), 4)
             .unwrap(),
         41u32.to_le_bytes()
+    );
+    // 2 rad/s² = 1303.8 ticks/s² = 5.3 units of 214.577 rev/min² (register 108) → 5.
+    arm.limit_accelerations(&[2.0]).unwrap();
+    assert_eq!(
+        dxl.registers(1, usize::from(dynamixel::reg::PROFILE_ACCELERATION), 4)
+            .unwrap(),
+        5u32.to_le_bytes()
     );
 }
 

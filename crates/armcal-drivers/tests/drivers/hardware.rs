@@ -72,10 +72,10 @@ fn dynamixel_servos_answer_and_sync_read() {
     let mut bus = DynamixelBus::new(SerialTransport::open(&env("ARMCAL_SERIAL"), baud()).unwrap());
     let ids = list("ARMCAL_SERVO_IDS", "11,12,13,14,15");
     for &id in &ids {
-        let (model, fw) = bus.ping(id).unwrap();
+        let (model, fw) = bus.model(id).unwrap();
         eprintln!("dynamixel {id}: model {model}, firmware {fw}");
     }
-    let ticks = bus.sync_read_present_positions_ticks(&ids).unwrap();
+    let ticks = bus.present_positions_ticks(&ids).unwrap();
     assert_eq!(ticks.len(), ids.len());
     for (id, t) in ids.iter().zip(ticks) {
         assert!(
