@@ -3,10 +3,12 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
+use armcal_drivers::export::lerobot::{lerobot_calibration, lerobot_from_json, lerobot_to_json};
+use armcal_drivers::export::manus::{
+    default_servo_table, manus_calibration, manus_calibration_to_yaml,
+};
 use armcal_kinematics::{
-    IkOptions, IkTarget, Kinematics, default_servo_table, lerobot_calibration, lerobot_from_json,
-    lerobot_to_json, load_model, manus_calibration, manus_calibration_to_yaml, model_to_toml,
-    model_to_urdf, solve_ik,
+    IkOptions, IkTarget, Kinematics, load_model, model_to_toml, model_to_urdf, solve_ik,
 };
 use clap::{Args, ValueEnum};
 use nalgebra::{Point3, Vector3};

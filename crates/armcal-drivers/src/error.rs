@@ -84,10 +84,10 @@ pub enum DriverError {
         /// What is wrong.
         reason: String,
     },
-    /// A joint target whose ticks fall outside the servo's allowed range.
-    #[error("joint {joint}: {ticks} ticks outside [{min_ticks}, {max_ticks}]")]
+    /// A joint target whose ticks fall outside the servo's allowed range (joints numbered q1…qN).
+    #[error("q{n}: {ticks} ticks outside [{min_ticks}, {max_ticks}]", n = .joint + 1)]
     TicksOutOfRange {
-        /// Index of the joint.
+        /// Index of the joint (0-based; the message says q1…qN).
         joint: usize,
         /// The ticks asked for.
         ticks: f64,
@@ -124,6 +124,9 @@ pub enum DriverError {
         /// What is wrong, with the line and column where known.
         reason: String,
     },
+    /// A model error (invalid model, joint counts, an export's model or file), from the kinematics.
+    #[error(transparent)]
+    Kinematics(#[from] armcal_kinematics::KinError),
     /// A joint vector of the wrong length.
     #[error("expected {expected} joint values, got {got}")]
     WrongJointCount {

@@ -6,7 +6,9 @@
 //! - [`feetech`]: Feetech STS/SCS (SO-100, SO-101; STS3215), [`dynamixel`]: Dynamixel Protocol 2.0
 //!   (OpenManipulator-X; XM430), [`openservo`]: OpenServo boards on I²C (the Manus arm);
 //! - [`serial`]: the serial port ([`SerialTransport`]); [`i2c`]: Linux `/dev/i2c-N` ([`LinuxI2c`]);
-//! - [`mapping`]: servo ticks ↔ joint radians per joint, serialisable, with calibrated corrections;
+//! - [`mapping`]: servo ticks ↔ joint radians per joint ([`mapping::TickScale`], the one place this is
+//!   computed), serialisable, with calibrated corrections;
+//! - [`export`]: the calibration as the servo files of other platforms (Manus YAML, LeRobot JSON);
 //! - [`servo_arm`]: [`ServoArm`], an [`armcal_hw::Arm`] over any of the buses. Wrap it in
 //!   [`armcal_hw::Limited`] before commanding it.
 //! - [`rig`]: a real rig in a TOML file (bus, joint mapping, camera or replayed frames, vision files),
@@ -25,6 +27,7 @@ pub mod bus;
 pub mod dynamixel;
 pub mod emulator;
 pub mod error;
+pub mod export;
 pub mod feetech;
 pub mod i2c;
 pub mod mapping;

@@ -1,8 +1,69 @@
 //! Servo ticks ↔ joint radians, per joint, serialisable with the robot model.
+//!
+//! [`TickScale`] is the one place armcal turns servo ticks into joint values and back:
+//! [`JointMap`] (rig files, [`crate::ServoArm`]), the OpenServo tables and the Manus and LeRobot
+//! exports ([`crate::export`]) all go through it.
 
 use serde::{Deserialize, Serialize};
 
 use crate::DriverError;
+
+/// The linear map of one servo: `q = (ticks − zero_ticks) · rad_per_tick` (a negative scale for a
+/// servo turning against the joint), and what a calibration does to it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickScale {
+    /// Ticks at joint zero (fractional after a calibration).
+    pub zero_ticks: f64,
+    /// Joint value per tick (rad, or m for a prismatic joint), signed.
+    pub rad_per_tick: f64,
+}
+
+impl TickScale {
+    /// The joint value at `ticks`.
+    pub fn rad_from_ticks(&self, ticks: f64) -> f64 {
+        (ticks - self.zero_ticks) * self.rad_per_tick
+    }
+
+    /// The (fractional) ticks at joint value `q_rad`.
+    pub fn ticks_from_rad(&self, q_rad: f64) -> f64 {
+        self.zero_ticks + q_rad / self.rad_per_tick
+    }
+
+    /// How far the zero moves, in ticks, for a joint of gain `row_gain` (`θ = θ₀ + row_gain·q`) driven
+    /// by this scale to turn `offset_rad` further at every tick.
+    pub fn zero_shift_ticks(&self, offset_rad: f64, row_gain: f64) -> f64 {
+        -offset_rad / (row_gain * self.rad_per_tick)
+    }
+
+    /// The angle a joint of gain `row_gain` turns over `ticks` ticks of this scale.
+    pub fn row_angle_of_ticks(&self, ticks: f64, row_gain: f64) -> f64 {
+        ticks * row_gain * self.rad_per_tick
+    }
+
+    /// The scale after a calibration found `θ_true = gain·q + offset_rad` (`q` this scale's value), for
+    /// a joint of gain `row_gain`: the new scale's `q'` gives `row_gain·q' = gain·q + offset_rad` at
+    /// every tick.
+    pub fn corrected(&self, offset_rad: f64, gain: f64, row_gain: f64) -> Self {
+        let rad_per_tick = self.rad_per_tick * gain / row_gain;
+        let scaled = Self {
+            rad_per_tick,
+            ..*self
+        };
+        Self {
+            zero_ticks: self.zero_ticks + scaled.zero_shift_ticks(offset_rad, row_gain),
+            rad_per_tick,
+        }
+    }
+
+    /// `(offset_rad, gain)` with `self.rad_from_ticks(t) = gain·reference.rad_from_ticks(t) + offset_rad`
+    /// at every tick: the inverse of [`Self::corrected`] (with a row gain of 1).
+    pub fn relative_to(&self, reference: &Self) -> (f64, f64) {
+        (
+            self.rad_per_tick * (reference.zero_ticks - self.zero_ticks),
+            self.rad_per_tick / reference.rad_per_tick,
+        )
+    }
+}
 
 /// Whether joint angle grows with the servo's ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -40,6 +101,51 @@ pub struct JointMap {
 }
 
 impl JointMap {
+    /// The map of `scale`, commands limited to `min_ticks..=max_ticks`.
+    pub fn from_scale(
+        scale: TickScale,
+        min_ticks: i32,
+        max_ticks: i32,
+    ) -> Result<Self, DriverError> {
+        let f = scale.rad_per_tick;
+        if !(f.is_finite() && f != 0.0) {
+            return Err(DriverError::Mapping {
+                reason: format!("scale {f} rad/tick invalid"),
+            });
+        }
+        let m = Self {
+            zero_ticks: scale.zero_ticks,
+            direction: if f > 0.0 {
+                Direction::Forward
+            } else {
+                Direction::Reverse
+            },
+            ticks_per_rad: 1.0 / f.abs(),
+            min_ticks,
+            max_ticks,
+        };
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// The map's scale.
+    pub fn scale(&self) -> TickScale {
+        TickScale {
+            zero_ticks: self.zero_ticks,
+            rad_per_tick: self.direction.sign() / self.ticks_per_rad,
+        }
+    }
+
+    /// The joint range the tick range allows, `(lowest, highest)` in radians.
+    pub fn range_rad(&self) -> (f64, f64) {
+        let s = self.scale();
+        let (a, b) = (
+            s.rad_from_ticks(f64::from(self.min_ticks)),
+            s.rad_from_ticks(f64::from(self.max_ticks)),
+        );
+        (a.min(b), a.max(b))
+    }
+
     /// Check the map.
     pub fn validate(&self) -> Result<(), DriverError> {
         if !(self.zero_ticks.is_finite()
@@ -66,12 +172,12 @@ impl JointMap {
 
     /// Joint value of a tick reading.
     pub fn rad_from_ticks(&self, ticks: i32) -> f64 {
-        self.direction.sign() * (f64::from(ticks) - self.zero_ticks) / self.ticks_per_rad
+        self.scale().rad_from_ticks(f64::from(ticks))
     }
 
     /// Ticks to command for joint value `q_rad` (rounded), refusing anything outside the tick range.
     pub fn ticks_from_rad(&self, joint: usize, q_rad: f64) -> Result<i32, DriverError> {
-        let ticks = (self.zero_ticks + self.direction.sign() * q_rad * self.ticks_per_rad).round();
+        let ticks = self.scale().ticks_from_rad(q_rad).round();
         if !(ticks >= f64::from(self.min_ticks) && ticks <= f64::from(self.max_ticks)) {
             return Err(DriverError::TicksOutOfRange {
                 joint,
@@ -91,15 +197,11 @@ impl JointMap {
                 reason: format!("correction offset {offset_rad} rad, gain {gain} invalid"),
             });
         }
-        let ticks_per_rad = self.ticks_per_rad / gain;
-        let zero_ticks = self.zero_ticks - self.direction.sign() * offset_rad * ticks_per_rad;
-        let m = Self {
-            zero_ticks,
-            ticks_per_rad,
-            ..*self
-        };
-        m.validate()?;
-        Ok(m)
+        Self::from_scale(
+            self.scale().corrected(offset_rad, gain, 1.0),
+            self.min_ticks,
+            self.max_ticks,
+        )
     }
 }
 
@@ -129,7 +231,7 @@ impl ArmMapping {
         }
         for (i, j) in self.joints.iter().enumerate() {
             j.map.validate().map_err(|e| DriverError::Mapping {
-                reason: format!("joint {i}: {e}"),
+                reason: format!("q{}: {e}", i + 1),
             })?;
             if self.joints[..i].iter().any(|k| k.id == j.id) {
                 return Err(DriverError::Mapping {

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::mapping::{Direction, JointMap};
+use crate::mapping::{JointMap, TickScale};
 use crate::{DriverError, I2cBus};
 
 /// Registers and commands.
@@ -42,25 +42,11 @@ pub struct ServoTable {
 impl ServoTable {
     /// The equivalent [`JointMap`].
     pub fn to_joint_map(&self) -> Result<JointMap, DriverError> {
-        let f = self.factor_rad_per_tick;
-        if !(f.is_finite() && f != 0.0) {
-            return Err(DriverError::Mapping {
-                reason: format!("factor {f} rad/tick invalid"),
-            });
-        }
-        let m = JointMap {
+        let scale = TickScale {
             zero_ticks: f64::from(self.center_ticks),
-            direction: if f > 0.0 {
-                Direction::Forward
-            } else {
-                Direction::Reverse
-            },
-            ticks_per_rad: 1.0 / f.abs(),
-            min_ticks: self.min_ticks,
-            max_ticks: self.max_ticks,
+            rad_per_tick: self.factor_rad_per_tick,
         };
-        m.validate()?;
-        Ok(m)
+        JointMap::from_scale(scale, self.min_ticks, self.max_ticks)
     }
 }
 

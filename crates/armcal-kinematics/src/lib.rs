@@ -20,7 +20,6 @@ pub mod builtin;
 pub mod chain;
 pub mod dataset;
 pub mod error;
-pub mod export;
 pub mod ik;
 pub mod manus_yaml;
 pub mod model;
@@ -34,14 +33,6 @@ pub use dataset::{
     write_dataset,
 };
 pub use error::KinError;
-pub use export::lerobot::{
-    LerobotCalibration, LerobotExport, LerobotMotor, apply_lerobot_calibration,
-    lerobot_calibration, lerobot_from_json, lerobot_to_json,
-};
-pub use export::manus::{
-    ManusCalibration, ManusJoint, ServoCalib, apply_manus_calibration, default_servo_table,
-    manus_calibration, manus_calibration_from_yaml, manus_calibration_to_yaml,
-};
 pub use ik::{IkOptions, IkSolution, IkStatus, IkTarget, solve_ik};
 pub use model::{
     DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,

@@ -1,5 +1,7 @@
-//! The integration tests of armcal-drivers: the emulated buses on a pty, and the hardware tests (ignored).
+//! The integration tests of armcal-drivers: the emulated buses on a pty, the servo-file exports, and
+//! the hardware tests (ignored).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod emulator;
+mod exports;
 mod hardware;

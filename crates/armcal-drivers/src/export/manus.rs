@@ -24,16 +24,17 @@
 //! exactly the calibrated angle: **Δcenter = −Δθ/(g_nom·factor')** (a positive Δθ lowers the
 //! centre). Centres are therefore fractional ticks; `id`, `min` and `max` are passed through from the
 //! reference table unchanged. Only standard DH rows without a Hayati β
-//! (or β = 0) can be written; anything else is refused with [`KinError::Unsupported`].
+//! (or β = 0) can be written; anything else is refused (`KinError::Unsupported`).
 
 use std::fmt::Write as _;
 use std::path::Path;
 
+use armcal_kinematics::{DhConvention, JointKind, KinError, Model, Pose6, RowGeometry, Tool};
 use yaml_rust2::{Yaml, YamlLoader};
 
 use super::{num, paired_rows};
-use crate::error::KinError;
-use crate::model::{DhConvention, JointKind, Model, Pose6, RowGeometry, Tool};
+use crate::DriverError;
+use crate::mapping::TickScale;
 
 /// Default servo scale of the Manus arm's servos (rad per tick).
 pub const DEFAULT_SERVO_FACTOR_RAD_PER_TICK: f64 = 0.00094;
@@ -53,18 +54,41 @@ pub struct ServoCalib {
     pub factor: f64,
 }
 
+impl ServoCalib {
+    /// The servo's ticks ↔ joint value map.
+    pub fn scale(&self) -> TickScale {
+        TickScale {
+            zero_ticks: self.center,
+            rad_per_tick: self.factor,
+        }
+    }
+
+    /// The entry with another map, same id and range.
+    fn with_scale(self, s: TickScale) -> Self {
+        Self {
+            center: s.zero_ticks,
+            factor: s.rad_per_tick,
+            ..self
+        }
+    }
+}
+
 /// A servo table for a model when none is known: ids 1…n, centre 0, the default factor, and the
 /// joint limits in ticks (rounded outwards). A placeholder: use the robot's real table where known.
 pub fn default_servo_table(model: &Model) -> Vec<ServoCalib> {
+    let scale = TickScale {
+        zero_ticks: 0.0,
+        rad_per_tick: DEFAULT_SERVO_FACTOR_RAD_PER_TICK,
+    };
     model
         .joints()
         .enumerate()
         .map(|(i, j)| ServoCalib {
             id: i as u32 + 1,
-            min: (j.lower / DEFAULT_SERVO_FACTOR_RAD_PER_TICK).floor() as i64,
-            max: (j.upper / DEFAULT_SERVO_FACTOR_RAD_PER_TICK).ceil() as i64,
-            center: 0.0,
-            factor: DEFAULT_SERVO_FACTOR_RAD_PER_TICK,
+            min: scale.ticks_from_rad(j.lower).floor() as i64,
+            max: scale.ticks_from_rad(j.upper).ceil() as i64,
+            center: scale.zero_ticks,
+            factor: scale.rad_per_tick,
         })
         .collect()
 }
@@ -99,11 +123,12 @@ pub struct ManusCalibration {
     pub joints: Vec<ManusJoint>,
 }
 
-fn unsupported(reason: String) -> KinError {
+fn unsupported(reason: String) -> DriverError {
     KinError::Unsupported {
         operation: "Manus calibration export".into(),
         reason,
     }
+    .into()
 }
 
 /// The calibration that turns `nominal` into `calibrated`, given the servo table (`servos`, one per
@@ -112,13 +137,14 @@ pub fn manus_calibration(
     nominal: &Model,
     calibrated: &Model,
     servos: &[ServoCalib],
-) -> Result<ManusCalibration, KinError> {
+) -> Result<ManusCalibration, DriverError> {
     let rows = paired_rows("Manus calibration export", nominal, calibrated)?;
     if servos.len() != nominal.n_joints() {
         return Err(KinError::JointCount {
             expected: nominal.n_joints(),
             got: servos.len(),
-        });
+        }
+        .into());
     }
     let mut joints = Vec::new();
     let mut k = 0;
@@ -152,16 +178,11 @@ pub fn manus_calibration(
             let gain_cal = calibrated.rows[i].joint.as_ref().map_or(1.0, |j| j.gain);
             let s = servos[k];
             k += 1;
-            let factor = s.factor * gain_cal / jn.gain;
             let offset = match jn.kind {
                 JointKind::Revolute => std::mem::take(&mut entry.d_theta),
                 JointKind::Prismatic => std::mem::take(&mut entry.d_d),
             };
-            entry.servo = Some(ServoCalib {
-                center: s.center - offset / (jn.gain * factor),
-                factor,
-                ..s
-            });
+            entry.servo = Some(s.with_scale(s.scale().corrected(offset, gain_cal, jn.gain)));
         }
         joints.push(entry);
     }
@@ -179,10 +200,13 @@ pub fn apply_manus_calibration(
     nominal: &Model,
     calibration: &ManusCalibration,
     reference_servos: &[ServoCalib],
-) -> Result<Model, KinError> {
-    let bad = |reason: String| KinError::Unsupported {
-        operation: "applying a Manus calibration".into(),
-        reason,
+) -> Result<Model, DriverError> {
+    let bad = |reason: String| -> DriverError {
+        KinError::Unsupported {
+            operation: "applying a Manus calibration".into(),
+            reason,
+        }
+        .into()
     };
     if calibration.joints.len() != nominal.rows.len() {
         return Err(bad(format!(
@@ -195,7 +219,8 @@ pub fn apply_manus_calibration(
         return Err(KinError::JointCount {
             expected: nominal.n_joints(),
             got: reference_servos.len(),
-        });
+        }
+        .into());
     }
     let mut model = nominal.clone();
     model.world_from_base = calibration.offset;
@@ -221,12 +246,12 @@ pub fn apply_manus_calibration(
                 .ok_or_else(|| bad(format!("row {}: a joint entry without servo", i + 1)))?;
             let r = reference_servos[k];
             k += 1;
-            let offset = j.gain * s.factor * (r.center - s.center);
+            let (offset, gain) = s.scale().relative_to(&r.scale());
             match j.kind {
-                JointKind::Revolute => dh.theta += offset,
-                JointKind::Prismatic => dh.d += offset,
+                JointKind::Revolute => dh.theta += j.gain * offset,
+                JointKind::Prismatic => dh.d += j.gain * offset,
             }
-            j.gain *= s.factor / r.factor;
+            j.gain *= gain;
         }
     }
     model.validate()?;
@@ -327,10 +352,16 @@ fn number(y: &Yaml) -> Option<f64> {
 }
 
 /// Reads [`manus_calibration_to_yaml`]'s format; `path` names the source in errors.
-pub fn manus_calibration_from_yaml(text: &str, path: &Path) -> Result<ManusCalibration, KinError> {
-    let err = |message: String| KinError::ModelFile {
-        path: path.to_path_buf(),
-        message,
+pub fn manus_calibration_from_yaml(
+    text: &str,
+    path: &Path,
+) -> Result<ManusCalibration, DriverError> {
+    let err = |message: String| -> DriverError {
+        KinError::ModelFile {
+            path: path.to_path_buf(),
+            message,
+        }
+        .into()
     };
     let docs = YamlLoader::load_from_str(text).map_err(|e| err(format!("YAML: {e}")))?;
     let doc = docs
@@ -338,7 +369,7 @@ pub fn manus_calibration_from_yaml(text: &str, path: &Path) -> Result<ManusCalib
         .ok_or_else(|| err("empty YAML document".into()))?;
     let num_at =
         |y: &Yaml, at: &str| number(y).ok_or_else(|| err(format!("{at}: not a number: {y:?}")));
-    let vec3 = |y: &Yaml, at: &str, scale: f64| -> Result<[f64; 3], KinError> {
+    let vec3 = |y: &Yaml, at: &str, scale: f64| -> Result<[f64; 3], DriverError> {
         let v = y
             .as_vec()
             .filter(|v| v.len() == 3)
@@ -349,7 +380,7 @@ pub fn manus_calibration_from_yaml(text: &str, path: &Path) -> Result<ManusCalib
             num_at(&v[2], at)? * scale,
         ])
     };
-    let pose = |y: &Yaml, at: &str| -> Result<Pose6, KinError> {
+    let pose = |y: &Yaml, at: &str| -> Result<Pose6, DriverError> {
         let o = vec3(&y["origin"], &format!("{at}.origin"), 1e-3)?;
         let r = if y["rotation"].is_badvalue() {
             [0.0; 3]
@@ -390,7 +421,7 @@ pub fn manus_calibration_from_yaml(text: &str, path: &Path) -> Result<ManusCalib
                 )));
             }
         };
-        let dh = |key: &str, scale: f64| -> Result<f64, KinError> {
+        let dh = |key: &str, scale: f64| -> Result<f64, DriverError> {
             let y = &e["dh"][key];
             if y.is_badvalue() {
                 Ok(0.0)

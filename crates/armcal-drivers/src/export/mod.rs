@@ -1,6 +1,8 @@
-//! Calibration exports to the robots' own formats: the Manus platform's calibration YAML
-//! ([`manus`]) and LeRobot's SO-100/SO-101 calibration JSON ([`lerobot`]). URDF is in
-//! [`crate::urdf`], the armcal TOML model in [`crate::model_file`].
+//! Calibration exports to the robots' servo files: the Manus platform's calibration YAML
+//! ([`manus`]) and LeRobot's SO-100/SO-101 calibration JSON ([`lerobot`]). They live with the drivers
+//! because they are written in servo ticks: every tick ↔ radian step goes through
+//! [`crate::mapping::TickScale`]. URDF is in `armcal_kinematics::urdf`, the armcal TOML model in
+//! `armcal_kinematics::model_file`.
 //!
 //! Both formats describe a calibrated robot as *corrections on top of* the nominal model and the
 //! servo calibration the joint values were read with, so each export takes the nominal model, the
@@ -11,12 +13,11 @@
 pub mod lerobot;
 pub mod manus;
 
-use crate::error::KinError;
-use crate::model::{DhRow, Model, RowGeometry};
+use armcal_kinematics::{DhRow, KinError, Model, Row, RowGeometry};
 
 /// The rows of both models side by side, checked to have the same structure; the DH numbers of
 /// both for DH rows, `None` for rigid rows.
-pub(crate) type RowPair<'a> = (&'a crate::model::Row, Option<(&'a DhRow, &'a DhRow)>);
+pub(crate) type RowPair<'a> = (&'a Row, Option<(&'a DhRow, &'a DhRow)>);
 
 /// See [`RowPair`].
 pub(crate) fn paired_rows<'a>(

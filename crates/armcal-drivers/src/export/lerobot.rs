@@ -23,12 +23,13 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use armcal_kinematics::{DhField, JointKind, KinError, Model, ParamId, RowGeometry};
 use serde::Deserialize;
 use serde::de::{Deserializer, MapAccess, Visitor};
 
 use super::paired_rows;
-use crate::error::KinError;
-use crate::model::{JointKind, Model, ParamId};
+use crate::DriverError;
+use crate::mapping::TickScale;
 
 /// Ticks per revolution of the STS3215 servo.
 pub const STS3215_TICKS_PER_TURN: i64 = 4096;
@@ -39,6 +40,13 @@ pub const LEROBOT_RAD_PER_TICK: f64 =
 pub const MAX_HOMING_OFFSET_TICKS: i64 = 2047;
 /// Parameters differing by less than this (m or rad) count as unchanged for `not_exported`.
 const UNCHANGED: f64 = 1e-12;
+
+/// LeRobot's degree mode as a scale: `q = (Present_Position − mid)·2π/4095` (the zero does not
+/// matter for homing offset changes).
+const LEROBOT_SCALE: TickScale = TickScale {
+    zero_ticks: 0.0,
+    rad_per_tick: LEROBOT_RAD_PER_TICK,
+};
 
 /// One motor's entry.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
@@ -90,10 +98,13 @@ impl<'de> Deserialize<'de> for LerobotCalibration {
 }
 
 /// Parses a LeRobot calibration JSON; `path` names the source in errors.
-pub fn lerobot_from_json(text: &str, path: &Path) -> Result<LerobotCalibration, KinError> {
-    serde_json::from_str(text).map_err(|e| KinError::ModelFile {
-        path: path.to_path_buf(),
-        message: format!("LeRobot calibration JSON: {e}"),
+pub fn lerobot_from_json(text: &str, path: &Path) -> Result<LerobotCalibration, DriverError> {
+    serde_json::from_str(text).map_err(|e| {
+        KinError::ModelFile {
+            path: path.to_path_buf(),
+            message: format!("LeRobot calibration JSON: {e}"),
+        }
+        .into()
     })
 }
 
@@ -125,11 +136,12 @@ pub struct LerobotExport {
     pub not_exported: Vec<String>,
 }
 
-fn unsupported(reason: String) -> KinError {
+fn unsupported(reason: String) -> DriverError {
     KinError::Unsupported {
         operation: "LeRobot calibration export".into(),
         reason,
     }
+    .into()
 }
 
 /// New homing offsets on top of `existing` that carry the joint zero corrections from `nominal` to
@@ -138,7 +150,7 @@ pub fn lerobot_calibration(
     nominal: &Model,
     calibrated: &Model,
     existing: &LerobotCalibration,
-) -> Result<LerobotExport, KinError> {
+) -> Result<LerobotExport, DriverError> {
     let rows = paired_rows("LeRobot calibration export", nominal, calibrated)?;
     let mut out = existing.clone();
     let mut residual_rad = Vec::new();
@@ -160,7 +172,7 @@ pub fn lerobot_calibration(
                 unsupported(format!("joint {} has no motor in the calibration", j.name))
             })?;
         let d_theta = c.theta - n.theta;
-        let ticks = -d_theta / (j.gain * LEROBOT_RAD_PER_TICK);
+        let ticks = LEROBOT_SCALE.zero_shift_ticks(d_theta, j.gain);
         let delta = ticks.round();
         let h = m.homing_offset + delta as i64;
         if h.abs() > MAX_HOMING_OFFSET_TICKS {
@@ -173,12 +185,12 @@ pub fn lerobot_calibration(
         m.homing_offset = h;
         residual_rad.push((
             j.name.clone(),
-            (delta - ticks) * j.gain * LEROBOT_RAD_PER_TICK,
+            LEROBOT_SCALE.row_angle_of_ticks(delta - ticks, j.gain),
         ));
     }
     let mut not_exported = Vec::new();
     for id in nominal.params() {
-        if matches!(id, ParamId::Dh { field: crate::model::DhField::Theta, row } if nominal.rows[row].joint.is_some())
+        if matches!(id, ParamId::Dh { field: DhField::Theta, row } if nominal.rows[row].joint.is_some())
         {
             continue;
         }
@@ -205,10 +217,10 @@ pub fn apply_lerobot_calibration(
     nominal: &Model,
     reference: &LerobotCalibration,
     new: &LerobotCalibration,
-) -> Result<Model, KinError> {
+) -> Result<Model, DriverError> {
     let mut model = nominal.clone();
     for row in &mut model.rows {
-        let (Some(j), crate::model::RowGeometry::Dh(dh)) = (&row.joint, &mut row.geometry) else {
+        let (Some(j), RowGeometry::Dh(dh)) = (&row.joint, &mut row.geometry) else {
             continue;
         };
         let (Some(r), Some(n)) = (reference.motor(&j.name), new.motor(&j.name)) else {
@@ -223,7 +235,8 @@ pub fn apply_lerobot_calibration(
                 j.name
             )));
         }
-        dh.theta -= j.gain * (n.homing_offset - r.homing_offset) as f64 * LEROBOT_RAD_PER_TICK;
+        dh.theta -=
+            LEROBOT_SCALE.row_angle_of_ticks((n.homing_offset - r.homing_offset) as f64, j.gain);
     }
     model.validate()?;
     Ok(model)
