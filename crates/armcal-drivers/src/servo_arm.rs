@@ -247,6 +247,18 @@ impl<B: ServoBus> Arm for ServoArm<B> {
         self.ids.len()
     }
 
+    /// Each servo's tick range through its joint mapping: [`armcal_hw::Limited`] refuses targets
+    /// outside it before any step is sent.
+    fn joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
+        Some(
+            self.mapping
+                .joints
+                .iter()
+                .map(|j| j.map.range_rad())
+                .collect(),
+        )
+    }
+
     fn move_to(&mut self, q: &[f64]) -> Result<(), HwError> {
         let goals = self.goals(q)?;
         if !self.torque_on {

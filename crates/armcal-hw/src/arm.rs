@@ -28,6 +28,13 @@ pub trait Arm {
     /// Hold the present position with the motors on.
     fn hold(&mut self) -> Result<(), HwError>;
 
+    /// The range each joint can be commanded to, `(lowest, highest)` (rad, or m), where the arm
+    /// itself knows it (a servo's tick range through its joint mapping); `None` where it does not.
+    /// [`crate::Limited`] keeps every target inside these as well as inside the model's limits.
+    fn joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
+        None
+    }
+
     /// Poll the joints until every joint is within `tolerance_rad` of `target`, or fail after `timeout`.
     /// Returns the last reading.
     fn wait_settled(
@@ -108,6 +115,9 @@ impl<A: Arm + ?Sized> Arm for Box<A> {
     }
     fn hold(&mut self) -> Result<(), HwError> {
         (**self).hold()
+    }
+    fn joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
+        (**self).joint_ranges()
     }
     fn wait_settled(
         &mut self,

@@ -13,18 +13,19 @@ pub enum HwError {
         /// Values given.
         got: usize,
     },
-    /// A joint value that is NaN or infinite.
-    #[error("joint {joint} value is not finite")]
+    /// A joint value that is NaN or infinite (joints numbered q1…qN in the message).
+    #[error("q{n} value is not finite", n = .joint + 1)]
     NotFinite {
-        /// Index of the joint.
+        /// Index of the joint (0-based).
         joint: usize,
     },
-    /// A target outside the joint limits (after the safety margin).
+    /// A target outside the joint limits (after the safety margin): the intersection of the model's
+    /// limits and the range the arm's servos allow. Joints numbered q1…qN in the message.
     #[error(
-        "joint {joint} target {value_rad} rad is outside the allowed range [{min_rad}, {max_rad}] rad"
+        "q{n} target {value_rad} rad is outside the allowed range [{min_rad}, {max_rad}] rad", n = .joint + 1
     )]
     OutsideLimits {
-        /// Index of the joint.
+        /// Index of the joint (0-based).
         joint: usize,
         /// The refused value.
         value_rad: f64,

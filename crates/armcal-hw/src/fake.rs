@@ -39,6 +39,7 @@ pub struct FakeArm {
     fail_move_on: Option<usize>,
     fail_read_on: Option<usize>,
     fail_hold: bool,
+    ranges: Option<Vec<(f64, f64)>>,
 }
 
 impl FakeArm {
@@ -53,7 +54,15 @@ impl FakeArm {
             fail_move_on: None,
             fail_read_on: None,
             fail_hold: false,
+            ranges: None,
         }
+    }
+
+    /// The arm reports these joint ranges ([`Arm::joint_ranges`]), as a servo arm reports its tick
+    /// ranges; it does not enforce them itself.
+    pub fn with_joint_ranges(mut self, ranges: Vec<(f64, f64)>) -> Self {
+        self.ranges = Some(ranges);
+        self
     }
 
     /// Make the `n`-th call (0-based, counted from the start) of `move_to` fail.
@@ -101,6 +110,10 @@ impl FakeArm {
 impl Arm for FakeArm {
     fn n_joints(&self) -> usize {
         self.q.len()
+    }
+
+    fn joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
+        self.ranges.clone()
     }
 
     fn move_to(&mut self, q: &[f64]) -> Result<(), HwError> {

@@ -106,7 +106,8 @@ impl SafetyConfig {
         for (j, l) in limits.joints().iter().enumerate() {
             if l.min_rad + 2.0 * self.joint_margin_rad >= l.max_rad {
                 return bad(format!(
-                    "joint {j}: range is empty once the joint margin is taken off"
+                    "q{}: range is empty once the joint margin is taken off",
+                    j + 1
                 ));
             }
         }
@@ -119,7 +120,10 @@ impl SafetyConfig {
 /// are split into steps no faster than each joint's top speed; on any error, and when the [`StopFlag`] is
 /// raised, the arm is held or relaxed ([`OnFault`]).
 ///
-/// A refused target is refused whole, before any step is sent: the arm stays where it was.
+/// The joint limits used are the intersection of the limits given (the model's) and the range the
+/// arm itself allows ([`Arm::joint_ranges`]: a servo's tick range), so a target a servo cannot reach
+/// is refused like any other. A refused target is refused whole, before any step is sent: the arm
+/// stays where it was.
 /// Every step is checked against the joint limits and the body checks; between steps the body is checked
 /// too, at points no more than [`SafetyConfig::check_step_rad`] apart, so a straight joint-space path that
 /// swings through the table between two steps is refused as well.
@@ -133,7 +137,9 @@ pub struct Limited<A: Arm> {
 }
 
 impl<A: Arm> Limited<A> {
-    /// Wrap `arm`. Refuses limits of the wrong length and settings that leave no allowed range.
+    /// Wrap `arm`, with `limits` narrowed to the arm's own [`Arm::joint_ranges`]. Refuses limits of
+    /// the wrong length, limits the arm's ranges do not overlap, and settings that leave no allowed
+    /// range.
     pub fn new(
         arm: A,
         limits: JointLimits,
@@ -147,6 +153,10 @@ impl<A: Arm> Limited<A> {
                 got: limits.len(),
             });
         }
+        let limits = match arm.joint_ranges() {
+            Some(ranges) => limits.intersect(&ranges)?,
+            None => limits,
+        };
         config.validate(&limits)?;
         Ok(Self {
             arm,
@@ -179,7 +189,7 @@ impl<A: Arm> Limited<A> {
         self.arm
     }
 
-    /// The joint limits.
+    /// The joint limits in force (the model's, narrowed to the arm's own ranges).
     pub fn limits(&self) -> &JointLimits {
         &self.limits
     }
@@ -347,6 +357,17 @@ impl<A: Arm> Arm for Limited<A> {
 
     fn hold(&mut self) -> Result<(), HwError> {
         self.arm.hold()
+    }
+
+    /// The limits in force.
+    fn joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
+        Some(
+            self.limits
+                .joints()
+                .iter()
+                .map(|l| (l.min_rad, l.max_rad))
+                .collect(),
+        )
     }
 
     fn wait_settled(
@@ -542,5 +563,59 @@ mod tests {
             StopFlag::new(),
         );
         assert!(matches!(r, Err(HwError::InvalidConfig { .. })));
+    }
+
+    #[test]
+    fn the_arm_s_own_ranges_narrow_the_limits_and_refuse_before_any_step() {
+        // The model allows ±2 rad; the servo of q2 only 0.5…1.3 rad (its tick range).
+        let arm = FakeArm::new(vec![0.0, 1.0, 0.0]).with_joint_ranges(vec![
+            (-3.0, 3.0),
+            (0.5, 1.3),
+            (-3.0, 3.0),
+        ]);
+        let mut a = limited(arm);
+        assert_eq!(
+            (
+                a.limits().joints()[1].min_rad,
+                a.limits().joints()[1].max_rad
+            ),
+            (0.5, 1.3)
+        );
+        let r = a.move_to(&[0.0, 1.3, 0.0]);
+        assert!(
+            matches!(r, Err(HwError::OutsideLimits { joint: 1, .. })),
+            "{r:?}"
+        );
+        // The message numbers the joint as the user does.
+        let text = r.unwrap_err().to_string();
+        assert!(text.starts_with("q2 target"), "{text}");
+        assert!(a.inner().commands().is_empty(), "nothing sent");
+        a.move_to(&[0.0, 1.2, 0.0]).unwrap();
+        // Ranges that do not overlap the model's limits are refused when wrapping.
+        let l = JointLimit {
+            min_rad: -2.0,
+            max_rad: 2.0,
+            max_speed_rad_s: 1.0,
+        };
+        let off = FakeArm::new(vec![0.0; 3]).with_joint_ranges(vec![
+            (-3.0, 3.0),
+            (2.5, 3.0),
+            (-3.0, 3.0),
+        ]);
+        let e = Limited::new(
+            off,
+            JointLimits::new(vec![l; 3]).unwrap(),
+            Box::new(FakeBody {
+                shoulder_height_m: 0.1,
+                upper_arm_m: 0.12,
+                forearm_m: 0.12,
+            }),
+            a.config,
+            StopFlag::new(),
+        )
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(e.contains("q2") && e.contains("do not overlap"), "{e}");
     }
 }

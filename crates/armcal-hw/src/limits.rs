@@ -29,15 +29,18 @@ impl JointLimits {
             if !(l.min_rad.is_finite() && l.max_rad.is_finite() && l.min_rad < l.max_rad) {
                 return Err(HwError::InvalidConfig {
                     reason: format!(
-                        "joint {j}: range [{}, {}] rad is empty or not finite",
-                        l.min_rad, l.max_rad
+                        "q{}: range [{}, {}] rad is empty or not finite",
+                        j + 1,
+                        l.min_rad,
+                        l.max_rad
                     ),
                 });
             }
             if !(l.max_speed_rad_s.is_finite() && l.max_speed_rad_s > 0.0) {
                 return Err(HwError::InvalidConfig {
                     reason: format!(
-                        "joint {j}: max speed {} rad/s must be positive",
+                        "q{}: max speed {} rad/s must be positive",
+                        j + 1,
                         l.max_speed_rad_s
                     ),
                 });
@@ -59,6 +62,42 @@ impl JointLimits {
     /// The limit of each joint.
     pub fn joints(&self) -> &[JointLimit] {
         &self.joints
+    }
+
+    /// These limits narrowed to `ranges` (one `(lowest, highest)` per joint, e.g. what an arm's servos
+    /// allow: [`crate::Arm::joint_ranges`]); refuses ranges that do not overlap the limits.
+    pub fn intersect(&self, ranges: &[(f64, f64)]) -> Result<Self, HwError> {
+        if ranges.len() != self.joints.len() {
+            return Err(HwError::WrongJointCount {
+                expected: self.joints.len(),
+                got: ranges.len(),
+            });
+        }
+        let joints = self
+            .joints
+            .iter()
+            .zip(ranges)
+            .enumerate()
+            .map(|(j, (l, &(lo, hi)))| {
+                let (min_rad, max_rad) = (l.min_rad.max(lo), l.max_rad.min(hi));
+                if !(min_rad < max_rad) {
+                    return Err(HwError::InvalidConfig {
+                        reason: format!(
+                            "q{}: the limits [{}, {}] rad and the range the arm allows [{lo}, {hi}] rad do not overlap",
+                            j + 1,
+                            l.min_rad,
+                            l.max_rad
+                        ),
+                    });
+                }
+                Ok(JointLimit {
+                    min_rad,
+                    max_rad,
+                    ..*l
+                })
+            })
+            .collect::<Result<Vec<_>, HwError>>()?;
+        Self::new(joints)
     }
 
     /// Check `q` against the limits shrunk by `margin_rad` on both sides.

@@ -18,6 +18,8 @@ const BODY: FakeBody = FakeBody {
     forearm_m: 0.12,
 };
 const RANGES: [(f64, f64, f64); 3] = [(-2.5, 2.5, 1.5), (-0.3, 2.8, 1.0), (-2.5, 2.5, 2.0)];
+/// What the arm's own servos allow (narrower than the model on some sides, wider on others).
+const SERVO_RANGES: [(f64, f64); 3] = [(-2.0, 2.7), (-0.5, 2.4), (-2.6, 1.9)];
 const TABLE_Z_M: f64 = 0.0;
 const START: [f64; 3] = [0.0, 1.2, -0.5];
 /// Float slack when comparing a step with the speed bound.
@@ -32,9 +34,14 @@ fn workspace() -> Workspace {
 
 /// Independent check of one command, written from the spec rather than with `Limited`'s code.
 fn violation(q: &[f64], cfg: &SafetyConfig) -> Option<String> {
-    for (j, (&v, &(lo, hi, _))) in q.iter().zip(&RANGES).enumerate() {
+    for (j, ((&v, &(lo, hi, _)), &(s_lo, s_hi))) in
+        q.iter().zip(&RANGES).zip(&SERVO_RANGES).enumerate()
+    {
         if !(v >= lo + cfg.joint_margin_rad && v <= hi - cfg.joint_margin_rad) {
             return Some(format!("joint {j} = {v} outside limits"));
+        }
+        if !(v >= s_lo + cfg.joint_margin_rad && v <= s_hi - cfg.joint_margin_rad) {
+            return Some(format!("joint {j} = {v} outside the servo's range"));
         }
     }
     let ws = workspace();
@@ -89,7 +96,7 @@ proptest! {
         let limits = JointLimits::new(
             RANGES.iter().map(|&(min_rad, max_rad, max_speed_rad_s)| JointLimit { min_rad, max_rad, max_speed_rad_s }).collect(),
         ).unwrap();
-        let mut arm = FakeArm::new(START.to_vec());
+        let mut arm = FakeArm::new(START.to_vec()).with_joint_ranges(SERVO_RANGES.to_vec());
         if let Some(n) = fail_move { arm.fail_move_on_call(n); }
         let stop = StopFlag::new();
         let s2 = stop.clone();

@@ -495,3 +495,77 @@ fn limited_servo_arm_refuses_below_table_and_holds_on_bus_failure() {
         "{r:?}"
     );
 }
+
+#[test]
+fn a_target_outside_one_servo_s_tick_range_is_refused_before_any_step() {
+    // Regression: q3 went from 2634 towards 1004 ticks (servo range 1400–2700) in steps until the
+    // servo layer refused at 1395 ticks. The guarded arm knows the servos' ranges now.
+    let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1, 2, 3]).unwrap();
+    let mut mapping = so101_like_mapping(&[1, 2, 3]);
+    mapping.joints[2].map.min_ticks = 1400;
+    mapping.joints[2].map.max_ticks = 2700;
+    for (id, ticks) in [(1u8, 2048u16), (2, 2048 + 652), (3, 2634)] {
+        emu.set_registers(
+            id,
+            usize::from(feetech::reg::PRESENT_POSITION),
+            &ticks.to_le_bytes(),
+        );
+        emu.set_registers(
+            id,
+            usize::from(feetech::reg::GOAL_POSITION),
+            &ticks.to_le_bytes(),
+        );
+    }
+    let arm = ServoArm::new(feetech_bus(&emu), mapping).unwrap();
+    // The model allows ±2 rad on every joint; servo 3 allows only [−0.994, 1.0] rad.
+    let limits = JointLimits::new(vec![
+        JointLimit {
+            min_rad: -2.0,
+            max_rad: 2.0,
+            max_speed_rad_s: 2.0,
+        };
+        3
+    ])
+    .unwrap();
+    let body = FakeBody {
+        shoulder_height_m: 0.1,
+        upper_arm_m: 0.12,
+        forearm_m: 0.12,
+    };
+    let ws = Workspace {
+        min_m: Point3::new(-0.5, -0.5, -0.1),
+        max_m: Point3::new(0.5, 0.5, 0.5),
+    };
+    let mut cfg = SafetyConfig::new(0.0, ws);
+    cfg.step_period = Duration::from_millis(5);
+    let mut arm = Limited::new(arm, limits, Box::new(body), cfg, StopFlag::new()).unwrap();
+    let (lo, hi) = (
+        arm.limits().joints()[2].min_rad,
+        arm.limits().joints()[2].max_rad,
+    );
+    assert!(
+        (lo + 0.994).abs() < 1e-3 && (hi - 1.0).abs() < 1e-3,
+        "{lo} {hi}"
+    );
+    let q = arm.read_joints().unwrap();
+    let before = emu.requests();
+    // 1004 ticks for q3, inside the model's limits.
+    let target = [
+        q[0],
+        q[1],
+        (1004.0 - 2048.0) / (4096.0 / std::f64::consts::TAU),
+    ];
+    let r = arm.move_to(&target);
+    let text = format!("{}", r.as_ref().unwrap_err());
+    assert!(
+        matches!(r, Err(armcal_hw::HwError::OutsideLimits { joint: 2, .. })),
+        "{text}"
+    );
+    assert!(text.starts_with("q3 target"), "{text}");
+    assert_eq!(emu.requests(), before, "no step, not even a read, was sent");
+    assert_eq!(
+        emu.registers(3, usize::from(feetech::reg::GOAL_POSITION), 2)
+            .unwrap(),
+        2634u16.to_le_bytes()
+    );
+}
