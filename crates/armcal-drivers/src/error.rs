@@ -96,6 +96,21 @@ pub enum DriverError {
         /// Highest allowed.
         max_ticks: i32,
     },
+    /// An OpenServo board's own seek limits differ from the rig's tick range (the firmware would clamp
+    /// goals the rig allows, or allow goals it does not).
+    #[error(
+        "q{n} (servo {id:#04x}): its seek limits are [{}, {}] ticks, the rig's range is [{}, {}]: fix the servo table, or set `write_seek_limits = true` under [bus] to write the rig's range into the servo", servo.0, servo.1, rig.0, rig.1, n = .joint + 1
+    )]
+    SeekLimits {
+        /// Index of the joint (0-based).
+        joint: usize,
+        /// The board's I²C address.
+        id: u8,
+        /// `(seek.min, seek.max)` read from the board.
+        servo: (i32, i32),
+        /// `(min_ticks, max_ticks)` of the rig.
+        rig: (i32, i32),
+    },
     /// An invalid joint mapping or correction.
     #[error("invalid joint mapping: {reason}")]
     Mapping {

@@ -44,11 +44,13 @@ impl<T: Transport, F: Framing> ServoBus for SerialBus<T, F> {
     }
 }
 
+/// OpenServo boards: every reading is the median of several samples (it steers the next move, the
+/// hold goal of a safe stop, or is recorded).
 impl<I: I2cBus> ServoBus for OpenServoBus<I> {
     fn write_goals_ticks(&mut self, goals: &[(u8, i32)]) -> Result<(), DriverError> {
         for &(addr, t) in goals {
             let ticks = u16::try_from(t).map_err(|_| DriverError::Encode {
-                reason: format!("{t} ticks out of 0..=65535"),
+                reason: format!("servo {addr:#04x}: {t} ticks beyond the 12-bit range"),
             })?;
             self.seek_position_ticks(addr, ticks)?;
         }
@@ -56,7 +58,7 @@ impl<I: I2cBus> ServoBus for OpenServoBus<I> {
     }
     fn read_positions_ticks(&mut self, ids: &[u8]) -> Result<Vec<i32>, DriverError> {
         ids.iter()
-            .map(|&a| self.position_ticks(a).map(i32::from))
+            .map(|&a| self.position_median_ticks(a).map(i32::from))
             .collect()
     }
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), DriverError> {
@@ -226,6 +228,50 @@ impl ServoArm<OpenServoBus<LinuxI2c>> {
     /// OpenServo boards (the Manus arm) on a Linux I²C bus such as `/dev/i2c-1`; ids are the I²C addresses.
     pub fn open_openservo(i2c_path: &str, mapping: ArmMapping) -> Result<Self, DriverError> {
         Self::new(OpenServoBus::new(LinuxI2c::open(i2c_path)?), mapping)
+    }
+}
+
+impl<I: I2cBus> ServoArm<OpenServoBus<I>> {
+    /// Read every board's `seek.min`/`seek.max` (the firmware clamps every seek into them) and check
+    /// them against the mapping's tick ranges. A board that differs is an error naming both ranges,
+    /// unless `write` is set: then the mapping's range is written (write-enable, limits, write-disable,
+    /// save to EEPROM, as Manus does) and read back.
+    pub fn check_seek_limits(&mut self, write: bool) -> Result<(), DriverError> {
+        for (i, j) in self.mapping.joints.iter().enumerate() {
+            let want = (j.map.min_ticks, j.map.max_ticks);
+            let (lo, hi) = self.bus.seek_limits_ticks(j.id)?;
+            let got = (i32::from(lo), i32::from(hi));
+            if got == want {
+                continue;
+            }
+            let (Ok(min), Ok(max)) = (u16::try_from(want.0), u16::try_from(want.1)) else {
+                return Err(DriverError::SeekLimits {
+                    joint: i,
+                    id: j.id,
+                    servo: got,
+                    rig: want,
+                });
+            };
+            if !write {
+                return Err(DriverError::SeekLimits {
+                    joint: i,
+                    id: j.id,
+                    servo: got,
+                    rig: want,
+                });
+            }
+            self.bus.write_seek_limits_ticks(j.id, min, max)?;
+            let (lo, hi) = self.bus.seek_limits_ticks(j.id)?;
+            if (i32::from(lo), i32::from(hi)) != want {
+                return Err(DriverError::SeekLimits {
+                    joint: i,
+                    id: j.id,
+                    servo: (i32::from(lo), i32::from(hi)),
+                    rig: want,
+                });
+            }
+        }
+        Ok(())
     }
 }
 

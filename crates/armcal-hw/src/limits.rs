@@ -80,7 +80,7 @@ impl JointLimits {
             .enumerate()
             .map(|(j, (l, &(lo, hi)))| {
                 let (min_rad, max_rad) = (l.min_rad.max(lo), l.max_rad.min(hi));
-                if !(min_rad < max_rad) {
+                if min_rad.partial_cmp(&max_rad) != Some(std::cmp::Ordering::Less) {
                     return Err(HwError::InvalidConfig {
                         reason: format!(
                             "q{}: the limits [{}, {}] rad and the range the arm allows [{lo}, {hi}] rad do not overlap",

@@ -7,13 +7,13 @@ use std::time::Duration;
 
 use armcal_drivers::dynamixel::DynamixelBus;
 use armcal_drivers::feetech::{Family, FeetechBus};
-use armcal_drivers::openservo::OpenServoBus;
+use armcal_drivers::openservo::{MAX_POSITION_TICKS, OpenServoBus};
 use armcal_drivers::{LinuxI2c, SerialTransport};
 
 /// SO-100/SO-101 and OpenManipulator-X both ship at 1 Mbaud.
 const DEFAULT_BAUD: u32 = 1_000_000;
 /// A servo that answers a ping cannot sit outside its 12-bit (STS3215, XM430) position range.
-const MAX_POSITION_TICKS: i32 = 4095;
+const MAX_SERIAL_POSITION_TICKS: i32 = 4095;
 
 fn env(name: &str) -> String {
     std::env::var(name).unwrap_or_else(|_| panic!("set {name} to run this hardware test"))
@@ -50,7 +50,7 @@ fn feetech_sts_servos_answer_and_hold() {
         bus.ping(id).unwrap();
         let p = bus.present_position_ticks(id).unwrap();
         assert!(
-            (0..=MAX_POSITION_TICKS).contains(&p),
+            (0..=MAX_SERIAL_POSITION_TICKS).contains(&p),
             "servo {id} at {p} ticks"
         );
         // Hold where it is, then let go.
@@ -79,7 +79,7 @@ fn dynamixel_servos_answer_and_sync_read() {
     assert_eq!(ticks.len(), ids.len());
     for (id, t) in ids.iter().zip(ticks) {
         assert!(
-            (0..=MAX_POSITION_TICKS).contains(&t),
+            (0..=MAX_SERIAL_POSITION_TICKS).contains(&t),
             "servo {id} at {t} ticks"
         );
     }
@@ -90,10 +90,18 @@ fn dynamixel_servos_answer_and_sync_read() {
 fn openservo_boards_answer() {
     let mut bus = OpenServoBus::new(LinuxI2c::open(&env("ARMCAL_I2C")).unwrap());
     for addr in list("ARMCAL_I2C_ADDRS", "0x10") {
-        let p = bus.position_ticks(addr).unwrap();
+        let p = bus.position_median_ticks(addr).unwrap();
         let v = bus.velocity_raw(addr).unwrap();
-        eprintln!("openservo {addr:#04x}: position {p} ticks, velocity {v}");
-        assert!(p <= 0x03FF, "OpenServo positions are 10-bit, got {p}");
+        let (lo, hi) = bus.seek_limits_ticks(addr).unwrap();
+        eprintln!(
+            "openservo {addr:#04x}: position {p} ticks, velocity {v}, seek limits [{lo}, {hi}]"
+        );
+        // The Manus boards' positions are 12-bit.
+        assert!(p <= MAX_POSITION_TICKS, "position {p} beyond 12 bits");
+        assert!(
+            lo < hi && hi <= MAX_POSITION_TICKS,
+            "seek limits [{lo}, {hi}]"
+        );
     }
 }
 

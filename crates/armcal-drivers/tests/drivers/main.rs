@@ -5,3 +5,4 @@
 mod emulator;
 mod exports;
 mod hardware;
+mod rig;

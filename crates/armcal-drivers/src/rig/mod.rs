@@ -1,14 +1,18 @@
 //! A real rig described in a TOML file: the servo bus and its joint mapping, the camera, and the
 //! vision files (intrinsics, table board, sphere pattern), so that `armcal capture --rig real` can
-//! open it. Paths in the file are relative to the file.
+//! open it. Paths in the file are relative to the file. Every driver field is checked when the file
+//! is read ([`RigFile::load`]): an error names the file, the line and the field.
 //!
+//! An SO-101 (Feetech STS3215 servos, 4096 ticks a turn, so 4096/2π ≈ 651.9 ticks per radian):
 //! ```toml
-//! max_speed_rad_s = 0.5         # top joint speed commanded (default; before any [table])
+//! max_speed_rad_s = 0.5         # top joint speed commanded (default; at most 30), also written into
+//!                               # the servos' own speed registers
+//! max_accel_rad_s2 = 2.0        # written into the servos' acceleration registers (default; at most 100)
 //!
 //! [bus]
 //! protocol = "feetech"          # feetech (SO-100/SO-101), dynamixel (OpenManipulator-X), openservo (Manus, I²C)
-//! port = "/dev/ttyUSB0"         # or /dev/i2c-1 for openservo
-//! baud = 1000000
+//! port = "/dev/ttyUSB0"
+//! baud = 1000000                # a rate of the bus (Feetech: 38400…1000000; Dynamixel: 9600…4500000)
 //! family = "sts"                # feetech only: sts or scs
 //!
 //! [camera]
@@ -32,6 +36,25 @@
 //! id = 1
 //! map = { zero_ticks = 2048.0, direction = "forward", ticks_per_rad = 651.9, min_ticks = 0, max_ticks = 4095 }
 //! ```
+//!
+//! A Manus arm (OpenServo boards on I²C, 12-bit positions, about 0.00094 rad a tick: 1/0.0009380807 ≈
+//! 1066 ticks per radian): the servo table is Manus's own `servos.yaml`
+//! (`motors: [{id, min, max, center, factor}]`, see [`crate::openservo::servo_table_from_manus_yaml`]),
+//! given instead of `[[joints]]`. At start the boards' `seek.min`/`seek.max` are read and must equal
+//! the table's `min`/`max`; `write_seek_limits = true` writes them (and saves them to the boards' EEPROM).
+//! ```toml
+//! servo_table = "servos.yaml"
+//!
+//! [bus]
+//! protocol = "openservo"
+//! port = "/dev/i2c-1"
+//! write_seek_limits = false
+//!
+//! # …[camera] and [vision] as above. Inline joints work too, e.g. for the servo at 0x11:
+//! # [[joints]]
+//! # id = 0x11
+//! # map = { zero_ticks = 2264.0, direction = "forward", ticks_per_rad = 1066.007, min_ticks = 164, max_ticks = 3920 }
+//! ```
 
 use std::path::{Path, PathBuf};
 
@@ -39,7 +62,12 @@ use armcal_hw::{Camera, Frame, GripperArm, HwError};
 use serde::{Deserialize, Serialize};
 
 use crate::feetech::Family;
-use crate::{ArmMapping, DriverError, ServoArm, ServoJoint};
+use crate::openservo::OpenServoBus;
+use crate::{ArmMapping, DriverError, I2cBus, ServoArm, ServoBus, ServoJoint};
+
+mod check;
+
+pub use check::{MAX_ACCEL_RAD_S2, MAX_SPEED_RAD_S};
 
 /// Which servo protocol the bus speaks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -77,6 +105,10 @@ pub struct BusConfig {
     /// Feetech family (default sts).
     #[serde(default)]
     pub family: Option<FamilyName>,
+    /// OpenServo only: write the servo table's `min`/`max` into boards whose seek limits differ
+    /// (default: refuse to start).
+    #[serde(default)]
+    pub write_seek_limits: bool,
 }
 
 fn default_baud() -> u32 {
@@ -136,18 +168,30 @@ pub struct RigFile {
     pub camera: CameraConfig,
     /// The vision files (relative paths are resolved against the rig file's folder by [`Self::load`]).
     pub vision: VisionFiles,
-    /// The servos, in joint order.
+    /// The servos, in joint order (filled from `servo_table` when the file names one).
+    #[serde(default)]
     pub joints: Vec<ServoJoint>,
+    /// A Manus servo table (`servos.yaml`) instead of `[[joints]]` (OpenServo buses).
+    #[serde(default)]
+    pub servo_table: Option<PathBuf>,
     /// The gripper servo, if the arm has one (`armcal grasp --rig real` needs it).
     #[serde(default)]
     pub gripper: Option<crate::servo_arm::GripperServo>,
-    /// Top joint speed commanded, rad/s (default 0.5: slow enough to stop a hobby arm by hand).
+    /// Top joint speed commanded, rad/s (default 0.5: slow enough to stop a hobby arm by hand);
+    /// also the servos' own speed cap.
     #[serde(default = "default_speed")]
     pub max_speed_rad_s: f64,
+    /// Top joint acceleration, rad/s², written into the servos' own acceleration caps (default 2:
+    /// the default top speed in a quarter of a second).
+    #[serde(default = "default_accel")]
+    pub max_accel_rad_s2: f64,
 }
 
 fn default_speed() -> f64 {
     0.5
+}
+fn default_accel() -> f64 {
+    2.0
 }
 
 impl RigFile {
@@ -159,26 +203,44 @@ impl RigFile {
         };
         let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
         let mut rig: RigFile = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
-        ArmMapping {
-            joints: rig.joints.clone(),
-        }
-        .validate()
-        .map_err(|e| err(format!("joints: {e}")))?;
-        if !(rig.max_speed_rad_s.is_finite() && rig.max_speed_rad_s > 0.0) {
-            return Err(err(format!(
-                "max_speed_rad_s = {} must be positive",
-                rig.max_speed_rad_s
-            )));
-        }
-        if rig.camera.index.is_none() && rig.camera.frames_dir.is_none() {
-            return Err(err("camera: give `index` (a webcam) or `frames_dir`".into()));
-        }
         let dir = path.parent().unwrap_or_else(|| Path::new("."));
         let resolve = |p: &mut PathBuf| {
             if p.is_relative() {
                 *p = dir.join(&*p);
             }
         };
+        match (&mut rig.servo_table, rig.joints.is_empty()) {
+            (Some(table), true) => {
+                resolve(table);
+                let yaml = std::fs::read_to_string(&*table).map_err(|e| DriverError::RigFile {
+                    path: table.clone(),
+                    reason: e.to_string(),
+                })?;
+                rig.joints = crate::openservo::servo_table_from_manus_yaml(&yaml, table)?;
+            }
+            (None, false) => {}
+            (Some(_), false) => {
+                let line = check::line_of(&text, &[check::Key::Name("servo_table")]);
+                return Err(err(format!(
+                    "line {line}: servo_table: give either a servo table or [[joints]], not both"
+                )));
+            }
+            (None, true) => {
+                return Err(err(
+                    "no servos: give [[joints]] or servo_table = \"servos.yaml\"".into(),
+                ));
+            }
+        }
+        check::check(&rig, &text)
+            .map_err(|(line, reason)| err(format!("line {line}: {reason}")))?;
+        ArmMapping {
+            joints: rig.joints.clone(),
+        }
+        .validate()
+        .map_err(|e| err(format!("joints: {e}")))?;
+        if rig.camera.index.is_none() && rig.camera.frames_dir.is_none() {
+            return Err(err("camera: give `index` (a webcam) or `frames_dir`".into()));
+        }
         resolve(&mut rig.vision.intrinsics);
         resolve(&mut rig.vision.board);
         resolve(&mut rig.vision.pattern);
@@ -195,8 +257,9 @@ impl RigFile {
         }
     }
 
-    /// Opens the arm, with its gripper if the file names one (wrap it in [`armcal_hw::Limited`]
-    /// before commanding it).
+    /// Opens the arm, with its gripper if the file names one, and sets it up
+    /// ([`Self::set_up`], [`Self::set_up_openservo`]). Wrap it in [`armcal_hw::Limited`] before
+    /// commanding it.
     pub fn open_arm(&self) -> Result<Box<dyn GripperArm + Send>, DriverError> {
         let b = &self.bus;
         Ok(match b.protocol {
@@ -206,27 +269,45 @@ impl RigFile {
                     _ => Family::Sts,
                 };
                 let arm = ServoArm::open_feetech(&b.port, b.baud, family, self.mapping())?;
-                Box::new(self.with_gripper(arm)?)
+                Box::new(self.set_up(arm)?)
             }
-            BusProtocol::Dynamixel => Box::new(self.with_gripper(ServoArm::open_dynamixel(
-                &b.port,
-                b.baud,
-                self.mapping(),
-            )?)?),
+            BusProtocol::Dynamixel => {
+                Box::new(self.set_up(ServoArm::open_dynamixel(&b.port, b.baud, self.mapping())?)?)
+            }
             BusProtocol::Openservo => {
-                Box::new(self.with_gripper(ServoArm::open_openservo(&b.port, self.mapping())?)?)
+                Box::new(self.set_up_openservo(ServoArm::open_openservo(&b.port, self.mapping())?)?)
             }
         })
     }
 
-    fn with_gripper<B: crate::ServoBus>(
-        &self,
-        arm: ServoArm<B>,
-    ) -> Result<ServoArm<B>, DriverError> {
+    /// The rig's set-up of an opened arm: the gripper, and the servos' own speed and acceleration
+    /// caps from `max_speed_rad_s` and `max_accel_rad_s2` (where the servos have such registers).
+    pub fn set_up<B: ServoBus>(&self, mut arm: ServoArm<B>) -> Result<ServoArm<B>, DriverError> {
+        let n = self.joints.len();
+        let caps = [
+            arm.limit_speeds(&vec![self.max_speed_rad_s; n]),
+            arm.limit_accelerations(&vec![self.max_accel_rad_s2; n]),
+        ];
+        for r in caps {
+            match r {
+                Ok(()) | Err(DriverError::Unsupported { .. }) => {}
+                Err(e) => return Err(e),
+            }
+        }
         match self.gripper {
             Some(g) => arm.with_gripper(g),
             None => Ok(arm),
         }
+    }
+
+    /// [`Self::set_up`] for OpenServo boards, after checking (or, with `write_seek_limits`,
+    /// writing) their seek limits against the servo table.
+    pub fn set_up_openservo<I: I2cBus>(
+        &self,
+        mut arm: ServoArm<OpenServoBus<I>>,
+    ) -> Result<ServoArm<OpenServoBus<I>>, DriverError> {
+        arm.check_seek_limits(self.bus.write_seek_limits)?;
+        self.set_up(arm)
     }
 
     /// Opens the camera: the replayed folder if given, else the webcam (not `Send`: V4L2 handles stay
@@ -325,7 +406,7 @@ impl Camera for ReplayCamera {
 mod tests {
     use super::*;
 
-    const RIG: &str = r#"
+    pub(super) const RIG: &str = r#"
 [bus]
 protocol = "feetech"
 port = "/dev/ttyUSB0"
