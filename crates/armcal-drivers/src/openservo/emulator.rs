@@ -100,6 +100,9 @@ pub struct OpenServoEmulator {
     boards: BTreeMap<u8, Board>,
     log: Vec<(u8, Vec<u8>)>,
     nacks: usize,
+    nack_period: Option<usize>,
+    transactions: usize,
+    nacked: usize,
 }
 
 impl OpenServoEmulator {
@@ -109,6 +112,9 @@ impl OpenServoEmulator {
             boards: addrs.iter().map(|&a| (a, Board::new())).collect(),
             log: Vec::new(),
             nacks: 0,
+            nack_period: None,
+            transactions: 0,
+            nacked: 0,
         }
     }
 
@@ -149,6 +155,17 @@ impl OpenServoEmulator {
         self.nacks = n;
     }
 
+    /// Sporadic faults: every `period`-th transaction (counted from now) is not acknowledged.
+    pub fn nack_every(&mut self, period: usize) {
+        self.nack_period = Some(period.max(2));
+        self.transactions = 0;
+    }
+
+    /// Transactions not acknowledged so far (injected).
+    pub fn nacked(&self) -> usize {
+        self.nacked
+    }
+
     /// Whether a board's PWM is on.
     pub fn pwm_on(&self, addr: u8) -> Option<bool> {
         self.boards.get(&addr).map(|b| b.pwm)
@@ -170,8 +187,13 @@ impl OpenServoEmulator {
             context: format!("I2C address {addr:#04x}: no acknowledge (emulated)"),
             source: std::io::Error::other("NACK"),
         };
-        if self.nacks > 0 {
-            self.nacks -= 1;
+        self.transactions += 1;
+        let sporadic = self
+            .nack_period
+            .is_some_and(|p| self.transactions.is_multiple_of(p));
+        if self.nacks > 0 || sporadic {
+            self.nacks = self.nacks.saturating_sub(1);
+            self.nacked += 1;
             return Err(nack());
         }
         self.boards.get_mut(&addr).ok_or_else(nack)
