@@ -86,7 +86,23 @@ pub struct Cap {
     pub max_raw: u32,
 }
 
+impl Register {
+    /// The register at `addr`, `bytes` wide.
+    pub const fn new(addr: u16, bytes: u8) -> Self {
+        Self { addr, bytes }
+    }
+}
+
 impl Cap {
+    /// A cap in `reg`, `ticks_per_unit` ticks/s (or /s²) a unit, at most `max_raw`.
+    pub const fn new(reg: Register, ticks_per_unit: f64, max_raw: u32) -> Self {
+        Self {
+            reg,
+            ticks_per_unit,
+            max_raw,
+        }
+    }
+
     /// The raw value for `ticks_per_s` (or per s²): rounded down (slower), at least 1.
     pub fn raw(&self, id: u8, ticks_per_s: f64) -> Result<i32, DriverError> {
         if !(ticks_per_s.is_finite() && ticks_per_s > 0.0) {
@@ -120,6 +136,16 @@ pub struct ControlTable {
     pub ping_bytes: usize,
 }
 
+/// A protocol's packet functions.
+#[derive(Debug, Clone, Copy)]
+pub struct Codec<P> {
+    /// An instruction packet: `(id, instruction, parameters)`.
+    pub encode: fn(u8, u8, &[u8]) -> Result<Vec<u8>, DriverError>,
+    /// The first packet in the bytes received so far, or how many more bytes it needs; a bad
+    /// checksum is an error.
+    pub decode: fn(&[u8]) -> Result<Decoded<P>, DriverError>,
+}
+
 /// A serial servo protocol: its framing and register encoding, the only part of a bus that differs
 /// between protocols.
 pub trait Framing {
@@ -129,10 +155,8 @@ pub trait Framing {
     const MIN_PACKET_BYTES: usize;
     /// Bytes read for one packet, noise included, before the reply counts as malformed.
     const MAX_READ_BYTES: usize;
-    /// An instruction packet.
-    fn encode(&self, id: u8, instr: u8, params: &[u8]) -> Result<Vec<u8>, DriverError>;
-    /// The first packet in `bytes`, or how many more bytes it needs. A bad checksum is an error.
-    fn decode(&self, bytes: &[u8]) -> Result<Decoded<Self::Packet>, DriverError>;
+    /// Packet building and parsing.
+    const CODEC: Codec<Self::Packet>;
     /// The status a packet carries (`None`: the packet is no status, e.g. an instruction).
     fn status(&self, packet: Self::Packet) -> Option<Status>;
     /// A register address (or a length) as instruction parameters.
@@ -165,7 +189,7 @@ pub struct SerialBus<T: Transport, F: Framing> {
 /// Read one packet of `framing` from `t` by `deadline`; returns it with its bytes. A timeout names
 /// `waiting_for`.
 pub fn read_packet<T: Transport + ?Sized, F: Framing>(
-    framing: &F,
+    _framing: &F,
     t: &mut T,
     waiting_for: u8,
     deadline: &Deadline,
@@ -188,7 +212,7 @@ pub fn read_packet<T: Transport + ?Sized, F: Framing>(
                 got: at + got,
             });
         }
-        match framing.decode(&buf)? {
+        match (F::CODEC.decode)(&buf)? {
             Decoded::Packet(p, end) => {
                 buf.truncate(end);
                 return Ok((p, buf));
@@ -228,7 +252,7 @@ impl<T: Transport, F: Framing> SerialBus<T, F> {
 
     /// Send an instruction that gets no reply (a sync write, a broadcast).
     pub fn send(&mut self, id: u8, instr: u8, params: &[u8]) -> Result<(), DriverError> {
-        let packet = self.framing.encode(id, instr, params)?;
+        let packet = (F::CODEC.encode)(id, instr, params)?;
         self.transport.write_all(&packet)
     }
 
@@ -242,7 +266,7 @@ impl<T: Transport, F: Framing> SerialBus<T, F> {
         params: &[u8],
         expect: &[Expect],
     ) -> Result<Vec<Vec<u8>>, DriverError> {
-        let request = self.framing.encode(id, instr, params)?;
+        let request = (F::CODEC.encode)(id, instr, params)?;
         let mut last = None;
         'attempt: for _ in 0..self.attempts {
             self.transport.flush_input()?;

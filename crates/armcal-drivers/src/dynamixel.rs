@@ -7,7 +7,7 @@
 //! A status packet has instruction 0x55, then the error byte, then the data.
 
 use crate::bus::{
-    Cap, ControlTable, Decoded, Framing, Register, SerialBus, Status, need_for_header,
+    Cap, Codec, ControlTable, Decoded, Framing, Register, SerialBus, Status, need_for_header,
 };
 use crate::{DriverError, Transport};
 
@@ -20,22 +20,13 @@ pub mod instr {
     pub const STATUS: u8 = 0x55;
 }
 
-/// Control-table addresses of the X series (XM430-W350).
+/// Control-table addresses other code names; the registers armcal commands, with their widths
+/// and units, are in [`XM430`].
 pub mod reg {
     /// Model number, 2 bytes.
     pub const MODEL_NUMBER: u16 = 0;
     /// Firmware version, 1 byte.
     pub const FIRMWARE_VERSION: u16 = 6;
-    /// Torque enable, 1 byte.
-    pub const TORQUE_ENABLE: u16 = 64;
-    /// Profile acceleration, 4 bytes (214.577 rev/min² units, 0 = no limit).
-    pub const PROFILE_ACCELERATION: u16 = 108;
-    /// Profile velocity, 4 bytes (0.229 rpm units, 0 = no limit).
-    pub const PROFILE_VELOCITY: u16 = 112;
-    /// Goal position, 4 bytes (signed).
-    pub const GOAL_POSITION: u16 = 116;
-    /// Present position, 4 bytes (signed).
-    pub const PRESENT_POSITION: u16 = 132;
 }
 
 /// Ticks per revolution of the X series.
@@ -46,6 +37,27 @@ const VELOCITY_TICKS_PER_UNIT: f64 = 0.229 * TICKS_PER_REV / 60.0;
 const ACCELERATION_TICKS_PER_UNIT: f64 = 214.577 * TICKS_PER_REV / 3600.0;
 /// Largest profile velocity and acceleration (the X series' range).
 const MAX_PROFILE_RAW: u32 = 32_767;
+
+/// The X series' control table (XM430-W350): positions signed, 4 bytes, little-endian.
+pub const XM430: ControlTable = ControlTable {
+    torque_enable: Register::new(64, 1),
+    goal_position: Register::new(116, 4),
+    present_position: Register::new(132, 4),
+    // Profile velocity (112): 0.229 rev/min a unit; 0 = no limit.
+    speed: Some(Cap::new(
+        Register::new(112, 4),
+        VELOCITY_TICKS_PER_UNIT,
+        MAX_PROFILE_RAW,
+    )),
+    // Profile acceleration (108): 214.577 rev/min² a unit; 0 = no limit.
+    acceleration: Some(Cap::new(
+        Register::new(108, 4),
+        ACCELERATION_TICKS_PER_UNIT,
+        MAX_PROFILE_RAW,
+    )),
+    sync_read: true,
+    ping_bytes: 3,
+};
 
 /// The packet header.
 pub const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
@@ -199,12 +211,10 @@ impl Framing for Dynamixel {
     type Packet = Packet;
     const MIN_PACKET_BYTES: usize = 10;
     const MAX_READ_BYTES: usize = MAX_READ_BYTES;
-    fn encode(&self, id: u8, instr: u8, params: &[u8]) -> Result<Vec<u8>, DriverError> {
-        encode(id, instr, params)
-    }
-    fn decode(&self, bytes: &[u8]) -> Result<Decoded<Packet>, DriverError> {
-        decode_stream(bytes)
-    }
+    const CODEC: Codec<Packet> = Codec {
+        encode,
+        decode: decode_stream,
+    };
     /// A status has instruction 0x55 and the error byte first; anything else (an echoed
     /// instruction) is no status.
     fn status(&self, p: Packet) -> Option<Status> {
@@ -248,24 +258,7 @@ impl Framing for Dynamixel {
         }
     }
     fn table(&self) -> ControlTable {
-        let r = |addr, bytes| Register { addr, bytes };
-        ControlTable {
-            torque_enable: r(reg::TORQUE_ENABLE, 1),
-            goal_position: r(reg::GOAL_POSITION, 4),
-            present_position: r(reg::PRESENT_POSITION, 4),
-            speed: Some(Cap {
-                reg: r(reg::PROFILE_VELOCITY, 4),
-                ticks_per_unit: VELOCITY_TICKS_PER_UNIT,
-                max_raw: MAX_PROFILE_RAW,
-            }),
-            acceleration: Some(Cap {
-                reg: r(reg::PROFILE_ACCELERATION, 4),
-                ticks_per_unit: ACCELERATION_TICKS_PER_UNIT,
-                max_raw: MAX_PROFILE_RAW,
-            }),
-            sync_read: true,
-            ping_bytes: 3,
-        }
+        XM430
     }
 }
 
@@ -381,10 +374,10 @@ mod tests {
         let mut bus = DynamixelBus::new(t);
         assert_eq!(bus.model(1).unwrap(), (1030, 0x26));
         assert_eq!(
-            bus.read(1, reg::PRESENT_POSITION, 4).unwrap(),
+            bus.read(1, XM430.present_position.addr, 4).unwrap(),
             vec![0xA6, 0, 0, 0]
         );
-        bus.write(1, reg::GOAL_POSITION, &512i32.to_le_bytes())
+        bus.write(1, XM430.goal_position.addr, &512i32.to_le_bytes())
             .unwrap();
         assert_eq!(bus.present_positions_ticks(&[1, 2]).unwrap(), vec![166, -1]);
         let w = bus.transport().writes();
@@ -447,7 +440,7 @@ mod tests {
         t.push_reply(bytes);
         let mut bus = DynamixelBus::new(t).with_timing(Duration::from_millis(5), 3);
         assert_eq!(
-            bus.read(1, reg::PRESENT_POSITION, 4).unwrap(),
+            bus.read(1, XM430.present_position.addr, 4).unwrap(),
             vec![0xA6, 0, 0, 0]
         );
         assert_eq!(bus.transport().writes().len(), 1);

@@ -317,7 +317,7 @@ fn feetech_write(table: &mut [u8], addr: usize, data: &[u8]) {
     if addr <= goal && addr + data.len() >= goal + 2 {
         let g = [table[goal], table[goal + 1]];
         store(table, usize::from(feetech::reg::PRESENT_POSITION), &g);
-        table[usize::from(feetech::reg::TORQUE_ENABLE)] = 1;
+        table[usize::from(feetech::STS3215.torque_enable.addr)] = 1;
     }
 }
 
@@ -368,8 +368,8 @@ fn feetech_handle(s: &mut Shared, id: u8, code: u8, params: &[u8]) -> Vec<Reply>
 
 fn dxl_write(table: &mut [u8], addr: usize, data: &[u8]) {
     store(table, addr, data);
-    let goal = usize::from(dynamixel::reg::GOAL_POSITION);
-    let torque_on = table.get(usize::from(dynamixel::reg::TORQUE_ENABLE)) == Some(&1);
+    let goal = usize::from(dynamixel::XM430.goal_position.addr);
+    let torque_on = table.get(usize::from(dynamixel::XM430.torque_enable.addr)) == Some(&1);
     if torque_on && addr <= goal && addr + data.len() >= goal + 4 {
         let g = [
             table[goal],
@@ -377,7 +377,11 @@ fn dxl_write(table: &mut [u8], addr: usize, data: &[u8]) {
             table[goal + 2],
             table[goal + 3],
         ];
-        store(table, usize::from(dynamixel::reg::PRESENT_POSITION), &g);
+        store(
+            table,
+            usize::from(dynamixel::XM430.present_position.addr),
+            &g,
+        );
     }
 }
 

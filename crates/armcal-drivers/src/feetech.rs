@@ -6,34 +6,41 @@
 //! STS registers are little-endian, SCS registers big-endian.
 
 use crate::bus::{
-    Cap, ControlTable, Decoded, Framing, Register, SerialBus, Status, need_for_header,
+    Cap, Codec, ControlTable, Decoded, Framing, Register, SerialBus, Status, need_for_header,
 };
 use crate::{DriverError, Transport};
 
 pub use crate::bus::{BROADCAST_ID, DEFAULT_ATTEMPTS, DEFAULT_TIMEOUT, instr};
 
-/// Register addresses (STS3215 / SCS memory table) armcal uses; widths in [`Feetech::table`].
+/// Register addresses other code names; every register armcal uses, with its width and unit, is
+/// in the control tables [`STS3215`] and [`SCS`].
 pub mod reg {
-    /// Torque enable, 1 byte.
-    pub const TORQUE_ENABLE: u16 = 40;
-    /// Acceleration, 1 byte (STS: 100 steps/s² a unit, 0 = no limit).
-    pub const ACCELERATION: u16 = 41;
     /// Goal position, 2 bytes.
     pub const GOAL_POSITION: u16 = 42;
-    /// Goal speed, 2 bytes (STS: steps per second, 0 = no limit).
-    pub const GOAL_SPEED: u16 = 46;
     /// Present position, 2 bytes.
     pub const PRESENT_POSITION: u16 = 56;
 }
 
-/// The STS3215's speed unit: one step (tick) per second.
-const STS_SPEED_TICKS_PER_UNIT: f64 = 1.0;
-/// The STS3215's acceleration unit: 100 steps per second² (8.7°/s²).
-const STS_ACCELERATION_TICKS_PER_UNIT: f64 = 100.0;
-/// Largest STS goal speed: 15 magnitude bits (bit 15 is the sign).
-const STS_MAX_SPEED_RAW: u32 = 0x7FFF;
-/// Largest STS acceleration value.
-const STS_MAX_ACCELERATION_RAW: u32 = 254;
+/// The STS3215's control table (STS memory table).
+pub const STS3215: ControlTable = ControlTable {
+    torque_enable: Register::new(40, 1),
+    goal_position: Register::new(reg::GOAL_POSITION, 2),
+    present_position: Register::new(reg::PRESENT_POSITION, 2),
+    // Goal speed (46): steps per second, 15 magnitude bits (bit 15 is the sign); 0 = no limit.
+    speed: Some(Cap::new(Register::new(46, 2), 1.0, 0x7FFF)),
+    // Acceleration (41): 100 steps/s² (8.7°/s²) a unit, at most 254; 0 = no limit.
+    acceleration: Some(Cap::new(Register::new(41, 1), 100.0, 254)),
+    sync_read: true,
+    ping_bytes: 0,
+};
+
+/// SCS servos: the same addresses (big-endian), no sync read, and speed units armcal does not know.
+pub const SCS: ControlTable = ControlTable {
+    speed: None,
+    acceleration: None,
+    sync_read: false,
+    ..STS3215
+};
 
 /// Bytes read while looking for one packet before giving up: more than a whole stale reply.
 const MAX_READ_BYTES: usize = 64 + 2 + 255;
@@ -183,12 +190,10 @@ impl Framing for Feetech {
     type Packet = Packet;
     const MIN_PACKET_BYTES: usize = 6;
     const MAX_READ_BYTES: usize = MAX_READ_BYTES;
-    fn encode(&self, id: u8, instr: u8, params: &[u8]) -> Result<Vec<u8>, DriverError> {
-        encode(id, instr, params)
-    }
-    fn decode(&self, bytes: &[u8]) -> Result<Decoded<Packet>, DriverError> {
-        decode_stream(bytes)
-    }
+    const CODEC: Codec<Packet> = Codec {
+        encode,
+        decode: decode_stream,
+    };
     /// Every Feetech packet reads as a status (the engine discards our own request echoed back).
     fn status(&self, p: Packet) -> Option<Status> {
         Some(Status {
@@ -223,26 +228,10 @@ impl Framing for Feetech {
             _ => 0,
         }
     }
-    /// STS servos answer sync reads and have speed and acceleration caps; SCS servos neither.
     fn table(&self) -> ControlTable {
-        let r = |addr, bytes| Register { addr, bytes };
-        let sts = self.family == Family::Sts;
-        ControlTable {
-            torque_enable: r(reg::TORQUE_ENABLE, 1),
-            goal_position: r(reg::GOAL_POSITION, 2),
-            present_position: r(reg::PRESENT_POSITION, 2),
-            speed: sts.then_some(Cap {
-                reg: r(reg::GOAL_SPEED, 2),
-                ticks_per_unit: STS_SPEED_TICKS_PER_UNIT,
-                max_raw: STS_MAX_SPEED_RAW,
-            }),
-            acceleration: sts.then_some(Cap {
-                reg: r(reg::ACCELERATION, 1),
-                ticks_per_unit: STS_ACCELERATION_TICKS_PER_UNIT,
-                max_raw: STS_MAX_ACCELERATION_RAW,
-            }),
-            sync_read: sts,
-            ping_bytes: 0,
+        match self.family {
+            Family::Sts => STS3215,
+            Family::Scs => SCS,
         }
     }
 }

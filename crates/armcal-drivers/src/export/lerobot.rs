@@ -31,6 +31,9 @@ use super::paired_rows;
 use crate::DriverError;
 use crate::mapping::TickScale;
 
+/// The operation named in this export's errors.
+const OPERATION: &str = "LeRobot calibration export";
+
 /// Ticks per revolution of the STS3215 servo.
 pub const STS3215_TICKS_PER_TURN: i64 = 4096;
 /// The joint value per tick LeRobot's degree mode implies: 360° per `max_res` = 4095 ticks.
@@ -136,14 +139,6 @@ pub struct LerobotExport {
     pub not_exported: Vec<String>,
 }
 
-fn unsupported(reason: String) -> DriverError {
-    KinError::Unsupported {
-        operation: "LeRobot calibration export".into(),
-        reason,
-    }
-    .into()
-}
-
 /// New homing offsets on top of `existing` that carry the joint zero corrections from `nominal` to
 /// `calibrated` (joints matched to motors by name).
 pub fn lerobot_calibration(
@@ -159,28 +154,34 @@ pub fn lerobot_calibration(
             continue;
         };
         if j.kind != JointKind::Revolute {
-            return Err(unsupported(format!(
-                "joint {}: only rotation joints",
-                j.name
-            )));
+            return Err(super::unsupported(
+                OPERATION,
+                format!("joint {}: only rotation joints", j.name),
+            ));
         }
         let (_, m) = out
             .motors
             .iter_mut()
             .find(|(name, _)| *name == j.name)
             .ok_or_else(|| {
-                unsupported(format!("joint {} has no motor in the calibration", j.name))
+                super::unsupported(
+                    OPERATION,
+                    format!("joint {} has no motor in the calibration", j.name),
+                )
             })?;
         let d_theta = c.theta - n.theta;
         let ticks = LEROBOT_SCALE.zero_shift_ticks(d_theta, j.gain);
         let delta = ticks.round();
         let h = m.homing_offset + delta as i64;
         if h.abs() > MAX_HOMING_OFFSET_TICKS {
-            return Err(unsupported(format!(
-                "joint {} (row {}): homing offset {h} exceeds ±{MAX_HOMING_OFFSET_TICKS} ticks",
-                j.name,
-                i + 1
-            )));
+            return Err(super::unsupported(
+                OPERATION,
+                format!(
+                    "joint {} (row {}): homing offset {h} exceeds ±{MAX_HOMING_OFFSET_TICKS} ticks",
+                    j.name,
+                    i + 1
+                ),
+            ));
         }
         m.homing_offset = h;
         residual_rad.push((
@@ -224,16 +225,19 @@ pub fn apply_lerobot_calibration(
             continue;
         };
         let (Some(r), Some(n)) = (reference.motor(&j.name), new.motor(&j.name)) else {
-            return Err(unsupported(format!(
-                "joint {} has no motor in both calibrations",
-                j.name
-            )));
+            return Err(super::unsupported(
+                OPERATION,
+                format!("joint {} has no motor in both calibrations", j.name),
+            ));
         };
         if r.range_min != n.range_min || r.range_max != n.range_max {
-            return Err(unsupported(format!(
-                "joint {}: the ranges differ, so the degree zero moved with them",
-                j.name
-            )));
+            return Err(super::unsupported(
+                OPERATION,
+                format!(
+                    "joint {}: the ranges differ, so the degree zero moved with them",
+                    j.name
+                ),
+            ));
         }
         dh.theta -=
             LEROBOT_SCALE.row_angle_of_ticks((n.homing_offset - r.homing_offset) as f64, j.gain);

@@ -36,6 +36,9 @@ use super::{num, paired_rows};
 use crate::DriverError;
 use crate::mapping::TickScale;
 
+/// The operation named in this export's errors.
+const OPERATION: &str = "Manus calibration export";
+
 /// Default servo scale of the Manus arm's servos (rad per tick).
 pub const DEFAULT_SERVO_FACTOR_RAD_PER_TICK: f64 = 0.00094;
 
@@ -123,14 +126,6 @@ pub struct ManusCalibration {
     pub joints: Vec<ManusJoint>,
 }
 
-fn unsupported(reason: String) -> DriverError {
-    KinError::Unsupported {
-        operation: "Manus calibration export".into(),
-        reason,
-    }
-    .into()
-}
-
 /// The calibration that turns `nominal` into `calibrated`, given the servo table (`servos`, one per
 /// joint in chain order) the joint values were read with.
 pub fn manus_calibration(
@@ -150,19 +145,22 @@ pub fn manus_calibration(
     let mut k = 0;
     for (i, (row, dh)) in rows.into_iter().enumerate() {
         let Some((n, c)) = dh else {
-            return Err(unsupported(format!(
-                "row {}: the format has no rigid rows",
-                i + 1
-            )));
+            return Err(super::unsupported(
+                OPERATION,
+                format!("row {}: the format has no rigid rows", i + 1),
+            ));
         };
         if n.convention != DhConvention::Standard {
-            return Err(unsupported(format!("row {}: only standard DH rows", i + 1)));
+            return Err(super::unsupported(
+                OPERATION,
+                format!("row {}: only standard DH rows", i + 1),
+            ));
         }
         if n.beta.unwrap_or(0.0) != 0.0 || c.beta.unwrap_or(0.0) != 0.0 {
-            return Err(unsupported(format!(
-                "row {}: the format has no Hayati β",
-                i + 1
-            )));
+            return Err(super::unsupported(
+                OPERATION,
+                format!("row {}: the format has no Hayati β", i + 1),
+            ));
         }
         let (d_theta, d_alpha, d_d, d_a) =
             (c.theta - n.theta, c.alpha - n.alpha, c.d - n.d, c.a - n.a);
@@ -201,13 +199,7 @@ pub fn apply_manus_calibration(
     calibration: &ManusCalibration,
     reference_servos: &[ServoCalib],
 ) -> Result<Model, DriverError> {
-    let bad = |reason: String| -> DriverError {
-        KinError::Unsupported {
-            operation: "applying a Manus calibration".into(),
-            reason,
-        }
-        .into()
-    };
+    let bad = |reason: String| super::unsupported("applying a Manus calibration", reason);
     if calibration.joints.len() != nominal.rows.len() {
         return Err(bad(format!(
             "{} joint entries for a model of {} rows",

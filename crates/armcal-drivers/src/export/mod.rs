@@ -62,6 +62,15 @@ pub(crate) fn paired_rows<'a>(
     Ok(out)
 }
 
+/// What an export (or applying one) cannot do, as the kinematics' `Unsupported` error.
+pub(crate) fn unsupported(operation: &str, reason: String) -> crate::DriverError {
+    KinError::Unsupported {
+        operation: operation.to_string(),
+        reason,
+    }
+    .into()
+}
+
 /// Shortest text that reads back as exactly `v` (never an exponent, so any YAML or JSON reader takes it).
 pub(crate) fn num(v: f64) -> String {
     if v == 0.0 { "0".into() } else { format!("{v}") }

@@ -69,24 +69,27 @@ fn bus_ranges(rig: &RigFile) -> (u8, u8, i32) {
 pub(super) fn check(rig: &RigFile, text: &str) -> Result<(), (usize, String)> {
     use Key::{Index as I, Name as N};
     let at = |path: &[Key]| line_of(text, path);
-    let positive = |v: f64, max: f64| v.is_finite() && v > 0.0 && v <= max;
-    if !positive(rig.max_speed_rad_s, MAX_SPEED_RAD_S) {
-        return Err((
-            at(&[N("max_speed_rad_s")]),
-            format!(
-                "max_speed_rad_s = {}: must be positive and at most {MAX_SPEED_RAD_S} rad/s",
-                rig.max_speed_rad_s
-            ),
-        ));
-    }
-    if !positive(rig.max_accel_rad_s2, MAX_ACCEL_RAD_S2) {
-        return Err((
-            at(&[N("max_accel_rad_s2")]),
-            format!(
-                "max_accel_rad_s2 = {}: must be positive and at most {MAX_ACCEL_RAD_S2} rad/s²",
-                rig.max_accel_rad_s2
-            ),
-        ));
+    let limits = [
+        (
+            "max_speed_rad_s",
+            rig.max_speed_rad_s,
+            MAX_SPEED_RAD_S,
+            "rad/s",
+        ),
+        (
+            "max_accel_rad_s2",
+            rig.max_accel_rad_s2,
+            MAX_ACCEL_RAD_S2,
+            "rad/s²",
+        ),
+    ];
+    for (field, v, max, unit) in limits {
+        if !(v.is_finite() && v > 0.0 && v <= max) {
+            return Err((
+                at(&[N(field)]),
+                format!("{field} = {v}: must be positive and at most {max} {unit}"),
+            ));
+        }
     }
     let b = &rig.bus;
     let bauds: &[u32] = match b.protocol {

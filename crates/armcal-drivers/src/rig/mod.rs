@@ -117,33 +117,31 @@ fn default_baud() -> u32 {
 
 /// The camera.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
     /// `/dev/videoN`'s N (a webcam, with the `camera` feature).
-    #[serde(default)]
     pub index: Option<u32>,
     /// A folder of frames to replay in name order instead of a webcam.
-    #[serde(default)]
     pub frames_dir: Option<PathBuf>,
-    /// Requested width, pixels.
-    #[serde(default = "default_width")]
+    /// Requested width, pixels (default 640).
     pub width_px: u32,
-    /// Requested height, pixels.
-    #[serde(default = "default_height")]
+    /// Requested height, pixels (default 480).
     pub height_px: u32,
-    /// Requested frame rate.
-    #[serde(default = "default_fps")]
+    /// Requested frame rate (default 30).
     pub fps: u32,
 }
 
-fn default_width() -> u32 {
-    640
-}
-fn default_height() -> u32 {
-    480
-}
-fn default_fps() -> u32 {
-    30
+impl Default for CameraConfig {
+    /// No camera chosen yet; VGA at 30 frames a second, what every webcam offers.
+    fn default() -> Self {
+        Self {
+            index: None,
+            frames_dir: None,
+            width_px: 640,
+            height_px: 480,
+            fps: 30,
+        }
+    }
 }
 
 /// The files the vision stage needs.

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use armcal_drivers::bus::Framing;
+use armcal_drivers::bus::{Framing, SerialBus};
 use armcal_drivers::dynamixel::{self, DynamixelBus};
 use armcal_drivers::emulator::{BusEmulator, DXL_MODEL, Fault, Protocol};
 use armcal_drivers::feetech::{self, Family, FeetechBus};
@@ -92,119 +92,158 @@ fn emulator_ignores_corrupted_and_partial_requests() {
     assert_eq!(t.read_exact_timeout(&mut rest, TIMEOUT).unwrap(), 0);
 }
 
-#[test]
-fn feetech_recovers_from_each_single_fault() {
-    for fault in RECOVERABLE {
-        let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
-        emu.set_registers(
-            1,
-            usize::from(feetech::reg::PRESENT_POSITION),
-            &2048u16.to_le_bytes(),
+/// A bus of `framing` on the emulator.
+fn bus_on<F: Framing>(emu: &BusEmulator, framing: F) -> SerialBus<SerialTransport, F> {
+    let t = SerialTransport::open(emu.path(), BAUD).expect("open pty");
+    SerialBus::with_framing(t, framing).with_timing(TIMEOUT, ATTEMPTS)
+}
+
+/// Servo `id` of `emu` at `ticks` in the framing's present-position register.
+fn park<F: Framing>(emu: &BusEmulator, framing: &F, id: u8, ticks: i32) {
+    let reg = framing.table().present_position;
+    let bytes = framing.value_bytes(reg, ticks).unwrap();
+    emu.set_registers(id, usize::from(reg.addr), &bytes);
+}
+
+/// `body` for both serial protocols: Feetech STS and Dynamixel 2.0.
+macro_rules! on_both_buses {
+    ($body:ident) => {
+        $body(
+            Protocol::Feetech(Family::Sts),
+            feetech::Feetech {
+                family: Family::Sts,
+            },
         );
-        let mut bus = feetech_bus(&emu);
+        $body(Protocol::Dynamixel, dynamixel::Dynamixel);
+    };
+}
+
+fn recovers_from_each_single_fault<F: Framing + Copy>(protocol: Protocol, framing: F) {
+    for fault in RECOVERABLE {
+        let emu = BusEmulator::start(protocol, &[1]).unwrap();
+        park(&emu, &framing, 1, -5);
+        let mut bus = bus_on(&emu, framing);
         emu.inject(fault);
         let got = bus.present_position_ticks(1);
         // LeadingNoise is skipped while looking for the header: no retry needed.
         let want_requests = if fault == Fault::LeadingNoise { 1 } else { 2 };
-        assert_eq!(got.unwrap(), 2048, "{fault:?}");
-        assert_eq!(emu.requests(), want_requests, "{fault:?}");
+        assert_eq!(got.unwrap(), -5, "{protocol:?} {fault:?}");
+        assert_eq!(emu.requests(), want_requests, "{protocol:?} {fault:?}");
     }
 }
 
 #[test]
-fn feetech_gives_up_after_persistent_faults() {
+fn both_buses_recover_from_each_single_fault() {
+    on_both_buses!(recovers_from_each_single_fault);
+}
+
+fn gives_up_after_persistent_faults<F: Framing + Copy>(protocol: Protocol, framing: F) {
     for fault in [
         Fault::NoReply,
         Fault::CorruptChecksum,
         Fault::Truncate { keep: 3 },
     ] {
-        let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
-        let mut bus = feetech_bus(&emu);
+        let emu = BusEmulator::start(protocol, &[1]).unwrap();
+        let mut bus = bus_on(&emu, framing);
         for _ in 0..ATTEMPTS {
             emu.inject(fault);
         }
         match bus.ping(1) {
             Err(DriverError::RetriesExhausted {
-                id: 1, attempts, ..
-            }) => assert_eq!(attempts, ATTEMPTS),
-            other => panic!("{fault:?}: {other:?}"),
+                id: 1,
+                attempts,
+                last,
+            }) => {
+                assert_eq!(attempts, ATTEMPTS);
+                if fault == Fault::CorruptChecksum {
+                    assert!(
+                        matches!(*last, DriverError::Checksum { id: 1, .. }),
+                        "{last:?}"
+                    );
+                }
+            }
+            other => panic!("{protocol:?} {fault:?}: {other:?}"),
         }
-        assert_eq!(emu.requests(), ATTEMPTS, "{fault:?}");
+        assert_eq!(emu.requests(), ATTEMPTS, "{protocol:?} {fault:?}");
         // The bus works again once the faults are spent.
         bus.ping(1).unwrap();
     }
 }
 
 #[test]
-fn feetech_sync_read_retries_when_one_servo_reply_is_bad() {
+fn both_buses_give_up_after_persistent_faults() {
+    on_both_buses!(gives_up_after_persistent_faults);
+}
+
+fn sync_read_retries_when_one_servo_reply_is_bad<F: Framing + Copy>(
+    protocol: Protocol,
+    framing: F,
+) {
     for fault in [
         Fault::NoReply,
         Fault::CorruptChecksum,
-        Fault::Truncate { keep: 4 },
+        Fault::Truncate {
+            keep: F::MIN_PACKET_BYTES - 2,
+        },
         Fault::WrongId,
     ] {
-        let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1, 2, 3]).unwrap();
-        emu.set_registers(
-            3,
-            usize::from(feetech::reg::PRESENT_POSITION),
-            &77u16.to_le_bytes(),
-        );
-        let mut bus = feetech_bus(&emu);
+        let emu = BusEmulator::start(protocol, &[1, 2, 3]).unwrap();
+        park(&emu, &framing, 3, 77);
+        let mut bus = bus_on(&emu, framing);
+        // First sync read: servo 1 fine, servo 2's reply faulted.
         emu.inject(Fault::None);
         emu.inject(fault);
         assert_eq!(
             bus.present_positions_ticks(&[1, 2, 3]).unwrap(),
             vec![0, 0, 77],
-            "{fault:?}"
+            "{protocol:?} {fault:?}"
         );
-        assert_eq!(emu.requests(), 2, "{fault:?}");
+        assert_eq!(emu.requests(), 2, "{protocol:?} {fault:?}");
     }
+}
+
+#[test]
+fn both_buses_retry_a_sync_read_when_one_servo_reply_is_bad() {
+    on_both_buses!(sync_read_retries_when_one_servo_reply_is_bad);
+}
+
+fn servo_error_byte_is_not_retried<F: Framing + Copy>(protocol: Protocol, framing: F) {
+    let emu = BusEmulator::start(protocol, &[1]).unwrap();
+    let mut bus = bus_on(&emu, framing);
+    emu.inject(Fault::ErrorByte(0x20));
+    assert!(matches!(
+        bus.set_torque(1, true),
+        Err(DriverError::ServoStatus { id: 1, error: 0x20 })
+    ));
+    assert_eq!(emu.requests(), 1, "{protocol:?}");
+}
+
+#[test]
+fn both_buses_report_a_servo_error_byte_without_retry() {
+    on_both_buses!(servo_error_byte_is_not_retried);
+}
+
+fn late_reply_is_discarded<F: Framing + Copy>(protocol: Protocol, framing: F) {
+    let emu = BusEmulator::start(protocol, &[1, 2]).unwrap();
+    // Servo 1's position reply comes 80 ms late, after the 30 ms timeout of the only attempt.
+    emu.inject(Fault::Late { ms: 80 });
+    let mut bus = bus_on(&emu, framing).with_timing(TIMEOUT, 1);
+    let first = bus.present_position_ticks(1);
+    assert!(
+        matches!(first, Err(DriverError::RetriesExhausted { id: 1, .. })),
+        "{protocol:?}: {first:?}"
+    );
+    // The late reply of servo 1 arrives while we wait for servo 2: discarded, no retry.
+    let mut bus = bus.with_timing(Duration::from_millis(300), ATTEMPTS);
+    bus.set_torque(2, true).unwrap();
+    assert_eq!(emu.requests(), 2, "{protocol:?}");
 }
 
 #[test]
 fn a_late_reply_to_an_earlier_request_is_discarded_not_taken_as_the_next_answer() {
     // Regression: "asked servo 2, servo 1 answered" — a reply arriving after its request gave up
     // was read as the answer to the next request.
-    for protocol in [Protocol::Feetech(Family::Sts), Protocol::Dynamixel] {
-        let emu = BusEmulator::start(protocol, &[1, 2]).unwrap();
-        let t = SerialTransport::open(emu.path(), BAUD).unwrap();
-        // Servo 1's position reply comes 80 ms late, after the 30 ms timeout of the only attempt.
-        emu.inject(Fault::Late { ms: 80 });
-        let before = emu.requests();
-        let (first, second) = match protocol {
-            Protocol::Feetech(family) => {
-                let mut bus = FeetechBus::new(t, family).with_timing(TIMEOUT, 1);
-                let first = bus.present_position_ticks(1).map(|_| ());
-                let mut bus = bus.with_timing(Duration::from_millis(300), ATTEMPTS);
-                (first, bus.set_torque(2, true))
-            }
-            Protocol::Dynamixel => {
-                let mut bus = DynamixelBus::new(t).with_timing(TIMEOUT, 1);
-                let first = bus.read(1, dynamixel::reg::PRESENT_POSITION, 4).map(|_| ());
-                let mut bus = bus.with_timing(Duration::from_millis(300), ATTEMPTS);
-                (first, bus.set_torque(2, true))
-            }
-        };
-        assert!(
-            matches!(first, Err(DriverError::RetriesExhausted { id: 1, .. })),
-            "{protocol:?}: {first:?}"
-        );
-        // The late reply of servo 1 arrives while we wait for servo 2: discarded, no retry.
-        second.unwrap();
-        assert_eq!(emu.requests() - before, 2, "{protocol:?}");
-    }
-}
-
-#[test]
-fn feetech_servo_error_byte_is_not_retried() {
-    let emu = BusEmulator::start(Protocol::Feetech(Family::Sts), &[1]).unwrap();
-    let mut bus = feetech_bus(&emu);
-    emu.inject(Fault::ErrorByte(0x20));
-    assert!(matches!(
-        bus.set_torque(1, true),
-        Err(DriverError::ServoStatus { id: 1, error: 0x20 })
-    ));
-    assert_eq!(emu.requests(), 1);
+    on_both_buses!(late_reply_is_discarded);
 }
 
 #[test]
@@ -229,10 +268,15 @@ fn dynamixel_ping_write_read_sync_over_pty() {
     let mut bus = dxl_bus(&emu);
     assert_eq!(bus.model(2).unwrap().0, DXL_MODEL);
     // Torque off: the goal is stored, the servo does not move.
-    bus.write(1, dynamixel::reg::GOAL_POSITION, &1000i32.to_le_bytes())
-        .unwrap();
+    bus.write(
+        1,
+        dynamixel::XM430.goal_position.addr,
+        &1000i32.to_le_bytes(),
+    )
+    .unwrap();
     assert_eq!(
-        bus.read(1, dynamixel::reg::PRESENT_POSITION, 4).unwrap(),
+        bus.read(1, dynamixel::XM430.present_position.addr, 4)
+            .unwrap(),
         vec![0; 4]
     );
     for id in [1, 2, 3] {
@@ -249,76 +293,6 @@ fn dynamixel_ping_write_read_sync_over_pty() {
         vec![1000, -2000, 0x00FD_FFFF]
     );
     assert_eq!(emu.bad_requests(), 0);
-}
-
-#[test]
-fn dynamixel_recovers_from_each_single_fault() {
-    for fault in RECOVERABLE {
-        let emu = BusEmulator::start(Protocol::Dynamixel, &[1]).unwrap();
-        emu.set_registers(
-            1,
-            usize::from(dynamixel::reg::PRESENT_POSITION),
-            &(-5i32).to_le_bytes(),
-        );
-        let mut bus = dxl_bus(&emu);
-        emu.inject(fault);
-        let got = bus.read(1, dynamixel::reg::PRESENT_POSITION, 4);
-        let want_requests = if fault == Fault::LeadingNoise { 1 } else { 2 };
-        assert_eq!(got.unwrap(), (-5i32).to_le_bytes(), "{fault:?}");
-        assert_eq!(emu.requests(), want_requests, "{fault:?}");
-    }
-}
-
-#[test]
-fn dynamixel_sync_read_retries_when_one_servo_reply_is_bad() {
-    for fault in [
-        Fault::NoReply,
-        Fault::CorruptChecksum,
-        Fault::Truncate { keep: 9 },
-    ] {
-        let emu = BusEmulator::start(Protocol::Dynamixel, &[1, 2, 3]).unwrap();
-        emu.set_registers(
-            3,
-            usize::from(dynamixel::reg::PRESENT_POSITION),
-            &77i32.to_le_bytes(),
-        );
-        let mut bus = dxl_bus(&emu);
-        // First sync read: servo 1 fine, servo 2's reply faulted.
-        emu.inject(Fault::None);
-        emu.inject(fault);
-        assert_eq!(
-            bus.present_positions_ticks(&[1, 2, 3]).unwrap(),
-            vec![0, 0, 77],
-            "{fault:?}"
-        );
-        assert_eq!(emu.requests(), 2, "{fault:?}");
-    }
-}
-
-#[test]
-fn dynamixel_gives_up_and_reports_servo_errors() {
-    let emu = BusEmulator::start(Protocol::Dynamixel, &[1]).unwrap();
-    let mut bus = dxl_bus(&emu);
-    for _ in 0..ATTEMPTS {
-        emu.inject(Fault::CorruptChecksum);
-    }
-    match bus.ping(1) {
-        Err(DriverError::RetriesExhausted { attempts, last, .. }) => {
-            assert_eq!(attempts, ATTEMPTS);
-            assert!(
-                matches!(*last, DriverError::Checksum { id: 1, .. }),
-                "{last:?}"
-            );
-        }
-        other => panic!("{other:?}"),
-    }
-    assert_eq!(emu.requests(), ATTEMPTS);
-    emu.inject(Fault::ErrorByte(0x80));
-    assert!(matches!(
-        bus.set_torque(1, true),
-        Err(DriverError::ServoStatus { id: 1, error: 0x80 })
-    ));
-    assert_eq!(emu.requests(), ATTEMPTS + 1);
 }
 
 fn so101_like_mapping(ids: &[u8]) -> ArmMapping {
@@ -361,14 +335,14 @@ fn servo_arm_over_both_emulated_buses() {
     }
     for id in [1, 2, 3] {
         assert_eq!(
-            fee.registers(id, usize::from(feetech::reg::TORQUE_ENABLE), 1)
+            fee.registers(id, usize::from(feetech::STS3215.torque_enable.addr), 1)
                 .unwrap(),
             vec![0]
         );
     }
     for id in [11, 12, 13] {
         assert_eq!(
-            dxl.registers(id, usize::from(dynamixel::reg::TORQUE_ENABLE), 1)
+            dxl.registers(id, usize::from(dynamixel::XM430.torque_enable.addr), 1)
                 .unwrap(),
             vec![0]
         );
@@ -382,12 +356,12 @@ fn servo_speed_limits_are_written_and_never_unlimited() {
     // 1 rad/s = 651.9 ticks/s → 651 steps/s; a tiny speed still writes 1, never 0 (= unlimited).
     arm.limit_speeds(&[1.0, 1e-6]).unwrap();
     assert_eq!(
-        fee.registers(1, usize::from(feetech::reg::GOAL_SPEED), 2)
+        fee.registers(1, usize::from(feetech::STS3215.speed.unwrap().reg.addr), 2)
             .unwrap(),
         651u16.to_le_bytes()
     );
     assert_eq!(
-        fee.registers(2, usize::from(feetech::reg::GOAL_SPEED), 2)
+        fee.registers(2, usize::from(feetech::STS3215.speed.unwrap().reg.addr), 2)
             .unwrap(),
         1u16.to_le_bytes()
     );
@@ -396,8 +370,12 @@ fn servo_speed_limits_are_written_and_never_unlimited() {
     // 2 rad/s² = 1303.8 ticks/s² → 13 units of 100 steps/s² (register 41); never 0 (= no limit).
     arm.limit_accelerations(&[2.0, 1e-9]).unwrap();
     let accel = |id| {
-        fee.registers(id, usize::from(feetech::reg::ACCELERATION), 1)
-            .unwrap()
+        fee.registers(
+            id,
+            usize::from(feetech::STS3215.acceleration.unwrap().reg.addr),
+            1,
+        )
+        .unwrap()
     };
     assert_eq!((accel(1), accel(2)), (vec![13], vec![1]));
 
@@ -406,40 +384,31 @@ fn servo_speed_limits_are_written_and_never_unlimited() {
     // 1 rad/s = 9.549 rpm = 41.7 units of 0.229 rpm → 41.
     arm.limit_speeds(&[1.0]).unwrap();
     assert_eq!(
-        dxl.registers(1, usize::from(dynamixel::reg::PROFILE_VELOCITY), 4)
+        dxl.registers(1, usize::from(dynamixel::XM430.speed.unwrap().reg.addr), 4)
             .unwrap(),
         41u32.to_le_bytes()
     );
     // 2 rad/s² = 1303.8 ticks/s² = 5.3 units of 214.577 rev/min² (register 108) → 5.
     arm.limit_accelerations(&[2.0]).unwrap();
     assert_eq!(
-        dxl.registers(1, usize::from(dynamixel::reg::PROFILE_ACCELERATION), 4)
-            .unwrap(),
+        dxl.registers(
+            1,
+            usize::from(dynamixel::XM430.acceleration.unwrap().reg.addr),
+            4
+        )
+        .unwrap(),
         5u32.to_le_bytes()
     );
 }
 
-#[test]
-fn limited_servo_arm_refuses_below_table_and_holds_on_bus_failure() {
-    let emu = BusEmulator::start(Protocol::Dynamixel, &[1, 2, 3]).unwrap();
-    for id in [1, 2, 3] {
-        // Present position 2048 ticks: every joint at zero.
-        emu.set_registers(
-            id,
-            usize::from(dynamixel::reg::PRESENT_POSITION),
-            &2048i32.to_le_bytes(),
-        );
-    }
-    let arm = ServoArm::new(dxl_bus(&emu), so101_like_mapping(&[1, 2, 3])).unwrap();
-    let limits = JointLimits::new(vec![
-        JointLimit {
-            min_rad: -2.0,
-            max_rad: 2.0,
-            max_speed_rad_s: 2.0
-        };
-        3
-    ])
-    .unwrap();
+/// A three-joint servo arm behind the safety layer: ±2 rad at 2 rad/s, the toy body above a table
+/// at z = 0, 5 ms steps.
+fn guarded_three_joints<A: Arm>(arm: A) -> Limited<A> {
+    let limit = JointLimit {
+        min_rad: -2.0,
+        max_rad: 2.0,
+        max_speed_rad_s: 2.0,
+    };
     let body = FakeBody {
         shoulder_height_m: 0.1,
         upper_arm_m: 0.12,
@@ -451,7 +420,23 @@ fn limited_servo_arm_refuses_below_table_and_holds_on_bus_failure() {
     };
     let mut cfg = SafetyConfig::new(0.0, ws);
     cfg.step_period = Duration::from_millis(5);
-    let mut arm = Limited::new(arm, limits, Box::new(body), cfg, StopFlag::new()).unwrap();
+    let limits = JointLimits::new(vec![limit; 3]).unwrap();
+    Limited::new(arm, limits, Box::new(body), cfg, StopFlag::new()).unwrap()
+}
+
+#[test]
+fn limited_servo_arm_refuses_below_table_and_holds_on_bus_failure() {
+    let emu = BusEmulator::start(Protocol::Dynamixel, &[1, 2, 3]).unwrap();
+    for id in [1, 2, 3] {
+        // Present position 2048 ticks: every joint at zero.
+        emu.set_registers(
+            id,
+            usize::from(dynamixel::XM430.present_position.addr),
+            &2048i32.to_le_bytes(),
+        );
+    }
+    let arm = ServoArm::new(dxl_bus(&emu), so101_like_mapping(&[1, 2, 3])).unwrap();
+    let mut arm = guarded_three_joints(arm);
     // From all zeros (shoulder level, above the table): 0.2 rad at 2 rad/s in 5 ms steps is 20 steps.
     arm.move_to(&[0.0, 0.2, 0.0]).unwrap();
     let got = arm
@@ -470,9 +455,9 @@ fn limited_servo_arm_refuses_below_table_and_holds_on_bus_failure() {
         emu.inject(Fault::NoReply);
     }
     let goal_before = emu
-        .registers(2, usize::from(dynamixel::reg::GOAL_POSITION), 4)
+        .registers(2, usize::from(dynamixel::XM430.goal_position.addr), 4)
         .unwrap();
-    emu.set_registers(2, usize::from(dynamixel::reg::GOAL_POSITION), &[0; 4]);
+    emu.set_registers(2, usize::from(dynamixel::XM430.goal_position.addr), &[0; 4]);
     let r = arm.move_to(&[0.0, 0.3, 0.0]);
     assert!(
         matches!(&r, Err(armcal_hw::HwError::Device { .. })),
@@ -480,7 +465,7 @@ fn limited_servo_arm_refuses_below_table_and_holds_on_bus_failure() {
     );
     assert_eq!(emu.pending_faults(), 0);
     assert_eq!(
-        emu.registers(2, usize::from(dynamixel::reg::GOAL_POSITION), 4)
+        emu.registers(2, usize::from(dynamixel::XM430.goal_position.addr), 4)
             .unwrap(),
         goal_before,
         "held"
@@ -518,27 +503,7 @@ fn a_target_outside_one_servo_s_tick_range_is_refused_before_any_step() {
     }
     let arm = ServoArm::new(feetech_bus(&emu), mapping).unwrap();
     // The model allows ±2 rad on every joint; servo 3 allows only [−0.994, 1.0] rad.
-    let limits = JointLimits::new(vec![
-        JointLimit {
-            min_rad: -2.0,
-            max_rad: 2.0,
-            max_speed_rad_s: 2.0,
-        };
-        3
-    ])
-    .unwrap();
-    let body = FakeBody {
-        shoulder_height_m: 0.1,
-        upper_arm_m: 0.12,
-        forearm_m: 0.12,
-    };
-    let ws = Workspace {
-        min_m: Point3::new(-0.5, -0.5, -0.1),
-        max_m: Point3::new(0.5, 0.5, 0.5),
-    };
-    let mut cfg = SafetyConfig::new(0.0, ws);
-    cfg.step_period = Duration::from_millis(5);
-    let mut arm = Limited::new(arm, limits, Box::new(body), cfg, StopFlag::new()).unwrap();
+    let mut arm = guarded_three_joints(arm);
     let (lo, hi) = (
         arm.limits().joints()[2].min_rad,
         arm.limits().joints()[2].max_rad,

@@ -27,6 +27,22 @@ fn max_fk_difference(a: &Model, b: &Model, rng: &mut ChaCha8Rng, states: usize) 
     (dp, da)
 }
 
+/// `m` with the base and tool of a calibration and the name of a calibrated `model`.
+fn with_calibrated_frames(mut m: Model, model: &Model) -> Model {
+    use armcal_kinematics::{Pose6, Tool};
+    m.world_from_base = Pose6 {
+        x: 0.4,
+        y: -0.1,
+        z: 0.02,
+        roll: 0.01,
+        pitch: -0.03,
+        yaw: 2.0,
+    };
+    m.tool = Tool::Point([0.001, -0.002, 0.035]);
+    m.name = format!("{} calibrated", model.name);
+    m
+}
+
 fn fixture_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/exports")
 }
@@ -39,7 +55,7 @@ const EXPORT_ROUND_TRIP_TOLERANCE_M: f64 = 1e-9;
 
 /// The Manus arm with every DH number, every gain, the base and the tool moved.
 fn perturbed(model: &Model, rng: &mut ChaCha8Rng, gains: bool) -> Model {
-    use armcal_kinematics::{Pose6, RowGeometry, Tool};
+    use armcal_kinematics::RowGeometry;
     let mut m = model.clone();
     for row in &mut m.rows {
         if let RowGeometry::Dh(dh) = &mut row.geometry {
@@ -52,17 +68,7 @@ fn perturbed(model: &Model, rng: &mut ChaCha8Rng, gains: bool) -> Model {
             j.gain = rng.random_range(0.97..1.03);
         }
     }
-    m.world_from_base = Pose6 {
-        x: 0.4,
-        y: -0.1,
-        z: 0.02,
-        roll: 0.01,
-        pitch: -0.03,
-        yaw: 2.0,
-    };
-    m.tool = Tool::Point([0.001, -0.002, 0.035]);
-    m.name = format!("{} calibrated", model.name);
-    m
+    with_calibrated_frames(m, model)
 }
 
 #[test]
@@ -238,7 +244,7 @@ fn lerobot_reports_the_sub_tick_residual_and_what_it_cannot_export() {
 
 /// A calibrated-looking model without random numbers (so the golden files never depend on an RNG).
 fn smoothly_perturbed(model: &Model, k: f64, gains: bool) -> Model {
-    use armcal_kinematics::{Pose6, RowGeometry, Tool};
+    use armcal_kinematics::RowGeometry;
     let mut m = model.clone();
     for (i, row) in m.rows.iter_mut().enumerate() {
         let s = (i as f64 + 1.0) * k;
@@ -252,17 +258,7 @@ fn smoothly_perturbed(model: &Model, k: f64, gains: bool) -> Model {
             j.gain = 1.0 + 0.03 * (2.3 * s).sin();
         }
     }
-    m.world_from_base = Pose6 {
-        x: 0.4,
-        y: -0.1,
-        z: 0.02,
-        roll: 0.01,
-        pitch: -0.03,
-        yaw: 2.0,
-    };
-    m.tool = Tool::Point([0.001, -0.002, 0.035]);
-    m.name = format!("{} calibrated", model.name);
-    m
+    with_calibrated_frames(m, model)
 }
 
 const GOLDEN_CASES: [(f64, bool); 3] = [(0.37, true), (1.1, false), (2.9, true)];

@@ -38,13 +38,17 @@ fn opening_a_feetech_rig_writes_the_servos_speed_and_acceleration_caps() {
     for id in [1, 2] {
         // 0.8 rad/s × 651.9 = 521.5 steps/s → 521; 3 rad/s² = 1955.7 steps/s² → 19 units of 100.
         assert_eq!(
-            emu.registers(id, usize::from(feetech::reg::GOAL_SPEED), 2)
+            emu.registers(id, usize::from(feetech::STS3215.speed.unwrap().reg.addr), 2)
                 .unwrap(),
             521u16.to_le_bytes()
         );
         assert_eq!(
-            emu.registers(id, usize::from(feetech::reg::ACCELERATION), 1)
-                .unwrap(),
+            emu.registers(
+                id,
+                usize::from(feetech::STS3215.acceleration.unwrap().reg.addr),
+                1
+            )
+            .unwrap(),
             vec![19]
         );
     }
