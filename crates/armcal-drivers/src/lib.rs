@@ -3,16 +3,23 @@
 //! Real hardware for armcal. Servo protocols are written against a byte [`Transport`] (or an addressed
 //! [`I2cBus`]), so every packet is unit-tested on scripted bytes, and the real serial code is tested byte for
 //! byte against an in-process servo-bus [`emulator`] on a pseudo-terminal, faults included.
-//! - [`feetech`]: Feetech STS/SCS (SO-100, SO-101; STS3215), [`dynamixel`]: Dynamixel Protocol 2.0
-//!   (OpenManipulator-X; XM430), [`openservo`]: OpenServo boards on I²C (the Manus arm);
+//! - [`bus`]: the one engine of the serial servo buses ([`bus::SerialBus`]: retry, timing, replies
+//!   matched to their request by servo id and data shape, registers through each family's
+//!   [`bus::ControlTable`]); [`feetech`]: Feetech STS/SCS (SO-100, SO-101; STS3215) and
+//!   [`dynamixel`]: Dynamixel Protocol 2.0 (OpenManipulator-X; XM430) supply only their framing and
+//!   control tables. A new serial protocol is one more [`bus::Framing`];
+//! - [`openservo`]: OpenServo boards on I²C (the Manus arm), driven as Manus's own library does
+//!   (12-bit positions, median readings, retried NACKs, seek limits checked at start);
 //! - [`serial`]: the serial port ([`SerialTransport`]); [`i2c`]: Linux `/dev/i2c-N` ([`LinuxI2c`]);
 //! - [`mapping`]: servo ticks ↔ joint radians per joint ([`mapping::TickScale`], the one place this is
 //!   computed), serialisable, with calibrated corrections;
 //! - [`export`]: the calibration as the servo files of other platforms (Manus YAML, LeRobot JSON);
-//! - [`servo_arm`]: [`ServoArm`], an [`armcal_hw::Arm`] over any of the buses. Wrap it in
-//!   [`armcal_hw::Limited`] before commanding it.
-//! - [`rig`]: a real rig in a TOML file (bus, joint mapping, camera or replayed frames, vision files),
-//!   opened as a boxed [`armcal_hw::Arm`] and [`armcal_hw::Camera`];
+//! - [`servo_arm`]: [`ServoArm`], an [`armcal_hw::Arm`] over any of the buses; it reports each servo's
+//!   tick range as a joint range, so [`armcal_hw::Limited`] (wrap it before commanding it) refuses a
+//!   target a servo cannot reach before any step.
+//! - [`rig`]: a real rig in a TOML file (bus, joint mapping or a Manus servo table, camera or replayed
+//!   frames, vision files), checked field by field and opened as a boxed [`armcal_hw::Arm`] (the
+//!   servos' own speed and acceleration caps written) and [`armcal_hw::Camera`];
 //! - `webcam` (feature `camera`, off by default): V4L2 webcams through `nokhwa`, an [`armcal_hw::Camera`].
 //!   It needs `libclang-dev clang` (`install-system-deps.sh`).
 //!

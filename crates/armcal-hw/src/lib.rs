@@ -3,7 +3,7 @@
 //! The small, object-safe hardware traits every armcal stage talks to, and what keeps a real arm safe:
 //! - [`Arm`] (command joints, read joints, wait until settled, relax, hold) and [`Camera`] (grab a [`Frame`]);
 //! - [`JointLimits`] and the safety decorator [`Limited`], which refuses targets outside the joint limits
-//!   (with a margin), below the table or outside the workspace box (through a [`BodyModel`]), limits the
+//!   (with a margin; the model's limits narrowed to the arm's own ranges, [`Arm::joint_ranges`]), below the table or outside the workspace box (through a [`BodyModel`]), limits the
 //!   joint speed by splitting long moves, and holds or relaxes the arm on any error or when a [`StopFlag`]
 //!   is raised (the caller's Ctrl-C handler sets it; this crate installs no signal handler);
 //! - [`Gripper`] (open or close; [`GripperArm`] is an arm with one), passed through [`Limited`] unless stopped;
@@ -38,7 +38,8 @@
 //! - f64, SI units (metres, seconds) and radians inside. Servo ticks and degrees exist only in the driver
 //!   crate, at the edge, with the unit in the name (`_ticks`, `_deg`, `timeout_secs`).
 //! - Points are `nalgebra::Point3<f64>` in the robot base frame, z up; the table plane is `z = table_z_m`.
-//! - Errors are [`HwError`], with fields. No unwrap, expect or panic in library code.
+//! - Errors are [`HwError`], with fields. No unwrap, expect or panic in library code. Joint fields are
+//!   0-based indices; messages number joints as the user does, q1…qN.
 //! - Thresholds are named consts with a one-line reason.
 
 pub mod arm;

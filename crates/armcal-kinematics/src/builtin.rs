@@ -36,6 +36,13 @@ fn deg(v: f64) -> f64 {
 
 /// The seed's 5-DOF Manus arm (public Manus platform, `res/models/manipulator1.yaml`): standard DH,
 /// θ = q with no offsets, tool point at the flange origin.
+///
+/// The joint limits are the model file's. They are wider than real servos reach: on the published
+/// Manus servo tables (`openservorobot.cpp`, `q = (ticks − center)·factor` over each servo's
+/// `min…max`) q1 spans −112.9°…+89.0° on one arm and −94.6°…+105.9° on the other, q4 −89.7°…+93.4°
+/// and −97.4°…+82.6°. Narrowing them here moves the seeded simulation figures out of their tested
+/// tolerances, so they stay; on a real arm the safety layer narrows them to each servo's tick range
+/// (`armcal_hw::Arm::joint_ranges`).
 pub fn manus() -> Model {
     let mm = |v: f64| v / 1000.0;
     let j = |name: &str, lo: f64, hi: f64| Some(Joint::revolute(name, deg(lo), deg(hi)));
