@@ -1,5 +1,6 @@
-//! Property test: whatever targets, stops and driver failures come, no command outside the joint limits,
-//! below the table, outside the workspace or faster than the top speed reaches the arm.
+//! Property test: whatever targets, stops and driver failures come, no command outside the joint limits
+//! (the model's and the arm's own ranges), below the table, outside the workspace or faster than the top
+//! speed reaches the arm; and the arm's own ranges narrow the limits.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::sync::{Arc, Mutex};
@@ -71,6 +72,49 @@ fn target() -> impl Strategy<Value = Vec<f64>> {
         // Low poses, near and below the table.
         (-1.0..1.0f64, -0.25..0.4f64, -2.4..-0.3f64).prop_map(|(a, b, c)| vec![a, b, c]),
     ]
+}
+
+#[test]
+fn the_arm_s_own_ranges_narrow_the_limits_and_refuse_before_any_step() {
+    // The model allows ±2 rad; the servo of q2 only 0.5…1.3 rad (its tick range).
+    let l = JointLimit {
+        min_rad: -2.0,
+        max_rad: 2.0,
+        max_speed_rad_s: 1.0,
+    };
+    let guard = |arm: FakeArm| {
+        Limited::new(
+            arm,
+            JointLimits::new(vec![l; 3]).unwrap(),
+            Box::new(BODY),
+            SafetyConfig::new(TABLE_Z_M, workspace()),
+            StopFlag::new(),
+        )
+        .map(|a| a.with_sleeper(|_| {}))
+    };
+    let arm = FakeArm::new(vec![0.0, 1.0, 0.0]).with_joint_ranges(vec![
+        (-3.0, 3.0),
+        (0.5, 1.3),
+        (-3.0, 3.0),
+    ]);
+    let mut a = guard(arm).unwrap();
+    let q2 = a.limits().joints()[1];
+    assert_eq!((q2.min_rad, q2.max_rad), (0.5, 1.3));
+    let r = a.move_to(&[0.0, 1.3, 0.0]);
+    assert!(
+        matches!(r, Err(HwError::OutsideLimits { joint: 1, .. })),
+        "{r:?}"
+    );
+    // The message numbers the joint as the user does.
+    let text = r.unwrap_err().to_string();
+    assert!(text.starts_with("q2 target"), "{text}");
+    assert!(a.inner().commands().is_empty(), "nothing sent");
+    a.move_to(&[0.0, 1.2, 0.0]).unwrap();
+    // Ranges that do not overlap the model's limits are refused when wrapping.
+    let off =
+        FakeArm::new(vec![0.0; 3]).with_joint_ranges(vec![(-3.0, 3.0), (2.5, 3.0), (-3.0, 3.0)]);
+    let e = guard(off).err().unwrap().to_string();
+    assert!(e.contains("q2") && e.contains("do not overlap"), "{e}");
 }
 
 #[test]
