@@ -106,7 +106,8 @@ impl SafetyConfig {
         for (j, l) in limits.joints().iter().enumerate() {
             if l.min_rad + 2.0 * self.joint_margin_rad >= l.max_rad {
                 return bad(format!(
-                    "joint {j}: range is empty once the joint margin is taken off"
+                    "q{}: range is empty once the joint margin is taken off",
+                    j + 1
                 ));
             }
         }
@@ -119,7 +120,10 @@ impl SafetyConfig {
 /// are split into steps no faster than each joint's top speed; on any error, and when the [`StopFlag`] is
 /// raised, the arm is held or relaxed ([`OnFault`]).
 ///
-/// A refused target is refused whole, before any step is sent: the arm stays where it was.
+/// The joint limits used are the intersection of the limits given (the model's) and the range the
+/// arm itself allows ([`Arm::joint_ranges`]: a servo's tick range), so a target a servo cannot reach
+/// is refused like any other. A refused target is refused whole, before any step is sent: the arm
+/// stays where it was.
 /// Every step is checked against the joint limits and the body checks; between steps the body is checked
 /// too, at points no more than [`SafetyConfig::check_step_rad`] apart, so a straight joint-space path that
 /// swings through the table between two steps is refused as well.
@@ -133,7 +137,9 @@ pub struct Limited<A: Arm> {
 }
 
 impl<A: Arm> Limited<A> {
-    /// Wrap `arm`. Refuses limits of the wrong length and settings that leave no allowed range.
+    /// Wrap `arm`, with `limits` narrowed to the arm's own [`Arm::joint_ranges`]. Refuses limits of
+    /// the wrong length, limits the arm's ranges do not overlap, and settings that leave no allowed
+    /// range.
     pub fn new(
         arm: A,
         limits: JointLimits,
@@ -147,6 +153,10 @@ impl<A: Arm> Limited<A> {
                 got: limits.len(),
             });
         }
+        let limits = match arm.joint_ranges() {
+            Some(ranges) => limits.intersect(&ranges)?,
+            None => limits,
+        };
         config.validate(&limits)?;
         Ok(Self {
             arm,
@@ -179,7 +189,7 @@ impl<A: Arm> Limited<A> {
         self.arm
     }
 
-    /// The joint limits.
+    /// The joint limits in force (the model's, narrowed to the arm's own ranges).
     pub fn limits(&self) -> &JointLimits {
         &self.limits
     }
@@ -347,6 +357,17 @@ impl<A: Arm> Arm for Limited<A> {
 
     fn hold(&mut self) -> Result<(), HwError> {
         self.arm.hold()
+    }
+
+    /// The limits in force.
+    fn joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
+        Some(
+            self.limits
+                .joints()
+                .iter()
+                .map(|l| (l.min_rad, l.max_rad))
+                .collect(),
+        )
     }
 
     fn wait_settled(
