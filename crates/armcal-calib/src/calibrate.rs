@@ -598,21 +598,12 @@ fn run_lm(
 const STRUCTURAL_POSES: usize = 200;
 
 fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, CalibError> {
-    use rand::{Rng, SeedableRng};
+    use rand::SeedableRng;
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed);
-    let limits = k.model().joint_limits();
+    let sampler = armcal_kinematics::JointSampler::new(k.model());
     let mut d = Dataset::default();
     for _ in 0..STRUCTURAL_POSES {
-        let q: Vec<f64> = limits
-            .iter()
-            .map(|&(lo, hi)| {
-                if hi > lo {
-                    rng.random_range(lo..=hi)
-                } else {
-                    lo
-                }
-            })
-            .collect();
+        let q = sampler.sample(&mut rng);
         let pose = k.tool_pose(&q)?;
         let mut m =
             armcal_kinematics::Measurement::position(q, Point3::from(pose.translation.vector));

@@ -4,7 +4,8 @@
 //! modified DH `Rx(α)·Tx(a)·Rz(θ)·Tz(d)`, or a fixed rigid transform), revolute and prismatic joints with a
 //! per-joint zero offset and gain (`θ = θ₀ + gain·q`), optional Hayati β (`Ry(β)`), a base transform and a
 //! tool point or frame; forward kinematics and analytic Jacobians with respect to every parameter and
-//! joint; model files (armcal TOML, Manus YAML import); measurement datasets (CSV).
+//! joint; model files (armcal TOML, Manus YAML import); measurement datasets (CSV); random joint
+//! states within the limits ([`JointSampler`]).
 //!
 //! ## Conventions
 //! - f64 everywhere; SI units (metres) and radians inside. Millimetres and degrees exist only in files,
@@ -25,6 +26,7 @@ pub mod ik;
 pub mod manus_yaml;
 pub mod model;
 pub mod model_file;
+pub mod sample;
 pub mod urdf;
 
 pub use builtin::{BUILTIN_NAMES, builtin};
@@ -47,5 +49,6 @@ pub use model::{
     DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,
     Row, RowGeometry, Tool,
 };
+pub use sample::JointSampler;
 pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
 pub use urdf::{load_urdf, model_from_urdf, model_to_urdf, save_urdf};
