@@ -6,7 +6,7 @@ use std::path::Path;
 
 use armcal_calib::*;
 use armcal_kinematics::{Dataset, Kinematics, Measurement, Model, builtin, read_dataset};
-use armcal_sim::{NoiseModel, SimConfig, Tolerances, simulate_robot};
+use armcal_sim::{SimConfig, Tolerances, simulate_robot};
 use nalgebra::Point3;
 
 /// `lm` must reach the noise floor on the test set (mean distance) within this fraction.
@@ -83,17 +83,14 @@ fn lm_and_paper_on_four_simulated_manus_arms() {
 
 #[test]
 fn robust_lm_with_gains_survives_gain_errors_and_outliers() {
-    let cfg = SimConfig {
+    let mut cfg = SimConfig {
         tolerances: Tolerances {
             gain: 0.01,
             ..Tolerances::default()
         },
-        noise: NoiseModel {
-            outlier_fraction: 0.03,
-            ..NoiseModel::default()
-        },
         ..SimConfig::default()
     };
+    cfg.bench.noise.outlier_fraction = 0.03;
     for arm in 0..2 {
         let r = simulate_robot(&manus(), &cfg, 10 + arm).unwrap();
         assert!(r.train_outliers.iter().filter(|&&o| o).count() >= 5);

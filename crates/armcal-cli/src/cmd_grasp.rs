@@ -2,29 +2,27 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
-use armcal_kinematics::{Model, load_model};
-use armcal_pipeline::capture::rendered::RenderedBench;
-use armcal_pipeline::grasp::{
-    CubeSensing, GraspConfig, GraspOutcome, GraspTable, grasp_trials_with, park_pose, table2,
-};
+use anyhow::{Result, bail};
+use armcal_kinematics::load_model;
+use armcal_pipeline::grasp::{Attempt, GraspConfig, Verdict, grasp_experiment, park_pose, table2};
+use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
 use clap::Args;
 
-use crate::cmd_capture::Rig;
-
-/// Clearance of the arm's body (joints and gripper centre, by the calibrated model) above the table
-/// while grasping, metres: the 20 mm cube's centre is 10 mm up.
-const GRASP_BODY_MARGIN_M: f64 = 0.005;
+use crate::cmd_capture::{RigKind, bench_of};
 
 /// Arguments of `armcal grasp`.
 #[derive(Args)]
 pub struct GraspArgs {
     /// Rig
-    #[arg(long, value_enum, default_value_t = Rig::Sim)]
-    rig: Rig,
+    #[arg(long, value_enum, default_value_t = RigKind::Sim)]
+    rig: RigKind,
     /// Nominal model (built-in name or file)
     #[arg(long, default_value = "manus")]
     model: String,
+    /// The simulated rig's bench: a built-in name (manus) or a bench TOML file; default: the
+    /// model's own, else the Manus bench
+    #[arg(long)]
+    bench: Option<String>,
     /// Calibrated model (e.g. <calibrate --out>/model.toml)
     #[arg(long)]
     calibrated: PathBuf,
@@ -37,13 +35,14 @@ pub struct GraspArgs {
     /// Real rig: do not wait for Enter before each placement (the cube stays where it is)
     #[arg(long)]
     no_prompt: bool,
-    /// Simulated rig: keep the rendered cube frames in this folder
+    /// Keep every camera frame in this folder (frameNNNNNN.png, in the order grabbed), with the
+    /// simulated bench's files `armcal detect` needs
     #[arg(long)]
     save_frames: Option<PathBuf>,
-    /// Attempts (sim: set places on the table; real: cube placements, each tried by both models)
+    /// Cube placements, each tried by both models (sim: set places on the table)
     #[arg(long, default_value_t = 100)]
     attempts: usize,
-    /// Seed of the places, the dead-band errors and the frames
+    /// Seed of the places, the servos and the frames
     #[arg(long, default_value_t = 7)]
     seed: u64,
     /// Find the cube with the camera noise model instead of rendering and segmenting each frame
@@ -58,103 +57,27 @@ pub struct GraspArgs {
 pub fn grasp(a: &GraspArgs) -> Result<()> {
     let nominal = load_model(&a.model)?;
     let calibrated = load_model(&a.calibrated.display().to_string())?;
-    let outcome = match a.rig {
-        Rig::Sim => grasp_sim(a, &nominal, &calibrated)?,
-        Rig::Real => grasp_real(a, &nominal, &calibrated)?,
+    let spec = match (a.rig, &a.rig_file, &a.truth) {
+        (RigKind::Real, Some(path), _) => RigSpec::File(path.clone()),
+        (RigKind::Real, None, _) => bail!("--rig real needs --rig-file <rig.toml>"),
+        (RigKind::Sim, _, None) => bail!("--rig sim needs --truth <truth.toml>"),
+        (RigKind::Sim, _, Some(truth)) => RigSpec::Sim(Box::new(SimRigSpec {
+            truth: SimTruthSource::Model(load_model(&truth.display().to_string())?),
+            // The simulated arm waits turned away from the places.
+            start: Some(park_pose(&nominal)),
+            render: !a.no_render,
+            ..SimRigSpec::new(&nominal, bench_of(a.bench.as_deref(), &nominal)?, a.seed)
+        })),
     };
-    let table = GraspTable {
-        arms: vec![outcome.clone()],
+    let options = RigOptions {
+        save_frames: a.save_frames.clone(),
+        ..RigOptions::grasp(&calibrated)
     };
-    println!("Table 2 analogue (successful grasps of a 20 mm cube, nominal vs calibrated model):");
-    print!("{}", table2(&table));
-    println!(
-        "cube not found in {} of {} placements{}",
-        outcome.cube_not_seen,
-        outcome.attempts,
-        if outcome.cube_error_mm.is_finite() {
-            format!("; mean position error {:.2} mm", outcome.cube_error_mm)
-        } else {
-            String::new()
-        }
-    );
-    if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let path = dir.join("grasp.json");
-        std::fs::write(&path, serde_json::to_string_pretty(&table)?)
-            .with_context(|| format!("writing {}", path.display()))?;
-        println!("wrote {}", path.display());
-    }
-    Ok(())
-}
-
-fn grasp_sim(a: &GraspArgs, nominal: &Model, calibrated: &Model) -> Result<GraspOutcome> {
-    let truth_path = a
-        .truth
-        .as_ref()
-        .context("--rig sim needs --truth <truth.toml>")?;
-    let truth = load_model(&truth_path.display().to_string())?;
-    let cfg = GraspConfig {
-        attempts: a.attempts,
-        seed: a.seed,
-        ..GraspConfig::default()
-    };
-    let bench;
-    let sensing = if a.no_render {
-        CubeSensing::NoiseModel
-    } else {
-        bench = RenderedBench::default_bench()?;
-        if let Some(dir) = &a.save_frames {
-            bench.write_setup_files(dir)?;
-        }
-        CubeSensing::Rendered {
-            bench: &bench,
-            park_q: park_pose(nominal),
-            save_dir: a.save_frames.clone(),
-        }
-    };
-    Ok(grasp_trials_with(
-        nominal, calibrated, &truth, 1, &cfg, &sensing,
-    )?)
-}
-
-fn grasp_real(a: &GraspArgs, nominal: &Model, calibrated: &Model) -> Result<GraspOutcome> {
-    use armcal_pipeline::capture::camera::{VisionSetup, guarded_arm_with_margin};
-    use armcal_pipeline::grasp::real::{Attempt, RealGraspConfig, Verdict, run_real_grasp};
-    let path = a
-        .rig_file
-        .as_ref()
-        .context("--rig real needs --rig-file <rig.toml>")?;
-    let rig = armcal_drivers::rig::RigFile::load(path)?;
-    if rig.gripper.is_none() {
-        anyhow::bail!(
-            "{}: grasping needs a [gripper] servo in the rig file",
-            path.display()
-        );
-    }
-    let vision = VisionSetup {
-        camera: armcal_vision::intrinsics::load_intrinsics(&rig.vision.intrinsics, None)?,
-        board: armcal_vision::board::BoardSpec::load(&rig.vision.board)?,
-        pattern: armcal_vision::pattern::PatternSpec::load(&rig.vision.pattern)?,
-    };
-    let stop = armcal_hw::StopFlag::new();
-    let handler_stop = stop.clone();
-    ctrlc::set_handler(move || handler_stop.request_stop())
-        .context("installing the Ctrl-C handler")?;
-    // The gripper must come down to the cube: the calibrated model keeps the body
-    // GRASP_BODY_MARGIN_M above the table.
-    let mut arm = guarded_arm_with_margin(
-        calibrated,
-        rig.open_arm()?,
-        rig.max_speed_rad_s,
-        stop,
-        GRASP_BODY_MARGIN_M,
-    )?;
-    let mut camera = rig.open_camera()?;
-    // The arm parks where it was found: leave it out of the camera's view of the table.
-    let park = armcal_hw::Arm::read_joints(&mut arm)?;
-    let no_prompt = a.no_prompt;
+    let mut rig = Rig::open(&spec, &options)?;
+    crate::stop_on_ctrl_c(&rig.stop)?;
+    let prompt = matches!(a.rig, RigKind::Real) && !a.no_prompt;
     let mut before = |k: usize| {
-        if no_prompt {
+        if !prompt {
             return true;
         }
         println!(
@@ -164,7 +87,11 @@ fn grasp_real(a: &GraspArgs, nominal: &Model, calibrated: &Model) -> Result<Gras
         let mut line = String::new();
         std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) && line.trim() != "q"
     };
+    let real = matches!(a.rig, RigKind::Real);
     let mut each = |t: &Attempt| {
+        if !real {
+            return;
+        }
         let what = match &t.verdict {
             Verdict::Grasped => "grasped".to_string(),
             Verdict::Missed => "missed".to_string(),
@@ -175,26 +102,44 @@ fn grasp_real(a: &GraspArgs, nominal: &Model, calibrated: &Model) -> Result<Gras
         let at = t.cube_in_base.map_or_else(String::new, |c| {
             format!(" at ({:.1}, {:.1}) mm", c.x * 1e3, c.y * 1e3)
         });
-        println!(
-            "  placement {} {} model{at}: {what}",
-            t.placement + 1,
-            if t.model == 0 {
-                "nominal"
-            } else {
-                "calibrated"
-            }
-        );
+        let model = if t.model == 0 {
+            "nominal"
+        } else {
+            "calibrated"
+        };
+        println!("  placement {} {model} model{at}: {what}", t.placement + 1);
     };
-    Ok(run_real_grasp(
-        &mut arm,
-        &mut *camera,
-        &vision,
-        nominal,
-        calibrated,
-        a.attempts,
-        &park,
-        &RealGraspConfig::default(),
+    let cfg = GraspConfig {
+        attempts: a.attempts,
+        seed: a.seed,
+        ..GraspConfig::default()
+    };
+    let table = grasp_experiment(
+        &mut rig,
+        &nominal,
+        &calibrated,
+        &cfg,
+        a.save_frames.as_deref(),
+        a.out.as_deref(),
         &mut before,
         &mut each,
-    )?)
+    )?;
+    println!("Table 2 analogue (successful grasps of a 20 mm cube, nominal vs calibrated model):");
+    print!("{}", table2(&table));
+    for o in &table.arms {
+        println!(
+            "cube not found in {} of {} placements{}",
+            o.cube_not_seen,
+            o.attempts,
+            o.cube_error_mm
+                .map_or_else(String::new, |e| format!("; mean position error {e:.2} mm"))
+        );
+    }
+    if let Some(dir) = &a.out {
+        println!(
+            "wrote {}",
+            dir.join(armcal_pipeline::grasp::GRASP_JSON).display()
+        );
+    }
+    Ok(())
 }

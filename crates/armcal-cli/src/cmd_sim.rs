@@ -4,9 +4,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use armcal_calib::evaluate;
-use armcal_kinematics::{Kinematics, load_model};
-use armcal_sim::{NoiseModel, SimConfig, Tolerances};
+use armcal_kinematics::load_model;
+use armcal_sim::{SimConfig, Tolerances};
 use clap::Args;
 
 /// Arguments of `armcal simulate`.
@@ -48,7 +47,11 @@ pub struct SimulateArgs {
     /// Camera noise along the view ray, mm (σ)
     #[arg(long, default_value_t = 1.5)]
     sigma_along_mm: f64,
-    /// Camera position in the world, mm: x,y,z
+    /// The bench (camera pose, view, noise): a built-in name (manus) or a bench TOML file; default:
+    /// the model's own, else the Manus bench
+    #[arg(long)]
+    bench: Option<String>,
+    /// Move the bench's camera to x,y,z mm in the world (still aimed at the same point)
     #[arg(long, value_delimiter = ',')]
     camera_mm: Option<Vec<f64>>,
     /// Fraction of training measurements that are outliers (0..1)
@@ -65,18 +68,17 @@ pub struct SimulateArgs {
 /// Runs `armcal simulate`.
 pub fn simulate(a: &SimulateArgs) -> Result<()> {
     let nominal = load_model(&a.model).with_context(|| format!("loading model {}", a.model))?;
-    let mut noise = NoiseModel {
-        joint_deadband_rad: a.deadband_deg.to_radians(),
-        sigma_across_m: a.sigma_across_mm / 1000.0,
-        sigma_along_m: a.sigma_along_mm / 1000.0,
-        outlier_fraction: a.outliers,
-        ..NoiseModel::default()
-    };
+    let mut bench = crate::cmd_capture::bench_of(a.bench.as_deref(), &nominal)?;
+    bench.servos.deadband_rad = a.deadband_deg.to_radians();
+    bench.noise.sigma_across_m = a.sigma_across_mm / 1000.0;
+    bench.noise.sigma_along_m = a.sigma_along_mm / 1000.0;
+    bench.noise.outlier_fraction = a.outliers;
     if let Some(c) = &a.camera_mm {
         if c.len() != 3 {
             anyhow::bail!("--camera-mm takes x,y,z");
         }
-        noise.camera_position = [c[0] / 1000.0, c[1] / 1000.0, c[2] / 1000.0];
+        let eye = nalgebra::Point3::new(c[0], c[1], c[2]) / 1000.0;
+        bench.world_from_camera = armcal_sim::bench::look_at(eye, bench.look_at_m);
     }
     let cfg = SimConfig {
         n_train: a.n,
@@ -89,28 +91,24 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
             base_length_m: a.base_tol_mm / 1000.0,
             base_angle_rad: a.base_tol_deg.to_radians(),
         },
-        noise,
+        bench,
         seed: a.seed,
-        ..SimConfig::default()
     };
     let t0 = Instant::now();
     let robots = armcal_pipeline::simulate::simulate_to_dir(&nominal, &cfg, a.robots, &a.out)?;
     let secs = t0.elapsed().as_secs_f64();
-    let k_nom = Kinematics::new(&nominal)?;
     println!(
         "{:<10} {:>22} {:>22}",
         "robot", "uncalibrated test mm", "noise floor test mm"
     );
     for r in &robots {
-        let unc = evaluate(&k_nom, &r.robot.test)?;
-        let floor = evaluate(&Kinematics::new(&r.robot.truth)?, &r.robot.test)?;
         println!(
             "{:<10} {:>12.2} ± {:<7.2} {:>12.2} ± {:<7.2}",
             r.dir.file_name().and_then(|s| s.to_str()).unwrap_or("?"),
-            unc.mean_mm,
-            unc.std_mm,
-            floor.mean_mm,
-            floor.std_mm
+            r.uncalibrated.mean_mm,
+            r.uncalibrated.std_mm,
+            r.noise_floor.mean_mm,
+            r.noise_floor.std_mm
         );
     }
     println!(

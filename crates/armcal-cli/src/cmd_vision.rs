@@ -1,17 +1,16 @@
 //! `armcal camera calibrate`, `armcal board`, `armcal pattern`, `armcal detect`.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
+use armcal_drivers::rig::VisionFiles;
+use armcal_pipeline::detect::{detect_files, image_files};
+use armcal_pipeline::rig::VisionSetup;
 use armcal_vision::board::{BoardSpec, board_svg};
 use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images};
-use armcal_vision::intrinsics::{IntrinsicsFormat, load_intrinsics, save_intrinsics};
-use armcal_vision::measure::{FrameResult, process_frame, read_frame};
-use armcal_vision::overlay::draw_overlay;
+use armcal_vision::intrinsics::{IntrinsicsFormat, save_intrinsics};
 use armcal_vision::pattern::{PatternSpec, pattern_openscad};
 use clap::{Args, Subcommand, ValueEnum};
-use nalgebra::{Isometry3, UnitQuaternion};
 
 /// `armcal camera …`
 #[derive(Subcommand)]
@@ -49,33 +48,6 @@ pub struct CamcalArgs {
     /// Images (PNG/JPEG) or folders of them
     #[arg(required = true)]
     images: Vec<PathBuf>,
-}
-
-fn image_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for p in inputs {
-        if p.is_dir() {
-            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
-                .with_context(|| format!("reading {}", p.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| {
-                    let ext = f
-                        .extension()
-                        .and_then(|e| e.to_str())
-                        .map(str::to_ascii_lowercase);
-                    matches!(ext.as_deref(), Some("png" | "jpg" | "jpeg"))
-                })
-                .collect();
-            v.sort();
-            out.extend(v);
-        } else {
-            out.push(p.clone());
-        }
-    }
-    if out.is_empty() {
-        bail!("no images given");
-    }
-    Ok(out)
 }
 
 /// Runs `armcal camera calibrate`.
@@ -210,7 +182,9 @@ pub struct DetectArgs {
     /// Sphere pattern description (TOML)
     #[arg(long)]
     pattern: PathBuf,
-    /// Output: one JSON line per frame (accepted with the tool position and covariance, or the rejection reason)
+    /// Output: one JSON line per frame: the file and `status` accepted (with the vision stage's whole
+    /// measurement: W, G, the flange and tool point with covariances, the sphere and board
+    /// observations) or rejected (with the reason)
     #[arg(long, default_value = "detections.jsonl")]
     out: PathBuf,
     /// Also write an overlay image per frame into this folder (`<name>.overlay.png`): green border
@@ -225,62 +199,21 @@ pub struct DetectArgs {
 
 /// Runs `armcal detect`.
 pub fn detect(a: &DetectArgs) -> Result<()> {
-    let camera = load_intrinsics(&a.camera, None)?;
-    let board = BoardSpec::load(&a.board)?;
-    let pattern = PatternSpec::load(&a.pattern)?;
+    let vision = VisionSetup::load(&VisionFiles {
+        intrinsics: a.camera.clone(),
+        board: a.board.clone(),
+        pattern: a.pattern.clone(),
+    })?;
     let files = image_files(&a.images)?;
-    let mut out =
-        std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let (mut acc, mut rej) = (0, 0);
-    // No nominal prediction of the pattern pose is known here: the correspondence must be unique by itself.
-    let hint: Option<Isometry3<f64>> = None;
-    if let Some(dir) = &a.overlay {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    for f in &files {
-        let frame = read_frame(f)?;
-        let r = match &frame {
-            Ok(image) => process_frame(image, &camera, &board, &pattern, hint.as_ref())?,
-            Err(rejection) => FrameResult::Rejected(rejection.clone()),
-        };
-        if let (Some(dir), Ok(image)) = (&a.overlay, &frame) {
-            let stem = f
-                .file_stem()
-                .map_or_else(|| "frame".into(), |s| s.to_string_lossy());
-            let path = dir.join(format!("{stem}.overlay.png"));
-            draw_overlay(image, &camera, &board, &pattern, &r)
-                .save(&path)
-                .with_context(|| format!("writing {}", path.display()))?;
-        }
-        let line = match &r {
-            FrameResult::Accepted(m) => {
-                acc += 1;
-                let t = &m.tool;
-                let q: UnitQuaternion<f64> = t.base_from_flange.rotation;
-                let c = &t.tool_covariance;
-                serde_json::json!({
-                    "file": f.display().to_string(),
-                    "status": "accepted",
-                    "tool_m": [t.tool_in_base.x, t.tool_in_base.y, t.tool_in_base.z],
-                    "flange_quaternion_wxyz": [q.w, q.i, q.j, q.k],
-                    "cov_m2": [c[(0, 0)], c[(0, 1)], c[(0, 2)], c[(1, 1)], c[(1, 2)], c[(2, 2)]],
-                    "pattern_rms_px": m.pattern.rms_px,
-                    "board_rms_px": m.board.rms_px,
-                    "board_corners": m.board.n_corners,
-                })
-            }
-            FrameResult::Rejected(reason) => {
-                rej += 1;
-                serde_json::json!({"file": f.display().to_string(), "status": "rejected", "reason": format!("{reason:?}")})
-            }
-        };
-        writeln!(out, "{line}").with_context(|| format!("writing {}", a.out.display()))?;
-        println!(
-            "{}: {}",
-            f.display(),
-            line["status"].as_str().unwrap_or("?")
-        );
-    }
-    println!("{acc} accepted, {rej} rejected; wrote {}", a.out.display());
+    let records = detect_files(&vision, &files, &a.out, a.overlay.as_deref(), &mut |r| {
+        let status = if r.accepted() { "accepted" } else { "rejected" };
+        println!("{}: {status}", r.file.display());
+    })?;
+    let acc = records.iter().filter(|r| r.accepted()).count();
+    println!(
+        "{acc} accepted, {} rejected; wrote {}",
+        records.len() - acc,
+        a.out.display()
+    );
     Ok(())
 }

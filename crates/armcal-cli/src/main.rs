@@ -7,12 +7,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use armcal_calib::{CalibOptions, LossKind, Method, Priors, WorldFrame, evaluate};
-use armcal_kinematics::{
-    Dataset, Kinematics, Measurement, Pose6, load_model, read_dataset, read_joint_states,
-    write_dataset,
-};
-use armcal_pipeline::calibrate::{CalibrationReport, method_name};
+use armcal_calib::{CalibOptions, LossKind, Method, Priors, WorldFrame};
+use armcal_kinematics::{Pose6, load_model};
+use armcal_pipeline::calibrate::{CalibrateJob, CalibrationReport, calibrate_files, method_name};
+use armcal_pipeline::demo::DemoConfig;
+use armcal_pipeline::grasp::GraspConfig;
 use armcal_pipeline::tables::{Table1Row, table1};
 use armcal_sim::{SimConfig, Tolerances};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -51,7 +50,9 @@ enum LossArg {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Simulate four Manus arms as the seed did, calibrate each with `paper` and `lm`, print Table 1
+    /// Simulate four Manus arms as the seed did: calibrate each with `paper` and `lm`, capture planned
+    /// poses on the simulated rig with rendered frames and calibrate them, run the grasping
+    /// experiment; print Tables 1 and 2 and write the HTML report
     Demo {
         /// Number of simulated arms
         #[arg(long, default_value_t = 4)]
@@ -62,7 +63,7 @@ enum Command {
         /// Random seed
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Rendered camera frames per arm that also go through the whole vision chain (0: skip)
+        /// Planned poses per arm captured on the simulated rig, each frame rendered and detected (0: skip)
         #[arg(long, default_value_t = 60)]
         frames: usize,
         /// Folder for the reports, grasp.json and report.html
@@ -188,12 +189,6 @@ fn main() -> Result<()> {
             out,
         } => {
             let nominal = load_model(&model).with_context(|| format!("loading model {model}"))?;
-            let n = nominal.n_joints();
-            let train_d = read_dataset(&train, Some(n))?;
-            let test_d = match &test {
-                Some(p) => Some(read_dataset(p, Some(n))?),
-                None => None,
-            };
             if base_guess.as_ref().is_some_and(|g| g.len() != 6) {
                 bail!("--base-guess takes x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg");
             }
@@ -244,42 +239,33 @@ fn main() -> Result<()> {
                 ..CalibOptions::default()
             };
             opts.paper.steps = steps;
-            let t0 = Instant::now();
-            let mut report =
-                armcal_pipeline::calibrate::run(&nominal, &train_d, test_d.as_ref(), &opts)?;
-            let secs = t0.elapsed().as_secs_f64();
-            if let (Some(tm), Some(t)) = (truth_model, test_d.as_ref()) {
-                let truth = Kinematics::new(&load_model(&tm)?)?;
-                report.noise_floor = Some(evaluate(&truth, t)?);
-                // The calibrated model against the noise-free truth at the test joint states.
-                let mut exact = t.clone();
-                for m in &mut exact.measurements {
-                    m.position = truth.tool_position(&m.q)?;
-                }
-                report.vs_truth = Some(evaluate(
-                    &Kinematics::new(&report.calibration.model)?,
-                    &exact,
-                )?);
-            }
-            armcal_pipeline::calibrate::write(&report, &out)?;
-            if let Some(t) = test_d.as_ref() {
-                let r = armcal_pipeline::report::residuals_of(
-                    &nominal,
-                    &report.calibration.model,
-                    t,
-                    "test",
-                )?;
-                armcal_pipeline::report::write_residuals(&out, &r)?;
-            }
-            print_report(&report, secs);
+            let truth = match &truth_model {
+                Some(tm) => Some(load_model(tm)?),
+                None => None,
+            };
+            let job = CalibrateJob {
+                nominal,
+                train,
+                test,
+                truth,
+                opts,
+                out,
+            };
+            let r = calibrate_files(&job)?;
+            print_report(&r.report, r.seconds);
             println!(
                 "wrote {} and {}",
-                out.join("model.toml").display(),
-                out.join("report.json").display()
+                job.out.join("model.toml").display(),
+                job.out.join("report.json").display()
             );
             Ok(())
         }
-        Command::Predict { model, joints, out } => predict(&model, &joints, &out),
+        Command::Predict { model, joints, out } => {
+            let m = load_model(&model)?;
+            let n = armcal_pipeline::predict::predict_file(&m, &joints, &out)?;
+            println!("wrote {n} tool positions to {}", out.display());
+            Ok(())
+        }
         Command::Export(a) => cmd_export::export(&a),
         Command::Plan(a) => cmd_capture::plan(&a),
         Command::Camera(c) => cmd_vision::camera(&c),
@@ -310,36 +296,22 @@ fn print_report(r: &CalibrationReport, secs: f64) {
     for c in &r.calibration.correlations {
         println!("  correlated: {} ~ {} (ρ = {:+.3})", c.a, c.b, c.rho);
     }
-    let row = Table1Row {
-        label: r.model.clone(),
-        train_before: r.train.before,
-        test_before: r.test.map(|t| t.before),
-        train_after: r.train.after,
-        test_after: r.test.map(|t| t.after),
-        floor: r.noise_floor,
-        vs_truth: r.vs_truth,
-    };
+    let row = Table1Row::from_report(r.model.clone(), r);
     println!("Table 1 (mean ± std distance, mm):\n{}", table1(&[row]));
 }
 
-fn predict(model: &str, joints: &Path, out: &Path) -> Result<()> {
-    let m = load_model(model)?;
-    let k = Kinematics::new(&m)?;
-    let n = m.n_joints();
-    let states = read_joint_states(joints, Some(n))?;
-    let mut outd = Dataset::default();
-    for q in &states {
-        outd.measurements
-            .push(Measurement::position(q.clone(), k.tool_position(q)?));
+/// Ctrl-C (and SIGTERM) raise `stop`: the safety layer then holds the arm and the stage ends cleanly.
+fn stop_on_ctrl_c(stop: &armcal_hw::StopFlag) -> Result<()> {
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, stop.handle())
+            .context("installing the Ctrl-C handler")?;
     }
-    write_dataset(out, &outd)?;
-    println!("wrote {} tool positions to {}", outd.len(), out.display());
     Ok(())
 }
 
 fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<()> {
     let nominal = armcal_kinematics::builtin("manus")?;
-    let cfg = SimConfig {
+    let sim = SimConfig {
         n_train: n,
         n_test: n,
         seed,
@@ -350,24 +322,26 @@ fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<(
         "armcal demo: {arms} simulated Manus arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°), {n} train + {n} test measurements each (seed {seed})"
     );
     let t0 = Instant::now();
+    let cfg = DemoConfig {
+        sim,
+        arms,
+        frames,
+        grasp: GraspConfig::default(),
+    };
     let result =
-        armcal_pipeline::demo::run_demo(&nominal, &cfg, arms, frames, |msg| println!("  {msg}"))?;
+        armcal_pipeline::demo::run_demo(&nominal, &cfg, out, &|msg: &str| println!("  {msg}"))?;
     println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
-    print!("{}", table1(&armcal_pipeline::demo::demo_rows(&result)));
+    print!("{}", table1(&result.rows));
     println!(
         "noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth\n\
          paper, lm: the camera noise model and commanded joints (±0.4° dead band unknown, as the seed's servos);\n\
-         lm, rendered: {frames} planned poses rendered and detected, joints read back from the encoders"
+         lm, rendered: {frames} planned poses captured on the simulated rig, rendered and detected, joints read back from the encoders"
     );
-    let table = armcal_pipeline::grasp::GraspTable {
-        arms: result.iter().map(|a| a.grasp.clone()).collect(),
-    };
     println!(
         "\nTable 2 analogue (successful grasps of a 20 mm cube, nominal vs lm-calibrated model):"
     );
-    print!("{}", armcal_pipeline::grasp::table2(&table));
-    let html = armcal_pipeline::demo::write_demo(&result, &table, out)?;
-    println!("\nreport: {}", html.display());
+    print!("{}", armcal_pipeline::grasp::table2(&result.grasp));
+    println!("\nreport: {}", result.html.display());
     println!("done in {:.2} s", t0.elapsed().as_secs_f64());
     Ok(())
 }

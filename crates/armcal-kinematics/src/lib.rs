@@ -49,6 +49,6 @@ pub use model::{
     DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,
     Row, RowGeometry, Tool,
 };
-pub use sample::JointSampler;
 pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
+pub use sample::JointSampler;
 pub use urdf::{load_urdf, model_from_urdf, model_to_urdf, save_urdf};

@@ -66,7 +66,10 @@ mod tests {
             let q = s.sample(&mut rng);
             assert_eq!(q.len(), model.n_joints());
             for (v, (lo, hi)) in q.iter().zip(model.joint_limits()) {
-                assert!(*v >= lo + margin && *v <= hi - margin, "{v} in [{lo}, {hi}]");
+                assert!(
+                    *v >= lo + margin && *v <= hi - margin,
+                    "{v} in [{lo}, {hi}]"
+                );
             }
         }
         // A margin wider than a joint's range puts the joint in the middle.

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use armcal_kinematics::{Kinematics, builtin};
-use armcal_pipeline::capture::rendered::RenderedBench;
+use armcal_sim::Bench;
 use armcal_vision::measure::{FrameResult, process_frame_file};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 /// Timed passes over the frames (the median per frame is reported).
 const PASSES: usize = 5;
@@ -26,22 +26,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .transpose()?
         .unwrap_or(20);
     std::fs::create_dir_all(&dir)?;
-    let bench = RenderedBench::default_bench()?;
+    let bench = Bench::default();
     let nominal = builtin("manus")?;
     let k = Kinematics::new(&nominal)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    let limits = nominal.joint_limits();
+    let sampler = armcal_kinematics::JointSampler::new(&nominal);
     let mut files = Vec::new();
     while files.len() < n {
-        let q: Vec<f64> = limits
-            .iter()
-            .map(|&(lo, hi)| rng.random_range(lo..=hi))
-            .collect();
+        let q = sampler.sample(&mut rng);
         if !bench.predicted_visible(&k, &q)? {
             continue;
         }
         let path = dir.join(format!("frame{:03}.png", files.len()));
-        bench.render_to_file(&k, &q, files.len() as u64, &path)?;
+        bench
+            .render(&k, &q, &[], files.len() as u64)?
+            .image
+            .save(&path)?;
         files.push(path);
     }
     bench.write_setup_files(&dir)?;

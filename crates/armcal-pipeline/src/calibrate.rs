@@ -1,10 +1,10 @@
 //! The `calibrate` stage: calibrate a model on a training set, evaluate, and write
 //! `<out>/model.toml` and `<out>/report.json`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use armcal_calib::{BeforeAfter, CalibOptions, Calibration, ErrorStats, Method, calibrate};
-use armcal_kinematics::{Dataset, Model, ParamKind, save_model};
+use armcal_kinematics::{Dataset, Model, ParamKind, read_dataset, save_model};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PipelineError, io_err};
@@ -54,6 +54,14 @@ fn display(kind: ParamKind) -> (&'static str, f64) {
         ParamKind::Length => ("mm", 1000.0),
         ParamKind::Angle => ("deg", 180.0 / std::f64::consts::PI),
         ParamKind::Scale => ("ratio", 1.0),
+    }
+}
+
+impl CalibrationReport {
+    /// Adds a simulation's truth: the noise floor and the error against the noise-free truth.
+    pub fn set_truth(&mut self, t: crate::evaluate::TruthEvaluation) {
+        self.noise_floor = Some(t.noise_floor);
+        self.vs_truth = Some(t.vs_truth);
     }
 }
 
@@ -117,4 +125,57 @@ pub fn method_name(m: Method) -> &'static str {
         Method::Lm => "lm",
         Method::Paper => "paper",
     }
+}
+
+/// The whole `calibrate` command.
+#[derive(Debug, Clone)]
+pub struct CalibrateJob {
+    /// The nominal model.
+    pub nominal: Model,
+    /// Training dataset file.
+    pub train: PathBuf,
+    /// Test dataset file, if any.
+    pub test: Option<PathBuf>,
+    /// A simulation's true model: adds the noise floor and the error against the truth (with a test set).
+    pub truth: Option<Model>,
+    /// The calibration's options.
+    pub opts: CalibOptions,
+    /// Output folder.
+    pub out: PathBuf,
+}
+
+/// What [`calibrate_files`] made.
+#[derive(Debug, Clone)]
+pub struct CalibrateResult {
+    /// The report (also written as `report.json`).
+    pub report: CalibrationReport,
+    /// Wall-clock time of the calibration itself, seconds.
+    pub seconds: f64,
+}
+
+/// Reads the datasets, calibrates, evaluates (against the truth too, when given) and writes
+/// `model.toml`, `report.json` and, with a test set, `residuals.json` into the job's folder.
+pub fn calibrate_files(job: &CalibrateJob) -> Result<CalibrateResult, PipelineError> {
+    let n = job.nominal.n_joints();
+    let train = read_dataset(&job.train, Some(n))?;
+    let test = match &job.test {
+        Some(p) => Some(read_dataset(p, Some(n))?),
+        None => None,
+    };
+    let t0 = std::time::Instant::now();
+    let mut report = run(&job.nominal, &train, test.as_ref(), &job.opts)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    if let (Some(truth), Some(t)) = (&job.truth, &test) {
+        report.set_truth(crate::evaluate::against_truth(
+            truth,
+            &report.calibration.model,
+            t,
+        )?);
+    }
+    write(&report, &job.out)?;
+    if let Some(t) = &test {
+        let r = crate::report::residuals_of(&job.nominal, &report.calibration.model, t, "test")?;
+        crate::report::write_residuals(&job.out, &r)?;
+    }
+    Ok(CalibrateResult { report, seconds })
 }

@@ -1,236 +1,312 @@
-//! The `demo`: four simulated Manus arms as in the seed (500 train + 500 test each), calibrated with the
-//! seed's method and with LM, against the noise floor and the noise-free truth.
+//! The `demo`: simulated Manus arms as in the seed (500 train + 500 test each), calibrated with the
+//! seed's method and with LM against the noise floor and the noise-free truth; then, per arm, planned
+//! poses captured on the simulated rig (rendered frames through the whole vision chain, the same
+//! capture as `armcal capture --rig sim`) and calibrated; then the grasping experiment on the
+//! simulated rig (the same loop as `armcal grasp`). The arms run in parallel; each is seeded alone,
+//! so the results do not depend on the threads.
 
-use armcal_calib::{CalibOptions, ErrorStats, Method, evaluate};
-use armcal_kinematics::{Kinematics, Model};
-use armcal_sim::{SimConfig, simulate_robot};
+use std::path::{Path, PathBuf};
+
+use armcal_calib::{CalibOptions, Method};
+use armcal_kinematics::{Dataset, Kinematics, Model};
+use armcal_sim::{SimConfig, Tolerances, simulate_robot};
+use serde::{Deserialize, Serialize};
 
 use crate::calibrate::{CalibrationReport, method_name, run};
-use crate::error::PipelineError;
-use crate::grasp::{CubeSensing, GraspConfig, GraspOutcome, grasp_trials_with, park_pose};
+use crate::capture::{CaptureConfig, run_capture};
+use crate::error::{PipelineError, io_err};
+use crate::grasp::{GraspConfig, GraspOutcome, GraspTable, park_pose, run_grasp};
+use crate::plan::{PlanConfig, plan_on_bench};
+use crate::report::Residuals;
+use crate::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
+use crate::session::{Session, Status};
 use crate::tables::Table1Row;
+
+/// Settings of the demo.
+#[derive(Debug, Clone)]
+pub struct DemoConfig {
+    /// The simulated arms, their bench and their datasets.
+    pub sim: SimConfig,
+    /// Number of arms.
+    pub arms: usize,
+    /// Planned poses captured on the simulated rig per arm (0: skip the capture; the grasping
+    /// experiment then finds the cube with the noise model).
+    pub frames: usize,
+    /// The grasping experiment.
+    pub grasp: GraspConfig,
+}
+
+/// Which calibration of an arm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunKind {
+    /// The seed's method on the noise-model dataset.
+    Paper,
+    /// `lm` on the noise-model dataset.
+    Lm,
+    /// `lm` on the rendered capture of planned poses.
+    LmRendered,
+}
+
+impl RunKind {
+    /// The label in Table 1.
+    pub fn label(self) -> &'static str {
+        match self {
+            RunKind::Paper => "paper",
+            RunKind::Lm => "lm",
+            RunKind::LmRendered => "lm, rendered",
+        }
+    }
+
+    /// The suffix of the run's folder (`arm<i>-<suffix>`).
+    pub fn folder(self) -> &'static str {
+        match self {
+            RunKind::Paper => "paper",
+            RunKind::Lm => "lm",
+            RunKind::LmRendered => "lm-rendered",
+        }
+    }
+}
+
+/// One calibration of one arm.
+#[derive(Debug, Clone)]
+pub struct DemoRun {
+    /// Which.
+    pub kind: RunKind,
+    /// Its report.
+    pub report: CalibrationReport,
+    /// Its per-measurement test errors before and after.
+    pub residuals: Residuals,
+}
 
 /// One arm of the demo.
 #[derive(Debug, Clone)]
 pub struct DemoArm {
     /// Arm number (1-based).
     pub arm: usize,
-    /// Reports per method (`paper`, `lm`).
-    pub reports: Vec<CalibrationReport>,
-    /// The grasping experiment with the nominal and the `lm`-calibrated model.
+    /// The calibrations.
+    pub runs: Vec<DemoRun>,
+    /// The grasping experiment with the nominal and the last calibrated model.
     pub grasp: GraspOutcome,
-    /// Per-measurement test errors before and after, one per report.
-    pub residuals: Vec<crate::report::Residuals>,
 }
 
-/// Runs the demo for `n_arms` simulated arms: simulated datasets calibrated with `paper` and `lm`,
-/// `frames` rendered camera frames through the whole vision chain and calibrated (0 skips it), and the
-/// grasping experiment; `progress` is told each finished step.
+/// What the demo made.
+#[derive(Debug, Clone)]
+pub struct DemoResult {
+    /// Per arm.
+    pub arms: Vec<DemoArm>,
+    /// Table 1.
+    pub rows: Vec<Table1Row>,
+    /// Table 2.
+    pub grasp: GraspTable,
+    /// The HTML report.
+    pub html: PathBuf,
+}
+
+/// Runs the demo (see the module docs) and writes everything into `out`: each run's report folder
+/// (`arm<i>-<kind>/`), each arm's capture session (`arm<i>-capture/`), `grasp.json` and the HTML
+/// report. `progress` is told each finished step.
 pub fn run_demo(
     nominal: &Model,
-    cfg: &SimConfig,
-    n_arms: usize,
-    frames: usize,
-    mut progress: impl FnMut(&str),
-) -> Result<Vec<DemoArm>, PipelineError> {
-    let mut arms = Vec::with_capacity(n_arms);
-    let bench = if frames > 0 {
-        Some(crate::capture::rendered::RenderedBench::default_bench()?)
-    } else {
-        None
-    };
-    for i in 0..n_arms {
-        let robot = simulate_robot(nominal, cfg, i as u64)?;
-        let k_true = Kinematics::new(&robot.truth)?;
-        let floor = evaluate(&k_true, &robot.test)?;
-        let mut reports = Vec::new();
-        for method in [Method::Paper, Method::Lm] {
-            let opts = CalibOptions {
-                method,
-                ..CalibOptions::default()
-            };
-            let mut rep = run(nominal, &robot.train, Some(&robot.test), &opts)?;
-            rep.noise_floor = Some(floor);
-            let k_cal = Kinematics::new(&rep.calibration.model)?;
-            rep.vs_truth = Some(evaluate(&k_cal, &robot.test_truth)?);
-            progress(&format!(
-                "arm {} {}: test {:.2} mm (floor {:.2} mm)",
-                i + 1,
-                method_name(method),
-                rep.test.map(|t| t.after.mean_mm).unwrap_or(f64::NAN),
-                floor.mean_mm
-            ));
-            reports.push(rep);
-        }
-        let mut rendered_test = None;
-        if let Some(bench) = &bench {
-            let truth = bench.true_model_with_pattern_tool(&robot.truth);
-            // Plan: informative poses among those the bench predicts fully visible and unhidden.
-            // The planner assumes a typically built arm (the default tolerances), not the demo's
-            // far-off ones: margins for ±7° joint zeros would leave almost no pose in view.
-            let check = bench.visibility_check(
-                nominal,
-                &armcal_sim::Tolerances::default(),
-                cfg.noise.joint_deadband_rad,
-            )?;
-            let mut pcfg = crate::plan::PlanConfig::from_sim(&cfg.noise, &cfg.workspace);
-            pcfg.max_poses = frames;
-            pcfg.min_poses = frames;
-            pcfg.min_relative_gain = 0.0;
-            pcfg.seed = cfg.seed.wrapping_add(i as u64);
-            let visible = |q: &[f64]| bench.predicted_visible_with(&check, q).unwrap_or(false);
-            let plan = crate::plan::plan_poses_with(nominal, &pcfg, &visible)?;
-            let kt = Kinematics::new(&truth)?;
-            let cap = crate::capture::rendered::capture_rendered_poses(
-                bench,
-                &kt,
-                &plan.poses,
-                cfg.noise.joint_deadband_rad,
-                cfg.seed.wrapping_add(i as u64),
-            )?;
-            progress(&format!(
-                "arm {} rendered: {} frames, {} measured, rejected {:?}",
-                i + 1,
-                cap.frames,
-                cap.data.len(),
-                cap.rejections
-            ));
-            let test_truth = armcal_kinematics::Dataset {
-                measurements: robot
-                    .test
-                    .measurements
-                    .iter()
-                    .map(|m| {
-                        Ok(armcal_kinematics::Measurement::position(
-                            m.q.clone(),
-                            kt.tool_position(&m.q)?,
-                        ))
+    cfg: &DemoConfig,
+    out: &Path,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<DemoResult, PipelineError> {
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    let results: Vec<Result<DemoArm, PipelineError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..cfg.arms)
+            .map(|i| s.spawn(move || demo_arm(nominal, cfg, i, out, progress)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(PipelineError::InvalidInput {
+                        reason: "a demo arm's thread panicked".into(),
                     })
-                    .collect::<Result<_, PipelineError>>()?,
-            };
-            let mut rep = run(
-                nominal,
-                &cap.data,
-                Some(&test_truth),
-                &CalibOptions::default(),
-            )?;
-            rep.vs_truth = rep.test.map(|t| t.after);
-            rep.model = format!("{} (rendered frames)", nominal.name);
-            progress(&format!(
-                "arm {} rendered lm: vs truth {:.2} mm (uncalibrated {:.2} mm)",
-                i + 1,
-                rep.test.map(|t| t.after.mean_mm).unwrap_or(f64::NAN),
-                rep.test.map(|t| t.before.mean_mm).unwrap_or(f64::NAN)
-            ));
-            reports.push(rep);
-            rendered_test = Some(test_truth);
+                })
+            })
+            .collect()
+    });
+    let arms = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let rows = arms
+        .iter()
+        .flat_map(|a| {
+            a.runs.iter().map(move |r| {
+                Table1Row::from_report(format!("{} ({})", a.arm, r.kind.label()), &r.report)
+            })
+        })
+        .collect();
+    let grasp = GraspTable {
+        arms: arms.iter().map(|a| a.grasp.clone()).collect(),
+    };
+    for a in &arms {
+        for r in &a.runs {
+            let d = out.join(format!("arm{}-{}", a.arm, r.kind.folder()));
+            crate::calibrate::write(&r.report, &d)?;
+            crate::report::write_residuals(&d, &r.residuals)?;
         }
-        let lm_model = reports
-            .last()
-            .map(|r| r.calibration.model.clone())
-            .unwrap_or_else(|| nominal.clone());
-        // The cube is found in a rendered frame when the demo renders, else by the noise model.
-        let sensing = match &bench {
-            Some(bench) => CubeSensing::Rendered {
-                bench,
-                park_q: park_pose(nominal),
-                save_dir: None,
-            },
-            None => CubeSensing::NoiseModel,
+    }
+    grasp.write(out)?;
+    let html = crate::report::write_report(out)?;
+    Ok(DemoResult {
+        arms,
+        rows,
+        grasp,
+        html,
+    })
+}
+
+fn demo_arm(
+    nominal: &Model,
+    cfg: &DemoConfig,
+    i: usize,
+    out: &Path,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<DemoArm, PipelineError> {
+    let arm = i + 1;
+    let bench = &cfg.sim.bench;
+    let robot = simulate_robot(nominal, &cfg.sim, i as u64)?;
+    let seed = cfg.sim.seed.wrapping_add(i as u64);
+    let mut runs = Vec::new();
+    for (kind, method) in [(RunKind::Paper, Method::Paper), (RunKind::Lm, Method::Lm)] {
+        let opts = CalibOptions {
+            method,
+            ..CalibOptions::default()
         };
-        let grasp = grasp_trials_with(
-            nominal,
-            &lm_model,
+        let mut report = run(nominal, &robot.train, Some(&robot.test), &opts)?;
+        report.set_truth(crate::evaluate::against_truth(
             &robot.truth,
-            i + 1,
-            &GraspConfig::default(),
-            &sensing,
-        )?;
+            &report.calibration.model,
+            &robot.test,
+        )?);
         progress(&format!(
-            "arm {} grasping: {}/{} nominal, {}/{} calibrated",
-            i + 1,
-            grasp.nominal_successes,
-            grasp.attempts,
-            grasp.calibrated_successes,
-            grasp.attempts
+            "arm {arm} {}: test {:.2} mm (floor {:.2} mm)",
+            method_name(method),
+            report.test.map_or(f64::NAN, |t| t.after.mean_mm),
+            report.noise_floor.map_or(f64::NAN, |f| f.mean_mm)
         ));
-        let mut residuals = Vec::with_capacity(reports.len());
-        for (k, r) in reports.iter().enumerate() {
-            let test = if k < 2 {
-                &robot.test
-            } else {
-                rendered_test.as_ref().unwrap_or(&robot.test)
-            };
-            residuals.push(crate::report::residuals_of(
-                nominal,
-                &r.calibration.model,
-                test,
-                "test",
-            )?);
-        }
-        arms.push(DemoArm {
-            arm: i + 1,
-            reports,
-            grasp,
+        let residuals =
+            crate::report::residuals_of(nominal, &report.calibration.model, &robot.test, "test")?;
+        runs.push(DemoRun {
+            kind,
+            report,
             residuals,
         });
     }
-    Ok(arms)
+    if cfg.frames > 0 {
+        runs.push(rendered_run(
+            nominal,
+            cfg,
+            &robot.truth,
+            &robot.test,
+            i,
+            out,
+            progress,
+        )?);
+    }
+    let calibrated = runs
+        .last()
+        .map_or_else(|| nominal.clone(), |r| r.report.calibration.model.clone());
+    // The cube is found in rendered frames when the demo renders, else by the noise model.
+    let spec = SimRigSpec {
+        truth: SimTruthSource::Model(robot.truth.clone()),
+        start: Some(park_pose(nominal)),
+        render: cfg.frames > 0,
+        ..SimRigSpec::new(nominal, bench.clone(), seed)
+    };
+    let mut rig = Rig::open(
+        &RigSpec::Sim(Box::new(spec)),
+        &RigOptions::grasp(&calibrated),
+    )?;
+    let grasp = run_grasp(
+        &mut rig,
+        nominal,
+        &calibrated,
+        arm,
+        &cfg.grasp,
+        &mut |_| true,
+        &mut |_| {},
+    )?;
+    progress(&format!(
+        "arm {arm} grasping: {}/{} nominal, {}/{} calibrated",
+        grasp.nominal_successes, grasp.attempts, grasp.calibrated_successes, grasp.attempts
+    ));
+    Ok(DemoArm { arm, runs, grasp })
 }
 
-/// Table 1 rows of the demo, one per arm and method.
-pub fn demo_rows(arms: &[DemoArm]) -> Vec<Table1Row> {
-    let mut rows = Vec::new();
-    for a in arms {
-        for r in &a.reports {
-            let m = if r.model.contains("rendered") {
-                "lm, rendered"
-            } else {
-                method_name(r.calibration.solver.method)
-            };
-            rows.push(Table1Row {
-                label: format!("{} ({m})", a.arm),
-                train_before: r.train.before,
-                test_before: r.test.map(|t| t.before),
-                train_after: r.train.after,
-                test_after: r.test.map(|t| t.after),
-                floor: r.noise_floor,
-                vs_truth: r.vs_truth,
-            });
+/// Planned poses captured on the simulated rig with rendered frames (session `arm<i>-capture/`),
+/// calibrated with `lm` and checked against the truth at the test joint states.
+fn rendered_run(
+    nominal: &Model,
+    cfg: &DemoConfig,
+    truth: &Model,
+    test: &Dataset,
+    i: usize,
+    out: &Path,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<DemoRun, PipelineError> {
+    let (arm, bench) = (i + 1, &cfg.sim.bench);
+    let seed = cfg.sim.seed.wrapping_add(i as u64);
+    let truth = bench.with_pattern_tool(truth);
+    // Plan: informative poses among those the bench predicts fully visible and unhidden. The planner
+    // assumes a typically built arm (the default tolerances), not the demo's far-off ones: margins
+    // for ±7° joint zeros would leave almost no pose in view.
+    let mut pcfg = PlanConfig::for_bench(bench);
+    pcfg.max_poses = cfg.frames;
+    pcfg.min_poses = cfg.frames;
+    pcfg.min_relative_gain = 0.0;
+    pcfg.seed = seed;
+    let plan = plan_on_bench(nominal, bench, &pcfg, Some(&Tolerances::default()))?;
+    let spec = SimRigSpec {
+        truth: SimTruthSource::Model(truth.clone()),
+        ..SimRigSpec::new(nominal, bench.clone(), seed)
+    };
+    let mut rig = Rig::open(&RigSpec::Sim(Box::new(spec)), &RigOptions::capture(nominal))?;
+    let dir = out.join(format!("arm{arm}-capture"));
+    if dir.exists() {
+        // The demo's own session folder from an earlier run.
+        std::fs::remove_dir_all(&dir).map_err(io_err(&dir))?;
+    }
+    let mut session = Session::create(&dir, &plan.poses)?;
+    // One frame per pose, as the seed measured.
+    let ccfg = CaptureConfig {
+        frames_per_pose: 1,
+        retreat: Some(rig.home.clone()),
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(&mut rig, &mut session, &ccfg, &mut |_| {})?;
+    let mut rejections: Vec<(String, usize)> = Vec::new();
+    for r in session
+        .records()
+        .iter()
+        .filter(|r| r.status == Status::Rejected)
+    {
+        let key = r.rejection.as_ref().map_or_else(|| "?".into(), |r| r.key());
+        match rejections.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, n)) => *n += 1,
+            None => rejections.push((key, 1)),
         }
     }
-    rows
-}
-
-/// Mean of a statistic over arms (for summaries).
-pub fn mean_of(stats: &[ErrorStats]) -> f64 {
-    stats.iter().map(|s| s.mean_mm).sum::<f64>() / stats.len().max(1) as f64
-}
-
-/// Writes each arm's reports (`arm<i>-<method>/`), `grasp.json`, and the HTML report; returns the page.
-pub fn write_demo(
-    arms: &[DemoArm],
-    table: &crate::grasp::GraspTable,
-    out: &std::path::Path,
-) -> Result<std::path::PathBuf, PipelineError> {
-    for a in arms {
-        for (k, (r, res)) in a.reports.iter().zip(&a.residuals).enumerate() {
-            // The third report of an arm is the calibration from rendered frames.
-            let d = out.join(format!(
-                "arm{}-{}{}",
-                a.arm,
-                method_name(r.calibration.solver.method),
-                if k >= 2 { "-rendered" } else { "" }
-            ));
-            crate::calibrate::write(r, &d)?;
-            crate::report::write_residuals(&d, res)?;
-        }
-    }
-    let gpath = out.join("grasp.json");
-    let text = serde_json::to_string_pretty(table).map_err(|e| PipelineError::Json {
-        path: gpath.clone(),
-        message: e.to_string(),
-    })?;
-    std::fs::write(&gpath, text).map_err(crate::error::io_err(&gpath))?;
-    crate::report::write_report(out)
+    let data = session.dataset(true);
+    progress(&format!(
+        "arm {arm} rendered: {} frames, {} measured, rejected {rejections:?}",
+        summary.accepted + summary.rejected,
+        data.len()
+    ));
+    let test_truth = crate::evaluate::noise_free(&Kinematics::new(&truth)?, test)?;
+    let mut report = run(nominal, &data, Some(&test_truth), &CalibOptions::default())?;
+    report.vs_truth = report.test.map(|t| t.after);
+    progress(&format!(
+        "arm {arm} rendered lm: vs truth {:.2} mm (uncalibrated {:.2} mm)",
+        report.test.map_or(f64::NAN, |t| t.after.mean_mm),
+        report.test.map_or(f64::NAN, |t| t.before.mean_mm)
+    ));
+    let residuals =
+        crate::report::residuals_of(nominal, &report.calibration.model, &test_truth, "test")?;
+    Ok(DemoRun {
+        kind: RunKind::LmRendered,
+        report,
+        residuals,
+    })
 }

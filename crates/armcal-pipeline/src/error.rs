@@ -25,6 +25,9 @@ pub enum PipelineError {
         /// The cause.
         source: std::io::Error,
     },
+    /// From the drivers (a rig file, a servo bus, a webcam).
+    #[error(transparent)]
+    Drivers(#[from] armcal_drivers::DriverError),
     /// From the hardware layer (the arm refused, failed or was stopped).
     #[error(transparent)]
     Hw(#[from] armcal_hw::HwError),

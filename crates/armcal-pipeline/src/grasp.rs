@@ -1,42 +1,37 @@
-//! The grasping experiment (the seed's Table 2), simulated: a 20 mm cube lies at set places on the table,
-//! the camera measures where it is, the arm plans a top grasp by inverse kinematics with a given model
-//! (nominal or calibrated), and the arm's *true* kinematics (with its servo dead band) decide whether
-//! the gripper centre ends up close enough to the cube to grasp it.
+//! The grasping experiment (the seed's Table 2), one loop for every rig: the cube lies on the table
+//! (a simulated rig's experimenter puts it at set places; on a real rig the user does), the camera
+//! finds it (board → W, the cube's colour on the table plane through W), and each model in turn plans
+//! a top grasp by inverse kinematics, opens the gripper above the cube, descends, closes, lifts and
+//! parks; the camera then looks again: a cube no longer at its place was picked up. The cube is put
+//! back where it was taken for the next model. Safety refusals are verdicts, not errors.
 //!
-//! The cube is found one of two ways ([`CubeSensing`]): in a rendered camera frame of the bench (the
-//! arm parked, the board → W, the cube's colour segmented and its blob's sight line met with the
-//! table plane through W), or from the simulator's camera noise model (σ on the table plane).
-//! The seed's cube was black; the rendered cube is blue, since black would merge with the board's
-//! black squares in a colour segmentation. On a real rig, [`real`] runs the experiment with the arm's
-//! gripper, and the camera judges whether the cube was picked up.
+//! On a simulated rig the true arm decides (its gripper catches the cube only if its true centre is
+//! within the gripper's tolerances, see [`armcal_sim::world`]), and the truth adds what a real rig
+//! cannot know: the camera's cube error and how far each grasp missed. The seed's cube was black; the
+//! rendered cube is blue, since black would merge with the board's black squares in a colour
+//! segmentation.
 
-pub mod real;
+use std::time::Duration;
 
+use armcal_hw::{Arm, Grip, Gripper, Limited};
 use armcal_kinematics::{IkOptions, IkTarget, Kinematics, Model, solve_ik};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::capture::{CaptureConfig, RejectReason, move_with_retries};
 use crate::error::PipelineError;
+use crate::rig::Rig;
 
 /// Edge of the seed's cube, metres.
 pub const CUBE_SIZE_M: f64 = 0.020;
-/// The gripper closes on the cube if its centre is within this horizontal distance of the cube's
-/// centre (fingers open to 36 mm around a 20 mm cube: 8 mm to spare on each side).
-pub const GRIPPER_LATERAL_TOLERANCE_M: f64 = 0.008;
-/// …and within this height of the cube's centre (the fingers must hold it between its top and bottom
-/// with 4 mm of finger pad on it).
-pub const GRIPPER_VERTICAL_TOLERANCE_M: f64 = 0.006;
 /// A 5-DOF arm cannot point exactly down everywhere once its geometry is calibrated (its axes are not
 /// exactly coplanar); a top grasp tolerates this much tilt of the approach.
 pub const GRASP_APPROACH_TOLERANCE_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 /// The planned gripper centre must match the target to this, metres (the IK trades a few µm of position
 /// for the tilt it cannot remove; 0.1 mm is far below the gripper's tolerance).
 pub const GRASP_POSITION_TOLERANCE_M: f64 = 1e-4;
-/// σ of the camera's cube position on the table plane, metres.
-pub const CUBE_SIGMA_M: f64 = 0.0005;
 
 /// Colour of the rendered cube (blue PLA under indoor light).
 pub fn cube_colour() -> armcal_vision::pattern::HsvRange {
@@ -70,62 +65,6 @@ pub fn park_pose(model: &Model) -> Vec<f64> {
         .collect()
 }
 
-/// How the camera finds the cube.
-pub enum CubeSensing<'a> {
-    /// The simulator's camera noise model: the true place plus [`CUBE_SIGMA_M`] on the table plane.
-    NoiseModel,
-    /// A rendered frame of `bench` with the true arm parked at `park_q`: board → W, then the cube's
-    /// colour ([`cube_colour`]) located on the table through W.
-    Rendered {
-        /// The simulated camera bench.
-        bench: &'a crate::capture::rendered::RenderedBench,
-        /// Where the arm waits while the camera looks (out of the way of the places).
-        park_q: Vec<f64>,
-        /// Keep every rendered frame here (`cubeNNNN.png`), if given.
-        save_dir: Option<std::path::PathBuf>,
-    },
-}
-
-/// Where the camera sees the cube at `cube` (rotated by `yaw` about the vertical), or why not.
-fn sense_cube(
-    sensing: &CubeSensing<'_>,
-    truth: &Kinematics,
-    cube: &Point3<f64>,
-    yaw: f64,
-    frame_seed: u64,
-    rng: &mut ChaCha8Rng,
-) -> Result<Result<Point3<f64>, String>, PipelineError> {
-    match sensing {
-        CubeSensing::NoiseModel => {
-            let e = Vector3::new(gauss(rng), gauss(rng), 0.0) * CUBE_SIGMA_M;
-            Ok(Ok(cube + e))
-        }
-        CubeSensing::Rendered {
-            bench,
-            park_q,
-            save_dir,
-        } => {
-            let half = 0.5 * CUBE_SIZE_M;
-            let cuboid = armcal_sim::render::Cuboid {
-                world_from_box: nalgebra::Isometry3::new(cube.coords, Vector3::z() * yaw),
-                half_extents_m: Vector3::new(half, half, half),
-                albedo: CUBE_ALBEDO,
-            };
-            let frame = bench.render_with_boxes(truth, park_q, frame_seed, &[cuboid])?;
-            if let Some(dir) = save_dir {
-                let path = dir.join(format!("cube{frame_seed:020}.png"));
-                frame
-                    .image
-                    .save(&path)
-                    .map_err(|e| PipelineError::InvalidInput {
-                        reason: format!("{}: {e}", path.display()),
-                    })?;
-            }
-            Ok(locate_cube(&frame.image, &bench.camera, &bench.board)?)
-        }
-    }
-}
-
 /// The cube's centre in the base frame from one frame: the board gives W, then the cube's colour is
 /// located on the table through it; `Ok(Err(reason))` when the board or the cube is not found.
 pub fn locate_cube(
@@ -148,28 +87,43 @@ pub fn locate_cube(
 }
 
 /// Settings of the experiment.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GraspConfig {
-    /// Attempts per arm (the seed: 100).
+    /// Cube placements (the seed: 100), each tried by both models.
     pub attempts: usize,
-    /// Servo dead band of the true arm, radians (uniform ±).
-    pub deadband_rad: f64,
-    /// Inner and outer radius of the set places around the base, metres.
+    /// Inner and outer radius of a simulated rig's set places around the base, metres.
     pub radius_m: (f64, f64),
     /// Half-angle of the sector of set places, radians.
     pub half_angle_rad: f64,
-    /// Seed.
+    /// Seed of the set places and the cube's turn.
     pub seed: u64,
+    /// Height of the approach point above the cube's centre, metres.
+    pub approach_height_m: f64,
+    /// A cube seen within this of where it was has not been picked up, metres.
+    pub moved_threshold_m: f64,
+    /// Joints within this of the target count as settled, radians.
+    pub settle_tolerance_rad: f64,
+    /// Longest wait for the arm to settle.
+    pub settle_timeout: Duration,
+    /// Time the gripper servo needs to open or close.
+    pub grip_time: Duration,
+    /// Tries of a move that fails with a device error.
+    pub move_attempts: usize,
 }
 
 impl Default for GraspConfig {
     fn default() -> Self {
         GraspConfig {
             attempts: 100,
-            deadband_rad: 0.4f64.to_radians(),
             radius_m: (0.14, 0.24),
             half_angle_rad: 60f64.to_radians(),
             seed: 7,
+            approach_height_m: 0.05,
+            moved_threshold_m: 0.01,
+            settle_tolerance_rad: CaptureConfig::DEFAULT_SETTLE_TOLERANCE_RAD,
+            settle_timeout: CaptureConfig::DEFAULT_SETTLE_TIMEOUT,
+            grip_time: Duration::from_millis(800),
+            move_attempts: CaptureConfig::DEFAULT_MOVE_ATTEMPTS,
         }
     }
 }
@@ -179,29 +133,73 @@ impl Default for GraspConfig {
 pub struct GraspOutcome {
     /// Arm number (1-based).
     pub arm: usize,
-    /// Attempts made.
+    /// Cube placements tried (each by both models).
     pub attempts: usize,
     /// Successes with the nominal model.
     pub nominal_successes: usize,
     /// Successes with the calibrated model.
     pub calibrated_successes: usize,
-    /// Attempts where the camera did not find the cube (failed for both models).
+    /// Placements where the camera did not find the cube for some attempt.
     #[serde(default)]
     pub cube_not_seen: usize,
-    /// Mean horizontal error of the camera's cube position, mm (attempts where it was seen).
+    /// Mean horizontal error of the camera's cube position, mm (simulations only).
     #[serde(default)]
-    pub cube_error_mm: f64,
-    /// Mean distance of the gripper centre from the cube centre with the nominal model, mm.
-    pub nominal_mean_miss_mm: f64,
+    pub cube_error_mm: Option<f64>,
+    /// Mean distance of the true gripper centre from the cube centre at the grasp with the nominal
+    /// model, mm (simulations only; a grasp not tried counts as the cube's size).
+    #[serde(default)]
+    pub nominal_mean_miss_mm: Option<f64>,
     /// Same with the calibrated model, mm.
-    pub calibrated_mean_miss_mm: f64,
+    #[serde(default)]
+    pub calibrated_mean_miss_mm: Option<f64>,
 }
 
-/// What `grasp.json` holds.
+/// What `grasp.json` holds (written by `armcal grasp` and the demo, read by `armcal report`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GraspTable {
     /// One entry per arm.
     pub arms: Vec<GraspOutcome>,
+}
+
+/// The file name of a grasp table.
+pub const GRASP_JSON: &str = "grasp.json";
+
+impl GraspTable {
+    /// Writes `<dir>/grasp.json`; returns its path.
+    pub fn write(&self, dir: &std::path::Path) -> Result<std::path::PathBuf, PipelineError> {
+        std::fs::create_dir_all(dir).map_err(crate::error::io_err(dir))?;
+        let path = dir.join(GRASP_JSON);
+        crate::report::write_json(&path, self)?;
+        Ok(path)
+    }
+}
+
+/// How one attempt ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// The cube left its place with the gripper.
+    Grasped,
+    /// The cube is still where it was.
+    Missed,
+    /// The model found no top grasp for the cube's place.
+    NoPlan,
+    /// The camera did not find the cube (or the board), and why.
+    CubeNotSeen(String),
+    /// The safety layer refused a move of the attempt, and why (the arm went back to park).
+    Refused(String),
+}
+
+/// One attempt of one model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Attempt {
+    /// Placement number (0-based).
+    pub placement: usize,
+    /// 0 for the nominal model, 1 for the calibrated one.
+    pub model: usize,
+    /// Where the camera saw the cube, base frame.
+    pub cube_in_base: Option<Point3<f64>>,
+    /// The outcome.
+    pub verdict: Verdict,
 }
 
 /// The set places: a deterministic spread over the sector, each reachable pointing down by the nominal model.
@@ -257,101 +255,210 @@ pub(crate) fn plan_from(
     Ok(if sol.converged() { Some(sol.q) } else { None })
 }
 
-/// Runs the experiment for one arm with the camera noise model: the same places and noise for both
-/// models (see [`grasp_trials_with`]).
-pub fn grasp_trials(
-    nominal: &Model,
-    calibrated: &Model,
-    truth: &Model,
-    arm: usize,
+/// Moves to `q` and waits until settled; a refused direct path is tried again after turning the
+/// first joint alone. `Ok(Err(reason))` when the safety layer refuses or the move keeps failing.
+fn go<A: Arm>(
+    arm: &mut Limited<A>,
+    q: &[f64],
     cfg: &GraspConfig,
-) -> Result<GraspOutcome, PipelineError> {
-    grasp_trials_with(
-        nominal,
-        calibrated,
-        truth,
-        arm,
-        cfg,
-        &CubeSensing::NoiseModel,
-    )
-}
-
-/// Runs the experiment for one arm, the cube found by `sensing`: the same places, cube sightings
-/// and dead-band errors for both models. A cube the camera does not find fails both.
-pub fn grasp_trials_with(
-    nominal: &Model,
-    calibrated: &Model,
-    truth: &Model,
-    arm: usize,
-    cfg: &GraspConfig,
-    sensing: &CubeSensing<'_>,
-) -> Result<GraspOutcome, PipelineError> {
-    let kn = Kinematics::new(nominal)?;
-    let kc = Kinematics::new(calibrated)?;
-    let kt = Kinematics::new(truth)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(arm as u64));
-    let spots = places(&kn, cfg, &mut rng)?;
-    let mut succ = [0usize; 2];
-    let mut miss = [0.0f64; 2];
-    let (mut not_seen, mut cube_err, mut seen_n) = (0usize, 0.0f64, 0usize);
-    for (k, cube) in spots.iter().enumerate() {
-        let yaw = rng.random_range(0.0..std::f64::consts::FRAC_PI_2);
-        let frame_seed = cfg
-            .seed
-            .wrapping_mul(7919)
-            .wrapping_add((arm * 1000 + k) as u64);
-        let deadband: Vec<f64> = (0..kt.n_joints())
-            .map(|_| rng.random_range(-cfg.deadband_rad..=cfg.deadband_rad))
-            .collect();
-        let seen = match sense_cube(sensing, &kt, cube, yaw, frame_seed, &mut rng)? {
-            Ok(p) => Point3::new(p.x, p.y, cube.z),
-            Err(_) => {
-                not_seen += 1;
-                for m in &mut miss {
-                    *m += 1000.0 * CUBE_SIZE_M;
-                }
-                continue;
+) -> Result<Result<(), String>, PipelineError> {
+    match move_with_retries(arm, q, cfg.move_attempts, None)? {
+        Ok(()) => {}
+        Err(RejectReason::Refused { message }) => {
+            let mut waypoint = arm.read_joints()?;
+            if let (Some(w), Some(&q0)) = (waypoint.first_mut(), q.first()) {
+                *w = q0;
             }
-        };
-        cube_err += (seen - cube).xy().norm() * 1000.0;
-        seen_n += 1;
-        let nominal_plan = plan(&kn, &seen)?;
-        for (m, k) in [&kn, &kc].into_iter().enumerate() {
-            let planned = match (m, &nominal_plan) {
-                (0, p) => p.clone(),
-                (_, Some(seed)) => plan_from(k, &seen, seed)?,
-                (_, None) => plan(k, &seen)?,
-            };
-            let Some(q) = planned else {
-                miss[m] += 1000.0 * CUBE_SIZE_M;
-                continue;
-            };
-            let reached: Vec<f64> = q.iter().zip(&deadband).map(|(a, b)| a + b).collect();
-            let g = kt.tool_position(&reached)?;
-            let d = g - cube;
-            miss[m] += d.norm() * 1000.0;
-            if d.xy().norm() <= GRIPPER_LATERAL_TOLERANCE_M
-                && d.z.abs() <= GRIPPER_VERTICAL_TOLERANCE_M
-            {
-                succ[m] += 1;
+            for target in [&waypoint[..], q] {
+                match move_with_retries(arm, target, cfg.move_attempts, None)? {
+                    Ok(()) => {}
+                    Err(e) => {
+                        return Ok(Err(format!(
+                            "refused by the safety layer: {message}; via a turn first: {e}"
+                        )));
+                    }
+                }
             }
         }
+        Err(other) => return Ok(Err(other.to_string())),
     }
-    let n = spots.len().max(1) as f64;
+    arm.wait_settled(q, cfg.settle_tolerance_rad, cfg.settle_timeout)?;
+    Ok(Ok(()))
+}
+
+/// One attempt with `model`: park, find the cube, grasp, lift, park, look, put the cube back.
+fn grasp_attempt(
+    rig: &mut Rig,
+    model: &Kinematics,
+    park: &[f64],
+    cfg: &GraspConfig,
+) -> Result<(Option<Point3<f64>>, Verdict), PipelineError> {
+    if let Err(r) = go(&mut rig.arm, park, cfg)? {
+        return Ok((None, Verdict::Refused(r)));
+    }
+    let cube = match rig.sensor.locate_cube(&rig.vision)? {
+        Ok(c) => c,
+        Err(reason) => return Ok((None, Verdict::CubeNotSeen(reason))),
+    };
+    let Some(q_grasp) = plan(model, &cube)? else {
+        return Ok((Some(cube), Verdict::NoPlan));
+    };
+    let above = cube + Vector3::z() * cfg.approach_height_m;
+    let Some(q_above) = plan_from(model, &above, &q_grasp)? else {
+        return Ok((Some(cube), Verdict::NoPlan));
+    };
+    for q in [&q_above, &q_grasp] {
+        if let Err(e) = rig.arm.check_target(q) {
+            return Ok((
+                Some(cube),
+                Verdict::Refused(format!("refused by the safety layer: {e}")),
+            ));
+        }
+    }
+    // Down and up; on a refused move, back to the park pose and report it.
+    let moves = |rig: &mut Rig, qs: [&[f64]; 2]| -> Result<Result<(), String>, PipelineError> {
+        for q in qs {
+            let r = go(&mut rig.arm, q, cfg)?;
+            if r.is_err() {
+                let _ = go(&mut rig.arm, park, cfg)?;
+                return Ok(r);
+            }
+        }
+        Ok(Ok(()))
+    };
+    let grip = |rig: &mut Rig, g: Grip| -> Result<(), PipelineError> {
+        rig.arm.grip(g)?;
+        rig.pause(cfg.grip_time);
+        Ok(())
+    };
+    grip(rig, Grip::Open)?;
+    if let Err(r) = moves(rig, [&q_above, &q_grasp])? {
+        return Ok((Some(cube), Verdict::Refused(r)));
+    }
+    grip(rig, Grip::Closed)?;
+    if let Err(r) = moves(rig, [&q_above, park])? {
+        return Ok((Some(cube), Verdict::Refused(r)));
+    }
+    let verdict = match rig.sensor.locate_cube(&rig.vision)? {
+        Ok(now) if (now - cube).xy().norm() <= cfg.moved_threshold_m => Verdict::Missed,
+        _ => Verdict::Grasped,
+    };
+    // Put it back where it was (or open over the place if it was missed) for the next attempt.
+    if let Err(r) = moves(rig, [&q_above, &q_grasp])? {
+        return Ok((Some(cube), Verdict::Refused(r)));
+    }
+    grip(rig, Grip::Open)?;
+    if let Err(r) = moves(rig, [&q_above, park])? {
+        return Ok((Some(cube), Verdict::Refused(r)));
+    }
+    Ok((Some(cube), verdict))
+}
+
+/// Runs the experiment on `rig` as arm number `arm`: up to `cfg.attempts` cube placements, each tried
+/// by the nominal and then the calibrated model, the arm parked where the rig found it. On a simulated
+/// rig the experimenter puts the cube at the set places (reachable pointing down by the nominal model,
+/// turned at random about the vertical); `before` is then called before each placement (on a real rig,
+/// to ask the user to put the cube down) and ends the experiment by returning `false`; `each` is told
+/// every attempt.
+pub fn run_grasp(
+    rig: &mut Rig,
+    nominal: &Model,
+    calibrated: &Model,
+    arm: usize,
+    cfg: &GraspConfig,
+    before: &mut dyn FnMut(usize) -> bool,
+    each: &mut dyn FnMut(&Attempt),
+) -> Result<GraspOutcome, PipelineError> {
+    let models = [Kinematics::new(nominal)?, Kinematics::new(calibrated)?];
+    let park = rig.home.clone();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(arm as u64));
+    let spots = match &rig.truth {
+        Some(_) => Some(places(&models[0], cfg, &mut rng)?),
+        None => None,
+    };
+    let placements = spots.as_ref().map_or(cfg.attempts, Vec::len);
+    let (mut succ, mut tried, mut not_seen) = ([0usize; 2], 0usize, 0usize);
+    let (mut miss_mm, mut cube_err_mm, mut sightings) = ([0.0f64; 2], 0.0f64, 0usize);
+    for placement in 0..placements {
+        if let (Some(truth), Some(spots)) = (&rig.truth, &spots) {
+            let yaw = rng.random_range(0.0..std::f64::consts::FRAC_PI_2);
+            let half = 0.5 * CUBE_SIZE_M;
+            truth.table.place_cube(armcal_sim::render::Cuboid {
+                world_from_box: nalgebra::Isometry3::new(
+                    spots[placement].coords,
+                    Vector3::z() * yaw,
+                ),
+                half_extents_m: Vector3::new(half, half, half),
+                albedo: CUBE_ALBEDO,
+            });
+        }
+        if !before(placement) {
+            break;
+        }
+        tried += 1;
+        let mut seen = true;
+        for (m, k) in models.iter().enumerate() {
+            let true_cube = rig.truth.as_ref().and_then(|t| t.table.cube_on_table());
+            let (cube_in_base, verdict) = grasp_attempt(rig, k, &park, cfg)?;
+            if let Some(truth) = &rig.truth {
+                let grip = truth.table.take_grips().into_iter().next();
+                miss_mm[m] += grip.map_or(1000.0 * CUBE_SIZE_M, |g| 1000.0 * g.offset_m.norm());
+                if let (Some(seen_at), Some(at)) = (cube_in_base, true_cube) {
+                    cube_err_mm += 1000.0 * (seen_at - at).xy().norm();
+                    sightings += 1;
+                }
+            }
+            if verdict == Verdict::Grasped {
+                succ[m] += 1;
+            }
+            seen &= !matches!(verdict, Verdict::CubeNotSeen(_));
+            each(&Attempt {
+                placement,
+                model: m,
+                cube_in_base,
+                verdict,
+            });
+        }
+        not_seen += usize::from(!seen);
+    }
+    let sim = rig.truth.is_some();
+    let per = |v: f64, n: usize| (sim && n > 0).then(|| v / n as f64);
     Ok(GraspOutcome {
         arm,
-        attempts: spots.len(),
+        attempts: tried,
         nominal_successes: succ[0],
         calibrated_successes: succ[1],
         cube_not_seen: not_seen,
-        cube_error_mm: cube_err / seen_n.max(1) as f64,
-        nominal_mean_miss_mm: miss[0] / n,
-        calibrated_mean_miss_mm: miss[1] / n,
+        cube_error_mm: per(cube_err_mm, sightings),
+        nominal_mean_miss_mm: per(miss_mm[0], tried),
+        calibrated_mean_miss_mm: per(miss_mm[1], tried),
     })
 }
 
-fn gauss(rng: &mut ChaCha8Rng) -> f64 {
-    StandardNormal.sample(rng)
+/// The whole `grasp` command on an open rig: with `setup_files`, a simulated rig's bench files
+/// (what `armcal detect` needs to process its frames again) are written there first; the experiment
+/// runs as arm 1 ([`run_grasp`]); with `out`, the table is written as `<out>/grasp.json`.
+pub fn grasp_experiment(
+    rig: &mut Rig,
+    nominal: &Model,
+    calibrated: &Model,
+    cfg: &GraspConfig,
+    setup_files: Option<&std::path::Path>,
+    out: Option<&std::path::Path>,
+    before: &mut dyn FnMut(usize) -> bool,
+    each: &mut dyn FnMut(&Attempt),
+) -> Result<GraspTable, PipelineError> {
+    if let (Some(dir), Some(truth)) = (setup_files, &rig.truth) {
+        truth.bench.write_setup_files(dir)?;
+    }
+    let outcome = run_grasp(rig, nominal, calibrated, 1, cfg, before, each)?;
+    let table = GraspTable {
+        arms: vec![outcome],
+    };
+    if let Some(dir) = out {
+        table.write(dir)?;
+    }
+    Ok(table)
 }
 
 /// The seed's Table 2 as text (a miss distance that is not known, on a real rig, is shown as –).
@@ -360,13 +467,7 @@ pub fn table2(t: &GraspTable) -> String {
         "{:<6} {:>14} {:>14} {:>18} {:>18}\n",
         "arm", "uncalibrated", "calibrated", "miss nominal mm", "miss calibrated mm"
     );
-    let mm = |v: f64| {
-        if v.is_finite() {
-            format!("{v:.2}")
-        } else {
-            "–".into()
-        }
-    };
+    let mm = |v: Option<f64>| v.map_or_else(|| "–".into(), |v| format!("{v:.2}"));
     for a in &t.arms {
         s.push_str(&format!(
             "{:<6} {:>10}/{:<3} {:>10}/{:<3} {:>18} {:>18}\n",

@@ -3,27 +3,37 @@
 //! The stages of armcal, each a function on the previous stage's saved value:
 //!
 //! ```text
-//! plan::plan_poses ─► capture::run_capture (session.jsonl, each frame measured by the vision stage:
-//!   capture::rendered for rendered frames, capture::camera for a real camera, capture::sim for the
-//!   noise-model stand-in) ─► session.dataset() ─► calibrate::run ─► (evaluate inside: report.json)
-//!   ─► grasp::grasp_trials_with (simulated rig) or grasp::real::run_real_grasp ─► report::write_report
+//! plan::plan_on_bench(model, bench)                      → plan.csv, plan.json
+//! rig::Rig::open(RigSpec::Sim(..) | RigSpec::File(rig.toml)) → guarded arm, sensor, vision, stop, truth
+//! capture::capture_session(rig, session)                 → session.jsonl, measurements.csv
+//!     each pose: move (Limited) → settle → Sensor::measure_tool
+//!                (grab → process_frame → MeasureOutcome) → Record appended durably
+//! detect::detect_files(vision, frames)                   → detections.jsonl (the vision result per frame)
+//! calibrate::calibrate_files(job)                        → model.toml, report.json, residuals.json
+//!     (evaluate::against_truth for a simulation: noise floor, error vs the noise-free truth)
+//! grasp::run_grasp(rig, nominal, calibrated)             → grasp.json (Table 2)
+//! report::write_report(folder)                           → report.html
 //! ```
-//! `simulate` makes datasets directly from the noise model; `demo` runs the chain on simulated arms.
-//! Real hardware enters only through the `armcal-hw` traits (`Arm`, `Gripper`, `Camera`): the binary
-//! opens the servo bus and the webcam.
+//! `simulate` writes datasets straight from the noise model; `demo` runs the whole chain on simulated
+//! arms; `predict` writes a model's tool positions. Real hardware enters only through the
+//! `armcal-hw` traits (`Arm`, `Gripper`, `Camera`), opened from a rig file by [`rig::Rig::open`].
 //!
 //! ## Conventions
 //! - f64, SI units and radians inside; files carry units in their key names; transforms `a_from_b`.
 //! - Libraries print nothing: stages return values and text tables; the binary prints.
-//! - Errors are [`PipelineError`].
+//! - Errors are [`PipelineError`]; rejected frames and refused moves are results with reasons.
 
 pub mod calibrate;
 pub mod capture;
 pub mod demo;
+pub mod detect;
 pub mod error;
+pub mod evaluate;
 pub mod grasp;
 pub mod plan;
+pub mod predict;
 pub mod report;
+pub mod rig;
 pub mod session;
 pub mod simulate;
 pub mod tables;

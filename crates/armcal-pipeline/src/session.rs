@@ -20,6 +20,7 @@ use armcal_kinematics::{Dataset, Measurement, write_dataset};
 use nalgebra::{Matrix3, Point3};
 use serde::{Deserialize, Serialize};
 
+use crate::capture::RejectReason;
 use crate::error::{PipelineError, io_err};
 use crate::plan::{poses_to_csv, read_poses_csv};
 
@@ -49,9 +50,12 @@ pub struct Record {
     pub q_read: Option<Vec<f64>>,
     /// Accepted or rejected.
     pub status: Status,
-    /// Why it was rejected.
+    /// Why it was rejected, in words.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    /// Why it was rejected, as data (logs written before it was kept have only `reason`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rejection: Option<RejectReason>,
     /// Measured tool position in the world frame, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub position_m: Option<[f64; 3]>,
@@ -63,6 +67,33 @@ pub struct Record {
     pub quality: Option<f64>,
     /// Wall-clock time of the record, seconds since the Unix epoch.
     pub time: f64,
+}
+
+impl Record {
+    /// A record of pose `index` commanded at `q`, not yet measured.
+    pub fn new(index: usize, q: &[f64]) -> Self {
+        Self {
+            index,
+            q_commanded: q.to_vec(),
+            q_read: None,
+            status: Status::Rejected,
+            reason: None,
+            rejection: None,
+            position_m: None,
+            covariance: None,
+            quality: None,
+            time: 0.0,
+        }
+    }
+
+    /// The record rejected for `reason` at `time` (seconds since the Unix epoch).
+    pub fn rejected(mut self, reason: RejectReason, time: f64) -> Self {
+        self.status = Status::Rejected;
+        self.reason = Some(reason.to_string());
+        self.rejection = Some(reason);
+        self.time = time;
+        self
+    }
 }
 
 /// `[xx, xy, xz, yy, yz, zz]` of a symmetric matrix.
@@ -367,6 +398,7 @@ mod tests {
                 Status::Rejected
             },
             reason: (!accepted).then(|| "tool not visible".into()),
+            rejection: (!accepted).then_some(RejectReason::NotInView),
             position_m: accepted.then_some([0.1, 0.2, 0.3]),
             covariance: accepted.then_some([1e-6, 0.0, 0.0, 1e-6, 0.0, 4e-6]),
             quality: None,

@@ -2,7 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use armcal_kinematics::{Model, save_model, write_dataset};
+use armcal_calib::{ErrorStats, evaluate};
+use armcal_kinematics::{Kinematics, Model, save_model, write_dataset};
 use armcal_sim::{SimConfig, SimulatedRobot, simulate_robot};
 
 use crate::error::{PipelineError, io_err};
@@ -14,6 +15,10 @@ pub struct RobotFiles {
     pub dir: PathBuf,
     /// The simulated robot.
     pub robot: SimulatedRobot,
+    /// The nominal model on its test set.
+    pub uncalibrated: ErrorStats,
+    /// The true model on its test set: the noise floor.
+    pub noise_floor: ErrorStats,
 }
 
 /// Simulates `n_robots` robots and writes `<out>/robot<i>/{train,test,train_truth,test_truth}.csv`,
@@ -26,6 +31,7 @@ pub fn simulate_to_dir(
 ) -> Result<Vec<RobotFiles>, PipelineError> {
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     save_model(nominal, &out.join("nominal.toml"))?;
+    let k_nom = Kinematics::new(nominal)?;
     let mut all = Vec::with_capacity(n_robots);
     for i in 0..n_robots {
         let robot = simulate_robot(nominal, cfg, i as u64)?;
@@ -36,7 +42,14 @@ pub fn simulate_to_dir(
         write_dataset(&dir.join("train_truth.csv"), &robot.train_truth)?;
         write_dataset(&dir.join("test_truth.csv"), &robot.test_truth)?;
         save_model(&robot.truth, &dir.join("truth.toml"))?;
-        all.push(RobotFiles { dir, robot });
+        let uncalibrated = evaluate(&k_nom, &robot.test)?;
+        let noise_floor = evaluate(&Kinematics::new(&robot.truth)?, &robot.test)?;
+        all.push(RobotFiles {
+            dir,
+            robot,
+            uncalibrated,
+            noise_floor,
+        });
     }
     Ok(all)
 }

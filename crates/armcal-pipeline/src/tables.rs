@@ -1,9 +1,12 @@
 //! Text tables in the seed's layout (Table 1: mean ± std distance in mm).
 
 use armcal_calib::ErrorStats;
+use serde::{Deserialize, Serialize};
+
+use crate::calibrate::CalibrationReport;
 
 /// One row of Table 1.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table1Row {
     /// Label (arm number, method).
     pub label: String,
@@ -19,6 +22,21 @@ pub struct Table1Row {
     pub floor: Option<ErrorStats>,
     /// Calibrated model against the noise-free truth.
     pub vs_truth: Option<ErrorStats>,
+}
+
+impl Table1Row {
+    /// The row of a calibration report, labelled `label`.
+    pub fn from_report(label: impl Into<String>, r: &CalibrationReport) -> Self {
+        Self {
+            label: label.into(),
+            train_before: r.train.before,
+            test_before: r.test.map(|t| t.before),
+            train_after: r.train.after,
+            test_after: r.test.map(|t| t.after),
+            floor: r.noise_floor,
+            vs_truth: r.vs_truth,
+        }
+    }
 }
 
 fn cell(s: Option<&ErrorStats>) -> String {

@@ -9,15 +9,14 @@ use std::time::Duration;
 
 use armcal_calib::{CalibOptions, calibrate, evaluate};
 use armcal_kinematics::{Kinematics, Model, builtin};
-use armcal_pipeline::capture::{
-    CaptureConfig, CaptureEnd, SimCameraConfig, SimSetupConfig, run_capture, sim_setup,
-};
+use armcal_pipeline::capture::{CaptureConfig, CaptureEnd, run_capture};
 use armcal_pipeline::plan::{
-    Criterion, Plan, PlanConfig, plan_poses, predicted_mean_position_std_mm,
+    Criterion, Plan, PlanConfig, plan_on_bench, plan_poses, predicted_mean_position_std_mm,
 };
+use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec};
 use armcal_pipeline::session::{LOG_FILE, Session, Status, read_log};
-use armcal_sim::rig::{RigConfig, measure_states};
-use armcal_sim::{NoiseModel, SimConfig, Tolerances, Workspace, simulate_robot};
+use armcal_sim::measure::measure_states;
+use armcal_sim::{Bench, SimConfig, Tolerances, simulate_robot};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -48,7 +47,7 @@ fn acceptance_figures(seed: u64) -> SeedFigures {
     let mut plans = Vec::new();
     let mut predicted = Vec::new();
     for criterion in [Criterion::DOptimal, Criterion::IOptimal] {
-        let mut cfg = PlanConfig::from_sim(&sim.noise, &sim.workspace);
+        let mut cfg = PlanConfig::for_bench(&sim.bench);
         cfg.max_poses = PLANNED_POSES;
         cfg.min_relative_gain = 0.0;
         cfg.criterion = criterion;
@@ -56,7 +55,7 @@ fn acceptance_figures(seed: u64) -> SeedFigures {
         let plan = plan_poses(&nominal, &cfg).unwrap();
         assert_eq!(plan.poses.len(), PLANNED_POSES);
         let mut rng = ChaCha8Rng::seed_from_u64(2000 + seed);
-        let (data, _) = measure_states(&truth, &plan.poses, &sim.noise, &mut rng).unwrap();
+        let (data, _, _) = measure_states(&truth, &plan.poses, &sim.bench, 0.0, &mut rng).unwrap();
         println!(
             "seed {seed} plan {criterion:?}: {} candidates, {} identifiable, predicted mean position std {:.3} mm, \
              joint travel {:.2} rad (selection order {:.2})",
@@ -72,7 +71,7 @@ fn acceptance_figures(seed: u64) -> SeedFigures {
     let random50 = armcal_kinematics::Dataset {
         measurements: robot.train.measurements[..PLANNED_POSES].to_vec(),
     };
-    let mut pcfg = PlanConfig::from_sim(&sim.noise, &sim.workspace);
+    let mut pcfg = PlanConfig::for_bench(&sim.bench);
     pcfg.seed = 1000 + seed;
     let states = |d: &armcal_kinematics::Dataset| -> Vec<Vec<f64>> {
         d.measurements.iter().map(|m| m.q.clone()).collect()
@@ -172,7 +171,7 @@ const MIN_MID_CAPTURE_KILLS: usize = 10;
 const KILL_PLAN_POSES: usize = 40;
 
 fn small_plan(nominal: &Model, n: usize, seed: u64) -> Plan {
-    let mut cfg = PlanConfig::from_sim(&NoiseModel::default(), &Workspace::default());
+    let mut cfg = PlanConfig::for_bench(&Bench::default());
     cfg.n_candidates = 500;
     cfg.max_poses = n;
     cfg.min_relative_gain = 0.0;
@@ -190,10 +189,77 @@ fn complete_lines(path: &Path) -> Vec<Vec<u8>> {
         .collect()
 }
 
+/// Poses start here in the rigs of these tests: upper arm up.
+const START: [f64; 5] = [0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
+
+/// A noise-model rig (10 % of frames lost) of a true robot from `robot_seed`, servos seeded by `seed`,
+/// each reading taking `frame_delay` of real time.
+fn noise_model_rig(robot_seed: u64, seed: u64, frame_delay: Duration) -> Rig {
+    let nominal = builtin("manus").unwrap();
+    let mut bench = Bench::default();
+    bench.noise.reject_probability = 0.1;
+    let spec = SimRigSpec {
+        truth: armcal_pipeline::rig::SimTruthSource::Perturbed {
+            seed: robot_seed,
+            tolerances: Tolerances::default(),
+        },
+        start: Some(START.to_vec()),
+        render: false,
+        frame_delay,
+        ..SimRigSpec::new(&nominal, bench, seed)
+    };
+    Rig::open(
+        &RigSpec::Sim(Box::new(spec)),
+        &RigOptions::capture(&nominal),
+    )
+    .unwrap()
+}
+
+/// The session folder a child process resumes (set by the SIGKILL test for its children).
+const CHILD_SESSION_ENV: &str = "ARMCAL_TEST_CHILD_SESSION";
+/// The child's servo seed.
+const CHILD_SEED_ENV: &str = "ARMCAL_TEST_CHILD_SEED";
+
+/// Resumes the capture session in `dir` on the noise-model rig and runs it to the end; returns the
+/// records then in the log.
+fn resume_to_the_end(dir: &Path, seed: u64) -> usize {
+    let mut rig = noise_model_rig(5, seed, Duration::from_millis(CHILD_FRAME_DELAY_MS));
+    let (mut session, _) = Session::resume(dir).unwrap();
+    let cfg = CaptureConfig {
+        retreat: Some(START.to_vec()),
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(&mut rig, &mut session, &cfg, &mut |_| {}).unwrap();
+    assert_eq!(summary.end, CaptureEnd::Completed);
+    session.records().len()
+}
+
+/// The SIGKILL test's child process: this test binary run with only this test, resuming the session
+/// its parent names. Run alone, it resumes a session of its own and checks that it is completed.
+#[test]
+fn capture_child() {
+    match (
+        std::env::var(CHILD_SESSION_ENV),
+        std::env::var(CHILD_SEED_ENV),
+    ) {
+        (Ok(dir), Ok(seed)) => {
+            resume_to_the_end(Path::new(&dir), seed.parse().unwrap());
+        }
+        _ => {
+            let nominal = builtin("manus").unwrap();
+            let plan = small_plan(&nominal, 6, 7);
+            let dir = tempfile::tempdir().unwrap();
+            drop(Session::create(dir.path(), &plan.poses).unwrap());
+            assert_eq!(resume_to_the_end(dir.path(), 1), plan.poses.len());
+        }
+    }
+}
+
 fn run_child(dir: &Path, trial: u64) -> std::process::Child {
-    Command::new(env!("CARGO_BIN_EXE_armcal-capture-child"))
-        .arg(dir)
-        .args(["5", &trial.to_string(), &CHILD_FRAME_DELAY_MS.to_string()])
+    Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "capture_child", "--test-threads", "1"])
+        .env(CHILD_SESSION_ENV, dir)
+        .env(CHILD_SEED_ENV, trial.to_string())
         .stdout(Stdio::null())
         .spawn()
         .unwrap()
@@ -300,22 +366,6 @@ fn sigkill_at_random_moments_loses_no_accepted_record_and_resume_completes() {
     );
 }
 
-fn sim_config(view: armcal_pipeline::plan::ViewCone) -> SimSetupConfig {
-    SimSetupConfig {
-        robot_seed: 11,
-        tolerances: Tolerances::default(),
-        rig: RigConfig::default(),
-        camera: SimCameraConfig {
-            noise: NoiseModel::default(),
-            view,
-            reject_probability: 0.1,
-            frame_delay: Duration::ZERO,
-            seed: 12,
-        },
-        start: vec![0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0],
-    }
-}
-
 #[test]
 fn stop_flag_interrupts_and_resume_finishes_without_repeats() {
     /// Records before the stop is requested.
@@ -323,29 +373,21 @@ fn stop_flag_interrupts_and_resume_finishes_without_repeats() {
     let nominal = builtin("manus").unwrap();
     let plan = small_plan(&nominal, 30, 9);
     let n = plan.poses.len();
-    let cfg = sim_config(plan.summary.config.view);
-    let mut setup = sim_setup(&nominal, &cfg).unwrap();
+    let mut rig = noise_model_rig(11, 12, Duration::ZERO);
     let dir = tempfile::tempdir().unwrap();
     let ccfg = CaptureConfig {
-        retreat: Some(cfg.start.clone()),
+        retreat: Some(START.to_vec()),
         ..CaptureConfig::default()
     };
     let mut session = Session::create(dir.path(), &plan.poses).unwrap();
-    let stop = setup.stop.clone();
+    let stop = rig.stop.clone();
     let mut last = None;
-    let summary = run_capture(
-        &mut setup.arm,
-        &mut *setup.measure,
-        &mut session,
-        &ccfg,
-        &setup.stop,
-        &mut |p| {
-            if p.done == STOP_AFTER {
-                stop.request_stop();
-            }
-            last = Some(p.clone());
-        },
-    )
+    let summary = run_capture(&mut rig, &mut session, &ccfg, &mut |p| {
+        if p.done == STOP_AFTER {
+            stop.request_stop();
+        }
+        last = Some(p.clone());
+    })
     .unwrap();
     assert_eq!(summary.end, CaptureEnd::Stopped);
     assert_eq!(summary.recorded_now, STOP_AFTER);
@@ -357,18 +399,10 @@ fn stop_flag_interrupts_and_resume_finishes_without_repeats() {
     let first: Vec<_> = session.records().to_vec();
     drop(session);
 
-    setup.stop.clear();
+    rig.stop.clear();
     let (mut session, report) = Session::resume(dir.path()).unwrap();
     assert_eq!((report.records, report.truncated_bytes), (STOP_AFTER, 0));
-    let summary = run_capture(
-        &mut setup.arm,
-        &mut *setup.measure,
-        &mut session,
-        &ccfg,
-        &setup.stop,
-        &mut |_| {},
-    )
-    .unwrap();
+    let summary = run_capture(&mut rig, &mut session, &ccfg, &mut |_| {}).unwrap();
     assert_eq!(
         (summary.end, summary.recorded_now, summary.remaining),
         (CaptureEnd::Completed, n - STOP_AFTER, 0)
@@ -423,57 +457,44 @@ const RENDERED_VS_TRUTH_MM: f64 = 0.2;
 /// calibration checked against the true robot.
 #[test]
 fn rendered_capture_of_planned_poses_is_accepted_and_calibrates_to_the_truth() {
-    use armcal_pipeline::capture::rendered::{RenderedBench, rendered_measurement};
     let nominal = builtin("manus").unwrap();
-    let bench = RenderedBench::default_bench().unwrap();
-    let noise = NoiseModel::default();
-    let check = bench
-        .visibility_check(&nominal, &Tolerances::default(), noise.joint_deadband_rad)
-        .unwrap();
-    let mut pcfg = PlanConfig::from_sim(&noise, &Workspace::default());
+    let bench = Bench::default();
+    let mut pcfg = PlanConfig::for_bench(&bench);
     pcfg.max_poses = RENDERED_POSES;
     pcfg.min_poses = RENDERED_POSES;
     pcfg.min_relative_gain = 0.0;
     pcfg.n_candidates = 4000;
     pcfg.seed = 3;
-    let visible = |q: &[f64]| bench.predicted_visible_with(&check, q).unwrap_or(false);
-    let plan = armcal_pipeline::plan::plan_poses_with(&nominal, &pcfg, &visible).unwrap();
+    let plan = plan_on_bench(&nominal, &bench, &pcfg, Some(&Tolerances::default())).unwrap();
     assert_eq!(plan.poses.len(), RENDERED_POSES);
-    let mut cfg = sim_config(plan.summary.config.view);
-    cfg.camera.reject_probability = 0.0;
-    let mut setup = sim_setup(&nominal, &cfg).unwrap();
-    let truth = bench.true_model_with_pattern_tool(&setup.truth);
-    setup.measure =
-        Box::new(rendered_measurement(bench, &truth, setup.probe.clone(), 77, None).unwrap());
+    let spec = SimRigSpec {
+        start: Some(START.to_vec()),
+        ..SimRigSpec::new(&nominal, bench, 11)
+    };
+    let mut rig = Rig::open(
+        &RigSpec::Sim(Box::new(spec)),
+        &RigOptions::capture(&nominal),
+    )
+    .unwrap();
+    let truth = rig.truth.as_ref().unwrap().model().clone();
     let dir = tempfile::tempdir().unwrap();
     let mut session = Session::create(dir.path(), &plan.poses).unwrap();
     let ccfg = CaptureConfig {
-        retreat: Some(cfg.start.clone()),
+        retreat: Some(START.to_vec()),
         ..CaptureConfig::default()
     };
-    let summary = run_capture(
-        &mut setup.arm,
-        &mut *setup.measure,
-        &mut session,
-        &ccfg,
-        &setup.stop,
-        &mut |_| {},
-    )
-    .unwrap();
+    let summary = run_capture(&mut rig, &mut session, &ccfg, &mut |_| {}).unwrap();
     assert_eq!(summary.end, CaptureEnd::Completed);
     let accepted = summary.accepted as f64 / RENDERED_POSES as f64;
     let data = session.dataset(true);
     // The true robot at random joint states inside the limits, noise-free.
     let kt = Kinematics::new(&truth).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let sampler = armcal_kinematics::JointSampler::new(&nominal);
     let test_truth = armcal_kinematics::Dataset {
         measurements: (0..200)
             .map(|_| {
-                let q: Vec<f64> = nominal
-                    .joint_limits()
-                    .iter()
-                    .map(|&(lo, hi)| rng.random_range(lo..=hi))
-                    .collect();
+                let q = sampler.sample(&mut rng);
                 let p = kt.tool_position(&q).unwrap();
                 armcal_kinematics::Measurement::position(q, p)
             })

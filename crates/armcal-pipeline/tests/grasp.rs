@@ -1,11 +1,12 @@
 //! The seed's Table 2 on four simulated seed-like arms: the cube found in rendered frames, grasps
-//! planned with the nominal and the lm-calibrated model, judged by the true arm.
+//! planned with the nominal and the lm-calibrated model, carried out by the grasping loop on the
+//! simulated rig, judged by the camera and the true arm.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use armcal_calib::{CalibOptions, calibrate};
 use armcal_kinematics::builtin;
-use armcal_pipeline::capture::rendered::RenderedBench;
-use armcal_pipeline::grasp::{CubeSensing, GraspConfig, grasp_trials_with, park_pose};
+use armcal_pipeline::grasp::{GraspConfig, park_pose, run_grasp};
+use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
 use armcal_sim::{SimConfig, Tolerances, simulate_robot};
 
 /// Arms in the table (the seed's four).
@@ -20,7 +21,6 @@ const MAX_CUBE_ERROR_MM: f64 = 1.0;
 #[test]
 fn calibrated_models_grasp_the_rendered_cube_and_nominal_ones_miss() {
     let nominal = builtin("manus").unwrap();
-    let bench = RenderedBench::default_bench().unwrap();
     let cfg = SimConfig {
         n_train: 500,
         n_test: 10,
@@ -28,25 +28,31 @@ fn calibrated_models_grasp_the_rendered_cube_and_nominal_ones_miss() {
         seed: 1,
         ..SimConfig::default()
     };
-    let sensing = CubeSensing::Rendered {
-        bench: &bench,
-        park_q: park_pose(&nominal),
-        save_dir: None,
-    };
     for arm in 0..ARMS {
         let robot = simulate_robot(&nominal, &cfg, arm).unwrap();
         let cal = calibrate(&nominal, &robot.train, None, &CalibOptions::default()).unwrap();
-        let g = grasp_trials_with(
+        let spec = SimRigSpec {
+            truth: SimTruthSource::Model(robot.truth.clone()),
+            start: Some(park_pose(&nominal)),
+            ..SimRigSpec::new(&nominal, cfg.bench.clone(), arm)
+        };
+        let mut rig = Rig::open(
+            &RigSpec::Sim(Box::new(spec)),
+            &RigOptions::grasp(&cal.model),
+        )
+        .unwrap();
+        let g = run_grasp(
+            &mut rig,
             &nominal,
             &cal.model,
-            &robot.truth,
             arm as usize + 1,
             &GraspConfig::default(),
-            &sensing,
+            &mut |_| true,
+            &mut |_| {},
         )
         .unwrap();
         println!(
-            "arm {}: nominal {}/{}, calibrated {}/{}; cube not seen {}, cube error {:.3} mm",
+            "arm {}: nominal {}/{}, calibrated {}/{}; cube not seen {}, cube error {:?} mm",
             g.arm,
             g.nominal_successes,
             g.attempts,
@@ -57,7 +63,7 @@ fn calibrated_models_grasp_the_rendered_cube_and_nominal_ones_miss() {
         );
         assert_eq!(g.attempts, 100);
         assert_eq!(g.cube_not_seen, 0);
-        assert!(g.cube_error_mm <= MAX_CUBE_ERROR_MM, "{g:?}");
+        assert!(g.cube_error_mm.unwrap() <= MAX_CUBE_ERROR_MM, "{g:?}");
         assert!(g.calibrated_successes >= MIN_CALIBRATED_SUCCESSES, "{g:?}");
         assert!(
             g.nominal_successes + MIN_NOMINAL_SHORTFALL <= g.calibrated_successes,

@@ -1,16 +1,17 @@
-//! Simulated robots and measurement datasets: "true" robots made by perturbing a nominal model within
-//! tolerances, joint states inside limits and in the camera's view, servo dead band, anisotropic camera
-//! noise and optional outliers. Deterministic for a seed.
+//! Simulated robots and measurement datasets: "true" robots perturbing a nominal model within
+//! tolerances, joint states inside the limits where the bench's camera sees the tool, the servo dead
+//! band, anisotropic camera noise and optional outliers. Deterministic for a seed.
 
 use armcal_kinematics::{
-    Dataset, DhField, Kinematics, Measurement, Model, ParamId, ParamKind, PoseField,
+    Dataset, DhField, JointSampler, Kinematics, Measurement, Model, ParamId, ParamKind, PoseField,
 };
-use nalgebra::{Matrix3, Point3, Vector3};
+use nalgebra::{DMatrix, Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::bench::{Bench, NoiseModel};
 use crate::error::SimError;
 
 /// Attempts per accepted joint state before giving up (the visible workspace is too small).
@@ -49,64 +50,8 @@ impl Default for Tolerances {
     }
 }
 
-/// Measurement noise.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct NoiseModel {
-    /// Servo dead band: the reached joint value is uniform within ±this of the commanded one, radians.
-    pub joint_deadband_rad: f64,
-    /// Camera position in the world (base) frame, metres: the view ray runs from here to the tool.
-    pub camera_position: [f64; 3],
-    /// Camera noise across the view ray (σ per axis), metres.
-    pub sigma_across_m: f64,
-    /// Camera noise along the view ray (σ), metres.
-    pub sigma_along_m: f64,
-    /// Fraction of measurements replaced by an outlier.
-    pub outlier_fraction: f64,
-    /// Outlier displacement range, metres.
-    pub outlier_range_m: (f64, f64),
-}
-
-impl Default for NoiseModel {
-    /// The seed's setting: ±0.4° servo dead band (about ±3 mm at the tip), a webcam 0.6 m from the
-    /// workspace with 0.3 mm across and 1.5 mm along the view ray, no outliers.
-    fn default() -> Self {
-        NoiseModel {
-            joint_deadband_rad: 0.4f64.to_radians(),
-            camera_position: [0.25, -0.55, 0.35],
-            sigma_across_m: 0.3e-3,
-            sigma_along_m: 1.5e-3,
-            outlier_fraction: 0.0,
-            outlier_range_m: (0.015, 0.060),
-        }
-    }
-}
-
-/// Where joint states are sampled.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Workspace {
-    /// The tool must be at least this high above the table (world z = 0), metres.
-    pub min_height_m: f64,
-    /// Half-angle of the camera's view cone, radians (the camera looks at `look_at`).
-    pub view_half_angle_rad: f64,
-    /// The point the camera looks at, world frame, metres.
-    pub look_at: [f64; 3],
-    /// Largest distance from the camera, metres.
-    pub max_range_m: f64,
-}
-
-impl Default for Workspace {
-    fn default() -> Self {
-        Workspace {
-            min_height_m: 0.02,
-            view_half_angle_rad: 30f64.to_radians(),
-            look_at: [0.15, 0.0, 0.15],
-            max_range_m: 1.2,
-        }
-    }
-}
-
 /// A simulation setting.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
     /// Training measurements per robot.
     pub n_train: usize,
@@ -114,10 +59,8 @@ pub struct SimConfig {
     pub n_test: usize,
     /// Perturbation of the true robots.
     pub tolerances: Tolerances,
-    /// Noise.
-    pub noise: NoiseModel,
-    /// Joint-state sampling.
-    pub workspace: Workspace,
+    /// The bench: camera (the view ray of the noise), its view, the servo dead band, the noise model.
+    pub bench: Bench,
     /// Seed; robot `i` uses `seed + i`.
     pub seed: u64,
 }
@@ -128,8 +71,7 @@ impl Default for SimConfig {
             n_train: 500,
             n_test: 500,
             tolerances: Tolerances::default(),
-            noise: NoiseModel::default(),
-            workspace: Workspace::default(),
+            bench: Bench::default(),
             seed: 1,
         }
     }
@@ -199,25 +141,14 @@ impl Tolerances {
     }
 }
 
-fn visible(p: &Point3<f64>, noise: &NoiseModel, ws: &Workspace) -> bool {
-    let cam = Point3::from(noise.camera_position);
-    let axis = (Point3::from(ws.look_at) - cam).normalize();
-    let ray = p - cam;
-    let dist = ray.norm();
-    p.z >= ws.min_height_m
-        && dist <= ws.max_range_m
-        && ray.dot(&axis) / dist >= ws.view_half_angle_rad.cos()
-}
-
-/// Joint states uniform within the limits whose nominal tool point is visible and above the table.
+/// Joint states uniform within the limits whose nominal tool point the bench's noise model sees.
 pub fn sample_states(
     nominal: &Kinematics,
     n: usize,
-    noise: &NoiseModel,
-    ws: &Workspace,
+    bench: &Bench,
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<Vec<f64>>, SimError> {
-    let limits = nominal.model().joint_limits();
+    let sampler = JointSampler::new(nominal.model());
     let mut out = Vec::with_capacity(n);
     let mut attempts = 0;
     while out.len() < n {
@@ -228,17 +159,8 @@ pub fn sample_states(
                 wanted: n,
             });
         }
-        let q: Vec<f64> = limits
-            .iter()
-            .map(|&(lo, hi)| {
-                if hi > lo {
-                    rng.random_range(lo..=hi)
-                } else {
-                    lo
-                }
-            })
-            .collect();
-        if visible(&nominal.tool_position(&q)?, noise, ws) {
+        let q = sampler.sample(rng);
+        if bench.noise_model_sees(&nominal.tool_position(&q)?) {
             out.push(q);
         }
     }
@@ -249,25 +171,64 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
     StandardNormal.sample(rng)
 }
 
-/// Camera noise covariance at a point: σ_along² along the view ray, σ_across² across it.
-pub fn camera_covariance(p: &Point3<f64>, noise: &NoiseModel) -> Matrix3<f64> {
-    let u = (p - Point3::from(noise.camera_position)).normalize();
+/// Camera noise covariance at a point `p` seen from `camera`: σ_along² along the view ray,
+/// σ_across² across it.
+pub fn camera_covariance(
+    p: &Point3<f64>,
+    camera: &Point3<f64>,
+    sigma_along_m: f64,
+    sigma_across_m: f64,
+) -> Matrix3<f64> {
+    let u = (p - camera).normalize();
     let along = u * u.transpose();
-    along * noise.sigma_along_m.powi(2)
-        + (Matrix3::identity() - along) * noise.sigma_across_m.powi(2)
+    along * sigma_along_m.powi(2) + (Matrix3::identity() - along) * sigma_across_m.powi(2)
 }
 
-fn measure_set(
+/// Tip covariance of a uniform servo dead band of ±`deadband_rad` on every joint:
+/// `J_q J_qᵀ · band²/3`, from the 3 × N position Jacobian over the joints.
+pub fn deadband_covariance(d_position_d_joints: &DMatrix<f64>, deadband_rad: f64) -> Matrix3<f64> {
+    let s = deadband_rad / 3f64.sqrt();
+    let mut cov = Matrix3::zeros();
+    for k in 0..d_position_d_joints.ncols() {
+        let c = d_position_d_joints.column(k);
+        cov += c * c.transpose() * (s * s);
+    }
+    cov
+}
+
+/// One noisy sample of the camera noise at the true point `p` seen from `camera`.
+pub fn camera_noise(
+    p: &Point3<f64>,
+    camera: &Point3<f64>,
+    noise: &NoiseModel,
+    rng: &mut ChaCha8Rng,
+) -> Vector3<f64> {
+    let u = (p - camera).normalize();
+    let t = if u.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let a = u.cross(&t).normalize();
+    let b = u.cross(&a);
+    u * (noise.sigma_along_m * gauss(rng))
+        + (a * gauss(rng) + b * gauss(rng)) * noise.sigma_across_m
+}
+
+/// Noisy measurements at the commanded `states` by the true kinematics: the bench's dead band on the
+/// joints, its camera noise, the covariance of both, and `outlier_fraction` of outliers. Returns the
+/// noisy dataset, the noise-free truth at the commanded states, and which rows are outliers.
+pub fn measure_states(
     truth: &Kinematics,
     states: &[Vec<f64>],
-    noise: &NoiseModel,
+    bench: &Bench,
+    outlier_fraction: f64,
     rng: &mut ChaCha8Rng,
 ) -> Result<(Dataset, Dataset, Vec<bool>), SimError> {
     let mut noisy = Dataset::default();
     let mut clean = Dataset::default();
     let mut outliers = Vec::with_capacity(states.len());
-    // Tip scatter of the dead band, for the covariance written with each measurement.
-    let deadband_var = noise.joint_deadband_rad.powi(2) / 3.0;
+    let (noise, camera) = (&bench.noise, bench.camera_position());
     for q in states {
         let exact = truth.tool_position(q)?;
         clean
@@ -275,46 +236,26 @@ fn measure_set(
             .push(Measurement::position(q.clone(), exact));
         let reached: Vec<f64> = q
             .iter()
-            .map(|&v| v + sym(rng, noise.joint_deadband_rad))
+            .map(|&v| v + sym(rng, bench.servos.deadband_rad))
             .collect();
         let jac = truth.jacobians(&reached)?;
         let p = Point3::from(jac.world_from_tool.translation.vector);
-        let u = (p - Point3::from(noise.camera_position)).normalize();
-        let (a, b) = orthonormal_pair(&u);
-        let e = u * (noise.sigma_along_m * gauss(rng))
-            + (a * gauss(rng) + b * gauss(rng)) * noise.sigma_across_m;
-        let mut measured = p + e;
+        let mut measured = p + camera_noise(&p, &camera, noise, rng);
         let is_outlier =
-            noise.outlier_fraction > 0.0 && rng.random_bool(noise.outlier_fraction.clamp(0.0, 1.0));
+            outlier_fraction > 0.0 && rng.random_bool(outlier_fraction.clamp(0.0, 1.0));
         if is_outlier {
             let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng)).normalize();
             let (lo, hi) = noise.outlier_range_m;
             measured += dir * rng.random_range(lo..=hi.max(lo));
         }
         outliers.push(is_outlier);
-        let jq = &jac.d_position_d_joints;
-        let joint_cov = Matrix3::from_fn(|r, c| {
-            (0..jq.ncols())
-                .map(|j| jq[(r, j)] * jq[(c, j)])
-                .sum::<f64>()
-                * deadband_var
-        });
-        let cov = camera_covariance(&p, noise) + joint_cov;
+        let cov = camera_covariance(&p, &camera, noise.sigma_along_m, noise.sigma_across_m)
+            + deadband_covariance(&jac.d_position_d_joints, bench.servos.deadband_rad);
         let mut m = Measurement::position(q.clone(), measured);
         m.covariance = Some(cov);
         noisy.measurements.push(m);
     }
     Ok((noisy, clean, outliers))
-}
-
-fn orthonormal_pair(u: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let t = if u.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let a = u.cross(&t).normalize();
-    (a, u.cross(&a))
 }
 
 /// Simulates robot number `index` (seed `cfg.seed + index`).
@@ -327,19 +268,16 @@ pub fn simulate_robot(
     let truth = perturb(nominal, &cfg.tolerances, &mut rng)?;
     let k_nom = Kinematics::new(nominal)?;
     let k_true = Kinematics::new(&truth)?;
-    let train_q = sample_states(&k_nom, cfg.n_train, &cfg.noise, &cfg.workspace, &mut rng)?;
-    let test_q = sample_states(&k_nom, cfg.n_test, &cfg.noise, &cfg.workspace, &mut rng)?;
-    let (train, train_truth, train_outliers) =
-        measure_set(&k_true, &train_q, &cfg.noise, &mut rng)?;
-    let (test, test_truth, _) = measure_set(
+    let train_q = sample_states(&k_nom, cfg.n_train, &cfg.bench, &mut rng)?;
+    let test_q = sample_states(&k_nom, cfg.n_test, &cfg.bench, &mut rng)?;
+    let (train, train_truth, train_outliers) = measure_states(
         &k_true,
-        &test_q,
-        &NoiseModel {
-            outlier_fraction: 0.0,
-            ..cfg.noise
-        },
+        &train_q,
+        &cfg.bench,
+        cfg.bench.noise.outlier_fraction,
         &mut rng,
     )?;
+    let (test, test_truth, _) = measure_states(&k_true, &test_q, &cfg.bench, 0.0, &mut rng)?;
     Ok(SimulatedRobot {
         truth,
         train,

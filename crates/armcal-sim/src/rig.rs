@@ -1,7 +1,6 @@
-//! A simulated arm on a simulated clock, implementing [`armcal_hw::Arm`]; and noisy measurements of
-//! joint states by the true kinematics (the formula of [`crate::measure`], exposed for planners' tests).
+//! The simulated servos on a simulated clock, implementing [`armcal_hw::Arm`].
 //!
-//! The rig knows nothing of kinematics: it is servos. Each `move_to` sets a new target; the servo reaches
+//! The rig knows nothing of kinematics: it is servos ([`ServoModel`], from the bench). Each `move_to` sets a new target; the servo reaches
 //! the target plus a dead-band offset (uniform within ±`deadband_rad`), moving smoothly over
 //! `settle_time` of *simulated* time. Time advances only through [`SimClock::advance`], which the
 //! [`armcal_hw::Limited`] decorator calls through its sleeper (see [`SimRig::sleeper`]), so a capture
@@ -13,53 +12,10 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use armcal_hw::{Arm, HwError};
-use armcal_kinematics::{Dataset, Kinematics, Measurement};
-use nalgebra::{Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
-use serde::{Deserialize, Serialize};
 
-use crate::error::SimError;
-use crate::measure::{NoiseModel, camera_covariance};
-
-/// Settings of the simulated rig.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct RigConfig {
-    /// Servo dead band: the reached value is uniform within ±this of the commanded one (rad).
-    pub deadband_rad: f64,
-    /// Simulated time a servo takes to reach a new target.
-    pub settle_time: Duration,
-    /// Encoder resolution of the joint read-back (rad).
-    pub encoder_resolution_rad: f64,
-    /// Probability that one `move_to` call fails with a device error.
-    pub move_failure_probability: f64,
-    /// Seed of the rig's randomness.
-    pub seed: u64,
-}
-
-impl RigConfig {
-    /// Default dead band: ±0.4°, the seed's hobby servo.
-    pub const DEFAULT_DEADBAND_RAD: f64 = 0.4 * std::f64::consts::PI / 180.0;
-    /// Default settling: 0.3 s, a hobby servo finishing a short step.
-    pub const DEFAULT_SETTLE_TIME: Duration = Duration::from_millis(300);
-    /// Default encoder: 4096 counts per turn, as STS/Dynamixel servos.
-    pub const DEFAULT_ENCODER_RESOLUTION_RAD: f64 = std::f64::consts::TAU / 4096.0;
-    /// Default failure rate per command: with ~50 speed-limited steps per pose, about 1 pose in 100.
-    pub const DEFAULT_MOVE_FAILURE_PROBABILITY: f64 = 2e-4;
-}
-
-impl Default for RigConfig {
-    fn default() -> Self {
-        Self {
-            deadband_rad: Self::DEFAULT_DEADBAND_RAD,
-            settle_time: Self::DEFAULT_SETTLE_TIME,
-            encoder_resolution_rad: Self::DEFAULT_ENCODER_RESOLUTION_RAD,
-            move_failure_probability: Self::DEFAULT_MOVE_FAILURE_PROBABILITY,
-            seed: 1,
-        }
-    }
-}
+use crate::bench::ServoModel;
 
 /// A shared simulated clock (nanoseconds since the rig started).
 #[derive(Debug, Clone, Default)]
@@ -124,12 +80,22 @@ impl RigProbe {
     pub fn true_joints(&self) -> Vec<f64> {
         lock(&self.state).position(self.clock.now(), self.settle)
     }
+
+    /// Whether the motors are on.
+    pub fn torque_on(&self) -> bool {
+        lock(&self.state).torque_on
+    }
+
+    /// The rig's clock.
+    pub fn clock(&self) -> &SimClock {
+        &self.clock
+    }
 }
 
-/// The simulated arm.
+/// The simulated servos.
 #[derive(Debug)]
 pub struct SimRig {
-    cfg: RigConfig,
+    cfg: ServoModel,
     state: Arc<Mutex<ServoState>>,
     clock: SimClock,
     rng: ChaCha8Rng,
@@ -137,8 +103,8 @@ pub struct SimRig {
 }
 
 impl SimRig {
-    /// A rig resting at `q0`, motors on.
-    pub fn new(q0: Vec<f64>, cfg: RigConfig) -> Self {
+    /// Servos resting at `q0`, motors on; `seed` drives the dead band and the failed commands.
+    pub fn new(q0: Vec<f64>, cfg: ServoModel, seed: u64) -> Self {
         let state = ServoState {
             from: q0.clone(),
             to: q0,
@@ -149,7 +115,7 @@ impl SimRig {
             cfg,
             state: Arc::new(Mutex::new(state)),
             clock: SimClock::default(),
-            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            rng: ChaCha8Rng::seed_from_u64(seed),
             moves: 0,
         }
     }
@@ -177,6 +143,21 @@ impl SimRig {
     /// Whether the motors are on.
     pub fn torque_on(&self) -> bool {
         lock(&self.state).torque_on
+    }
+
+    /// Where the servos end up for the command `q`: within the dead band of it. (Servo effects such as
+    /// backlash or a scale error belong here.)
+    fn reached(&mut self, q: &[f64]) -> Vec<f64> {
+        let band = self.cfg.deadband_rad;
+        q.iter()
+            .map(|&v| {
+                if band > 0.0 {
+                    v + self.rng.random_range(-band..=band)
+                } else {
+                    v
+                }
+            })
+            .collect()
     }
 
     fn freeze(&mut self, torque_on: bool) {
@@ -216,17 +197,7 @@ impl Arm for SimRig {
                 ))),
             });
         }
-        let band = self.cfg.deadband_rad;
-        let to: Vec<f64> = q
-            .iter()
-            .map(|&v| {
-                if band > 0.0 {
-                    v + self.rng.random_range(-band..=band)
-                } else {
-                    v
-                }
-            })
-            .collect();
+        let to = self.reached(q);
         let now = self.clock.now();
         let mut s = lock(&self.state);
         let here = s.position(now, self.cfg.settle_time);
@@ -258,69 +229,6 @@ impl Arm for SimRig {
     }
 }
 
-fn gauss(rng: &mut ChaCha8Rng) -> f64 {
-    StandardNormal.sample(rng)
-}
-
-/// Camera noise at the true point `p`: `σ_along` along the view ray, `σ_across` across it.
-pub fn camera_noise(p: &Point3<f64>, noise: &NoiseModel, rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    let u = (p - Point3::from(noise.camera_position)).normalize();
-    let t = if u.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let a = u.cross(&t).normalize();
-    let b = u.cross(&a);
-    u * (noise.sigma_along_m * gauss(rng))
-        + (a * gauss(rng) + b * gauss(rng)) * noise.sigma_across_m
-}
-
-/// Noisy measurements at the commanded `states` by the true kinematics, as [`crate::simulate_robot`] makes
-/// them (dead band on the joints, anisotropic camera noise, covariance of both; no outliers).
-/// Returns the noisy dataset and the noise-free truth at the commanded states.
-pub fn measure_states(
-    truth: &Kinematics,
-    states: &[Vec<f64>],
-    noise: &NoiseModel,
-    rng: &mut ChaCha8Rng,
-) -> Result<(Dataset, Dataset), SimError> {
-    let mut noisy = Dataset::default();
-    let mut clean = Dataset::default();
-    let band = noise.joint_deadband_rad;
-    // Variance of a uniform dead band, for the covariance written with each measurement.
-    let deadband_var = band.powi(2) / 3.0;
-    for q in states {
-        clean
-            .measurements
-            .push(Measurement::position(q.clone(), truth.tool_position(q)?));
-        let reached: Vec<f64> = q
-            .iter()
-            .map(|&v| {
-                if band > 0.0 {
-                    v + rng.random_range(-band..=band)
-                } else {
-                    v
-                }
-            })
-            .collect();
-        let jac = truth.jacobians(&reached)?;
-        let p = Point3::from(jac.world_from_tool.translation.vector);
-        let measured = p + camera_noise(&p, noise, rng);
-        let jq = &jac.d_position_d_joints;
-        let joint_cov = Matrix3::from_fn(|r, c| {
-            (0..jq.ncols())
-                .map(|j| jq[(r, j)] * jq[(c, j)])
-                .sum::<f64>()
-                * deadband_var
-        });
-        let mut m = Measurement::position(q.clone(), measured);
-        m.covariance = Some(camera_covariance(&p, noise) + joint_cov);
-        noisy.measurements.push(m);
-    }
-    Ok((noisy, clean))
-}
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -328,11 +236,11 @@ mod tests {
 
     #[test]
     fn rig_settles_in_simulated_time_within_the_dead_band() {
-        let cfg = RigConfig {
+        let cfg = ServoModel {
             move_failure_probability: 0.0,
-            ..RigConfig::default()
+            ..ServoModel::default()
         };
-        let mut rig = SimRig::new(vec![0.0; 3], cfg);
+        let mut rig = SimRig::new(vec![0.0; 3], cfg, 1);
         let mut sleep = rig.sleeper();
         rig.move_to(&[0.5, -0.2, 0.1]).unwrap();
         let mid = rig.read_joints().unwrap();
@@ -355,11 +263,11 @@ mod tests {
 
     #[test]
     fn rig_fails_some_moves() {
-        let cfg = RigConfig {
+        let cfg = ServoModel {
             move_failure_probability: 0.1,
-            ..RigConfig::default()
+            ..ServoModel::default()
         };
-        let mut rig = SimRig::new(vec![0.0], cfg);
+        let mut rig = SimRig::new(vec![0.0], cfg, 1);
         let failures = (0..1000).filter(|_| rig.move_to(&[0.1]).is_err()).count();
         assert!((50..150).contains(&failures), "{failures} failures of 1000");
     }

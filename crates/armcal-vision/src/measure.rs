@@ -8,6 +8,7 @@ use std::path::Path;
 
 use image::{GrayImage, RgbImage};
 use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, SMatrix};
+use serde::{Deserialize, Serialize};
 
 use crate::CameraModel;
 use crate::board::{self, BoardDetection, BoardSpec};
@@ -25,7 +26,7 @@ const SATURATED_LEVEL: u8 = 254;
 const PROPAGATION_STEP: f64 = 1e-6;
 
 /// Why a frame gives no measurement.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Rejection {
     /// The file could not be decoded as an image.
     CorruptFile {
@@ -99,7 +100,7 @@ pub enum Rejection {
 }
 
 /// The measured pattern, flange and tool point in the robot base frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ToolMeasurement {
     /// `W⁻¹·G`.
     pub base_from_pattern: Isometry3<f64>,
@@ -170,7 +171,7 @@ pub fn measure_tool(
 }
 
 /// The board's pose in a frame, as the board detector gives it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BoardObservation {
     /// `W`.
     pub camera_from_base: Isometry3<f64>,
@@ -183,7 +184,7 @@ pub struct BoardObservation {
 }
 
 /// One accepted frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameMeasurement {
     /// The measured tool.
     pub tool: ToolMeasurement,

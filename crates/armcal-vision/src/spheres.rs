@@ -18,11 +18,29 @@ pub mod segment;
 
 use image::RgbImage;
 use nalgebra::{Isometry3, Matrix6, Point2, Point3, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::CameraModel;
 use crate::measure::Rejection;
 use crate::pattern::PatternSpec;
 use fit::Ellipse;
+
+/// JSON has no infinity: a non-finite value is written as `null`, and `null` reads back as infinity.
+mod infinity_as_null {
+    /// Writes `v`, or `null` when it is not finite.
+    pub fn serialize<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    /// Reads a number, or `null` as infinity.
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::INFINITY))
+    }
+}
 
 /// A blob is a clean sphere when at least this fraction of its rays gave cone inliers.
 const MIN_INLIER_FRACTION: f64 = 0.8;
@@ -52,7 +70,7 @@ const HINT_MAX_ANGLE_RAD: f64 = 0.35;
 pub const MAX_SPHERES: usize = 7;
 
 /// One sphere found in the image.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SphereObservation {
     /// Projection of the sphere centre, pixels (bias-corrected).
     pub centre_px: Point2<f64>,
@@ -213,7 +231,7 @@ fn classify_blob(
 }
 
 /// The pattern's pose in one image.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PatternPose {
     /// The pattern in the camera frame (the seed's G).
     pub camera_from_pattern: Isometry3<f64>,
@@ -223,7 +241,9 @@ pub struct PatternPose {
     pub rms_px: f64,
     /// Reprojection distance per pattern sphere, pixels.
     pub residuals_px: Vec<f64>,
-    /// Second-best over best correspondence RMS (with a floor); `f64::INFINITY` if only one fits.
+    /// Second-best over best correspondence RMS (with a floor); `f64::INFINITY` if only one fits
+    /// (written as `null` in JSON).
+    #[serde(with = "infinity_as_null")]
     pub ambiguity_ratio: f64,
     /// Whether the hint pose was needed to choose the correspondence.
     pub decided_by_hint: bool,

@@ -17,9 +17,9 @@
 
 use armcal_calib::calibrate::HAYATI_MAX_ANGLE_DEG;
 use armcal_calib::{default_free, identify};
-use armcal_kinematics::{Kinematics, Model, Scratch};
+use armcal_kinematics::{JointSampler, Kinematics, Model, Scratch};
 use nalgebra::{DMatrix, Matrix3, Point3, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -41,38 +41,11 @@ const INFO_REGULARISATION: f64 = 1e-6;
 /// before that the regularised covariance says nothing about the workspace.
 const I_OPTIMAL_WARM_UP_FACTOR: usize = 2;
 
-/// The camera's view: a cone from the camera towards `look_at_m`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ViewCone {
-    /// Camera position in the world (robot base) frame, metres.
-    pub camera_position_m: [f64; 3],
-    /// The point the camera looks at, metres.
-    pub look_at_m: [f64; 3],
-    /// Half-angle of the view cone, radians.
-    pub half_angle_rad: f64,
-    /// Kept away from the cone's edge (the nominal model's error and the pattern's size), radians.
-    pub margin_rad: f64,
-    /// Largest distance from the camera, metres.
-    pub max_range_m: f64,
-}
+pub use armcal_sim::ViewCone;
 
-impl ViewCone {
-    /// Default margin: 3°, about 3 cm at 0.6 m, more than an uncalibrated arm's error.
-    pub const DEFAULT_MARGIN_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
-
-    /// Whether `p` is inside the cone less the margin and within range.
-    pub fn contains(&self, p: &Point3<f64>) -> bool {
-        let cam = Point3::from(self.camera_position_m);
-        let axis = Point3::from(self.look_at_m) - cam;
-        let ray = p - cam;
-        let (dist, axis_len) = (ray.norm(), axis.norm());
-        if dist <= 0.0 || axis_len <= 0.0 || dist > self.max_range_m {
-            return false;
-        }
-        let cos = ray.dot(&axis) / (dist * axis_len);
-        cos >= (self.half_angle_rad - self.margin_rad).max(0.0).cos()
-    }
-}
+/// Default margin kept from the view cone's edge: 3°, about 3 cm at 0.6 m, more than an uncalibrated
+/// arm's error.
+pub const DEFAULT_VIEW_MARGIN_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 
 /// Which figure the greedy selection improves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -137,28 +110,22 @@ impl PlanConfig {
     /// Default joint margin: 4°, a little more than the safety layer's 3° so no plan is refused.
     pub const DEFAULT_JOINT_MARGIN_RAD: f64 = 4.0 * std::f64::consts::PI / 180.0;
 
-    /// Settings matching a simulation's camera, noise and workspace (table at z = 0).
-    pub fn from_sim(noise: &armcal_sim::NoiseModel, ws: &armcal_sim::Workspace) -> Self {
+    /// Settings matching a bench's camera, view, noise and servos (table at z = 0).
+    pub fn for_bench(bench: &armcal_sim::Bench) -> Self {
         Self {
             n_candidates: Self::DEFAULT_CANDIDATES,
             max_poses: 50,
             min_poses: 0,
             min_relative_gain: Self::DEFAULT_MIN_RELATIVE_GAIN,
             table_z_m: 0.0,
-            clearance_m: ws.min_height_m.max(Self::DEFAULT_CLEARANCE_M),
+            clearance_m: bench.view.min_tool_height_m.max(Self::DEFAULT_CLEARANCE_M),
             joint_margin_rad: Self::DEFAULT_JOINT_MARGIN_RAD,
-            view: ViewCone {
-                camera_position_m: noise.camera_position,
-                look_at_m: ws.look_at,
-                half_angle_rad: ws.view_half_angle_rad,
-                margin_rad: ViewCone::DEFAULT_MARGIN_RAD,
-                max_range_m: ws.max_range_m,
-            },
+            view: bench.view_cone(DEFAULT_VIEW_MARGIN_RAD),
             pattern_normal_in_tool: None,
             max_pattern_tilt_rad: Self::DEFAULT_MAX_PATTERN_TILT_RAD,
-            sigma_across_m: noise.sigma_across_m,
-            sigma_along_m: noise.sigma_along_m,
-            joint_deadband_rad: noise.joint_deadband_rad,
+            sigma_across_m: bench.noise.sigma_across_m,
+            sigma_along_m: bench.noise.sigma_along_m,
+            joint_deadband_rad: bench.servos.deadband_rad,
             free_gains: false,
             hayati: true,
             start: None,
@@ -232,20 +199,15 @@ pub struct Plan {
 /// Expected measurement covariance at `p`: camera noise along and across the view ray, plus the dead band.
 fn expected_covariance(
     p: &Point3<f64>,
-    jq: &[f64],
-    n_joints: usize,
+    d_position_d_joints: &DMatrix<f64>,
     cfg: &PlanConfig,
 ) -> Matrix3<f64> {
-    let u = (p - Point3::from(cfg.view.camera_position_m)).normalize();
-    let along = u * u.transpose();
-    let mut c = along * cfg.sigma_along_m.powi(2)
-        + (Matrix3::identity() - along) * cfg.sigma_across_m.powi(2);
-    let var = cfg.joint_deadband_rad.powi(2) / 3.0;
-    for j in 0..n_joints {
-        let col = Vector3::new(jq[3 * j], jq[3 * j + 1], jq[3 * j + 2]);
-        c += col * col.transpose() * var;
-    }
-    c
+    armcal_sim::measure::camera_covariance(
+        p,
+        &Point3::from(cfg.view.camera_position_m),
+        cfg.sigma_along_m,
+        cfg.sigma_across_m,
+    ) + armcal_sim::measure::deadband_covariance(d_position_d_joints, cfg.joint_deadband_rad)
 }
 
 /// Whether `q` passes the candidate checks on the nominal kinematics.
@@ -291,7 +253,7 @@ pub fn candidates_with(
     cfg: &PlanConfig,
     filter: PoseFilter,
 ) -> Result<Vec<Vec<f64>>, PipelineError> {
-    let limits = k.model().joint_limits();
+    let sampler = JointSampler::with_margin(k.model(), cfg.joint_margin_rad);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut out = Vec::with_capacity(cfg.n_candidates);
     let max_attempts = MAX_ATTEMPTS_PER_CANDIDATE * (cfg.n_candidates + 1);
@@ -311,17 +273,7 @@ pub fn candidates_with(
                 ),
             });
         }
-        let q: Vec<f64> = limits
-            .iter()
-            .map(|&(lo, hi)| {
-                let (a, b) = (lo + cfg.joint_margin_rad, hi - cfg.joint_margin_rad);
-                if b > a {
-                    rng.random_range(a..=b)
-                } else {
-                    0.5 * (lo + hi)
-                }
-            })
-            .collect();
+        let q = sampler.sample(&mut rng);
         if acceptable(k, &q, cfg)? && filter(&q) {
             out.push(q);
         }
@@ -342,7 +294,8 @@ fn candidate_jacobians(
     let (mut white, mut plain) = (Vec::new(), Vec::new());
     for q in states {
         let p = k.position_and_jacobian_into(q, &mut scratch, &mut jac, Some(&mut jq))?;
-        let cov = expected_covariance(&p, &jq, k.n_joints(), cfg);
+        let jq = DMatrix::from_fn(3, k.n_joints(), |r, c| jq[3 * c + r]);
+        let cov = expected_covariance(&p, &jq, cfg);
         let info = cov.try_inverse().unwrap_or_else(Matrix3::zeros);
         let l = match info.cholesky() {
             Some(ch) => ch.l().transpose(),
@@ -429,6 +382,25 @@ pub fn predicted_mean_position_std_mm(
 /// Plans the poses for `nominal` (see the module docs).
 pub fn plan_poses(nominal: &Model, cfg: &PlanConfig) -> Result<Plan, PipelineError> {
     plan_poses_with(nominal, cfg, &|_| true)
+}
+
+/// Plans the poses for `nominal` on `bench`. With `visibility_check`, only among candidates whose
+/// pattern the bench predicts cleanly visible (every sphere in the image, none hidden by the arm) for
+/// an arm built within `tolerances`, with the bench's servo dead band.
+pub fn plan_on_bench(
+    nominal: &Model,
+    bench: &armcal_sim::Bench,
+    cfg: &PlanConfig,
+    visibility_check: Option<&armcal_sim::Tolerances>,
+) -> Result<Plan, PipelineError> {
+    match visibility_check {
+        None => plan_poses(nominal, cfg),
+        Some(tolerances) => {
+            let check = bench.visibility_check(nominal, tolerances)?;
+            let visible = |q: &[f64]| bench.predicted_visible_with(&check, q).unwrap_or(false);
+            plan_poses_with(nominal, cfg, &visible)
+        }
+    }
 }
 
 /// [`plan_poses`] choosing only among candidates that also pass `filter`.
@@ -574,10 +546,7 @@ mod tests {
     #[test]
     fn plan_is_inside_limits_in_view_and_identifies_the_parameters() {
         let nominal = armcal_kinematics::builtin("manus").unwrap();
-        let mut cfg = PlanConfig::from_sim(
-            &armcal_sim::NoiseModel::default(),
-            &armcal_sim::Workspace::default(),
-        );
+        let mut cfg = PlanConfig::for_bench(&armcal_sim::Bench::default());
         cfg.n_candidates = 400;
         cfg.max_poses = 30;
         let plan = plan_poses(&nominal, &cfg).unwrap();
@@ -610,10 +579,7 @@ mod tests {
     #[test]
     fn pattern_faces_the_camera_and_selection_stops_on_small_gain() {
         let nominal = armcal_kinematics::builtin("manus").unwrap();
-        let mut cfg = PlanConfig::from_sim(
-            &armcal_sim::NoiseModel::default(),
-            &armcal_sim::Workspace::default(),
-        );
+        let mut cfg = PlanConfig::for_bench(&armcal_sim::Bench::default());
         cfg.n_candidates = 300;
         cfg.max_poses = 300;
         cfg.pattern_normal_in_tool = Some([0.0, 0.0, 1.0]);

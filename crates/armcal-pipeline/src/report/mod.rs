@@ -32,31 +32,11 @@ pub const REPORT_HTML: &str = "report.html";
 /// The calibration report's file name.
 pub const REPORT_JSON: &str = "report.json";
 /// The optional grasp results (seed's Table 2).
-pub const GRASP_JSON: &str = "grasp.json";
+pub use crate::grasp::{GRASP_JSON, GraspTable};
 /// Everything the page was made from.
 pub const REPORT_DATA_JSON: &str = "report-data.json";
 /// Folder of the plot files.
 pub const PLOTS_DIR: &str = "plots";
-
-/// Grasp results of one arm (seed's Table 2).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraspArm {
-    /// Arm number.
-    pub arm: usize,
-    /// Successful moves with the nominal model.
-    pub nominal_successes: u32,
-    /// Successful moves with the calibrated model.
-    pub calibrated_successes: u32,
-    /// Attempts per model.
-    pub attempts: u32,
-}
-
-/// The content of `grasp.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraspTable {
-    /// One entry per arm.
-    pub arms: Vec<GraspArm>,
-}
 
 /// One calibration found in the folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -88,7 +68,7 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, PipelineE
     })
 }
 
-fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), PipelineError> {
+pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), PipelineError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| PipelineError::Json {
         path: path.to_path_buf(),
         message: e.to_string(),

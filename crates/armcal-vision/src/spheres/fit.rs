@@ -19,7 +19,7 @@ const ROBUST_ROUNDS: usize = 5;
 pub const MIN_FIT_POINTS: usize = 6;
 
 /// A fitted ellipse in image coordinates.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Ellipse {
     /// Centre.
     pub centre: Point2<f64>,

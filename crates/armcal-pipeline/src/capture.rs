@@ -1,0 +1,713 @@
+//! The `capture` stage: drive the arm through a plan and log one record per pose.
+//!
+//! For each pose without a record: move (through the [`Limited`] safety decorator, which refuses targets
+//! and paths outside the limits or below the table), wait until settled, measure (several frames → the
+//! per-axis median, or one frame passed through), and append the record to the session at once (see
+//! [`crate::session`]). A refused or failed move, a pose that does not settle and a measurement the vision
+//! rejects are rejected records with their reason as data ([`RejectReason`]), and the capture goes on. A
+//! stop request holds the arm and returns [`CaptureEnd::Stopped`]; a measurement error or a failed safe
+//! stop holds the arm and returns the error.
+//!
+//! Every rig measures the same way ([`crate::rig::Sensor::measure_tool`]): a camera's frame through the
+//! vision stage, or, for the simulator's camera-less noise model, the true tool plus camera noise.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use armcal_hw::{Arm, HwError, Limited, OnFault};
+use nalgebra::{Matrix3, Point3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::PipelineError;
+use crate::rig::Rig;
+use crate::session::{Record, ResumeReport, Session, Status, covariance_to_array};
+
+/// The variance of the median of n Gaussian samples is about π/(2n) σ² (large-n asymptote, close from n = 3).
+const MEDIAN_VARIANCE_FACTOR: f64 = std::f64::consts::FRAC_PI_2;
+
+/// Why a pose or a frame gave no measurement (kept in the session as data).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum RejectReason {
+    /// The vision stage rejected the frame.
+    Vision {
+        /// Its verdict.
+        rejection: armcal_vision::measure::Rejection,
+    },
+    /// The camera gave a frame that is not an image.
+    BadFrame {
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The noise model: the tool is outside the camera's view.
+    NotInView,
+    /// The noise model: the frame was lost (blur, glare).
+    NotDetected,
+    /// The safety layer refused the move.
+    Refused {
+        /// Its reason.
+        message: String,
+    },
+    /// The move failed on every try.
+    MoveFailed {
+        /// The last failure.
+        message: String,
+    },
+    /// The arm did not settle at the pose.
+    NotSettled {
+        /// Why.
+        message: String,
+    },
+    /// Fewer than half of the pose's frames were accepted; the reasons of the others.
+    Frames {
+        /// The distinct reasons.
+        reasons: Vec<RejectReason>,
+    },
+}
+
+impl RejectReason {
+    /// A short key for counting rejections: the vision verdict's name, or the kind of reason.
+    pub fn key(&self) -> String {
+        match self {
+            RejectReason::Vision { rejection } => match serde_json::to_value(rejection) {
+                Ok(serde_json::Value::String(s)) => s,
+                Ok(serde_json::Value::Object(o)) => o.keys().next().cloned().unwrap_or_default(),
+                _ => "vision".into(),
+            },
+            RejectReason::BadFrame { .. } => "bad_frame".into(),
+            RejectReason::NotInView => "not_in_view".into(),
+            RejectReason::NotDetected => "not_detected".into(),
+            RejectReason::Refused { .. } => "refused".into(),
+            RejectReason::MoveFailed { .. } => "move_failed".into(),
+            RejectReason::NotSettled { .. } => "not_settled".into(),
+            RejectReason::Frames { reasons } => reasons
+                .iter()
+                .map(RejectReason::key)
+                .collect::<Vec<_>>()
+                .join("+"),
+        }
+    }
+}
+
+impl std::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RejectReason::Vision { rejection } => write!(f, "frame rejected: {rejection:?}"),
+            RejectReason::BadFrame { message } => write!(f, "bad frame: {message}"),
+            RejectReason::NotInView => f.write_str("tool not in the camera's view"),
+            RejectReason::NotDetected => f.write_str("pattern not detected (simulated)"),
+            RejectReason::Refused { message } => {
+                write!(f, "refused by the safety layer: {message}")
+            }
+            RejectReason::MoveFailed { message } => write!(f, "move failed: {message}"),
+            RejectReason::NotSettled { message } => write!(f, "did not settle: {message}"),
+            RejectReason::Frames { reasons } => {
+                for (i, r) in reasons.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str("; ")?;
+                    }
+                    write!(f, "{r}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// What the vision stage made of one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MeasureOutcome {
+    /// The tool was measured.
+    Accepted {
+        /// Tool position in the world frame, metres.
+        position_m: Point3<f64>,
+        /// Its covariance, m², if known.
+        covariance: Option<Matrix3<f64>>,
+        /// A quality score, if the vision gives one.
+        quality: Option<f64>,
+    },
+    /// No measurement, and why.
+    Rejected(RejectReason),
+}
+
+/// Settings of the capture loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CaptureConfig {
+    /// A pose is settled when every joint reads within this of its target, radians.
+    pub settle_tolerance_rad: f64,
+    /// Longest wait for settling.
+    pub settle_timeout: Duration,
+    /// Frames measured per pose (median of the accepted ones; 1 = pass-through).
+    pub frames_per_pose: usize,
+    /// Tries of a move that fails with a device error before the pose is rejected.
+    pub move_attempts: usize,
+    /// A safe joint state to pass through when the direct path to a pose is refused.
+    pub retreat: Option<Vec<f64>>,
+    /// Export joint values read back after settling (otherwise the commanded ones).
+    pub use_read_joints: bool,
+    /// What to do with the arm at the end.
+    pub at_end: OnFault,
+}
+
+impl CaptureConfig {
+    /// Default settling tolerance: 1.2°, above a hobby servo's ±0.4° dead band and a 4096-count encoder.
+    pub const DEFAULT_SETTLE_TOLERANCE_RAD: f64 = 0.021;
+    /// Default settling timeout: 5 s, ten times a hobby servo's settling after a long move.
+    pub const DEFAULT_SETTLE_TIMEOUT: Duration = Duration::from_secs(5);
+    /// Default frames: 3, the fewest whose median rejects one bad frame.
+    pub const DEFAULT_FRAMES_PER_POSE: usize = 3;
+    /// Default move tries: 3, a bus that drops one packet in a hundred almost never drops three in a row.
+    pub const DEFAULT_MOVE_ATTEMPTS: usize = 3;
+}
+
+impl Default for CaptureConfig {
+    fn default() -> Self {
+        Self {
+            settle_tolerance_rad: Self::DEFAULT_SETTLE_TOLERANCE_RAD,
+            settle_timeout: Self::DEFAULT_SETTLE_TIMEOUT,
+            frames_per_pose: Self::DEFAULT_FRAMES_PER_POSE,
+            move_attempts: Self::DEFAULT_MOVE_ATTEMPTS,
+            retreat: None,
+            use_read_joints: true,
+            at_end: OnFault::Hold,
+        }
+    }
+}
+
+/// Progress, after each record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// Plan index just recorded.
+    pub index: usize,
+    /// Its status.
+    pub status: Status,
+    /// Poses with a record (this run and earlier ones).
+    pub done: usize,
+    /// Poses in the plan.
+    pub total: usize,
+    /// Accepted records in the session.
+    pub accepted: usize,
+    /// Rejected records in the session.
+    pub rejected: usize,
+    /// Poses per minute in this run.
+    pub rate_per_min: f64,
+    /// Estimated time to finish at this rate.
+    pub eta: Option<Duration>,
+}
+
+/// How a capture run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CaptureEnd {
+    /// Every pose has a record.
+    Completed,
+    /// Stopped on request; resume to continue.
+    Stopped,
+}
+
+/// The outcome of a capture run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CaptureSummary {
+    /// How it ended.
+    pub end: CaptureEnd,
+    /// Records written in this run.
+    pub recorded_now: usize,
+    /// Accepted records in the session.
+    pub accepted: usize,
+    /// Rejected records in the session.
+    pub rejected: usize,
+    /// Poses still without a record.
+    pub remaining: usize,
+}
+
+fn unix_time() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+pub(crate) fn is_refusal(e: &HwError) -> bool {
+    matches!(
+        e,
+        HwError::OutsideLimits { .. }
+            | HwError::BelowTable { .. }
+            | HwError::OutsideWorkspace { .. }
+            | HwError::NotFinite { .. }
+            | HwError::WrongJointCount { .. }
+    )
+}
+
+/// Either a pose result or the end of the run.
+enum Step {
+    Record(Record),
+    Stop,
+}
+
+/// Moves to `q`, retrying device errors; routes through the retreat pose when the direct path is
+/// refused. `Ok(Err(reason))` when the move was refused or failed on every try.
+pub(crate) fn move_with_retries<A: Arm>(
+    arm: &mut Limited<A>,
+    q: &[f64],
+    attempts: usize,
+    retreat: Option<&[f64]>,
+) -> Result<Result<(), RejectReason>, PipelineError> {
+    let mut last = RejectReason::MoveFailed {
+        message: "no attempt".into(),
+    };
+    let mut via_retreat = false;
+    let mut attempt = 0;
+    while attempt < attempts.max(1) {
+        attempt += 1;
+        let r = match (retreat, via_retreat) {
+            (Some(home), true) => arm.move_to(home).and_then(|()| arm.move_to(q)),
+            _ => arm.move_to(q),
+        };
+        match r {
+            Ok(()) => return Ok(Ok(())),
+            Err(HwError::Stopped) => return Err(HwError::Stopped.into()),
+            Err(e @ HwError::SafeStopFailed { .. }) => return Err(e.into()),
+            Err(e) if is_refusal(&e) => {
+                let refused = RejectReason::Refused {
+                    message: e.to_string(),
+                };
+                if retreat.is_some() && !via_retreat && arm.check_target(q).is_ok() {
+                    via_retreat = true;
+                    attempt -= 1;
+                    last = refused;
+                    continue;
+                }
+                return Ok(Err(refused));
+            }
+            Err(e) => {
+                last = RejectReason::MoveFailed {
+                    message: e.to_string(),
+                }
+            }
+        }
+    }
+    Ok(Err(last))
+}
+
+/// The per-axis median of the accepted frames, or a rejection if fewer than half were accepted.
+fn combine(frames: Vec<MeasureOutcome>) -> MeasureOutcome {
+    let n = frames.len();
+    let mut pos = Vec::new();
+    let mut covs = Vec::new();
+    let mut quals = Vec::new();
+    let mut reasons = Vec::new();
+    for f in frames {
+        match f {
+            MeasureOutcome::Accepted {
+                position_m,
+                covariance,
+                quality,
+            } => {
+                pos.push(position_m);
+                covs.extend(covariance);
+                quals.extend(quality);
+            }
+            MeasureOutcome::Rejected(reason) => reasons.push(reason),
+        }
+    }
+    if pos.is_empty() || 2 * pos.len() < n {
+        reasons.dedup();
+        return MeasureOutcome::Rejected(match reasons.len() {
+            1 => reasons.remove(0),
+            _ => RejectReason::Frames { reasons },
+        });
+    }
+    if pos.len() == 1 {
+        return MeasureOutcome::Accepted {
+            position_m: pos[0],
+            covariance: covs.first().copied(),
+            quality: quals.first().copied(),
+        };
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let m = v.len() / 2;
+        if v.len() % 2 == 1 {
+            v[m]
+        } else {
+            0.5 * (v[m - 1] + v[m])
+        }
+    };
+    let k = pos.len() as f64;
+    let position_m = Point3::new(
+        median(pos.iter().map(|p| p.x).collect()),
+        median(pos.iter().map(|p| p.y).collect()),
+        median(pos.iter().map(|p| p.z).collect()),
+    );
+    let covariance = (covs.len() == pos.len())
+        .then(|| covs.iter().sum::<Matrix3<f64>>() / k * (MEDIAN_VARIANCE_FACTOR / k));
+    let quality = (!quals.is_empty()).then(|| median(quals));
+    MeasureOutcome::Accepted {
+        position_m,
+        covariance,
+        quality,
+    }
+}
+
+fn capture_pose(
+    rig: &mut Rig,
+    index: usize,
+    q: &[f64],
+    cfg: &CaptureConfig,
+) -> Result<Step, PipelineError> {
+    let mut rec = Record::new(index, q);
+    let rejected =
+        |rec: Record, reason: RejectReason| Ok(Step::Record(rec.rejected(reason, unix_time())));
+    match move_with_retries(&mut rig.arm, q, cfg.move_attempts, cfg.retreat.as_deref()) {
+        Ok(Ok(())) => {}
+        Ok(Err(reason)) => return rejected(rec, reason),
+        Err(PipelineError::Hw(HwError::Stopped)) => return Ok(Step::Stop),
+        Err(e) => return Err(e),
+    }
+    let q_read = match rig
+        .arm
+        .wait_settled(q, cfg.settle_tolerance_rad, cfg.settle_timeout)
+    {
+        Ok(q_read) => q_read,
+        Err(HwError::Stopped) => return Ok(Step::Stop),
+        Err(e @ HwError::SafeStopFailed { .. }) => return Err(e.into()),
+        Err(e) => {
+            return rejected(
+                rec,
+                RejectReason::NotSettled {
+                    message: e.to_string(),
+                },
+            );
+        }
+    };
+    rec.q_read = Some(q_read);
+    let mut frames = Vec::with_capacity(cfg.frames_per_pose.max(1));
+    for _ in 0..cfg.frames_per_pose.max(1) {
+        frames.push(rig.sensor.measure_tool(&rig.vision)?);
+    }
+    match combine(frames) {
+        MeasureOutcome::Accepted {
+            position_m,
+            covariance,
+            quality,
+        } => {
+            rec.status = Status::Accepted;
+            rec.position_m = Some([position_m.x, position_m.y, position_m.z]);
+            rec.covariance = covariance.as_ref().map(covariance_to_array);
+            rec.quality = quality;
+            rec.time = unix_time();
+            Ok(Step::Record(rec))
+        }
+        MeasureOutcome::Rejected(reason) => rejected(rec, reason),
+    }
+}
+
+fn put_safe<A: Arm>(arm: &mut Limited<A>, how: OnFault) -> Result<(), HwError> {
+    match how {
+        OnFault::Hold => arm.hold(),
+        OnFault::Relax => arm.relax(),
+    }
+}
+
+/// Captures every pose of `session` that has no record yet on `rig` (see the module docs); the rig's
+/// stop flag also interrupts a move in progress.
+pub fn run_capture(
+    rig: &mut Rig,
+    session: &mut Session,
+    cfg: &CaptureConfig,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<CaptureSummary, PipelineError> {
+    let pending = session.pending();
+    let total = session.plan().len();
+    let count = |s: &Session, st: Status| s.records().iter().filter(|r| r.status == st).count();
+    let started = Instant::now();
+    let mut recorded_now = 0;
+    let mut end = CaptureEnd::Completed;
+    for index in pending {
+        if rig.stop.is_stop_requested() {
+            end = CaptureEnd::Stopped;
+            break;
+        }
+        let q = session.plan()[index].clone();
+        let step = match capture_pose(rig, index, &q, cfg) {
+            Ok(s) => s,
+            Err(e) => {
+                // Limited already held or relaxed the arm after a hardware error; the vision's errors reach here.
+                let how = rig.arm.config().on_fault;
+                return Err(match put_safe(&mut rig.arm, how) {
+                    Ok(()) => e,
+                    Err(safe_stop) => PipelineError::SafeStopFailed {
+                        original: Box::new(e),
+                        safe_stop,
+                    },
+                });
+            }
+        };
+        let rec = match step {
+            Step::Record(r) => r,
+            Step::Stop => {
+                end = CaptureEnd::Stopped;
+                break;
+            }
+        };
+        let status = rec.status;
+        session.append(rec)?;
+        recorded_now += 1;
+        let done = total - session.pending().len();
+        let minutes = started.elapsed().as_secs_f64() / 60.0;
+        let rate_per_min = if minutes > 0.0 {
+            recorded_now as f64 / minutes
+        } else {
+            0.0
+        };
+        let eta = (rate_per_min > 0.0)
+            .then(|| Duration::from_secs_f64((total - done) as f64 / rate_per_min * 60.0));
+        progress(&Progress {
+            index,
+            status,
+            done,
+            total,
+            accepted: count(session, Status::Accepted),
+            rejected: count(session, Status::Rejected),
+            rate_per_min,
+            eta,
+        });
+    }
+    let safe_how = if end == CaptureEnd::Stopped {
+        rig.arm.config().on_fault
+    } else {
+        cfg.at_end
+    };
+    put_safe(&mut rig.arm, safe_how)?;
+    Ok(CaptureSummary {
+        end,
+        recorded_now,
+        accepted: count(session, Status::Accepted),
+        rejected: count(session, Status::Rejected),
+        remaining: session.pending().len(),
+    })
+}
+
+/// A new session for the plan file `plan`, or the session in `dir` resumed (with what was found).
+pub fn open_session(
+    dir: &Path,
+    plan: Option<&Path>,
+    resume: bool,
+) -> Result<(Session, Option<ResumeReport>), PipelineError> {
+    if resume {
+        let (s, r) = Session::resume(dir)?;
+        return Ok((s, Some(r)));
+    }
+    let plan = plan.ok_or_else(|| PipelineError::InvalidInput {
+        reason: "a new session needs a plan (plan.csv), or resume an existing one".into(),
+    })?;
+    Ok((
+        Session::create(dir, &crate::plan::read_poses_csv(plan)?)?,
+        None,
+    ))
+}
+
+/// The measurements file of a session folder.
+pub const MEASUREMENTS_FILE: &str = "measurements.csv";
+
+/// What [`capture_session`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionReport {
+    /// How the run ended.
+    pub summary: CaptureSummary,
+    /// Rows written to the measurements file.
+    pub exported: usize,
+    /// The measurements file.
+    pub measurements: PathBuf,
+}
+
+/// The whole `capture` command on an open rig: for a simulated rig writes its true model
+/// (`truth.toml`) and, with saved frames, the bench's files `armcal detect` needs; runs the plan
+/// (the arm's starting pose is the retreat), then writes `measurements.csv` with the read-back or the
+/// commanded joints.
+pub fn capture_session(
+    rig: &mut Rig,
+    session: &mut Session,
+    use_read_joints: bool,
+    save_frames: bool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<SessionReport, PipelineError> {
+    let dir = session.dir().to_path_buf();
+    if let Some(truth) = &rig.truth {
+        // The simulated rig's true kinematics, so that results can be checked against the truth.
+        armcal_kinematics::save_model(truth.model(), &dir.join("truth.toml"))?;
+        if save_frames {
+            truth.bench.write_setup_files(&dir)?;
+        }
+    }
+    let cfg = CaptureConfig {
+        retreat: Some(rig.home.clone()),
+        use_read_joints,
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(rig, session, &cfg, progress)?;
+    let measurements = dir.join(MEASUREMENTS_FILE);
+    let exported = session.export_dataset(&measurements, use_read_joints)?;
+    Ok(SessionReport {
+        summary,
+        exported,
+        measurements,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::panic)]
+mod tests {
+    use super::*;
+    use crate::plan::{PlanConfig, plan_poses};
+    use crate::rig::{RigOptions, RigSpec, Sensor, SimRigSpec};
+    use armcal_sim::Bench;
+
+    fn acc(x: f64) -> MeasureOutcome {
+        MeasureOutcome::Accepted {
+            position_m: Point3::new(x, 2.0 * x, 0.0),
+            covariance: Some(Matrix3::identity()),
+            quality: None,
+        }
+    }
+
+    #[test]
+    fn median_of_frames_rejects_one_outlier_and_needs_a_majority() {
+        let rej = || MeasureOutcome::Rejected(RejectReason::NotDetected);
+        match combine(vec![acc(1.0), acc(100.0), acc(1.2)]) {
+            MeasureOutcome::Accepted {
+                position_m,
+                covariance,
+                ..
+            } => {
+                assert_eq!(position_m, Point3::new(1.2, 2.4, 0.0));
+                let c = covariance.unwrap();
+                assert!((c[(0, 0)] - MEDIAN_VARIANCE_FACTOR / 3.0).abs() < 1e-12);
+            }
+            r => panic!("{r:?}"),
+        }
+        assert!(matches!(
+            combine(vec![acc(1.0), rej(), rej()]),
+            MeasureOutcome::Rejected(RejectReason::NotDetected)
+        ));
+        assert!(matches!(
+            combine(vec![acc(1.0), acc(1.0), rej()]),
+            MeasureOutcome::Accepted { .. }
+        ));
+        assert_eq!(combine(vec![acc(3.0)]), acc(3.0));
+    }
+
+    /// A noise-model rig (10 % of frames lost) with a small plan of `n` poses.
+    fn setup(n: usize, failure: f64, options: &RigOptions) -> (Rig, Vec<Vec<f64>>) {
+        let nominal = armcal_kinematics::builtin("manus").unwrap();
+        let mut bench = Bench::default();
+        bench.servos.move_failure_probability = failure;
+        bench.noise.reject_probability = 0.1;
+        let mut pc = PlanConfig::for_bench(&bench);
+        pc.n_candidates = 300;
+        pc.max_poses = n;
+        pc.min_relative_gain = 0.0;
+        let plan = plan_poses(&nominal, &pc).unwrap();
+        let spec = SimRigSpec {
+            start: Some(vec![0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]),
+            render: false,
+            ..SimRigSpec::new(&nominal, bench, 3)
+        };
+        let rig = Rig::open(&RigSpec::Sim(Box::new(spec)), options).unwrap();
+        (rig, plan.poses)
+    }
+
+    #[test]
+    fn failed_moves_are_rejected_records_and_the_capture_goes_on() {
+        let nominal = armcal_kinematics::builtin("manus").unwrap();
+        let (mut rig, poses) = setup(5, 1.0, &RigOptions::capture(&nominal));
+        let dir = tempfile::tempdir().unwrap();
+        let mut session = Session::create(dir.path(), &poses).unwrap();
+        let summary = run_capture(
+            &mut rig,
+            &mut session,
+            &CaptureConfig::default(),
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(
+            (summary.end, summary.rejected, summary.accepted),
+            (CaptureEnd::Completed, 5, 0)
+        );
+        for r in session.records() {
+            assert!(
+                matches!(r.rejection, Some(RejectReason::MoveFailed { .. })),
+                "{r:?}"
+            );
+            assert!(r.reason.as_deref().unwrap_or("").starts_with("move failed"));
+            assert!(r.q_read.is_none());
+        }
+        assert!(rig.truth.unwrap().arm.torque_on(), "held, not relaxed");
+    }
+
+    #[test]
+    fn a_measurement_error_stops_the_capture_and_puts_the_arm_safe() {
+        let nominal = armcal_kinematics::builtin("manus").unwrap();
+        for (on_fault, torque_on) in [(OnFault::Hold, true), (OnFault::Relax, false)] {
+            let options = RigOptions {
+                on_fault,
+                ..RigOptions::capture(&nominal)
+            };
+            let (mut rig, poses) = setup(4, 0.0, &options);
+            // Three black frames (one pose's worth, rejected), then the camera is unplugged.
+            let black = armcal_hw::Frame::new(4, 4, vec![0; 48], 0.0).unwrap();
+            rig.sensor = Sensor::Camera(Box::new(armcal_hw::FakeCamera::new(vec![black; 3])));
+            let dir = tempfile::tempdir().unwrap();
+            let mut session = Session::create(dir.path(), &poses).unwrap();
+            let r = run_capture(
+                &mut rig,
+                &mut session,
+                &CaptureConfig::default(),
+                &mut |_| {},
+            );
+            assert!(
+                matches!(r, Err(PipelineError::Hw(HwError::NoFrame))),
+                "{r:?}"
+            );
+            assert_eq!(
+                session.records().len(),
+                1,
+                "the pose measured before the error is kept"
+            );
+            assert!(matches!(
+                session.records()[0].rejection,
+                Some(RejectReason::Vision { .. })
+            ));
+            assert_eq!(rig.truth.as_ref().unwrap().arm.torque_on(), torque_on);
+        }
+    }
+
+    #[test]
+    fn a_small_plan_is_captured_and_exported() {
+        let nominal = armcal_kinematics::builtin("manus").unwrap();
+        let (mut rig, poses) = setup(
+            12,
+            armcal_sim::ServoModel::default().move_failure_probability,
+            &RigOptions::capture(&nominal),
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let mut session = Session::create(dir.path(), &poses).unwrap();
+        let cfg = CaptureConfig {
+            retreat: Some(rig.home.clone()),
+            ..CaptureConfig::default()
+        };
+        let mut seen = 0;
+        let summary = run_capture(&mut rig, &mut session, &cfg, &mut |_| seen += 1).unwrap();
+        assert_eq!(summary.end, CaptureEnd::Completed);
+        assert_eq!(summary.accepted + summary.rejected, poses.len());
+        assert_eq!(seen, poses.len());
+        assert!(
+            summary.accepted > poses.len() / 2,
+            "{summary:?} {:?}",
+            session.records()
+        );
+        let n = session
+            .export_dataset(&dir.path().join("dataset.csv"), true)
+            .unwrap();
+        assert_eq!(n, summary.accepted);
+    }
+}

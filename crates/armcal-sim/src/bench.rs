@@ -1,0 +1,521 @@
+//! The simulated bench: one value that says where everything of the simulated world is and how it
+//! behaves — the camera (intrinsics, `world_from_camera`), the table board, the sphere pattern and its
+//! mount on the flange, the arm's body, its servos, the camera-noise model, the camera's view cone and
+//! the renderer's settings. Planning, rendering, the noise model and the visibility checks all read it.
+//!
+//! A bench is data: it reads from and writes to a TOML file ([`Bench::load`], [`Bench::to_toml`]; the
+//! keys are those of the example below). The built-in benches are listed by [`Bench::builtin`]; the
+//! default is the Manus arm's ([`Bench::default`]).
+//!
+//! Where real-arm physics goes: servo effects (dead band today; backlash, scale errors) belong to
+//! [`ServoModel`] and [`crate::rig::SimRig`], which turn a commanded joint value into the angle the
+//! servo reaches; effects of the structure (joints that give under gravity) belong to
+//! [`crate::world::TrueArm::joints`], the angles the links really have, which every simulated camera uses.
+//!
+//! ```
+//! let text = r#"
+//! name = "manus"
+//!
+//! [camera]
+//! eye_mm = [150.0, -550.0, 450.0]     # where the webcam is (world = robot base frame)
+//! look_at_mm = [150.0, -50.0, 80.0]   # the point it is aimed at (image x stays level)
+//!
+//! [camera.intrinsics]                 # as in an intrinsics file, pixels
+//! width_px = 640
+//! height_px = 480
+//! fx = 657.59
+//! fy = 660.95
+//! cx = 316.5
+//! cy = 227.61
+//! dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0]
+//!
+//! [board]                             # as in a board file (armcal board)
+//! squares_x = 8
+//! squares_y = 6
+//! square_length_m = 0.03
+//! marker_length_m = 0.022
+//! dictionary = "DICT_4X4_50"
+//!
+//! [board.base_from_board]
+//! xyz_mm = [60.0, -120.0, 0.0]
+//! rpy_deg = [180.0, 0.0, 0.0]
+//!
+//! [pattern]                           # as in a pattern file (armcal pattern)
+//! name = "armcal-5"
+//! sphere_diameter_mm = 20.0
+//! centres_mm = [[0.0, 0.0, 0.0], [47.0, -3.0, 10.0], [-1.0, 51.0, 22.0], [-44.0, -30.0, 34.0], [35.0, 54.0, 46.0]]
+//! tool_point_in_flange_mm = [0.0, 0.0, 0.0]
+//!
+//! [pattern.colour]
+//! hue_min_deg = 5.0
+//! hue_max_deg = 45.0
+//! saturation_min = 0.45
+//! value_min = 0.12
+//!
+//! [pattern.flange_from_pattern]       # the mount
+//! xyz_mm = [0.0, 0.0, 30.0]
+//! rpy_deg = [0.0, 0.0, 0.0]
+//!
+//! [arm]
+//! link_radius_mm = 12.0               # the links drawn (and checked for occlusion) as capsules
+//!
+//! [servos]
+//! deadband_deg = 0.4                  # reached = commanded ± this (uniform)
+//! settle_time_s = 0.3
+//! encoder_counts_per_turn = 4096
+//! move_failure_probability = 0.0002   # a command that gets no status packet
+//! max_speed_rad_s = 1.5
+//!
+//! [noise]                             # the camera-noise model (capture --no-render, simulate)
+//! sigma_across_mm = 0.3
+//! sigma_along_mm = 1.5
+//! outlier_fraction = 0.0
+//! outlier_range_mm = [15.0, 60.0]
+//! reject_probability = 0.02
+//!
+//! [view]                              # the noise model's view: a cone around the optical axis
+//! half_angle_deg = 30.0
+//! max_range_mm = 1200.0
+//! min_tool_height_mm = 20.0
+//!
+//! [render]
+//! supersample = 4
+//! noise_sigma = 2.0                   # grey levels
+//! defocus_sigma_px = 0.5
+//! motion_blur_px = [0.0, 0.0]
+//! exposure = 1.0
+//! "#;
+//! let bench = armcal_sim::Bench::from_toml_str(text, std::path::Path::new("manus.toml"))?;
+//! assert_eq!(bench, armcal_sim::Bench::default());
+//! # Ok::<(), armcal_sim::SimError>(())
+//! ```
+
+mod file;
+mod visibility;
+
+use std::path::Path;
+use std::time::Duration;
+
+use armcal_kinematics::{Kinematics, Model, Tool};
+use armcal_vision::CameraModel;
+use armcal_vision::board::BoardSpec;
+use armcal_vision::pattern::{PatternSpec, PoseMmDeg};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::SimError;
+use crate::render::{self, BoardTexture, Capsule, Cuboid, RenderSettings, Scene};
+
+pub use visibility::{UNCERTAINTY_SIGMAS, VisibilityCheck, VisibilityFailure};
+
+/// Names of the built-in benches.
+pub const BUILTIN_BENCHES: [&str; 1] = ["manus"];
+
+/// The arm's body as the renderer draws it and the visibility check sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArmBody {
+    /// Radius of the capsule drawn along each link, metres.
+    pub link_radius_m: f64,
+}
+
+impl Default for ArmBody {
+    /// A 3D-printed hobby arm: 12 mm.
+    fn default() -> Self {
+        Self {
+            link_radius_m: 0.012,
+        }
+    }
+}
+
+/// The simulated servos.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ServoModel {
+    /// Dead band: the reached value is uniform within ±this of the commanded one, radians.
+    pub deadband_rad: f64,
+    /// Simulated time a servo takes to reach a new target.
+    pub settle_time: Duration,
+    /// Encoder resolution of the joint read-back, radians.
+    pub encoder_resolution_rad: f64,
+    /// Probability that one `move_to` call fails with a device error.
+    pub move_failure_probability: f64,
+    /// Top joint speed the safety layer commands, rad/s.
+    pub max_speed_rad_s: f64,
+}
+
+impl Default for ServoModel {
+    /// The seed's hobby servo: ±0.4° dead band, 0.3 s to settle after a short step, 4096 counts per
+    /// turn as STS/Dynamixel encoders, about one pose in 100 hit by a dropped packet (with ~50
+    /// speed-limited steps per pose), 1.5 rad/s under load.
+    fn default() -> Self {
+        Self {
+            deadband_rad: 0.4f64.to_radians(),
+            settle_time: Duration::from_millis(300),
+            encoder_resolution_rad: std::f64::consts::TAU / 4096.0,
+            move_failure_probability: 2e-4,
+            max_speed_rad_s: 1.5,
+        }
+    }
+}
+
+/// The camera-noise model: what a measurement made without rendering gets (the tool position plus
+/// anisotropic noise), for `armcal simulate` and `capture --no-render`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NoiseModel {
+    /// Noise across the view ray (σ per axis), metres.
+    pub sigma_across_m: f64,
+    /// Noise along the view ray (σ), metres.
+    pub sigma_along_m: f64,
+    /// Fraction of training measurements replaced by an outlier (datasets only).
+    pub outlier_fraction: f64,
+    /// Outlier displacement range, metres.
+    pub outlier_range_m: (f64, f64),
+    /// Probability that a frame is rejected as "pattern not detected" (blur, glare), as on a real bench.
+    pub reject_probability: f64,
+}
+
+impl Default for NoiseModel {
+    /// The seed's webcam 0.6 m from the workspace: 0.3 mm across and 1.5 mm along the view ray, no
+    /// outliers, 2 % of frames not detected.
+    fn default() -> Self {
+        Self {
+            sigma_across_m: 0.3e-3,
+            sigma_along_m: 1.5e-3,
+            outlier_fraction: 0.0,
+            outlier_range_m: (0.015, 0.060),
+            reject_probability: 0.02,
+        }
+    }
+}
+
+/// Where the noise model sees the tool: inside a cone around the camera's optical axis, in range,
+/// above the table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ViewLimits {
+    /// Half-angle of the view cone, radians.
+    pub half_angle_rad: f64,
+    /// Largest distance from the camera, metres.
+    pub max_range_m: f64,
+    /// The tool must be at least this high above the table (z = 0), metres.
+    pub min_tool_height_m: f64,
+}
+
+impl Default for ViewLimits {
+    fn default() -> Self {
+        Self {
+            half_angle_rad: 30f64.to_radians(),
+            max_range_m: 1.2,
+            min_tool_height_m: 0.02,
+        }
+    }
+}
+
+/// The camera's view as a cone from the camera towards `look_at_m`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ViewCone {
+    /// Camera position in the world (robot base) frame, metres.
+    pub camera_position_m: [f64; 3],
+    /// A point on the cone's axis, metres.
+    pub look_at_m: [f64; 3],
+    /// Half-angle of the view cone, radians.
+    pub half_angle_rad: f64,
+    /// Kept away from the cone's edge (the nominal model's error and the pattern's size), radians.
+    pub margin_rad: f64,
+    /// Largest distance from the camera, metres.
+    pub max_range_m: f64,
+}
+
+impl ViewCone {
+    /// Whether `p` is inside the cone less the margin and within range.
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        let cam = Point3::from(self.camera_position_m);
+        let axis = Point3::from(self.look_at_m) - cam;
+        let ray = p - cam;
+        let (dist, axis_len) = (ray.norm(), axis.norm());
+        if dist <= 0.0 || axis_len <= 0.0 || dist > self.max_range_m {
+            return false;
+        }
+        let cos = ray.dot(&axis) / (dist * axis_len);
+        cos >= (self.half_angle_rad - self.margin_rad).max(0.0).cos()
+    }
+}
+
+/// The whole simulated world (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bench {
+    /// A name for reports.
+    pub name: String,
+    /// The webcam's intrinsics.
+    pub camera: CameraModel,
+    /// Camera pose in the world (= robot base) frame.
+    pub world_from_camera: Isometry3<f64>,
+    /// The point the camera is aimed at (on its optical axis), world frame.
+    pub look_at_m: Point3<f64>,
+    /// The table board; its `base_from_board` puts it on the table.
+    pub board: BoardSpec,
+    /// The sphere pattern and its mount on the flange.
+    pub pattern: PatternSpec,
+    /// The arm's body.
+    pub arm: ArmBody,
+    /// The servos.
+    pub servos: ServoModel,
+    /// The camera-noise model.
+    pub noise: NoiseModel,
+    /// The noise model's view.
+    pub view: ViewLimits,
+    /// Noise, blur and supersampling of the renderer.
+    pub render: RenderSettings,
+}
+
+/// `world_from_camera` of a camera at `eye` aimed at `target`, its image x axis level.
+pub fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let x = z.cross(&Vector3::z()).normalize();
+    let y = z.cross(&x);
+    let rot = Rotation3::from_basis_unchecked(&[x, y, z]);
+    Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
+}
+
+impl Default for Bench {
+    /// The Manus bench: a webcam 0.6 m from the arm looking down at the workspace (the Manus webcam's
+    /// intrinsics with some distortion), an 8 × 6 ChArUco board beside the base, the default pattern.
+    fn default() -> Self {
+        let mut camera = CameraModel::manus_default();
+        camera.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
+        let eye = Point3::new(0.15, -0.55, 0.45);
+        let look_at_m = Point3::new(0.15, -0.05, 0.08);
+        Self {
+            name: "manus".into(),
+            camera,
+            world_from_camera: look_at(eye, look_at_m),
+            look_at_m,
+            board: BoardSpec {
+                squares_x: 8,
+                squares_y: 6,
+                square_length_m: 0.03,
+                marker_length_m: 0.022,
+                dictionary: "DICT_4X4_50".into(),
+                legacy: false,
+                base_from_board: PoseMmDeg {
+                    xyz_mm: [60.0, -120.0, 0.0],
+                    rpy_deg: [180.0, 0.0, 0.0],
+                }
+                .to_isometry(),
+            },
+            pattern: PatternSpec::default(),
+            arm: ArmBody::default(),
+            servos: ServoModel::default(),
+            noise: NoiseModel::default(),
+            view: ViewLimits::default(),
+            render: RenderSettings {
+                noise_sigma: 2.0,
+                defocus_sigma_px: 0.5,
+                ..RenderSettings::default()
+            },
+        }
+    }
+}
+
+impl Bench {
+    /// A built-in bench by name (see [`BUILTIN_BENCHES`]).
+    pub fn builtin(name: &str) -> Result<Self, SimError> {
+        match name.to_ascii_lowercase().as_str() {
+            "manus" => Ok(Self::default()),
+            _ => Err(SimError::UnknownBench {
+                name: name.into(),
+                known: BUILTIN_BENCHES.join(", "),
+            }),
+        }
+    }
+
+    /// A built-in bench name or a bench file.
+    pub fn load_named(name_or_path: &str) -> Result<Self, SimError> {
+        if BUILTIN_BENCHES.contains(&name_or_path.to_ascii_lowercase().as_str()) {
+            Self::builtin(name_or_path)
+        } else {
+            Self::load(Path::new(name_or_path))
+        }
+    }
+
+    /// The bench of a model: its own built-in bench if it has one, else the Manus bench.
+    pub fn for_model(model: &Model) -> Self {
+        Self::builtin(&model.name).unwrap_or_default()
+    }
+
+    /// Reads a bench file.
+    pub fn load(path: &Path) -> Result<Self, SimError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parses a bench from TOML text; `path` names the source in errors.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, SimError> {
+        file::from_toml_str(text, path)
+    }
+
+    /// The bench as TOML text (reads back equal through [`Self::from_toml_str`]).
+    pub fn to_toml(&self) -> Result<String, SimError> {
+        file::to_toml(self)
+    }
+
+    /// The camera's position in the world, metres.
+    pub fn camera_position(&self) -> Point3<f64> {
+        Point3::from(self.world_from_camera.translation.vector)
+    }
+
+    /// The camera's view cone with `margin_rad` kept from its edge.
+    pub fn view_cone(&self, margin_rad: f64) -> ViewCone {
+        let c = self.camera_position();
+        ViewCone {
+            camera_position_m: [c.x, c.y, c.z],
+            look_at_m: [self.look_at_m.x, self.look_at_m.y, self.look_at_m.z],
+            half_angle_rad: self.view.half_angle_rad,
+            margin_rad,
+            max_range_m: self.view.max_range_m,
+        }
+    }
+
+    /// Whether the noise model sees a tool at `p`: in the view cone and above the table.
+    pub fn noise_model_sees(&self, p: &Point3<f64>) -> bool {
+        p.z >= self.view.min_tool_height_m && self.view_cone(0.0).contains(p)
+    }
+
+    /// The true model the bench measures: `truth` with its tool at the pattern's tool point.
+    pub fn with_pattern_tool(&self, truth: &Model) -> Model {
+        let mut t = truth.clone();
+        let p = self.pattern.tool_point_in_flange();
+        t.tool = Tool::Point([p.x, p.y, p.z]);
+        t
+    }
+
+    /// The arm's link segments (joint origins in the world) of a model at `q`.
+    pub fn links(
+        &self,
+        k: &Kinematics,
+        q: &[f64],
+    ) -> Result<Vec<(Point3<f64>, Point3<f64>)>, SimError> {
+        let frames = k.frames(q)?;
+        Ok(link_segments(k, &frames))
+    }
+
+    /// Renders the frame of an arm at `q` with `boxes` on the table (e.g. the grasping cube).
+    pub fn render(
+        &self,
+        arm: &Kinematics,
+        q: &[f64],
+        boxes: &[Cuboid],
+        seed: u64,
+    ) -> Result<render::RenderedFrame, SimError> {
+        let frames = arm.frames(q)?;
+        let wff = flange(arm, &frames)?;
+        let mut scene = Scene::new(
+            &self.pattern,
+            wff * self.pattern.flange_from_pattern(),
+            self.board.base_from_board,
+            BoardTexture::Charuco(self.board.clone()),
+        );
+        for (a, b) in link_segments(arm, &frames) {
+            scene.capsules.push(Capsule {
+                a,
+                b,
+                radius: self.arm.link_radius_m,
+                albedo: render::scene::ARM_GREY,
+            });
+        }
+        scene.boxes.extend_from_slice(boxes);
+        Ok(render::render(
+            &self.camera,
+            &self.world_from_camera.inverse(),
+            &scene,
+            &self.render,
+            seed,
+        )?)
+    }
+
+    /// Writes what `armcal detect` needs to process this bench's frames into `dir`: `camera.yaml`
+    /// (OpenCV), `board.toml`, `pattern.toml`, and the bench itself as `bench.toml`.
+    pub fn write_setup_files(&self, dir: &Path) -> Result<(), SimError> {
+        let write = |name: &str, text: String| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).map_err(|source| SimError::Io { path, source })
+        };
+        std::fs::create_dir_all(dir).map_err(|source| SimError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        armcal_vision::intrinsics::save_intrinsics(
+            &dir.join("camera.yaml"),
+            &self.camera,
+            armcal_vision::intrinsics::IntrinsicsFormat::OpenCvYaml,
+        )?;
+        write("board.toml", self.board.to_toml()?)?;
+        write("pattern.toml", self.pattern.to_toml_string()?)?;
+        write("bench.toml", self.to_toml()?)
+    }
+}
+
+/// The flange pose among a model's frames (the frame after the last row).
+pub(crate) fn flange(
+    k: &Kinematics,
+    frames: &[Isometry3<f64>],
+) -> Result<Isometry3<f64>, SimError> {
+    frames
+        .get(k.model().rows.len())
+        .copied()
+        .ok_or(SimError::NoFlange)
+}
+
+/// The segments between consecutive joint origins up to the flange, without zero-length ones.
+pub(crate) fn link_segments(
+    k: &Kinematics,
+    frames: &[Isometry3<f64>],
+) -> Vec<(Point3<f64>, Point3<f64>)> {
+    let n = k.model().rows.len().min(frames.len().saturating_sub(1));
+    frames[..=n]
+        .windows(2)
+        .map(|w| {
+            (
+                Point3::from(w[0].translation.vector),
+                Point3::from(w[1].translation.vector),
+            )
+        })
+        .filter(|(a, b)| (b - a).norm() > 1e-6)
+        .collect()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_bench_round_trips_through_toml() {
+        let b = Bench::default();
+        let text = b.to_toml().unwrap();
+        let back = Bench::from_toml_str(&text, Path::new("b.toml")).unwrap();
+        assert_eq!(back, b, "{text}");
+        assert!(Bench::builtin("nosuch").is_err());
+        // The view cone's axis is the camera's optical axis.
+        let axis = b.world_from_camera.rotation * Vector3::z();
+        let to_target = (b.look_at_m - b.camera_position()).normalize();
+        assert!((axis - to_target).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_bad_bench_file_names_the_file_and_the_key() {
+        let text = Bench::default()
+            .to_toml()
+            .unwrap()
+            .replace("deadband_deg", "deadband_degrees");
+        let e = Bench::from_toml_str(&text, Path::new("my-bench.toml"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("my-bench.toml") && e.contains("deadband"), "{e}");
+    }
+}
