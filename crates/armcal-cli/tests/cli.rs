@@ -230,6 +230,17 @@ fn captured_frames_are_detected_again_with_overlays() {
     ]);
     let lines = std::fs::read_to_string(dir.path().join("detections.jsonl")).unwrap();
     assert_eq!(lines.lines().count(), frames.len(), "{text}");
+    // The records read back as the vision stage's results.
+    let records =
+        armcal_pipeline::detect::read_detections(&dir.path().join("detections.jsonl")).unwrap();
+    assert_eq!(records.len(), frames.len());
+    for r in &records {
+        if let armcal_pipeline::detect::Verdict::Accepted { measurement } = &r.verdict {
+            let p = measurement.tool.tool_in_base;
+            assert!(p.coords.norm() < 1.0, "{p:?}");
+        }
+    }
+    assert!(records.iter().any(|r| r.accepted()), "{text}");
     let overlays = std::fs::read_dir(dir.path().join("overlays"))
         .unwrap()
         .count();
@@ -312,9 +323,12 @@ fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
         (f64::from(goal) - (2048.0 + 651.9 * 0.1)).abs() <= 1.0,
         "goal {goal}"
     );
-    // The replayed frames are real renders of the bench: they are measured, not all rejected.
-    let accepted = log.lines().filter(|l| l.contains("\"accepted\"")).count();
-    assert!(accepted >= 1, "{log}");
+    // The replayed frames are the simulated capture's renders: the real capture measures every pose
+    // the simulated one did, and the bench sees all three poses well.
+    let accepted = |log: &str| log.lines().filter(|l| l.contains("\"accepted\"")).count();
+    let sim_log = std::fs::read_to_string(dir.path().join("sim/session.jsonl")).unwrap();
+    assert_eq!(accepted(&sim_log), 3, "{sim_log}");
+    assert_eq!(accepted(&log), 3, "{log}");
 }
 
 /// `grasp --rig real` without hardware: the loop drives the emulated Feetech bus (five joints and a

@@ -1,5 +1,5 @@
 //! Integration tests of the renderer: ground truth geometry, visibility, anti-aliasing, noise
-//! seeding, a detectable ChArUco board, and the time per frame.
+//! seeding and a detectable ChArUco board (the time per frame is `cargo bench -p armcal-sim`).
 
 use armcal_sim::render::{self, BoardTexture, Capsule, RenderSettings, Scene};
 use armcal_vision::CameraModel;
@@ -192,17 +192,5 @@ fn rendered_charuco_board_is_detected_at_its_true_pose() -> TestResult {
         pose.n_corners
     );
     assert!(err < 3e-3, "board translation error {err} m");
-    Ok(())
-}
-
-#[test]
-fn render_time_is_reported() -> TestResult {
-    let (camera, cfw, scene) = (camera(), camera_from_world(), scene());
-    let t = std::time::Instant::now();
-    render::render(&camera, &cfw, &scene, &RenderSettings::default(), 1)?;
-    println!(
-        "render 640x480: {:.1} ms (test profile)",
-        t.elapsed().as_secs_f64() * 1e3
-    );
     Ok(())
 }

@@ -94,8 +94,3 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     Ok(())
 }
-
-#[allow(dead_code)]
-fn print_region(gray: &image::GrayImage) {
-    println!("{:?}", armcal_vision::board::roi::board_region(gray));
-}

@@ -11,7 +11,7 @@ use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector3,
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 type TestResult = Result<(), Box<dyn std::error::Error>>;
 
@@ -741,12 +741,16 @@ fn undistortion_difference(
 }
 
 #[test]
-#[ignore = "needs the shared photos: /work/shared/data/charuco-photos/images (or ARMCAL_CHARUCO_PHOTOS)"]
+#[ignore = "needs the shared photos: ARMCAL_CHARUCO_PHOTOS, by default ../shared/data/charuco-photos/images from the repository root"]
 fn calibrate_the_shared_photos_and_compare_with_opencv() -> TestResult {
     use armcal_vision::board::detect_corners;
     use armcal_vision::camcal::{CalibrationView, CamcalOptions, calibrate_camera};
-    let dir = std::env::var("ARMCAL_CHARUCO_PHOTOS")
-        .unwrap_or_else(|_| "/work/shared/data/charuco-photos/images".into());
+    // Relative paths are taken from the repository root.
+    let repo_root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = repo_root.join(
+        std::env::var("ARMCAL_CHARUCO_PHOTOS")
+            .unwrap_or_else(|_| "../shared/data/charuco-photos/images".into()),
+    );
     let reference = read_json("opencv/charuco_calibration.json")?;
     let cv_corners = read_json("opencv/charuco_corners.json")?;
     let spec = photo_board();
