@@ -181,16 +181,21 @@ fn bad_input_names_file_line_and_column() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown built-in model"));
 }
 
-/// Writes `<dir>/plan.csv` (three poses the default bench sees well, in the middle of the manus arm's
-/// range) and captures it on the simulated rig into `<dir>/<session>`, keeping the frames; returns
-/// the plan's path.
+/// Plans three poses the default bench predicts well visible (`<dir>/p/plan.csv`) and captures them on
+/// the simulated rig into `<dir>/<session>`, keeping the frames; returns the plan's path.
 fn captured_sim_session(dir: &Path, session: &str) -> std::path::PathBuf {
-    let plan = dir.join("plan.csv");
-    std::fs::write(
-        &plan,
-        "q1,q2,q3,q4,q5\n0.2,0.3,-0.4,0.2,0.1\n-0.1,0.2,-0.3,0.3,-0.2\n0.3,0.1,-0.2,0.4,0.3\n",
-    )
-    .unwrap();
+    let p = dir.join("p");
+    ok(&[
+        "plan",
+        "--max-poses",
+        "3",
+        "--no-early-stop",
+        "--candidates",
+        "300",
+        "--out",
+        &p.display().to_string(),
+    ]);
+    let plan = p.join("plan.csv");
     ok(&[
         "capture",
         "--plan",
@@ -319,9 +324,17 @@ fn real_rig_capture_drives_an_emulated_bus_and_measures_replayed_frames() {
     // The arm ended at the plan's last pose: servo 2's goal holds its ticks.
     let goal = bus.registers(2, reg::GOAL_POSITION as usize, 2).unwrap();
     let goal = u16::from_le_bytes([goal[0], goal[1]]);
+    let plan_text = std::fs::read_to_string(&plan).unwrap();
+    let last_q2: f64 = plan_text
+        .lines()
+        .last()
+        .and_then(|l| l.split(',').nth(1))
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(
-        (f64::from(goal) - (2048.0 + 651.9 * 0.1)).abs() <= 1.0,
-        "goal {goal}"
+        (f64::from(goal) - (2048.0 + 651.9 * last_q2)).abs() <= 1.0,
+        "goal {goal}, plan's last q2 {last_q2}"
     );
     // The replayed frames are the simulated capture's renders: the real capture measures every pose
     // the simulated one did, and the bench sees all three poses well.

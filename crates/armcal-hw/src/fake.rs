@@ -98,20 +98,27 @@ impl FakeArm {
     }
 }
 
+/// Counts one call of `operation`; the call numbered `fail_on` (0-based) fails.
+fn count_call(
+    calls: &mut usize,
+    fail_on: Option<usize>,
+    operation: &'static str,
+) -> Result<(), HwError> {
+    let call = *calls;
+    *calls += 1;
+    if fail_on == Some(call) {
+        return Err(HwError::Injected { operation, call });
+    }
+    Ok(())
+}
+
 impl Arm for FakeArm {
     fn n_joints(&self) -> usize {
         self.q.len()
     }
 
     fn move_to(&mut self, q: &[f64]) -> Result<(), HwError> {
-        let call = self.moves;
-        self.moves += 1;
-        if self.fail_move_on == Some(call) {
-            return Err(HwError::Injected {
-                operation: "move_to",
-                call,
-            });
-        }
+        count_call(&mut self.moves, self.fail_move_on, "move_to")?;
         if q.len() != self.q.len() {
             return Err(HwError::WrongJointCount {
                 expected: self.q.len(),
@@ -125,14 +132,7 @@ impl Arm for FakeArm {
     }
 
     fn read_joints(&mut self) -> Result<Vec<f64>, HwError> {
-        let call = self.reads;
-        self.reads += 1;
-        if self.fail_read_on == Some(call) {
-            return Err(HwError::Injected {
-                operation: "read_joints",
-                call,
-            });
-        }
+        count_call(&mut self.reads, self.fail_read_on, "read_joints")?;
         Ok(self.q.clone())
     }
 

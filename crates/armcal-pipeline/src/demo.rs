@@ -115,7 +115,16 @@ pub fn run_demo(
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let results: Vec<Result<DemoArm, PipelineError>> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..cfg.arms)
-            .map(|i| s.spawn(move || demo_arm(nominal, cfg, i, out, progress)))
+            .map(|i| {
+                let job = ArmJob {
+                    nominal,
+                    cfg,
+                    arm: i + 1,
+                    out,
+                    progress,
+                };
+                s.spawn(move || demo_arm(&job))
+            })
             .collect();
         handles
             .into_iter()
@@ -157,17 +166,28 @@ pub fn run_demo(
     })
 }
 
-fn demo_arm(
-    nominal: &Model,
-    cfg: &DemoConfig,
-    i: usize,
-    out: &Path,
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<DemoArm, PipelineError> {
-    let arm = i + 1;
+/// One arm's share of the demo.
+struct ArmJob<'a> {
+    nominal: &'a Model,
+    cfg: &'a DemoConfig,
+    /// Arm number (1-based).
+    arm: usize,
+    out: &'a Path,
+    progress: &'a (dyn Fn(&str) + Sync),
+}
+
+impl ArmJob<'_> {
+    /// The seed of this arm's rigs and plan.
+    fn seed(&self) -> u64 {
+        self.cfg.sim.seed.wrapping_add(self.arm as u64 - 1)
+    }
+}
+
+fn demo_arm(job: &ArmJob<'_>) -> Result<DemoArm, PipelineError> {
+    let (nominal, cfg, arm, progress) = (job.nominal, job.cfg, job.arm, job.progress);
     let bench = &cfg.sim.bench;
-    let robot = simulate_robot(nominal, &cfg.sim, i as u64)?;
-    let seed = cfg.sim.seed.wrapping_add(i as u64);
+    let robot = simulate_robot(nominal, &cfg.sim, arm as u64 - 1)?;
+    let seed = job.seed();
     let mut runs = Vec::new();
     for (kind, method) in [(RunKind::Paper, Method::Paper), (RunKind::Lm, Method::Lm)] {
         let opts = CalibOptions {
@@ -195,15 +215,7 @@ fn demo_arm(
         });
     }
     if cfg.frames > 0 {
-        runs.push(rendered_run(
-            nominal,
-            cfg,
-            &robot.truth,
-            &robot.test,
-            i,
-            out,
-            progress,
-        )?);
+        runs.push(rendered_run(job, &robot.truth, &robot.test)?);
     }
     let calibrated = runs
         .last()
@@ -237,17 +249,10 @@ fn demo_arm(
 
 /// Planned poses captured on the simulated rig with rendered frames (session `arm<i>-capture/`),
 /// calibrated with `lm` and checked against the truth at the test joint states.
-fn rendered_run(
-    nominal: &Model,
-    cfg: &DemoConfig,
-    truth: &Model,
-    test: &Dataset,
-    i: usize,
-    out: &Path,
-    progress: &(dyn Fn(&str) + Sync),
-) -> Result<DemoRun, PipelineError> {
-    let (arm, bench) = (i + 1, &cfg.sim.bench);
-    let seed = cfg.sim.seed.wrapping_add(i as u64);
+fn rendered_run(job: &ArmJob<'_>, truth: &Model, test: &Dataset) -> Result<DemoRun, PipelineError> {
+    let (nominal, cfg, arm, progress) = (job.nominal, job.cfg, job.arm, job.progress);
+    let bench = &cfg.sim.bench;
+    let seed = job.seed();
     let truth = bench.with_pattern_tool(truth);
     // Plan: informative poses among those the bench predicts fully visible and unhidden. The planner
     // assumes a typically built arm (the default tolerances), not the demo's far-off ones: margins
@@ -263,7 +268,7 @@ fn rendered_run(
         ..SimRigSpec::new(nominal, bench.clone(), seed)
     };
     let mut rig = Rig::open(&RigSpec::Sim(Box::new(spec)), &RigOptions::capture(nominal))?;
-    let dir = out.join(format!("arm{arm}-capture"));
+    let dir = job.out.join(format!("arm{arm}-capture"));
     if dir.exists() {
         // The demo's own session folder from an earlier run.
         std::fs::remove_dir_all(&dir).map_err(io_err(&dir))?;

@@ -46,9 +46,13 @@ pub fn cube_colour() -> armcal_vision::pattern::HsvRange {
 /// Reflectance of the rendered cube (linear RGB).
 const CUBE_ALBEDO: [f64; 3] = [0.06, 0.16, 0.62];
 
+/// The park pose keeps this far inside every joint limit, radians (the safety layer refuses targets
+/// within its 3° margin of a limit).
+const PARK_LIMIT_MARGIN_RAD: f64 = 0.1;
+
 /// Where the arm waits while the camera looks for the cube: turned away from the places (the first
 /// joint half a turn from the middle of its range, or as far as it goes), upper arm up, the rest
-/// in the middle of their ranges.
+/// in the middle of their ranges; all inside the safety layer's limits.
 pub fn park_pose(model: &Model) -> Vec<f64> {
     model
         .joint_limits()
@@ -56,11 +60,13 @@ pub fn park_pose(model: &Model) -> Vec<f64> {
         .enumerate()
         .map(|(j, &(lo, hi))| {
             let mid = 0.5 * (lo + hi);
-            match j {
-                0 => (mid + std::f64::consts::PI).clamp(lo, hi),
-                1 => std::f64::consts::FRAC_PI_2.clamp(lo, hi),
+            let (a, b) = (lo + PARK_LIMIT_MARGIN_RAD, hi - PARK_LIMIT_MARGIN_RAD);
+            let want = match j {
+                0 => mid + std::f64::consts::PI,
+                1 => std::f64::consts::FRAC_PI_2,
                 _ => mid,
-            }
+            };
+            if b > a { want.clamp(a, b) } else { mid }
         })
         .collect()
 }

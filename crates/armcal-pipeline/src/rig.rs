@@ -193,7 +193,7 @@ pub enum Sensor {
     /// A camera: each measurement is a frame through the vision stage.
     Camera(Box<dyn Camera>),
     /// The simulator's camera-less stand-in: the true positions plus the bench's camera noise.
-    NoiseModel(NoiseSensor),
+    NoiseModel(Box<NoiseSensor>),
 }
 
 /// An open rig (see the module docs).
@@ -310,13 +310,13 @@ fn open_sim(
             first_seed,
         )))
     } else {
-        Sensor::NoiseModel(NoiseSensor::new(
+        Sensor::NoiseModel(Box::new(NoiseSensor::new(
             s.bench.clone(),
             true_arm.clone(),
             table.clone(),
             s.seed.wrapping_add(1),
             s.frame_delay,
-        ))
+        )))
     };
     let truth = SimTruth {
         bench: s.bench.clone(),

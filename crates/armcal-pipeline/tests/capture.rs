@@ -8,12 +8,15 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use armcal_calib::{CalibOptions, calibrate, evaluate};
+use armcal_hw::{HwError, OnFault};
 use armcal_kinematics::{Kinematics, Model, builtin};
+use armcal_pipeline::PipelineError;
+use armcal_pipeline::capture::RejectReason;
 use armcal_pipeline::capture::{CaptureConfig, CaptureEnd, run_capture};
 use armcal_pipeline::plan::{
     Criterion, Plan, PlanConfig, plan_on_bench, plan_poses, predicted_mean_position_std_mm,
 };
-use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec};
+use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, Sensor, SimRigSpec};
 use armcal_pipeline::session::{LOG_FILE, Session, Status, read_log};
 use armcal_sim::measure::measure_states;
 use armcal_sim::{Bench, SimConfig, Tolerances, simulate_robot};
@@ -512,4 +515,119 @@ fn rendered_capture_of_planned_poses_is_accepted_and_calibrates_to_the_truth() {
         "{:.3} mm",
         t.after.mean_mm
     );
+}
+
+/// A noise-model rig (10 % of frames lost) with a small plan of `n` poses.
+fn rig_with_plan(n: usize, failure: f64, options: &RigOptions) -> (Rig, Vec<Vec<f64>>) {
+    let nominal = builtin("manus").unwrap();
+    let mut bench = Bench::default();
+    bench.servos.move_failure_probability = failure;
+    bench.noise.reject_probability = 0.1;
+    let mut pc = PlanConfig::for_bench(&bench);
+    pc.n_candidates = 300;
+    pc.max_poses = n;
+    pc.min_relative_gain = 0.0;
+    let plan = plan_poses(&nominal, &pc).unwrap();
+    let spec = SimRigSpec {
+        start: Some(vec![0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]),
+        render: false,
+        ..SimRigSpec::new(&nominal, bench, 3)
+    };
+    let rig = Rig::open(&RigSpec::Sim(Box::new(spec)), options).unwrap();
+    (rig, plan.poses)
+}
+
+#[test]
+fn failed_moves_are_rejected_records_and_the_capture_goes_on() {
+    let nominal = builtin("manus").unwrap();
+    let (mut rig, poses) = rig_with_plan(5, 1.0, &RigOptions::capture(&nominal));
+    let dir = tempfile::tempdir().unwrap();
+    let mut session = Session::create(dir.path(), &poses).unwrap();
+    let summary = run_capture(
+        &mut rig,
+        &mut session,
+        &CaptureConfig::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(
+        (summary.end, summary.rejected, summary.accepted),
+        (CaptureEnd::Completed, 5, 0)
+    );
+    for r in session.records() {
+        assert!(
+            matches!(r.rejection, Some(RejectReason::MoveFailed { .. })),
+            "{r:?}"
+        );
+        assert!(r.reason.as_deref().unwrap_or("").starts_with("move failed"));
+        assert!(r.q_read.is_none());
+    }
+    assert!(rig.truth.unwrap().arm.torque_on(), "held, not relaxed");
+}
+
+#[test]
+fn a_measurement_error_stops_the_capture_and_puts_the_arm_safe() {
+    let nominal = builtin("manus").unwrap();
+    for (on_fault, torque_on) in [(OnFault::Hold, true), (OnFault::Relax, false)] {
+        let options = RigOptions {
+            on_fault,
+            ..RigOptions::capture(&nominal)
+        };
+        let (mut rig, poses) = rig_with_plan(4, 0.0, &options);
+        // Three black frames (one pose's worth, rejected), then the camera is unplugged.
+        let black = armcal_hw::Frame::new(4, 4, vec![0; 48], 0.0).unwrap();
+        rig.sensor = Sensor::Camera(Box::new(armcal_hw::FakeCamera::new(vec![black; 3])));
+        let dir = tempfile::tempdir().unwrap();
+        let mut session = Session::create(dir.path(), &poses).unwrap();
+        let r = run_capture(
+            &mut rig,
+            &mut session,
+            &CaptureConfig::default(),
+            &mut |_| {},
+        );
+        assert!(
+            matches!(r, Err(PipelineError::Hw(HwError::NoFrame))),
+            "{r:?}"
+        );
+        assert_eq!(
+            session.records().len(),
+            1,
+            "the pose measured before the error is kept"
+        );
+        assert!(matches!(
+            session.records()[0].rejection,
+            Some(RejectReason::Vision { .. })
+        ));
+        assert_eq!(rig.truth.as_ref().unwrap().arm.torque_on(), torque_on);
+    }
+}
+
+#[test]
+fn a_small_plan_is_captured_and_exported() {
+    let nominal = builtin("manus").unwrap();
+    let (mut rig, poses) = rig_with_plan(
+        12,
+        armcal_sim::ServoModel::default().move_failure_probability,
+        &RigOptions::capture(&nominal),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut session = Session::create(dir.path(), &poses).unwrap();
+    let cfg = CaptureConfig {
+        retreat: Some(rig.home.clone()),
+        ..CaptureConfig::default()
+    };
+    let mut seen = 0;
+    let summary = run_capture(&mut rig, &mut session, &cfg, &mut |_| seen += 1).unwrap();
+    assert_eq!(summary.end, CaptureEnd::Completed);
+    assert_eq!(summary.accepted + summary.rejected, poses.len());
+    assert_eq!(seen, poses.len());
+    assert!(
+        summary.accepted > poses.len() / 2,
+        "{summary:?} {:?}",
+        session.records()
+    );
+    let n = session
+        .export_dataset(&dir.path().join("dataset.csv"), true)
+        .unwrap();
+    assert_eq!(n, summary.accepted);
 }

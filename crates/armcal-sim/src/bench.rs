@@ -91,6 +91,7 @@
 //! ```
 
 mod file;
+mod units;
 mod visibility;
 
 use std::path::Path;
@@ -113,8 +114,10 @@ pub const BUILTIN_BENCHES: [&str; 1] = ["manus"];
 
 /// The arm's body as the renderer draws it and the visibility check sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ArmBody {
     /// Radius of the capsule drawn along each link, metres.
+    #[serde(rename = "link_radius_mm", with = "units::mm")]
     pub link_radius_m: f64,
 }
 
@@ -129,12 +132,16 @@ impl Default for ArmBody {
 
 /// The simulated servos.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ServoModel {
     /// Dead band: the reached value is uniform within ±this of the commanded one, radians.
+    #[serde(rename = "deadband_deg", with = "units::deg")]
     pub deadband_rad: f64,
     /// Simulated time a servo takes to reach a new target.
+    #[serde(rename = "settle_time_s", with = "units::secs")]
     pub settle_time: Duration,
     /// Encoder resolution of the joint read-back, radians.
+    #[serde(rename = "encoder_counts_per_turn", with = "units::per_turn")]
     pub encoder_resolution_rad: f64,
     /// Probability that one `move_to` call fails with a device error.
     pub move_failure_probability: f64,
@@ -160,14 +167,18 @@ impl Default for ServoModel {
 /// The camera-noise model: what a measurement made without rendering gets (the tool position plus
 /// anisotropic noise), for `armcal simulate` and `capture --no-render`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct NoiseModel {
     /// Noise across the view ray (σ per axis), metres.
+    #[serde(rename = "sigma_across_mm", with = "units::mm")]
     pub sigma_across_m: f64,
     /// Noise along the view ray (σ), metres.
+    #[serde(rename = "sigma_along_mm", with = "units::mm")]
     pub sigma_along_m: f64,
     /// Fraction of training measurements replaced by an outlier (datasets only).
     pub outlier_fraction: f64,
     /// Outlier displacement range, metres.
+    #[serde(rename = "outlier_range_mm", with = "units::mm_pair")]
     pub outlier_range_m: (f64, f64),
     /// Probability that a frame is rejected as "pattern not detected" (blur, glare), as on a real bench.
     pub reject_probability: f64,
@@ -190,12 +201,16 @@ impl Default for NoiseModel {
 /// Where the noise model sees the tool: inside a cone around the camera's optical axis, in range,
 /// above the table.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ViewLimits {
     /// Half-angle of the view cone, radians.
+    #[serde(rename = "half_angle_deg", with = "units::deg")]
     pub half_angle_rad: f64,
     /// Largest distance from the camera, metres.
+    #[serde(rename = "max_range_mm", with = "units::mm")]
     pub max_range_m: f64,
     /// The tool must be at least this high above the table (z = 0), metres.
+    #[serde(rename = "min_tool_height_mm", with = "units::mm")]
     pub min_tool_height_m: f64,
 }
 

@@ -1,7 +1,7 @@
-//! The bench file: TOML with the unit in every key name (millimetres, degrees, seconds, pixels).
+//! The bench file: TOML with the unit in every key name (millimetres, degrees, seconds, pixels); the
+//! sections without a camera or a board are the bench's own types (see [`super::units`]).
 
 use std::path::Path;
-use std::time::Duration;
 
 use armcal_vision::CameraModel;
 use armcal_vision::board::BoardSpec;
@@ -22,15 +22,15 @@ struct BenchFile {
     board: toml::Table,
     pattern: PatternSpec,
     #[serde(default)]
-    arm: ArmFile,
+    arm: ArmBody,
     #[serde(default)]
-    servos: ServoFile,
+    servos: ServoModel,
     #[serde(default)]
-    noise: NoiseFile,
+    noise: NoiseModel,
     #[serde(default)]
-    view: ViewFile,
+    view: ViewLimits,
     #[serde(default)]
-    render: RenderFile,
+    render: RenderSettings,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -41,148 +41,12 @@ struct CameraFile {
     intrinsics: CameraModel,
 }
 
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ArmFile {
-    link_radius_mm: f64,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ServoFile {
-    deadband_deg: f64,
-    settle_time_s: f64,
-    encoder_counts_per_turn: f64,
-    move_failure_probability: f64,
-    max_speed_rad_s: f64,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct NoiseFile {
-    sigma_across_mm: f64,
-    sigma_along_mm: f64,
-    outlier_fraction: f64,
-    outlier_range_mm: [f64; 2],
-    reject_probability: f64,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ViewFile {
-    half_angle_deg: f64,
-    max_range_mm: f64,
-    min_tool_height_mm: f64,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RenderFile {
-    supersample: usize,
-    noise_sigma: f64,
-    defocus_sigma_px: f64,
-    motion_blur_px: [f64; 2],
-    exposure: f64,
-}
-
-fn mm(v: f64) -> f64 {
-    v / 1000.0
-}
-
-fn to_mm(v: f64) -> f64 {
-    v * 1000.0
-}
-
 fn point_mm(p: [f64; 3]) -> Point3<f64> {
-    Point3::new(mm(p[0]), mm(p[1]), mm(p[2]))
+    Point3::from(p.map(|v| v / 1000.0))
 }
 
 fn mm_of(p: &Point3<f64>) -> [f64; 3] {
-    [to_mm(p.x), to_mm(p.y), to_mm(p.z)]
-}
-
-impl Default for ArmFile {
-    fn default() -> Self {
-        ArmFile::from(&ArmBody::default())
-    }
-}
-
-impl From<&ArmBody> for ArmFile {
-    fn from(a: &ArmBody) -> Self {
-        Self {
-            link_radius_mm: to_mm(a.link_radius_m),
-        }
-    }
-}
-
-impl Default for ServoFile {
-    fn default() -> Self {
-        ServoFile::from(&ServoModel::default())
-    }
-}
-
-impl From<&ServoModel> for ServoFile {
-    fn from(s: &ServoModel) -> Self {
-        Self {
-            deadband_deg: s.deadband_rad.to_degrees(),
-            settle_time_s: s.settle_time.as_secs_f64(),
-            encoder_counts_per_turn: std::f64::consts::TAU / s.encoder_resolution_rad,
-            move_failure_probability: s.move_failure_probability,
-            max_speed_rad_s: s.max_speed_rad_s,
-        }
-    }
-}
-
-impl Default for NoiseFile {
-    fn default() -> Self {
-        NoiseFile::from(&NoiseModel::default())
-    }
-}
-
-impl From<&NoiseModel> for NoiseFile {
-    fn from(n: &NoiseModel) -> Self {
-        Self {
-            sigma_across_mm: to_mm(n.sigma_across_m),
-            sigma_along_mm: to_mm(n.sigma_along_m),
-            outlier_fraction: n.outlier_fraction,
-            outlier_range_mm: [to_mm(n.outlier_range_m.0), to_mm(n.outlier_range_m.1)],
-            reject_probability: n.reject_probability,
-        }
-    }
-}
-
-impl Default for ViewFile {
-    fn default() -> Self {
-        ViewFile::from(&ViewLimits::default())
-    }
-}
-
-impl From<&ViewLimits> for ViewFile {
-    fn from(v: &ViewLimits) -> Self {
-        Self {
-            half_angle_deg: v.half_angle_rad.to_degrees(),
-            max_range_mm: to_mm(v.max_range_m),
-            min_tool_height_mm: to_mm(v.min_tool_height_m),
-        }
-    }
-}
-
-impl Default for RenderFile {
-    fn default() -> Self {
-        RenderFile::from(&RenderSettings::default())
-    }
-}
-
-impl From<&RenderSettings> for RenderFile {
-    fn from(r: &RenderSettings) -> Self {
-        Self {
-            supersample: r.supersample,
-            noise_sigma: r.noise_sigma,
-            defocus_sigma_px: r.defocus_sigma_px,
-            motion_blur_px: r.motion_blur_px,
-            exposure: r.exposure,
-        }
-    }
+    [p.x, p.y, p.z].map(|v| v * 1000.0)
 }
 
 pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> {
@@ -210,12 +74,8 @@ pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> 
                 .into(),
         ));
     }
-    let s = &f.servos;
-    if !(s.encoder_counts_per_turn > 0.0 && s.max_speed_rad_s > 0.0 && s.settle_time_s >= 0.0) {
-        return Err(bad(
-            "[servos]: encoder_counts_per_turn and max_speed_rad_s must be positive, settle_time_s not negative"
-                .into(),
-        ));
+    if !(f.servos.max_speed_rad_s > 0.0) {
+        return Err(bad("[servos]: max_speed_rad_s must be positive".into()));
     }
     Ok(Bench {
         name: f.name,
@@ -224,38 +84,11 @@ pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> 
         look_at_m,
         board,
         pattern: f.pattern,
-        arm: ArmBody {
-            link_radius_m: mm(f.arm.link_radius_mm),
-        },
-        servos: ServoModel {
-            deadband_rad: s.deadband_deg.to_radians(),
-            settle_time: Duration::from_secs_f64(s.settle_time_s),
-            encoder_resolution_rad: std::f64::consts::TAU / s.encoder_counts_per_turn,
-            move_failure_probability: s.move_failure_probability,
-            max_speed_rad_s: s.max_speed_rad_s,
-        },
-        noise: NoiseModel {
-            sigma_across_m: mm(f.noise.sigma_across_mm),
-            sigma_along_m: mm(f.noise.sigma_along_mm),
-            outlier_fraction: f.noise.outlier_fraction,
-            outlier_range_m: (
-                mm(f.noise.outlier_range_mm[0]),
-                mm(f.noise.outlier_range_mm[1]),
-            ),
-            reject_probability: f.noise.reject_probability,
-        },
-        view: ViewLimits {
-            half_angle_rad: f.view.half_angle_deg.to_radians(),
-            max_range_m: mm(f.view.max_range_mm),
-            min_tool_height_m: mm(f.view.min_tool_height_mm),
-        },
-        render: RenderSettings {
-            supersample: f.render.supersample,
-            noise_sigma: f.render.noise_sigma,
-            defocus_sigma_px: f.render.defocus_sigma_px,
-            motion_blur_px: f.render.motion_blur_px,
-            exposure: f.render.exposure,
-        },
+        arm: f.arm,
+        servos: f.servos,
+        noise: f.noise,
+        view: f.view,
+        render: f.render,
     })
 }
 
@@ -274,11 +107,11 @@ pub(super) fn to_toml(b: &Bench) -> Result<String, SimError> {
         },
         board,
         pattern: b.pattern.clone(),
-        arm: ArmFile::from(&b.arm),
-        servos: ServoFile::from(&b.servos),
-        noise: NoiseFile::from(&b.noise),
-        view: ViewFile::from(&b.view),
-        render: RenderFile::from(&b.render),
+        arm: b.arm,
+        servos: b.servos,
+        noise: b.noise,
+        view: b.view,
+        render: b.render,
     };
     toml::to_string(&f).map_err(|e| err(e.to_string()))
 }

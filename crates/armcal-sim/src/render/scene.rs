@@ -175,7 +175,8 @@ impl Scene {
 }
 
 /// Rendering options.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RenderSettings {
     /// Samples per pixel side at object edges (4 → 16 samples).
     pub supersample: usize,
