@@ -51,6 +51,9 @@ pub struct GraspArgs {
     /// Write grasp.json (for `armcal report`) into this folder
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Print every attempt (always printed on a real rig)
+    #[arg(long)]
+    verbose: bool,
 }
 
 /// Runs `armcal grasp`.
@@ -88,8 +91,18 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
         std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) && line.trim() != "q"
     };
     let real = matches!(a.rig, RigKind::Real);
+    // Verdicts per model: grasped, missed, no plan, cube not seen, refused.
+    let mut counts = [[0usize; 5]; 2];
     let mut each = |t: &Attempt| {
-        if !real {
+        let k = match &t.verdict {
+            Verdict::Grasped => 0,
+            Verdict::Missed => 1,
+            Verdict::NoPlan => 2,
+            Verdict::CubeNotSeen(_) => 3,
+            Verdict::Refused(_) => 4,
+        };
+        counts[t.model.min(1)][k] += 1;
+        if !real && !a.verbose {
             return;
         }
         let what = match &t.verdict {
@@ -124,6 +137,17 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
         &mut before,
         &mut each,
     )?;
+    for (m, c) in counts.iter().enumerate() {
+        println!(
+            "{} model: {} grasped, {} missed, {} without a top grasp, {} cube not seen, {} refused by the safety layer",
+            if m == 0 { "nominal" } else { "calibrated" },
+            c[0],
+            c[1],
+            c[2],
+            c[3],
+            c[4]
+        );
+    }
     println!("Table 2 analogue (successful grasps of a 20 mm cube, nominal vs calibrated model):");
     print!("{}", table2(&table));
     for o in &table.arms {

@@ -292,10 +292,33 @@ fn go<A: Arm>(
     Ok(Ok(()))
 }
 
-/// One attempt with `model`: park, find the cube, grasp, lift, park, look, put the cube back.
+/// Grasps are planned this much further inside the joint limits than the safety layer's margin
+/// (the servos' dead band and encoder rounding then cannot push a target over it), radians.
+const PLAN_LIMIT_SLACK_RAD: f64 = 0.01;
+
+/// `model` with every joint range shrunk by `margin_rad` at both ends (ranges narrower than that
+/// are kept).
+fn inside_limits(model: &Model, margin_rad: f64) -> Model {
+    let mut m = model.clone();
+    for j in m.rows.iter_mut().filter_map(|r| r.joint.as_mut()) {
+        if j.upper - j.lower > 2.0 * margin_rad {
+            j.lower += margin_rad;
+            j.upper -= margin_rad;
+        }
+    }
+    m
+}
+
+/// Approach points above the cube tried in turn, as fractions of the configured approach height (a
+/// far place may not be reachable pointing down from the full height).
+const APPROACH_FRACTIONS: [f64; 3] = [1.0, 0.6, 0.3];
+
+/// One attempt with `model`: park, find the cube, grasp, lift, park, look, put the cube back. The
+/// grasp is planned from the nominal model's plan, as a controller refining its nominal plan would.
 fn grasp_attempt(
     rig: &mut Rig,
     model: &Kinematics,
+    nominal: &Kinematics,
     park: &[f64],
     cfg: &GraspConfig,
 ) -> Result<(Option<Point3<f64>>, Verdict), PipelineError> {
@@ -306,11 +329,22 @@ fn grasp_attempt(
         Ok(c) => c,
         Err(reason) => return Ok((None, Verdict::CubeNotSeen(reason))),
     };
-    let Some(q_grasp) = plan(model, &cube)? else {
+    let planned = match plan(nominal, &cube)? {
+        Some(seed) => plan_from(model, &cube, &seed)?,
+        None => plan(model, &cube)?,
+    };
+    let Some(q_grasp) = planned else {
         return Ok((Some(cube), Verdict::NoPlan));
     };
-    let above = cube + Vector3::z() * cfg.approach_height_m;
-    let Some(q_above) = plan_from(model, &above, &q_grasp)? else {
+    let mut q_above = None;
+    for f in APPROACH_FRACTIONS {
+        let above = cube + Vector3::z() * (cfg.approach_height_m * f);
+        q_above = plan_from(model, &above, &q_grasp)?;
+        if q_above.is_some() {
+            break;
+        }
+    }
+    let Some(q_above) = q_above else {
         return Ok((Some(cube), Verdict::NoPlan));
     };
     for q in [&q_above, &q_grasp] {
@@ -375,7 +409,12 @@ pub fn run_grasp(
     before: &mut dyn FnMut(usize) -> bool,
     each: &mut dyn FnMut(&Attempt),
 ) -> Result<GraspOutcome, PipelineError> {
-    let models = [Kinematics::new(nominal)?, Kinematics::new(calibrated)?];
+    // Plan only what the safety layer allows: joints inside its margin from the limits.
+    let margin = rig.arm.config().joint_margin_rad + PLAN_LIMIT_SLACK_RAD;
+    let models = [
+        Kinematics::new(&inside_limits(nominal, margin))?,
+        Kinematics::new(&inside_limits(calibrated, margin))?,
+    ];
     let park = rig.home.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(arm as u64));
     let spots = match &rig.truth {
@@ -405,7 +444,7 @@ pub fn run_grasp(
         let mut seen = true;
         for (m, k) in models.iter().enumerate() {
             let true_cube = rig.truth.as_ref().and_then(|t| t.table.cube_on_table());
-            let (cube_in_base, verdict) = grasp_attempt(rig, k, &park, cfg)?;
+            let (cube_in_base, verdict) = grasp_attempt(rig, k, &models[0], &park, cfg)?;
             if let Some(truth) = &rig.truth {
                 let grip = truth.table.take_grips().into_iter().next();
                 miss_mm[m] += grip.map_or(1000.0 * CUBE_SIZE_M, |g| 1000.0 * g.offset_m.norm());

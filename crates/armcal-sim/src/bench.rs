@@ -361,11 +361,12 @@ impl Bench {
 
     /// Reads a bench file.
     pub fn load(path: &Path) -> Result<Self, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_toml_str(&text, path)
+        std::fs::read_to_string(path)
+            .map_err(|source| SimError::Io {
+                path: path.to_path_buf(),
+                source,
+            })
+            .and_then(|text| Self::from_toml_str(&text, path))
     }
 
     /// Parses a bench from TOML text; `path` names the source in errors.
