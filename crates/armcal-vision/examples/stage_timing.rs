@@ -94,3 +94,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     Ok(())
 }
+
+/// With `ROI` set: the board's contrast region found in each frame.
+fn print_region(gray: &image::GrayImage) {
+    println!("{:?}", armcal_vision::board::roi::board_region(gray));
+}

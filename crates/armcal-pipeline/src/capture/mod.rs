@@ -135,7 +135,7 @@ pub(crate) fn is_refusal(e: &HwError) -> bool {
 
 /// Either a pose result or the end of the run.
 enum Step {
-    Record(Record),
+    Record(Box<Record>),
     Stop,
 }
 
@@ -191,8 +191,9 @@ fn capture_pose(
     cfg: &CaptureConfig,
 ) -> Result<Step, PipelineError> {
     let mut rec = Record::new(index, q);
-    let rejected =
-        |rec: Record, reason: RejectReason| Ok(Step::Record(rec.rejected(reason, unix_time())));
+    let rejected = |rec: Record, reason: RejectReason| {
+        Ok(Step::Record(Box::new(rec.rejected(reason, unix_time()))))
+    };
     match move_with_retries(&mut rig.arm, q, cfg.move_attempts, cfg.retreat.as_deref()) {
         Ok(Ok(())) => {}
         Ok(Err(reason)) => return rejected(rec, reason),
@@ -231,7 +232,7 @@ fn capture_pose(
             rec.covariance = covariance.as_ref().map(covariance_to_array);
             rec.quality = quality;
             rec.time = unix_time();
-            Ok(Step::Record(rec))
+            Ok(Step::Record(Box::new(rec)))
         }
         MeasureOutcome::Rejected(reason) => rejected(rec, reason),
     }
@@ -279,7 +280,7 @@ pub fn run_capture(
             }
         };
         let rec = match step {
-            Step::Record(r) => r,
+            Step::Record(r) => *r,
             Step::Stop => {
                 end = CaptureEnd::Stopped;
                 break;

@@ -74,7 +74,7 @@ pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> 
                 .into(),
         ));
     }
-    if !(f.servos.max_speed_rad_s > 0.0) {
+    if !(f.servos.max_speed_rad_s.is_finite() && f.servos.max_speed_rad_s > 0.0) {
         return Err(bad("[servos]: max_speed_rad_s must be positive".into()));
     }
     Ok(Bench {
