@@ -208,9 +208,10 @@ pub struct Attempt {
     pub verdict: Verdict,
 }
 
-/// The set places: a deterministic spread over the sector, each reachable pointing down by the nominal model.
+/// The set places: a deterministic spread over the sector, each one where both models plan a top
+/// grasp inside the safety layer's limits (a place no model can reach tests neither).
 fn places(
-    nominal: &Kinematics,
+    models: &[Kinematics; 2],
     cfg: &GraspConfig,
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<Point3<f64>>, PipelineError> {
@@ -221,24 +222,44 @@ fn places(
         let r = rng.random_range(cfg.radius_m.0..=cfg.radius_m.1);
         let a = rng.random_range(-cfg.half_angle_rad..=cfg.half_angle_rad);
         let c = Point3::new(r * a.cos(), r * a.sin(), CUBE_SIZE_M / 2.0);
-        if plan(nominal, &c)?.is_some() {
+        let Some(seed) = plan(&models[0], &c)? else {
+            continue;
+        };
+        if plan_near(&models[1], &c, &[&seed, &middle_of_limits(&models[1])])?.is_some() {
             out.push(c);
         }
     }
     Ok(out)
 }
 
+/// The middle of every joint range.
+fn middle_of_limits(k: &Kinematics) -> Vec<f64> {
+    k.model()
+        .joint_limits()
+        .iter()
+        .map(|(lo, hi)| 0.5 * (lo + hi))
+        .collect()
+}
+
 pub(crate) fn plan(
     k: &Kinematics,
     target: &Point3<f64>,
 ) -> Result<Option<Vec<f64>>, PipelineError> {
-    let seed: Vec<f64> = k
-        .model()
-        .joint_limits()
-        .iter()
-        .map(|(lo, hi)| 0.5 * (lo + hi))
-        .collect();
-    plan_from(k, target, &seed)
+    plan_from(k, target, &middle_of_limits(k))
+}
+
+/// A top grasp at `target` from the first of `seeds` that gives one.
+fn plan_near(
+    k: &Kinematics,
+    target: &Point3<f64>,
+    seeds: &[&[f64]],
+) -> Result<Option<Vec<f64>>, PipelineError> {
+    for seed in seeds {
+        if let Some(q) = plan_from(k, target, seed)? {
+            return Ok(Some(q));
+        }
+    }
+    Ok(None)
 }
 
 /// Plans a top grasp starting the IK from `seed` (the calibrated plan starts from the nominal one, as a
@@ -329,17 +350,17 @@ fn grasp_attempt(
         Ok(c) => c,
         Err(reason) => return Ok((None, Verdict::CubeNotSeen(reason))),
     };
-    let planned = match plan(nominal, &cube)? {
-        Some(seed) => plan_from(model, &cube, &seed)?,
-        None => plan(model, &cube)?,
-    };
-    let Some(q_grasp) = planned else {
+    let middle = middle_of_limits(model);
+    let nominal_plan = plan(nominal, &cube)?;
+    let mut seeds: Vec<&[f64]> = nominal_plan.iter().map(Vec::as_slice).collect();
+    seeds.push(&middle);
+    let Some(q_grasp) = plan_near(model, &cube, &seeds)? else {
         return Ok((Some(cube), Verdict::NoPlan));
     };
     let mut q_above = None;
     for f in APPROACH_FRACTIONS {
         let above = cube + Vector3::z() * (cfg.approach_height_m * f);
-        q_above = plan_from(model, &above, &q_grasp)?;
+        q_above = plan_near(model, &above, &[&q_grasp, &middle])?;
         if q_above.is_some() {
             break;
         }
@@ -418,7 +439,7 @@ pub fn run_grasp(
     let park = rig.home.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(arm as u64));
     let spots = match &rig.truth {
-        Some(_) => Some(places(&models[0], cfg, &mut rng)?),
+        Some(_) => Some(places(&models, cfg, &mut rng)?),
         None => None,
     };
     let placements = spots.as_ref().map_or(cfg.attempts, Vec::len);

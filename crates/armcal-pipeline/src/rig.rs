@@ -39,6 +39,9 @@ pub const WORKSPACE_HALF_M: f64 = 1.0;
 /// Clearance of the arm's body (joints and gripper centre, by the calibrated model) above the table
 /// while grasping, metres: the 20 mm cube's centre is 10 mm up.
 pub const GRASP_BODY_MARGIN_M: f64 = 0.005;
+/// Distance kept from the joint limits while grasping, radians (1°, over twice a hobby servo's
+/// 0.4° dead band): grasps far out and low need the joints near their limits.
+pub const GRASP_JOINT_MARGIN_RAD: f64 = 0.0175;
 /// Rendered frames of a simulated rig get noise seeds from `seed × this + frame number`.
 const FRAME_SEED_FACTOR: u64 = 1_000_003;
 
@@ -141,6 +144,8 @@ pub struct RigOptions {
     pub body: Model,
     /// How far above the table the body stays, metres.
     pub body_margin_m: f64,
+    /// How far from the joint limits the targets stay, radians.
+    pub joint_margin_rad: f64,
     /// Keep every grabbed frame in this folder as `frameNNNNNN.png` (numbered on from those there).
     pub save_frames: Option<PathBuf>,
     /// What the safety layer does with the arm after a fault or a stop.
@@ -153,17 +158,20 @@ impl RigOptions {
         Self {
             body: nominal.clone(),
             body_margin_m: SafetyConfig::DEFAULT_BODY_MARGIN_M,
+            joint_margin_rad: SafetyConfig::DEFAULT_JOINT_MARGIN_RAD,
             save_frames: None,
             on_fault: OnFault::Hold,
         }
     }
 
     /// For grasping: the gripper must come down to the cube, so the calibrated body (accurate
-    /// enough for it) is kept only [`GRASP_BODY_MARGIN_M`] above the table.
+    /// enough for it) is kept only [`GRASP_BODY_MARGIN_M`] above the table, and the joints
+    /// [`GRASP_JOINT_MARGIN_RAD`] from their limits.
     pub fn grasp(calibrated: &Model) -> Self {
         Self {
             body: calibrated.clone(),
             body_margin_m: GRASP_BODY_MARGIN_M,
+            joint_margin_rad: GRASP_JOINT_MARGIN_RAD,
             save_frames: None,
             on_fault: OnFault::Hold,
         }
@@ -354,6 +362,7 @@ fn guard(
     };
     let mut config = SafetyConfig::new(0.0, workspace);
     config.body_margin_m = options.body_margin_m;
+    config.joint_margin_rad = options.joint_margin_rad;
     config.on_fault = options.on_fault;
     Ok(Limited::new(
         arm,
