@@ -1,7 +1,7 @@
 //! # armcal-sim
 //!
 //! The complete simulated rig, with exact ground truth:
-//! - [`bench`]: the one [`Bench`] — camera intrinsics and `world_from_camera`, the table board, the
+//! - [`mod@bench`]: the one [`Bench`] — camera intrinsics and `world_from_camera`, the table board, the
 //!   sphere pattern and its mount, the arm's body, the servos, the camera-noise model, the view, the
 //!   renderer's settings — read from a TOML file or built in, used by planning, rendering, the noise
 //!   model and the visibility checks alike;
