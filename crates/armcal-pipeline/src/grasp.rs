@@ -208,6 +208,10 @@ pub struct Attempt {
     pub verdict: Verdict,
 }
 
+/// A set place must also be reachable this much further from the base, metres (several times the
+/// camera's cube error, so that a sighting a little off the place still has a top grasp).
+const PLACE_REACH_SPARE_M: f64 = 0.003;
+
 /// The set places: a deterministic spread over the sector, each one where both models plan a top
 /// grasp inside the safety layer's limits (a place no model can reach tests neither).
 fn places(
@@ -222,10 +226,19 @@ fn places(
         let r = rng.random_range(cfg.radius_m.0..=cfg.radius_m.1);
         let a = rng.random_range(-cfg.half_angle_rad..=cfg.half_angle_rad);
         let c = Point3::new(r * a.cos(), r * a.sin(), CUBE_SIZE_M / 2.0);
-        let Some(seed) = plan(&models[0], &c)? else {
-            continue;
-        };
-        if plan_near(&models[1], &c, &[&seed, &middle_of_limits(&models[1])])?.is_some() {
+        // Reachable also a little further out, where the camera's error may put the cube.
+        let out_c = c + Vector3::new(a.cos(), a.sin(), 0.0) * PLACE_REACH_SPARE_M;
+        let mut reachable = true;
+        for target in [c, out_c] {
+            reachable &= match plan(&models[0], &target)? {
+                Some(seed) => {
+                    plan_near(&models[1], &target, &[&seed, &middle_of_limits(&models[1])])?
+                        .is_some()
+                }
+                None => false,
+            };
+        }
+        if reachable {
             out.push(c);
         }
     }
