@@ -95,7 +95,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-#[allow(dead_code)]
+/// With `ROI` set: the board's contrast region found in each frame.
 fn print_region(gray: &image::GrayImage) {
     println!("{:?}", armcal_vision::board::roi::board_region(gray));
 }
