@@ -196,12 +196,21 @@ impl SimTruth {
     }
 }
 
+/// A measuring device that reports the tool position itself, without frames for the vision stage
+/// (a laser tracker, a motion-capture system, or a test's stand-in).
+pub trait Tracker: Send {
+    /// One measurement of the tool, the arm having settled with its joints read back as `q_read`.
+    fn measure_tool(&mut self, q_read: &[f64]) -> Result<MeasureOutcome, PipelineError>;
+}
+
 /// What sees the tool (and the cube).
 pub enum Sensor {
     /// A camera: each measurement is a frame through the vision stage.
     Camera(Box<dyn Camera>),
     /// The simulator's camera-less stand-in: the true positions plus the bench's camera noise.
     NoiseModel(Box<NoiseSensor>),
+    /// A device that measures the tool itself (it does not see the cube).
+    Tracker(Box<dyn Tracker>),
 }
 
 /// An open rig (see the module docs).
@@ -227,6 +236,28 @@ impl Rig {
             Some(t) => t.arm.clock().advance(d),
             None => std::thread::sleep(d),
         }
+    }
+
+    /// A rig of an arm opened elsewhere (a bus armcal has no rig file for, an emulator), guarded as
+    /// `options` say at `max_speed_rad_s`, measured by `sensor`.
+    pub fn from_parts(
+        arm: Box<dyn GripperArm + Send>,
+        max_speed_rad_s: f64,
+        sensor: Sensor,
+        vision: VisionSetup,
+        options: &RigOptions,
+    ) -> Result<Self, PipelineError> {
+        let stop = StopFlag::new();
+        let mut arm = guard(options, arm, max_speed_rad_s, &stop)?;
+        let home = arm.read_joints()?;
+        Ok(Self {
+            arm,
+            sensor,
+            vision,
+            stop,
+            home,
+            truth: None,
+        })
     }
 
     /// Opens the rig `spec`, guarded as `options` say.
@@ -420,9 +451,15 @@ fn image_of(frame: Frame) -> Result<RgbImage, String> {
 }
 
 impl Sensor {
-    /// One measurement of the tool: grab a frame and measure it (or ask the noise model).
-    pub fn measure_tool(&mut self, vision: &VisionSetup) -> Result<MeasureOutcome, PipelineError> {
+    /// One measurement of the tool, the joints read back as `q_read`: grab a frame and measure it (or
+    /// ask the noise model or the tracker).
+    pub fn measure_tool(
+        &mut self,
+        vision: &VisionSetup,
+        q_read: &[f64],
+    ) -> Result<MeasureOutcome, PipelineError> {
         match self {
+            Sensor::Tracker(t) => t.measure_tool(q_read),
             Sensor::Camera(camera) => {
                 let image = match image_of(camera.grab()?) {
                     Ok(i) => i,
@@ -467,6 +504,7 @@ impl Sensor {
             Sensor::NoiseModel(n) => Ok(n
                 .locate_cube()
                 .ok_or_else(|| "no cube on the table".to_string())),
+            Sensor::Tracker(_) => Ok(Err("a tracker does not see the cube".to_string())),
         }
     }
 }

@@ -2,16 +2,17 @@
 //! sporadic NACKs, and a plan's target outside one servo's tick range is refused without a step.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use armcal_drivers::ServoArm;
 use armcal_drivers::openservo::{
     OpenServoBus, OpenServoEmulator, reg, servo_table_from_manus_yaml,
 };
-use armcal_hw::StopFlag;
+use armcal_drivers::{DriverError, I2cBus, ServoArm};
 use armcal_kinematics::{Kinematics, builtin};
-use armcal_pipeline::capture::camera::guarded_arm;
+use armcal_pipeline::PipelineError;
 use armcal_pipeline::capture::{CaptureConfig, CaptureEnd, MeasureOutcome, run_capture};
+use armcal_pipeline::rig::{Rig, RigOptions, Sensor, Tracker, VisionSetup};
 use armcal_pipeline::session::{Session, Status};
 
 /// A published Manus servo table (`openservorobot.cpp`), in the layout of Manus's `servos.yaml`.
@@ -26,6 +27,33 @@ const MANUS_SERVOS: &str = "motors:
 const NACK_PERIOD: usize = 7;
 /// Top joint speed of the test, rad/s (quick moves; the emulated servos follow at once).
 const SPEED_RAD_S: f64 = 3.0;
+
+/// The emulated bus, shared with the test so that its log can be read after the capture.
+#[derive(Clone)]
+struct SharedBus(Arc<Mutex<OpenServoEmulator>>);
+
+impl I2cBus for SharedBus {
+    fn write(&mut self, addr: u8, bytes: &[u8]) -> Result<(), DriverError> {
+        self.0.lock().unwrap().write(addr, bytes)
+    }
+    fn write_read(&mut self, addr: u8, bytes: &[u8], buf: &mut [u8]) -> Result<(), DriverError> {
+        self.0.lock().unwrap().write_read(addr, bytes, buf)
+    }
+}
+
+/// A perfect tracker of the nominal arm: the tool where the joints read back put it.
+struct NominalTracker(Kinematics);
+
+impl Tracker for NominalTracker {
+    fn measure_tool(&mut self, q_read: &[f64]) -> Result<MeasureOutcome, PipelineError> {
+        let p = self.0.tool_pose(q_read)?.translation.vector;
+        Ok(MeasureOutcome::Accepted {
+            position_m: p.into(),
+            covariance: None,
+            quality: None,
+        })
+    }
+}
 
 #[test]
 fn a_capture_on_an_emulated_manus_arm_survives_sporadic_nacks_and_refuses_what_a_servo_cannot_reach()
@@ -42,11 +70,20 @@ fn a_capture_on_an_emulated_manus_arm_survives_sporadic_nacks_and_refuses_what_a
         emu.set_seek_limits_ticks(j.id, j.map.min_ticks as u16, j.map.max_ticks as u16);
     }
     emu.nack_every(NACK_PERIOD);
+    let bus = SharedBus(Arc::new(Mutex::new(emu)));
     let mapping = armcal_drivers::ArmMapping { joints };
-    let mut arm = ServoArm::new(OpenServoBus::new(emu), mapping).unwrap();
+    let mut arm = ServoArm::new(OpenServoBus::new(bus.clone()), mapping).unwrap();
     arm.check_seek_limits(false).unwrap();
-    let stop = StopFlag::new();
-    let mut arm = guarded_arm(&nominal, arm, SPEED_RAD_S, stop.clone()).unwrap();
+    let tracker = NominalTracker(Kinematics::new(&nominal).unwrap());
+    let vision = VisionSetup::of_bench(&armcal_sim::Bench::default());
+    let mut rig = Rig::from_parts(
+        Box::new(arm),
+        SPEED_RAD_S,
+        Sensor::Tracker(Box::new(tracker)),
+        vision,
+        &RigOptions::capture(&nominal),
+    )
+    .unwrap();
     // q4's servo reaches only (3732 − 1836) · 0.00086 = 1.63 rad; the model allows π. Pose 3 asks 2.0.
     let plan: Vec<Vec<f64>> = vec![
         vec![0.3, 1.5, -0.8, -0.5, 0.2],
@@ -58,29 +95,12 @@ fn a_capture_on_an_emulated_manus_arm_survives_sporadic_nacks_and_refuses_what_a
     ];
     let dir = tempfile::tempdir().unwrap();
     let mut session = Session::create(dir.path(), &plan).unwrap();
-    let kin = Kinematics::new(&nominal).unwrap();
-    let mut measure = |q: &[f64]| {
-        let p = kin.tool_pose(q).unwrap().translation.vector;
-        Ok(MeasureOutcome::Accepted {
-            position_m: p.into(),
-            covariance: None,
-            quality: None,
-        })
-    };
     let cfg = CaptureConfig {
         settle_timeout: Duration::from_secs(2),
         frames_per_pose: 1,
         ..CaptureConfig::default()
     };
-    let summary = run_capture(
-        &mut arm,
-        &mut measure,
-        &mut session,
-        &cfg,
-        &stop,
-        &mut |_| {},
-    )
-    .unwrap();
+    let summary = run_capture(&mut rig, &mut session, &cfg, &mut |_| {}).unwrap();
     assert_eq!(summary.end, CaptureEnd::Completed);
     assert_eq!(
         (summary.accepted, summary.rejected),
@@ -109,7 +129,7 @@ fn a_capture_on_an_emulated_manus_arm_survives_sporadic_nacks_and_refuses_what_a
             );
         }
     }
-    let emu = arm.inner().bus().i2c();
+    let emu = bus.0.lock().unwrap();
     assert!(
         emu.nacked() > 20,
         "only {} NACKs were injected",

@@ -216,11 +216,11 @@ fn capture_pose(
             );
         }
     };
-    rec.q_read = Some(q_read);
     let mut frames = Vec::with_capacity(cfg.frames_per_pose.max(1));
     for _ in 0..cfg.frames_per_pose.max(1) {
-        frames.push(rig.sensor.measure_tool(&rig.vision)?);
+        frames.push(rig.sensor.measure_tool(&rig.vision, &q_read)?);
     }
+    rec.q_read = Some(q_read);
     match combine(frames) {
         MeasureOutcome::Accepted {
             position_m,
