@@ -28,8 +28,7 @@ fn lm_solve_500_manus(bencher: divan::Bencher) {
     let Ok(probe) = Problem::new(&r.train, free.clone(), 1e-3, None, Loss::Squared) else {
         return;
     };
-    let x0: Vec<f64> = free.iter().map(|&i| k0.params()[i]).collect();
-    let Ok(n0) = probe.normal(&k0, &x0) else {
+    let Ok(n0) = probe.normal(&k0) else {
         return;
     };
     let ident = armcal_calib::identify::analyse(&k0, &free, &n0.jtj);

@@ -2,14 +2,14 @@
 //! uncertainty, and the evaluation before and after.
 
 use armcal_kinematics::{Dataset, Kinematics, Model, ParamId, ParamKind, Pose6, PoseField, Tool};
-use nalgebra::{DMatrix, Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
+use nalgebra::{DMatrix, Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
 use crate::lm::{LmOptions, Termination, solve};
 use crate::paper::{CurvePoint, PaperOptions, gradient_descent};
-use crate::problem::{Loss, Problem};
+use crate::problem::{Loss, Normal, Problem};
 use crate::stats::{ErrorStats, evaluate};
 
 /// Consecutive axes closer to parallel than this get a Hayati β (5°: beyond it plain DH is well conditioned).
@@ -254,35 +254,10 @@ pub fn default_free(k: &Kinematics, free_gains: bool, with_orientation: bool) ->
         .collect()
 }
 
-/// Least-squares rigid alignment (Kabsch): `world_from_base` mapping `base_pts` onto `world_pts`.
+/// Least-squares rigid alignment (Kabsch): `world_from_base` mapping `base_pts` onto `world_pts`
+/// (the identity if there are no points).
 pub fn align_rigid(base_pts: &[Point3<f64>], world_pts: &[Point3<f64>]) -> Isometry3<f64> {
-    let n = base_pts.len().max(1) as f64;
-    let cb = base_pts
-        .iter()
-        .map(|p| p.coords)
-        .sum::<nalgebra::Vector3<f64>>()
-        / n;
-    let cw = world_pts
-        .iter()
-        .map(|p| p.coords)
-        .sum::<nalgebra::Vector3<f64>>()
-        / n;
-    let mut h = Matrix3::zeros();
-    for (b, w) in base_pts.iter().zip(world_pts) {
-        h += (b.coords - cb) * (w.coords - cw).transpose();
-    }
-    let svd = h.svd(true, true);
-    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-        return Isometry3::identity();
-    };
-    let mut d = Matrix3::identity();
-    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    let r = vt.transpose() * d * u.transpose();
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    let t = cw - rot * cb;
-    Isometry3::from_parts(Translation3::from(t), rot)
+    armcal_lsq::kabsch(base_pts, world_pts).unwrap_or_else(Isometry3::identity)
 }
 
 fn robust_sigma(problem: &Problem, k: &Kinematics) -> Result<f64, CalibError> {
@@ -341,6 +316,7 @@ pub fn calibrate(
             ),
         });
     }
+    let mut final_normal: Option<Normal> = None;
     let (identifiability, solver, curve, free) = match opts.method {
         Method::Paper => {
             let curve = gradient_descent(&mut k, train, test, &opts.paper)?;
@@ -357,28 +333,20 @@ pub fn calibrate(
             (None, solver, curve, free)
         }
         Method::Lm => {
-            let (ident, solver) = run_lm(&mut k, train, opts)?;
+            let (ident, solver, normal) = run_lm(&mut k, train, opts)?;
             let free = ident.kept.clone();
+            final_normal = Some(normal);
             (Some(ident), solver, Vec::new(), free)
         }
     };
-    // Uncertainty of the estimated parameters (LM only: the paper's L1 gradient descent has no such model).
+    // Uncertainty of the estimated parameters (LM only: the paper's L1 gradient descent has no such
+    // model): σ²·(JᵀWJ)⁻¹ from the solver's normal equations at the solution (robust weights and priors).
     let mut std = vec![None; k.n_params()];
     let mut correlations = Vec::new();
     let mut workspace_uncertainty = None;
-    if opts.method == Method::Lm {
-        let problem = Problem::new(
-            train,
-            free.clone(),
-            opts.position_sigma_m,
-            orientation_sigma(train, opts),
-            solver.loss,
-        )?;
-        let x: Vec<f64> = free.iter().map(|&i| k.params()[i]).collect();
-        let normal = problem.normal(&k, &x)?;
+    if let Some(normal) = final_normal {
         let sigma = solver.residual_sigma_mm / 1000.0 / opts.position_sigma_m;
-        if let Some(inv) = normal.jtj.clone().try_inverse() {
-            let cov = inv * (sigma * sigma);
+        if let Some(cov) = normal.covariance(sigma * sigma) {
             for (a, &i) in free.iter().enumerate() {
                 std[i] = Some(cov[(a, a)].max(0.0).sqrt());
             }
@@ -472,7 +440,7 @@ fn run_lm(
     k: &mut Kinematics,
     train: &Dataset,
     opts: &CalibOptions,
-) -> Result<(Identifiability, SolverReport), CalibError> {
+) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
     let mut candidates = default_free(k, opts.free_gains, with_orientation);
     if !opts.fix.is_empty() {
@@ -500,8 +468,7 @@ fn run_lm(
             osig,
             Loss::Squared,
         )?;
-        let x0: Vec<f64> = candidates.iter().map(|&i| k.params()[i]).collect();
-        analyse(k, &candidates, &probe.normal(k, &x0)?.jtj)
+        analyse(k, &candidates, &probe.normal(k)?.jtj)
     } else {
         Identifiability {
             kept: candidates.clone(),
@@ -524,8 +491,7 @@ fn run_lm(
         osig,
         Loss::Squared,
     )?;
-    let x0: Vec<f64> = structural.kept.iter().map(|&i| k.params()[i]).collect();
-    let normal0 = probe.normal(k, &x0)?;
+    let normal0 = probe.normal(k)?;
     let ident = if opts.identifiability {
         let mut data = analyse(k, &structural.kept, &normal0.jtj);
         for f in &mut data.findings {
@@ -591,7 +557,7 @@ fn run_lm(
         loss: problem.loss,
         residual_sigma_mm: sigma_whitened * opts.position_sigma_m * 1000.0,
     };
-    Ok((ident, solver))
+    Ok((ident, solver, out.normal))
 }
 
 /// Joint states spread over the limits (seeded), for the structural identifiability analysis.

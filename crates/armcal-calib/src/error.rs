@@ -8,6 +8,9 @@ pub enum CalibError {
     /// An error from the model or kinematics.
     #[error(transparent)]
     Kinematics(#[from] KinError),
+    /// The least-squares core could not start.
+    #[error(transparent)]
+    Solver(#[from] armcal_lsq::LsqError),
     /// No measurements.
     #[error("the {set} set has no measurements")]
     NoMeasurements {

@@ -7,7 +7,10 @@
 //! - [`calibrate()`] with [`Method::Lm`] (default): Hayati β on nearly parallel axes, automatic
 //!   identifiability ([`identify`]), robust Levenberg–Marquardt ([`lm`]) with Huber or Cauchy loss,
 //!   optional Gaussian priors, per-measurement weights and 3×3 covariances, parameter covariance,
-//!   correlations and the predicted position uncertainty over the workspace.
+//!   correlations and the predicted position uncertainty over the workspace. The solver is the
+//!   workspace's one least-squares core, [`armcal_lsq`]: [`problem::Problem`] hands it one residual
+//!   block per measurement (with the square root of its information) and the priors; the free
+//!   parameters are its mask.
 //! - [`Method::Paper`]: the seed's gradient descent (mean distance + λ·Σ|Δ|, learning rate 0.1, λ = 0.05,
 //!   millimetres and degrees), with the train/test curve per step ([`paper`]).
 //! - [`evaluate`]: error statistics (mean, std, median, p95, max) of a model on a dataset.
@@ -15,6 +18,7 @@
 //! ## Conventions
 //! - f64 everywhere; SI units (metres) and radians inside; `_mm` and `_deg` only in reported figures.
 //! - Residuals are `model − measurement`, whitened by `L` with `LᵀL = weight·Σ⁻¹` (Σ = σ²·I without a covariance).
+//! - The cost is `Σ ρ(‖r‖²) + Σ ((x − m)/σ)²` over measurements and priors (the core's convention).
 //! - Errors are [`CalibError`]; non-convergence is a [`Termination`] in the result, never an error.
 
 pub mod calibrate;

@@ -1,51 +1,14 @@
-//! The least-squares problem: weighted, robust residuals of the tool position (and orientation) with
-//! respect to the free parameters, assembled as normal equations.
+//! The least-squares problem of the calibration: weighted, robust residuals of the tool position (and
+//! orientation) with respect to the model's parameters, handed to the core ([`armcal_lsq`]) one
+//! measurement (one 3- or 6-row block, whitened by its square-root information) at a time.
 
 use armcal_kinematics::{Dataset, Kinematics, Scratch};
+use armcal_lsq::{Block, Evaluation, Feasibility, Solver, SqrtInfo};
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
-
-use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
 
-/// A robust loss on the squared, whitened residual norm `s = ‖r‖²` of one measurement.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub enum Loss {
-    /// Plain least squares: ρ(s) = s.
-    Squared,
-    /// Huber with threshold `k` (whitened units): quadratic inside, linear outside.
-    Huber {
-        /// Threshold on ‖r‖.
-        k: f64,
-    },
-    /// Cauchy (Lorentzian) with scale `k`: ρ(s) = k²·ln(1 + s/k²).
-    Cauchy {
-        /// Scale on ‖r‖.
-        k: f64,
-    },
-}
-
-impl Loss {
-    /// ρ(s) and ρ'(s).
-    pub fn eval(&self, s: f64) -> (f64, f64) {
-        match *self {
-            Loss::Squared => (s, 1.0),
-            Loss::Huber { k } => {
-                let k2 = k * k;
-                if s <= k2 {
-                    (s, 1.0)
-                } else {
-                    let r = s.sqrt();
-                    (2.0 * k * r - k2, k / r)
-                }
-            }
-            Loss::Cauchy { k } => {
-                let k2 = k * k;
-                (k2 * (1.0 + s / k2).ln(), 1.0 / (1.0 + s / k2))
-            }
-        }
-    }
-}
+pub use armcal_lsq::{Loss, Normal};
 
 /// One measurement prepared for the solver: the square root of its information matrix.
 #[derive(Debug, Clone)]
@@ -54,6 +17,8 @@ struct Prepared {
     target: Vector3<f64>,
     /// `L` with `LᵀL = weight · Σ⁻¹`: whitened residual `r = L (p − m)`.
     sqrt_info: Matrix3<f64>,
+    /// The same, row-major, for the core.
+    sqrt_info_rows: [f64; 9],
     orientation: Option<UnitQuaternion<f64>>,
 }
 
@@ -65,23 +30,10 @@ pub struct Problem {
     pub free: Vec<usize>,
     /// Whitening of orientation residuals (1/σ, 1/rad); `None` ignores orientations.
     orientation_weight: Option<f64>,
-    /// Gaussian priors `(free index, mean, 1/σ)`.
+    /// Gaussian priors `(parameter index, mean, σ)`.
     priors: Vec<(usize, f64, f64)>,
     /// The robust loss.
     pub loss: Loss,
-}
-
-/// Normal equations at one point.
-#[derive(Debug, Clone)]
-pub struct Normal {
-    /// JᵀWJ (F × F).
-    pub jtj: DMatrix<f64>,
-    /// JᵀWr (F).
-    pub jtr: DVector<f64>,
-    /// Σ ρ(s) (+ priors).
-    pub cost: f64,
-    /// Number of scalar residuals.
-    pub n_residuals: usize,
 }
 
 impl Problem {
@@ -116,10 +68,12 @@ impl Problem {
             let chol = info.cholesky().ok_or_else(|| CalibError::InvalidOption {
                 reason: format!("measurement {i}: information matrix is not positive definite"),
             })?;
+            let sqrt_info = chol.l().transpose();
             items.push(Prepared {
                 q: m.q.clone(),
                 target: m.position.coords,
-                sqrt_info: chol.l().transpose(),
+                sqrt_info,
+                sqrt_info_rows: std::array::from_fn(|e| sqrt_info[(e / 3, e % 3)]),
                 orientation: m.orientation,
             });
         }
@@ -139,8 +93,10 @@ impl Problem {
 
     /// Adds a Gaussian prior on a free parameter (by position in `free`).
     pub fn add_prior(&mut self, free_index: usize, mean: f64, sigma: f64) {
-        if sigma > 0.0 {
-            self.priors.push((free_index, mean, 1.0 / sigma));
+        if let Some(&i) = self.free.get(free_index) {
+            if sigma > 0.0 {
+                self.priors.push((i, mean, sigma));
+            }
         }
     }
 
@@ -192,100 +148,136 @@ impl Problem {
         Ok((r, s))
     }
 
-    /// The robust cost at the kinematics' current parameters (with priors on `x_free`).
-    pub fn cost(&self, k: &Kinematics, x_free: &[f64]) -> Result<f64, CalibError> {
-        let mut c = 0.0;
-        for it in &self.items {
-            let (_, s) = self.item_residual(k, it)?;
-            c += self.loss.eval(s).0;
+    /// The core solver for this problem: its loss, its free parameters, these options.
+    pub fn solver(&self, k: &Kinematics, options: armcal_lsq::Options) -> Solver {
+        Solver::new(options)
+            .with_loss(self.loss)
+            .with_free(k.n_params(), &self.free)
+    }
+
+    /// The robust cost at the kinematics' current parameters (with the priors).
+    pub fn cost(&self, k: &Kinematics) -> Result<f64, CalibError> {
+        let solver = self.solver(k, armcal_lsq::Options::default());
+        Ok(solver.cost(self, k)?.unwrap_or(f64::INFINITY))
+    }
+
+    /// Normal equations (IRLS-weighted by the robust loss, with the priors) at the kinematics' current
+    /// parameters, rows in the order of `free`.
+    pub fn normal(&self, k: &Kinematics) -> Result<Normal, CalibError> {
+        let solver = self.solver(k, armcal_lsq::Options::default());
+        let normal = solver.normal(self, k)?;
+        Ok(self.in_free_order(normal))
+    }
+
+    /// Reorders normal equations from the core's ascending parameter order to the order of `free`.
+    pub(crate) fn in_free_order(&self, n: Normal) -> Normal {
+        if n.free == self.free {
+            return n;
         }
-        Ok(c + self.prior_cost(x_free))
-    }
-
-    fn prior_cost(&self, x_free: &[f64]) -> f64 {
-        self.priors
+        let pos: Vec<usize> = self
+            .free
             .iter()
-            .map(|&(i, m, w)| ((x_free[i] - m) * w).powi(2))
-            .sum()
+            .filter_map(|i| n.free.iter().position(|j| j == i))
+            .collect();
+        let m = pos.len();
+        Normal {
+            jtj: DMatrix::from_fn(m, m, |a, b| n.jtj[(pos[a], pos[b])]),
+            jtr: DVector::from_fn(m, |a, _| n.jtr[pos[a]]),
+            cost: n.cost,
+            n_residuals: n.n_residuals,
+            free: pos.iter().map(|&p| n.free[p]).collect(),
+        }
+    }
+}
+
+impl armcal_lsq::Problem for Problem {
+    type State = Kinematics;
+    type Error = CalibError;
+
+    fn dim(&self, k: &Kinematics) -> usize {
+        k.n_params()
     }
 
-    /// Normal equations (IRLS-weighted by the robust loss) at the kinematics' current parameters.
-    pub fn normal(&self, k: &Kinematics, x_free: &[f64]) -> Result<Normal, CalibError> {
-        let nf = self.free.len();
+    fn evaluate(&self, k: &Kinematics, out: &mut Evaluation) -> Result<Feasibility, CalibError> {
         let np = k.n_params();
-        let mut jtj = vec![0.0; nf * nf];
-        let mut jtr = vec![0.0; nf];
-        let mut cost = 0.0;
+        let columns: Vec<usize> = (0..np).collect();
         let mut scratch = Scratch::default();
         let mut full = vec![0.0; 3 * np];
-        let mut jf = vec![0.0; 6 * nf];
+        let mut full6 = Vec::new();
+        let mut info6 = [0.0; 36];
         for it in &self.items {
-            let rows;
-            let mut r = [0.0; 6];
-            if let Some(w) = self.orientation_weight {
-                let jac = k.jacobians(&it.q)?;
-                let e = it.sqrt_info * (jac.world_from_tool.translation.vector - it.target);
-                let o = it.orientation.unwrap_or_else(UnitQuaternion::identity);
-                let eo = (jac.world_from_tool.rotation * o.inverse()).scaled_axis() * w;
-                r[..3].copy_from_slice(e.as_slice());
-                r[3..].copy_from_slice(eo.as_slice());
-                for (c, &fi) in self.free.iter().enumerate() {
-                    let col = it.sqrt_info * jac.d_position_d_params.fixed_view::<3, 1>(0, fi);
-                    let colo = jac.d_orientation_d_params.fixed_view::<3, 1>(0, fi) * w;
-                    for t in 0..3 {
-                        jf[c * 6 + t] = col[t];
-                        jf[c * 6 + 3 + t] = colo[t];
+            match (self.orientation_weight, out.wants_jacobian()) {
+                (Some(w), true) => {
+                    let jac = k.jacobians(&it.q)?;
+                    let e = jac.world_from_tool.translation.vector - it.target;
+                    let o = it.orientation.unwrap_or_else(UnitQuaternion::identity);
+                    let eo = (jac.world_from_tool.rotation * o.inverse()).scaled_axis();
+                    let r = [e.x, e.y, e.z, eo.x, eo.y, eo.z];
+                    full6.clear();
+                    for c in 0..np {
+                        full6.extend(jac.d_position_d_params.column(c).iter());
+                        full6.extend(jac.d_orientation_d_params.column(c).iter());
                     }
+                    orientation_info(&it.sqrt_info_rows, w, &mut info6);
+                    out.block(&Block {
+                        residual: &r,
+                        columns: &columns,
+                        jacobian: &full6,
+                        sqrt_info: SqrtInfo::Matrix(&info6),
+                    });
                 }
-                rows = 6;
-            } else {
-                let p = k.position_and_jacobian_into(&it.q, &mut scratch, &mut full, None)?;
-                let e = it.sqrt_info * (p.coords - it.target);
-                r[..3].copy_from_slice(e.as_slice());
-                let l = &it.sqrt_info;
-                for (c, &fi) in self.free.iter().enumerate() {
-                    let (a, b, d) = (full[3 * fi], full[3 * fi + 1], full[3 * fi + 2]);
-                    for t in 0..3 {
-                        jf[c * 6 + t] = l[(t, 0)] * a + l[(t, 1)] * b + l[(t, 2)] * d;
-                    }
+                (None, true) => {
+                    let p = k.position_and_jacobian_into(&it.q, &mut scratch, &mut full, None)?;
+                    let e = p.coords - it.target;
+                    out.block(&Block {
+                        residual: e.as_slice(),
+                        columns: &columns,
+                        jacobian: &full,
+                        sqrt_info: SqrtInfo::Matrix(&it.sqrt_info_rows),
+                    });
                 }
-                rows = 3;
-            }
-            let s: f64 = r[..rows].iter().map(|v| v * v).sum();
-            let (rho, drho) = self.loss.eval(s);
-            cost += rho;
-            for a in 0..nf {
-                let ja = &jf[a * 6..a * 6 + rows];
-                let mut g = 0.0;
-                for t in 0..rows {
-                    g += ja[t] * r[t];
-                }
-                jtr[a] += drho * g;
-                for b in a..nf {
-                    let jb = &jf[b * 6..b * 6 + rows];
-                    let mut h = 0.0;
-                    for t in 0..rows {
-                        h += ja[t] * jb[t];
-                    }
-                    jtj[a * nf + b] += drho * h;
+                (_, false) => {
+                    let (r, _) = self.item_residual(k, it)?;
+                    let rows = self.residuals_per_item();
+                    out.block(&Block {
+                        residual: &r[..rows],
+                        columns: &[],
+                        jacobian: &[],
+                        sqrt_info: SqrtInfo::Identity,
+                    });
                 }
             }
         }
-        for &(i, m, w) in &self.priors {
-            jtj[i * nf + i] += w * w;
-            jtr[i] += w * w * (x_free[i] - m);
+        for &(i, mean, sigma) in &self.priors {
+            out.prior(i, k.params()[i] - mean, sigma);
         }
-        let mut jtj = DMatrix::from_row_slice(nf, nf, &jtj);
-        for a in 0..nf {
-            for b in 0..a {
-                jtj[(a, b)] = jtj[(b, a)];
-            }
+        Ok(Feasibility::Feasible)
+    }
+
+    fn retract(&self, k: &Kinematics, step: &[f64]) -> Result<Kinematics, CalibError> {
+        let full: Vec<f64> = k.params().iter().zip(step).map(|(x, d)| x + d).collect();
+        let mut next = k.clone();
+        next.set_params(&full)?;
+        Ok(next)
+    }
+
+    fn state_norm(&self, k: &Kinematics) -> f64 {
+        self.free
+            .iter()
+            .map(|&i| k.params()[i].powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+}
+
+/// The 6×6 row-major square-root information of a pose measurement: `L` for the position, `w·I` for
+/// the orientation.
+fn orientation_info(l: &[f64; 9], w: f64, out: &mut [f64; 36]) {
+    out.fill(0.0);
+    for t in 0..3 {
+        for u in 0..3 {
+            out[t * 6 + u] = l[t * 3 + u];
         }
-        Ok(Normal {
-            jtj,
-            jtr: DVector::from_vec(jtr),
-            cost: cost + self.prior_cost(x_free),
-            n_residuals: self.items.len() * self.residuals_per_item(),
-        })
+        out[(t + 3) * 6 + t + 3] = w;
     }
 }

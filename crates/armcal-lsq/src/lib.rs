@@ -22,7 +22,7 @@
 //! impl Problem for Exp {
 //!     type State = [f64; 2];
 //!     type Error = armcal_lsq::LsqError;
-//!     fn dim(&self) -> usize { 2 }
+//!     fn dim(&self, _: &Self::State) -> usize { 2 }
 //!     fn evaluate(&self, p: &[f64; 2], out: &mut Evaluation) -> Result<Feasibility, Self::Error> {
 //!         for &(x, y) in &self.0 {
 //!             let e = (p[1] * x).exp();

@@ -21,8 +21,8 @@ pub trait Problem {
     /// The problem's own error (it must be able to carry the core's).
     type Error: From<LsqError>;
 
-    /// Number of parameters (the length of a step and of the mask).
-    fn dim(&self) -> usize;
+    /// Number of parameters at `x` (the length of a step and of the mask).
+    fn dim(&self, x: &Self::State) -> usize;
 
     /// Hands every residual block at `x` to `out` (with Jacobians when `out.wants_jacobian()`), and any
     /// priors; `Infeasible` if `x` lies outside the problem's domain.
@@ -204,7 +204,7 @@ impl Solver {
 
     /// The normal equations at `x` (for an analysis or a covariance without solving).
     pub fn normal<P: Problem>(&self, problem: &P, x: &P::State) -> Result<Normal, P::Error> {
-        let mask = self.mask(problem.dim())?;
+        let mask = self.mask(problem.dim(x))?;
         self.run(problem, x, &mask, true)?.ok_or_else(|| {
             LsqError::InfeasibleStart {
                 reason: "the problem is infeasible at this state".into(),
@@ -215,7 +215,7 @@ impl Solver {
 
     /// The cost at `x` (`None` if infeasible).
     pub fn cost<P: Problem>(&self, problem: &P, x: &P::State) -> Result<Option<f64>, P::Error> {
-        let mask = self.mask(problem.dim())?;
+        let mask = self.mask(problem.dim(x))?;
         Ok(self.run(problem, x, &mask, false)?.map(|n| n.cost))
     }
 
@@ -226,9 +226,9 @@ impl Solver {
         x0: P::State,
     ) -> Result<Solution<P::State>, P::Error> {
         let opts = &self.options;
-        let dim = problem.dim();
-        let mask = self.mask(dim)?;
         let mut x = x0;
+        let dim = problem.dim(&x);
+        let mask = self.mask(dim)?;
         let mut normal =
             self.run(problem, &x, &mask, true)?
                 .ok_or_else(|| LsqError::InfeasibleStart {

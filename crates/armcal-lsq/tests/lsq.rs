@@ -24,7 +24,7 @@ struct Linear {
 impl Problem for Linear {
     type State = Vec<f64>;
     type Error = LsqError;
-    fn dim(&self) -> usize {
+    fn dim(&self, _: &Self::State) -> usize {
         3
     }
     fn evaluate(&self, x: &Vec<f64>, out: &mut Evaluation) -> Result<Feasibility, LsqError> {
@@ -175,7 +175,7 @@ fn a_gaussian_prior_adds_its_information() -> TestResult {
     let mut ata = a.transpose() * &a;
     let mut atb = a.transpose() * b;
     ata[(1, 1)] += 1e4;
-    atb[1] += 1e4 * -1.0;
+    atb[1] -= 1e4; // prior mean −1 with information 1e4
     let x = ata.clone().cholesky().ok_or("singular")?.solve(&atb);
     for i in 0..3 {
         assert!((sol.state[i] - x[i]).abs() < 1e-9);
@@ -191,7 +191,7 @@ struct Location(Vec<f64>);
 impl Problem for Location {
     type State = f64;
     type Error = LsqError;
-    fn dim(&self) -> usize {
+    fn dim(&self, _: &Self::State) -> usize {
         1
     }
     fn evaluate(&self, x: &f64, out: &mut Evaluation) -> Result<Feasibility, LsqError> {
@@ -245,7 +245,7 @@ struct Log;
 impl Problem for Log {
     type State = f64;
     type Error = LsqError;
-    fn dim(&self) -> usize {
+    fn dim(&self, _: &Self::State) -> usize {
         1
     }
     fn evaluate(&self, x: &f64, out: &mut Evaluation) -> Result<Feasibility, LsqError> {
@@ -292,7 +292,7 @@ struct Rosenbrock;
 impl Problem for Rosenbrock {
     type State = [f64; 2];
     type Error = LsqError;
-    fn dim(&self) -> usize {
+    fn dim(&self, _: &Self::State) -> usize {
         2
     }
     fn evaluate(&self, p: &[f64; 2], out: &mut Evaluation) -> Result<Feasibility, LsqError> {
@@ -347,7 +347,7 @@ struct Align {
 impl Problem for Align {
     type State = Isometry3<f64>;
     type Error = LsqError;
-    fn dim(&self) -> usize {
+    fn dim(&self, _: &Self::State) -> usize {
         6
     }
     fn evaluate(&self, x: &Isometry3<f64>, out: &mut Evaluation) -> Result<Feasibility, LsqError> {
