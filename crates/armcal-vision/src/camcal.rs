@@ -1,17 +1,19 @@
 //! Camera calibration from views of a planar target (ChArUco corners): Zhang's closed-form start from
 //! homographies, then Levenberg–Marquardt over `fx, fy, cx, cy, k1, k2, p1, p2, k3` and every view's pose.
 //!
-//! RMS is OpenCV's: `sqrt(Σ|r|² / number of points)`. Pose parameters as in [`crate::pnp`].
+//! The bundle adjustment is a problem of the least-squares core ([`armcal_lsq`]): one 2-row block per
+//! corner, the fixed distortion terms its mask. RMS is OpenCV's: `sqrt(Σ|r|² / number of points)`.
+//! Pose parameters as in [`crate::pnp`].
 
-use nalgebra::Vector3;
-use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Point2, Point3, SMatrix, Translation3, UnitQuaternion,
+use armcal_lsq::{
+    Block, Evaluation, Feasibility, Loss, LsqError, Options, Problem, Solver, SqrtInfo,
 };
+use nalgebra::{DMatrix, Isometry3, Matrix3, Point2, Point3, SMatrix};
 
 use crate::board::{BoardRejection, BoardSpec, detect_corners};
 use crate::camera::CameraModel;
 use crate::error::VisionError;
-use crate::pnp::solve_pnp;
+use crate::pnp::{smallest_eigenvector, solve_pnp};
 
 /// A homography (8 unknowns) and a pose need more than 4 points; 8 keeps a view from being nearly degenerate.
 pub const MIN_POINTS_PER_VIEW: usize = 8;
@@ -25,14 +27,16 @@ const OUTLIER_VIEW_FLOOR_PX: f64 = 1.0;
 const OUTLIER_POINT_FACTOR: f64 = 3.0;
 /// …but never below this residual.
 const OUTLIER_POINT_FLOOR_PX: f64 = 1.0;
-/// Global LM iterations; ~20 views converge in a few dozen.
-const MAX_ITERATIONS: usize = 200;
-/// Relative cost decrease below which LM has converged.
-const COST_TOLERANCE: f64 = 1e-12;
-/// Initial LM damping relative to the diagonal of JᵀJ.
-const INITIAL_LAMBDA: f64 = 1e-3;
-/// Damping at which no step lowers the cost any more.
-const MAX_LAMBDA: f64 = 1e10;
+/// The bundle adjustment's settings: ~20 views converge in a few dozen iterations; the relative cost
+/// decrease of 1e-12 is far below any pixel noise.
+const BUNDLE_OPTIONS: Options = Options {
+    max_iterations: 200,
+    ftol: 1e-12,
+    xtol: 1e-15,
+    gtol: 0.0,
+    initial_damping: 1e-3,
+    jacobian_with_trial: true,
+};
 /// Number of intrinsic parameters: fx, fy, cx, cy, k1, k2, p1, p2, k3.
 const N_INTRINSICS: usize = 9;
 
@@ -255,55 +259,9 @@ fn parameter_mask(options: &CamcalOptions) -> [bool; N_INTRINSICS] {
 
 /// Normalised DLT homography from board (x, y) to pixels.
 fn homography(view: &CalibrationView) -> Option<Matrix3<f64>> {
-    let n = view.object_points.len();
-    let normaliser = |pts: &[(f64, f64)]| {
-        let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-        let (mx, my) = (mx / n as f64, my / n as f64);
-        let d = pts
-            .iter()
-            .map(|p| ((p.0 - mx).powi(2) + (p.1 - my).powi(2)).sqrt())
-            .sum::<f64>()
-            / n as f64;
-        let s = if d > 0.0 {
-            std::f64::consts::SQRT_2 / d
-        } else {
-            1.0
-        };
-        Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
-    };
     let src: Vec<(f64, f64)> = view.object_points.iter().map(|p| (p.x, p.y)).collect();
     let dst: Vec<(f64, f64)> = view.image_px.iter().map(|p| (p.x, p.y)).collect();
-    let (ts, td) = (normaliser(&src), normaliser(&dst));
-    let mut a = DMatrix::<f64>::zeros(2 * n, 9);
-    for (i, (s, d)) in src.iter().zip(&dst).enumerate() {
-        let ps = ts * Vector3::new(s.0, s.1, 1.0);
-        let pd = td * Vector3::new(d.0, d.1, 1.0);
-        let (x, y, u, v) = (ps.x, ps.y, pd.x, pd.y);
-        let rows = [
-            [-x, -y, -1.0, 0.0, 0.0, 0.0, u * x, u * y, u],
-            [0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v],
-        ];
-        for (r, row) in rows.iter().enumerate() {
-            for (c, val) in row.iter().enumerate() {
-                a[(2 * i + r, c)] = *val;
-            }
-        }
-    }
-    let h = smallest_right_singular_vector(&(a.transpose() * &a))?;
-    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
-    let full = td.try_inverse()? * hn * ts;
-    (full[(2, 2)].abs() > f64::EPSILON).then(|| full / full[(2, 2)])
-}
-
-/// Eigenvector of the smallest eigenvalue of a symmetric matrix.
-fn smallest_right_singular_vector(ata: &DMatrix<f64>) -> Option<DVector<f64>> {
-    let eig = ata.clone().symmetric_eigen();
-    let (i, _) = eig
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    Some(eig.eigenvectors.column(i).into_owned())
+    crate::pnp::homography(&src, &dst)
 }
 
 /// Zhang's closed form (zero skew imposed) → `[fx, fy, cx, cy]`; if it fails, the principal point at the image
@@ -331,7 +289,7 @@ fn zhang(homographies: &[Option<Matrix3<f64>>], w: f64, h: f64) -> [f64; 4] {
     }
     rows.push([0.0, 1.0, 0.0, 0.0, 0.0, 0.0]); // zero skew
     let v = DMatrix::from_fn(rows.len(), 6, |r, c| rows[r][c]);
-    let closed = smallest_right_singular_vector(&(v.transpose() * &v)).and_then(|b| {
+    let closed = smallest_eigenvector(&(v.transpose() * &v)).and_then(|b| {
         let (b11, b12, b22, b13, b23, b33) = (b[0], b[1], b[2], b[3], b[4], b[5]);
         let den = b11 * b22 - b12 * b12;
         let cy = (b12 * b13 - b11 * b23) / den;
@@ -379,9 +337,6 @@ fn focal_with_centre(hs_scaled: &[Matrix3<f64>], w: f64, h: f64) -> [f64; 4] {
     [f, f, cx * w, cy * w]
 }
 
-/// JᵀJ, Jᵀr, the cost Σ|r|² and the RMS of each used view.
-type NormalEquations = (DMatrix<f64>, DVector<f64>, f64, Vec<f64>);
-
 struct Solved {
     rms_px: f64,
     per_view: Vec<Option<f64>>,
@@ -417,64 +372,109 @@ fn point_jacobian(
         xd, 0.0, 1.0, 0.0, fx * x * r2, fx * x * r2 * r2, fx * 2.0 * x * y, fx * (r2 + 2.0 * x * x), fx * x * r2 * r2 * r2,
         0.0, yd, 0.0, 1.0, fy * y * r2, fy * y * r2 * r2, fy * (r2 + 2.0 * y * y), fy * 2.0 * x * y, fy * y * r2 * r2 * r2,
     ]);
-    let mut dp = SMatrix::<f64, 2, 6>::zeros();
-    dp.fixed_view_mut::<2, 3>(0, 0).copy_from(&d_point);
-    dp.fixed_view_mut::<2, 3>(0, 3)
-        .copy_from(&(-d_point * rotated.cross_matrix()));
+    let dp = d_point * armcal_lsq::pose::point_jacobian(&rotated);
     Some((uv, di, dp))
 }
 
-/// Normal equations over intrinsics and the poses of the used views; `None` if a point falls behind a camera.
-fn normal_equations(
-    views: &[CalibrationView],
-    used_index: &[usize],
-    camera: &CameraModel,
-    poses: &[Isometry3<f64>],
-    mask: &[bool; N_INTRINSICS],
-) -> Option<NormalEquations> {
-    let n = N_INTRINSICS + 6 * used_index.len();
-    let mut jtj = DMatrix::zeros(n, n);
-    let mut jtr = DVector::zeros(n);
-    let mut per_view = Vec::with_capacity(used_index.len());
-    let mut cost = 0.0;
-    for (k, &vi) in used_index.iter().enumerate() {
-        let view = &views[vi];
-        let mut view_cost = 0.0;
-        for (p, m) in view.object_points.iter().zip(&view.image_px) {
-            let (uv, mut di, dp) = point_jacobian(camera, &poses[k], p)?;
-            for (c, &free) in mask.iter().enumerate() {
-                if !free {
-                    di.column_mut(c).fill(0.0);
-                }
-            }
-            let r = uv - m;
-            view_cost += r.norm_squared();
+/// The camera and the board pose of every used view: the state of the bundle adjustment.
+#[derive(Debug, Clone)]
+struct Bundle {
+    camera: CameraModel,
+    poses: Vec<Isometry3<f64>>,
+}
+
+/// The reprojection of every used view's points: one 2-row block per point, over the intrinsics
+/// (parameters 0..9) and its view's pose (the six parameters after them).
+struct BundleProblem<'a> {
+    views: &'a [CalibrationView],
+    used_index: &'a [usize],
+}
+
+impl BundleProblem<'_> {
+    /// Σ|r|² of each used view at `x` (`None` if a point falls behind the camera).
+    fn view_costs(&self, x: &Bundle) -> Option<Vec<f64>> {
+        self.used_index
+            .iter()
+            .zip(&x.poses)
+            .map(|(&vi, pose)| {
+                let view = &self.views[vi];
+                view.object_points
+                    .iter()
+                    .zip(&view.image_px)
+                    .map(|(p, m)| Some((x.camera.project(&(pose * p))? - m).norm_squared()))
+                    .sum()
+            })
+            .collect()
+    }
+}
+
+impl Problem for BundleProblem<'_> {
+    type State = Bundle;
+    type Error = VisionError;
+
+    fn dim(&self, x: &Bundle) -> usize {
+        N_INTRINSICS + 6 * x.poses.len()
+    }
+
+    fn evaluate(&self, x: &Bundle, out: &mut Evaluation) -> Result<Feasibility, VisionError> {
+        if x.camera.validate().is_err() {
+            return Ok(Feasibility::Infeasible);
+        }
+        let mut columns = [0; N_INTRINSICS + 6];
+        for (c, v) in columns.iter_mut().enumerate().take(N_INTRINSICS) {
+            *v = c;
+        }
+        let mut jacobian = [0.0; 2 * (N_INTRINSICS + 6)];
+        for (k, (&vi, pose)) in self.used_index.iter().zip(&x.poses).enumerate() {
             let o = N_INTRINSICS + 6 * k;
-            let ii = di.transpose() * di;
-            let ip = di.transpose() * dp;
-            let pp = dp.transpose() * dp;
-            let mut block = jtj.view_mut((0, 0), (N_INTRINSICS, N_INTRINSICS));
-            block += ii;
-            let mut block = jtj.view_mut((0, o), (N_INTRINSICS, 6));
-            block += ip;
-            let mut block = jtj.view_mut((o, 0), (6, N_INTRINSICS));
-            block += ip.transpose();
-            let mut block = jtj.view_mut((o, o), (6, 6));
-            block += pp;
-            let mut seg = jtr.rows_mut(0, N_INTRINSICS);
-            seg += di.transpose() * r;
-            let mut seg = jtr.rows_mut(o, 6);
-            seg += dp.transpose() * r;
+            for (c, v) in columns.iter_mut().enumerate().skip(N_INTRINSICS) {
+                *v = o + c - N_INTRINSICS;
+            }
+            let view = &self.views[vi];
+            for (p, m) in view.object_points.iter().zip(&view.image_px) {
+                let Some((uv, di, dp)) = point_jacobian(&x.camera, pose, p) else {
+                    return Ok(Feasibility::Infeasible);
+                };
+                jacobian[..2 * N_INTRINSICS].copy_from_slice(di.as_slice());
+                jacobian[2 * N_INTRINSICS..].copy_from_slice(dp.as_slice());
+                let r = uv - m;
+                out.block(&Block {
+                    residual: r.as_slice(),
+                    columns: &columns,
+                    jacobian: &jacobian,
+                    sqrt_info: SqrtInfo::Identity,
+                });
+            }
         }
-        per_view.push((view_cost / view.object_points.len() as f64).sqrt());
-        cost += view_cost;
+        Ok(Feasibility::Feasible)
     }
-    for (c, &free) in mask.iter().enumerate() {
-        if !free {
-            jtj[(c, c)] = 1.0;
+
+    fn retract(&self, x: &Bundle, step: &[f64]) -> Result<Bundle, VisionError> {
+        let mut camera = x.camera.clone();
+        let mut intr = intrinsics_vector(&x.camera);
+        for (v, d) in intr.iter_mut().zip(step) {
+            *v += d;
         }
+        set_intrinsics(&mut camera, &intr);
+        let poses = x
+            .poses
+            .iter()
+            .enumerate()
+            .map(|(k, pose)| {
+                let o = N_INTRINSICS + 6 * k;
+                armcal_lsq::pose::perturb_slice(pose, step.get(o..o + 6).unwrap_or(&[]))
+            })
+            .collect();
+        Ok(Bundle { camera, poses })
     }
-    Some((jtj, jtr, cost, per_view))
+
+    fn state_norm(&self, x: &Bundle) -> f64 {
+        intrinsics_vector(&x.camera)
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt()
+    }
 }
 
 fn bundle(
@@ -487,94 +487,77 @@ fn bundle(
     let used_index: Vec<usize> = (0..views.len())
         .filter(|&i| used[i] && poses[i].is_some())
         .collect();
-    let mut pose_list: Vec<Isometry3<f64>> = used_index.iter().filter_map(|&i| poses[i]).collect();
+    let pose_list: Vec<Isometry3<f64>> = used_index.iter().filter_map(|&i| poses[i]).collect();
     let n_points: usize = used_index
         .iter()
         .map(|&i| views[i].object_points.len())
         .sum();
-    let fail = |reason: &str| VisionError::EstimationFailed {
-        reason: reason.to_string(),
+    let problem = BundleProblem {
+        views,
+        used_index: &used_index,
     };
-    let (mut jtj, mut jtr, mut cost, mut per_view) =
-        normal_equations(views, &used_index, camera, &pose_list, mask)
-            .ok_or_else(|| fail("a point lies behind the camera at the start"))?;
-    let mut lambda = INITIAL_LAMBDA;
-    let mut iterations = 0;
-    while iterations < MAX_ITERATIONS && lambda < MAX_LAMBDA {
-        iterations += 1;
-        let mut damped = jtj.clone();
-        for i in 0..damped.nrows() {
-            damped[(i, i)] += lambda * jtj[(i, i)].max(f64::EPSILON);
-        }
-        let Some(step) = damped.cholesky().map(|c| c.solve(&(-&jtr))) else {
-            lambda *= 10.0;
-            continue;
-        };
-        let mut trial_camera = camera.clone();
-        let mut intr = intrinsics_vector(camera);
-        for (c, v) in intr.iter_mut().enumerate() {
-            if mask[c] {
-                *v += step[c];
-            }
-        }
-        set_intrinsics(&mut trial_camera, &intr);
-        let trial_poses: Vec<Isometry3<f64>> = pose_list
-            .iter()
-            .enumerate()
-            .map(|(k, pose)| {
-                let s = step.rows(N_INTRINSICS + 6 * k, 6);
-                Isometry3::from_parts(
-                    Translation3::from(pose.translation.vector + Vector3::new(s[0], s[1], s[2])),
-                    UnitQuaternion::from_scaled_axis(Vector3::new(s[3], s[4], s[5]))
-                        * pose.rotation,
-                )
-            })
-            .collect();
-        match normal_equations(views, &used_index, &trial_camera, &trial_poses, mask) {
-            Some((j2, r2, c2, pv)) if c2 <= cost && trial_camera.validate().is_ok() => {
-                let decrease = cost - c2;
-                (jtj, jtr, per_view) = (j2, r2, pv);
-                cost = c2;
-                *camera = trial_camera;
-                pose_list = trial_poses;
-                lambda = (lambda * 0.1).max(1e-12);
-                if decrease <= COST_TOLERANCE * cost.max(f64::MIN_POSITIVE) {
-                    break;
-                }
-            }
-            _ => lambda *= 10.0,
-        }
+    let dim = N_INTRINSICS + 6 * pose_list.len();
+    let mut fixed = vec![false; dim];
+    for (f, &free) in fixed.iter_mut().zip(mask) {
+        *f = !free;
     }
+    let solver = Solver {
+        options: BUNDLE_OPTIONS,
+        loss: Loss::Squared,
+        fixed,
+    };
+    let start = Bundle {
+        camera: camera.clone(),
+        poses: pose_list,
+    };
+    let solution = solver.solve(&problem, start).map_err(|e| match e {
+        VisionError::Solver(LsqError::InfeasibleStart { .. }) => VisionError::EstimationFailed {
+            reason: "a point lies behind the camera at the start".into(),
+        },
+        other => other,
+    })?;
+    let view_costs =
+        problem
+            .view_costs(&solution.state)
+            .ok_or_else(|| VisionError::EstimationFailed {
+                reason: "a point lies behind the camera at the solution".into(),
+            })?;
+    let cost = solution.final_cost;
+    let Bundle {
+        camera: solved_camera,
+        poses: solved_poses,
+    } = solution.state;
+    *camera = solved_camera;
     for (k, &i) in used_index.iter().enumerate() {
-        poses[i] = Some(pose_list[k]);
+        poses[i] = Some(solved_poses[k]);
     }
     let free = mask.iter().filter(|m| **m).count() + 6 * used_index.len();
     let dof = (2 * n_points).saturating_sub(free).max(1);
     let sigma2 = cost / dof as f64;
     let mut std = [0.0; N_INTRINSICS];
-    if let Some(inv) = jtj.clone().cholesky().map(|c| c.inverse()) {
-        for (c, s) in std.iter_mut().enumerate() {
-            if mask[c] {
-                *s = (sigma2 * inv[(c, c)]).sqrt();
+    if let Some(cov) = solution.normal.covariance(sigma2) {
+        for (a, &c) in solution.normal.free.iter().enumerate() {
+            if let Some(s) = std.get_mut(c) {
+                *s = cov[(a, a)].max(0.0).sqrt();
             }
         }
     }
     let mut per_view_all = vec![None; views.len()];
     for (k, &i) in used_index.iter().enumerate() {
-        per_view_all[i] = Some(per_view[k]);
+        per_view_all[i] = Some((view_costs[k] / views[i].object_points.len() as f64).sqrt());
     }
     Ok(Solved {
         rms_px: (cost / n_points.max(1) as f64).sqrt(),
         per_view: per_view_all,
         std,
-        iterations,
+        iterations: solution.iterations,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector6;
+    use nalgebra::{Translation3, UnitQuaternion, Vector6};
 
     #[test]
     fn intrinsics_jacobian_matches_central_differences() -> Result<(), &'static str> {
@@ -610,14 +593,7 @@ mod tests {
         for c in 0..6 {
             let mut s = Vector6::zeros();
             s[c] = 1e-7;
-            let perturb = |sign: f64| {
-                let d = s * sign;
-                Isometry3::from_parts(
-                    Translation3::from(pose.translation.vector + Vector3::new(d[0], d[1], d[2])),
-                    UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5]))
-                        * pose.rotation,
-                )
-            };
+            let perturb = |sign: f64| armcal_lsq::pose::perturb(&pose, &(s * sign));
             let a = cam.project(&(perturb(1.0) * p)).ok_or("behind")?;
             let b = cam.project(&(perturb(-1.0) * p)).ok_or("behind")?;
             let numeric = (a - b) / 2e-7;

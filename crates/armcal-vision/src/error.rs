@@ -57,6 +57,9 @@ pub enum VisionError {
         /// Why.
         reason: String,
     },
+    /// The least-squares core could not start.
+    #[error(transparent)]
+    Solver(#[from] armcal_lsq::LsqError),
     /// A board description that cannot be used.
     #[error("invalid board: {key}: {reason}")]
     InvalidBoard {

@@ -9,10 +9,14 @@
 //! - Pixel convention: the centre of the top-left pixel is (0, 0), as OpenCV. Adapters convert at the edge.
 //! - Transforms are `nalgebra::Isometry3<f64>` named `a_from_b` (`camera_from_base * p_in_base = p_in_camera`).
 //! - Camera frame: x right, y down, z forward (OpenCV).
+//! - Pose steps and pose covariances are in the least-squares core's increment `(δt [m], δω [rad])`,
+//!   `t ← t + δt`, `R ← exp(δω)·R` in the camera frame ([`armcal_lsq::pose`]); every solver loop (PnP, the
+//!   pattern pose, camera calibration) is a problem of that core.
 //! - Errors are [`VisionError`]; a rejected frame is a result with a reason, never an error.
 //!
 //! ## Main entry points
-//! - [`pnp::solve_pnp`] (SQPnP start + LM, covariance) and [`pnp::p3p`] (up to 4 closed-form poses).
+//! - [`pnp::solve_pnp`] (closed-form start: homography, EPnP, P3P; then LM on the least-squares core
+//!   [`armcal_lsq`], covariance) and [`pnp::p3p`] (up to 4 closed-form poses).
 //! - [`board::BoardSpec`] (TOML), [`board::board_intensity_at`], [`board::detect_board`] → `camera_from_base`,
 //!   [`board::board_svg`], [`board::render_board`].
 //! - [`intrinsics::load_intrinsics`] / [`intrinsics::save_intrinsics`] (OpenCV YAML/XML, Manus, ROS).

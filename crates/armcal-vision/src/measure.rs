@@ -6,6 +6,7 @@
 
 use std::path::Path;
 
+use armcal_lsq::pose::{difference, perturb};
 use image::{GrayImage, RgbImage};
 use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, SMatrix};
 
@@ -13,7 +14,7 @@ use crate::CameraModel;
 use crate::board::{self, BoardDetection, BoardSpec};
 use crate::error::VisionError;
 use crate::pattern::PatternSpec;
-use crate::spheres::{self, PatternPose, PatternResult, pose};
+use crate::spheres::{self, PatternPose, PatternResult};
 
 /// A frame whose mean grey level is below this (of 255) is black (lens cap, lights off).
 const BLACK_MEAN_LEVEL: f64 = 8.0;
@@ -127,8 +128,8 @@ pub fn measure_tool(
 ) -> ToolMeasurement {
     let pattern_from_flange = flange_from_pattern.inverse();
     let eval = |x: &SMatrix<f64, 12, 1>| {
-        let w = pose::perturb(camera_from_base, &x.fixed_rows::<6>(0).into_owned());
-        let g = pose::perturb(camera_from_pattern, &x.fixed_rows::<6>(6).into_owned());
+        let w = perturb(camera_from_base, &x.fixed_rows::<6>(0).into_owned());
+        let g = perturb(camera_from_pattern, &x.fixed_rows::<6>(6).into_owned());
         let m = w.inverse() * g;
         let f = m * pattern_from_flange;
         (m, f, f * tool_in_flange)
@@ -144,14 +145,8 @@ pub fn measure_tool(
         x[k] = -PROPAGATION_STEP;
         let (mm, fm, pm) = eval(&x);
         let h = 2.0 * PROPAGATION_STEP;
-        jm.set_column(
-            k,
-            &((pose::difference(&mp, &m0) - pose::difference(&mm, &m0)) / h),
-        );
-        jf.set_column(
-            k,
-            &((pose::difference(&fp, &f0) - pose::difference(&fm, &f0)) / h),
-        );
+        jm.set_column(k, &((difference(&mp, &m0) - difference(&mm, &m0)) / h));
+        jf.set_column(k, &((difference(&fp, &f0) - difference(&fm, &f0)) / h));
         jp.set_column(k, &((pp - pm) / h));
     }
     let mut cov = SMatrix::<f64, 12, 12>::zeros();

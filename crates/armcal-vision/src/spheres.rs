@@ -337,7 +337,7 @@ fn solve_correspondence(
     for perm in permutations(model.len()) {
         let observed: Vec<Point3<f64>> =
             perm.iter().map(|&k| spheres[k].centre_in_camera).collect();
-        let Some(pose) = pose::kabsch(&model, &observed) else {
+        let Some(pose) = armcal_lsq::kabsch(&model, &observed) else {
             continue;
         };
         let sq: f64 = model
