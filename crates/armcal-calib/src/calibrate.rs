@@ -15,11 +15,11 @@ use crate::stats::{ErrorStats, evaluate};
 /// Consecutive axes closer to parallel than this get a Hayati β (5°: beyond it plain DH is well conditioned).
 pub const HAYATI_MAX_ANGLE_DEG: f64 = 5.0;
 /// Median of the norm of a 3-D standard normal vector: turns a median residual norm into a per-axis σ.
-const MEDIAN_CHI3: f64 = 1.538_172;
+pub const MEDIAN_CHI3: f64 = 1.538_172;
 /// Robust threshold in units of the estimated per-axis σ (≈ 97 % of 3-D Gaussian inliers stay quadratic).
 pub const ROBUST_K_SIGMAS: f64 = 3.0;
 /// Rounds of re-estimating the robust scale.
-const ROBUST_ROUNDS: usize = 3;
+pub const ROBUST_ROUNDS: usize = 3;
 /// Correlations above this are flagged in the report.
 pub const HIGH_CORRELATION: f64 = 0.9;
 /// Two joint states closer than this (rad or m, max norm) count as the same pose.
@@ -260,11 +260,12 @@ pub fn align_rigid(base_pts: &[Point3<f64>], world_pts: &[Point3<f64>]) -> Isome
     armcal_lsq::kabsch(base_pts, world_pts).unwrap_or_else(Isometry3::identity)
 }
 
-fn robust_sigma(problem: &Problem, k: &Kinematics) -> Result<f64, CalibError> {
-    let mut norms = problem.whitened_norms(k)?;
+/// Per-axis σ of the whitened residuals from the median of their norms (given squared, per measurement).
+fn robust_sigma(block_sq_norms: &[f64]) -> f64 {
+    let mut norms: Vec<f64> = block_sq_norms.iter().map(|s| s.sqrt()).collect();
     norms.sort_by(f64::total_cmp);
     let med = crate::stats::percentile_sorted(&norms, 0.5);
-    Ok((med / MEDIAN_CHI3).max(1e-12))
+    (med / MEDIAN_CHI3).max(1e-12)
 }
 
 /// Calibrates `nominal` on `train`; evaluates on `test` if given.
@@ -537,7 +538,7 @@ fn run_lm(
         for _ in 0..ROBUST_ROUNDS {
             let kk = match opts.robust_scale_m {
                 Some(s) => s / opts.position_sigma_m,
-                None => ROBUST_K_SIGMAS * robust_sigma(&problem, k)?,
+                None => ROBUST_K_SIGMAS * robust_sigma(&out.normal.block_sq_norms),
             };
             problem.loss = match opts.loss {
                 LossKind::Huber => Loss::Huber { k: kk },
@@ -548,7 +549,7 @@ fn run_lm(
             iterations += out.iterations;
         }
     }
-    let sigma_whitened = robust_sigma(&problem, k)?;
+    let sigma_whitened = robust_sigma(&out.normal.block_sq_norms);
     let solver = SolverReport {
         method: Method::Lm,
         termination: out.termination,
@@ -590,6 +591,8 @@ fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, C
     Ok(d)
 }
 
+/// 1-σ position uncertainty `√trace(J·C·Jᵀ)` at each joint state, from one product of the stacked
+/// position Jacobians (3 rows per state, free columns) with the covariance.
 fn position_uncertainty(
     k: &Kinematics,
     free: &[usize],
@@ -598,13 +601,29 @@ fn position_uncertainty(
 ) -> Result<WorkspaceUncertainty, CalibError> {
     let mut scratch = armcal_kinematics::Scratch::default();
     let mut jac = vec![0.0; 3 * k.n_params()];
-    let mut per = Vec::with_capacity(data.len());
-    for m in &data.measurements {
+    let mut stacked = DMatrix::<f64>::zeros(3 * data.len(), free.len());
+    for (i, m) in data.measurements.iter().enumerate() {
         k.position_and_jacobian_into(&m.q, &mut scratch, &mut jac, None)?;
-        let jf = DMatrix::from_fn(3, free.len(), |r, c| jac[3 * free[c] + r]);
-        let c3 = &jf * cov * jf.transpose();
-        per.push(c3.trace().max(0.0).sqrt() * 1000.0);
+        for (c, &fi) in free.iter().enumerate() {
+            for t in 0..3 {
+                stacked[(3 * i + t, c)] = jac[3 * fi + t];
+            }
+        }
     }
+    let jc = &stacked * cov;
+    let per: Vec<f64> = (0..data.len())
+        .map(|i| {
+            let rows = 3 * i..3 * i + 3;
+            let trace: f64 = (0..free.len())
+                .map(|c| {
+                    rows.clone()
+                        .map(|r| jc[(r, c)] * stacked[(r, c)])
+                        .sum::<f64>()
+                })
+                .sum();
+            trace.max(0.0).sqrt() * 1000.0
+        })
+        .collect();
     let mean = per.iter().sum::<f64>() / per.len().max(1) as f64;
     let max = per.iter().copied().fold(0.0, f64::max);
     Ok(WorkspaceUncertainty {

@@ -186,6 +186,7 @@ impl Problem {
             cost: n.cost,
             n_residuals: n.n_residuals,
             free: pos.iter().map(|&p| n.free[p]).collect(),
+            block_sq_norms: n.block_sq_norms,
         }
     }
 }

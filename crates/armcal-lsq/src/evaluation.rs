@@ -1,12 +1,16 @@
 //! What a problem hands the core at one state: residual blocks (with their Jacobians when asked) and
 //! priors, accumulated at once into the robust, whitened normal equations of the free parameters.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 
+use crate::accumulate::{Accumulator, Run};
 use crate::loss::Loss;
 
 /// Marks a fixed parameter in the free-position map.
 const FIXED: usize = usize::MAX;
+/// Blocks that touch every free parameter of a problem with at least this many are stacked into one
+/// dense Jacobian and multiplied once (a blocked matrix product), instead of one rank-m update each.
+const DENSE_MIN_FREE: usize = 8;
 
 /// The square root `L` of a residual block's information matrix (`LᵀL = Σ⁻¹`): the core whitens the
 /// residual and its Jacobian by it before the loss.
@@ -57,6 +61,9 @@ pub struct Normal {
     pub n_residuals: usize,
     /// The free parameters (indices in `0..dim`), in the order of the rows of `jtj`.
     pub free: Vec<usize>,
+    /// The squared whitened norm `‖L·r‖²` of each block, in the order the problem handed them in
+    /// (e.g. for a robust scale from the median).
+    pub block_sq_norms: Vec<f64>,
 }
 
 impl Normal {
@@ -68,6 +75,111 @@ impl Normal {
             None => self.jtj.clone().try_inverse()?,
         };
         Some(inv * scale)
+    }
+}
+
+/// `jf[t·k + a] = (L·J[:, src[a]])[t]`: the whitened block columns `src`, row-major.
+fn whiten_columns<const M: usize>(b: &Block<'_>, src: &[usize], jf: &mut [f64]) {
+    let k = src.len();
+    let l: Option<[[f64; M]; M]> = match b.sqrt_info {
+        SqrtInfo::Matrix(l) => Some(std::array::from_fn(|t| {
+            std::array::from_fn(|u| l[t * M + u])
+        })),
+        _ => None,
+    };
+    for (a, &c) in src.iter().enumerate() {
+        let col: [f64; M] = std::array::from_fn(|t| b.jacobian[c * M + t]);
+        for t in 0..M {
+            jf[t * k + a] = match (&l, b.sqrt_info) {
+                (Some(l), _) => {
+                    let mut s = 0.0;
+                    for u in 0..M {
+                        s += l[t][u] * col[u];
+                    }
+                    s
+                }
+                (None, SqrtInfo::Scalar(w)) => col[t] * w,
+                _ => col[t],
+            };
+        }
+    }
+}
+
+/// Appends `w·(L·J[:, free])` row by row (each row `free.len()` long) to `dense`.
+fn push_dense_rows<const M: usize>(b: &Block<'_>, free: &[usize], w: f64, dense: &mut Vec<f64>) {
+    let k = free.len();
+    let start = dense.len();
+    dense.resize(start + M * k, 0.0);
+    let out = &mut dense[start..];
+    let column = |c: usize| -> [f64; M] { std::array::from_fn(|t| b.jacobian[c * M + t]) };
+    match b.sqrt_info {
+        SqrtInfo::Matrix(l) => {
+            let l: [[f64; M]; M] = std::array::from_fn(|t| std::array::from_fn(|u| l[t * M + u]));
+            for (a, &c) in free.iter().enumerate() {
+                let col = column(c);
+                for t in 0..M {
+                    let mut s = 0.0;
+                    for u in 0..M {
+                        s += l[t][u] * col[u];
+                    }
+                    out[t * k + a] = s * w;
+                }
+            }
+        }
+        SqrtInfo::Scalar(sw) => {
+            for (a, &c) in free.iter().enumerate() {
+                let col = column(c);
+                for t in 0..M {
+                    out[t * k + a] = col[t] * sw * w;
+                }
+            }
+        }
+        SqrtInfo::Identity => {
+            for (a, &c) in free.iter().enumerate() {
+                let col = column(c);
+                for t in 0..M {
+                    out[t * k + a] = col[t] * w;
+                }
+            }
+        }
+    }
+}
+
+/// [`push_dense_rows`] for any block height.
+fn push_dense_rows_any(b: &Block<'_>, m: usize, free: &[usize], w: f64, dense: &mut Vec<f64>) {
+    for t in 0..m {
+        dense.extend(free.iter().map(|&c| {
+            let col = &b.jacobian[c * m..(c + 1) * m];
+            let v: f64 = match b.sqrt_info {
+                SqrtInfo::Identity => col[t],
+                SqrtInfo::Scalar(sw) => col[t] * sw,
+                SqrtInfo::Matrix(l) => l[t * m..(t + 1) * m]
+                    .iter()
+                    .zip(col)
+                    .map(|(a, v)| a * v)
+                    .sum(),
+            };
+            v * w
+        }));
+    }
+}
+
+/// [`whiten_columns`] for any block height.
+fn whiten_columns_any(b: &Block<'_>, m: usize, src: &[usize], jf: &mut [f64]) {
+    let k = src.len();
+    for (a, &c) in src.iter().enumerate() {
+        let col = &b.jacobian[c * m..(c + 1) * m];
+        for t in 0..m {
+            jf[t * k + a] = match b.sqrt_info {
+                SqrtInfo::Identity => col[t],
+                SqrtInfo::Scalar(w) => col[t] * w,
+                SqrtInfo::Matrix(l) => l[t * m..(t + 1) * m]
+                    .iter()
+                    .zip(col)
+                    .map(|(a, v)| a * v)
+                    .sum(),
+            };
+        }
     }
 }
 
@@ -89,12 +201,19 @@ pub struct Evaluation {
     /// Scratch: the whitened residual, the free positions and the whitened free Jacobian columns of a block.
     r: Vec<f64>,
     cols: Vec<usize>,
+    src: Vec<usize>,
     jf: Vec<f64>,
+    runs: Vec<Run>,
+    /// Stacked dense rows `√ρ'·L·J` (each `nf` long) and their residuals `√ρ'·L·r`.
+    dense: Vec<f64>,
+    dense_r: Vec<f64>,
+    block_sq_norms: Vec<f64>,
 }
 
 impl Evaluation {
     /// An empty evaluation over `fixed.len()` parameters (`fixed[i]`: parameter `i` is held).
-    pub(crate) fn new(fixed: &[bool], loss: Loss, jacobian: bool) -> Evaluation {
+    /// `rows_hint`: the number of residuals expected (to size the buffers once).
+    pub(crate) fn new(fixed: &[bool], loss: Loss, jacobian: bool, rows_hint: usize) -> Evaluation {
         let mut free = Vec::with_capacity(fixed.len());
         let free_position = fixed
             .iter()
@@ -125,7 +244,16 @@ impl Evaluation {
             malformed: false,
             r: Vec::new(),
             cols: Vec::new(),
+            src: Vec::new(),
             jf: Vec::new(),
+            runs: Vec::new(),
+            dense: if jacobian && nf >= DENSE_MIN_FREE {
+                Vec::with_capacity(rows_hint * nf)
+            } else {
+                Vec::new()
+            },
+            dense_r: Vec::with_capacity(if jacobian { rows_hint } else { 0 }),
+            block_sq_norms: Vec::with_capacity(rows_hint),
         }
     }
 
@@ -161,43 +289,59 @@ impl Evaluation {
         let (rho, drho) = self.loss.eval(s);
         self.cost += rho;
         self.n_residuals += m;
+        self.block_sq_norms.push(s);
         if !self.jacobian {
             return;
         }
+        let nf = self.free.len();
+        let every_parameter = b.columns.len() == self.free_position.len()
+            && b.columns.iter().enumerate().all(|(i, &c)| i == c);
+        if every_parameter && nf >= DENSE_MIN_FREE {
+            // The block's free columns are the problem's free parameters in order: stack its rows.
+            let w = drho.sqrt();
+            match m {
+                2 => push_dense_rows::<2>(b, &self.free, w, &mut self.dense),
+                3 => push_dense_rows::<3>(b, &self.free, w, &mut self.dense),
+                6 => push_dense_rows::<6>(b, &self.free, w, &mut self.dense),
+                _ => push_dense_rows_any(b, m, &self.free, w, &mut self.dense),
+            }
+            self.dense_r.extend(self.r.iter().map(|v| v * w));
+            return;
+        }
+        // The free columns of the block, then their whitened values row-major (`jf[t·k + a]`), so that
+        // the accumulation runs along contiguous rows.
         self.cols.clear();
-        self.jf.clear();
+        self.src.clear();
         for (c, &p) in b.columns.iter().enumerate() {
             let fp = self.free_position.get(p).copied().unwrap_or(FIXED);
-            if fp == FIXED {
-                continue;
-            }
-            self.cols.push(fp);
-            let col = &b.jacobian[c * m..(c + 1) * m];
-            match b.sqrt_info {
-                SqrtInfo::Identity => self.jf.extend_from_slice(col),
-                SqrtInfo::Scalar(w) => self.jf.extend(col.iter().map(|v| v * w)),
-                SqrtInfo::Matrix(l) => {
-                    for t in 0..m {
-                        let row = &l[t * m..(t + 1) * m];
-                        self.jf.push(row.iter().zip(col).map(|(a, v)| a * v).sum());
-                    }
-                }
+            if fp != FIXED {
+                self.cols.push(fp);
+                self.src.push(c);
             }
         }
-        let nf = self.free.len();
         let k = self.cols.len();
-        for a in 0..k {
-            let ja = &self.jf[a * m..(a + 1) * m];
-            let g: f64 = ja.iter().zip(&self.r).map(|(j, r)| j * r).sum();
-            let ia = self.cols[a];
-            self.jtr[ia] += drho * g;
-            for bcol in a..k {
-                let jb = &self.jf[bcol * m..(bcol + 1) * m];
-                let h: f64 = ja.iter().zip(jb).map(|(x, y)| x * y).sum();
-                let ib = self.cols[bcol];
-                let (lo, hi) = if ia <= ib { (ia, ib) } else { (ib, ia) };
-                self.jtj[lo * nf + hi] += drho * h;
-            }
+        self.jf.clear();
+        self.jf.resize(m * k, 0.0);
+        match m {
+            2 => whiten_columns::<2>(b, &self.src, &mut self.jf),
+            3 => whiten_columns::<3>(b, &self.src, &mut self.jf),
+            6 => whiten_columns::<6>(b, &self.src, &mut self.jf),
+            _ => whiten_columns_any(b, m, &self.src, &mut self.jf),
+        }
+        let acc = Accumulator {
+            jtj: &mut self.jtj,
+            jtr: &mut self.jtr,
+            nf,
+            cols: &self.cols,
+            jf: &self.jf,
+            r: &self.r,
+            drho,
+        };
+        match m {
+            2 => acc.add::<2>(&mut self.runs),
+            3 => acc.add::<3>(&mut self.runs),
+            6 => acc.add::<6>(&mut self.runs),
+            _ => acc.add_any(m),
         }
     }
 
@@ -243,17 +387,27 @@ impl Evaluation {
                 jtj[(a, b)] = jtj[(b, a)];
             }
         }
-        let jtr = if self.jacobian {
+        let mut jtr = if self.jacobian {
             DVector::from_vec(self.jtr)
         } else {
             DVector::zeros(nf)
         };
+        let rows = self.dense_r.len();
+        if nf > 0 && rows > 0 && self.dense.len() == rows * nf {
+            // Jᵀ (nf × rows) and J (rows × nf) are two views of the stacked rows.
+            let jt = DMatrixView::from_slice_with_strides(&self.dense, nf, rows, 1, nf);
+            let j = DMatrixView::from_slice_with_strides(&self.dense, rows, nf, nf, 1);
+            let r = DVectorView::from_slice(&self.dense_r, rows);
+            jtj.gemm(1.0, &jt, &j, 1.0);
+            jtr.gemv(1.0, &jt, &r, 1.0);
+        }
         Normal {
             jtj,
             jtr,
             cost: self.cost,
             n_residuals: self.n_residuals,
             free: self.free,
+            block_sq_norms: self.block_sq_norms,
         }
     }
 }

@@ -61,6 +61,7 @@
 //! - Transforms are `nalgebra::Isometry3<f64>` named `a_from_b`.
 //! - Errors are [`LsqError`]; non-convergence is a [`Termination`], never an error.
 
+mod accumulate;
 mod error;
 mod evaluation;
 pub mod kabsch;

@@ -193,8 +193,9 @@ impl Solver {
         x: &P::State,
         mask: &[bool],
         jacobian: bool,
+        rows_hint: usize,
     ) -> Result<Option<Normal>, P::Error> {
-        let mut out = Evaluation::new(mask, self.loss, jacobian);
+        let mut out = Evaluation::new(mask, self.loss, jacobian, rows_hint);
         let feasible = problem.evaluate(x, &mut out)?;
         if out.malformed() {
             return Err(LsqError::MalformedBlock.into());
@@ -205,7 +206,7 @@ impl Solver {
     /// The normal equations at `x` (for an analysis or a covariance without solving).
     pub fn normal<P: Problem>(&self, problem: &P, x: &P::State) -> Result<Normal, P::Error> {
         let mask = self.mask(problem.dim(x))?;
-        self.run(problem, x, &mask, true)?.ok_or_else(|| {
+        self.run(problem, x, &mask, true, 0)?.ok_or_else(|| {
             LsqError::InfeasibleStart {
                 reason: "the problem is infeasible at this state".into(),
             }
@@ -216,7 +217,7 @@ impl Solver {
     /// The cost at `x` (`None` if infeasible).
     pub fn cost<P: Problem>(&self, problem: &P, x: &P::State) -> Result<Option<f64>, P::Error> {
         let mask = self.mask(problem.dim(x))?;
-        Ok(self.run(problem, x, &mask, false)?.map(|n| n.cost))
+        Ok(self.run(problem, x, &mask, false, 0)?.map(|n| n.cost))
     }
 
     /// Minimises the problem's cost from `x0`.
@@ -230,7 +231,7 @@ impl Solver {
         let dim = problem.dim(&x);
         let mask = self.mask(dim)?;
         let mut normal =
-            self.run(problem, &x, &mask, true)?
+            self.run(problem, &x, &mask, true, 0)?
                 .ok_or_else(|| LsqError::InfeasibleStart {
                     reason: "the problem is infeasible at the start state".into(),
                 })?;
@@ -270,7 +271,13 @@ impl Solver {
                 full_step[i] = s;
             }
             let x_new = problem.retract(&x, &full_step)?;
-            let trial = self.run(problem, &x_new, &mask, opts.jacobian_with_trial)?;
+            let trial = self.run(
+                problem,
+                &x_new,
+                &mask,
+                opts.jacobian_with_trial,
+                normal.n_residuals,
+            )?;
             // Predicted reduction of the quadratic model (cost = Σρ ≈ ‖r‖²): −(2 gᵀδ + δᵀJᵀJδ).
             let jd = &normal.jtj * &step;
             let predicted = -(2.0 * step.dot(&normal.jtr) + step.dot(&jd));

@@ -442,3 +442,123 @@ proptest! {
         prop_assert!((pose::difference(&pose::perturb(&a, &d), &a) - d).norm() < 1e-9);
     }
 }
+
+/// Ten parameters: 3-row blocks over all of them (stacked into one dense product) and 2-row blocks over
+/// two (accumulated one by one), a prior, a mask and a robust loss.
+struct Wide {
+    dense: Vec<([f64; 30], [f64; 3])>,
+    sparse: Vec<([usize; 2], [f64; 4], [f64; 2])>,
+}
+
+impl Problem for Wide {
+    type State = Vec<f64>;
+    type Error = LsqError;
+    fn dim(&self, _: &Self::State) -> usize {
+        10
+    }
+    fn evaluate(&self, x: &Vec<f64>, out: &mut Evaluation) -> Result<Feasibility, LsqError> {
+        let all: Vec<usize> = (0..10).collect();
+        let l = [1.5, 0.0, 0.0, 0.2, 0.8, 0.0, -0.1, 0.3, 1.2];
+        for (j, y) in &self.dense {
+            let r: Vec<f64> = (0..3)
+                .map(|t| (0..10).map(|c| j[c * 3 + t] * x[c]).sum::<f64>() - y[t])
+                .collect();
+            out.block(&Block {
+                residual: &r,
+                columns: &all,
+                jacobian: j,
+                sqrt_info: SqrtInfo::Matrix(&l),
+            });
+        }
+        for (cols, j, y) in &self.sparse {
+            let r: Vec<f64> = (0..2)
+                .map(|t| j[t] * x[cols[0]] + j[2 + t] * x[cols[1]] - y[t])
+                .collect();
+            out.block(&Block {
+                residual: &r,
+                columns: cols,
+                jacobian: j,
+                sqrt_info: SqrtInfo::Scalar(0.5),
+            });
+        }
+        out.prior(4, x[4] - 1.0, 0.1);
+        Ok(Feasibility::Feasible)
+    }
+    fn retract(&self, x: &Vec<f64>, step: &[f64]) -> Result<Vec<f64>, LsqError> {
+        Ok(x.iter().zip(step).map(|(a, b)| a + b).collect())
+    }
+    fn state_norm(&self, x: &Vec<f64>) -> f64 {
+        x.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+}
+
+#[test]
+fn dense_and_sparse_blocks_give_the_normal_equations_of_the_stacked_system() -> TestResult {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut p = Wide {
+        dense: Vec::new(),
+        sparse: Vec::new(),
+    };
+    for _ in 0..30 {
+        p.dense.push((
+            std::array::from_fn(|_| rng.random_range(-1.0..1.0)),
+            std::array::from_fn(|_| rng.random_range(-1.0..1.0)),
+        ));
+        let a = rng.random_range(0..10);
+        let b = (a + rng.random_range(1..10)) % 10;
+        p.sparse.push((
+            [a, b],
+            std::array::from_fn(|_| rng.random_range(-1.0..1.0)),
+            std::array::from_fn(|_| rng.random_range(-1.0..1.0)),
+        ));
+    }
+    let x: Vec<f64> = (0..10).map(|i| 0.1 * f64::from(i) - 0.3).collect();
+    let loss = Loss::Huber { k: 0.8 };
+    let free: Vec<usize> = vec![0, 1, 2, 3, 4, 5, 6, 7, 9];
+    let solver = Solver::default().with_loss(loss).with_free(10, &free);
+    let normal = solver.normal(&p, &x)?;
+    // The same by hand: every block whitened, weighted by ρ'(s), the fixed column 8 dropped.
+    let mut h = DMatrix::<f64>::zeros(10, 10);
+    let mut g = DVector::<f64>::zeros(10);
+    let mut cost = 0.0;
+    let l = nalgebra::Matrix3::new(1.5, 0.0, 0.0, 0.2, 0.8, 0.0, -0.1, 0.3, 1.2);
+    for (j, y) in &p.dense {
+        let jm = DMatrix::from_column_slice(3, 10, j);
+        let r = &jm * DVector::from_column_slice(&x) - DVector::from_column_slice(y);
+        let lj = DMatrix::from_fn(3, 10, |t, c| (0..3).map(|u| l[(t, u)] * jm[(u, c)]).sum());
+        let lr = DVector::from_fn(3, |t, _| (0..3).map(|u| l[(t, u)] * r[u]).sum());
+        let (rho, d) = loss.eval(lr.norm_squared());
+        cost += rho;
+        h += lj.transpose() * &lj * d;
+        g += lj.transpose() * lr * d;
+    }
+    for (cols, j, y) in &p.sparse {
+        let mut jm = DMatrix::<f64>::zeros(2, 10);
+        for t in 0..2 {
+            jm[(t, cols[0])] = j[t];
+            jm[(t, cols[1])] = j[2 + t];
+        }
+        let r = (&jm * DVector::from_column_slice(&x) - DVector::from_column_slice(y)) * 0.5;
+        let jm = jm * 0.5;
+        let (rho, d) = loss.eval(r.norm_squared());
+        cost += rho;
+        h += jm.transpose() * &jm * d;
+        g += jm.transpose() * r * d;
+    }
+    h[(4, 4)] += 100.0;
+    g[4] += 100.0 * (x[4] - 1.0);
+    cost += ((x[4] - 1.0) / 0.1).powi(2);
+    assert_eq!(normal.free, free);
+    assert_eq!(normal.n_residuals, 30 * 3 + 30 * 2);
+    assert!((normal.cost - cost).abs() < 1e-9 * cost);
+    for (a, &ia) in free.iter().enumerate() {
+        assert!((normal.jtr[a] - g[ia]).abs() < 1e-9 * (1.0 + g[ia].abs()));
+        for (b, &ib) in free.iter().enumerate() {
+            assert!(
+                (normal.jtj[(a, b)] - h[(ia, ib)]).abs() < 1e-9 * (1.0 + h[(ia, ib)].abs()),
+                "({ia}, {ib})"
+            );
+        }
+    }
+    Ok(())
+}
