@@ -148,19 +148,24 @@ fn push_dense_rows<const M: usize>(b: &Block<'_>, free: &[usize], w: f64, dense:
 /// [`push_dense_rows`] for any block height.
 fn push_dense_rows_any(b: &Block<'_>, m: usize, free: &[usize], w: f64, dense: &mut Vec<f64>) {
     for t in 0..m {
-        dense.extend(free.iter().map(|&c| {
-            let col = &b.jacobian[c * m..(c + 1) * m];
-            let v: f64 = match b.sqrt_info {
-                SqrtInfo::Identity => col[t],
-                SqrtInfo::Scalar(sw) => col[t] * sw,
-                SqrtInfo::Matrix(l) => l[t * m..(t + 1) * m]
-                    .iter()
-                    .zip(col)
-                    .map(|(a, v)| a * v)
-                    .sum(),
-            };
-            v * w
-        }));
+        dense.extend(
+            free.iter()
+                .map(|&c| whitened(b.sqrt_info, &b.jacobian[c * m..(c + 1) * m], t) * w),
+        );
+    }
+}
+
+/// Row `t` of `L·v`.
+fn whitened(info: SqrtInfo<'_>, v: &[f64], t: usize) -> f64 {
+    let m = v.len();
+    match info {
+        SqrtInfo::Identity => v[t],
+        SqrtInfo::Scalar(w) => v[t] * w,
+        SqrtInfo::Matrix(l) => l[t * m..(t + 1) * m]
+            .iter()
+            .zip(v)
+            .map(|(a, x)| a * x)
+            .sum(),
     }
 }
 
@@ -170,15 +175,7 @@ fn whiten_columns_any(b: &Block<'_>, m: usize, src: &[usize], jf: &mut [f64]) {
     for (a, &c) in src.iter().enumerate() {
         let col = &b.jacobian[c * m..(c + 1) * m];
         for t in 0..m {
-            jf[t * k + a] = match b.sqrt_info {
-                SqrtInfo::Identity => col[t],
-                SqrtInfo::Scalar(w) => col[t] * w,
-                SqrtInfo::Matrix(l) => l[t * m..(t + 1) * m]
-                    .iter()
-                    .zip(col)
-                    .map(|(a, v)| a * v)
-                    .sum(),
-            };
+            jf[t * k + a] = whitened(b.sqrt_info, col, t);
         }
     }
 }
@@ -274,17 +271,8 @@ impl Evaluation {
             return;
         }
         self.r.clear();
-        match b.sqrt_info {
-            SqrtInfo::Identity => self.r.extend_from_slice(b.residual),
-            SqrtInfo::Scalar(w) => self.r.extend(b.residual.iter().map(|v| v * w)),
-            SqrtInfo::Matrix(l) => {
-                for t in 0..m {
-                    let row = &l[t * m..(t + 1) * m];
-                    self.r
-                        .push(row.iter().zip(b.residual).map(|(a, v)| a * v).sum());
-                }
-            }
-        }
+        self.r
+            .extend((0..m).map(|t| whitened(b.sqrt_info, b.residual, t)));
         let s: f64 = self.r.iter().map(|v| v * v).sum();
         let (rho, drho) = self.loss.eval(s);
         self.cost += rho;

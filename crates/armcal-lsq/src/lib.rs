@@ -64,7 +64,7 @@
 mod accumulate;
 mod error;
 mod evaluation;
-pub mod kabsch;
+mod kabsch;
 mod loss;
 pub mod pose;
 mod solver;
