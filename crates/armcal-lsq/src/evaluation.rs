@@ -78,108 +78,6 @@ impl Normal {
     }
 }
 
-/// `jf[t·k + a] = (L·J[:, src[a]])[t]`: the whitened block columns `src`, row-major.
-fn whiten_columns<const M: usize>(b: &Block<'_>, src: &[usize], jf: &mut [f64]) {
-    let k = src.len();
-    let l: Option<[[f64; M]; M]> = match b.sqrt_info {
-        SqrtInfo::Matrix(l) => Some(std::array::from_fn(|t| {
-            std::array::from_fn(|u| l[t * M + u])
-        })),
-        _ => None,
-    };
-    for (a, &c) in src.iter().enumerate() {
-        let col: [f64; M] = std::array::from_fn(|t| b.jacobian[c * M + t]);
-        for t in 0..M {
-            jf[t * k + a] = match (&l, b.sqrt_info) {
-                (Some(l), _) => {
-                    let mut s = 0.0;
-                    for u in 0..M {
-                        s += l[t][u] * col[u];
-                    }
-                    s
-                }
-                (None, SqrtInfo::Scalar(w)) => col[t] * w,
-                _ => col[t],
-            };
-        }
-    }
-}
-
-/// Appends `w·(L·J[:, free])` row by row (each row `free.len()` long) to `dense`.
-fn push_dense_rows<const M: usize>(b: &Block<'_>, free: &[usize], w: f64, dense: &mut Vec<f64>) {
-    let k = free.len();
-    let start = dense.len();
-    dense.resize(start + M * k, 0.0);
-    let out = &mut dense[start..];
-    let column = |c: usize| -> [f64; M] { std::array::from_fn(|t| b.jacobian[c * M + t]) };
-    match b.sqrt_info {
-        SqrtInfo::Matrix(l) => {
-            let l: [[f64; M]; M] = std::array::from_fn(|t| std::array::from_fn(|u| l[t * M + u]));
-            for (a, &c) in free.iter().enumerate() {
-                let col = column(c);
-                for t in 0..M {
-                    let mut s = 0.0;
-                    for u in 0..M {
-                        s += l[t][u] * col[u];
-                    }
-                    out[t * k + a] = s * w;
-                }
-            }
-        }
-        SqrtInfo::Scalar(sw) => {
-            for (a, &c) in free.iter().enumerate() {
-                let col = column(c);
-                for t in 0..M {
-                    out[t * k + a] = col[t] * sw * w;
-                }
-            }
-        }
-        SqrtInfo::Identity => {
-            for (a, &c) in free.iter().enumerate() {
-                let col = column(c);
-                for t in 0..M {
-                    out[t * k + a] = col[t] * w;
-                }
-            }
-        }
-    }
-}
-
-/// [`push_dense_rows`] for any block height.
-fn push_dense_rows_any(b: &Block<'_>, m: usize, free: &[usize], w: f64, dense: &mut Vec<f64>) {
-    for t in 0..m {
-        dense.extend(
-            free.iter()
-                .map(|&c| whitened(b.sqrt_info, &b.jacobian[c * m..(c + 1) * m], t) * w),
-        );
-    }
-}
-
-/// Row `t` of `L·v`.
-fn whitened(info: SqrtInfo<'_>, v: &[f64], t: usize) -> f64 {
-    let m = v.len();
-    match info {
-        SqrtInfo::Identity => v[t],
-        SqrtInfo::Scalar(w) => v[t] * w,
-        SqrtInfo::Matrix(l) => l[t * m..(t + 1) * m]
-            .iter()
-            .zip(v)
-            .map(|(a, x)| a * x)
-            .sum(),
-    }
-}
-
-/// [`whiten_columns`] for any block height.
-fn whiten_columns_any(b: &Block<'_>, m: usize, src: &[usize], jf: &mut [f64]) {
-    let k = src.len();
-    for (a, &c) in src.iter().enumerate() {
-        let col = &b.jacobian[c * m..(c + 1) * m];
-        for t in 0..m {
-            jf[t * k + a] = whitened(b.sqrt_info, col, t);
-        }
-    }
-}
-
 /// The sink a [`crate::Problem`] fills at one state.
 #[derive(Debug)]
 pub struct Evaluation {
@@ -208,9 +106,9 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
-    /// An empty evaluation over `fixed.len()` parameters (`fixed[i]`: parameter `i` is held).
-    /// `rows_hint`: the number of residuals expected (to size the buffers once).
-    pub(crate) fn new(fixed: &[bool], loss: Loss, jacobian: bool, rows_hint: usize) -> Evaluation {
+    /// An empty evaluation over `fixed.len()` parameters (`fixed[i]`: parameter `i` is held); call
+    /// [`Self::reset`] before each use.
+    pub(crate) fn new(fixed: &[bool], loss: Loss) -> Evaluation {
         let mut free = Vec::with_capacity(fixed.len());
         let free_position = fixed
             .iter()
@@ -224,17 +122,12 @@ impl Evaluation {
                 }
             })
             .collect();
-        let nf = free.len();
         Evaluation {
-            jacobian,
+            jacobian: false,
             loss,
             free_position,
-            jtj: if jacobian {
-                vec![0.0; nf * nf]
-            } else {
-                Vec::new()
-            },
-            jtr: if jacobian { vec![0.0; nf] } else { Vec::new() },
+            jtj: Vec::new(),
+            jtr: Vec::new(),
             free,
             cost: 0.0,
             n_residuals: 0,
@@ -244,14 +137,28 @@ impl Evaluation {
             src: Vec::new(),
             jf: Vec::new(),
             runs: Vec::new(),
-            dense: if jacobian && nf >= DENSE_MIN_FREE {
-                Vec::with_capacity(rows_hint * nf)
-            } else {
-                Vec::new()
-            },
-            dense_r: Vec::with_capacity(if jacobian { rows_hint } else { 0 }),
-            block_sq_norms: Vec::with_capacity(rows_hint),
+            dense: Vec::new(),
+            dense_r: Vec::new(),
+            block_sq_norms: Vec::new(),
         }
+    }
+
+    /// Empties the accumulators (keeping their memory) for an evaluation with or without Jacobians.
+    pub(crate) fn reset(&mut self, jacobian: bool) {
+        let nf = self.free.len();
+        self.jacobian = jacobian;
+        self.jtj.clear();
+        self.jtr.clear();
+        if jacobian {
+            self.jtj.resize(nf * nf, 0.0);
+            self.jtr.resize(nf, 0.0);
+        }
+        self.cost = 0.0;
+        self.n_residuals = 0;
+        self.malformed = false;
+        self.dense.clear();
+        self.dense_r.clear();
+        self.block_sq_norms.clear();
     }
 
     /// Whether the solver needs the Jacobian of this evaluation (otherwise only residuals count).
@@ -270,34 +177,54 @@ impl Evaluation {
             self.malformed = true;
             return;
         }
-        self.r.clear();
-        self.r
-            .extend((0..m).map(|t| whitened(b.sqrt_info, b.residual, t)));
-        let s: f64 = self.r.iter().map(|v| v * v).sum();
+        match m {
+            2 => self.block_of::<2>(b),
+            3 => self.block_of::<3>(b),
+            6 => self.block_of::<6>(b),
+            _ => {
+                self.r.clear();
+                self.r
+                    .extend((0..m).map(|t| whitened(b.sqrt_info, b.residual, t)));
+                let drho = self.add_cost(self.r.iter().map(|v| v * v).sum(), m);
+                if self.jacobian {
+                    self.jacobian_block_any(b, drho);
+                }
+            }
+        }
+    }
+
+    /// Adds a block's loss at squared norm `s`; returns ρ'(s).
+    fn add_cost(&mut self, s: f64, m: usize) -> f64 {
         let (rho, drho) = self.loss.eval(s);
         self.cost += rho;
         self.n_residuals += m;
         self.block_sq_norms.push(s);
-        if !self.jacobian {
-            return;
+        drho
+    }
+
+    /// [`Self::block`] for `M` rows.
+    fn block_of<const M: usize>(&mut self, b: &Block<'_>) {
+        let wh = Whiten::<M>::of(b.sqrt_info);
+        let r = wh.apply(std::array::from_fn(|t| b.residual[t]));
+        let mut s = 0.0;
+        for v in &r {
+            s += v * v;
         }
-        let nf = self.free.len();
-        let every_parameter = b.columns.len() == self.free_position.len()
-            && b.columns.iter().enumerate().all(|(i, &c)| i == c);
-        if every_parameter && nf >= DENSE_MIN_FREE {
-            // The block's free columns are the problem's free parameters in order: stack its rows.
-            let w = drho.sqrt();
-            match m {
-                2 => push_dense_rows::<2>(b, &self.free, w, &mut self.dense),
-                3 => push_dense_rows::<3>(b, &self.free, w, &mut self.dense),
-                6 => push_dense_rows::<6>(b, &self.free, w, &mut self.dense),
-                _ => push_dense_rows_any(b, m, &self.free, w, &mut self.dense),
-            }
-            self.dense_r.extend(self.r.iter().map(|v| v * w));
-            return;
+        let drho = self.add_cost(s, M);
+        if self.jacobian {
+            self.jacobian_block::<M>(b, &wh, &r, drho);
         }
-        // The free columns of the block, then their whitened values row-major (`jf[t·k + a]`), so that
-        // the accumulation runs along contiguous rows.
+    }
+
+    /// Whether the block's columns are every parameter in order (its free columns are then the
+    /// problem's free parameters, in order).
+    fn covers_every_parameter(&self, b: &Block<'_>) -> bool {
+        b.columns.len() == self.free_position.len()
+            && b.columns.iter().enumerate().all(|(i, &c)| i == c)
+    }
+
+    /// The block's free columns: their free positions in `cols`, their block columns in `src`.
+    fn gather_free_columns(&mut self, b: &Block<'_>) {
         self.cols.clear();
         self.src.clear();
         for (c, &p) in b.columns.iter().enumerate() {
@@ -307,14 +234,91 @@ impl Evaluation {
                 self.src.push(c);
             }
         }
+    }
+
+    /// The Jacobian of an `M`-row block (whitened `L·J`, weighted by ρ'): stacked for the one dense
+    /// product, added to a small dense system directly, or added by runs of consecutive columns.
+    fn jacobian_block<const M: usize>(
+        &mut self,
+        b: &Block<'_>,
+        wh: &Whiten<M>,
+        r: &[f64; M],
+        drho: f64,
+    ) {
+        let column = |c: usize| wh.apply(std::array::from_fn(|t| b.jacobian[c * M + t]));
+        let nf = self.free.len();
+        if self.covers_every_parameter(b) {
+            if nf >= DENSE_MIN_FREE {
+                let w = drho.sqrt();
+                let start = self.dense.len();
+                self.dense.resize(start + M * nf, 0.0);
+                let out = &mut self.dense[start..];
+                for (a, &c) in self.free.iter().enumerate() {
+                    let col = column(c);
+                    for t in 0..M {
+                        out[t * nf + a] = col[t] * w;
+                    }
+                }
+                self.dense_r.extend(r.iter().map(|v| v * w));
+            } else {
+                let mut rows = [[0.0; DENSE_MIN_FREE]; M];
+                for (a, &c) in self.free.iter().enumerate() {
+                    let col = column(c);
+                    for t in 0..M {
+                        rows[t][a] = col[t];
+                    }
+                }
+                add_small(&mut self.jtj, &mut self.jtr, nf, &rows, r, drho);
+            }
+            return;
+        }
+        self.gather_free_columns(b);
+        let k = self.cols.len();
+        self.jf.clear();
+        self.jf.resize(M * k, 0.0);
+        for (a, &c) in self.src.iter().enumerate() {
+            let col = column(c);
+            for t in 0..M {
+                self.jf[t * k + a] = col[t];
+            }
+        }
+        let acc = Accumulator {
+            jtj: &mut self.jtj,
+            jtr: &mut self.jtr,
+            nf,
+            cols: &self.cols,
+            jf: &self.jf,
+            r,
+            drho,
+        };
+        acc.add::<M>(&mut self.runs);
+    }
+
+    /// [`Self::jacobian_block`] for any block height (no small dense path).
+    fn jacobian_block_any(&mut self, b: &Block<'_>, drho: f64) {
+        let m = self.r.len();
+        let nf = self.free.len();
+        if self.covers_every_parameter(b) && nf >= DENSE_MIN_FREE {
+            let w = drho.sqrt();
+            for t in 0..m {
+                self.dense.extend(
+                    self.free
+                        .iter()
+                        .map(|&c| whitened(b.sqrt_info, &b.jacobian[c * m..(c + 1) * m], t) * w),
+                );
+            }
+            self.dense_r.extend(self.r.iter().map(|v| v * w));
+            return;
+        }
+        self.gather_free_columns(b);
         let k = self.cols.len();
         self.jf.clear();
         self.jf.resize(m * k, 0.0);
-        match m {
-            2 => whiten_columns::<2>(b, &self.src, &mut self.jf),
-            3 => whiten_columns::<3>(b, &self.src, &mut self.jf),
-            6 => whiten_columns::<6>(b, &self.src, &mut self.jf),
-            _ => whiten_columns_any(b, m, &self.src, &mut self.jf),
+        for (a, &c) in self.src.iter().enumerate() {
+            let col = &b.jacobian[c * m..(c + 1) * m];
+            for t in 0..m {
+                self.jf[t * k + a] = whitened(b.sqrt_info, col, t);
+            }
         }
         let acc = Accumulator {
             jtj: &mut self.jtj,
@@ -325,12 +329,7 @@ impl Evaluation {
             r: &self.r,
             drho,
         };
-        match m {
-            2 => acc.add::<2>(&mut self.runs),
-            3 => acc.add::<3>(&mut self.runs),
-            6 => acc.add::<6>(&mut self.runs),
-            _ => acc.add_any(m),
-        }
+        acc.add_any(m);
     }
 
     /// Adds a Gaussian prior `((x − mean)/σ)²` on parameter `index`, given `deviation = x − mean`
@@ -362,8 +361,8 @@ impl Evaluation {
         self.malformed
     }
 
-    /// The normal equations (a zero system when no Jacobian was wanted).
-    pub(crate) fn into_normal(self) -> Normal {
+    /// The normal equations so far (a zero system when no Jacobian was wanted).
+    pub(crate) fn normal(&self) -> Normal {
         let nf = self.free.len();
         let mut jtj = if self.jacobian {
             DMatrix::from_row_slice(nf, nf, &self.jtj)
@@ -376,7 +375,7 @@ impl Evaluation {
             }
         }
         let mut jtr = if self.jacobian {
-            DVector::from_vec(self.jtr)
+            DVector::from_column_slice(&self.jtr)
         } else {
             DVector::zeros(nf)
         };
@@ -394,8 +393,82 @@ impl Evaluation {
             jtr,
             cost: self.cost,
             n_residuals: self.n_residuals,
-            free: self.free,
-            block_sq_norms: self.block_sq_norms,
+            free: self.free.clone(),
+            block_sq_norms: self.block_sq_norms.clone(),
         }
+    }
+}
+
+/// Adds a block of `M` whitened rows over all `nf` (< [`DENSE_MIN_FREE`]) free parameters.
+fn add_small<const M: usize>(
+    jtj: &mut [f64],
+    jtr: &mut [f64],
+    nf: usize,
+    rows: &[[f64; DENSE_MIN_FREE]; M],
+    r: &[f64; M],
+    drho: f64,
+) {
+    let nf = nf.min(DENSE_MIN_FREE);
+    for a in 0..nf {
+        let mut g = 0.0;
+        for t in 0..M {
+            g += rows[t][a] * r[t];
+        }
+        jtr[a] += drho * g;
+        for b in a..nf {
+            let mut h = 0.0;
+            for t in 0..M {
+                h += rows[t][a] * rows[t][b];
+            }
+            jtj[a * nf + b] += drho * h;
+        }
+    }
+}
+
+/// The square-root information of an `M`-row block, read once.
+enum Whiten<const M: usize> {
+    Identity,
+    Scalar(f64),
+    Matrix([[f64; M]; M]),
+}
+
+impl<const M: usize> Whiten<M> {
+    fn of(info: SqrtInfo<'_>) -> Whiten<M> {
+        match info {
+            SqrtInfo::Identity => Whiten::Identity,
+            SqrtInfo::Scalar(w) => Whiten::Scalar(w),
+            SqrtInfo::Matrix(l) => Whiten::Matrix(std::array::from_fn(|t| {
+                std::array::from_fn(|u| l[t * M + u])
+            })),
+        }
+    }
+
+    /// `L·v`.
+    fn apply(&self, v: [f64; M]) -> [f64; M] {
+        match self {
+            Whiten::Identity => v,
+            Whiten::Scalar(w) => v.map(|x| x * w),
+            Whiten::Matrix(l) => std::array::from_fn(|t| {
+                let mut s = 0.0;
+                for u in 0..M {
+                    s += l[t][u] * v[u];
+                }
+                s
+            }),
+        }
+    }
+}
+
+/// Row `t` of `L·v`.
+fn whitened(info: SqrtInfo<'_>, v: &[f64], t: usize) -> f64 {
+    let m = v.len();
+    match info {
+        SqrtInfo::Identity => v[t],
+        SqrtInfo::Scalar(w) => v[t] * w,
+        SqrtInfo::Matrix(l) => l[t * m..(t + 1) * m]
+            .iter()
+            .zip(v)
+            .map(|(a, x)| a * x)
+            .sum(),
     }
 }

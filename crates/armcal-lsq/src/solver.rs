@@ -187,26 +187,26 @@ impl Solver {
         Ok(self.fixed.clone())
     }
 
+    /// Evaluates the problem at `x` into `eval`; `None` if `x` is infeasible.
     fn run<P: Problem>(
         &self,
         problem: &P,
         x: &P::State,
-        mask: &[bool],
+        eval: &mut Evaluation,
         jacobian: bool,
-        rows_hint: usize,
     ) -> Result<Option<Normal>, P::Error> {
-        let mut out = Evaluation::new(mask, self.loss, jacobian, rows_hint);
-        let feasible = problem.evaluate(x, &mut out)?;
-        if out.malformed() {
+        eval.reset(jacobian);
+        let feasible = problem.evaluate(x, eval)?;
+        if eval.malformed() {
             return Err(LsqError::MalformedBlock.into());
         }
-        Ok((feasible == Feasibility::Feasible).then(|| out.into_normal()))
+        Ok((feasible == Feasibility::Feasible).then(|| eval.normal()))
     }
 
     /// The normal equations at `x` (for an analysis or a covariance without solving).
     pub fn normal<P: Problem>(&self, problem: &P, x: &P::State) -> Result<Normal, P::Error> {
-        let mask = self.mask(problem.dim(x))?;
-        self.run(problem, x, &mask, true, 0)?.ok_or_else(|| {
+        let mut eval = Evaluation::new(&self.mask(problem.dim(x))?, self.loss);
+        self.run(problem, x, &mut eval, true)?.ok_or_else(|| {
             LsqError::InfeasibleStart {
                 reason: "the problem is infeasible at this state".into(),
             }
@@ -216,8 +216,8 @@ impl Solver {
 
     /// The cost at `x` (`None` if infeasible).
     pub fn cost<P: Problem>(&self, problem: &P, x: &P::State) -> Result<Option<f64>, P::Error> {
-        let mask = self.mask(problem.dim(x))?;
-        Ok(self.run(problem, x, &mask, false, 0)?.map(|n| n.cost))
+        let mut eval = Evaluation::new(&self.mask(problem.dim(x))?, self.loss);
+        Ok(self.run(problem, x, &mut eval, false)?.map(|n| n.cost))
     }
 
     /// Minimises the problem's cost from `x0`.
@@ -229,9 +229,9 @@ impl Solver {
         let opts = &self.options;
         let mut x = x0;
         let dim = problem.dim(&x);
-        let mask = self.mask(dim)?;
+        let mut eval = Evaluation::new(&self.mask(dim)?, self.loss);
         let mut normal =
-            self.run(problem, &x, &mask, true, 0)?
+            self.run(problem, &x, &mut eval, true)?
                 .ok_or_else(|| LsqError::InfeasibleStart {
                     reason: "the problem is infeasible at the start state".into(),
                 })?;
@@ -271,13 +271,7 @@ impl Solver {
                 full_step[i] = s;
             }
             let x_new = problem.retract(&x, &full_step)?;
-            let trial = self.run(
-                problem,
-                &x_new,
-                &mask,
-                opts.jacobian_with_trial,
-                normal.n_residuals,
-            )?;
+            let trial = self.run(problem, &x_new, &mut eval, opts.jacobian_with_trial)?;
             // Predicted reduction of the quadratic model (cost = Σρ ≈ ‖r‖²): −(2 gᵀδ + δᵀJᵀJδ).
             let jd = &normal.jtj * &step;
             let predicted = -(2.0 * step.dot(&normal.jtr) + step.dot(&jd));
@@ -295,7 +289,11 @@ impl Solver {
                 x = x_new;
                 normal = match trial {
                     Some(t) if opts.jacobian_with_trial => t,
-                    _ => self.normal(problem, &x)?,
+                    _ => self.run(problem, &x, &mut eval, true)?.ok_or(
+                        LsqError::InfeasibleStart {
+                            reason: "the accepted state became infeasible".into(),
+                        },
+                    )?,
                 };
                 if actual <= opts.ftol * old_cost.max(f64::MIN_POSITIVE) {
                     break Termination::CostConverged;

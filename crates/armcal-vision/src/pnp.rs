@@ -1,9 +1,11 @@
 //! Perspective-n-point: the pose of a known object from its image.
 //!
 //! [`solve_pnp`] starts from a closed form on undistorted normalised coordinates (≥ 4 points: the
-//! decomposed homography of a planar object, EPnP for a non-planar one, the better of both for a
-//! nearly flat one) or a caller's guess, then refines with the least-squares core ([`armcal_lsq`]) on
-//! the pixel reprojection error, using the analytic Jacobian of the distorted projection.
+//! decomposed homography of a planar object and its mirror pose, EPnP for a non-planar one, both for a
+//! nearly flat one, and P3P on the widest triangle, ranked by their reprojection error) or a caller's
+//! guess, then refines with the least-squares core ([`armcal_lsq`]) on the pixel reprojection error,
+//! using the analytic Jacobian of the distorted projection; with few points (where several poses fit
+//! almost equally) it refines the best four starts and keeps the lowest cost.
 //! [`p3p`] gives the up to four closed-form poses from three points (a fourth point ranks them).
 //!
 //! Pose parameters of the refinement and of the covariance: the core's increment
@@ -36,11 +38,12 @@ const STARTS_FOR_FEW_POINTS: usize = 4;
 /// Pixel noise assumed for the covariance when there are no redundant residuals (exactly 3 points).
 const FALLBACK_SIGMA_PX: f64 = 0.5;
 /// The refinement's settings: LM from a closed-form start converges in well under 100 iterations;
-/// the cost and step tolerances are far below any pixel noise (exact data reaches ~1e-20 px²).
+/// it stops once a step is below 1e-10 of the distance (0.05 nm at 0.5 m: far below any pixel noise,
+/// and before steps reach the rounding floor, where exact data sit at ~1e-20 px²).
 const REFINE_OPTIONS: Options = Options {
     max_iterations: 100,
     ftol: 1e-15,
-    xtol: 1e-13,
+    xtol: 1e-10,
     gtol: 0.0,
     initial_damping: 1e-4,
     jacobian_with_trial: true,
