@@ -2,24 +2,24 @@
 //! uncertainty, and the evaluation before and after.
 
 use armcal_kinematics::{Dataset, Kinematics, Model, ParamId, ParamKind, Pose6, PoseField, Tool};
-use nalgebra::{DMatrix, Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
+use nalgebra::{DMatrix, Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
 use crate::lm::{LmOptions, Termination, solve};
 use crate::paper::{CurvePoint, PaperOptions, gradient_descent};
-use crate::problem::{Loss, Problem};
+use crate::problem::{Loss, Normal, Problem};
 use crate::stats::{ErrorStats, evaluate};
 
 /// Consecutive axes closer to parallel than this get a Hayati β (5°: beyond it plain DH is well conditioned).
 pub const HAYATI_MAX_ANGLE_DEG: f64 = 5.0;
 /// Median of the norm of a 3-D standard normal vector: turns a median residual norm into a per-axis σ.
-const MEDIAN_CHI3: f64 = 1.538_172;
+pub const MEDIAN_CHI3: f64 = 1.538_172;
 /// Robust threshold in units of the estimated per-axis σ (≈ 97 % of 3-D Gaussian inliers stay quadratic).
 pub const ROBUST_K_SIGMAS: f64 = 3.0;
 /// Rounds of re-estimating the robust scale.
-const ROBUST_ROUNDS: usize = 3;
+pub const ROBUST_ROUNDS: usize = 3;
 /// Correlations above this are flagged in the report.
 pub const HIGH_CORRELATION: f64 = 0.9;
 /// Two joint states closer than this (rad or m, max norm) count as the same pose.
@@ -254,42 +254,18 @@ pub fn default_free(k: &Kinematics, free_gains: bool, with_orientation: bool) ->
         .collect()
 }
 
-/// Least-squares rigid alignment (Kabsch): `world_from_base` mapping `base_pts` onto `world_pts`.
+/// Least-squares rigid alignment (Kabsch): `world_from_base` mapping `base_pts` onto `world_pts`
+/// (the identity if there are no points).
 pub fn align_rigid(base_pts: &[Point3<f64>], world_pts: &[Point3<f64>]) -> Isometry3<f64> {
-    let n = base_pts.len().max(1) as f64;
-    let cb = base_pts
-        .iter()
-        .map(|p| p.coords)
-        .sum::<nalgebra::Vector3<f64>>()
-        / n;
-    let cw = world_pts
-        .iter()
-        .map(|p| p.coords)
-        .sum::<nalgebra::Vector3<f64>>()
-        / n;
-    let mut h = Matrix3::zeros();
-    for (b, w) in base_pts.iter().zip(world_pts) {
-        h += (b.coords - cb) * (w.coords - cw).transpose();
-    }
-    let svd = h.svd(true, true);
-    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-        return Isometry3::identity();
-    };
-    let mut d = Matrix3::identity();
-    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    let r = vt.transpose() * d * u.transpose();
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    let t = cw - rot * cb;
-    Isometry3::from_parts(Translation3::from(t), rot)
+    armcal_lsq::kabsch(base_pts, world_pts).unwrap_or_else(Isometry3::identity)
 }
 
-fn robust_sigma(problem: &Problem, k: &Kinematics) -> Result<f64, CalibError> {
-    let mut norms = problem.whitened_norms(k)?;
+/// Per-axis σ of the whitened residuals from the median of their norms (given squared, per measurement).
+fn robust_sigma(block_sq_norms: &[f64]) -> f64 {
+    let mut norms: Vec<f64> = block_sq_norms.iter().map(|s| s.sqrt()).collect();
     norms.sort_by(f64::total_cmp);
     let med = crate::stats::percentile_sorted(&norms, 0.5);
-    Ok((med / MEDIAN_CHI3).max(1e-12))
+    (med / MEDIAN_CHI3).max(1e-12)
 }
 
 /// Calibrates `nominal` on `train`; evaluates on `test` if given.
@@ -341,6 +317,7 @@ pub fn calibrate(
             ),
         });
     }
+    let mut final_normal: Option<Normal> = None;
     let (identifiability, solver, curve, free) = match opts.method {
         Method::Paper => {
             let curve = gradient_descent(&mut k, train, test, &opts.paper)?;
@@ -357,28 +334,20 @@ pub fn calibrate(
             (None, solver, curve, free)
         }
         Method::Lm => {
-            let (ident, solver) = run_lm(&mut k, train, opts)?;
+            let (ident, solver, normal) = run_lm(&mut k, train, opts)?;
             let free = ident.kept.clone();
+            final_normal = Some(normal);
             (Some(ident), solver, Vec::new(), free)
         }
     };
-    // Uncertainty of the estimated parameters (LM only: the paper's L1 gradient descent has no such model).
+    // Uncertainty of the estimated parameters (LM only: the paper's L1 gradient descent has no such
+    // model): σ²·(JᵀWJ)⁻¹ from the solver's normal equations at the solution (robust weights and priors).
     let mut std = vec![None; k.n_params()];
     let mut correlations = Vec::new();
     let mut workspace_uncertainty = None;
-    if opts.method == Method::Lm {
-        let problem = Problem::new(
-            train,
-            free.clone(),
-            opts.position_sigma_m,
-            orientation_sigma(train, opts),
-            solver.loss,
-        )?;
-        let x: Vec<f64> = free.iter().map(|&i| k.params()[i]).collect();
-        let normal = problem.normal(&k, &x)?;
+    if let Some(normal) = final_normal {
         let sigma = solver.residual_sigma_mm / 1000.0 / opts.position_sigma_m;
-        if let Some(inv) = normal.jtj.clone().try_inverse() {
-            let cov = inv * (sigma * sigma);
+        if let Some(cov) = normal.covariance(sigma * sigma) {
             for (a, &i) in free.iter().enumerate() {
                 std[i] = Some(cov[(a, a)].max(0.0).sqrt());
             }
@@ -472,7 +441,7 @@ fn run_lm(
     k: &mut Kinematics,
     train: &Dataset,
     opts: &CalibOptions,
-) -> Result<(Identifiability, SolverReport), CalibError> {
+) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
     let mut candidates = default_free(k, opts.free_gains, with_orientation);
     if !opts.fix.is_empty() {
@@ -500,8 +469,7 @@ fn run_lm(
             osig,
             Loss::Squared,
         )?;
-        let x0: Vec<f64> = candidates.iter().map(|&i| k.params()[i]).collect();
-        analyse(k, &candidates, &probe.normal(k, &x0)?.jtj)
+        analyse(k, &candidates, &probe.normal(k)?.jtj)
     } else {
         Identifiability {
             kept: candidates.clone(),
@@ -524,8 +492,7 @@ fn run_lm(
         osig,
         Loss::Squared,
     )?;
-    let x0: Vec<f64> = structural.kept.iter().map(|&i| k.params()[i]).collect();
-    let normal0 = probe.normal(k, &x0)?;
+    let normal0 = probe.normal(k)?;
     let ident = if opts.identifiability {
         let mut data = analyse(k, &structural.kept, &normal0.jtj);
         for f in &mut data.findings {
@@ -571,7 +538,7 @@ fn run_lm(
         for _ in 0..ROBUST_ROUNDS {
             let kk = match opts.robust_scale_m {
                 Some(s) => s / opts.position_sigma_m,
-                None => ROBUST_K_SIGMAS * robust_sigma(&problem, k)?,
+                None => ROBUST_K_SIGMAS * robust_sigma(&out.normal.block_sq_norms),
             };
             problem.loss = match opts.loss {
                 LossKind::Huber => Loss::Huber { k: kk },
@@ -582,7 +549,7 @@ fn run_lm(
             iterations += out.iterations;
         }
     }
-    let sigma_whitened = robust_sigma(&problem, k)?;
+    let sigma_whitened = robust_sigma(&out.normal.block_sq_norms);
     let solver = SolverReport {
         method: Method::Lm,
         termination: out.termination,
@@ -591,7 +558,7 @@ fn run_lm(
         loss: problem.loss,
         residual_sigma_mm: sigma_whitened * opts.position_sigma_m * 1000.0,
     };
-    Ok((ident, solver))
+    Ok((ident, solver, out.normal))
 }
 
 /// Joint states spread over the limits (seeded), for the structural identifiability analysis.
@@ -615,6 +582,8 @@ fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, C
     Ok(d)
 }
 
+/// 1-σ position uncertainty `√trace(J·C·Jᵀ)` at each joint state, from one product of the stacked
+/// position Jacobians (3 rows per state, free columns) with the covariance.
 fn position_uncertainty(
     k: &Kinematics,
     free: &[usize],
@@ -623,13 +592,29 @@ fn position_uncertainty(
 ) -> Result<WorkspaceUncertainty, CalibError> {
     let mut scratch = armcal_kinematics::Scratch::default();
     let mut jac = vec![0.0; 3 * k.n_params()];
-    let mut per = Vec::with_capacity(data.len());
-    for m in &data.measurements {
+    let mut stacked = DMatrix::<f64>::zeros(3 * data.len(), free.len());
+    for (i, m) in data.measurements.iter().enumerate() {
         k.position_and_jacobian_into(&m.q, &mut scratch, &mut jac, None)?;
-        let jf = DMatrix::from_fn(3, free.len(), |r, c| jac[3 * free[c] + r]);
-        let c3 = &jf * cov * jf.transpose();
-        per.push(c3.trace().max(0.0).sqrt() * 1000.0);
+        for (c, &fi) in free.iter().enumerate() {
+            for t in 0..3 {
+                stacked[(3 * i + t, c)] = jac[3 * fi + t];
+            }
+        }
     }
+    let jc = &stacked * cov;
+    let per: Vec<f64> = (0..data.len())
+        .map(|i| {
+            let rows = 3 * i..3 * i + 3;
+            let trace: f64 = (0..free.len())
+                .map(|c| {
+                    rows.clone()
+                        .map(|r| jc[(r, c)] * stacked[(r, c)])
+                        .sum::<f64>()
+                })
+                .sum();
+            trace.max(0.0).sqrt() * 1000.0
+        })
+        .collect();
     let mean = per.iter().sum::<f64>() / per.len().max(1) as f64;
     let max = per.iter().copied().fold(0.0, f64::max);
     Ok(WorkspaceUncertainty {
