@@ -45,30 +45,44 @@ pub fn manus() -> Model {
             Row {
                 geometry: dh(0.0, mm(100.0), deg(90.0), 0.0),
                 joint: j("q1", -180.0, 180.0),
+                coupling: None,
+                terms: Default::default(),
             },
             Row {
                 geometry: dh(mm(108.0), 0.0, 0.0, 0.0),
                 joint: j("q2", 0.0, 180.0),
+                coupling: None,
+                terms: Default::default(),
             },
             Row {
                 geometry: dh(mm(112.0), 0.0, 0.0, 0.0),
                 joint: j("q3", -110.0, 110.0),
+                coupling: None,
+                terms: Default::default(),
             },
             Row {
                 geometry: dh(mm(20.0), 0.0, 0.0, 0.0),
                 joint: j("q4", -180.0, 180.0),
+                coupling: None,
+                terms: Default::default(),
             },
             Row {
                 geometry: dh(0.0, 0.0, deg(90.0), deg(90.0)),
                 joint: None,
+                coupling: None,
+                terms: Default::default(),
             },
             Row {
                 geometry: dh(0.0, mm(80.0), 0.0, 0.0),
                 joint: j("q5", -90.0, 90.0),
+                coupling: None,
+                terms: Default::default(),
             },
         ],
         world_from_base: Pose6::IDENTITY,
         tool: Tool::Point([0.0; 3]),
+        branches: Vec::new(),
+        statics: Default::default(),
     }
 }
 
@@ -94,10 +108,14 @@ pub fn ur5() -> Model {
             .map(|(i, &(a, d, alpha))| Row {
                 geometry: dh(a, d, alpha, 0.0),
                 joint: Some(Joint::revolute(&format!("q{}", i + 1), -lim, lim)),
+                coupling: None,
+                terms: Default::default(),
             })
             .collect(),
         world_from_base: Pose6::IDENTITY,
         tool: Tool::Point([0.0, 0.0, 0.031]),
+        branches: Vec::new(),
+        statics: Default::default(),
     }
 }
 
@@ -161,10 +179,14 @@ pub fn so101() -> Model {
                 yaw: rpy[2],
             }),
             joint: None,
+            coupling: None,
+            terms: Default::default(),
         });
         rows.push(Row {
             geometry: dh(0.0, 0.0, 0.0, 0.0),
             joint: Some(Joint::revolute(name, lo, hi)),
+            coupling: None,
+            terms: Default::default(),
         });
     }
     Model {
@@ -172,5 +194,7 @@ pub fn so101() -> Model {
         rows,
         world_from_base: Pose6::IDENTITY,
         tool: Tool::Point([-0.0079, -0.000218121, -0.0981274]),
+        branches: Vec::new(),
+        statics: Default::default(),
     }
 }

@@ -11,12 +11,13 @@ use nalgebra::{
 };
 
 use crate::error::KinError;
+use crate::tree::Tree;
 use crate::model::{
     DhConvention, DhField, JointKind, Model, ParamId, PoseField, RowGeometry, Tool,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Motion {
+pub(crate) enum Motion {
     Trans(usize),
     Rot(usize),
 }
@@ -38,13 +39,13 @@ struct Elem {
 
 /// A frame during the walk: rotation columns and origin, in the world.
 #[derive(Debug, Clone, Copy)]
-struct Frame {
-    cols: [Vector3<f64>; 3],
-    origin: Vector3<f64>,
+pub(crate) struct Frame {
+    pub(crate) cols: [Vector3<f64>; 3],
+    pub(crate) origin: Vector3<f64>,
 }
 
 impl Frame {
-    fn identity() -> Self {
+    pub(crate) fn identity() -> Self {
         Frame {
             cols: [Vector3::x(), Vector3::y(), Vector3::z()],
             origin: Vector3::zeros(),
@@ -52,7 +53,7 @@ impl Frame {
     }
 
     #[inline(always)]
-    fn apply(&mut self, motion: Motion, v: f64, c: f64, s: f64) {
+    pub(crate) fn apply(&mut self, motion: Motion, v: f64, c: f64, s: f64) {
         match motion {
             Motion::Trans(k) => self.origin += self.cols[k] * v,
             Motion::Rot(k) => {
@@ -68,7 +69,7 @@ impl Frame {
         }
     }
 
-    fn to_isometry(self) -> Isometry3<f64> {
+    pub(crate) fn to_isometry(self) -> Isometry3<f64> {
         let m = Matrix3::from_columns(&self.cols);
         let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
         Isometry3::from_parts(Translation3::from(self.origin), rot)
@@ -95,12 +96,14 @@ pub struct ToolJacobians {
 #[derive(Debug, Clone)]
 pub struct Kinematics {
     model: Model,
-    ids: Vec<ParamId>,
-    values: Vec<f64>,
+    pub(crate) ids: Vec<ParamId>,
+    pub(crate) values: Vec<f64>,
     elems: Vec<Elem>,
     /// Index into `elems` after the base, after each row, and after the tool.
     frame_ends: Vec<usize>,
-    n_joints: usize,
+    pub(crate) n_joints: usize,
+    /// The general evaluator, for models beyond a geometric serial chain (`None`: the fast path).
+    pub(crate) tree: Option<Box<Tree>>,
 }
 
 /// Reusable memory for the Jacobian hot path (so that no allocation happens per joint state).
@@ -200,6 +203,16 @@ impl Kinematics {
             push(&mut elems, m, index(ParamId::Tool(f))?, None);
         }
         frame_ends.push(elems.len());
+        let tree = if model.is_geometric_chain() {
+            None
+        } else {
+            Some(Box::new(Tree::new(model, &ids)?))
+        };
+        let n_joints = if tree.is_some() {
+            model.n_joints()
+        } else {
+            n_joints
+        };
         let mut k = Kinematics {
             model: model.clone(),
             ids,
@@ -207,6 +220,7 @@ impl Kinematics {
             elems,
             frame_ends,
             n_joints,
+            tree,
         };
         k.refresh_cache();
         Ok(k)
@@ -261,7 +275,7 @@ impl Kinematics {
         Ok(())
     }
 
-    fn check_joints(&self, q: &[f64]) -> Result<(), KinError> {
+    pub(crate) fn check_joints(&self, q: &[f64]) -> Result<(), KinError> {
         if q.len() != self.n_joints {
             return Err(KinError::JointCount {
                 expected: self.n_joints,
@@ -295,18 +309,34 @@ impl Kinematics {
     /// The tool pose in the world, `world_from_tool`.
     pub fn tool_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, KinError> {
         self.check_joints(q)?;
+        if let Some(t) = &self.tree {
+            let ev = t.eval(&self.values, q, None, false)?;
+            return Ok(Tree::pose_after(&ev, t.tools[0]));
+        }
         Ok(self.walk(q, self.elems.len()).to_isometry())
     }
 
     /// The tool point in the world.
     pub fn tool_position(&self, q: &[f64]) -> Result<Point3<f64>, KinError> {
         self.check_joints(q)?;
+        if self.tree.is_some() {
+            return Ok(Point3::from(self.tool_pose(q)?.translation.vector));
+        }
         Ok(Point3::from(self.walk(q, self.elems.len()).origin))
     }
 
     /// Frames along the chain in the world: after the base, after each row, and the tool frame.
     pub fn frames(&self, q: &[f64]) -> Result<Vec<Isometry3<f64>>, KinError> {
         self.check_joints(q)?;
+        if let Some(t) = &self.tree {
+            let ev = t.eval(&self.values, q, None, false)?;
+            return Ok(t
+                .main_frames
+                .iter()
+                .chain(std::iter::once(&t.tools[0]))
+                .map(|&e| Tree::pose_after(&ev, e))
+                .collect());
+        }
         Ok(self
             .frame_ends
             .iter()
@@ -338,6 +368,24 @@ impl Kinematics {
                     got: jq.len(),
                 });
             }
+        }
+        if let Some(t) = &self.tree {
+            let ev = t.eval(&self.values, q, None, true)?;
+            let (jp, _) = t.jacobian(&ev, t.tools[0]);
+            let np = self.ids.len();
+            for c in 0..np {
+                for r in 0..3 {
+                    jac[3 * c + r] = jp[(r, c)];
+                }
+            }
+            if let Some(jq) = jac_q.as_deref_mut() {
+                for j in 0..self.n_joints {
+                    for r in 0..3 {
+                        jq[3 * j + r] = jp[(r, np + j)];
+                    }
+                }
+            }
+            return Ok(Point3::from(Tree::pose_after(&ev, t.tools[0]).translation.vector));
         }
         // Forward: the world axis and origin of every motion. Backward: its column.
         let n = self.elems.len();
@@ -378,6 +426,10 @@ impl Kinematics {
     /// Full Jacobians of tool position and orientation with respect to every parameter and joint.
     pub fn jacobians(&self, q: &[f64]) -> Result<ToolJacobians, KinError> {
         self.check_joints(q)?;
+        if self.tree.is_some() {
+            let mut all = self.tool_jacobians(q, None)?;
+            return Ok(all.swap_remove(0));
+        }
         let (np, nq) = (self.ids.len(), self.n_joints);
         let mut out = ToolJacobians {
             world_from_tool: Isometry3::identity(),
@@ -465,7 +517,7 @@ fn add3(buf: &mut [f64], col: usize, v: &Vector3<f64>, s: f64) {
 }
 
 /// The elementary motions of a [`crate::Pose6`]: `Tx Ty Tz Rz(yaw) Ry(pitch) Rx(roll)`.
-fn pose_motions() -> [(PoseField, Motion); 6] {
+pub(crate) fn pose_motions() -> [(PoseField, Motion); 6] {
     [
         (PoseField::X, Motion::Trans(0)),
         (PoseField::Y, Motion::Trans(1)),

@@ -118,13 +118,15 @@ pub fn model_from_manus_yaml(text: &str, path: &Path) -> Result<Model, KinError>
                 })
             }
         };
-        rows.push(Row { geometry, joint });
+        rows.push(Row::new(geometry, joint));
     }
     let model = Model {
         name,
         rows,
         world_from_base: Pose6::IDENTITY,
         tool: Tool::Point([0.0; 3]),
+        branches: Vec::new(),
+        statics: Default::default(),
     };
     model.validate().map_err(|e| err(path, e.to_string()))?;
     Ok(model)

@@ -4,7 +4,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::KinError;
+use crate::terms::{
+    Branch, ComplianceAxis, Coupling, MassField, NonlinearTerm, RowTerms, Statics,
+};
 
 /// A rigid transform written as `Tx(x)·Ty(y)·Tz(z)·Rz(yaw)·Ry(pitch)·Rx(roll)` (URDF's `xyz` + `rpy`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -208,6 +210,24 @@ pub struct Row {
     pub geometry: RowGeometry,
     /// The joint that drives it, if any (only DH rows can have one).
     pub joint: Option<Joint>,
+    /// Instead of a joint of its own: a fixed linear combination of independent joints (DH rows only).
+    #[serde(default)]
+    pub coupling: Option<Coupling>,
+    /// Optional non-geometric terms (compliance, backlash, non-linearity, point mass).
+    #[serde(default)]
+    pub terms: RowTerms,
+}
+
+impl Row {
+    /// A row with no coupling and no non-geometric terms.
+    pub fn new(geometry: RowGeometry, joint: Option<Joint>) -> Self {
+        Row {
+            geometry,
+            joint,
+            coupling: None,
+            terms: RowTerms::default(),
+        }
+    }
 }
 
 /// Where the tool is on the flange (the last frame of the chain).
@@ -231,6 +251,12 @@ pub struct Model {
     pub world_from_base: Pose6,
     /// The tool point or frame on the flange (`flange_from_tool`).
     pub tool: Tool,
+    /// Further branches of a kinematic tree, each with its own tool (empty for a serial chain).
+    #[serde(default)]
+    pub branches: Vec<Branch>,
+    /// Gravity and the static equilibrium of compliant joints (used only when a row has compliance).
+    #[serde(default)]
+    pub statics: Statics,
 }
 
 /// Which number of a DH row.
@@ -287,6 +313,39 @@ pub enum ParamId {
     Base(PoseField),
     /// A number of the tool point or frame.
     Tool(PoseField),
+    /// A servo non-linearity coefficient of the joint of a row (radians).
+    Nonlinear {
+        /// Row index (0-based, over the main chain then each branch).
+        row: usize,
+        /// Which term.
+        term: NonlinearTerm,
+    },
+    /// The backlash of the joint of a row (radians, times the approach direction).
+    Backlash {
+        /// Row index (0-based).
+        row: usize,
+    },
+    /// A compliance of a row (radians per N·m).
+    Compliance {
+        /// Row index (0-based).
+        row: usize,
+        /// About which axis.
+        axis: ComplianceAxis,
+    },
+    /// A number of the point mass on a row's output frame (kg, or metres).
+    Mass {
+        /// Row index (0-based).
+        row: usize,
+        /// Which number.
+        field: MassField,
+    },
+    /// A number of a branch's tool point or frame.
+    BranchTool {
+        /// Branch index (0-based; named from 1).
+        branch: usize,
+        /// Which number.
+        field: PoseField,
+    },
 }
 
 /// What physical kind a parameter is, for units at the edges.
@@ -296,7 +355,8 @@ pub enum ParamKind {
     Length,
     /// Radians (shown in degrees).
     Angle,
-    /// Dimensionless scale (shown in %).
+    /// Dimensionless scale (shown in %). Point masses (`rowN.mass`) are of this kind too, in kilograms:
+    /// [`ParamId::si_unit`] names the exact unit of every parameter.
     Scale,
 }
 
@@ -309,12 +369,74 @@ impl ParamId {
             ParamId::Gain { row } => format!("row{}.gain", row + 1),
             ParamId::Base(f) => format!("base.{}", f.name()),
             ParamId::Tool(f) => format!("tool.{}", f.name()),
+            ParamId::Nonlinear { row, term } => match term {
+                NonlinearTerm::Sin => format!("row{}.nl_sin", row + 1),
+                NonlinearTerm::Cos => format!("row{}.nl_cos", row + 1),
+            },
+            ParamId::Backlash { row } => format!("row{}.backlash", row + 1),
+            ParamId::Compliance { row, axis } => match axis {
+                ComplianceAxis::Joint => format!("row{}.compliance", row + 1),
+                ComplianceAxis::X => format!("row{}.compliance_x", row + 1),
+                ComplianceAxis::Y => format!("row{}.compliance_y", row + 1),
+            },
+            ParamId::Mass { row, field } => match field {
+                MassField::Kg => format!("row{}.mass", row + 1),
+                MassField::X => format!("row{}.mass_x", row + 1),
+                MassField::Y => format!("row{}.mass_y", row + 1),
+                MassField::Z => format!("row{}.mass_z", row + 1),
+            },
+            ParamId::BranchTool { branch, field } => {
+                format!("branch{}.tool.{}", branch + 1, field.name())
+            }
         }
     }
 
-    /// Its physical kind.
+    /// Whether this is one of the non-geometric terms (non-linearity, backlash, compliance, mass).
+    pub fn is_non_geometric(&self) -> bool {
+        matches!(
+            self,
+            ParamId::Nonlinear { .. }
+                | ParamId::Backlash { .. }
+                | ParamId::Compliance { .. }
+                | ParamId::Mass { .. }
+        )
+    }
+
+    /// The SI unit of the value: `m`, `rad`, `1`, `rad/(N·m)` or `kg`.
+    pub fn si_unit(&self) -> &'static str {
+        match self {
+            ParamId::Compliance { .. } => "rad/(N·m)",
+            ParamId::Mass {
+                field: MassField::Kg,
+                ..
+            } => "kg",
+            _ => match self.kind() {
+                ParamKind::Length => "m",
+                ParamKind::Angle => "rad",
+                ParamKind::Scale => "1",
+            },
+        }
+    }
+
+    /// Its physical kind. Compliances are [`ParamKind::Angle`] (radians per N·m: the deflection under one
+    /// N·m), masses [`ParamKind::Scale`] (kilograms), mass positions [`ParamKind::Length`].
     pub fn kind(&self) -> ParamKind {
         match self {
+            ParamId::Nonlinear { .. } | ParamId::Backlash { .. } | ParamId::Compliance { .. } => {
+                ParamKind::Angle
+            }
+            ParamId::Mass {
+                field: MassField::Kg,
+                ..
+            } => ParamKind::Scale,
+            ParamId::Mass { .. } => ParamKind::Length,
+            ParamId::BranchTool { field, .. } => {
+                if field.is_angle() {
+                    ParamKind::Angle
+                } else {
+                    ParamKind::Length
+                }
+            }
             ParamId::Dh {
                 field: DhField::A | DhField::D,
                 ..
@@ -332,227 +454,3 @@ impl ParamId {
     }
 }
 
-impl Model {
-    /// The joints in chain order.
-    pub fn joints(&self) -> impl Iterator<Item = &Joint> {
-        self.rows.iter().filter_map(|r| r.joint.as_ref())
-    }
-
-    /// Number of joint variables.
-    pub fn n_joints(&self) -> usize {
-        self.joints().count()
-    }
-
-    /// Joint limits `(lower, upper)` in chain order.
-    pub fn joint_limits(&self) -> Vec<(f64, f64)> {
-        self.joints().map(|j| (j.lower, j.upper)).collect()
-    }
-
-    /// `base_from_world`, the inverse of the stored `world_from_base`.
-    pub fn base_from_world(&self) -> nalgebra::Isometry3<f64> {
-        self.world_from_base.to_isometry().inverse()
-    }
-
-    /// Sets the base transform from `base_from_world`.
-    pub fn set_base_from_world(&mut self, base_from_world: &nalgebra::Isometry3<f64>) {
-        self.world_from_base = Pose6::from_isometry(&base_from_world.inverse());
-    }
-
-    /// Checks the model: finite numbers, joints only on DH rows, sane limits and gains.
-    pub fn validate(&self) -> Result<(), KinError> {
-        if self.rows.is_empty() {
-            return Err(KinError::InvalidModel {
-                reason: "the model has no rows".into(),
-            });
-        }
-        for (i, row) in self.rows.iter().enumerate() {
-            if let (RowGeometry::Rigid(_), Some(_)) = (&row.geometry, &row.joint) {
-                return Err(KinError::InvalidModel {
-                    reason: format!("row {}: a rigid row cannot carry a joint", i + 1),
-                });
-            }
-            if let Some(j) = &row.joint {
-                let ok = j.lower.is_finite() && j.upper.is_finite() && j.gain.is_finite();
-                if !ok || j.lower > j.upper || j.gain == 0.0 {
-                    return Err(KinError::InvalidModel {
-                        reason: format!(
-                            "row {} joint {}: limits {}..{} and gain {} must be finite, ordered and non-zero",
-                            i + 1,
-                            j.name,
-                            j.lower,
-                            j.upper,
-                            j.gain
-                        ),
-                    });
-                }
-            }
-        }
-        for id in self.params() {
-            let v = self.get(id).unwrap_or(f64::NAN);
-            if !v.is_finite() {
-                return Err(KinError::InvalidModel {
-                    reason: format!("parameter {} is {v}", id.name()),
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// Every parameter of the model in canonical order: rows (a, d, α, θ, then β if present, or x…yaw;
-    /// then the gain if a joint drives the row),
-    /// then base (6), then tool (3 or 6).
-    pub fn params(&self) -> Vec<ParamId> {
-        let mut out = Vec::new();
-        for (row, r) in self.rows.iter().enumerate() {
-            match &r.geometry {
-                RowGeometry::Dh(dh) => {
-                    for field in [DhField::A, DhField::D, DhField::Alpha, DhField::Theta] {
-                        out.push(ParamId::Dh { row, field });
-                    }
-                    if dh.beta.is_some() {
-                        out.push(ParamId::Dh {
-                            row,
-                            field: DhField::Beta,
-                        });
-                    }
-                }
-                RowGeometry::Rigid(_) => {
-                    out.extend(
-                        PoseField::ALL
-                            .iter()
-                            .map(|&field| ParamId::Rigid { row, field }),
-                    );
-                }
-            }
-            if r.joint.is_some() {
-                out.push(ParamId::Gain { row });
-            }
-        }
-        out.extend(PoseField::ALL.iter().map(|&f| ParamId::Base(f)));
-        match self.tool {
-            Tool::Point(_) => out.extend(PoseField::XYZ.iter().map(|&f| ParamId::Tool(f))),
-            Tool::Frame(_) => out.extend(PoseField::ALL.iter().map(|&f| ParamId::Tool(f))),
-        }
-        out
-    }
-
-    /// The value of a parameter, or `None` if the model has no such parameter.
-    pub fn get(&self, id: ParamId) -> Option<f64> {
-        match id {
-            ParamId::Dh { row, field } => match &self.rows.get(row)?.geometry {
-                RowGeometry::Dh(dh) => match field {
-                    DhField::A => Some(dh.a),
-                    DhField::D => Some(dh.d),
-                    DhField::Alpha => Some(dh.alpha),
-                    DhField::Theta => Some(dh.theta),
-                    DhField::Beta => dh.beta,
-                },
-                RowGeometry::Rigid(_) => None,
-            },
-            ParamId::Rigid { row, field } => match &self.rows.get(row)?.geometry {
-                RowGeometry::Rigid(p) => Some(p.get(field)),
-                RowGeometry::Dh(_) => None,
-            },
-            ParamId::Gain { row } => self.rows.get(row)?.joint.as_ref().map(|j| j.gain),
-            ParamId::Base(f) => Some(self.world_from_base.get(f)),
-            ParamId::Tool(f) => match self.tool {
-                Tool::Point(p) => match f {
-                    PoseField::X => Some(p[0]),
-                    PoseField::Y => Some(p[1]),
-                    PoseField::Z => Some(p[2]),
-                    _ => None,
-                },
-                Tool::Frame(p) => Some(p.get(f)),
-            },
-        }
-    }
-
-    /// Sets a parameter; an error if the model has no such parameter.
-    pub fn set(&mut self, id: ParamId, v: f64) -> Result<(), KinError> {
-        let missing = || KinError::NoSuchParameter { name: id.name() };
-        match id {
-            ParamId::Dh { row, field } => {
-                let r = self.rows.get_mut(row).ok_or_else(missing)?;
-                let RowGeometry::Dh(dh) = &mut r.geometry else {
-                    return Err(missing());
-                };
-                match field {
-                    DhField::A => dh.a = v,
-                    DhField::D => dh.d = v,
-                    DhField::Alpha => dh.alpha = v,
-                    DhField::Theta => dh.theta = v,
-                    DhField::Beta => match &mut dh.beta {
-                        Some(b) => *b = v,
-                        None => return Err(missing()),
-                    },
-                }
-            }
-            ParamId::Rigid { row, field } => {
-                let r = self.rows.get_mut(row).ok_or_else(missing)?;
-                let RowGeometry::Rigid(p) = &mut r.geometry else {
-                    return Err(missing());
-                };
-                p.set(field, v);
-            }
-            ParamId::Gain { row } => {
-                let j = self
-                    .rows
-                    .get_mut(row)
-                    .and_then(|r| r.joint.as_mut())
-                    .ok_or_else(missing)?;
-                j.gain = v;
-            }
-            ParamId::Base(f) => self.world_from_base.set(f, v),
-            ParamId::Tool(f) => match &mut self.tool {
-                Tool::Point(p) => match f {
-                    PoseField::X => p[0] = v,
-                    PoseField::Y => p[1] = v,
-                    PoseField::Z => p[2] = v,
-                    _ => return Err(missing()),
-                },
-                Tool::Frame(p) => p.set(f, v),
-            },
-        }
-        Ok(())
-    }
-
-    /// All parameter values in the order of [`Model::params`].
-    pub fn param_values(&self) -> Vec<f64> {
-        self.params()
-            .iter()
-            .map(|&id| self.get(id).unwrap_or(0.0))
-            .collect()
-    }
-
-    /// Sets all parameter values in the order of [`Model::params`].
-    pub fn set_param_values(&mut self, values: &[f64]) -> Result<(), KinError> {
-        let ids = self.params();
-        if ids.len() != values.len() {
-            return Err(KinError::ParameterCount {
-                expected: ids.len(),
-                got: values.len(),
-            });
-        }
-        for (id, &v) in ids.iter().zip(values) {
-            self.set(*id, v)?;
-        }
-        Ok(())
-    }
-
-    /// Gives every standard DH row whose output axis z_i is nearly parallel to its input axis z_{i-1}
-    /// (|sin α| below `sin(max_angle_rad)`) a Hayati β parameter, β = 0 so the kinematics do not change.
-    /// Returns the rows (0-based) that got one.
-    pub fn add_hayati_beta_where_parallel(&mut self, max_angle_rad: f64) -> Vec<usize> {
-        let mut added = Vec::new();
-        for (i, row) in self.rows.iter_mut().enumerate() {
-            if let RowGeometry::Dh(dh) = &mut row.geometry {
-                let parallel = dh.alpha.sin().abs() < max_angle_rad.sin();
-                if dh.convention == DhConvention::Standard && parallel && dh.beta.is_none() {
-                    dh.beta = Some(0.0);
-                    added.push(i);
-                }
-            }
-        }
-        added
-    }
-}

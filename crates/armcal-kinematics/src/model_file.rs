@@ -365,13 +365,15 @@ pub fn model_from_toml(text: &str, path: &Path) -> Result<Model, KinError> {
             Some(Value::Table(jt)) => Some(read_joint(&r, jt, &format!("{at}.joint"))?),
             Some(_) => return Err(r.err(format!("{at}.joint: expected a table"))),
         };
-        rows.push(Row { geometry, joint });
+        rows.push(Row::new(geometry, joint));
     }
     let model = Model {
         name,
         rows,
         world_from_base,
         tool,
+        branches: Vec::new(),
+        statics: Default::default(),
     };
     model.validate().map_err(|e| r.err(e.to_string()))?;
     Ok(model)

@@ -501,6 +501,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
         rows.push(Row {
             geometry: RowGeometry::Rigid(pending.pose()),
             joint: None,
+            coupling: None,
+            terms: Default::default(),
         });
         rows.push(Row {
             geometry: RowGeometry::Dh(DhRow {
@@ -518,6 +520,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
                 lower,
                 upper,
             }),
+            coupling: None,
+            terms: Default::default(),
         });
         pending = Pending::new();
         pending.push(Isometry3::from_parts(
@@ -530,6 +534,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
         rows.push(Row {
             geometry: RowGeometry::Rigid(pending.pose()),
             joint: None,
+            coupling: None,
+            terms: Default::default(),
         });
         pending = Pending::new();
     }
@@ -544,6 +550,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
         rows,
         world_from_base,
         tool,
+        branches: Vec::new(),
+        statics: Default::default(),
     };
     model.validate().map_err(|e| err(e.to_string()))?;
     Ok(model)

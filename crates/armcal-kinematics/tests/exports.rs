@@ -232,6 +232,8 @@ fn random_model(rng: &mut ChaCha8Rng) -> Model {
             rows.push(Row {
                 geometry: RowGeometry::Rigid(pose(rng)),
                 joint: None,
+                coupling: None,
+                terms: Default::default(),
             });
             continue;
         }
@@ -260,10 +262,7 @@ fn random_model(rng: &mut ChaCha8Rng) -> Model {
             }),
             _ => Some(Joint::revolute(&format!("j{i}"), -3.0, 3.0)),
         };
-        rows.push(Row {
-            geometry: RowGeometry::Dh(dh),
-            joint,
-        });
+        rows.push(Row::new(RowGeometry::Dh(dh), joint));
     }
     let tool = if rng.random_bool(0.5) {
         Tool::Point([len(rng), len(rng), len(rng)])
@@ -275,6 +274,8 @@ fn random_model(rng: &mut ChaCha8Rng) -> Model {
         rows,
         world_from_base: pose(rng),
         tool,
+        branches: Vec::new(),
+        statics: Default::default(),
     }
 }
 
@@ -483,14 +484,20 @@ fn mixed_model() -> Model {
         Row {
             geometry: dh(s, 0.02, 0.15, FRAC_PI_2, 0.1, None),
             joint: rev("a1"),
+            coupling: None,
+            terms: Default::default(),
         },
         Row {
             geometry: dh(s, 0.25, 0.0, 0.0, -0.05, Some(0.01)),
             joint: rev("a2"),
+            coupling: None,
+            terms: Default::default(),
         },
         Row {
             geometry: dh(m, 0.2, 0.01, 0.02, 0.3, Some(-0.02)),
             joint: rev("a3"),
+            coupling: None,
+            terms: Default::default(),
         },
         Row {
             geometry: RowGeometry::Rigid(Pose6 {
@@ -502,6 +509,8 @@ fn mixed_model() -> Model {
                 yaw: 0.4,
             }),
             joint: None,
+            coupling: None,
+            terms: Default::default(),
         },
         Row {
             geometry: dh(m, 0.0, 0.05, -1.2, 0.7, None),
@@ -512,14 +521,20 @@ fn mixed_model() -> Model {
                 lower: -0.1,
                 upper: 0.2,
             }),
+            coupling: None,
+            terms: Default::default(),
         },
         Row {
             geometry: dh(s, 0.0, 0.03, FRAC_PI_2, FRAC_PI_2, None),
             joint: None,
+            coupling: None,
+            terms: Default::default(),
         },
         Row {
             geometry: dh(s, 0.0, 0.08, 0.0, 0.0, Some(0.003)),
             joint: rev("a5"),
+            coupling: None,
+            terms: Default::default(),
         },
     ];
     Model {
@@ -541,6 +556,8 @@ fn mixed_model() -> Model {
             pitch: 0.3,
             yaw: -0.2,
         }),
+        branches: Vec::new(),
+        statics: Default::default(),
     }
 }
 

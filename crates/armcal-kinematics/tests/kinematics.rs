@@ -115,10 +115,7 @@ fn fk_matches_the_robotics_toolbox_fixtures() {
                     theta: f(r, "theta_rad"),
                     beta: None,
                 };
-                Row {
-                    geometry: RowGeometry::Dh(dh),
-                    joint,
-                }
+                Row::new(RowGeometry::Dh(dh), joint)
             })
             .collect();
         let tool: Vec<f64> = case["tool_m"]
@@ -132,6 +129,8 @@ fn fk_matches_the_robotics_toolbox_fixtures() {
             rows,
             world_from_base: Pose6::IDENTITY,
             tool: Tool::Point([tool[0], tool[1], tool[2]]),
+            branches: Vec::new(),
+            statics: Default::default(),
         };
         let k = Kinematics::new(&model).unwrap();
         for (q, tip) in case["q"]
@@ -186,6 +185,8 @@ fn random_model(rng: &mut ChaCha8Rng) -> Model {
             rows.push(Row {
                 geometry: RowGeometry::Rigid(p),
                 joint: None,
+                coupling: None,
+                terms: Default::default(),
             });
             continue;
         }
@@ -224,10 +225,7 @@ fn random_model(rng: &mut ChaCha8Rng) -> Model {
                 upper: 3.0,
             }),
         };
-        rows.push(Row {
-            geometry: RowGeometry::Dh(dh),
-            joint,
-        });
+        rows.push(Row::new(RowGeometry::Dh(dh), joint));
     }
     if !rows.iter().any(|r| r.joint.is_some()) {
         rows.push(Row {
@@ -240,6 +238,8 @@ fn random_model(rng: &mut ChaCha8Rng) -> Model {
                 beta: None,
             }),
             joint: Some(Joint::revolute("jlast", -3.0, 3.0)),
+            coupling: None,
+            terms: Default::default(),
         });
     }
     let base = Pose6 {
@@ -271,6 +271,8 @@ fn random_model(rng: &mut ChaCha8Rng) -> Model {
         rows,
         world_from_base: base,
         tool,
+        branches: Vec::new(),
+        statics: Default::default(),
     }
 }
 
@@ -516,4 +518,191 @@ fn joint_states_read_without_positions_with_the_same_checks() {
     assert!(e.contains("column 'q2'"), "{e}");
     // A partial position block is still an error.
     assert!(parse_joint_states(b"q1,x\n0.1,0.2\n", Path::new("j.csv"), Some(1)).is_err());
+}
+
+/// A random model with every non-geometric term: servo non-linearity, backlash, joint and transversal
+/// compliance, point masses, a coupled row and up to two branches; first-order or iterated statics.
+fn random_tree_model(rng: &mut ChaCha8Rng) -> Model {
+    let mut m = random_model(rng);
+    let n_main = m.n_joints();
+    // a coupled revolute row driven by the first joints
+    if rng.random_bool(0.5) {
+        let mut row = Row::new(
+            RowGeometry::Dh(DhRow {
+                convention: DhConvention::Modified,
+                a: 0.12,
+                d: 0.03,
+                alpha: 0.4,
+                theta: 0.1,
+                beta: None,
+            }),
+            None,
+        );
+        row.coupling = Some(Coupling {
+            kind: JointKind::Revolute,
+            terms: (0..n_main.min(2)).map(|j| (j, -1.0 + 0.3 * j as f64)).collect(),
+        });
+        let at = rng.random_range(0..=m.rows.len());
+        m.rows.insert(at, row);
+    }
+    for b in 0..rng.random_range(0..=2) {
+        let from_row = rng.random_range(0..=m.rows.len());
+        let rows = (0..rng.random_range(1..=3))
+            .map(|i| {
+                Row::new(
+                    RowGeometry::Dh(DhRow {
+                        convention: DhConvention::Standard,
+                        a: rng.random_range(-0.3..0.3),
+                        d: rng.random_range(-0.2..0.2),
+                        alpha: rng.random_range(-3.0..3.0),
+                        theta: rng.random_range(-3.0..3.0),
+                        beta: None,
+                    }),
+                    Some(Joint::revolute(&format!("b{b}j{i}"), -3.0, 3.0)),
+                )
+            })
+            .collect();
+        m.branches.push(Branch {
+            name: format!("arm{b}"),
+            from_row,
+            rows,
+            tool: Tool::Point([0.02, -0.03, rng.random_range(0.0..0.1)]),
+        });
+    }
+    for i in 0..m.row_count() {
+        let revolute = {
+            let r = m.row(i).unwrap();
+            r.joint.as_ref().map(|j| j.kind) == Some(JointKind::Revolute)
+                || r.coupling.is_some()
+        };
+        let has_joint = m.row(i).unwrap().joint.is_some();
+        let t = &mut m.row_mut(i).unwrap().terms;
+        if has_joint && rng.random_bool(0.5) {
+            t.nonlinear = Some([rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02)]);
+        }
+        if has_joint && rng.random_bool(0.5) {
+            t.backlash = Some(rng.random_range(-0.01..0.01));
+        }
+        if revolute && rng.random_bool(0.7) {
+            t.compliance = Some(Compliance {
+                joint: rng.random_range(0.0..0.02),
+                transversal: rng
+                    .random_bool(0.5)
+                    .then(|| [rng.random_range(0.0..0.01), rng.random_range(0.0..0.01)]),
+            });
+        }
+        if rng.random_bool(0.6) {
+            t.mass = Some(PointMass {
+                kg: rng.random_range(0.05..1.0),
+                position: [
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.1..0.1),
+                ],
+            });
+        }
+    }
+    m.statics = Statics {
+        gravity: [0.3, -0.5, -9.7],
+        solve: if rng.random_bool(0.5) {
+            StaticSolve::FirstOrder
+        } else {
+            StaticSolve::Equilibrium
+        },
+    };
+    m
+}
+
+/// Analytic vs central differences for every tool of a tree model, over parameters and joints.
+fn check_tree_jacobians(k: &mut Kinematics, q: &[f64], dirs: &[f64], h: f64) -> f64 {
+    let jacs = k.tool_jacobians(q, Some(dirs)).unwrap();
+    let p0 = k.params().to_vec();
+    let mut worst: f64 = 0.0;
+    let poses = |k: &Kinematics, q: &[f64]| k.tool_poses(q, Some(dirs)).unwrap();
+    let mut compare = |plus: Vec<nalgebra::Isometry3<f64>>,
+                       minus: Vec<nalgebra::Isometry3<f64>>,
+                       col: &dyn Fn(&ToolJacobians) -> (Vector3<f64>, Vector3<f64>),
+                       what: &str| {
+        for (t, jac) in jacs.iter().enumerate() {
+            let dp = (plus[t].translation.vector - minus[t].translation.vector) / (2.0 * h);
+            let dr = rotation_log(&plus[t].rotation, &minus[t].rotation) / (2.0 * h);
+            let (ap, ar) = col(jac);
+            let ep = (dp - ap).norm() / (1.0 + ap.norm());
+            let er = (dr - ar).norm() / (1.0 + ar.norm());
+            worst = worst.max(ep).max(er);
+            assert!(
+                ep < JACOBIAN_RELATIVE_TOLERANCE && er < JACOBIAN_RELATIVE_TOLERANCE,
+                "tool {t} {what}: {dp} vs {ap}, {dr} vs {ar}"
+            );
+        }
+    };
+    for i in 0..k.n_params() {
+        let mut pp = p0.clone();
+        pp[i] += h;
+        k.set_params(&pp).unwrap();
+        let plus = poses(k, q);
+        pp[i] -= 2.0 * h;
+        k.set_params(&pp).unwrap();
+        let minus = poses(k, q);
+        k.set_params(&p0).unwrap();
+        let col = |j: &ToolJacobians| {
+            (
+                Vector3::from_iterator(j.d_position_d_params.column(i).iter().copied()),
+                Vector3::from_iterator(j.d_orientation_d_params.column(i).iter().copied()),
+            )
+        };
+        compare(plus, minus, &col, &k.param_ids()[i].name());
+    }
+    for j in 0..k.n_joints() {
+        let mut qq = q.to_vec();
+        qq[j] += h;
+        let plus = poses(k, &qq);
+        qq[j] -= 2.0 * h;
+        let minus = poses(k, &qq);
+        let col = |jac: &ToolJacobians| {
+            (
+                Vector3::from_iterator(jac.d_position_d_joints.column(j).iter().copied()),
+                Vector3::from_iterator(jac.d_orientation_d_joints.column(j).iter().copied()),
+            )
+        };
+        compare(plus, minus, &col, &format!("q{}", j + 1));
+    }
+    worst
+}
+
+#[test]
+fn tree_and_non_geometric_jacobians_match_central_differences_on_300_random_cases() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let mut worst: f64 = 0.0;
+    let mut with_compliance = 0;
+    for _ in 0..300 {
+        let model = random_tree_model(&mut rng);
+        let mut k = Kinematics::new(&model).unwrap();
+        let q: Vec<f64> = (0..k.n_joints())
+            .map(|_| rng.random_range(-2.5..2.5))
+            .collect();
+        let dirs: Vec<f64> = (0..k.n_joints())
+            .map(|_| rng.random_range(-1..=1) as f64)
+            .collect();
+        if !k.deflections(&q, None).unwrap().is_empty() {
+            with_compliance += 1;
+        }
+        worst = worst.max(check_tree_jacobians(&mut k, &q, &dirs, 1e-6));
+        // the single-tool API agrees with the first tool
+        let main = k.jacobians(&q).unwrap();
+        let all = k.tool_jacobians(&q, None).unwrap();
+        assert!((main.d_position_d_params.clone() - &all[0].d_position_d_params).norm() < 1e-15);
+        let mut buf = vec![0.0; 3 * k.n_params()];
+        let p = k
+            .position_and_jacobian_into(&q, &mut Scratch::default(), &mut buf, None)
+            .unwrap();
+        assert!((p.coords - all[0].world_from_tool.translation.vector).norm() < 1e-15);
+        for i in 0..k.n_params() {
+            for r in 0..3 {
+                assert!((buf[3 * i + r] - all[0].d_position_d_params[(r, i)]).abs() < 1e-15);
+            }
+        }
+    }
+    assert!(with_compliance > 100, "{with_compliance}");
+    println!("300 random tree models with non-geometric terms: worst relative Jacobian error {worst:.2e}");
 }

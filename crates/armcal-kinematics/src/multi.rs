@@ -1,0 +1,111 @@
+//! Several tools (the branches of a kinematic tree), approach directions (backlash) and joint
+//! deflections: the parts of [`Kinematics`] beyond one tool of a serial chain.
+
+use nalgebra::{DMatrix, Isometry3};
+
+use crate::chain::{Kinematics, ToolJacobians};
+use crate::error::KinError;
+use crate::model::ParamId;
+use crate::tree::Tree;
+
+impl Kinematics {
+    /// Whether the model is a geometric serial chain (no branches, coupled joints or non-geometric terms).
+    pub fn is_geometric_chain(&self) -> bool {
+        self.tree.is_none()
+    }
+
+    /// Number of tools: 1 plus one per branch.
+    pub fn n_tools(&self) -> usize {
+        1 + self.model().branches.len()
+    }
+
+    fn check_dirs(&self, dirs: Option<&[f64]>) -> Result<(), KinError> {
+        if let Some(d) = dirs {
+            if d.len() != self.n_joints {
+                return Err(KinError::JointCount {
+                    expected: self.n_joints,
+                    got: d.len(),
+                });
+            }
+            if let Some(bad) = d.iter().find(|v| !v.is_finite()) {
+                return Err(KinError::Unsupported {
+                    operation: "approach directions".into(),
+                    reason: format!("{bad} is not a finite direction"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Every tool's pose in the world (main tool first, then each branch's), with the joints' approach
+    /// directions (`dirs[j]` = +1 / −1 when joint j last moved in the positive / negative direction, 0 or
+    /// `None` when unknown; only backlash uses them).
+    pub fn tool_poses(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+    ) -> Result<Vec<Isometry3<f64>>, KinError> {
+        self.check_joints(q)?;
+        self.check_dirs(dirs)?;
+        match &self.tree {
+            None => Ok(vec![self.tool_pose(q)?]),
+            Some(t) => {
+                let ev = t.eval(&self.values, q, dirs, false)?;
+                Ok(t.tools.iter().map(|&e| Tree::pose_after(&ev, e)).collect())
+            }
+        }
+    }
+
+    /// Full Jacobians of every tool (main first, then each branch's) with respect to every parameter and
+    /// joint, with approach directions as in [`Kinematics::tool_poses`].
+    pub fn tool_jacobians(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+    ) -> Result<Vec<ToolJacobians>, KinError> {
+        self.check_joints(q)?;
+        self.check_dirs(dirs)?;
+        let Some(t) = &self.tree else {
+            return Ok(vec![self.jacobians(q)?]);
+        };
+        let ev = t.eval(&self.values, q, dirs, true)?;
+        let (np, nq) = (self.ids.len(), self.n_joints);
+        Ok(t
+            .tools
+            .iter()
+            .map(|&e| {
+                let (jp, jr) = t.jacobian(&ev, e);
+                let split = |m: &DMatrix<f64>| (m.columns(0, np).into_owned(), m.columns(np, nq).into_owned());
+                let (pp, pq) = split(&jp);
+                let (rp, rq) = split(&jr);
+                ToolJacobians {
+                    world_from_tool: Tree::pose_after(&ev, e),
+                    d_position_d_params: pp,
+                    d_orientation_d_params: rp,
+                    d_position_d_joints: pq,
+                    d_orientation_d_joints: rq,
+                }
+            })
+            .collect())
+    }
+
+    /// The gravity deflection of every compliance at a joint state, rad, named by its compliance
+    /// parameter (empty without compliance).
+    pub fn deflections(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+    ) -> Result<Vec<(ParamId, f64)>, KinError> {
+        self.check_joints(q)?;
+        self.check_dirs(dirs)?;
+        let Some(t) = &self.tree else {
+            return Ok(Vec::new());
+        };
+        let ev = t.eval(&self.values, q, dirs, false)?;
+        Ok(t
+            .compliance_params()
+            .zip(ev.deflections.iter())
+            .map(|(c, &d)| (self.ids[c], d))
+            .collect())
+    }
+}

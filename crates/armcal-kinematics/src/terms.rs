@@ -1,0 +1,159 @@
+//! Non-geometric terms of a model and its tree structure: joint compliance under gravity (with lumped
+//! point masses), backlash, servo non-linearity, coupled joints and branches.
+//!
+//! Every number here is a named parameter ([`crate::ParamId`]) like the geometric ones:
+//! - `rowN.nl_sin`, `rowN.nl_cos` (rad): servo non-linearity, `θ += nl_sin·sin q + nl_cos·(cos q − 1)`;
+//! - `rowN.backlash` (rad): `θ += backlash·dir`, `dir` = +1 / −1 when the joint last moved in the positive /
+//!   negative direction before the pose, 0 when unknown;
+//! - `rowN.compliance` (rad per N·m): deflection about the joint axis per N·m of gravity torque;
+//!   `rowN.compliance_x`, `rowN.compliance_y` (rad per N·m): transversal (link) compliance about the joint
+//!   frame's x and y axes at the joint;
+//! - `rowN.mass` (kg), `rowN.mass_x`, `rowN.mass_y`, `rowN.mass_z` (m): a point mass fixed to the output
+//!   frame of row N (a link's or the payload's lumped mass), at that position in that frame;
+//! - `branchB.tool.x` …: the tool of branch B.
+//!
+//! ## Which combinations the data can identify
+//! A deflection is `compliance × torque`, and a torque is linear in the masses: scaling every compliance by
+//! λ and every mass by 1/λ leaves the kinematics unchanged, so at least one of them (usually every mass,
+//! from the CAD or a scale) must be fixed. With the masses fixed, each joint's compliance is identifiable
+//! when its gravity torque varies over the data; a point mass's position along the axis of every joint
+//! that carries it never changes a torque, and the payload's mass and a distal link's mass are only
+//! identifiable together with their positions' first moments (`mass·position`). The calibration's
+//! identifiability analysis works on the Jacobian columns of these parameters and removes such directions.
+//!
+//! ## Statics
+//! Gravity is a vector in the world frame ([`Statics::gravity`], default `(0, 0, −9.81)` m/s²). The
+//! deflections solve the static equilibrium `δ = C·τ(q + δ)`; [`StaticSolve::FirstOrder`] takes
+//! `δ = C·τ(q)` (the torque in the undeflected pose), whose relative error is of the order of the
+//! deflection itself in radians times the torque's sensitivity to it — below 2 % of the deflection for
+//! 1° at full reach (tested), i.e. about 0.1 mm at 300 mm; [`StaticSolve::Equilibrium`] iterates to the
+//! fixed point.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::{JointKind, Row, Tool};
+
+/// Gravity acceleration used by default, m/s².
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// How the static equilibrium of the compliant joints is solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum StaticSolve {
+    /// `δ = C·τ(q)`: the torques of the undeflected pose (one extra pass; accurate to second order).
+    #[default]
+    FirstOrder,
+    /// `δ = C·τ(q + δ)`, iterated to the fixed point (exact derivative by the implicit function theorem).
+    Equilibrium,
+}
+
+/// Gravity and how compliant joints settle under it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Statics {
+    /// Gravity acceleration in the world frame, m/s².
+    pub gravity: [f64; 3],
+    /// First-order or iterated equilibrium.
+    pub solve: StaticSolve,
+}
+
+impl Default for Statics {
+    fn default() -> Self {
+        Statics {
+            gravity: [0.0, 0.0, -STANDARD_GRAVITY],
+            solve: StaticSolve::FirstOrder,
+        }
+    }
+}
+
+/// Compliance of a revolute joint: deflection = compliance × gravity torque, rad per N·m.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Compliance {
+    /// About the joint axis (the row's z axis at the joint).
+    pub joint: f64,
+    /// About the joint frame's x and y axes at the joint (transversal, link or bearing compliance), if modelled.
+    pub transversal: Option<[f64; 2]>,
+}
+
+/// A lumped point mass fixed to a row's output frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct PointMass {
+    /// Mass, kg.
+    pub kg: f64,
+    /// Position in the row's output frame, m.
+    pub position: [f64; 3],
+}
+
+/// The optional non-geometric terms of one row.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct RowTerms {
+    /// Servo non-linearity `[nl_sin, nl_cos]`, rad: `θ += nl_sin·sin q + nl_cos·(cos q − 1)` (joint rows).
+    pub nonlinear: Option<[f64; 2]>,
+    /// Backlash, rad: `θ += backlash·dir` (joint rows).
+    pub backlash: Option<f64>,
+    /// Joint (and transversal) compliance under gravity (revolute joint or coupled rows).
+    pub compliance: Option<Compliance>,
+    /// A point mass on this row's output frame.
+    pub mass: Option<PointMass>,
+}
+
+impl RowTerms {
+    /// Whether no term is present.
+    pub fn is_empty(&self) -> bool {
+        *self == RowTerms::default()
+    }
+}
+
+/// A row whose joint value is a fixed linear combination of independent joints (DLR's Agile Justin torso:
+/// `q4 = −(q2 + q3)`): `θ = theta + Σ factor·q[joint]` (or `d` for prismatic).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Coupling {
+    /// Rotation about or translation along the row's z axis.
+    pub kind: JointKind,
+    /// `(joint index, 0-based over all independent joints; factor)`.
+    pub terms: Vec<(usize, f64)>,
+}
+
+/// A branch of a kinematic tree: rows attached after a row of the main chain, ending in their own tool.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Branch {
+    /// Its name (used in dataset columns `x_<name>, y_<name>, z_<name>`).
+    pub name: String,
+    /// Attached after this many rows of the main chain (0: at the base).
+    pub from_row: usize,
+    /// Its rows. Their joints are numbered after the main chain's (and earlier branches').
+    pub rows: Vec<Row>,
+    /// Its tool point or frame.
+    pub tool: Tool,
+}
+
+/// Which compliance of a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum ComplianceAxis {
+    /// About the joint axis.
+    Joint,
+    /// About the joint frame's x axis (transversal).
+    X,
+    /// About the joint frame's y axis (transversal).
+    Y,
+}
+
+/// Which number of a point mass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum MassField {
+    /// The mass, kg.
+    Kg,
+    /// Position x in the row's output frame.
+    X,
+    /// Position y.
+    Y,
+    /// Position z.
+    Z,
+}
+
+/// Which servo non-linearity term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum NonlinearTerm {
+    /// Coefficient of `sin q`.
+    Sin,
+    /// Coefficient of `cos q − 1`.
+    Cos,
+}

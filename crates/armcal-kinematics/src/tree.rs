@@ -1,0 +1,619 @@
+//! The general evaluator behind [`crate::Kinematics`] for models beyond a geometric serial chain:
+//! branches (several tools), coupled joints, servo non-linearity, backlash, and joint / transversal
+//! compliance under gravity from lumped point masses, solved as a static equilibrium.
+//!
+//! The model is compiled to a tree of elementary motions (each a translation along or rotation about an
+//! axis of the current frame), stored parents first. A motion's value is
+//! `v = p + gain·q + nl_sin·sin q + nl_cos·(cos q − 1) + backlash·dir` (or `Σ factor·q` for a coupled
+//! row), plus the deflection `δ_k` when motion `k` is compliant. Transversal compliance adds two motions
+//! (about the joint frame's x and y) whose value is the deflection alone.
+//!
+//! Gravity torque about compliant motion `k` (axis `u_k` through `o_k`):
+//! `τ_k = u_k · (R_k × G)`, `R_k = Σ_{m below k} m_m (x_m − o_k)`. Its derivative with respect to the value
+//! of motion `e`: for `e` above `k` (a rotation) `−u_k·(R_k × (u_e × G))`, for `e` at or below `k`
+//! `u_k·((u_e × S_e) × G)` (rotation) or `u_k·((M_e u_e) × G)` (translation), where `S_e`, `M_e` are the
+//! first moment about `o_e` and the total of the masses below `e`; zero otherwise. With `δ = C·τ`, the
+//! tool's Jacobian is `Σ_e col_e · (∂v_e/∂θ + ∂δ_e/∂θ)`, `∂δ/∂θ = (I − C·∂τ/∂δ)⁻¹ (C·∂τ/∂v·∂v/∂θ +
+//! ∂C/∂θ·τ + C·∂τ/∂m)` for the equilibrium (without the inverse and at the undeflected pose for the
+//! first-order form).
+
+use nalgebra::{DMatrix, Isometry3, Vector3};
+
+use crate::chain::{Frame, Motion, pose_motions};
+use crate::error::KinError;
+use crate::model::{
+    DhConvention, DhField, JointKind, Model, ParamId, PoseField, Row, RowGeometry, Tool,
+};
+use crate::terms::{ComplianceAxis, MassField, NonlinearTerm, StaticSolve};
+
+/// Largest number of fixed-point iterations of the static equilibrium.
+const EQUILIBRIUM_MAX_ITERATIONS: usize = 100;
+/// The equilibrium has converged when no deflection changes by more than this, rad.
+const EQUILIBRIUM_TOLERANCE_RAD: f64 = 1e-14;
+
+#[derive(Debug, Clone)]
+enum Drive {
+    None,
+    Joint { joint: usize, gain: usize },
+    Coupled(Vec<(usize, f64)>),
+}
+
+#[derive(Debug, Clone)]
+struct TElem {
+    motion: Motion,
+    /// The parameter giving its constant value (none for a transversal-compliance motion).
+    param: Option<usize>,
+    drive: Drive,
+    /// `(nl_sin, nl_cos)` parameters (joint rows).
+    nonlinear: Option<(usize, usize)>,
+    backlash: Option<usize>,
+    /// Index into `compliant` when this motion deflects under gravity.
+    compliant: Option<usize>,
+    parent: Option<usize>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct TMass {
+    /// The mass is fixed in the frame after this motion.
+    elem: usize,
+    kg: usize,
+    pos: [usize; 3],
+}
+
+/// The compiled tree.
+#[derive(Debug, Clone)]
+pub(crate) struct Tree {
+    elems: Vec<TElem>,
+    masses: Vec<TMass>,
+    /// `(motion, compliance parameter)` of each compliant motion.
+    compliant: Vec<(usize, usize)>,
+    /// The last motion of each tool (main tool first, then each branch's).
+    pub(crate) tools: Vec<usize>,
+    /// The last motion of the base and of each main-chain row.
+    pub(crate) main_frames: Vec<usize>,
+    /// `anc[a·n + b]`: motion `a` is `b` or above it.
+    anc: Vec<bool>,
+    n_params: usize,
+    n_joints: usize,
+    gravity: Vector3<f64>,
+    solve: StaticSolve,
+}
+
+/// The result of one evaluation: frames after every motion, and the deflections.
+pub(crate) struct TreeEval {
+    frames: Vec<Frame>,
+    axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Deflection of each compliant motion, rad.
+    pub(crate) deflections: Vec<f64>,
+    /// ∂(motion value incl. deflection)/∂(params, joints), dense `E × (P + N)`, when asked.
+    dvalue: Option<DMatrix<f64>>,
+}
+
+struct Builder<'a> {
+    ids: &'a [ParamId],
+    elems: Vec<TElem>,
+    masses: Vec<TMass>,
+    compliant: Vec<(usize, usize)>,
+    n_joints: usize,
+}
+
+impl Builder<'_> {
+    fn index(&self, id: ParamId) -> Result<usize, KinError> {
+        self.ids
+            .iter()
+            .position(|&x| x == id)
+            .ok_or(KinError::NoSuchParameter { name: id.name() })
+    }
+
+    fn push(&mut self, motion: Motion, param: Option<usize>, parent: Option<usize>) -> usize {
+        self.elems.push(TElem {
+            motion,
+            param,
+            drive: Drive::None,
+            nonlinear: None,
+            backlash: None,
+            compliant: None,
+            parent,
+        });
+        self.elems.len() - 1
+    }
+
+    fn pose(
+        &mut self,
+        id: impl Fn(PoseField) -> ParamId,
+        fields: &[(PoseField, Motion)],
+        mut last: Option<usize>,
+    ) -> Result<Option<usize>, KinError> {
+        for &(f, m) in fields {
+            let p = self.index(id(f))?;
+            last = Some(self.push(m, Some(p), last));
+        }
+        Ok(last)
+    }
+
+    fn tool(
+        &mut self,
+        tool: &Tool,
+        id: impl Fn(PoseField) -> ParamId,
+        last: Option<usize>,
+    ) -> Result<Option<usize>, KinError> {
+        let all = pose_motions();
+        let fields: &[(PoseField, Motion)] = match tool {
+            Tool::Point(_) => &all[..3],
+            Tool::Frame(_) => &all,
+        };
+        self.pose(id, fields, last)
+    }
+
+    fn row(&mut self, row: usize, r: &Row, last: Option<usize>) -> Result<usize, KinError> {
+        let mut last = last;
+        match &r.geometry {
+            RowGeometry::Rigid(_) => {
+                last = self.pose(|field| ParamId::Rigid { row, field }, &pose_motions(), last)?;
+            }
+            RowGeometry::Dh(dh) => {
+                let p = |b: &Self, field| b.index(ParamId::Dh { row, field });
+                let kind = r
+                    .joint
+                    .as_ref()
+                    .map(|j| j.kind)
+                    .or(r.coupling.as_ref().map(|c| c.kind));
+                let drive = match (&r.joint, &r.coupling) {
+                    (Some(_), _) => {
+                        let gain = self.index(ParamId::Gain { row })?;
+                        self.n_joints += 1;
+                        Drive::Joint {
+                            joint: self.n_joints - 1,
+                            gain,
+                        }
+                    }
+                    (None, Some(c)) => Drive::Coupled(c.terms.clone()),
+                    (None, None) => Drive::None,
+                };
+                let tz = (Motion::Trans(2), p(self, DhField::D)?);
+                let rz = (Motion::Rot(2), p(self, DhField::Theta)?);
+                let tx = (Motion::Trans(0), p(self, DhField::A)?);
+                let rx = (Motion::Rot(0), p(self, DhField::Alpha)?);
+                let ry = match dh.beta {
+                    Some(_) => Some((Motion::Rot(1), p(self, DhField::Beta)?)),
+                    None => None,
+                };
+                let mut order = Vec::new();
+                match dh.convention {
+                    DhConvention::Standard => {
+                        order.extend([tz, rz, tx, rx]);
+                        order.extend(ry);
+                    }
+                    DhConvention::Modified => {
+                        order.push(rx);
+                        order.extend(ry);
+                        order.extend([tx, rz, tz]);
+                    }
+                }
+                let driven = if kind == Some(JointKind::Prismatic) {
+                    Motion::Trans(2)
+                } else {
+                    Motion::Rot(2)
+                };
+                let mut drive = Some(drive);
+                for (m, param) in order {
+                    let e = self.push(m, Some(param), last);
+                    last = Some(e);
+                    if m != driven || kind.is_none() {
+                        continue;
+                    }
+                    self.elems[e].drive = drive.take().unwrap_or(Drive::None);
+                    let t = &r.terms;
+                    if t.nonlinear.is_some() {
+                        let s = self.index(ParamId::Nonlinear {
+                            row,
+                            term: NonlinearTerm::Sin,
+                        })?;
+                        let c = self.index(ParamId::Nonlinear {
+                            row,
+                            term: NonlinearTerm::Cos,
+                        })?;
+                        self.elems[e].nonlinear = Some((s, c));
+                    }
+                    if t.backlash.is_some() {
+                        self.elems[e].backlash = Some(self.index(ParamId::Backlash { row })?);
+                    }
+                    if let Some(c) = &t.compliance {
+                        let cp = self.index(ParamId::Compliance {
+                            row,
+                            axis: ComplianceAxis::Joint,
+                        })?;
+                        self.elems[e].compliant = Some(self.compliant.len());
+                        self.compliant.push((e, cp));
+                        if c.transversal.is_some() {
+                            for (axis, k) in [(ComplianceAxis::X, 0), (ComplianceAxis::Y, 1)] {
+                                let cp = self.index(ParamId::Compliance { row, axis })?;
+                                let t = self.push(Motion::Rot(k), None, last);
+                                self.elems[t].compliant = Some(self.compliant.len());
+                                self.compliant.push((t, cp));
+                                last = Some(t);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let end = last.ok_or_else(|| KinError::InvalidModel {
+            reason: format!("row {} has no motion", row + 1),
+        })?;
+        if r.terms.mass.is_some() {
+            let f = |b: &Self, field| b.index(ParamId::Mass { row, field });
+            self.masses.push(TMass {
+                elem: end,
+                kg: f(self, MassField::Kg)?,
+                pos: [
+                    f(self, MassField::X)?,
+                    f(self, MassField::Y)?,
+                    f(self, MassField::Z)?,
+                ],
+            });
+        }
+        Ok(end)
+    }
+}
+
+impl Tree {
+    /// Compiles a (validated) model; `ids` are its parameters in canonical order.
+    pub(crate) fn new(model: &Model, ids: &[ParamId]) -> Result<Self, KinError> {
+        let mut b = Builder {
+            ids,
+            elems: Vec::new(),
+            masses: Vec::new(),
+            compliant: Vec::new(),
+            n_joints: 0,
+        };
+        let base = b.pose(ParamId::Base, &pose_motions(), None)?;
+        let mut main_frames = vec![base.unwrap_or(0)];
+        let mut last = base;
+        for (row, r) in model.rows.iter().enumerate() {
+            let end = b.row(row, r, last)?;
+            main_frames.push(end);
+            last = Some(end);
+        }
+        let mut tools = vec![b.tool(&model.tool, ParamId::Tool, last)?.unwrap_or(0)];
+        let mut row = model.rows.len();
+        for (branch, br) in model.branches.iter().enumerate() {
+            let mut last = main_frames.get(br.from_row).copied();
+            for r in &br.rows {
+                last = Some(b.row(row, r, last)?);
+                row += 1;
+            }
+            let id = |field| ParamId::BranchTool { branch, field };
+            tools.push(b.tool(&br.tool, id, last)?.unwrap_or(0));
+        }
+        let n = b.elems.len();
+        let mut anc = vec![false; n * n];
+        for e in 0..n {
+            let mut a = Some(e);
+            while let Some(x) = a {
+                anc[x * n + e] = true;
+                a = b.elems[x].parent;
+            }
+        }
+        let g = model.statics.gravity;
+        Ok(Tree {
+            elems: b.elems,
+            masses: b.masses,
+            compliant: b.compliant,
+            tools,
+            main_frames,
+            anc,
+            n_params: ids.len(),
+            n_joints: b.n_joints,
+            gravity: Vector3::new(g[0], g[1], g[2]),
+            solve: model.statics.solve,
+        })
+    }
+
+    fn is_at_or_above(&self, a: usize, b: usize) -> bool {
+        self.anc[a * self.elems.len() + b]
+    }
+
+    /// Value of every motion without deflection, and (optionally) its sparse gradient over
+    /// `(params, joints)`.
+    fn values(
+        &self,
+        p: &[f64],
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        mut grad: Option<&mut DMatrix<f64>>,
+    ) -> Vec<f64> {
+        let np = self.n_params;
+        let mut out = Vec::with_capacity(self.elems.len());
+        for (i, e) in self.elems.iter().enumerate() {
+            let mut g = |col: usize, v: f64| {
+                if let Some(m) = grad.as_deref_mut() {
+                    m[(i, col)] += v;
+                }
+            };
+            let mut v = 0.0;
+            if let Some(k) = e.param {
+                v += p[k];
+                g(k, 1.0);
+            }
+            match &e.drive {
+                Drive::None => {}
+                Drive::Joint { joint, gain } => {
+                    let qj = q[*joint];
+                    v += p[*gain] * qj;
+                    g(*gain, qj);
+                    g(np + joint, p[*gain]);
+                    if let Some((s, c)) = e.nonlinear {
+                        let (sn, cs) = qj.sin_cos();
+                        v += p[s] * sn + p[c] * (cs - 1.0);
+                        g(s, sn);
+                        g(c, cs - 1.0);
+                        g(np + joint, p[s] * cs - p[c] * sn);
+                    }
+                    if let Some(bk) = e.backlash {
+                        let d = dirs.map_or(0.0, |d| d[*joint]);
+                        v += p[bk] * d;
+                        g(bk, d);
+                    }
+                }
+                Drive::Coupled(terms) => {
+                    for &(j, f) in terms {
+                        v += f * q[j];
+                        g(np + j, f);
+                    }
+                }
+            }
+            out.push(v);
+        }
+        out
+    }
+
+    fn walk(&self, v: &[f64]) -> (Vec<Frame>, Vec<(Vector3<f64>, Vector3<f64>)>) {
+        let mut frames: Vec<Frame> = Vec::with_capacity(self.elems.len());
+        let mut axes = Vec::with_capacity(self.elems.len());
+        for (i, e) in self.elems.iter().enumerate() {
+            let mut f = e.parent.map_or(Frame::identity(), |p| frames[p]);
+            let k = match e.motion {
+                Motion::Trans(k) | Motion::Rot(k) => k,
+            };
+            axes.push((f.cols[k], f.origin));
+            let (s, c) = v[i].sin_cos();
+            f.apply(e.motion, v[i], c, s);
+            frames.push(f);
+        }
+        (frames, axes)
+    }
+
+    /// Gravity torques about every compliant motion, and (optionally) their derivatives with respect to
+    /// every motion value (`K × E`) and to the mass parameters (`K × P`).
+    fn torques(
+        &self,
+        p: &[f64],
+        frames: &[Frame],
+        axes: &[(Vector3<f64>, Vector3<f64>)],
+        derivs: bool,
+    ) -> (Vec<f64>, Option<(DMatrix<f64>, DMatrix<f64>)>) {
+        let n = self.elems.len();
+        let g = self.gravity;
+        let xm: Vec<Vector3<f64>> = self
+            .masses
+            .iter()
+            .map(|m| {
+                let f = &frames[m.elem];
+                f.origin + f.cols[0] * p[m.pos[0]] + f.cols[1] * p[m.pos[1]] + f.cols[2] * p[m.pos[2]]
+            })
+            .collect();
+        // First moment about o_e and total of the masses below every motion.
+        let moment_below = |e: usize| -> (Vector3<f64>, f64) {
+            let o = axes[e].1;
+            let mut s = Vector3::zeros();
+            let mut total = 0.0;
+            for (m, x) in self.masses.iter().zip(&xm) {
+                if self.is_at_or_above(e, m.elem) {
+                    s += (x - o) * p[m.kg];
+                    total += p[m.kg];
+                }
+            }
+            (s, total)
+        };
+        let tau: Vec<f64> = self
+            .compliant
+            .iter()
+            .map(|&(e, _)| axes[e].0.dot(&moment_below(e).0.cross(&g)))
+            .collect();
+        if !derivs {
+            return (tau, None);
+        }
+        let below: Vec<(Vector3<f64>, f64)> = (0..n).map(moment_below).collect();
+        let k_n = self.compliant.len();
+        let mut dv = DMatrix::zeros(k_n, n);
+        let mut dm = DMatrix::zeros(k_n, self.n_params);
+        for (k, &(ek, _)) in self.compliant.iter().enumerate() {
+            let (uk, ok) = axes[ek];
+            let rk = below[ek].0;
+            for (e, te) in self.elems.iter().enumerate() {
+                let ue = axes[e].0;
+                let d = if e != ek && self.is_at_or_above(e, ek) {
+                    match te.motion {
+                        Motion::Rot(_) => -uk.dot(&rk.cross(&ue.cross(&g))),
+                        Motion::Trans(_) => 0.0,
+                    }
+                } else if self.is_at_or_above(ek, e) {
+                    match te.motion {
+                        Motion::Rot(_) => uk.dot(&ue.cross(&below[e].0).cross(&g)),
+                        Motion::Trans(_) => uk.dot(&(ue * below[e].1).cross(&g)),
+                    }
+                } else {
+                    0.0
+                };
+                dv[(k, e)] = d;
+            }
+            for (m, x) in self.masses.iter().zip(&xm) {
+                if !self.is_at_or_above(ek, m.elem) {
+                    continue;
+                }
+                dm[(k, m.kg)] += uk.dot(&(x - ok).cross(&g));
+                let f = &frames[m.elem];
+                for a in 0..3 {
+                    dm[(k, m.pos[a])] += uk.dot(&(f.cols[a] * p[m.kg]).cross(&g));
+                }
+            }
+        }
+        (tau, Some((dv, dm)))
+    }
+
+    /// Evaluates the tree at a joint state; with `derivs`, also the derivative of every motion's final
+    /// value (deflection included) with respect to `(params, joints)`.
+    pub(crate) fn eval(
+        &self,
+        p: &[f64],
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        derivs: bool,
+    ) -> Result<TreeEval, KinError> {
+        let (n, np, nq) = (self.elems.len(), self.n_params, self.n_joints);
+        let nv = np + nq;
+        let mut dvalue = derivs.then(|| DMatrix::zeros(n, nv));
+        let v0 = self.values(p, q, dirs, dvalue.as_mut());
+        let k_n = self.compliant.len();
+        if k_n == 0 {
+            let (frames, axes) = self.walk(&v0);
+            return Ok(TreeEval {
+                frames,
+                axes,
+                deflections: Vec::new(),
+                dvalue,
+            });
+        }
+        let comp: Vec<f64> = self.compliant.iter().map(|&(_, c)| p[c]).collect();
+        let with = |delta: &[f64]| {
+            let mut v = v0.clone();
+            for (&(e, _), d) in self.compliant.iter().zip(delta) {
+                v[e] += d;
+            }
+            v
+        };
+        let mut delta = vec![0.0; k_n];
+        let (frames_t, axes_t) = match self.solve {
+            StaticSolve::FirstOrder => self.walk(&v0),
+            StaticSolve::Equilibrium => {
+                let mut w = self.walk(&v0);
+                let mut converged = false;
+                for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
+                    let (tau, _) = self.torques(p, &w.0, &w.1, false);
+                    let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
+                    let change = next
+                        .iter()
+                        .zip(&delta)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    delta = next;
+                    w = self.walk(&with(&delta));
+                    if change < EQUILIBRIUM_TOLERANCE_RAD {
+                        converged = true;
+                        break;
+                    }
+                }
+                if !converged {
+                    return Err(KinError::Unsupported {
+                        operation: "static equilibrium".into(),
+                        reason: format!(
+                            "the compliant joints did not settle in {EQUILIBRIUM_MAX_ITERATIONS} iterations (compliance too large for the load)"
+                        ),
+                    });
+                }
+                w
+            }
+        };
+        let (tau, d) = self.torques(p, &frames_t, &axes_t, derivs);
+        if self.solve == StaticSolve::FirstOrder {
+            delta = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
+        }
+        if let (Some(dval), Some((dtv, dtm))) = (dvalue.as_mut(), d) {
+            // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ
+            let mut rhs = &dtv * &*dval;
+            for k in 0..k_n {
+                for c in 0..np {
+                    rhs[(k, c)] += dtm[(k, c)];
+                }
+            }
+            for k in 0..k_n {
+                for c in 0..nv {
+                    rhs[(k, c)] *= comp[k];
+                }
+                rhs[(k, self.compliant[k].1)] += tau[k];
+            }
+            let ddelta = match self.solve {
+                StaticSolve::FirstOrder => rhs,
+                StaticSolve::Equilibrium => {
+                    let mut a = DMatrix::identity(k_n, k_n);
+                    for k in 0..k_n {
+                        for l in 0..k_n {
+                            a[(k, l)] -= comp[k] * dtv[(k, self.compliant[l].0)];
+                        }
+                    }
+                    a.lu().solve(&rhs).ok_or_else(|| KinError::Unsupported {
+                        operation: "static equilibrium".into(),
+                        reason: "the equilibrium is singular (compliance too large)".into(),
+                    })?
+                }
+            };
+            for (k, &(e, _)) in self.compliant.iter().enumerate() {
+                for c in 0..nv {
+                    dval[(e, c)] += ddelta[(k, c)];
+                }
+            }
+        }
+        let (frames, axes) = match self.solve {
+            StaticSolve::FirstOrder => self.walk(&with(&delta)),
+            StaticSolve::Equilibrium => (frames_t, axes_t),
+        };
+        Ok(TreeEval {
+            frames,
+            axes,
+            deflections: delta,
+            dvalue,
+        })
+    }
+
+    /// The compliance parameter of each deflection, in the order of [`TreeEval::deflections`].
+    pub(crate) fn compliance_params(&self) -> impl Iterator<Item = usize> + '_ {
+        self.compliant.iter().map(|&(_, c)| c)
+    }
+
+    /// The pose after motion `e`.
+    pub(crate) fn pose_after(ev: &TreeEval, e: usize) -> Isometry3<f64> {
+        ev.frames[e].to_isometry()
+    }
+
+    /// Position and orientation Jacobians of the frame after motion `end` over `(params, joints)`:
+    /// two `3 × (P + N)` matrices.
+    pub(crate) fn jacobian(&self, ev: &TreeEval, end: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+        let nv = self.n_params + self.n_joints;
+        let mut jp = DMatrix::zeros(3, nv);
+        let mut jr = DMatrix::zeros(3, nv);
+        let Some(dval) = ev.dvalue.as_ref() else {
+            return (jp, jr);
+        };
+        let p = ev.frames[end].origin;
+        let mut e = Some(end);
+        while let Some(i) = e {
+            let (u, o) = ev.axes[i];
+            let (dp, dr) = match self.elems[i].motion {
+                Motion::Trans(_) => (u, Vector3::zeros()),
+                Motion::Rot(_) => (u.cross(&(p - o)), u),
+            };
+            for c in 0..nv {
+                let s = dval[(i, c)];
+                if s != 0.0 {
+                    for r in 0..3 {
+                        jp[(r, c)] += s * dp[r];
+                        jr[(r, c)] += s * dr[r];
+                    }
+                }
+            }
+            e = self.elems[i].parent;
+        }
+        (jp, jr)
+    }
+}
