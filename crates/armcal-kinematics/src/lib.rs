@@ -19,6 +19,7 @@
 pub mod builtin;
 pub mod chain;
 pub mod dataset;
+pub mod dataset_extras;
 pub mod error;
 pub mod export;
 pub mod ik;
@@ -36,6 +37,9 @@ pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
 pub use dataset::{
     Dataset, Measurement, parse_dataset, parse_joint_states, read_dataset, read_joint_states,
     write_dataset,
+};
+pub use dataset_extras::{
+    DatasetWithExtras, MeasurementExtras, parse_dataset_with_extras, read_dataset_with_extras,
 };
 pub use error::KinError;
 pub use export::lerobot::{

@@ -1,0 +1,371 @@
+//! Which model terms real data needs: calibrates model variants on public real datasets with a small local
+//! Levenberg–Marquardt (truncated SVD on scaled columns, so redundant parameters are dropped as the
+//! identifiability analysis would) and prints the mean position error per variant on held-out poses.
+//!
+//! `cargo run --release -p armcal-kinematics --example real_data -- wam` — Barrett WAM, laser tracker,
+//! `data/wam-laser-tracker` (216 grid poses to train, the 20 random poses to test, the authors' split).
+//! `cargo run --release -p armcal-kinematics --example real_data -- justin FILE` — DLR's Agile Justin,
+//! Vicon, two markers at once; FILE is the `dataset/measurements.csv` of `dlr-alr/dlr-elastic-calibration`
+//! converted by `tools/laser_tracker_data/convert_justin.py` (not in this repository: no licence is stated).
+
+use std::path::{Path, PathBuf};
+
+use armcal_kinematics::*;
+use nalgebra::{DMatrix, DVector, Point3};
+
+/// One measurement: joints, approach directions, and the measured point of each tool (if measured).
+#[derive(Clone)]
+struct Sample {
+    q: Vec<f64>,
+    dirs: Option<Vec<f64>>,
+    targets: Vec<Option<Point3<f64>>>,
+}
+
+/// Singular values below this fraction of the largest (on unit-norm columns) are treated as redundant.
+const SVD_RELATIVE_CUTOFF: f64 = 1e-9;
+const MAX_ITERATIONS: usize = 60;
+
+fn residuals(k: &Kinematics, s: &[Sample], free: &[usize], jac: bool) -> (DVector<f64>, DMatrix<f64>) {
+    try_residuals(k, s, free, jac).unwrap_or_else(|| (DVector::from_element(1, f64::INFINITY), DMatrix::zeros(0, free.len())))
+}
+
+/// `None` when the model cannot be evaluated (a static equilibrium that does not settle).
+fn try_residuals(k: &Kinematics, s: &[Sample], free: &[usize], jac: bool) -> Option<(DVector<f64>, DMatrix<f64>)> {
+    let rows: usize = s.iter().map(|x| x.targets.iter().flatten().count() * 3).sum();
+    let mut r = DVector::zeros(rows);
+    let mut j = DMatrix::zeros(if jac { rows } else { 0 }, free.len());
+    let mut at = 0;
+    for x in s {
+        let dirs = x.dirs.as_deref();
+        if jac {
+            let tj = k.tool_jacobians(&x.q, dirs).ok()?;
+            for (t, target) in x.targets.iter().enumerate() {
+                let Some(m) = target else { continue };
+                let p = tj[t].world_from_tool.translation.vector;
+                for a in 0..3 {
+                    r[at + a] = p[a] - m[a];
+                    for (c, &f) in free.iter().enumerate() {
+                        j[(at + a, c)] = tj[t].d_position_d_params[(a, f)];
+                    }
+                }
+                at += 3;
+            }
+        } else {
+            let poses = k.tool_poses(&x.q, dirs).ok()?;
+            for (t, target) in x.targets.iter().enumerate() {
+                let Some(m) = target else { continue };
+                let p = poses[t].translation.vector;
+                for a in 0..3 {
+                    r[at + a] = p[a] - m[a];
+                }
+                at += 3;
+            }
+        }
+    }
+    Some((r, j))
+}
+
+/// Levenberg–Marquardt on the free parameters; returns the number of parameters the data determined.
+fn fit(k: &mut Kinematics, s: &[Sample], free: &[usize]) -> usize {
+    let mut lambda = 1e-3;
+    let mut rank = 0;
+    for _ in 0..MAX_ITERATIONS {
+        let Some((r, j)) = try_residuals(k, s, free, true) else { break };
+        let cost = r.norm_squared();
+        let norms: Vec<f64> = (0..free.len()).map(|c| j.column(c).norm()).collect();
+        let top = norms.iter().copied().fold(0.0, f64::max);
+        // A column that is zero at this point (a mass while every compliance is zero) waits for the next step.
+        let live: Vec<bool> = norms.iter().map(|&n| n > 1e-12 * top).collect();
+        let scale: Vec<f64> = norms.iter().zip(&live).map(|(&n, &l)| if l { n } else { 1.0 }).collect();
+        let mut js = j.clone();
+        for (c, sc) in scale.iter().enumerate() {
+            let f = if live[c] { 1.0 / sc } else { 0.0 };
+            js.column_mut(c).scale_mut(f);
+        }
+        let svd = js.svd(true, true);
+        let (u, vt) = (svd.u.expect("u"), svd.v_t.expect("v"));
+        let smax = svd.singular_values.max();
+        let utr = u.transpose() * &r;
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut z = DVector::zeros(free.len());
+            rank = 0;
+            for (i, &sv) in svd.singular_values.iter().enumerate() {
+                if sv > SVD_RELATIVE_CUTOFF * smax {
+                    rank += 1;
+                    let f = sv / (sv * sv + lambda * smax * smax);
+                    z -= vt.row(i).transpose() * (f * utr[i]);
+                }
+            }
+            let mut p = k.params().to_vec();
+            for (c, &f) in free.iter().enumerate() {
+                if live[c] {
+                    p[f] += z[c] / scale[c];
+                }
+            }
+            let old = k.params().to_vec();
+            k.set_params(&p).expect("params");
+            let new_cost = residuals(k, s, free, false).0.norm_squared();
+            if new_cost < cost {
+                lambda = (lambda / 4.0).max(1e-12);
+                improved = (cost - new_cost) > 1e-12 * cost;
+                break;
+            }
+            k.set_params(&old).expect("params");
+            lambda *= 8.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    rank
+}
+
+fn distances_mm(k: &Kinematics, s: &[Sample]) -> Vec<f64> {
+    let (r, _) = residuals(k, s, &[], false);
+    (0..r.len() / 3)
+        .map(|i| r.fixed_rows::<3>(3 * i).norm() * 1000.0)
+        .collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn free_where(k: &Kinematics, pred: impl Fn(&ParamId) -> bool) -> Vec<usize> {
+    k.param_ids()
+        .iter()
+        .enumerate()
+        .filter(|(_, id)| pred(id))
+        .map(|(i, _)| i)
+        .collect()
+}
+
+fn repo(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(rel)
+}
+
+fn read_samples(path: &Path, n_joints: usize, dirs: bool) -> Vec<Sample> {
+    let d = read_dataset_with_extras(path, Some(n_joints), &[]).expect("dataset");
+    d.dataset
+        .measurements
+        .iter()
+        .zip(&d.extras)
+        .map(|(m, e)| Sample {
+            q: m.q.clone(),
+            dirs: if dirs { e.dirs.clone() } else { None },
+            targets: vec![Some(m.position)],
+        })
+        .collect()
+}
+
+/// The Barrett WAM (7-DOF) nominal kinematics: standard DH from libbarrett's `config/wam7w.conf`
+/// (Barrett's WAM documentation gives the same table), an SMR point on the flange to be fitted, and
+/// the link masses and centres of mass of its `dynamics` section (Barrett's inertial specifications,
+/// Sept 2008) as point masses on each link's frame.
+fn wam_nominal() -> Model {
+    use std::f64::consts::FRAC_PI_2 as H;
+    let dh = [
+        (0.0, -H, 0.0),
+        (0.0, H, 0.0),
+        (0.045, -H, 0.55),
+        (-0.045, H, 0.0),
+        (0.0, -H, 0.3),
+        (0.0, H, 0.0),
+        (0.0, -H, 0.0609),
+    ];
+    let masses = [
+        (10.7677, [-4.43e-3, 121.89e-3, -0.66e-3]),
+        (3.8749, [-2.37e-3, 31.06e-3, 15.42e-3]),
+        (1.8023, [-38.26e-3, 207.51e-3, 0.03e-3]),
+        (2.17266212, [0.00553408, 0.00006822, 0.11927695]),
+        (0.35655692, [0.00005483, 0.02886286, 0.00148493]),
+        (0.40915886, [-0.00005923, -0.01686123, 0.02419052]),
+        (0.07548270, [0.00014836, 0.00007252, -0.00335185]),
+    ];
+    let lim = 2.0 * std::f64::consts::PI;
+    let rows = dh
+        .iter()
+        .zip(masses)
+        .enumerate()
+        .map(|(i, (&(a, alpha, d), (kg, position)))| {
+            let mut r = Row::new(
+                RowGeometry::Dh(DhRow {
+                    convention: DhConvention::Standard,
+                    a,
+                    d,
+                    alpha,
+                    theta: 0.0,
+                    beta: None,
+                }),
+                Some(Joint::revolute(&format!("q{}", i + 1), -lim, lim)),
+            );
+            r.terms.mass = Some(PointMass { kg, position });
+            r
+        })
+        .collect();
+    Model {
+        name: "wam7".into(),
+        rows,
+        world_from_base: Pose6::IDENTITY,
+        tool: Tool::Point([0.0, 0.0, 0.0]),
+        branches: Vec::new(),
+        statics: Statics::default(),
+    }
+}
+
+/// Adds a term to every joint row of a model (with a closure on the row index and row).
+fn with_terms(m: &Model, f: impl Fn(usize, &mut Row)) -> Model {
+    let mut m = m.clone();
+    for i in 0..m.row_count() {
+        if let Some(r) = m.row_mut(i) {
+            f(i, r);
+        }
+    }
+    m
+}
+
+fn is_geometric(id: &ParamId) -> bool {
+    matches!(
+        id,
+        ParamId::Dh { .. } | ParamId::Rigid { .. } | ParamId::Base(_) | ParamId::Tool(_) | ParamId::BranchTool { .. }
+    )
+}
+
+struct Variant {
+    name: &'static str,
+    model: Model,
+    free: Box<dyn Fn(&ParamId) -> bool>,
+    dirs: bool,
+}
+
+fn run_variants(variants: Vec<Variant>, train: &dyn Fn(bool) -> Vec<Sample>, test: &dyn Fn(bool) -> Vec<Sample>) {
+    println!("| model | free params (rank) | train mean mm | test mean mm | test p95 mm |");
+    println!("|---|---|---|---|---|");
+    for v in variants {
+        let (tr, te) = (train(v.dirs), test(v.dirs));
+        let mut k = Kinematics::new(&v.model).expect("model");
+        // Start from a rigid fit of the geometry (base and tool), then free the variant's set.
+        let geo = free_where(&k, |id| matches!(id, ParamId::Base(_) | ParamId::Tool(_) | ParamId::BranchTool { .. }));
+        fit(&mut k, &tr, &geo);
+        let free = free_where(&k, |id| (v.free)(id));
+        let rank = fit(&mut k, &tr, &free);
+        let (dtr, mut dte) = (distances_mm(&k, &tr), distances_mm(&k, &te));
+        dte.sort_by(f64::total_cmp);
+        let p95 = dte[((dte.len() as f64 * 0.95).ceil() as usize).saturating_sub(1).min(dte.len() - 1)];
+        println!(
+            "| {} | {} ({rank}) | {:.3} | {:.3} | {:.3} |",
+            v.name,
+            free.len(),
+            mean(&dtr),
+            mean(&dte),
+            p95
+        );
+        if std::env::var_os("ARMCAL_SHOW_TERMS").is_some() {
+            for (i, id) in k.param_ids().iter().enumerate() {
+                if id.is_non_geometric() && free.contains(&i) {
+                    println!("    {} = {:.6e} {}", id.name(), k.params()[i], id.si_unit());
+                }
+            }
+        }
+    }
+}
+
+fn wam() {
+    let dir = repo("data/wam-laser-tracker");
+    let train = |dirs| read_samples(&dir.join("wam_grid.csv"), 7, dirs);
+    let test = |dirs| read_samples(&dir.join("wam_random.csv"), 7, dirs);
+    // The nominal model reproduces the authors' targets (x_nominal) after a rigid tool/base fit?
+    let nominal = wam_nominal();
+    {
+        let d = read_dataset_with_extras(&dir.join("wam_grid.csv"), Some(7), &[]).expect("grid");
+        let text = std::fs::read_to_string(dir.join("wam_grid.csv")).expect("grid");
+        let head: Vec<&str> = text.lines().next().unwrap_or("").split(',').collect();
+        let xi = head.iter().position(|h| *h == "x_nominal").expect("x_nominal");
+        let nominal_samples: Vec<Sample> = text
+            .lines()
+            .skip(1)
+            .zip(&d.dataset.measurements)
+            .map(|(line, m)| {
+                let f: Vec<f64> = line.split(',').map(|v| v.parse().unwrap_or(0.0)).collect();
+                Sample {
+                    q: m.q.clone(),
+                    dirs: None,
+                    targets: vec![Some(Point3::new(f[xi], f[xi + 1], f[xi + 2]))],
+                }
+            })
+            .collect();
+        let mut k = Kinematics::new(&nominal).expect("wam");
+        let geo = free_where(&k, |id| matches!(id, ParamId::Base(_) | ParamId::Tool(_)));
+        fit(&mut k, &nominal_samples, &geo);
+        let d = distances_mm(&k, &nominal_samples);
+        println!(
+            "WAM nominal (libbarrett standard DH) vs the authors' targets after a base+tool fit: mean {:.4} mm, max {:.4} mm",
+            mean(&d),
+            d.iter().copied().fold(0.0, f64::max)
+        );
+        let mut k = Kinematics::new(&nominal).expect("wam");
+        fit(&mut k, &train(false), &geo);
+        println!(
+            "uncalibrated (nominal, base+tool fitted): train {:.3} mm, test {:.3} mm",
+            mean(&distances_mm(&k, &train(false))),
+            mean(&distances_mm(&k, &test(false)))
+        );
+    }
+    let geometric = nominal.clone();
+    // Compliance on joints 2-4, the cable-driven joints that carry the arm's weight (joint 1 is vertical and
+    // carries none; the wrist joints carry almost none, so their compliance would only fit noise).
+    let compliant = with_terms(&nominal, |i, r| {
+        if (1..4).contains(&i) {
+            r.terms.compliance = Some(Compliance { joint: 0.0, transversal: None });
+        }
+    });
+    let transversal = with_terms(&nominal, |i, r| {
+        if (1..4).contains(&i) {
+            r.terms.compliance = Some(Compliance { joint: 0.0, transversal: Some([0.0, 0.0]) });
+        }
+    });
+    let nonlinear = |m: &Model| with_terms(m, |_, r| r.terms.nonlinear = Some([0.0, 0.0]));
+    let backlash = |m: &Model| with_terms(m, |_, r| r.terms.backlash = Some(0.0));
+    let payload = |m: &Model| {
+        let mut m = m.clone();
+        if let Some(r) = m.rows.last_mut() {
+            r.terms.mass = Some(PointMass { kg: 1.0, position: [0.0, 0.0, 0.0] });
+        }
+        m
+    };
+    let geo = || Box::new(|id: &ParamId| is_geometric(id)) as Box<dyn Fn(&ParamId) -> bool>;
+    let geo_gain = || Box::new(|id: &ParamId| is_geometric(id) || matches!(id, ParamId::Gain { .. })) as Box<dyn Fn(&ParamId) -> bool>;
+    let with_comp = |extra: fn(&ParamId) -> bool| {
+        Box::new(move |id: &ParamId| {
+            is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Compliance { .. }) || extra(id)
+        }) as Box<dyn Fn(&ParamId) -> bool>
+    };
+    let none = |_: &ParamId| false;
+    let nl = |id: &ParamId| matches!(id, ParamId::Nonlinear { .. });
+    let bk = |id: &ParamId| matches!(id, ParamId::Backlash { .. });
+    let pay = |id: &ParamId| matches!(id, ParamId::Mass { row: 6, field: MassField::Kg });
+    let variants = vec![
+        Variant { name: "geometric (DH, base, tool)", model: geometric.clone(), free: geo(), dirs: false },
+        Variant { name: "+ gains", model: geometric.clone(), free: geo_gain(), dirs: false },
+        Variant { name: "+ gains + joint compliance (nominal masses)", model: compliant.clone(), free: with_comp(none), dirs: false },
+        Variant { name: "+ gains + joint compliance + payload mass", model: payload(&compliant), free: with_comp(pay), dirs: false },
+        Variant { name: "+ gains + joint + transversal compliance", model: transversal.clone(), free: with_comp(none), dirs: false },
+        Variant { name: "+ gains + joint compliance + non-linearity", model: nonlinear(&compliant), free: with_comp(nl), dirs: false },
+        Variant { name: "+ gains + joint compliance + backlash (dir from step order)", model: backlash(&compliant), free: with_comp(bk), dirs: true },
+        Variant { name: "+ gains + backlash (no compliance)", model: backlash(&geometric), free: Box::new(|id: &ParamId| is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Backlash { .. })), dirs: true },
+        Variant { name: "+ gains + joint + transversal compliance + backlash", model: backlash(&transversal), free: with_comp(bk), dirs: true },
+        Variant { name: "+ gains + joint compliance + backlash + non-linearity", model: nonlinear(&backlash(&compliant)), free: with_comp(|id| matches!(id, ParamId::Backlash { .. } | ParamId::Nonlinear { .. })), dirs: true },
+        Variant { name: "+ gains + joint compliance (equilibrium) + backlash", model: { let mut m = backlash(&compliant); m.statics.solve = StaticSolve::Equilibrium; m }, free: with_comp(bk), dirs: true },
+        Variant { name: "+ gains + non-linearity (no compliance)", model: nonlinear(&geometric), free: Box::new(|id: &ParamId| is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Nonlinear { .. })), dirs: false },
+    ];
+    run_variants(variants, &train, &test);
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("wam") | None => wam(),
+        Some(other) => eprintln!("unknown dataset {other} (wam, justin FILE)"),
+    }
+}

@@ -1,0 +1,155 @@
+//! Dataset columns beyond one tool position: approach directions and the tool points of branches.
+//!
+//! - optional `dir1..dirN`: each joint's approach direction before the pose (+1 when it last moved in the
+//!   positive direction, −1 negative, 0 unknown), all N or none; read by backlash terms;
+//! - for each branch named `b` that is asked for: `x_b, y_b, z_b` (m, world frame), all three; an empty
+//!   cell (or `nan`) in all three means the branch's tool was not measured in that row.
+//!
+//! The columns `q1..qN, x, y, z` and the rest are read by [`crate::dataset::parse_dataset`] exactly as
+//! before, so every reader of plain datasets keeps working; these columns are ignored there.
+
+use std::path::Path;
+
+use nalgebra::Point3;
+
+use crate::dataset::{Dataset, parse_dataset};
+use crate::error::KinError;
+
+/// The extra columns of one row.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MeasurementExtras {
+    /// Approach direction of every joint, if the file has `dir1..dirN`.
+    pub dirs: Option<Vec<f64>>,
+    /// The measured tool point of each asked-for branch (in the order asked), `None` where not measured.
+    pub branch_positions: Vec<Option<Point3<f64>>>,
+}
+
+/// A dataset with its extra columns, row for row.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DatasetWithExtras {
+    /// The measurements as [`crate::dataset::parse_dataset`] reads them.
+    pub dataset: Dataset,
+    /// The extra columns of each measurement.
+    pub extras: Vec<MeasurementExtras>,
+}
+
+fn err(path: &Path, line: usize, column: &str, message: impl Into<String>) -> KinError {
+    KinError::Data {
+        path: path.to_path_buf(),
+        line,
+        column: column.to_string(),
+        message: message.into(),
+    }
+}
+
+/// Parses a dataset with approach directions and branch tool points (`branches`: the branch names whose
+/// `x_<name>, y_<name>, z_<name>` columns must be present).
+pub fn parse_dataset_with_extras(
+    bytes: &[u8],
+    path: &Path,
+    expected_joints: Option<usize>,
+    branches: &[&str],
+) -> Result<DatasetWithExtras, KinError> {
+    let dataset = parse_dataset(bytes, path, expected_joints)?;
+    let n = dataset.n_joints().unwrap_or(0);
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(bytes);
+    let headers: Vec<String> = rdr
+        .headers()
+        .map_err(|e| err(path, 1, "", format!("cannot read the header: {e}")))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let find = |name: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(name));
+    let dir_cols: Vec<Option<usize>> = (1..=n).map(|j| find(&format!("dir{j}"))).collect();
+    let dirs = match dir_cols.iter().position(Option::is_none) {
+        None if n > 0 => Some(dir_cols.iter().flatten().copied().collect::<Vec<_>>()),
+        Some(missing) if dir_cols.iter().any(Option::is_some) => {
+            return Err(err(
+                path,
+                1,
+                &format!("dir{}", missing + 1),
+                format!("missing; give all of dir1..dir{n} or none"),
+            ));
+        }
+        _ => None,
+    };
+    let mut branch_cols = Vec::new();
+    for b in branches {
+        let mut c = [0; 3];
+        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+            let name = format!("{axis}_{b}");
+            c[k] = find(&name).ok_or_else(|| {
+                err(path, 1, &name, format!("missing tool position of branch '{b}' (metres)"))
+            })?;
+        }
+        branch_cols.push(c);
+    }
+    let mut extras = Vec::with_capacity(dataset.len());
+    for (k, rec) in rdr.records().enumerate() {
+        let line = k + 2;
+        let rec = rec.map_err(|e| err(path, line, "", format!("{e}")))?;
+        let cell = |i: usize| rec.get(i).unwrap_or("");
+        let number = |i: usize| -> Result<f64, KinError> {
+            let s = cell(i);
+            s.parse::<f64>().map_err(|_| {
+                err(path, line, &headers[i], format!("'{s}' is not a number"))
+            })
+        };
+        let row_dirs = match &dirs {
+            None => None,
+            Some(cols) => {
+                let mut v = Vec::with_capacity(cols.len());
+                for &i in cols {
+                    let d = number(i)?;
+                    if !(-1.0..=1.0).contains(&d) {
+                        return Err(err(
+                            path,
+                            line,
+                            &headers[i],
+                            format!("{d} is not a direction (-1, 0 or +1)"),
+                        ));
+                    }
+                    v.push(d);
+                }
+                Some(v)
+            }
+        };
+        let mut positions = Vec::with_capacity(branch_cols.len());
+        for c in &branch_cols {
+            let missing = |i: usize| cell(i).is_empty() || cell(i).eq_ignore_ascii_case("nan");
+            if c.iter().all(|&i| missing(i)) {
+                positions.push(None);
+                continue;
+            }
+            let mut p = [0.0; 3];
+            for (k, &i) in c.iter().enumerate() {
+                p[k] = number(i)?;
+                if !p[k].is_finite() {
+                    return Err(err(path, line, &headers[i], "not a finite number (leave all three empty when not measured)"));
+                }
+            }
+            positions.push(Some(Point3::new(p[0], p[1], p[2])));
+        }
+        extras.push(MeasurementExtras {
+            dirs: row_dirs,
+            branch_positions: positions,
+        });
+    }
+    Ok(DatasetWithExtras { dataset, extras })
+}
+
+/// Reads a dataset file with [`parse_dataset_with_extras`].
+pub fn read_dataset_with_extras(
+    path: &Path,
+    expected_joints: Option<usize>,
+    branches: &[&str],
+) -> Result<DatasetWithExtras, KinError> {
+    let bytes = std::fs::read(path).map_err(|source| KinError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_dataset_with_extras(&bytes, path, expected_joints, branches)
+}
