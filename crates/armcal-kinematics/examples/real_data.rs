@@ -25,13 +25,31 @@ struct Sample {
 const SVD_RELATIVE_CUTOFF: f64 = 1e-9;
 const MAX_ITERATIONS: usize = 60;
 
-fn residuals(k: &Kinematics, s: &[Sample], free: &[usize], jac: bool) -> (DVector<f64>, DMatrix<f64>) {
-    try_residuals(k, s, free, jac).unwrap_or_else(|| (DVector::from_element(1, f64::INFINITY), DMatrix::zeros(0, free.len())))
+fn residuals(
+    k: &Kinematics,
+    s: &[Sample],
+    free: &[usize],
+    jac: bool,
+) -> (DVector<f64>, DMatrix<f64>) {
+    try_residuals(k, s, free, jac).unwrap_or_else(|| {
+        (
+            DVector::from_element(1, f64::INFINITY),
+            DMatrix::zeros(0, free.len()),
+        )
+    })
 }
 
 /// `None` when the model cannot be evaluated (a static equilibrium that does not settle).
-fn try_residuals(k: &Kinematics, s: &[Sample], free: &[usize], jac: bool) -> Option<(DVector<f64>, DMatrix<f64>)> {
-    let rows: usize = s.iter().map(|x| x.targets.iter().flatten().count() * 3).sum();
+fn try_residuals(
+    k: &Kinematics,
+    s: &[Sample],
+    free: &[usize],
+    jac: bool,
+) -> Option<(DVector<f64>, DMatrix<f64>)> {
+    let rows: usize = s
+        .iter()
+        .map(|x| x.targets.iter().flatten().count() * 3)
+        .sum();
     let mut r = DVector::zeros(rows);
     let mut j = DMatrix::zeros(if jac { rows } else { 0 }, free.len());
     let mut at = 0;
@@ -70,13 +88,19 @@ fn fit(k: &mut Kinematics, s: &[Sample], free: &[usize]) -> usize {
     let mut lambda = 1e-3;
     let mut rank = 0;
     for _ in 0..MAX_ITERATIONS {
-        let Some((r, j)) = try_residuals(k, s, free, true) else { break };
+        let Some((r, j)) = try_residuals(k, s, free, true) else {
+            break;
+        };
         let cost = r.norm_squared();
         let norms: Vec<f64> = (0..free.len()).map(|c| j.column(c).norm()).collect();
         let top = norms.iter().copied().fold(0.0, f64::max);
         // A column that is zero at this point (a mass while every compliance is zero) waits for the next step.
         let live: Vec<bool> = norms.iter().map(|&n| n > 1e-12 * top).collect();
-        let scale: Vec<f64> = norms.iter().zip(&live).map(|(&n, &l)| if l { n } else { 1.0 }).collect();
+        let scale: Vec<f64> = norms
+            .iter()
+            .zip(&live)
+            .map(|(&n, &l)| if l { n } else { 1.0 })
+            .collect();
         let mut js = j.clone();
         for (c, sc) in scale.iter().enumerate() {
             let f = if live[c] { 1.0 / sc } else { 0.0 };
@@ -142,7 +166,9 @@ fn free_where(k: &Kinematics, pred: impl Fn(&ParamId) -> bool) -> Vec<usize> {
 }
 
 fn repo(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(rel)
 }
 
 fn read_samples(path: &Path, n_joints: usize, dirs: bool) -> Vec<Sample> {
@@ -228,7 +254,11 @@ fn with_terms(m: &Model, f: impl Fn(usize, &mut Row)) -> Model {
 fn is_geometric(id: &ParamId) -> bool {
     matches!(
         id,
-        ParamId::Dh { .. } | ParamId::Rigid { .. } | ParamId::Base(_) | ParamId::Tool(_) | ParamId::BranchTool { .. }
+        ParamId::Dh { .. }
+            | ParamId::Rigid { .. }
+            | ParamId::Base(_)
+            | ParamId::Tool(_)
+            | ParamId::BranchTool { .. }
     )
 }
 
@@ -239,20 +269,31 @@ struct Variant {
     dirs: bool,
 }
 
-fn run_variants(variants: Vec<Variant>, train: &dyn Fn(bool) -> Vec<Sample>, test: &dyn Fn(bool) -> Vec<Sample>) {
+fn run_variants(
+    variants: Vec<Variant>,
+    train: &dyn Fn(bool) -> Vec<Sample>,
+    test: &dyn Fn(bool) -> Vec<Sample>,
+) {
     println!("| model | free params (rank) | train mean mm | test mean mm | test p95 mm |");
     println!("|---|---|---|---|---|");
     for v in variants {
         let (tr, te) = (train(v.dirs), test(v.dirs));
         let mut k = Kinematics::new(&v.model).expect("model");
         // Start from a rigid fit of the geometry (base and tool), then free the variant's set.
-        let geo = free_where(&k, |id| matches!(id, ParamId::Base(_) | ParamId::Tool(_) | ParamId::BranchTool { .. }));
+        let geo = free_where(&k, |id| {
+            matches!(
+                id,
+                ParamId::Base(_) | ParamId::Tool(_) | ParamId::BranchTool { .. }
+            )
+        });
         fit(&mut k, &tr, &geo);
         let free = free_where(&k, |id| (v.free)(id));
         let rank = fit(&mut k, &tr, &free);
         let (dtr, mut dte) = (distances_mm(&k, &tr), distances_mm(&k, &te));
         dte.sort_by(f64::total_cmp);
-        let p95 = dte[((dte.len() as f64 * 0.95).ceil() as usize).saturating_sub(1).min(dte.len() - 1)];
+        let p95 = dte[((dte.len() as f64 * 0.95).ceil() as usize)
+            .saturating_sub(1)
+            .min(dte.len() - 1)];
         println!(
             "| {} | {} ({rank}) | {:.3} | {:.3} | {:.3} |",
             v.name,
@@ -281,7 +322,10 @@ fn wam() {
         let d = read_dataset_with_extras(&dir.join("wam_grid.csv"), Some(7), &[]).expect("grid");
         let text = std::fs::read_to_string(dir.join("wam_grid.csv")).expect("grid");
         let head: Vec<&str> = text.lines().next().unwrap_or("").split(',').collect();
-        let xi = head.iter().position(|h| *h == "x_nominal").expect("x_nominal");
+        let xi = head
+            .iter()
+            .position(|h| *h == "x_nominal")
+            .expect("x_nominal");
         let nominal_samples: Vec<Sample> = text
             .lines()
             .skip(1)
@@ -317,12 +361,18 @@ fn wam() {
     // carries none; the wrist joints carry almost none, so their compliance would only fit noise).
     let compliant = with_terms(&nominal, |i, r| {
         if (1..4).contains(&i) {
-            r.terms.compliance = Some(Compliance { joint: 0.0, transversal: None });
+            r.terms.compliance = Some(Compliance {
+                joint: 0.0,
+                transversal: None,
+            });
         }
     });
     let transversal = with_terms(&nominal, |i, r| {
         if (1..4).contains(&i) {
-            r.terms.compliance = Some(Compliance { joint: 0.0, transversal: Some([0.0, 0.0]) });
+            r.terms.compliance = Some(Compliance {
+                joint: 0.0,
+                transversal: Some([0.0, 0.0]),
+            });
         }
     });
     let nonlinear = |m: &Model| with_terms(m, |_, r| r.terms.nonlinear = Some([0.0, 0.0]));
@@ -330,34 +380,120 @@ fn wam() {
     let payload = |m: &Model| {
         let mut m = m.clone();
         if let Some(r) = m.rows.last_mut() {
-            r.terms.mass = Some(PointMass { kg: 1.0, position: [0.0, 0.0, 0.0] });
+            r.terms.mass = Some(PointMass {
+                kg: 1.0,
+                position: [0.0, 0.0, 0.0],
+            });
         }
         m
     };
     let geo = || Box::new(|id: &ParamId| is_geometric(id)) as Box<dyn Fn(&ParamId) -> bool>;
-    let geo_gain = || Box::new(|id: &ParamId| is_geometric(id) || matches!(id, ParamId::Gain { .. })) as Box<dyn Fn(&ParamId) -> bool>;
+    let geo_gain = || {
+        Box::new(|id: &ParamId| is_geometric(id) || matches!(id, ParamId::Gain { .. }))
+            as Box<dyn Fn(&ParamId) -> bool>
+    };
     let with_comp = |extra: fn(&ParamId) -> bool| {
         Box::new(move |id: &ParamId| {
-            is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Compliance { .. }) || extra(id)
+            is_geometric(id)
+                || matches!(id, ParamId::Gain { .. } | ParamId::Compliance { .. })
+                || extra(id)
         }) as Box<dyn Fn(&ParamId) -> bool>
     };
     let none = |_: &ParamId| false;
     let nl = |id: &ParamId| matches!(id, ParamId::Nonlinear { .. });
     let bk = |id: &ParamId| matches!(id, ParamId::Backlash { .. });
-    let pay = |id: &ParamId| matches!(id, ParamId::Mass { row: 6, field: MassField::Kg });
+    let pay = |id: &ParamId| {
+        matches!(
+            id,
+            ParamId::Mass {
+                row: 6,
+                field: MassField::Kg
+            }
+        )
+    };
     let variants = vec![
-        Variant { name: "geometric (DH, base, tool)", model: geometric.clone(), free: geo(), dirs: false },
-        Variant { name: "+ gains", model: geometric.clone(), free: geo_gain(), dirs: false },
-        Variant { name: "+ gains + joint compliance (nominal masses)", model: compliant.clone(), free: with_comp(none), dirs: false },
-        Variant { name: "+ gains + joint compliance + payload mass", model: payload(&compliant), free: with_comp(pay), dirs: false },
-        Variant { name: "+ gains + joint + transversal compliance", model: transversal.clone(), free: with_comp(none), dirs: false },
-        Variant { name: "+ gains + joint compliance + non-linearity", model: nonlinear(&compliant), free: with_comp(nl), dirs: false },
-        Variant { name: "+ gains + joint compliance + backlash (dir from step order)", model: backlash(&compliant), free: with_comp(bk), dirs: true },
-        Variant { name: "+ gains + backlash (no compliance)", model: backlash(&geometric), free: Box::new(|id: &ParamId| is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Backlash { .. })), dirs: true },
-        Variant { name: "+ gains + joint + transversal compliance + backlash", model: backlash(&transversal), free: with_comp(bk), dirs: true },
-        Variant { name: "+ gains + joint compliance + backlash + non-linearity", model: nonlinear(&backlash(&compliant)), free: with_comp(|id| matches!(id, ParamId::Backlash { .. } | ParamId::Nonlinear { .. })), dirs: true },
-        Variant { name: "+ gains + joint compliance (equilibrium) + backlash", model: { let mut m = backlash(&compliant); m.statics.solve = StaticSolve::Equilibrium; m }, free: with_comp(bk), dirs: true },
-        Variant { name: "+ gains + non-linearity (no compliance)", model: nonlinear(&geometric), free: Box::new(|id: &ParamId| is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Nonlinear { .. })), dirs: false },
+        Variant {
+            name: "geometric (DH, base, tool)",
+            model: geometric.clone(),
+            free: geo(),
+            dirs: false,
+        },
+        Variant {
+            name: "+ gains",
+            model: geometric.clone(),
+            free: geo_gain(),
+            dirs: false,
+        },
+        Variant {
+            name: "+ gains + joint compliance (nominal masses)",
+            model: compliant.clone(),
+            free: with_comp(none),
+            dirs: false,
+        },
+        Variant {
+            name: "+ gains + joint compliance + payload mass",
+            model: payload(&compliant),
+            free: with_comp(pay),
+            dirs: false,
+        },
+        Variant {
+            name: "+ gains + joint + transversal compliance",
+            model: transversal.clone(),
+            free: with_comp(none),
+            dirs: false,
+        },
+        Variant {
+            name: "+ gains + joint compliance + non-linearity",
+            model: nonlinear(&compliant),
+            free: with_comp(nl),
+            dirs: false,
+        },
+        Variant {
+            name: "+ gains + joint compliance + backlash (dir from step order)",
+            model: backlash(&compliant),
+            free: with_comp(bk),
+            dirs: true,
+        },
+        Variant {
+            name: "+ gains + backlash (no compliance)",
+            model: backlash(&geometric),
+            free: Box::new(|id: &ParamId| {
+                is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Backlash { .. })
+            }),
+            dirs: true,
+        },
+        Variant {
+            name: "+ gains + joint + transversal compliance + backlash",
+            model: backlash(&transversal),
+            free: with_comp(bk),
+            dirs: true,
+        },
+        Variant {
+            name: "+ gains + joint compliance + backlash + non-linearity",
+            model: nonlinear(&backlash(&compliant)),
+            free: with_comp(|id| {
+                matches!(id, ParamId::Backlash { .. } | ParamId::Nonlinear { .. })
+            }),
+            dirs: true,
+        },
+        Variant {
+            name: "+ gains + joint compliance (equilibrium) + backlash",
+            model: {
+                let mut m = backlash(&compliant);
+                m.statics.solve = StaticSolve::Equilibrium;
+                m
+            },
+            free: with_comp(bk),
+            dirs: true,
+        },
+        Variant {
+            name: "+ gains + non-linearity (no compliance)",
+            model: nonlinear(&geometric),
+            free: Box::new(|id: &ParamId| {
+                is_geometric(id) || matches!(id, ParamId::Gain { .. } | ParamId::Nonlinear { .. })
+            }),
+            dirs: false,
+        },
     ];
     run_variants(variants, &train, &test);
 }

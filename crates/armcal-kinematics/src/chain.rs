@@ -11,10 +11,10 @@ use nalgebra::{
 };
 
 use crate::error::KinError;
-use crate::tree::Tree;
 use crate::model::{
     DhConvention, DhField, JointKind, Model, ParamId, PoseField, RowGeometry, Tool,
 };
+use crate::tree::Tree;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Motion {
@@ -385,7 +385,9 @@ impl Kinematics {
                     }
                 }
             }
-            return Ok(Point3::from(Tree::pose_after(&ev, t.tools[0]).translation.vector));
+            return Ok(Point3::from(
+                Tree::pose_after(&ev, t.tools[0]).translation.vector,
+            ));
         }
         // Forward: the world axis and origin of every motion. Backward: its column.
         let n = self.elems.len();

@@ -82,7 +82,12 @@ pub fn parse_dataset_with_extras(
         for (k, axis) in ["x", "y", "z"].iter().enumerate() {
             let name = format!("{axis}_{b}");
             c[k] = find(&name).ok_or_else(|| {
-                err(path, 1, &name, format!("missing tool position of branch '{b}' (metres)"))
+                err(
+                    path,
+                    1,
+                    &name,
+                    format!("missing tool position of branch '{b}' (metres)"),
+                )
             })?;
         }
         branch_cols.push(c);
@@ -94,9 +99,8 @@ pub fn parse_dataset_with_extras(
         let cell = |i: usize| rec.get(i).unwrap_or("");
         let number = |i: usize| -> Result<f64, KinError> {
             let s = cell(i);
-            s.parse::<f64>().map_err(|_| {
-                err(path, line, &headers[i], format!("'{s}' is not a number"))
-            })
+            s.parse::<f64>()
+                .map_err(|_| err(path, line, &headers[i], format!("'{s}' is not a number")))
         };
         let row_dirs = match &dirs {
             None => None,
@@ -128,7 +132,12 @@ pub fn parse_dataset_with_extras(
             for (k, &i) in c.iter().enumerate() {
                 p[k] = number(i)?;
                 if !p[k].is_finite() {
-                    return Err(err(path, line, &headers[i], "not a finite number (leave all three empty when not measured)"));
+                    return Err(err(
+                        path,
+                        line,
+                        &headers[i],
+                        "not a finite number (leave all three empty when not measured)",
+                    ));
                 }
             }
             positions.push(Some(Point3::new(p[0], p[1], p[2])));

@@ -26,6 +26,7 @@ pub mod ik;
 pub mod manus_yaml;
 pub mod model;
 pub mod model_file;
+mod model_file_terms;
 pub mod multi;
 pub mod params;
 pub mod terms;
@@ -55,9 +56,9 @@ pub use model::{
     DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,
     Row, RowGeometry, Tool,
 };
+pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
 pub use terms::{
     Branch, Compliance, ComplianceAxis, Coupling, MassField, NonlinearTerm, PointMass, RowTerms,
     StaticSolve, Statics,
 };
-pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
 pub use urdf::{load_urdf, model_from_urdf, model_to_urdf, save_urdf};

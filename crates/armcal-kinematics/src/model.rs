@@ -4,9 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::terms::{
-    Branch, ComplianceAxis, Coupling, MassField, NonlinearTerm, RowTerms, Statics,
-};
+use crate::terms::{Branch, ComplianceAxis, Coupling, MassField, NonlinearTerm, RowTerms, Statics};
 
 /// A rigid transform written as `Tx(x)·Ty(y)·Tz(z)·Rz(yaw)·Ry(pitch)·Rx(roll)` (URDF's `xyz` + `rpy`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -453,4 +451,3 @@ impl ParamId {
         }
     }
 }
-

@@ -37,9 +37,15 @@ pub const FORMAT_TAG: &str = "armcal-model/1";
 const EXACT_SEARCH_ULPS: usize = 4;
 
 #[derive(Clone, Copy)]
-enum Unit {
+pub(crate) enum Unit {
     Length,
     Angle,
+    /// Compliance: degrees per N·m in files (`_deg_per_nm`), radians per N·m inside (`_rad_per_nm`).
+    Compliance,
+    /// Kilograms (`_kg`).
+    Mass,
+    /// Acceleration, m/s² (`_m_per_s2`).
+    Acceleration,
 }
 
 impl Unit {
@@ -47,24 +53,32 @@ impl Unit {
         match self {
             Unit::Length => "_mm",
             Unit::Angle => "_deg",
+            Unit::Compliance => "_deg_per_nm",
+            Unit::Mass => "_kg",
+            Unit::Acceleration => "_m_per_s2",
         }
     }
     fn si_suffix(self) -> &'static str {
         match self {
             Unit::Length => "_m",
             Unit::Angle => "_rad",
+            Unit::Compliance => "_rad_per_nm",
+            Unit::Mass => "_kg",
+            Unit::Acceleration => "_m_per_s2",
         }
     }
     fn edge_to_si(self, v: f64) -> f64 {
         match self {
             Unit::Length => v / 1000.0,
-            Unit::Angle => v.to_radians(),
+            Unit::Angle | Unit::Compliance => v.to_radians(),
+            Unit::Mass | Unit::Acceleration => v,
         }
     }
     fn si_to_edge(self, v: f64) -> f64 {
         match self {
             Unit::Length => v * 1000.0,
-            Unit::Angle => v.to_degrees(),
+            Unit::Angle | Unit::Compliance => v.to_degrees(),
+            Unit::Mass | Unit::Acceleration => v,
         }
     }
     /// A value in edge units that reads back as exactly `si`, if there is one near.
@@ -84,7 +98,7 @@ impl Unit {
     }
 }
 
-fn put(t: &mut Table, key: &str, unit: Unit, si: f64) {
+pub(crate) fn put(t: &mut Table, key: &str, unit: Unit, si: f64) {
     match unit.exact_edge(si) {
         Some(y) => t.insert(format!("{key}{}", unit.edge_suffix()), Value::Float(y)),
         None => t.insert(format!("{key}{}", unit.si_suffix()), Value::Float(si)),
@@ -105,26 +119,22 @@ fn put_pose(t: &mut Table, p: &Pose6, fields: &[PoseField]) {
     }
 }
 
-/// Writes a model as armcal TOML text.
-pub fn model_to_toml(model: &Model) -> String {
-    let mut root = Table::new();
-    root.insert("format".into(), Value::String(FORMAT_TAG.into()));
-    root.insert("name".into(), Value::String(model.name.clone()));
-    let mut base = Table::new();
-    put_pose(&mut base, &model.world_from_base, &PoseField::ALL);
-    root.insert("base".into(), Value::Table(base));
-    let mut tool = Table::new();
-    match &model.tool {
+pub(crate) fn tool_table(tool: &Tool) -> Table {
+    let mut t = Table::new();
+    match tool {
         Tool::Point(p) => {
             for (i, k) in ["x", "y", "z"].iter().enumerate() {
-                put(&mut tool, k, Unit::Length, p[i]);
+                put(&mut t, k, Unit::Length, p[i]);
             }
         }
-        Tool::Frame(p) => put_pose(&mut tool, p, &PoseField::ALL),
+        Tool::Frame(p) => put_pose(&mut t, p, &PoseField::ALL),
     }
-    root.insert("tool".into(), Value::Table(tool));
+    t
+}
+
+pub(crate) fn rows_values(rows_in: &[Row]) -> Vec<Value> {
     let mut rows = Vec::new();
-    for r in &model.rows {
+    for r in rows_in {
         let mut t = Table::new();
         match &r.geometry {
             RowGeometry::Dh(dh) => {
@@ -159,26 +169,40 @@ pub fn model_to_toml(model: &Model) -> String {
             put(&mut jt, "max", unit, j.upper);
             t.insert("joint".into(), Value::Table(jt));
         }
+        crate::model_file_terms::write_row_terms(&mut t, r);
         rows.push(Value::Table(t));
     }
-    root.insert("rows".into(), Value::Array(rows));
+    rows
+}
+
+/// Writes a model as armcal TOML text.
+pub fn model_to_toml(model: &Model) -> String {
+    let mut root = Table::new();
+    root.insert("format".into(), Value::String(FORMAT_TAG.into()));
+    root.insert("name".into(), Value::String(model.name.clone()));
+    let mut base = Table::new();
+    put_pose(&mut base, &model.world_from_base, &PoseField::ALL);
+    root.insert("base".into(), Value::Table(base));
+    root.insert("tool".into(), Value::Table(tool_table(&model.tool)));
+    root.insert("rows".into(), Value::Array(rows_values(&model.rows)));
+    crate::model_file_terms::write_tree(&mut root, model);
     let header = "# armcal model. Lengths in mm (*_mm) or m (*_m), angles in degrees (*_deg) or radians (*_rad).\n";
     format!("{header}{}", toml::to_string(&root).unwrap_or_default())
 }
 
-struct Reader<'a> {
-    path: &'a Path,
+pub(crate) struct Reader<'a> {
+    pub(crate) path: &'a Path,
 }
 
 impl Reader<'_> {
-    fn err(&self, message: String) -> KinError {
+    pub(crate) fn err(&self, message: String) -> KinError {
         KinError::ModelFile {
             path: self.path.to_path_buf(),
             message,
         }
     }
 
-    fn num(&self, v: &Value, at: &str) -> Result<f64, KinError> {
+    pub(crate) fn num(&self, v: &Value, at: &str) -> Result<f64, KinError> {
         let x = match v {
             Value::Float(f) => *f,
             Value::Integer(i) => *i as f64,
@@ -196,7 +220,7 @@ impl Reader<'_> {
     }
 
     /// Reads `key_mm`/`key_m` (or `_deg`/`_rad`); `None` if neither is present.
-    fn opt_unit(
+    pub(crate) fn opt_unit(
         &self,
         t: &Table,
         key: &str,
@@ -205,6 +229,12 @@ impl Reader<'_> {
     ) -> Result<Option<f64>, KinError> {
         let edge = format!("{key}{}", unit.edge_suffix());
         let si = format!("{key}{}", unit.si_suffix());
+        if edge == si {
+            return t
+                .get(&edge)
+                .map(|v| self.num(v, &format!("{at}.{edge}")))
+                .transpose();
+        }
         match (t.get(&edge), t.get(&si)) {
             (Some(_), Some(_)) => Err(self.err(format!("{at}: both {edge} and {si} given"))),
             (Some(v), None) => Ok(Some(unit.edge_to_si(self.num(v, &format!("{at}.{edge}"))?))),
@@ -213,7 +243,7 @@ impl Reader<'_> {
         }
     }
 
-    fn unit(
+    pub(crate) fn unit(
         &self,
         t: &Table,
         key: &str,
@@ -228,7 +258,7 @@ impl Reader<'_> {
         }
     }
 
-    fn check_keys(&self, t: &Table, allowed: &[&str], at: &str) -> Result<(), KinError> {
+    pub(crate) fn check_keys(&self, t: &Table, allowed: &[&str], at: &str) -> Result<(), KinError> {
         for k in t.keys() {
             if !allowed.contains(&k.as_str()) {
                 return Err(self.err(format!(
@@ -240,7 +270,7 @@ impl Reader<'_> {
         Ok(())
     }
 
-    fn pose(&self, t: &Table, at: &str) -> Result<Pose6, KinError> {
+    pub(crate) fn pose(&self, t: &Table, at: &str) -> Result<Pose6, KinError> {
         let mut p = Pose6::IDENTITY;
         for f in PoseField::ALL {
             p.set(f, self.unit(t, f.name(), pose_unit(f), at, Some(0.0))?);
@@ -249,7 +279,7 @@ impl Reader<'_> {
     }
 }
 
-fn unit_keys(keys: &[&str], unit: Unit) -> Vec<String> {
+pub(crate) fn unit_keys(keys: &[&str], unit: Unit) -> Vec<String> {
     keys.iter()
         .flat_map(|k| {
             [
@@ -276,7 +306,9 @@ pub fn model_from_toml(text: &str, path: &Path) -> Result<Model, KinError> {
     let pose_allowed: Vec<&str> = pk.iter().map(String::as_str).collect();
     r.check_keys(
         &root,
-        &["format", "name", "base", "tool", "rows"],
+        &[
+            "format", "name", "base", "tool", "rows", "branches", "statics",
+        ],
         "top level",
     )?;
     if let Some(f) = root.get("format") {
@@ -297,38 +329,70 @@ pub fn model_from_toml(text: &str, path: &Path) -> Result<Model, KinError> {
     };
     r.check_keys(base_t, &pose_allowed, "base")?;
     let world_from_base = r.pose(base_t, "base")?;
-    let tool = match root.get("tool") {
-        Some(Value::Table(t)) => {
-            r.check_keys(t, &pose_allowed, "tool")?;
-            let is_frame = t
-                .keys()
-                .any(|k| k.starts_with("roll") || k.starts_with("pitch") || k.starts_with("yaw"));
-            if is_frame {
-                Tool::Frame(r.pose(t, "tool")?)
-            } else {
-                let mut p = [0.0; 3];
-                for (i, k) in ["x", "y", "z"].iter().enumerate() {
-                    p[i] = r.unit(t, k, Unit::Length, "tool", Some(0.0))?;
-                }
-                Tool::Point(p)
-            }
-        }
-        Some(_) => return Err(r.err("tool: expected a table".into())),
-        None => Tool::Point([0.0; 3]),
-    };
+    let tool = read_tool(&r, root.get("tool"), "tool")?;
     let rows_v = match root.get("rows") {
         Some(Value::Array(a)) => a,
         _ => return Err(r.err("rows: missing array of tables [[rows]]".into())),
     };
+    let rows = read_rows(&r, rows_v, 0, "rows")?;
+    let (branches, statics) = crate::model_file_terms::read_tree(&r, &root)?;
+    let model = Model {
+        name,
+        rows,
+        world_from_base,
+        tool,
+        branches,
+        statics,
+    };
+    model.validate().map_err(|e| r.err(e.to_string()))?;
+    Ok(model)
+}
+
+pub(crate) fn read_tool(r: &Reader, v: Option<&Value>, at: &str) -> Result<Tool, KinError> {
+    let pk = pose_keys();
+    let pose_allowed: Vec<&str> = pk.iter().map(String::as_str).collect();
+    Ok(match v {
+        Some(Value::Table(t)) => {
+            r.check_keys(t, &pose_allowed, at)?;
+            let is_frame = t
+                .keys()
+                .any(|k| k.starts_with("roll") || k.starts_with("pitch") || k.starts_with("yaw"));
+            if is_frame {
+                Tool::Frame(r.pose(t, at)?)
+            } else {
+                let mut p = [0.0; 3];
+                for (i, k) in ["x", "y", "z"].iter().enumerate() {
+                    p[i] = r.unit(t, k, Unit::Length, at, Some(0.0))?;
+                }
+                Tool::Point(p)
+            }
+        }
+        Some(_) => return Err(r.err(format!("{at}: expected a table"))),
+        None => Tool::Point([0.0; 3]),
+    })
+}
+
+/// Reads an array of row tables; `first_row` numbers them in messages (0 for the main chain).
+pub(crate) fn read_rows(
+    r: &Reader,
+    rows_v: &[Value],
+    first_row: usize,
+    list: &str,
+) -> Result<Vec<Row>, KinError> {
+    let pk = pose_keys();
+    let pose_allowed: Vec<&str> = pk.iter().map(String::as_str).collect();
     let mut dh_keys = unit_keys(&["a", "d"], Unit::Length);
     dh_keys.extend(unit_keys(&["alpha", "theta", "beta"], Unit::Angle));
     dh_keys.extend(["type".to_string(), "joint".to_string()]);
+    dh_keys.extend(crate::model_file_terms::term_keys());
     let dh_allowed: Vec<&str> = dh_keys.iter().map(String::as_str).collect();
     let mut rigid_allowed = pose_allowed.clone();
+    let term_keys = crate::model_file_terms::term_keys();
+    rigid_allowed.extend(term_keys.iter().map(String::as_str));
     rigid_allowed.push("type");
     let mut rows = Vec::new();
     for (i, v) in rows_v.iter().enumerate() {
-        let at = format!("rows[{}] (row {})", i, i + 1);
+        let at = format!("{list}[{}] (row {})", i, first_row + i + 1);
         let Value::Table(t) = v else {
             return Err(r.err(format!("{at}: expected a table")));
         };
@@ -362,21 +426,14 @@ pub fn model_from_toml(text: &str, path: &Path) -> Result<Model, KinError> {
         };
         let joint = match t.get("joint") {
             None => None,
-            Some(Value::Table(jt)) => Some(read_joint(&r, jt, &format!("{at}.joint"))?),
+            Some(Value::Table(jt)) => Some(read_joint(r, jt, &format!("{at}.joint"))?),
             Some(_) => return Err(r.err(format!("{at}.joint: expected a table"))),
         };
-        rows.push(Row::new(geometry, joint));
+        let mut row = Row::new(geometry, joint);
+        (row.coupling, row.terms) = crate::model_file_terms::read_row_terms(r, t, &at)?;
+        rows.push(row);
     }
-    let model = Model {
-        name,
-        rows,
-        world_from_base,
-        tool,
-        branches: Vec::new(),
-        statics: Default::default(),
-    };
-    model.validate().map_err(|e| r.err(e.to_string()))?;
-    Ok(model)
+    Ok(rows)
 }
 
 fn read_joint(r: &Reader, jt: &Table, at: &str) -> Result<Joint, KinError> {

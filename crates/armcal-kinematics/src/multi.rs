@@ -70,12 +70,16 @@ impl Kinematics {
         };
         let ev = t.eval(&self.values, q, dirs, true)?;
         let (np, nq) = (self.ids.len(), self.n_joints);
-        Ok(t
-            .tools
+        Ok(t.tools
             .iter()
             .map(|&e| {
                 let (jp, jr) = t.jacobian(&ev, e);
-                let split = |m: &DMatrix<f64>| (m.columns(0, np).into_owned(), m.columns(np, nq).into_owned());
+                let split = |m: &DMatrix<f64>| {
+                    (
+                        m.columns(0, np).into_owned(),
+                        m.columns(np, nq).into_owned(),
+                    )
+                };
                 let (pp, pq) = split(&jp);
                 let (rp, rq) = split(&jr);
                 ToolJacobians {
@@ -102,8 +106,7 @@ impl Kinematics {
             return Ok(Vec::new());
         };
         let ev = t.eval(&self.values, q, dirs, false)?;
-        Ok(t
-            .compliance_params()
+        Ok(t.compliance_params()
             .zip(ev.deflections.iter())
             .map(|(c, &d)| (self.ids[c], d))
             .collect())

@@ -184,7 +184,9 @@ impl Model {
             }
             if let Some(c) = &row.coupling {
                 if c.terms.is_empty() {
-                    return Err(invalid(format!("{at}: a coupling needs at least one joint")));
+                    return Err(invalid(format!(
+                        "{at}: a coupling needs at least one joint"
+                    )));
                 }
                 for &(j, f) in &c.terms {
                     if j >= n_joints || !f.is_finite() {
@@ -332,7 +334,9 @@ impl Model {
             ParamId::Gain { row } => self.row(row)?.joint.as_ref().map(|j| j.gain),
             ParamId::Base(f) => Some(self.world_from_base.get(f)),
             ParamId::Tool(f) => tool_get(&self.tool, f),
-            ParamId::BranchTool { branch, field } => tool_get(&self.branches.get(branch)?.tool, field),
+            ParamId::BranchTool { branch, field } => {
+                tool_get(&self.branches.get(branch)?.tool, field)
+            }
             ParamId::Nonlinear { row, term } => {
                 let nl = self.row(row)?.terms.nonlinear?;
                 Some(match term {

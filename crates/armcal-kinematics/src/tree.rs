@@ -400,7 +400,10 @@ impl Tree {
             .iter()
             .map(|m| {
                 let f = &frames[m.elem];
-                f.origin + f.cols[0] * p[m.pos[0]] + f.cols[1] * p[m.pos[1]] + f.cols[2] * p[m.pos[2]]
+                f.origin
+                    + f.cols[0] * p[m.pos[0]]
+                    + f.cols[1] * p[m.pos[1]]
+                    + f.cols[2] * p[m.pos[2]]
             })
             .collect();
         // First moment about o_e and total of the masses below every motion.

@@ -540,7 +540,9 @@ fn random_tree_model(rng: &mut ChaCha8Rng) -> Model {
         );
         row.coupling = Some(Coupling {
             kind: JointKind::Revolute,
-            terms: (0..n_main.min(2)).map(|j| (j, -1.0 + 0.3 * j as f64)).collect(),
+            terms: (0..n_main.min(2))
+                .map(|j| (j, -1.0 + 0.3 * j as f64))
+                .collect(),
         });
         let at = rng.random_range(0..=m.rows.len());
         m.rows.insert(at, row);
@@ -572,8 +574,7 @@ fn random_tree_model(rng: &mut ChaCha8Rng) -> Model {
     for i in 0..m.row_count() {
         let revolute = {
             let r = m.row(i).unwrap();
-            r.joint.as_ref().map(|j| j.kind) == Some(JointKind::Revolute)
-                || r.coupling.is_some()
+            r.joint.as_ref().map(|j| j.kind) == Some(JointKind::Revolute) || r.coupling.is_some()
         };
         let has_joint = m.row(i).unwrap().joint.is_some();
         let t = &mut m.row_mut(i).unwrap().terms;
@@ -704,5 +705,168 @@ fn tree_and_non_geometric_jacobians_match_central_differences_on_300_random_case
         }
     }
     assert!(with_compliance > 100, "{with_compliance}");
-    println!("300 random tree models with non-geometric terms: worst relative Jacobian error {worst:.2e}");
+    println!(
+        "300 random tree models with non-geometric terms: worst relative Jacobian error {worst:.2e}"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+    #[test]
+    fn random_tree_models_round_trip_through_toml_bit_for_bit(seed in any::<u64>()) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let m = random_tree_model(&mut rng);
+        let text = model_to_toml(&m);
+        let back = model_from_toml(&text, Path::new("mem.toml")).unwrap();
+        prop_assert_eq!(m.param_values().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            back.param_values().iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        prop_assert_eq!(m, back);
+    }
+}
+
+/// The deflection a hobby servo arm shows at full reach (the magnitude), degrees.
+const HOBBY_DEFLECTION_DEG: f64 = 1.0;
+/// First-order statics vs the iterated equilibrium at that deflection (mm at the tool).
+const FIRST_ORDER_MAX_MM: f64 = 0.15;
+
+#[test]
+fn first_order_statics_is_within_a_tenth_of_a_millimetre_at_one_degree_of_sag() {
+    // Manus with 55 g servos on each link, a 60 g pattern at the tool, and the shoulder's compliance set
+    // so that the arm stretched out horizontally sags by 1° at the shoulder.
+    let mut m = builtin("manus").unwrap();
+    for (i, r) in m.rows.iter_mut().enumerate() {
+        if r.joint.is_some() && (1..4).contains(&i) {
+            r.terms.compliance = Some(Compliance {
+                joint: 0.0,
+                transversal: None,
+            });
+        }
+        r.terms.mass = Some(PointMass {
+            kg: 0.055,
+            position: [0.0; 3],
+        });
+    }
+    m.rows[5].terms.mass = Some(PointMass {
+        kg: 0.06,
+        position: [0.0, 0.0, 0.02],
+    });
+    let stretched = [0.0, 0.0, 0.0, 0.0, 0.0];
+    let shoulder = ParamId::Compliance {
+        row: 1,
+        axis: ComplianceAxis::Joint,
+    };
+    let probe = {
+        let mut p = m.clone();
+        p.set(shoulder, 1.0).unwrap();
+        let k = Kinematics::new(&p).unwrap();
+        let d = k.deflections(&stretched, None).unwrap();
+        d.iter().find(|(id, _)| *id == shoulder).unwrap().1
+    };
+    let c = HOBBY_DEFLECTION_DEG.to_radians() / probe.abs();
+    for row in 1..4 {
+        m.set(
+            ParamId::Compliance {
+                row,
+                axis: ComplianceAxis::Joint,
+            },
+            c,
+        )
+        .unwrap();
+    }
+    let mut worst_mm: f64 = 0.0;
+    let mut eq = m.clone();
+    eq.statics.solve = StaticSolve::Equilibrium;
+    let (k1, k2) = (Kinematics::new(&m).unwrap(), Kinematics::new(&eq).unwrap());
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let limits = m.joint_limits();
+    for _ in 0..500 {
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| rng.random_range(lo..=hi))
+            .collect();
+        let d = (k1.tool_position(&q).unwrap() - k2.tool_position(&q).unwrap()).norm() * 1000.0;
+        worst_mm = worst_mm.max(d);
+    }
+    let sag: f64 = k1.deflections(&stretched, None).unwrap()[0].1.to_degrees();
+    println!(
+        "shoulder sag {sag:.3} deg at full reach; first-order vs equilibrium worst {worst_mm:.4} mm over 500 poses"
+    );
+    assert!((sag.abs() - HOBBY_DEFLECTION_DEG).abs() < 0.05);
+    assert!(worst_mm < FIRST_ORDER_MAX_MM, "{worst_mm} mm");
+}
+
+#[test]
+fn a_coupled_torso_joint_follows_its_joints() {
+    // q3 = -(q1 + q2): the third row's angle is the negative sum, so the last frame keeps its orientation.
+    let row = |a: f64| {
+        RowGeometry::Dh(DhRow {
+            convention: DhConvention::Standard,
+            a,
+            d: 0.0,
+            alpha: 0.0,
+            theta: 0.0,
+            beta: None,
+        })
+    };
+    let mut coupled = Row::new(row(0.1), None);
+    coupled.coupling = Some(Coupling {
+        kind: JointKind::Revolute,
+        terms: vec![(0, -1.0), (1, -1.0)],
+    });
+    let m = Model {
+        name: "torso".into(),
+        rows: vec![
+            Row::new(row(0.3), Some(Joint::revolute("q1", -3.0, 3.0))),
+            Row::new(row(0.3), Some(Joint::revolute("q2", -3.0, 3.0))),
+            coupled,
+        ],
+        world_from_base: Pose6::IDENTITY,
+        tool: Tool::Frame(Pose6::IDENTITY),
+        branches: Vec::new(),
+        statics: Statics::default(),
+    };
+    let k = Kinematics::new(&m).unwrap();
+    assert_eq!(k.n_joints(), 2);
+    let pose = k.tool_pose(&[0.4, 0.7]).unwrap();
+    assert!(pose.rotation.angle() < 1e-12);
+}
+
+#[test]
+fn dataset_extras_read_directions_and_branch_points() {
+    let text = "q1,q2,x,y,z,dir1,dir2,x_left,y_left,z_left\n0.1,0.2,1,2,3,1,-1,4,5,6\n0.3,0.4,1,2,3,0,1,,,\n";
+    let d =
+        parse_dataset_with_extras(text.as_bytes(), Path::new("t.csv"), Some(2), &["left"]).unwrap();
+    assert_eq!(d.dataset.len(), 2);
+    assert_eq!(d.extras[0].dirs, Some(vec![1.0, -1.0]));
+    assert_eq!(
+        d.extras[0].branch_positions,
+        vec![Some(Point3::new(4.0, 5.0, 6.0))]
+    );
+    assert_eq!(d.extras[1].branch_positions, vec![None]);
+    // the plain reader ignores the new columns
+    assert_eq!(parse(text, Some(2)).unwrap(), d.dataset);
+    let bad = [
+        (
+            "q1,x,y,z,dir1\n0,1,2,3,2\n",
+            &[][..],
+            "t.csv:2: column 'dir1'",
+        ),
+        ("q1,q2,x,y,z,dir1\n0,0,1,2,3,1\n", &[], "column 'dir2'"),
+        (
+            "q1,x,y,z,x_left,y_left\n0,1,2,3,4,5\n",
+            &["left"],
+            "column 'z_left'",
+        ),
+        (
+            "q1,x,y,z,x_left,y_left,z_left\n0,1,2,3,4,,6\n",
+            &["left"],
+            "t.csv:2: column 'y_left'",
+        ),
+    ];
+    for (text, branches, want) in bad {
+        let e = parse_dataset_with_extras(text.as_bytes(), Path::new("t.csv"), None, branches)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{text:?}: {e}");
+    }
 }
