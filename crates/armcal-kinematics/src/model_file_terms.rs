@@ -247,7 +247,9 @@ pub(crate) fn read_tree(r: &Reader, root: &Table) -> Result<(Vec<Branch>, Static
                 let from_row = match bt.get("from_row").and_then(Value::as_integer) {
                     Some(n) if n >= 0 => n as usize,
                     _ => {
-                        return Err(r.err(format!("{at}.from_row: expected a row count (0 = base)")));
+                        return Err(
+                            r.err(format!("{at}.from_row: expected a row count (0 = base)"))
+                        );
                     }
                 };
                 let tool = read_tool(r, bt.get("tool"), &format!("{at}.tool"))?;
