@@ -197,59 +197,14 @@ fn read_samples(path: &Path, n_joints: usize, dirs: bool) -> Vec<Sample> {
         .collect()
 }
 
-/// The Barrett WAM (7-DOF) nominal kinematics: standard DH from libbarrett's `config/wam7w.conf`
-/// (Barrett's WAM documentation gives the same table), an SMR point on the flange to be fitted, and
-/// the link masses and centres of mass of its `dynamics` section (Barrett's inertial specifications,
-/// Sept 2008) as point masses on each link's frame.
+/// The Barrett WAM (7-DOF): the built-in `wam` (standard DH of libbarrett's `config/wam7w.conf`) with the
+/// link masses of its `dynamics` section as point masses on each link's frame.
 fn wam_nominal() -> Model {
-    use std::f64::consts::FRAC_PI_2 as H;
-    let dh = [
-        (0.0, -H, 0.0),
-        (0.0, H, 0.0),
-        (0.045, -H, 0.55),
-        (-0.045, H, 0.0),
-        (0.0, -H, 0.3),
-        (0.0, H, 0.0),
-        (0.0, -H, 0.0609),
-    ];
-    let masses = [
-        (10.7677, [-4.43e-3, 121.89e-3, -0.66e-3]),
-        (3.8749, [-2.37e-3, 31.06e-3, 15.42e-3]),
-        (1.8023, [-38.26e-3, 207.51e-3, 0.03e-3]),
-        (2.17266212, [0.00553408, 0.00006822, 0.11927695]),
-        (0.35655692, [0.00005483, 0.02886286, 0.00148493]),
-        (0.40915886, [-0.00005923, -0.01686123, 0.02419052]),
-        (0.07548270, [0.00014836, 0.00007252, -0.00335185]),
-    ];
-    let lim = 2.0 * std::f64::consts::PI;
-    let rows = dh
-        .iter()
-        .zip(masses)
-        .enumerate()
-        .map(|(i, (&(a, alpha, d), (kg, position)))| {
-            let mut r = Row::new(
-                RowGeometry::Dh(DhRow {
-                    convention: DhConvention::Standard,
-                    a,
-                    d,
-                    alpha,
-                    theta: 0.0,
-                    beta: None,
-                }),
-                Some(Joint::revolute(&format!("q{}", i + 1), -lim, lim)),
-            );
-            r.terms.mass = Some(PointMass { kg, position });
-            r
-        })
-        .collect();
-    Model {
-        name: "wam7".into(),
-        rows,
-        world_from_base: Pose6::IDENTITY,
-        tool: Tool::Point([0.0, 0.0, 0.0]),
-        branches: Vec::new(),
-        statics: Statics::default(),
+    let mut m = builtin("wam").expect("wam");
+    for (r, &(kg, position)) in m.rows.iter_mut().zip(WAM_LINK_MASSES.iter()) {
+        r.terms.mass = Some(PointMass { kg, position });
     }
+    m
 }
 
 /// Adds a term to every joint row of a model (with a closure on the row index and row).

@@ -1,10 +1,10 @@
-//! Built-in models, usable by name: `manus`, `ur5`, `so101`.
+//! Built-in models, usable by name: `manus`, `ur5`, `so101`, `wam`.
 
 use crate::error::KinError;
 use crate::model::{DhConvention, DhRow, Joint, Model, Pose6, Row, RowGeometry, Tool};
 
 /// Names of the built-in models.
-pub const BUILTIN_NAMES: [&str; 3] = ["manus", "ur5", "so101"];
+pub const BUILTIN_NAMES: [&str; 4] = ["manus", "ur5", "so101", "wam"];
 
 /// A built-in model by name.
 pub fn builtin(name: &str) -> Result<Model, KinError> {
@@ -12,6 +12,7 @@ pub fn builtin(name: &str) -> Result<Model, KinError> {
         "manus" => Ok(manus()),
         "ur5" => Ok(ur5()),
         "so101" | "so100" | "so-101" | "so-100" => Ok(so101()),
+        "wam" | "wam7" => Ok(wam()),
         _ => Err(KinError::UnknownModel {
             name: name.to_string(),
             known: BUILTIN_NAMES.join(", "),
@@ -194,6 +195,52 @@ pub fn so101() -> Model {
         rows,
         world_from_base: Pose6::IDENTITY,
         tool: Tool::Point([-0.0079, -0.000218121, -0.0981274]),
+        branches: Vec::new(),
+        statics: Default::default(),
+    }
+}
+
+/// Link masses (kg) and centres of mass (m, in each link's DH frame) of the 7-DOF Barrett WAM, from the
+/// `dynamics` section of libbarrett's `config/wam7w.conf` (Barrett's inertial specifications, Sept 2008):
+/// point masses for a gravity-compliance model (`RowTerms::mass`).
+pub const WAM_LINK_MASSES: [(f64, [f64; 3]); 7] = [
+    (10.7677, [-4.43e-3, 121.89e-3, -0.66e-3]),
+    (3.8749, [-2.37e-3, 31.06e-3, 15.42e-3]),
+    (1.8023, [-38.26e-3, 207.51e-3, 0.03e-3]),
+    (2.17266212, [0.00553408, 0.00006822, 0.11927695]),
+    (0.35655692, [0.00005483, 0.02886286, 0.00148493]),
+    (0.40915886, [-0.00005923, -0.01686123, 0.02419052]),
+    (0.07548270, [0.00014836, 0.00007252, -0.00335185]),
+];
+
+/// The 7-DOF Barrett WAM: standard DH of libbarrett's `config/wam7w.conf` (Barrett's WAM documentation gives
+/// the same table), θ offsets 0; the tool point at the flange origin (a measured SMR's offset is calibrated).
+/// It reproduces the targets of `data/wam-laser-tracker` to 0.01 mm once the SMR offset is known.
+pub fn wam() -> Model {
+    use std::f64::consts::FRAC_PI_2 as H;
+    let rows = [
+        (0.0, 0.0, -H, -2.6, 2.6),
+        (0.0, 0.0, H, -2.0, 2.0),
+        (0.045, 0.55, -H, -2.8, 2.8),
+        (-0.045, 0.0, H, -0.9, 3.1),
+        (0.0, 0.3, -H, -4.76, 1.24),
+        (0.0, 0.0, H, -1.6, 1.6),
+        (0.0, 0.0609, -H, -3.0, 3.0),
+    ];
+    Model {
+        name: "wam".into(),
+        rows: rows
+            .iter()
+            .enumerate()
+            .map(|(i, &(a, d, alpha, lo, hi))| {
+                Row::new(
+                    dh(a, d, alpha, 0.0),
+                    Some(Joint::revolute(&format!("q{}", i + 1), lo, hi)),
+                )
+            })
+            .collect(),
+        world_from_base: Pose6::IDENTITY,
+        tool: Tool::Point([0.0; 3]),
         branches: Vec::new(),
         statics: Default::default(),
     }

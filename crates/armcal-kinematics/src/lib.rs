@@ -6,6 +6,12 @@
 //! tool point or frame; forward kinematics and analytic Jacobians with respect to every parameter and
 //! joint; model files (armcal TOML, Manus YAML import); measurement datasets (CSV).
 //!
+//! Beyond geometry (each optional, each a named parameter with analytic Jacobians, see [`terms`]): servo
+//! non-linearity, backlash by approach direction, joint and transversal compliance under gravity from point
+//! masses (first-order or iterated static equilibrium), coupled joints, and kinematic trees whose branches
+//! end in further tools ([`Kinematics::tool_poses`], [`Kinematics::tool_jacobians`]). A model without them
+//! keeps the fast serial path; the single-tool API answers for the main tool of a tree.
+//!
 //! ## Conventions
 //! - f64 everywhere; SI units (metres) and radians inside. Millimetres and degrees exist only in files,
 //!   with the unit in the key name (`a_mm`, `alpha_deg`).
@@ -33,7 +39,7 @@ pub mod terms;
 mod tree;
 pub mod urdf;
 
-pub use builtin::{BUILTIN_NAMES, builtin};
+pub use builtin::{BUILTIN_NAMES, WAM_LINK_MASSES, builtin};
 pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
 pub use dataset::{
     Dataset, Measurement, parse_dataset, parse_joint_states, read_dataset, read_joint_states,

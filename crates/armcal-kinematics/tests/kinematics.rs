@@ -870,3 +870,49 @@ fn dataset_extras_read_directions_and_branch_points() {
         assert!(e.contains(want), "{text:?}: {e}");
     }
 }
+
+/// The WAM's nominal FK vs the authors' targets once the SMR offset and a base shift are fitted (mm).
+const WAM_NOMINAL_MAX_MM: f64 = 0.01;
+
+#[test]
+fn wam_reproduces_the_authors_targets() {
+    let k = Kinematics::new(&builtin("wam").unwrap()).unwrap();
+    let text = std::fs::read_to_string(repo_path("data/wam-laser-tracker/wam_grid.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (ni, qi) = (col("x_nominal"), col("q1"));
+    // target = flange(q) + R(q)·tool + shift: linear least squares in (tool, shift).
+    let mut ata = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+    let mut atb = nalgebra::SVector::<f64, 6>::zeros();
+    let mut rows = Vec::new();
+    for line in lines {
+        let f: Vec<f64> = line.split(',').map(|s| s.parse().unwrap()).collect();
+        let q: Vec<f64> = f[qi..qi + 7].to_vec();
+        let pose = k.tool_pose(&q).unwrap();
+        let target = Vector3::new(f[ni], f[ni + 1], f[ni + 2]);
+        let r = pose.rotation.to_rotation_matrix().into_inner();
+        let mut a = nalgebra::SMatrix::<f64, 3, 6>::zeros();
+        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        a.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&nalgebra::Matrix3::identity());
+        let b = target - pose.translation.vector;
+        ata += a.transpose() * a;
+        atb += a.transpose() * b;
+        rows.push((a, b));
+    }
+    let x = ata.lu().solve(&atb).unwrap();
+    let max_mm = rows
+        .iter()
+        .map(|(a, b)| (a * x - b).norm())
+        .fold(0.0, f64::max)
+        * 1000.0;
+    println!(
+        "{} poses: SMR at {:.2?} mm on the flange, base shift {:.3?} mm, max residual {max_mm:.5} mm",
+        rows.len(),
+        (x.fixed_rows::<3>(0) * 1000.0).as_slice(),
+        (x.fixed_rows::<3>(3) * 1000.0).as_slice()
+    );
+    assert_eq!(rows.len(), 216);
+    assert!(max_mm < WAM_NOMINAL_MAX_MM, "{max_mm} mm");
+}
