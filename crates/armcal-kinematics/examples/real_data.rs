@@ -8,6 +8,8 @@
 //! Vicon, two markers at once; FILE is the `dataset/measurements.csv` of `dlr-alr/dlr-elastic-calibration`
 //! converted by `tools/laser_tracker_data/convert_justin.py` (not in this repository: no licence is stated).
 
+#![allow(clippy::expect_used, clippy::unwrap_used)] // a prototype: a failure stops it with its reason
+
 use std::path::{Path, PathBuf};
 
 use armcal_kinematics::*;

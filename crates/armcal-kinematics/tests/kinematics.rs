@@ -1,5 +1,6 @@
 //! Integration tests of the kinematics crate: built-in models, the Robotics Toolbox oracle, Jacobians
 //! against central differences, model files and datasets.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
 use std::path::{Path, PathBuf};
 
