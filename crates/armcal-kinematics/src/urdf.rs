@@ -217,6 +217,11 @@ fn write_fixed(out: &mut String, name: &str, parent: &str, child: &str, p: &Pose
 /// reserved joint names.
 pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
     model.validate()?;
+    if let Some(what) = crate::export::tree_structure(model) {
+        return Err(unsupported(format!(
+            "this serial-chain URDF export cannot hold {what}"
+        )));
+    }
     let mut names: Vec<&str> = vec!["base_joint", "tool0_joint"];
     for j in model.joints() {
         if (j.gain - 1.0).abs() > URDF_GAIN_TOLERANCE {

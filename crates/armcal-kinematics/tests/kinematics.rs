@@ -917,3 +917,34 @@ fn wam_reproduces_the_authors_targets() {
     assert_eq!(rows.len(), 216);
     assert!(max_mm < WAM_NOMINAL_MAX_MM, "{max_mm} mm");
 }
+
+#[test]
+fn serial_exports_refuse_trees_and_name_what_geometry_drops() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut m = random_model(&mut rng);
+    assert!(m.terms_beyond_geometry().is_empty());
+    m.branches.push(Branch {
+        name: "left".into(),
+        from_row: 1,
+        rows: vec![Row::new(
+            RowGeometry::Dh(DhRow {
+                convention: DhConvention::Standard,
+                a: 0.1,
+                d: 0.0,
+                alpha: 0.0,
+                theta: 0.0,
+                beta: None,
+            }),
+            Some(Joint::revolute("l1", -1.0, 1.0)),
+        )],
+        tool: Tool::Point([0.0; 3]),
+    });
+    m.rows[0].terms.mass = Some(PointMass {
+        kg: 1.0,
+        position: [0.0; 3],
+    });
+    let e = model_to_urdf(&m).unwrap_err().to_string();
+    assert!(e.contains("branch 'left'"), "{e}");
+    let lost = m.terms_beyond_geometry();
+    assert!(lost.iter().any(|t| t == "row 1: point mass"), "{lost:?}");
+}

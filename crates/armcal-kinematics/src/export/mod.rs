@@ -30,6 +30,9 @@ pub(crate) fn paired_rows<'a>(
     };
     nominal.validate()?;
     calibrated.validate()?;
+    if let Some(what) = [nominal, calibrated].iter().find_map(|m| tree_structure(m)) {
+        return Err(bad(format!("a serial-chain format cannot hold {what}")));
+    }
     if nominal.rows.len() != calibrated.rows.len() {
         return Err(bad(format!(
             "the nominal model has {} rows, the calibrated one {}",
@@ -64,4 +67,11 @@ pub(crate) fn paired_rows<'a>(
 /// Shortest text that reads back as exactly `v` (never an exponent, so any YAML or JSON reader takes it).
 pub(crate) fn num(v: f64) -> String {
     if v == 0.0 { "0".into() } else { format!("{v}") }
+}
+
+/// The first branch or coupled row of a model, named, if it has one: what no serial-chain export can hold.
+pub(crate) fn tree_structure(m: &Model) -> Option<String> {
+    m.terms_beyond_geometry()
+        .into_iter()
+        .find(|t| t.starts_with("branch") || t.ends_with("coupled joint"))
 }
