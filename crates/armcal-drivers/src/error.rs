@@ -45,13 +45,20 @@ pub enum DriverError {
         /// What is wrong.
         reason: String,
     },
-    /// A reply from another servo than the one asked.
-    #[error("asked servo {expected}, servo {got} answered")]
-    WrongId {
+    /// Replies came, but none from the servo asked with the shape its instruction gives (late replies
+    /// to earlier requests, other servos' replies): all were discarded.
+    #[error(
+        "servo {id}: no matching reply ({discarded} other replies discarded, the last from servo {last_id} with {last_len} data bytes)"
+    )]
+    Unmatched {
         /// The servo asked.
-        expected: u8,
-        /// The servo that answered.
-        got: u8,
+        id: u8,
+        /// Replies discarded.
+        discarded: usize,
+        /// The servo of the last reply discarded.
+        last_id: u8,
+        /// Its data bytes.
+        last_len: usize,
     },
     /// The servo reported an error in its status packet.
     #[error("servo {id} reports error {error:#04x}")]
@@ -77,10 +84,10 @@ pub enum DriverError {
         /// What is wrong.
         reason: String,
     },
-    /// A joint target whose ticks fall outside the servo's allowed range.
-    #[error("joint {joint}: {ticks} ticks outside [{min_ticks}, {max_ticks}]")]
+    /// A joint target whose ticks fall outside the servo's allowed range (joints numbered q1…qN).
+    #[error("q{n}: {ticks} ticks outside [{min_ticks}, {max_ticks}]", n = .joint + 1)]
     TicksOutOfRange {
-        /// Index of the joint.
+        /// Index of the joint (0-based; the message says q1…qN).
         joint: usize,
         /// The ticks asked for.
         ticks: f64,
@@ -88,6 +95,21 @@ pub enum DriverError {
         min_ticks: i32,
         /// Highest allowed.
         max_ticks: i32,
+    },
+    /// An OpenServo board's own seek limits differ from the rig's tick range (the firmware would clamp
+    /// goals the rig allows, or allow goals it does not).
+    #[error(
+        "q{n} (servo {id:#04x}): its seek limits are [{}, {}] ticks, the rig's range is [{}, {}]: fix the servo table, or set `write_seek_limits = true` under [bus] to write the rig's range into the servo", servo.0, servo.1, rig.0, rig.1, n = .joint + 1
+    )]
+    SeekLimits {
+        /// Index of the joint (0-based).
+        joint: usize,
+        /// The board's I²C address.
+        id: u8,
+        /// `(seek.min, seek.max)` read from the board.
+        servo: (i32, i32),
+        /// `(min_ticks, max_ticks)` of the rig.
+        rig: (i32, i32),
     },
     /// An invalid joint mapping or correction.
     #[error("invalid joint mapping: {reason}")]
@@ -117,6 +139,9 @@ pub enum DriverError {
         /// What is wrong, with the line and column where known.
         reason: String,
     },
+    /// A model error (invalid model, joint counts, an export's model or file), from the kinematics.
+    #[error(transparent)]
+    Kinematics(#[from] armcal_kinematics::KinError),
     /// A joint vector of the wrong length.
     #[error("expected {expected} joint values, got {got}")]
     WrongJointCount {

@@ -39,6 +39,7 @@ pub struct FakeArm {
     fail_move_on: Option<usize>,
     fail_read_on: Option<usize>,
     fail_hold: bool,
+    ranges: Option<Vec<(f64, f64)>>,
 }
 
 impl FakeArm {
@@ -53,7 +54,15 @@ impl FakeArm {
             fail_move_on: None,
             fail_read_on: None,
             fail_hold: false,
+            ranges: None,
         }
+    }
+
+    /// The arm reports these joint ranges ([`Arm::joint_ranges`]), as a servo arm reports its tick
+    /// ranges; it does not enforce them itself.
+    pub fn with_joint_ranges(mut self, ranges: Vec<(f64, f64)>) -> Self {
+        self.ranges = Some(ranges);
+        self
     }
 
     /// Make the `n`-th call (0-based, counted from the start) of `move_to` fail.
@@ -98,20 +107,31 @@ impl FakeArm {
     }
 }
 
+/// Counts one call of `operation`; the call numbered `fail_on` (0-based) fails.
+fn count_call(
+    calls: &mut usize,
+    fail_on: Option<usize>,
+    operation: &'static str,
+) -> Result<(), HwError> {
+    let call = *calls;
+    *calls += 1;
+    if fail_on == Some(call) {
+        return Err(HwError::Injected { operation, call });
+    }
+    Ok(())
+}
+
 impl Arm for FakeArm {
     fn n_joints(&self) -> usize {
         self.q.len()
     }
 
+    fn joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
+        self.ranges.clone()
+    }
+
     fn move_to(&mut self, q: &[f64]) -> Result<(), HwError> {
-        let call = self.moves;
-        self.moves += 1;
-        if self.fail_move_on == Some(call) {
-            return Err(HwError::Injected {
-                operation: "move_to",
-                call,
-            });
-        }
+        count_call(&mut self.moves, self.fail_move_on, "move_to")?;
         if q.len() != self.q.len() {
             return Err(HwError::WrongJointCount {
                 expected: self.q.len(),
@@ -125,14 +145,7 @@ impl Arm for FakeArm {
     }
 
     fn read_joints(&mut self) -> Result<Vec<f64>, HwError> {
-        let call = self.reads;
-        self.reads += 1;
-        if self.fail_read_on == Some(call) {
-            return Err(HwError::Injected {
-                operation: "read_joints",
-                call,
-            });
-        }
+        count_call(&mut self.reads, self.fail_read_on, "read_joints")?;
         Ok(self.q.clone())
     }
 

@@ -1,5 +1,6 @@
-//! Property test: whatever targets, stops and driver failures come, no command outside the joint limits,
-//! below the table, outside the workspace or faster than the top speed reaches the arm.
+//! Property test: whatever targets, stops and driver failures come, no command outside the joint limits
+//! (the model's and the arm's own ranges), below the table, outside the workspace or faster than the top
+//! speed reaches the arm; and the arm's own ranges narrow the limits.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::sync::{Arc, Mutex};
@@ -18,6 +19,8 @@ const BODY: FakeBody = FakeBody {
     forearm_m: 0.12,
 };
 const RANGES: [(f64, f64, f64); 3] = [(-2.5, 2.5, 1.5), (-0.3, 2.8, 1.0), (-2.5, 2.5, 2.0)];
+/// What the arm's own servos allow (narrower than the model on some sides, wider on others).
+const SERVO_RANGES: [(f64, f64); 3] = [(-2.0, 2.7), (-0.5, 2.4), (-2.6, 1.9)];
 const TABLE_Z_M: f64 = 0.0;
 const START: [f64; 3] = [0.0, 1.2, -0.5];
 /// Float slack when comparing a step with the speed bound.
@@ -32,9 +35,14 @@ fn workspace() -> Workspace {
 
 /// Independent check of one command, written from the spec rather than with `Limited`'s code.
 fn violation(q: &[f64], cfg: &SafetyConfig) -> Option<String> {
-    for (j, (&v, &(lo, hi, _))) in q.iter().zip(&RANGES).enumerate() {
+    for (j, ((&v, &(lo, hi, _)), &(s_lo, s_hi))) in
+        q.iter().zip(&RANGES).zip(&SERVO_RANGES).enumerate()
+    {
         if !(v >= lo + cfg.joint_margin_rad && v <= hi - cfg.joint_margin_rad) {
             return Some(format!("joint {j} = {v} outside limits"));
+        }
+        if !(v >= s_lo + cfg.joint_margin_rad && v <= s_hi - cfg.joint_margin_rad) {
+            return Some(format!("joint {j} = {v} outside the servo's range"));
         }
     }
     let ws = workspace();
@@ -67,6 +75,49 @@ fn target() -> impl Strategy<Value = Vec<f64>> {
 }
 
 #[test]
+fn the_arm_s_own_ranges_narrow_the_limits_and_refuse_before_any_step() {
+    // The model allows ±2 rad; the servo of q2 only 0.5…1.3 rad (its tick range).
+    let l = JointLimit {
+        min_rad: -2.0,
+        max_rad: 2.0,
+        max_speed_rad_s: 1.0,
+    };
+    let guard = |arm: FakeArm| {
+        Limited::new(
+            arm,
+            JointLimits::new(vec![l; 3]).unwrap(),
+            Box::new(BODY),
+            SafetyConfig::new(TABLE_Z_M, workspace()),
+            StopFlag::new(),
+        )
+        .map(|a| a.with_sleeper(|_| {}))
+    };
+    let arm = FakeArm::new(vec![0.0, 1.0, 0.0]).with_joint_ranges(vec![
+        (-3.0, 3.0),
+        (0.5, 1.3),
+        (-3.0, 3.0),
+    ]);
+    let mut a = guard(arm).unwrap();
+    let q2 = a.limits().joints()[1];
+    assert_eq!((q2.min_rad, q2.max_rad), (0.5, 1.3));
+    let r = a.move_to(&[0.0, 1.3, 0.0]);
+    assert!(
+        matches!(r, Err(HwError::OutsideLimits { joint: 1, .. })),
+        "{r:?}"
+    );
+    // The message numbers the joint as the user does.
+    let text = r.unwrap_err().to_string();
+    assert!(text.starts_with("q2 target"), "{text}");
+    assert!(a.inner().commands().is_empty(), "nothing sent");
+    a.move_to(&[0.0, 1.2, 0.0]).unwrap();
+    // Ranges that do not overlap the model's limits are refused when wrapping.
+    let off =
+        FakeArm::new(vec![0.0; 3]).with_joint_ranges(vec![(-3.0, 3.0), (2.5, 3.0), (-3.0, 3.0)]);
+    let e = guard(off).err().unwrap().to_string();
+    assert!(e.contains("q2") && e.contains("do not overlap"), "{e}");
+}
+
+#[test]
 fn the_independent_check_catches_a_bad_command() {
     // Guards against a vacuous property: the raw arm accepts a command the check flags.
     let cfg = SafetyConfig::new(TABLE_Z_M, workspace());
@@ -89,7 +140,7 @@ proptest! {
         let limits = JointLimits::new(
             RANGES.iter().map(|&(min_rad, max_rad, max_speed_rad_s)| JointLimit { min_rad, max_rad, max_speed_rad_s }).collect(),
         ).unwrap();
-        let mut arm = FakeArm::new(START.to_vec());
+        let mut arm = FakeArm::new(START.to_vec()).with_joint_ranges(SERVO_RANGES.to_vec());
         if let Some(n) = fail_move { arm.fail_move_on_call(n); }
         let stop = StopFlag::new();
         let s2 = stop.clone();

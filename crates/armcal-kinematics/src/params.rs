@@ -142,6 +142,14 @@ impl Model {
         out
     }
 
+    /// The first branch or coupled row, named, if the model has one: the structure no serial-chain export
+    /// (URDF without mimic joints, Manus, LeRobot) can hold, as opposed to terms it merely drops.
+    pub fn tree_structure(&self) -> Option<String> {
+        self.terms_beyond_geometry()
+            .into_iter()
+            .find(|t| t.starts_with("branch") || t.ends_with("coupled joint"))
+    }
+
     /// `base_from_world`, the inverse of the stored `world_from_base`.
     pub fn base_from_world(&self) -> nalgebra::Isometry3<f64> {
         self.world_from_base.to_isometry().inverse()

@@ -217,7 +217,7 @@ fn write_fixed(out: &mut String, name: &str, parent: &str, child: &str, p: &Pose
 /// reserved joint names.
 pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
     model.validate()?;
-    if let Some(what) = crate::export::tree_structure(model) {
+    if let Some(what) = model.tree_structure() {
         return Err(unsupported(format!(
             "this serial-chain URDF export cannot hold {what}"
         )));

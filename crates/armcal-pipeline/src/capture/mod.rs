@@ -4,50 +4,27 @@
 //! and paths outside the limits or below the table), wait until settled, measure (several frames → the
 //! per-axis median, or one frame passed through), and append the record to the session at once (see
 //! [`crate::session`]). A refused or failed move, a pose that does not settle and a measurement the vision
-//! rejects are rejected records, and the capture goes on. A stop request holds the arm and returns
-//! [`CaptureEnd::Stopped`]; a measurement error or a failed safe stop holds the arm and returns the error.
+//! rejects are rejected records with their reason as data ([`RejectReason`]), and the capture goes on. A
+//! stop request holds the arm and returns [`CaptureEnd::Stopped`]; a measurement error or a failed safe
+//! stop holds the arm and returns the error.
 //!
-//! The vision measurement is a closure (`&mut dyn FnMut(&[f64]) -> Result<MeasureOutcome, _>`, called with
-//! the joint values read back). For the simulated rig, [`sim::sim_measurement`] measures the true tool position
-//! with [`armcal_sim::NoiseModel`] camera noise: a stand-in for the rendered-frame path until the vision
-//! stage lands.
+//! Every rig measures the same way ([`crate::rig::Sensor::measure_tool`]): a camera's frame through the
+//! vision stage, or, for the simulator's camera-less noise model, the true tool plus camera noise.
 
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use armcal_hw::{Arm, HwError, Limited, OnFault, StopFlag};
-use nalgebra::{Matrix3, Point3};
+use armcal_hw::{Arm, HwError, Limited, OnFault};
 use serde::{Deserialize, Serialize};
 
 use crate::error::PipelineError;
+use crate::rig::Rig;
 
-pub mod camera;
-pub mod rendered;
-pub mod sim;
+mod outcome;
 
-use crate::session::{Record, Session, Status, covariance_to_array};
-pub use sim::{SimCameraConfig, SimSetup, SimSetupConfig, sim_measurement, sim_setup};
-
-/// The variance of the median of n Gaussian samples is about π/(2n) σ² (large-n asymptote, close from n = 3).
-const MEDIAN_VARIANCE_FACTOR: f64 = std::f64::consts::FRAC_PI_2;
-
-/// What the vision stage made of one frame.
-#[derive(Debug, Clone, PartialEq)]
-pub enum MeasureOutcome {
-    /// The tool was measured.
-    Accepted {
-        /// Tool position in the world frame, metres.
-        position_m: Point3<f64>,
-        /// Its covariance, m², if known.
-        covariance: Option<Matrix3<f64>>,
-        /// A quality score, if the vision gives one.
-        quality: Option<f64>,
-    },
-    /// No measurement, and why (tool not visible, pattern not found, ...).
-    Rejected {
-        /// The reason.
-        reason: String,
-    },
-}
+use crate::session::{Record, ResumeReport, Session, Status, covariance_to_array};
+use outcome::combine;
+pub use outcome::{MeasureOutcome, RejectReason};
 
 /// Settings of the capture loop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -158,22 +135,26 @@ pub(crate) fn is_refusal(e: &HwError) -> bool {
 
 /// Either a pose result or the end of the run.
 enum Step {
-    Record(Record),
+    Record(Box<Record>),
     Stop,
 }
 
-/// Moves to `q`, retrying device errors; routes through the retreat pose when the direct path is refused.
-fn move_with_retries<A: Arm>(
+/// Moves to `q`, retrying device errors; routes through the retreat pose when the direct path is
+/// refused. `Ok(Err(reason))` when the move was refused or failed on every try.
+pub(crate) fn move_with_retries<A: Arm>(
     arm: &mut Limited<A>,
     q: &[f64],
-    cfg: &CaptureConfig,
-) -> Result<Result<(), String>, PipelineError> {
-    let mut last = String::new();
+    attempts: usize,
+    retreat: Option<&[f64]>,
+) -> Result<Result<(), RejectReason>, PipelineError> {
+    let mut last = RejectReason::MoveFailed {
+        message: "no attempt".into(),
+    };
     let mut via_retreat = false;
     let mut attempt = 0;
-    while attempt < cfg.move_attempts.max(1) {
+    while attempt < attempts.max(1) {
         attempt += 1;
-        let r = match (&cfg.retreat, via_retreat) {
+        let r = match (retreat, via_retreat) {
             (Some(home), true) => arm.move_to(home).and_then(|()| arm.move_to(q)),
             _ => arm.move_to(q),
         };
@@ -182,119 +163,64 @@ fn move_with_retries<A: Arm>(
             Err(HwError::Stopped) => return Err(HwError::Stopped.into()),
             Err(e @ HwError::SafeStopFailed { .. }) => return Err(e.into()),
             Err(e) if is_refusal(&e) => {
-                if cfg.retreat.is_some() && !via_retreat && arm.check_target(q).is_ok() {
+                let refused = RejectReason::Refused {
+                    message: e.to_string(),
+                };
+                if retreat.is_some() && !via_retreat && arm.check_target(q).is_ok() {
                     via_retreat = true;
                     attempt -= 1;
-                    last = format!("refused by the safety layer: {e}");
+                    last = refused;
                     continue;
                 }
-                return Ok(Err(format!("refused by the safety layer: {e}")));
+                return Ok(Err(refused));
             }
-            Err(e) => last = format!("move failed: {e}"),
+            Err(e) => {
+                last = RejectReason::MoveFailed {
+                    message: e.to_string(),
+                }
+            }
         }
     }
     Ok(Err(last))
 }
 
-/// The per-axis median of the accepted frames, or a rejection if fewer than half were accepted.
-fn combine(frames: Vec<MeasureOutcome>) -> MeasureOutcome {
-    let n = frames.len();
-    let mut pos = Vec::new();
-    let mut covs = Vec::new();
-    let mut quals = Vec::new();
-    let mut reasons = Vec::new();
-    for f in frames {
-        match f {
-            MeasureOutcome::Accepted {
-                position_m,
-                covariance,
-                quality,
-            } => {
-                pos.push(position_m);
-                covs.extend(covariance);
-                quals.extend(quality);
-            }
-            MeasureOutcome::Rejected { reason } => reasons.push(reason),
-        }
-    }
-    if pos.is_empty() || 2 * pos.len() < n {
-        reasons.dedup();
-        return MeasureOutcome::Rejected {
-            reason: reasons.join("; "),
-        };
-    }
-    if pos.len() == 1 {
-        return MeasureOutcome::Accepted {
-            position_m: pos[0],
-            covariance: covs.first().copied(),
-            quality: quals.first().copied(),
-        };
-    }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let m = v.len() / 2;
-        if v.len() % 2 == 1 {
-            v[m]
-        } else {
-            0.5 * (v[m - 1] + v[m])
-        }
-    };
-    let k = pos.len() as f64;
-    let position_m = Point3::new(
-        median(pos.iter().map(|p| p.x).collect()),
-        median(pos.iter().map(|p| p.y).collect()),
-        median(pos.iter().map(|p| p.z).collect()),
-    );
-    let covariance = (covs.len() == pos.len())
-        .then(|| covs.iter().sum::<Matrix3<f64>>() / k * (MEDIAN_VARIANCE_FACTOR / k));
-    let quality = (!quals.is_empty()).then(|| median(quals));
-    MeasureOutcome::Accepted {
-        position_m,
-        covariance,
-        quality,
-    }
-}
-
-fn capture_pose<A: Arm>(
-    arm: &mut Limited<A>,
-    measure: &mut dyn FnMut(&[f64]) -> Result<MeasureOutcome, PipelineError>,
+fn capture_pose(
+    rig: &mut Rig,
     index: usize,
     q: &[f64],
     cfg: &CaptureConfig,
 ) -> Result<Step, PipelineError> {
-    let mut rec = Record {
-        index,
-        q_commanded: q.to_vec(),
-        q_read: None,
-        status: Status::Rejected,
-        reason: None,
-        position_m: None,
-        covariance: None,
-        quality: None,
-        time: 0.0,
+    let mut rec = Record::new(index, q);
+    let rejected = |rec: Record, reason: RejectReason| {
+        Ok(Step::Record(Box::new(rec.rejected(reason, unix_time()))))
     };
-    let done = |mut rec: Record, reason: String| {
-        rec.reason = Some(reason);
-        rec.time = unix_time();
-        Ok(Step::Record(rec))
-    };
-    match move_with_retries(arm, q, cfg) {
+    match move_with_retries(&mut rig.arm, q, cfg.move_attempts, cfg.retreat.as_deref()) {
         Ok(Ok(())) => {}
-        Ok(Err(reason)) => return done(rec, reason),
+        Ok(Err(reason)) => return rejected(rec, reason),
         Err(PipelineError::Hw(HwError::Stopped)) => return Ok(Step::Stop),
         Err(e) => return Err(e),
     }
-    let q_read = match arm.wait_settled(q, cfg.settle_tolerance_rad, cfg.settle_timeout) {
+    let q_read = match rig
+        .arm
+        .wait_settled(q, cfg.settle_tolerance_rad, cfg.settle_timeout)
+    {
         Ok(q_read) => q_read,
         Err(HwError::Stopped) => return Ok(Step::Stop),
         Err(e @ HwError::SafeStopFailed { .. }) => return Err(e.into()),
-        Err(e) => return done(rec, format!("did not settle: {e}")),
+        Err(e) => {
+            return rejected(
+                rec,
+                RejectReason::NotSettled {
+                    message: e.to_string(),
+                },
+            );
+        }
     };
-    rec.q_read = Some(q_read.clone());
     let mut frames = Vec::with_capacity(cfg.frames_per_pose.max(1));
     for _ in 0..cfg.frames_per_pose.max(1) {
-        frames.push(measure(&q_read)?);
+        frames.push(rig.sensor.measure_tool(&rig.vision, &q_read)?);
     }
+    rec.q_read = Some(q_read);
     match combine(frames) {
         MeasureOutcome::Accepted {
             position_m,
@@ -306,9 +232,9 @@ fn capture_pose<A: Arm>(
             rec.covariance = covariance.as_ref().map(covariance_to_array);
             rec.quality = quality;
             rec.time = unix_time();
-            Ok(Step::Record(rec))
+            Ok(Step::Record(Box::new(rec)))
         }
-        MeasureOutcome::Rejected { reason } => done(rec, reason),
+        MeasureOutcome::Rejected(reason) => rejected(rec, reason),
     }
 }
 
@@ -319,14 +245,12 @@ fn put_safe<A: Arm>(arm: &mut Limited<A>, how: OnFault) -> Result<(), HwError> {
     }
 }
 
-/// Captures every pose of `session` that has no record yet (see the module docs). `stop` should be the
-/// flag the [`Limited`] arm was built with, so a stop also interrupts a move in progress.
-pub fn run_capture<A: Arm>(
-    arm: &mut Limited<A>,
-    measure: &mut dyn FnMut(&[f64]) -> Result<MeasureOutcome, PipelineError>,
+/// Captures every pose of `session` that has no record yet on `rig` (see the module docs); the rig's
+/// stop flag also interrupts a move in progress.
+pub fn run_capture(
+    rig: &mut Rig,
     session: &mut Session,
     cfg: &CaptureConfig,
-    stop: &StopFlag,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<CaptureSummary, PipelineError> {
     let pending = session.pending();
@@ -336,16 +260,17 @@ pub fn run_capture<A: Arm>(
     let mut recorded_now = 0;
     let mut end = CaptureEnd::Completed;
     for index in pending {
-        if stop.is_stop_requested() {
+        if rig.stop.is_stop_requested() {
             end = CaptureEnd::Stopped;
             break;
         }
         let q = session.plan()[index].clone();
-        let step = match capture_pose(arm, measure, index, &q, cfg) {
+        let step = match capture_pose(rig, index, &q, cfg) {
             Ok(s) => s,
             Err(e) => {
                 // Limited already held or relaxed the arm after a hardware error; the vision's errors reach here.
-                return Err(match put_safe(arm, arm.config().on_fault) {
+                let how = rig.arm.config().on_fault;
+                return Err(match put_safe(&mut rig.arm, how) {
                     Ok(()) => e,
                     Err(safe_stop) => PipelineError::SafeStopFailed {
                         original: Box::new(e),
@@ -355,7 +280,7 @@ pub fn run_capture<A: Arm>(
             }
         };
         let rec = match step {
-            Step::Record(r) => r,
+            Step::Record(r) => *r,
             Step::Stop => {
                 end = CaptureEnd::Stopped;
                 break;
@@ -385,11 +310,11 @@ pub fn run_capture<A: Arm>(
         });
     }
     let safe_how = if end == CaptureEnd::Stopped {
-        arm.config().on_fault
+        rig.arm.config().on_fault
     } else {
         cfg.at_end
     };
-    put_safe(arm, safe_how)?;
+    put_safe(&mut rig.arm, safe_how)?;
     Ok(CaptureSummary {
         end,
         recorded_now,
@@ -399,44 +324,69 @@ pub fn run_capture<A: Arm>(
     })
 }
 
-#[cfg(test)]
-#[allow(clippy::unwrap_used, clippy::panic)]
-mod tests {
-    use super::*;
+/// A new session for the plan file `plan`, or the session in `dir` resumed (with what was found).
+pub fn open_session(
+    dir: &Path,
+    plan: Option<&Path>,
+    resume: bool,
+) -> Result<(Session, Option<ResumeReport>), PipelineError> {
+    if resume {
+        let (s, r) = Session::resume(dir)?;
+        return Ok((s, Some(r)));
+    }
+    let plan = plan.ok_or_else(|| PipelineError::InvalidInput {
+        reason: "a new session needs a plan (plan.csv), or resume an existing one".into(),
+    })?;
+    Ok((
+        Session::create(dir, &crate::plan::read_poses_csv(plan)?)?,
+        None,
+    ))
+}
 
-    fn acc(x: f64) -> MeasureOutcome {
-        MeasureOutcome::Accepted {
-            position_m: Point3::new(x, 2.0 * x, 0.0),
-            covariance: Some(Matrix3::identity()),
-            quality: None,
+/// The measurements file of a session folder.
+pub const MEASUREMENTS_FILE: &str = "measurements.csv";
+
+/// What [`capture_session`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionReport {
+    /// How the run ended.
+    pub summary: CaptureSummary,
+    /// Rows written to the measurements file.
+    pub exported: usize,
+    /// The measurements file.
+    pub measurements: PathBuf,
+}
+
+/// The whole `capture` command on an open rig: for a simulated rig writes its true model
+/// (`truth.toml`) and, with saved frames, the bench's files `armcal detect` needs; runs the plan
+/// (the arm's starting pose is the retreat), then writes `measurements.csv` with the read-back or the
+/// commanded joints.
+pub fn capture_session(
+    rig: &mut Rig,
+    session: &mut Session,
+    use_read_joints: bool,
+    save_frames: bool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<SessionReport, PipelineError> {
+    let dir = session.dir().to_path_buf();
+    if let Some(truth) = &rig.truth {
+        // The simulated rig's true kinematics, so that results can be checked against the truth.
+        armcal_kinematics::save_model(truth.model(), &dir.join("truth.toml"))?;
+        if save_frames {
+            truth.bench.write_setup_files(&dir)?;
         }
     }
-
-    #[test]
-    fn median_of_frames_rejects_one_outlier_and_needs_a_majority() {
-        let rej = || MeasureOutcome::Rejected {
-            reason: "not found".into(),
-        };
-        match combine(vec![acc(1.0), acc(100.0), acc(1.2)]) {
-            MeasureOutcome::Accepted {
-                position_m,
-                covariance,
-                ..
-            } => {
-                assert_eq!(position_m, Point3::new(1.2, 2.4, 0.0));
-                let c = covariance.unwrap();
-                assert!((c[(0, 0)] - MEDIAN_VARIANCE_FACTOR / 3.0).abs() < 1e-12);
-            }
-            r => panic!("{r:?}"),
-        }
-        assert!(matches!(
-            combine(vec![acc(1.0), rej(), rej()]),
-            MeasureOutcome::Rejected { .. }
-        ));
-        assert!(matches!(
-            combine(vec![acc(1.0), acc(1.0), rej()]),
-            MeasureOutcome::Accepted { .. }
-        ));
-        assert_eq!(combine(vec![acc(3.0)]), acc(3.0));
-    }
+    let cfg = CaptureConfig {
+        retreat: Some(rig.home.clone()),
+        use_read_joints,
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(rig, session, &cfg, progress)?;
+    let measurements = dir.join(MEASUREMENTS_FILE);
+    let exported = session.export_dataset(&measurements, use_read_joints)?;
+    Ok(SessionReport {
+        summary,
+        exported,
+        measurements,
+    })
 }
