@@ -7,6 +7,12 @@
 //! joint; model files (armcal TOML, Manus YAML import); measurement datasets (CSV); random joint
 //! states within the limits ([`JointSampler`]).
 //!
+//! Beyond geometry (each optional, each a named parameter with analytic Jacobians, see [`terms`]): servo
+//! non-linearity, backlash by approach direction, joint and transversal compliance under gravity from point
+//! masses (first-order or iterated static equilibrium), coupled joints, and kinematic trees whose branches
+//! end in further tools ([`Kinematics::tool_poses`], [`Kinematics::tool_jacobians`]). A model without them
+//! keeps the fast serial path; the single-tool API answers for the main tool of a tree.
+//!
 //! ## Conventions
 //! - f64 everywhere; SI units (metres) and radians inside. Millimetres and degrees exist only in files,
 //!   with the unit in the key name (`a_mm`, `alpha_deg`).
@@ -20,19 +26,28 @@
 pub mod builtin;
 pub mod chain;
 pub mod dataset;
+pub mod dataset_extras;
 pub mod error;
 pub mod ik;
 pub mod manus_yaml;
 pub mod model;
 pub mod model_file;
+mod model_file_terms;
+pub mod multi;
+pub mod params;
 pub mod sample;
+pub mod terms;
+mod tree;
 pub mod urdf;
 
-pub use builtin::{BUILTIN_NAMES, builtin};
+pub use builtin::{BUILTIN_NAMES, WAM_LINK_MASSES, builtin};
 pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
 pub use dataset::{
     Dataset, Measurement, parse_dataset, parse_joint_states, read_dataset, read_joint_states,
     write_dataset,
+};
+pub use dataset_extras::{
+    DatasetWithExtras, MeasurementExtras, parse_dataset_with_extras, read_dataset_with_extras,
 };
 pub use error::KinError;
 pub use ik::{IkOptions, IkSolution, IkStatus, IkTarget, solve_ik};
@@ -42,4 +57,8 @@ pub use model::{
 };
 pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
 pub use sample::JointSampler;
+pub use terms::{
+    Branch, Compliance, ComplianceAxis, Coupling, MassField, NonlinearTerm, PointMass, RowTerms,
+    StaticSolve, Statics,
+};
 pub use urdf::{load_urdf, model_from_urdf, model_to_urdf, save_urdf};

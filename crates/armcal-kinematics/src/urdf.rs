@@ -217,6 +217,11 @@ fn write_fixed(out: &mut String, name: &str, parent: &str, child: &str, p: &Pose
 /// reserved joint names.
 pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
     model.validate()?;
+    if let Some(what) = model.tree_structure() {
+        return Err(unsupported(format!(
+            "this serial-chain URDF export cannot hold {what}"
+        )));
+    }
     let mut names: Vec<&str> = vec!["base_joint", "tool0_joint"];
     for j in model.joints() {
         if (j.gain - 1.0).abs() > URDF_GAIN_TOLERANCE {
@@ -501,6 +506,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
         rows.push(Row {
             geometry: RowGeometry::Rigid(pending.pose()),
             joint: None,
+            coupling: None,
+            terms: Default::default(),
         });
         rows.push(Row {
             geometry: RowGeometry::Dh(DhRow {
@@ -518,6 +525,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
                 lower,
                 upper,
             }),
+            coupling: None,
+            terms: Default::default(),
         });
         pending = Pending::new();
         pending.push(Isometry3::from_parts(
@@ -530,6 +539,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
         rows.push(Row {
             geometry: RowGeometry::Rigid(pending.pose()),
             joint: None,
+            coupling: None,
+            terms: Default::default(),
         });
         pending = Pending::new();
     }
@@ -544,6 +555,8 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
         rows,
         world_from_base,
         tool,
+        branches: Vec::new(),
+        statics: Default::default(),
     };
     model.validate().map_err(|e| err(e.to_string()))?;
     Ok(model)

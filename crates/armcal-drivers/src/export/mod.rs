@@ -31,6 +31,9 @@ pub(crate) fn paired_rows<'a>(
     };
     nominal.validate()?;
     calibrated.validate()?;
+    if let Some(what) = [nominal, calibrated].iter().find_map(|m| m.tree_structure()) {
+        return Err(bad(format!("a serial-chain format cannot hold {what}")));
+    }
     if nominal.rows.len() != calibrated.rows.len() {
         return Err(bad(format!(
             "the nominal model has {} rows, the calibrated one {}",
