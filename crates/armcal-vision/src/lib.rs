@@ -22,6 +22,7 @@
 pub mod board;
 pub mod camcal;
 pub mod camera;
+pub mod decode;
 pub mod error;
 pub mod intrinsics;
 pub mod measure;

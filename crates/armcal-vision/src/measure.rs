@@ -236,13 +236,10 @@ pub fn grayscale(image: &RgbImage) -> GrayImage {
         .unwrap_or_else(|| GrayImage::new(image.width(), image.height()))
 }
 
-/// Decodes an image file's bytes (PNG or JPEG); a file that does not decode is a rejected frame.
+/// Decodes an image file's bytes (PNG or JPEG); a file that does not decode, a truncated JPEG or
+/// one with damaged data is a rejected frame with the decoder's message (see [`crate::decode`]).
 pub fn decode_frame(bytes: &[u8]) -> Result<RgbImage, Rejection> {
-    image::load_from_memory(bytes)
-        .map(image::DynamicImage::into_rgb8)
-        .map_err(|e| Rejection::CorruptFile {
-            reason: e.to_string(),
-        })
+    crate::decode::decode_rgb(bytes).map_err(|reason| Rejection::CorruptFile { reason })
 }
 
 /// Reads and decodes a frame; `Err` only when the file cannot be read at all.
