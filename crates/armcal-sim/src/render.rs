@@ -5,11 +5,15 @@
 //! plane with the board texture, the pattern's spheres, the arm body's capsules, distractor balls).
 //! Pixels whose four corners see the same surface are shaded once; the others are supersampled
 //! (`supersample²` samples), so object boundaries are anti-aliased. Then come defocus and motion
-//! blur, exposure, seeded Gaussian noise and 8-bit quantisation (with clipping).
+//! blur, exposure, seeded Gaussian noise and 8-bit quantisation (with clipping). On request
+//! ([`WebcamEffects`], all off by default) also what a webcam does: vignetting, auto-exposure,
+//! a white-balance cast, brightness-dependent (shot) noise and a JPEG round trip at a chosen
+//! quality and chroma subsampling; and ([`RenderSettings::shadows`]) shadows of the arm and the
+//! spheres on the table and board.
 //!
 //! Shading is linear: Lambert plus ambient light, and a Blinn–Phong highlight on the balls.
 //! The board texture is the exact printed ChArUco layout ([`BoardTexture::Charuco`]) or a plain
-//! checkerboard. No shadows, no inter-reflections, no gamma curve.
+//! checkerboard. Shadows only on request; no inter-reflections, no gamma curve.
 
 pub mod geometry;
 pub mod post;
@@ -21,7 +25,8 @@ use image::RgbImage;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
 use geometry::{Kind, Object, Shape};
-pub use scene::{Ball, BoardTexture, Capsule, Cuboid, Light, RenderSettings, Scene};
+pub use post::{ChromaSubsampling, JpegSettings};
+pub use scene::{Ball, BoardTexture, Capsule, Cuboid, Light, RenderSettings, Scene, WebcamEffects};
 
 /// Largest supported supersampling factor per pixel side.
 const MAX_SUPERSAMPLE: usize = 16;
@@ -50,13 +55,74 @@ pub struct GroundTruth {
     pub camera_from_board: Isometry3<f64>,
     /// One entry per pattern sphere, in pattern order.
     pub spheres: Vec<SphereTruth>,
+    /// The ChArUco corners (id, exact pixel) inside the image and not hidden by any object, for a
+    /// [`BoardTexture::Charuco`] board (empty otherwise).
+    pub board_corners: Vec<(u32, Point2<f64>)>,
+}
+
+/// Corners closer than this to the image border (pixels) do not count as visible.
+const CORNER_BORDER_PX: f64 = 3.0;
+/// A corner counts as visible when these board points around it (fractions of a square) are too.
+const CORNER_PROBES: [(f64, f64); 5] = [
+    (0.0, 0.0),
+    (0.25, 0.25),
+    (-0.25, 0.25),
+    (0.25, -0.25),
+    (-0.25, -0.25),
+];
+
+fn visible_board_corners(
+    tracer: &Tracer<'_>,
+    camera: &CameraModel,
+    scene: &Scene,
+    camera_from_board: &Isometry3<f64>,
+) -> Vec<(u32, Point2<f64>)> {
+    let BoardTexture::Charuco(spec) = &scene.board else {
+        return Vec::new();
+    };
+    let n = (spec.squares_x.saturating_sub(1)) * (spec.squares_y.saturating_sub(1));
+    let (w, h) = (f64::from(camera.width_px), f64::from(camera.height_px));
+    let mut out = Vec::new();
+    for id in 0..n {
+        let Some(c) = spec.corner_position(id) else {
+            continue;
+        };
+        let seen = CORNER_PROBES.iter().all(|(dx, dy)| {
+            let p = camera_from_board
+                * Point3::new(
+                    c.x + dx * spec.square_length_m,
+                    c.y + dy * spec.square_length_m,
+                    0.0,
+                );
+            let dist = p.coords.norm();
+            let d = p.coords / dist;
+            !tracer
+                .objects
+                .iter()
+                .any(|o| o.intersect(&d).is_some_and(|t| t < dist))
+        });
+        let Some(px) = camera.project(&(camera_from_board * c)) else {
+            continue;
+        };
+        let inside = px.x >= CORNER_BORDER_PX
+            && px.y >= CORNER_BORDER_PX
+            && px.x <= w - 1.0 - CORNER_BORDER_PX
+            && px.y <= h - 1.0 - CORNER_BORDER_PX;
+        if seen && inside {
+            out.push((id, px));
+        }
+    }
+    out
 }
 
 /// A rendered frame.
 #[derive(Debug, Clone)]
 pub struct RenderedFrame {
-    /// The 8-bit RGB image.
+    /// The 8-bit RGB image (after the JPEG round trip when [`WebcamEffects::jpeg`] is set: what
+    /// the product decodes).
     pub image: RgbImage,
+    /// The JPEG file the camera sent, when [`WebcamEffects::jpeg`] is set.
+    pub encoded: Option<Vec<u8>>,
     /// What is in it.
     pub truth: GroundTruth,
 }
@@ -82,6 +148,8 @@ struct Tracer<'a> {
     plane_offset: f64,
     board_from_camera: Isometry3<f64>,
     light: Vector3<f64>,
+    /// Whether the arm and the spheres cast shadows on the table.
+    shadows: bool,
 }
 
 impl Tracer<'_> {
@@ -144,7 +212,14 @@ impl Tracer<'_> {
                 } else {
                     self.plane_n
                 };
-                let k = l.ambient + l.diffuse * n.dot(&self.light).max(0.0);
+                let mut direct = n.dot(&self.light).max(0.0);
+                if self.shadows && direct > 0.0 {
+                    let p = Point3::from(d * hit.1);
+                    if self.objects.iter().any(|o| o.blocks(&p, &self.light)) {
+                        direct = 0.0;
+                    }
+                }
+                let k = l.ambient + l.diffuse * direct;
                 albedo.map(|a| a * k)
             }
             HitId::Object(i) => {
@@ -243,6 +318,7 @@ pub fn render(
         light: (camera_from_world.rotation * scene.light.towards_light_in_world)
             .try_normalize(1e-12)
             .unwrap_or_else(Vector3::z),
+        shadows: settings.shadows,
         objects,
     };
 
@@ -355,7 +431,22 @@ pub fn render(
 
     post::gaussian_blur(&mut img, settings.defocus_sigma_px);
     post::motion_blur(&mut img, settings.motion_blur_px);
-    let image = post::to_rgb8(&img, settings.exposure, settings.noise_sigma, seed);
+    post::vignette(&mut img, camera, settings.webcam.vignetting);
+    let exposure =
+        post::auto_exposure(&img, settings.exposure, settings.webcam.auto_exposure_level);
+    let image = post::to_rgb8(
+        &img,
+        exposure,
+        settings.webcam.white_balance,
+        settings.noise_sigma,
+        settings.webcam.shot_noise_levels,
+        seed,
+    );
+    let (image, encoded) = match settings.webcam.jpeg {
+        Some(jpeg) => post::jpeg_round_trip(&image, jpeg)?,
+        None => (image, None),
+    };
+    let board_corners = visible_board_corners(&tracer, camera, scene, &camera_from_board);
 
     let spheres = scene
         .sphere_centres
@@ -377,10 +468,12 @@ pub fn render(
         .collect();
     Ok(RenderedFrame {
         image,
+        encoded,
         truth: GroundTruth {
             camera_from_pattern,
             camera_from_board,
             spheres,
+            board_corners,
         },
     })
 }

@@ -12,6 +12,8 @@ const BBOX_SAMPLES: usize = 32;
 const BBOX_INFLATE: f64 = 1.08;
 /// Extra pixels around every bounding box (anti-aliasing, blur, distortion curvature).
 const BBOX_MARGIN_PX: f64 = 3.0;
+/// Shadow rays start this far from their surface (metres), so a surface does not shadow itself.
+const SHADOW_EPSILON_M: f64 = 1e-6;
 /// Objects whose nearest point is closer than this to the camera plane are not culled (metres).
 const NEAR_PLANE_M: f64 = 0.02;
 
@@ -82,6 +84,26 @@ impl Object {
                 half,
             } => ray_box(d, &camera_from_box, &half),
         }
+    }
+
+    /// Whether the ray from `o` along the unit vector `d` hits the object (shadow rays).
+    pub fn blocks(&self, o: &Point3<f64>, d: &Vector3<f64>) -> bool {
+        let shift = o.coords;
+        let hit = match self.shape {
+            Shape::Sphere { c, r } => ray_sphere(d, &(c - shift), r),
+            Shape::Capsule { a, b, r } => ray_capsule(d, &(a - shift), &(b - shift), r),
+            Shape::Cuboid {
+                camera_from_box,
+                half,
+            } => {
+                let moved = Isometry3::from_parts(
+                    (camera_from_box.translation.vector - shift).into(),
+                    camera_from_box.rotation,
+                );
+                ray_box(d, &moved, &half)
+            }
+        };
+        hit.is_some_and(|t| t > SHADOW_EPSILON_M)
     }
 
     /// Outward unit normal at a surface point.

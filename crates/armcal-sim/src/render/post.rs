@@ -1,6 +1,8 @@
-//! Image-space effects on the linear float image: defocus blur, motion blur, exposure, noise,
-//! and 8-bit quantisation with clipping.
+//! Image-space effects on the linear float image: defocus blur, motion blur, vignetting,
+//! (auto-)exposure, white balance, noise (Gaussian and shot noise), 8-bit quantisation with
+//! clipping, and a JPEG round trip.
 
+use armcal_vision::{CameraModel, VisionError};
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -97,17 +99,116 @@ pub fn motion_blur(img: &mut FloatImage, shift_px: [f64; 2]) {
     img.data = out;
 }
 
-/// Applies exposure and Gaussian noise (σ in 8-bit levels, seeded), clips and quantises to 8 bits.
-pub fn to_rgb8(img: &FloatImage, exposure: f64, noise_sigma: f64, seed: u64) -> RgbImage {
+/// Applies exposure, white-balance gains and noise (Gaussian of σ in 8-bit levels, plus shot noise
+/// of variance `level / shot_noise_levels` when that is positive; seeded), clips and quantises to
+/// 8 bits. With unit gains and no shot noise the output is the same as before these existed.
+pub fn to_rgb8(
+    img: &FloatImage,
+    exposure: f64,
+    white_balance: [f64; 3],
+    noise_sigma: f64,
+    shot_noise_levels: f64,
+    seed: u64,
+) -> RgbImage {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let normal = Normal::new(0.0, noise_sigma.max(0.0)).ok();
+    let unit = Normal::new(0.0, 1.0).ok();
     let mut out = RgbImage::new(img.width as u32, img.height as u32);
-    for (dst, &v) in out.iter_mut().zip(img.data.iter()) {
-        let mut level = f64::from(v) * exposure * 255.0;
+    for (i, (dst, &v)) in out.iter_mut().zip(img.data.iter()).enumerate() {
+        let mut level = f64::from(v) * exposure * white_balance[i % 3] * 255.0;
         if let Some(n) = normal.as_ref().filter(|_| noise_sigma > 0.0) {
             level += n.sample(&mut rng);
+        }
+        if shot_noise_levels > 0.0
+            && let Some(u) = unit.as_ref()
+        {
+            level += (level.max(0.0) / shot_noise_levels).sqrt() * u.sample(&mut rng);
         }
         *dst = level.round().clamp(0.0, 255.0) as u8;
     }
     out
+}
+
+/// Vignetting: each pixel scaled by `(1 + r²)^(−2·strength)`, `r` the distance from the principal
+/// point in focal lengths (undistorted enough for a fall-off).
+pub fn vignette(img: &mut FloatImage, camera: &CameraModel, strength: f64) {
+    if strength <= 0.0 {
+        return;
+    }
+    for y in 0..img.height {
+        for x in 0..img.width {
+            let (u, v) = (
+                (x as f64 - camera.cx) / camera.fx,
+                (y as f64 - camera.cy) / camera.fy,
+            );
+            let k = (1.0 + u * u + v * v).powf(-2.0 * strength) as f32;
+            for ch in 0..3 {
+                img.data[(y * img.width + x) * 3 + ch] *= k;
+            }
+        }
+    }
+}
+
+/// The exposure that brings the frame's mean 8-bit level to `target` (a webcam's auto-exposure),
+/// or `exposure` when there is no target or the frame is black.
+pub fn auto_exposure(img: &FloatImage, exposure: f64, target: Option<f64>) -> f64 {
+    let Some(target) = target else {
+        return exposure;
+    };
+    let mean = img.data.iter().map(|&v| f64::from(v)).sum::<f64>() / img.data.len().max(1) as f64;
+    if mean <= 0.0 {
+        exposure
+    } else {
+        target / (mean * 255.0)
+    }
+}
+
+/// Chroma subsampling of a JPEG (webcams send 4:2:0 or 4:2:2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChromaSubsampling {
+    /// Full-resolution chroma.
+    S444,
+    /// Chroma at half the horizontal resolution.
+    S422,
+    /// Chroma at half the resolution in both directions (most webcams' MJPEG).
+    S420,
+}
+
+/// A JPEG round trip: quality (1–100) and chroma subsampling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JpegSettings {
+    /// Quality, 1–100 (libjpeg's scale of the standard quantisation tables).
+    pub quality: u8,
+    /// Chroma subsampling.
+    pub subsampling: ChromaSubsampling,
+}
+
+/// Encodes the frame as a baseline JPEG (the `jpeg-encoder` crate: the `image` crate's encoder
+/// writes only 4:4:4) and decodes it as the product does; returns the decoded image and the file.
+pub fn jpeg_round_trip(
+    image: &RgbImage,
+    jpeg: JpegSettings,
+) -> Result<(RgbImage, Option<Vec<u8>>), VisionError> {
+    let mut bytes = Vec::new();
+    let mut encoder = jpeg_encoder::Encoder::new(&mut bytes, jpeg.quality.clamp(1, 100));
+    encoder.set_sampling_factor(match jpeg.subsampling {
+        ChromaSubsampling::S444 => jpeg_encoder::SamplingFactor::R_4_4_4,
+        ChromaSubsampling::S422 => jpeg_encoder::SamplingFactor::R_4_2_2,
+        ChromaSubsampling::S420 => jpeg_encoder::SamplingFactor::R_4_2_0,
+    });
+    let too_large = |_| VisionError::EstimationFailed {
+        reason: "frame too large for JPEG".into(),
+    };
+    let (w, h) = (
+        u16::try_from(image.width()).map_err(too_large)?,
+        u16::try_from(image.height()).map_err(too_large)?,
+    );
+    encoder
+        .encode(image.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
+        .map_err(|e| VisionError::EstimationFailed {
+            reason: format!("JPEG encoding: {e}"),
+        })?;
+    let decoded = armcal_vision::decode::decode_rgb(&bytes)
+        .map_err(|reason| VisionError::EstimationFailed { reason })?;
+    Ok((decoded, Some(bytes)))
 }

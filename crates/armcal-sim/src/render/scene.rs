@@ -187,6 +187,40 @@ pub struct RenderSettings {
     pub motion_blur_px: [f64; 2],
     /// Scale of the light reaching the sensor (1 normal; 0 black; large saturates).
     pub exposure: f64,
+    /// Whether the arm and the spheres cast shadows on the table and board (off: as before).
+    pub shadows: bool,
+    /// What a webcam adds (all off by default).
+    pub webcam: WebcamEffects,
+}
+
+/// What a webcam does to the picture, beyond blur and plain noise. The default changes nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WebcamEffects {
+    /// Vignetting strength: brightness falls as `(1 + r²)^(−2·strength)` with `r` the normalised
+    /// distance from the principal point (1 ≈ the cos⁴ law of a simple lens; 0 none).
+    pub vignetting: f64,
+    /// Auto-exposure: the exposure is scaled so the mean 8-bit level of the frame is this
+    /// (`None`: the fixed [`RenderSettings::exposure`]).
+    pub auto_exposure_level: Option<f64>,
+    /// White-balance gains on red, green, blue (a warm cast: red up, blue down).
+    pub white_balance: [f64; 3],
+    /// Shot noise: a pixel at level `v` (8-bit) gets an extra variance of `v / this`
+    /// (photon noise of a sensor whose full well is this many electrons per 255 levels; 0 none).
+    pub shot_noise_levels: f64,
+    /// The frame is sent as JPEG (the image is what the decoder makes of it).
+    pub jpeg: Option<crate::render::post::JpegSettings>,
+}
+
+impl Default for WebcamEffects {
+    fn default() -> Self {
+        Self {
+            vignetting: 0.0,
+            auto_exposure_level: None,
+            white_balance: [1.0, 1.0, 1.0],
+            shot_noise_levels: 0.0,
+            jpeg: None,
+        }
+    }
 }
 
 impl Default for RenderSettings {
@@ -197,6 +231,8 @@ impl Default for RenderSettings {
             defocus_sigma_px: 0.0,
             motion_blur_px: [0.0, 0.0],
             exposure: 1.0,
+            shadows: false,
+            webcam: WebcamEffects::default(),
         }
     }
 }
