@@ -10,6 +10,8 @@
 //! - Transforms are `nalgebra::Isometry3<f64>` named `a_from_b` (`camera_from_base * p_in_base = p_in_camera`).
 //! - Camera frame: x right, y down, z forward (OpenCV).
 //! - Errors are [`VisionError`]; a rejected frame is a result with a reason, never an error.
+//! - Result types ([`measure::FrameResult`] and what it holds) are serde-serialisable: poses as
+//!   `{translation_m, quaternion_wxyz}`, covariances as rows, pixels as `[x, y]` ([`serde_fields`]).
 //!
 //! ## Main entry points
 //! - [`pnp::solve_pnp`] (SQPnP start + LM, covariance) and [`pnp::p3p`] (up to 4 closed-form poses).
@@ -30,6 +32,7 @@ pub mod object;
 pub mod overlay;
 pub mod pattern;
 pub mod pnp;
+pub mod serde_fields;
 pub mod spheres;
 
 pub use camera::CameraModel;

@@ -24,12 +24,14 @@ const SATURATED_LEVEL: u8 = 254;
 /// Step of the numerical covariance propagation (metres and radians).
 const PROPAGATION_STEP: f64 = 1e-6;
 
-/// Why a frame gives no measurement.
-#[derive(Debug, Clone, PartialEq)]
+/// Why a frame gives no measurement (JSON: `{"reason": "motion_blur", "edge_width_px": …}`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "reason", rename_all = "snake_case")]
 pub enum Rejection {
     /// The file could not be decoded as an image.
     CorruptFile {
         /// The decoder's message.
+        #[serde(rename = "detail")]
         reason: String,
     },
     /// The image is (nearly) black.
@@ -45,10 +47,21 @@ pub enum Rejection {
     /// The table board was not found (or gave no reliable pose).
     BoardNotFound {
         /// The board detector's reason.
+        #[serde(rename = "detail")]
         reason: String,
     },
     /// Fewer clean spheres than the pattern has (hidden, out of view, partly occluded).
     MissingSpheres {
+        /// Clean spheres found.
+        found: usize,
+        /// Spheres in the pattern.
+        expected: usize,
+    },
+    /// A sphere is only partly visible: its image is cut by the image border (its centre would
+    /// be biased, so the frame gives no measurement).
+    SphereCutByBorder {
+        /// Blobs that touch the border.
+        cut: usize,
         /// Clean spheres found.
         found: usize,
         /// Spheres in the pattern.
@@ -99,19 +112,25 @@ pub enum Rejection {
 }
 
 /// The measured pattern, flange and tool point in the robot base frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ToolMeasurement {
-    /// `W⁻¹·G`.
+    /// `W⁻¹·G` (the seed's M).
+    #[serde(with = "crate::serde_fields::pose")]
     pub base_from_pattern: Isometry3<f64>,
     /// Its covariance (base frame).
+    #[serde(with = "crate::serde_fields::matrix6")]
     pub base_from_pattern_covariance: Matrix6<f64>,
     /// `W⁻¹·G·pattern_from_flange`: the measured flange pose.
+    #[serde(with = "crate::serde_fields::pose")]
     pub base_from_flange: Isometry3<f64>,
     /// Its covariance (base frame).
+    #[serde(with = "crate::serde_fields::matrix6")]
     pub base_from_flange_covariance: Matrix6<f64>,
     /// The tool point in the base frame, metres.
+    #[serde(with = "crate::serde_fields::point3")]
     pub tool_in_base: Point3<f64>,
     /// Its covariance, m².
+    #[serde(with = "crate::serde_fields::matrix3")]
     pub tool_covariance: Matrix3<f64>,
 }
 
@@ -170,11 +189,13 @@ pub fn measure_tool(
 }
 
 /// The board's pose in a frame, as the board detector gives it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BoardObservation {
-    /// `W`.
+    /// `W`: the robot base in the camera frame.
+    #[serde(with = "crate::serde_fields::pose")]
     pub camera_from_base: Isometry3<f64>,
-    /// Its covariance (camera frame).
+    /// Its covariance of `(δt [m], δω [rad])` (camera frame).
+    #[serde(with = "crate::serde_fields::matrix6")]
     pub covariance: Matrix6<f64>,
     /// RMS corner reprojection error, pixels.
     pub rms_px: f64,
@@ -182,8 +203,9 @@ pub struct BoardObservation {
     pub n_corners: usize,
 }
 
-/// One accepted frame.
-#[derive(Debug, Clone, PartialEq)]
+/// One accepted frame: W (`board`), G and each sphere's centre and radius (`pattern`), and M with
+/// the tool point (`tool`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrameMeasurement {
     /// The measured tool.
     pub tool: ToolMeasurement,
@@ -193,8 +215,9 @@ pub struct FrameMeasurement {
     pub board: BoardObservation,
 }
 
-/// A frame's outcome.
-#[derive(Debug, Clone, PartialEq)]
+/// A frame's outcome, the verdict (JSON: `{"accepted": {…}}` or `{"rejected": {"reason": …}}`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum FrameResult {
     /// A measurement.
     Accepted(Box<FrameMeasurement>),

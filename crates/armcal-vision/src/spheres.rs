@@ -26,17 +26,31 @@ use fit::Ellipse;
 
 /// A blob is a clean sphere when at least this fraction of its rays gave cone inliers.
 const MIN_INLIER_FRACTION: f64 = 0.8;
-/// RMS of a clean sphere's boundary about its cone, pixels (noise gives ≈ 0.05).
-const MAX_CONE_RMS_PX: f64 = 0.4;
+/// RMS of a clean sphere's boundary about its cone, pixels: noise gives ≈ 0.05–0.2, JPEG's
+/// blocky chroma (the boundary is found in red minus blue) 0.3–0.7 at quality 70–95; a sphere
+/// partly hidden or merged with something orange gives more.
+const MAX_CONE_RMS_PX: f64 = 0.8;
 /// A blob more elongated than this (moment axes ratio) holds more than one sphere: one sphere's
 /// image is at most 1/cos 35° ≈ 1.22 times longer than wide at this camera's image corners.
 const MERGED_ELONGATION: f64 = 1.4;
 /// A blob this much larger than its fitted sphere holds more than one sphere.
 const MERGED_AREA_RATIO: f64 = 1.3;
-/// Edge widths (contrast over steepest slope, 80th percentile of a blob) above this (pixels) mean
-/// motion blur or bad focus: sharp, anti-aliased sphere edges measure 2–3 px (rendered, soft to
-/// harsh light), 3 px of motion blur 3.5–4.2 px.
-const MAX_EDGE_WIDTH_PX: f64 = 3.3;
+/// A sphere whose luma edges (contrast over steepest slope, the median of the rays within the most
+/// blurred direction) are wider than this (pixels) is smeared by motion or out of focus. Sharp
+/// anti-aliased edges measure 1–2 px, after a slight defocus (σ ≤ 0.8 px) and JPEG at quality ≥ 70
+/// up to ≈ 2.3 px; 3 px of motion blur measures ≥ 2.8 px along its direction.
+const MAX_EDGE_WIDTH_PX: f64 = 2.8;
+/// Where too few rays have luma contrast, the red-minus-blue edges judge instead, with this limit
+/// (pixels): chroma is stored at half resolution in 4:2:0 and 4:2:2 JPEG, so its edges are twice as
+/// wide (4.1–5.0 px measured on sharp spheres).
+const MAX_CHROMA_EDGE_WIDTH_PX: f64 = 6.5;
+/// Fewest rays with luma contrast for the luma sharpness test.
+const MIN_LUMA_RAYS: usize = 12;
+/// Direction bins (over 180°, opposite rays together) of the directional sharpness: motion blur
+/// widens only the edges along the motion.
+const BLUR_DIRECTION_BINS: usize = 8;
+/// Fewest rays in a direction bin for its median to count.
+const MIN_RAYS_PER_BIN: usize = 3;
 /// Best-vs-second reprojection RMS ratio below which the correspondence is ambiguous.
 pub const MIN_AMBIGUITY_RATIO: f64 = 4.0;
 /// Reprojection RMS floor in the ratio (pixels), so two excellent fits are not called ambiguous.
@@ -52,13 +66,18 @@ const HINT_MAX_ANGLE_RAD: f64 = 0.35;
 pub const MAX_SPHERES: usize = 7;
 
 /// One sphere found in the image.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SphereObservation {
     /// Projection of the sphere centre, pixels (bias-corrected).
+    #[serde(with = "crate::serde_fields::point2")]
     pub centre_px: Point2<f64>,
+    /// Radius of the sphere's image, pixels (the boundary ellipse's √(a·b)).
+    pub radius_px: f64,
     /// Centre of the boundary ellipse, pixels (the naive, perspective-biased estimate).
+    #[serde(with = "crate::serde_fields::point2")]
     pub ellipse_centre_px: Point2<f64>,
-    /// Sphere centre in the camera frame from the tangent cone (depth from the apparent size).
+    /// Sphere centre in the camera frame from the tangent cone (depth from the apparent size), metres.
+    #[serde(with = "crate::serde_fields::point3")]
     pub centre_in_camera: Point3<f64>,
     /// The boundary ellipse in pixels.
     pub ellipse: Ellipse,
@@ -68,16 +87,19 @@ pub struct SphereObservation {
     pub inliers: usize,
     /// Blob area, pixels.
     pub area_px: usize,
-    /// 80th percentile of the boundary 20–80 % widths, pixels.
+    /// Edge width (contrast over steepest slope) in luma in the most blurred direction, pixels
+    /// (or the 80th percentile of the red-minus-blue widths where luma has too little contrast).
     pub edge_width_px: f64,
 }
 
 /// Why a coloured blob is not a clean sphere.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "defect", rename_all = "snake_case")]
 pub enum BlobDefect {
     /// Too few clean boundary points (occluded, cut by the image border, or not a sphere).
     Partial {
         /// Blob centroid, pixels.
+        #[serde(with = "crate::serde_fields::point2")]
         centroid_px: Point2<f64>,
         /// Fraction of rays that gave inliers.
         inlier_fraction: f64,
@@ -85,13 +107,21 @@ pub enum BlobDefect {
     /// More area than one sphere: two or more spheres (or a sphere and something orange) touch.
     Merged {
         /// Blob centroid, pixels.
+        #[serde(with = "crate::serde_fields::point2")]
         centroid_px: Point2<f64>,
         /// Blob area over the fitted sphere's image area.
         area_ratio: f64,
     },
+    /// The blob touches the image border: the sphere is only partly in the picture.
+    CutByBorder {
+        /// Blob centroid, pixels.
+        #[serde(with = "crate::serde_fields::point2")]
+        centroid_px: Point2<f64>,
+    },
     /// Boundaries too wide.
     Blurred {
         /// Blob centroid, pixels.
+        #[serde(with = "crate::serde_fields::point2")]
         centroid_px: Point2<f64>,
         /// 80th percentile boundary width, pixels.
         edge_width_px: f64,
@@ -99,7 +129,7 @@ pub enum BlobDefect {
 }
 
 /// All coloured blobs of one image, sorted into clean spheres and defects.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct SphereDetections {
     /// Clean spheres.
     pub spheres: Vec<SphereObservation>,
@@ -141,19 +171,20 @@ fn classify_blob(
     radius: f64,
 ) -> Result<SphereObservation, BlobDefect> {
     let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
-    let scan = edges::edge_points(score, blob);
-    let mut widths = scan.widths_px;
-    widths.sort_by(f64::total_cmp);
-    let edge_width_px = widths
-        .get(widths.len() * 4 / 5)
-        .copied()
-        .unwrap_or(f64::INFINITY);
-    if widths.len() >= fit::MIN_FIT_POINTS && edge_width_px > MAX_EDGE_WIDTH_PX {
-        return Err(BlobDefect::Blurred {
-            centroid_px,
-            edge_width_px,
-        });
+    if blob.touches_border {
+        return Err(BlobDefect::CutByBorder { centroid_px });
     }
+    let scan = edges::edge_points(score, blob);
+    let edge_width_px = match sharpness(&scan) {
+        Some((width, limit)) if width > limit => {
+            return Err(BlobDefect::Blurred {
+                centroid_px,
+                edge_width_px: width,
+            });
+        }
+        Some((width, _)) => width,
+        None => f64::INFINITY,
+    };
     let points = scan.points;
     let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
     let cone = fit::fit_cone(&rays, focal);
@@ -202,6 +233,7 @@ fn classify_blob(
     let centre_px = camera.project(&centre_in_camera).ok_or(partial)?;
     Ok(SphereObservation {
         centre_px,
+        radius_px: (ellipse.axes[0] * ellipse.axes[1]).sqrt(),
         ellipse_centre_px: ellipse.centre,
         centre_in_camera,
         ellipse,
@@ -212,12 +244,45 @@ fn classify_blob(
     })
 }
 
+/// The blob's edge width (pixels) and the limit it is judged by: the luma width in the most blurred
+/// direction where enough rays have luma contrast, else the 80th percentile of the red-minus-blue
+/// widths; `None` when too few rays crossed an edge.
+fn sharpness(scan: &edges::EdgeScan) -> Option<(f64, f64)> {
+    if scan.luma_widths_px.len() >= MIN_LUMA_RAYS {
+        let mut bins: Vec<Vec<f64>> = vec![Vec::new(); BLUR_DIRECTION_BINS];
+        for &(angle, w) in &scan.luma_widths_px {
+            let a = angle.rem_euclid(std::f64::consts::PI) / std::f64::consts::PI;
+            let k = ((a * BLUR_DIRECTION_BINS as f64) as usize).min(BLUR_DIRECTION_BINS - 1);
+            bins[k].push(w);
+        }
+        let widest = bins
+            .iter_mut()
+            .filter(|b| b.len() >= MIN_RAYS_PER_BIN)
+            .map(|b| {
+                b.sort_by(f64::total_cmp);
+                b[b.len() / 2]
+            })
+            .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
+        if let Some(w) = widest {
+            return Some((w, MAX_EDGE_WIDTH_PX));
+        }
+    }
+    let mut widths = scan.widths_px.clone();
+    if widths.len() < fit::MIN_FIT_POINTS {
+        return None;
+    }
+    widths.sort_by(f64::total_cmp);
+    Some((widths[widths.len() * 4 / 5], MAX_CHROMA_EDGE_WIDTH_PX))
+}
+
 /// The pattern's pose in one image.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PatternPose {
     /// The pattern in the camera frame (the seed's G).
+    #[serde(with = "crate::serde_fields::pose")]
     pub camera_from_pattern: Isometry3<f64>,
     /// Covariance of `(δt [m], δω [rad])`, camera frame (see [`pose`]).
+    #[serde(with = "crate::serde_fields::matrix6")]
     pub covariance: Matrix6<f64>,
     /// RMS reprojection distance of the sphere centres, pixels.
     pub rms_px: f64,
@@ -288,6 +353,18 @@ pub fn pattern_from_detections(
     }
     if found > n {
         return PatternResult::Rejected(Rejection::ExtraBlobs { found, expected: n });
+    }
+    let cut = detections
+        .defects
+        .iter()
+        .filter(|d| matches!(d, BlobDefect::CutByBorder { .. }))
+        .count();
+    if found < n && cut > 0 {
+        return PatternResult::Rejected(Rejection::SphereCutByBorder {
+            cut,
+            found,
+            expected: n,
+        });
     }
     if found < n {
         return PatternResult::Rejected(Rejection::MissingSpheres { found, expected: n });
@@ -438,6 +515,7 @@ mod tests {
                 let px = camera.project(&p).unwrap_or(Point2::origin());
                 SphereObservation {
                     centre_px: px,
+                    radius_px: 10.0,
                     ellipse_centre_px: px,
                     centre_in_camera: p,
                     ellipse: Ellipse {

@@ -13,6 +13,8 @@ use nalgebra::Point2;
 
 use super::segment::Blob;
 
+/// Rays near the image border start this far inside it, pixels (room for the level samples).
+const BORDER_KEEP_PX: f64 = 0.5;
 /// Rays per blob (every 5°): enough points to average noise, few enough to stay fast.
 pub const RAYS_PER_BLOB: usize = 72;
 /// Rays reach this multiple of the blob's equivalent radius (plus `RAY_EXTRA_PX`).
@@ -33,6 +35,17 @@ const MIN_CONTRAST: f32 = 25.0;
 /// The gradient search starts where the signal has risen this fraction from the outside to the
 /// inside level: low, since a lit sphere darkens towards its limb, unevenly round it.
 const EDGE_FRACTION: f32 = 0.25;
+
+/// JPEG's luma weights (BT.601): the channel a webcam's MJPEG keeps at full resolution.
+const LUMA_WEIGHTS: [f32; 3] = [0.299, 0.587, 0.114];
+/// Luma contrast across a boundary below this (8-bit levels) says nothing about its sharpness.
+const MIN_LUMA_CONTRAST: f32 = 18.0;
+/// Luma levels for the sharpness are read this far on both sides of the boundary, pixels: past a
+/// sharp edge's ramp and most of 3 px of motion blur, near enough that the shading of the sphere
+/// towards its limb and the board's squares barely count.
+const LUMA_LEVEL_OFFSET_PX: f64 = 2.0;
+/// The steepest luma slope is searched this far on both sides of the boundary, pixels.
+const LUMA_SLOPE_REACH_PX: f64 = 1.5;
 
 /// Red minus blue of an RGB image, sampled bilinearly where the rays need it (only a few
 /// thousand samples per blob, so no whole-image copy is made).
@@ -61,8 +74,47 @@ impl<'a> ScoreImage<'a> {
         }
     }
 
+    fn luma_at(&self, x: usize, y: usize) -> f32 {
+        let i = 3 * (y * self.width + x);
+        match self.image.as_raw().get(i..i + 3) {
+            Some(p) => {
+                LUMA_WEIGHTS[0] * f32::from(p[0])
+                    + LUMA_WEIGHTS[1] * f32::from(p[1])
+                    + LUMA_WEIGHTS[2] * f32::from(p[2])
+            }
+            None => 0.0,
+        }
+    }
+
+    /// How far the ray from `(x, y)` along the unit `(ux, uy)` stays inside the image, pixels.
+    pub fn reach_inside(&self, x: f64, y: f64, ux: f64, uy: f64) -> f64 {
+        let (w, h) = (
+            (self.width as f64 - 1.0).max(0.0),
+            (self.height as f64 - 1.0).max(0.0),
+        );
+        let along = |p: f64, u: f64, hi: f64| {
+            if u > 1e-12 {
+                (hi - p) / u
+            } else if u < -1e-12 {
+                -p / u
+            } else {
+                f64::INFINITY
+            }
+        };
+        along(x, ux, w).min(along(y, uy, h)).max(0.0)
+    }
+
+    /// Bilinear sample of the luma (JPEG's Y); `None` outside the image.
+    pub fn sample_luma(&self, x: f64, y: f64) -> Option<f32> {
+        self.bilinear(x, y, Self::luma_at)
+    }
+
     /// Bilinear sample; `None` outside the image.
     pub fn sample(&self, x: f64, y: f64) -> Option<f32> {
+        self.bilinear(x, y, Self::at)
+    }
+
+    fn bilinear(&self, x: f64, y: f64, at: fn(&Self, usize, usize) -> f32) -> Option<f32> {
         if self.width == 0
             || self.height == 0
             || x < 0.0
@@ -77,8 +129,8 @@ impl<'a> ScoreImage<'a> {
         let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
         let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
         Some(
-            (self.at(x0, y0) * (1.0 - fx) + self.at(x1, y0) * fx) * (1.0 - fy)
-                + (self.at(x0, y1) * (1.0 - fx) + self.at(x1, y1) * fx) * fy,
+            (at(self, x0, y0) * (1.0 - fx) + at(self, x1, y0) * fx) * (1.0 - fy)
+                + (at(self, x0, y1) * (1.0 - fx) + at(self, x1, y1) * fx) * fy,
         )
     }
 }
@@ -105,6 +157,9 @@ pub struct EdgeScan {
     /// Contrast over steepest slope, pixels, one per ray with an edge (sharpness even where the
     /// sub-pixel location failed).
     pub widths_px: Vec<f64>,
+    /// The same in luma, with the ray's angle (radians), for rays with enough luma contrast:
+    /// compression and chroma subsampling leave luma edges sharp, motion blur does not.
+    pub luma_widths_px: Vec<(f64, f64)>,
 }
 
 /// One boundary point.
@@ -146,6 +201,26 @@ fn steepest_descent(at: &impl Fn(f64) -> Option<f32>, t0: f64) -> Option<f64> {
     Some(t + offset * GRADIENT_SAMPLE_PX)
 }
 
+/// Luma contrast over the steepest luma slope across the boundary at `tc` along the ray, pixels;
+/// `None` where the luma contrast is too weak (an orange sphere can have the luma of its background).
+fn luma_width(score: &ScoreImage<'_>, cx: f64, cy: f64, ux: f64, uy: f64, tc: f64) -> Option<f64> {
+    let at = |t: f64| score.sample_luma(cx + t * ux, cy + t * uy);
+    let contrast = at(tc - LUMA_LEVEL_OFFSET_PX)? - at(tc + LUMA_LEVEL_OFFSET_PX)?;
+    if contrast.abs() < MIN_LUMA_CONTRAST {
+        return None;
+    }
+    let sign = contrast.signum();
+    let mut max_slope = 0.0f32;
+    let mut t = tc - LUMA_SLOPE_REACH_PX;
+    while t < tc + LUMA_SLOPE_REACH_PX {
+        if let (Some(p), Some(q)) = (at(t), at(t + SLOPE_STEP_PX)) {
+            max_slope = max_slope.max(sign * (p - q) / SLOPE_STEP_PX as f32);
+        }
+        t += SLOPE_STEP_PX;
+    }
+    (max_slope > 0.0).then(|| f64::from(contrast.abs() / max_slope))
+}
+
 /// Boundary points of a blob, one per ray where the edge is clear (rays that leave the image,
 /// run into another orange region, or see too little contrast give none).
 pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
@@ -173,12 +248,14 @@ pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
         inside.sort_by(f32::total_cmp);
         let level_in = inside[inside.len() / 2];
         let coarse_threshold = 0.5 * level_in;
-        // Coarse: walk inwards from outside the blob to the first coloured sample.
-        let Some(s_out) = at(t_max) else { continue };
+        // Coarse: walk inwards from outside the blob to the first coloured sample, starting inside
+        // the image (a sphere near the border has room for its edge, not for the whole reach).
+        let t_start = t_max.min(score.reach_inside(cx, cy, ux, uy) - BORDER_KEEP_PX);
+        let Some(s_out) = at(t_start) else { continue };
         if s_out >= coarse_threshold {
             continue;
         }
-        let mut t = t_max;
+        let mut t = t_start;
         let mut t_coarse = None;
         while t > 0.0 {
             match at(t) {
@@ -192,6 +269,9 @@ pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
             t -= COARSE_STEP_PX;
         }
         let Some(tc) = t_coarse else { continue };
+        if let Some(w) = luma_width(score, cx, cy, ux, uy, tc) {
+            out.luma_widths_px.push((angle, w));
+        }
         // Sharpness: full contrast over the steepest descent near the edge.
         let mut max_slope = 0.0f32;
         let mut t = (tc - SLOPE_REACH_PX).max(0.0);

@@ -19,9 +19,10 @@ const ROBUST_ROUNDS: usize = 5;
 pub const MIN_FIT_POINTS: usize = 6;
 
 /// A fitted ellipse in image coordinates.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Ellipse {
-    /// Centre.
+    /// Centre, pixels.
+    #[serde(with = "crate::serde_fields::point2")]
     pub centre: Point2<f64>,
     /// Semi-major and semi-minor axes.
     pub axes: [f64; 2],

@@ -1,0 +1,124 @@
+//! How the vision result types write their nalgebra fields (serde `with` modules), so the JSON of
+//! a frame reads without nalgebra's layout in mind:
+//! - a pose (`Isometry3`) is `{"translation_m": [x, y, z], "quaternion_wxyz": [w, x, y, z]}`;
+//! - a covariance (`Matrix6`, `Matrix3`) is its rows, `[[…], …]` (units of the field's doc);
+//! - a pixel (`Point2`) is `[x, y]`, a point (`Point3`) `[x, y, z]` in metres.
+
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, Point2, Point3, Quaternion, Translation3, UnitQuaternion,
+};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+#[derive(Serialize, Deserialize)]
+struct PoseFields {
+    translation_m: [f64; 3],
+    quaternion_wxyz: [f64; 4],
+}
+
+/// `Isometry3<f64>` as translation (m) and unit quaternion (w, x, y, z).
+pub mod pose {
+    use super::*;
+
+    /// Writes a pose.
+    pub fn serialize<S: Serializer>(p: &Isometry3<f64>, s: S) -> Result<S::Ok, S::Error> {
+        let t = p.translation.vector;
+        let q = p.rotation.quaternion();
+        PoseFields {
+            translation_m: [t.x, t.y, t.z],
+            quaternion_wxyz: [q.w, q.i, q.j, q.k],
+        }
+        .serialize(s)
+    }
+
+    /// Reads a pose (the quaternion is normalised).
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Isometry3<f64>, D::Error> {
+        let f = PoseFields::deserialize(d)?;
+        let [w, x, y, z] = f.quaternion_wxyz;
+        let [tx, ty, tz] = f.translation_m;
+        Ok(Isometry3::from_parts(
+            Translation3::new(tx, ty, tz),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        ))
+    }
+}
+
+/// `Matrix6<f64>` as six rows.
+pub mod matrix6 {
+    use super::*;
+
+    /// Writes the rows.
+    pub fn serialize<S: Serializer>(m: &Matrix6<f64>, s: S) -> Result<S::Ok, S::Error> {
+        let rows: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+        rows.serialize(s)
+    }
+
+    /// Reads the rows.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Matrix6<f64>, D::Error> {
+        let rows = <[[f64; 6]; 6]>::deserialize(d)?;
+        Ok(Matrix6::from_fn(|i, j| rows[i][j]))
+    }
+}
+
+/// `Matrix3<f64>` as three rows.
+pub mod matrix3 {
+    use super::*;
+
+    /// Writes the rows.
+    pub fn serialize<S: Serializer>(m: &Matrix3<f64>, s: S) -> Result<S::Ok, S::Error> {
+        let rows: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+        rows.serialize(s)
+    }
+
+    /// Reads the rows.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Matrix3<f64>, D::Error> {
+        let rows = <[[f64; 3]; 3]>::deserialize(d)?;
+        Ok(Matrix3::from_fn(|i, j| rows[i][j]))
+    }
+}
+
+/// `Point2<f64>` as `[x, y]`.
+pub mod point2 {
+    use super::*;
+
+    /// Writes `[x, y]`.
+    pub fn serialize<S: Serializer>(p: &Point2<f64>, s: S) -> Result<S::Ok, S::Error> {
+        [p.x, p.y].serialize(s)
+    }
+
+    /// Reads `[x, y]`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Point2<f64>, D::Error> {
+        let [x, y] = <[f64; 2]>::deserialize(d)?;
+        Ok(Point2::new(x, y))
+    }
+}
+
+/// `Point3<f64>` as `[x, y, z]`.
+pub mod point3 {
+    use super::*;
+
+    /// Writes `[x, y, z]`.
+    pub fn serialize<S: Serializer>(p: &Point3<f64>, s: S) -> Result<S::Ok, S::Error> {
+        [p.x, p.y, p.z].serialize(s)
+    }
+
+    /// Reads `[x, y, z]`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Point3<f64>, D::Error> {
+        let [x, y, z] = <[f64; 3]>::deserialize(d)?;
+        Ok(Point3::new(x, y, z))
+    }
+}
+
+/// `Option<Point2<f64>>` as `[x, y]` or `null`.
+pub mod opt_point2 {
+    use super::*;
+
+    /// Writes `[x, y]` or `null`.
+    pub fn serialize<S: Serializer>(p: &Option<Point2<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        p.map(|p| [p.x, p.y]).serialize(s)
+    }
+
+    /// Reads `[x, y]` or `null`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Point2<f64>>, D::Error> {
+        Ok(Option::<[f64; 2]>::deserialize(d)?.map(|[x, y]| Point2::new(x, y)))
+    }
+}
