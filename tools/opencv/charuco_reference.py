@@ -8,6 +8,7 @@ Writes into crates/armcal-vision/tests/fixtures/opencv/:
 Usage: bash tools/opencv/setup.sh && tools/.venv/bin/python tools/opencv/charuco_reference.py [photos_dir]
 """
 import json
+import os
 import pathlib
 import sys
 
@@ -16,7 +17,8 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 OUT = ROOT / "crates/armcal-vision/tests/fixtures/opencv"
-PHOTOS = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "/work/shared/data/charuco-photos/images")
+PHOTOS = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else
+                      os.environ.get("ARMCAL_CHARUCO_PHOTOS", str(ROOT / "../shared/data/charuco-photos/images")))
 PX_PER_SQUARE = 40
 
 

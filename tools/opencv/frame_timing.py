@@ -2,7 +2,7 @@
 """OpenCV's board detection + solvePnP on the frames written by
 `cargo run --release -p armcal-pipeline --example frame_timing -- <dir>`, timed side by side with armcal's
 whole frame processing on the same files (which also finds the sphere pattern).
-Usage: tools/.venv/bin/python tools/opencv/frame_timing.py <dir>"""
+Usage: tools/.venv/bin/python tools/opencv/frame_timing.py <dir> [png|jpg]"""
 import glob
 import json
 import sys
@@ -15,6 +15,7 @@ import numpy as np
 
 def main():
     d = sys.argv[1] if len(sys.argv) > 1 else "target/frames"
+    ext = sys.argv[2] if len(sys.argv) > 2 else "png"
     board_toml = tomllib.load(open(f"{d}/board.toml", "rb"))
     fs = cv2.FileStorage(f"{d}/camera.yaml", cv2.FILE_STORAGE_READ)
     K = fs.getNode("camera_matrix").mat()
@@ -24,7 +25,7 @@ def main():
                                    board_toml["square_length_m"], board_toml["marker_length_m"], dictionary)
     board.setLegacyPattern(bool(board_toml.get("legacy", False)))
     detector = cv2.aruco.CharucoDetector(board)
-    files = sorted(glob.glob(f"{d}/frame*.png"))
+    files = sorted(glob.glob(f"{d}/frame*.{ext}"))
     times, found = [], 0
     for p in range(5):
         for f in files:
@@ -42,7 +43,7 @@ def main():
     times.sort()
     t_cv = times[len(times) // 2]
     a = json.load(open(f"{d}/armcal_timing.json"))
-    print(f"{len(files)} frames 640x480")
+    print(f"{len(files)} {ext} frames 640x480")
     print(f"OpenCV {cv2.__version__} (imread + CharucoDetector.detectBoard + solvePnP): median {t_cv*1e3:.2f} ms, board found in {found}")
     print(f"armcal (decode + board + PnP/LM + spheres + pattern pose + M):               median {a['median_frame_s']*1e3:.2f} ms, accepted {a['accepted']}")
     print(f"armcal / OpenCV time ratio: {a['median_frame_s'] / t_cv:.2f}")

@@ -741,12 +741,16 @@ fn undistortion_difference(
 }
 
 #[test]
-#[ignore = "needs the shared photos: /work/shared/data/charuco-photos/images (or ARMCAL_CHARUCO_PHOTOS)"]
+#[ignore = "needs the shared photos: ../shared/data/charuco-photos/images from the repository root (or ARMCAL_CHARUCO_PHOTOS)"]
 fn calibrate_the_shared_photos_and_compare_with_opencv() -> TestResult {
     use armcal_vision::board::detect_corners;
     use armcal_vision::camcal::{CalibrationView, CamcalOptions, calibrate_camera};
-    let dir = std::env::var("ARMCAL_CHARUCO_PHOTOS")
-        .unwrap_or_else(|_| "/work/shared/data/charuco-photos/images".into());
+    let dir = std::env::var("ARMCAL_CHARUCO_PHOTOS").unwrap_or_else(|_| {
+        format!(
+            "{}/../../../shared/data/charuco-photos/images",
+            env!("CARGO_MANIFEST_DIR")
+        )
+    });
     let reference = read_json("opencv/charuco_calibration.json")?;
     let cv_corners = read_json("opencv/charuco_corners.json")?;
     let spec = photo_board();
