@@ -40,9 +40,12 @@ const MERGED_AREA_RATIO: f64 = 1.3;
 /// anti-aliased edges measure 1–2 px, after a slight defocus (σ ≤ 0.8 px) and JPEG at quality ≥ 70
 /// up to ≈ 2.3 px; 3 px of motion blur measures ≥ 2.8 px along its direction.
 const MAX_EDGE_WIDTH_PX: f64 = 2.8;
-/// Where too few rays have luma contrast, the red-minus-blue edges judge instead, with this limit
-/// (pixels): chroma is stored at half resolution in 4:2:0 and 4:2:2 JPEG, so its edges are twice as
-/// wide (4.1–5.0 px measured on sharp spheres).
+/// Red-minus-blue edge widths (80th percentile of a blob) of sharp spheres in PNG frames stay below
+/// this (2–3 px, soft to harsh light; 3 px of motion blur gives 3.5–4.2): wider ones are blurred if
+/// the luma edges agree.
+const MAX_SHARP_CHROMA_WIDTH_PX: f64 = 3.3;
+/// Chroma is stored at half resolution in 4:2:0 and 4:2:2 JPEG, so its edges are twice as wide
+/// (4.1–5.0 px on sharp spheres): red-minus-blue edges wider than this are blurred whatever luma says.
 const MAX_CHROMA_EDGE_WIDTH_PX: f64 = 6.5;
 /// Fewest rays with luma contrast for the luma sharpness test.
 const MIN_LUMA_RAYS: usize = 12;
@@ -176,13 +179,13 @@ fn classify_blob(
     }
     let scan = edges::edge_points(score, blob);
     let edge_width_px = match sharpness(&scan) {
-        Some((width, limit)) if width > limit => {
+        Some((chroma, luma)) if is_blurred(chroma, luma) => {
             return Err(BlobDefect::Blurred {
                 centroid_px,
-                edge_width_px: width,
+                edge_width_px: luma.unwrap_or(chroma),
             });
         }
-        Some((width, _)) => width,
+        Some((chroma, luma)) => luma.unwrap_or(chroma),
         None => f64::INFINITY,
     };
     let points = scan.points;
@@ -244,35 +247,42 @@ fn classify_blob(
     })
 }
 
-/// The blob's edge width (pixels) and the limit it is judged by: the luma width in the most blurred
-/// direction where enough rays have luma contrast, else the 80th percentile of the red-minus-blue
-/// widths; `None` when too few rays crossed an edge.
-fn sharpness(scan: &edges::EdgeScan) -> Option<(f64, f64)> {
-    if scan.luma_widths_px.len() >= MIN_LUMA_RAYS {
-        let mut bins: Vec<Vec<f64>> = vec![Vec::new(); BLUR_DIRECTION_BINS];
-        for &(angle, w) in &scan.luma_widths_px {
-            let a = angle.rem_euclid(std::f64::consts::PI) / std::f64::consts::PI;
-            let k = ((a * BLUR_DIRECTION_BINS as f64) as usize).min(BLUR_DIRECTION_BINS - 1);
-            bins[k].push(w);
-        }
-        let widest = bins
-            .iter_mut()
-            .filter(|b| b.len() >= MIN_RAYS_PER_BIN)
-            .map(|b| {
-                b.sort_by(f64::total_cmp);
-                b[b.len() / 2]
-            })
-            .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
-        if let Some(w) = widest {
-            return Some((w, MAX_EDGE_WIDTH_PX));
-        }
-    }
+/// The blob's edge widths (pixels): the 80th percentile of the red-minus-blue widths, and the luma
+/// width in the most blurred direction where enough rays have luma contrast; `None` when too few
+/// rays crossed an edge.
+fn sharpness(scan: &edges::EdgeScan) -> Option<(f64, Option<f64>)> {
     let mut widths = scan.widths_px.clone();
     if widths.len() < fit::MIN_FIT_POINTS {
         return None;
     }
     widths.sort_by(f64::total_cmp);
-    Some((widths[widths.len() * 4 / 5], MAX_CHROMA_EDGE_WIDTH_PX))
+    let chroma = widths[widths.len() * 4 / 5];
+    if scan.luma_widths_px.len() < MIN_LUMA_RAYS {
+        return Some((chroma, None));
+    }
+    let mut bins: Vec<Vec<f64>> = vec![Vec::new(); BLUR_DIRECTION_BINS];
+    for &(angle, w) in &scan.luma_widths_px {
+        let a = angle.rem_euclid(std::f64::consts::PI) / std::f64::consts::PI;
+        let k = ((a * BLUR_DIRECTION_BINS as f64) as usize).min(BLUR_DIRECTION_BINS - 1);
+        bins[k].push(w);
+    }
+    let widest = bins
+        .iter_mut()
+        .filter(|b| b.len() >= MIN_RAYS_PER_BIN)
+        .map(|b| {
+            b.sort_by(f64::total_cmp);
+            b[b.len() / 2]
+        })
+        .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
+    Some((chroma, widest))
+}
+
+/// Blurred: red-minus-blue edges wider than a sharp PNG's and luma edges that agree (compression
+/// and chroma subsampling widen only the chroma edges; where luma has too little contrast to say,
+/// the chroma edges decide alone), or chroma edges wider than any JPEG's.
+fn is_blurred(chroma_px: f64, luma_px: Option<f64>) -> bool {
+    chroma_px > MAX_CHROMA_EDGE_WIDTH_PX
+        || (chroma_px > MAX_SHARP_CHROMA_WIDTH_PX && luma_px.is_none_or(|l| l > MAX_EDGE_WIDTH_PX))
 }
 
 /// The pattern's pose in one image.
