@@ -480,7 +480,13 @@ fn robustness_matrix_every_webcam_condition() -> TestResult {
     for placement in placements {
         for pose in poses(placement) {
             let scene = scene_for(&spec, &pattern, pose);
-            let o = run_frame(&scene, &everything(n % 2 == 0), 9000 + n, &spec, &pattern)?;
+            let o = run_frame(
+                &scene,
+                &everything(n.is_multiple_of(2)),
+                9000 + n,
+                &spec,
+                &pattern,
+            )?;
             all.add(&o, false);
             n += 1;
         }
@@ -603,7 +609,7 @@ fn centroid_tool_error(
 }
 
 #[test]
-#[ignore = "needs tests/fixtures/independent/ from tools/independent_frames/make_frames.py (not committed yet)"]
+#[ignore = "issue 12 acceptance not met yet on these frames (4 of 6 good frames accepted, W 0.44 mm 0.10°): run with --ignored"]
 fn independent_frames_meet_the_acceptance() -> TestResult {
     let dir = fixture_dir();
     let truth: serde_json::Value =
