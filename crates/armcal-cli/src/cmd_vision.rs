@@ -103,10 +103,26 @@ pub fn camera(cmd: &CameraCommand) -> Result<()> {
         ..CamcalOptions::default()
     };
     let cal = calibrate_camera(&views, w, h, &opts)?;
-    for (f, e) in files.iter().zip(&cal.per_view_rms_px) {
-        if let Some(e) = e {
-            println!("  {}: {:.3} px RMS", f.display(), e);
+    let mut per_view = Vec::with_capacity(files.len());
+    for (i, f) in files.iter().enumerate() {
+        let corners = views[i].image_px.len();
+        let rms = cal.per_view_rms_px[i];
+        let dropped = cal.points_rejected[i];
+        match rms {
+            Some(e) => println!(
+                "  {}: {corners} corners ({dropped} dropped as outliers), {e:.3} px RMS",
+                f.display()
+            ),
+            None => println!("  {}: {corners} corners, view not used", f.display()),
         }
+        per_view.push(serde_json::json!({
+            "image": f.display().to_string(),
+            "corners": corners,
+            "corners_dropped": dropped,
+            "used": cal.used[i],
+            "rms_px": rms,
+            "rejection": rejections[i].as_ref().map(|r| format!("{r:?}")),
+        }));
     }
     let c = &cal.camera;
     println!(
@@ -127,6 +143,21 @@ pub fn camera(cmd: &CameraCommand) -> Result<()> {
     };
     save_intrinsics(&a.out, c, format)?;
     println!("wrote {}", a.out.display());
+    let views_path = a.out.with_extension("views.json");
+    let report = serde_json::json!({
+        "rms_px": cal.rms_px,
+        "views_used": cal.used.iter().filter(|&&u| u).count(),
+        "fx_fy_cx_cy": [c.fx, c.fy, c.cx, c.cy],
+        "dist": c.dist,
+        "std_fx_fy_cx_cy_k1_k2_p1_p2_k3": cal.intrinsics_std,
+        "views": per_view,
+    });
+    std::fs::write(&views_path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("writing {}", views_path.display()))?;
+    println!(
+        "wrote {} (per-view corner counts and RMS)",
+        views_path.display()
+    );
     Ok(())
 }
 
