@@ -8,6 +8,7 @@ use std::path::Path;
 
 use image::{GrayImage, RgbImage};
 use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, SMatrix};
+use serde::{Deserialize, Serialize};
 
 use crate::CameraModel;
 use crate::board::{self, BoardDetection, BoardSpec};
@@ -25,7 +26,7 @@ const SATURATED_LEVEL: u8 = 254;
 const PROPAGATION_STEP: f64 = 1e-6;
 
 /// Why a frame gives no measurement (JSON: `{"reason": "motion_blur", "edge_width_px": …}`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "reason", rename_all = "snake_case")]
 pub enum Rejection {
     /// The file could not be decoded as an image.
@@ -112,7 +113,7 @@ pub enum Rejection {
 }
 
 /// The measured pattern, flange and tool point in the robot base frame.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ToolMeasurement {
     /// `W⁻¹·G` (the seed's M).
     #[serde(with = "crate::serde_fields::pose")]
@@ -189,7 +190,7 @@ pub fn measure_tool(
 }
 
 /// The board's pose in a frame, as the board detector gives it.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BoardObservation {
     /// `W`: the robot base in the camera frame.
     #[serde(with = "crate::serde_fields::pose")]
@@ -205,7 +206,7 @@ pub struct BoardObservation {
 
 /// One accepted frame: W (`board`), G and each sphere's centre and radius (`pattern`), and M with
 /// the tool point (`tool`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameMeasurement {
     /// The measured tool.
     pub tool: ToolMeasurement,
@@ -216,7 +217,7 @@ pub struct FrameMeasurement {
 }
 
 /// A frame's outcome, the verdict (JSON: `{"accepted": {…}}` or `{"rejected": {"reason": …}}`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FrameResult {
     /// A measurement.
