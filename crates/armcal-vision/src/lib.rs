@@ -13,6 +13,8 @@
 //!   `t ← t + δt`, `R ← exp(δω)·R` in the camera frame ([`armcal_lsq::pose`]); every solver loop (PnP, the
 //!   pattern pose, camera calibration) is a problem of that core.
 //! - Errors are [`VisionError`]; a rejected frame is a result with a reason, never an error.
+//! - Result types ([`measure::FrameResult`] and what it holds) are serde-serialisable: poses as
+//!   `{translation_m, quaternion_wxyz}`, covariances as rows, pixels as `[x, y]` ([`serde_fields`]).
 //!
 //! ## Main entry points
 //! - [`pnp::solve_pnp`] (closed-form start: homography, EPnP, P3P; then LM on the least-squares core
@@ -26,6 +28,7 @@
 pub mod board;
 pub mod camcal;
 pub mod camera;
+pub mod decode;
 pub mod error;
 pub mod intrinsics;
 pub mod measure;
@@ -33,6 +36,7 @@ pub mod object;
 pub mod overlay;
 pub mod pattern;
 pub mod pnp;
+pub mod serde_fields;
 pub mod spheres;
 
 pub use camera::CameraModel;
