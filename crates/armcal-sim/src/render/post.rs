@@ -163,19 +163,23 @@ pub fn auto_exposure(img: &FloatImage, exposure: f64, target: Option<f64>) -> f6
     }
 }
 
-/// Chroma subsampling of a JPEG (webcams send 4:2:0 or 4:2:2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Chroma subsampling of a JPEG (webcams send 4:2:0 or 4:2:2); in files `"4:4:4"`, `"4:2:2"`, `"4:2:0"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum ChromaSubsampling {
     /// Full-resolution chroma.
+    #[serde(rename = "4:4:4")]
     S444,
     /// Chroma at half the horizontal resolution.
+    #[serde(rename = "4:2:2")]
     S422,
     /// Chroma at half the resolution in both directions (most webcams' MJPEG).
+    #[serde(rename = "4:2:0")]
     S420,
 }
 
 /// A JPEG round trip: quality (1–100) and chroma subsampling.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct JpegSettings {
     /// Quality, 1–100 (libjpeg's scale of the standard quantisation tables).
     pub quality: u8,

@@ -189,13 +189,16 @@ pub struct RenderSettings {
     /// Scale of the light reaching the sensor (1 normal; 0 black; large saturates).
     pub exposure: f64,
     /// Whether the arm and the spheres cast shadows on the table and board (off: as before).
+    #[serde(default)]
     pub shadows: bool,
-    /// What a webcam adds (all off by default).
+    /// What a webcam adds (all off by default; a bench file's `[render.webcam]`).
+    #[serde(default)]
     pub webcam: WebcamEffects,
 }
 
 /// What a webcam does to the picture, beyond blur and plain noise. The default changes nothing.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct WebcamEffects {
     /// Vignetting strength: brightness falls as `(1 + r²)^(−2·strength)` with `r` the normalised
     /// distance from the principal point (1 ≈ the cos⁴ law of a simple lens; 0 none).
