@@ -5,6 +5,24 @@
 use std::path::Path;
 use std::process::Command;
 
+mod badinputs;
+
+/// The generated bad-input corpus: no crash, hang, accepted invalid input, unclear error or
+/// clobbered output (the table is printed; `-- --nocapture` shows it).
+#[test]
+fn bad_input_corpus_is_refused_clearly_without_harm() {
+    let bin = Path::new(env!("CARGO_BIN_EXE_armcal"));
+    let dir = tempfile::tempdir().unwrap();
+    let base = badinputs::make_base(bin, &dir.path().join("base"));
+    let cases = badinputs::corpus(&base);
+    let (table, bad) = badinputs::run_all(bin, &base, &cases, dir.path());
+    println!("{table}");
+    if std::env::var("ARMCAL_BADINPUTS_FILTER").is_err() {
+        assert!(cases.len() >= 500, "{} cases", cases.len());
+    }
+    assert_eq!(bad, 0, "{table}");
+}
+
 fn armcal(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_armcal"))
         .args(args)
