@@ -72,6 +72,10 @@ impl Dataset {
     }
 }
 
+/// Largest magnitude of a joint value (rad or m), a position (m) or a covariance (m²) in a dataset:
+/// a thousand is past any arm and any joint's turns, and keeps the solver's sums finite.
+const MAX_ABS_VALUE: f64 = 1000.0;
+
 struct Columns {
     q: Vec<usize>,
     /// `None` only when reading joint states alone and the file has no position columns.
@@ -101,6 +105,30 @@ fn find_columns(
             .iter()
             .position(|h| h.trim().eq_ignore_ascii_case(name))
     };
+    // A column the reader uses must be there once: which of two `x` columns is meant?
+    for (i, h) in headers.iter().enumerate() {
+        let h = h.trim();
+        let known = ["x", "y", "z", "weight"]
+            .iter()
+            .chain(QUAT_COLUMNS.iter())
+            .chain(COV_COLUMNS.iter())
+            .any(|k| h.eq_ignore_ascii_case(k))
+            || (h.len() > 1
+                && h[..1].eq_ignore_ascii_case("q")
+                && h[1..].bytes().all(|b| b.is_ascii_digit()));
+        if known
+            && headers[..i]
+                .iter()
+                .any(|o| o.trim().eq_ignore_ascii_case(h))
+        {
+            return Err(data_err(
+                path,
+                1,
+                h,
+                format!("column {h} appears twice (columns {} and {})", find(h).map_or(0, |k| k + 1), i + 1),
+            ));
+        }
+    }
     let mut q = Vec::new();
     while let Some(i) = find(&format!("q{}", q.len() + 1)) {
         q.push(i);
@@ -251,6 +279,14 @@ fn parse(
                     line,
                     name,
                     format!("{v} is not a finite number"),
+                ));
+            }
+            if v.abs() > MAX_ABS_VALUE {
+                return Err(data_err(
+                    path,
+                    line,
+                    name,
+                    format!("{v} is out of range (at most ±{MAX_ABS_VALUE}: radians, metres or m²)"),
                 ));
             }
             Ok(v)

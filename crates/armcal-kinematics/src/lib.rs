@@ -31,8 +31,8 @@ pub mod urdf;
 pub use builtin::{BUILTIN_NAMES, builtin};
 pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
 pub use dataset::{
-    Dataset, Measurement, parse_dataset, parse_joint_states, read_dataset, read_joint_states,
-    write_dataset,
+    Dataset, Measurement, dataset_to_csv, parse_dataset, parse_joint_states, read_dataset,
+    read_joint_states, write_dataset,
 };
 pub use error::KinError;
 pub use ik::{IkOptions, IkSolution, IkStatus, IkTarget, solve_ik};

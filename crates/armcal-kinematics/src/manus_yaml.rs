@@ -6,6 +6,8 @@
 
 use std::path::Path;
 
+use yaml_rust2::parser::{Event, MarkedEventReceiver, Parser};
+use yaml_rust2::scanner::Marker;
 use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::error::KinError;
@@ -51,13 +53,93 @@ fn limit(entry: &Yaml, key: &str, path: &Path, at: &str) -> Result<Option<f64>, 
     if found.is_badvalue() || found.is_null() {
         return Ok(None);
     }
-    number(found)
-        .map(Some)
-        .ok_or_else(|| err(path, format!("{at}: {key} is not a number: {found:?}")))
+    match number(found) {
+        Some(v) if v.is_finite() && v.to_radians().abs() <= crate::model::MAX_ANGLE_RAD => Ok(Some(v)),
+        Some(v) => Err(err(
+            path,
+            format!(
+                "{at}: {key} = {v} is out of range (at most ±{}°)",
+                crate::model::MAX_ANGLE_RAD.to_degrees()
+            ),
+        )),
+        None => Err(err(path, format!("{at}: {key} is not a number: {found:?}"))),
+    }
+}
+
+/// Most YAML nodes a model file may expand to (aliases counted as often as they are used): a
+/// Manus model has a few hundred; a ~700-byte "billion laughs" expands to 10⁹.
+const MAX_YAML_NODES: usize = 100_000;
+/// Deepest nesting of YAML collections in a model file (a Manus model needs three).
+const MAX_YAML_DEPTH: usize = 32;
+
+/// Counts the nodes a YAML text expands to and its nesting, without building it.
+#[derive(Default)]
+struct YamlSize {
+    nodes: usize,
+    /// Open collections: anchor id and the node count at their start.
+    open: Vec<(usize, usize)>,
+    anchored: std::collections::HashMap<usize, usize>,
+    error: Option<(String, usize)>,
+}
+
+impl MarkedEventReceiver for YamlSize {
+    fn on_event(&mut self, ev: Event, mark: Marker) {
+        if self.error.is_some() {
+            return;
+        }
+        match ev {
+            Event::Scalar(_, _, anchor, _) => {
+                self.nodes += 1;
+                if anchor > 0 {
+                    self.anchored.insert(anchor, 1);
+                }
+            }
+            Event::SequenceStart(anchor, _) | Event::MappingStart(anchor, _) => {
+                self.nodes += 1;
+                self.open.push((anchor, self.nodes));
+                if self.open.len() > MAX_YAML_DEPTH {
+                    self.error = Some((
+                        format!("nested deeper than {MAX_YAML_DEPTH} levels"),
+                        mark.line(),
+                    ));
+                }
+            }
+            Event::SequenceEnd | Event::MappingEnd => {
+                if let Some((anchor, start)) = self.open.pop()
+                    && anchor > 0
+                {
+                    self.anchored.insert(anchor, self.nodes + 1 - start);
+                }
+            }
+            Event::Alias(id) => {
+                self.nodes = self
+                    .nodes
+                    .saturating_add(self.anchored.get(&id).copied().unwrap_or(1));
+            }
+            _ => {}
+        }
+        if self.nodes > MAX_YAML_NODES && self.error.is_none() {
+            self.error = Some((
+                format!("expands to more than {MAX_YAML_NODES} nodes (aliases included)"),
+                mark.line(),
+            ));
+        }
+    }
+}
+
+/// Refuses YAML that would expand to a huge document or nest too deeply, before it is loaded.
+fn check_yaml_size(text: &str, path: &Path) -> Result<(), KinError> {
+    let mut size = YamlSize::default();
+    let parsed = Parser::new_from_str(text).load(&mut size, true);
+    if let Some((reason, line)) = size.error {
+        return Err(err(path, format!("line {line}: YAML {reason}")));
+    }
+    parsed.map_err(|e| err(path, format!("YAML: {e}")))
 }
 
 /// Parses a Manus YAML model; `path` names the source in errors.
 pub fn model_from_manus_yaml(text: &str, path: &Path) -> Result<Model, KinError> {
+    check_yaml_size(text, path)?;
     let docs = YamlLoader::load_from_str(text).map_err(|e| err(path, format!("YAML: {e}")))?;
     let doc = docs
         .first()

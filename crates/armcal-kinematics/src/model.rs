@@ -6,6 +6,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::KinError;
 
+/// Largest length (or prismatic travel) of a model, metres: no arm this tool calibrates is larger.
+pub const MAX_LENGTH_M: f64 = 100.0;
+/// Largest angle (offset or joint limit) of a model, radians: four turns.
+pub const MAX_ANGLE_RAD: f64 = 8.0 * std::f64::consts::PI;
+/// Magnitudes a joint gain (servo scale) may have: a gear ratio off by more is a wrong model.
+pub const GAIN_RANGE: std::ops::RangeInclusive<f64> = 0.01..=100.0;
+
 /// A rigid transform written as `Tx(x)·Ty(y)·Tz(z)·Rz(yaw)·Ry(pitch)·Rx(roll)` (URDF's `xyz` + `rpy`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pose6 {
@@ -387,11 +394,36 @@ impl Model {
                 }
             }
         }
+        for (i, row) in self.rows.iter().enumerate() {
+            if let Some(j) = &row.joint {
+                let max = match j.kind {
+                    JointKind::Revolute => MAX_ANGLE_RAD,
+                    JointKind::Prismatic => MAX_LENGTH_M,
+                };
+                if j.lower.abs() > max || j.upper.abs() > max || !GAIN_RANGE.contains(&j.gain.abs()) {
+                    return Err(KinError::InvalidModel {
+                        reason: format!(
+                            "row {} joint {}: limits {}..{} (at most ±{max}) or gain {} (magnitude {GAIN_RANGE:?}) out of range",
+                            i + 1,
+                            j.name,
+                            j.lower,
+                            j.upper,
+                            j.gain
+                        ),
+                    });
+                }
+            }
+        }
         for id in self.params() {
             let v = self.get(id).unwrap_or(f64::NAN);
-            if !v.is_finite() {
+            let max = match id.kind() {
+                ParamKind::Length => MAX_LENGTH_M,
+                ParamKind::Angle => MAX_ANGLE_RAD,
+                ParamKind::Scale => *GAIN_RANGE.end(),
+            };
+            if !v.is_finite() || v.abs() > max {
                 return Err(KinError::InvalidModel {
-                    reason: format!("parameter {} is {v}", id.name()),
+                    reason: format!("parameter {} is {v} (at most ±{max})", id.name()),
                 });
             }
         }

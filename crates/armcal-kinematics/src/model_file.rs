@@ -61,6 +61,13 @@ impl Unit {
             Unit::Angle => v.to_radians(),
         }
     }
+    /// The largest magnitude a value of this unit may have in a model file (SI units).
+    fn max_abs_si(self) -> f64 {
+        match self {
+            Unit::Length => crate::model::MAX_LENGTH_M,
+            Unit::Angle => crate::model::MAX_ANGLE_RAD,
+        }
+    }
     fn si_to_edge(self, v: f64) -> f64 {
         match self {
             Unit::Length => v * 1000.0,
@@ -205,12 +212,29 @@ impl Reader<'_> {
     ) -> Result<Option<f64>, KinError> {
         let edge = format!("{key}{}", unit.edge_suffix());
         let si = format!("{key}{}", unit.si_suffix());
-        match (t.get(&edge), t.get(&si)) {
-            (Some(_), Some(_)) => Err(self.err(format!("{at}: both {edge} and {si} given"))),
-            (Some(v), None) => Ok(Some(unit.edge_to_si(self.num(v, &format!("{at}.{edge}"))?))),
-            (None, Some(v)) => Ok(Some(self.num(v, &format!("{at}.{si}"))?)),
-            (None, None) => Ok(None),
+        let (key, v) = match (t.get(&edge), t.get(&si)) {
+            (Some(_), Some(_)) => {
+                return Err(self.err(format!("{at}: both {edge} and {si} given")));
+            }
+            (Some(v), None) => {
+                let x = unit.edge_to_si(self.num(v, &format!("{at}.{edge}"))?);
+                (edge, x)
+            }
+            (None, Some(v)) => {
+                let x = self.num(v, &format!("{at}.{si}"))?;
+                (si, x)
+            }
+            (None, None) => return Ok(None),
+        };
+        if v.abs() > unit.max_abs_si() {
+            let max = unit.si_to_edge(unit.max_abs_si());
+            return Err(self.err(format!(
+                "{at}.{key}: {} is out of range (at most ±{max} {})",
+                unit.si_to_edge(v),
+                &unit.edge_suffix()[1..]
+            )));
         }
+        Ok(Some(v))
     }
 
     fn unit(
@@ -400,6 +424,22 @@ fn read_joint(r: &Reader, jt: &Table, at: &str) -> Result<Joint, KinError> {
         Some(v) => r.num(v, &format!("{at}.gain"))?,
         None => 1.0,
     };
+    if !(crate::model::GAIN_RANGE.contains(&gain.abs())) {
+        return Err(r.err(format!(
+            "{at}.gain: {gain} is out of range (magnitude {:?})",
+            crate::model::GAIN_RANGE
+        )));
+    }
+    let (lower, upper) = (
+        r.unit(jt, "min", unit, at, None)?,
+        r.unit(jt, "max", unit, at, None)?,
+    );
+    if lower > upper {
+        return Err(r.err(format!(
+            "{at}: min{s} is above max{s}",
+            s = unit.edge_suffix()
+        )));
+    }
     Ok(Joint {
         name: jt
             .get("name")
@@ -408,8 +448,8 @@ fn read_joint(r: &Reader, jt: &Table, at: &str) -> Result<Joint, KinError> {
             .to_string(),
         kind,
         gain,
-        lower: r.unit(jt, "min", unit, at, None)?,
-        upper: r.unit(jt, "max", unit, at, None)?,
+        lower,
+        upper,
     })
 }
 

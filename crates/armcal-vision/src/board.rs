@@ -73,6 +73,13 @@ pub struct BoardSpec {
     pub base_from_board: Isometry3<f64>,
 }
 
+/// Farthest the robot base may be from the board, millimetres (100 m).
+const MAX_BOARD_OFFSET_MM: f64 = 100_000.0;
+/// Most squares along a side of a board.
+const MAX_SQUARES: u32 = 100;
+/// Largest square, metres.
+const MAX_SQUARE_M: f64 = 1.0;
+
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct BoardFile {
@@ -101,6 +108,29 @@ impl BoardSpec {
             message,
         };
         let file: BoardFile = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let pose = &file.base_from_board;
+        for (key, values, max) in [
+            ("base_from_board.xyz_mm", pose.xyz_mm, MAX_BOARD_OFFSET_MM),
+            ("base_from_board.rpy_deg", pose.rpy_deg, 360.0),
+        ] {
+            if let Some(v) = values.iter().find(|v| !(v.is_finite() && v.abs() <= max)) {
+                return Err(parse(format!(
+                    "{key}: {v} is out of range (a finite number, at most ±{max})"
+                )));
+            }
+        }
+        if file.squares_x > MAX_SQUARES || file.squares_y > MAX_SQUARES {
+            return Err(parse(format!(
+                "squares_x/squares_y: {}×{} squares (at most {MAX_SQUARES} a side)",
+                file.squares_x, file.squares_y
+            )));
+        }
+        if !(file.square_length_m <= MAX_SQUARE_M) {
+            return Err(parse(format!(
+                "square_length_m: {} is out of range (at most {MAX_SQUARE_M} m)",
+                file.square_length_m
+            )));
+        }
         let [x, y, z] = file.base_from_board.xyz_mm;
         let [roll, pitch, yaw] = file.base_from_board.rpy_deg.map(f64::to_radians);
         let spec = Self {

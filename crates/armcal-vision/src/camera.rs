@@ -32,6 +32,13 @@ pub struct CameraModel {
     pub dist: [f64; 5],
 }
 
+/// Widest or tallest image a camera model may describe, pixels (a 20000 px side is past any webcam).
+pub const MAX_IMAGE_SIDE_PX: u32 = 20_000;
+/// Largest focal length or principal point coordinate, pixels.
+pub const MAX_FOCAL_PX: f64 = 1.0e6;
+/// Largest magnitude of a distortion coefficient.
+pub const MAX_DISTORTION: f64 = 1.0e4;
+
 impl CameraModel {
     /// A camera without distortion.
     pub fn pinhole(width_px: u32, height_px: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
@@ -57,11 +64,23 @@ impl CameraModel {
             .iter()
             .chain(self.dist.iter())
             .all(|v| v.is_finite());
-        if !finite || self.fx <= 0.0 || self.fy <= 0.0 || self.width_px == 0 || self.height_px == 0
+        let sane = self.width_px <= MAX_IMAGE_SIDE_PX
+            && self.height_px <= MAX_IMAGE_SIDE_PX
+            && self.fx <= MAX_FOCAL_PX
+            && self.fy <= MAX_FOCAL_PX
+            && self.cx.abs() <= MAX_FOCAL_PX
+            && self.cy.abs() <= MAX_FOCAL_PX
+            && self.dist.iter().all(|d| d.abs() <= MAX_DISTORTION);
+        if !finite
+            || !sane
+            || self.fx <= 0.0
+            || self.fy <= 0.0
+            || self.width_px == 0
+            || self.height_px == 0
         {
             return Err(VisionError::InvalidCamera {
                 reason: format!(
-                    "fx={} fy={} cx={} cy={} size={}x{} dist={:?}",
+                    "fx={} fy={} cx={} cy={} image_width={} image_height={} dist={:?} (fx, fy > 0; at most {MAX_FOCAL_PX} px; sides 1 to {MAX_IMAGE_SIDE_PX} px; |dist| at most {MAX_DISTORTION})",
                     self.fx, self.fy, self.cx, self.cy, self.width_px, self.height_px, self.dist
                 ),
             });

@@ -129,12 +129,23 @@ fn yaml_lines(text: &str) -> Result<Vec<Line>, String> {
         if open_brackets < 0 {
             return Err(format!("line {number}: unbalanced `]`"));
         }
+        if open_brackets > MAX_NESTING as i32 || trimmed.len() - trimmed.trim_start().len() > MAX_INDENT
+        {
+            return Err(format!(
+                "line {number}: nested deeper than any intrinsics file (at most {MAX_NESTING} brackets, {MAX_INDENT} columns of indentation)"
+            ));
+        }
     }
     if open_brackets > 0 {
         return Err("unterminated `[` at the end of the file".into());
     }
     Ok(out)
 }
+
+/// Deepest nesting of brackets or XML elements read: an intrinsics file needs three or four.
+const MAX_NESTING: usize = 32;
+/// Widest indentation read, columns.
+const MAX_INDENT: usize = 256;
 
 fn strip_comment(line: &str) -> &str {
     let mut in_quote = None;
@@ -360,6 +371,11 @@ fn parse_xml(text: &str) -> Result<Node, String> {
                     top.1.push((name, Node::Scalar(String::new(), line)));
                 }
             } else {
+                if stack.len() > MAX_NESTING {
+                    return Err(format!(
+                        "line {line}: elements nested deeper than any intrinsics file (at most {MAX_NESTING})"
+                    ));
+                }
                 stack.push((name, Vec::new(), String::new(), line));
             }
         }

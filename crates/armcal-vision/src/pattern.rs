@@ -26,6 +26,10 @@ use crate::error::VisionError;
 
 /// Two sphere centres closer than this many diameters would touch or merge in most views.
 const MIN_CENTRE_SEPARATION_DIAMETERS: f64 = 1.5;
+/// Largest sphere, offset or tool point of a pattern, millimetres (a metre: far beyond a flange's reach).
+const MAX_PATTERN_MM: f64 = 1000.0;
+/// Most spheres in a pattern (the correspondence search is combinatorial).
+const MAX_SPHERES: usize = 16;
 /// Pairwise distances closer than this (mm) make the correspondence search ambiguous.
 const MIN_DISTANCE_DIFFERENCE_MM: f64 = 3.0;
 
@@ -173,8 +177,36 @@ impl PatternSpec {
                 self.centres_mm.len()
             ));
         }
-        if self.centres_mm.iter().flatten().any(|v| !v.is_finite()) {
-            return Err("centres_mm must be finite".to_owned());
+        if !(d <= MAX_PATTERN_MM) {
+            return Err(format!("sphere_diameter_mm = {d} is out of range (at most {MAX_PATTERN_MM})"));
+        }
+        if self.centres_mm.len() > MAX_SPHERES {
+            return Err(format!(
+                "centres_mm: {} spheres (at most {MAX_SPHERES})",
+                self.centres_mm.len()
+            ));
+        }
+        let within = |key: &str, values: &[f64], max: f64| -> Result<(), String> {
+            match values.iter().find(|v| !(v.is_finite() && v.abs() <= max)) {
+                Some(v) => Err(format!("{key} = {v} is out of range (a finite number, at most ±{max})")),
+                None => Ok(()),
+            }
+        };
+        let centres: Vec<f64> = self.centres_mm.iter().flatten().copied().collect();
+        within("centres_mm", &centres, MAX_PATTERN_MM)?;
+        within("tool_point_in_flange_mm", &self.tool_point_in_flange_mm, MAX_PATTERN_MM)?;
+        within("flange_from_pattern.xyz_mm", &self.flange_from_pattern.xyz_mm, MAX_PATTERN_MM)?;
+        within("flange_from_pattern.rpy_deg", &self.flange_from_pattern.rpy_deg, 360.0)?;
+        let c = &self.colour;
+        for (key, v, max) in [
+            ("colour.hue_min_deg", c.hue_min_deg, 360.0),
+            ("colour.hue_max_deg", c.hue_max_deg, 360.0),
+            ("colour.saturation_min", c.saturation_min, 1.0),
+            ("colour.value_min", c.value_min, 1.0),
+        ] {
+            if !(0.0..=max).contains(&v) {
+                return Err(format!("{key} = {v} is out of range (0 to {max})"));
+            }
         }
         let c = self.centres();
         let mut distances = Vec::new();

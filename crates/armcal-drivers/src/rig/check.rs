@@ -65,6 +65,10 @@ fn bus_ranges(rig: &RigFile) -> (u8, u8, i32) {
     }
 }
 
+/// Most ticks per radian of a joint's mapping (a 12-bit servo has ~650–1150; a geared one a few
+/// thousand): beyond it one tick is no angle at all.
+const MAX_TICKS_PER_RAD: f64 = 100_000.0;
+
 /// Every driver field of `rig` (read from `text`), or the first wrong one: `(line, message)`.
 pub(super) fn check(rig: &RigFile, text: &str) -> Result<(), (usize, String)> {
     use Key::{Index as I, Name as N};
@@ -156,17 +160,26 @@ pub(super) fn check(rig: &RigFile, text: &str) -> Result<(), (usize, String)> {
                 ),
             ));
         }
-        if !m.zero_ticks.is_finite() {
+        let span = f64::from(max_ticks);
+        if !(m.zero_ticks.is_finite() && (-span..=2.0 * span).contains(&m.zero_ticks)) {
             return Err((
                 map("zero_ticks"),
-                format!("joints[{i}].map.zero_ticks = {}: not finite", m.zero_ticks),
+                format!(
+                    "joints[{i}].map.zero_ticks = {}: not in {}..={} on this bus",
+                    m.zero_ticks,
+                    -span,
+                    2.0 * span
+                ),
             ));
         }
-        if !(m.ticks_per_rad.is_finite() && m.ticks_per_rad > 0.0) {
+        if !(m.ticks_per_rad.is_finite()
+            && m.ticks_per_rad > 0.0
+            && m.ticks_per_rad <= MAX_TICKS_PER_RAD)
+        {
             return Err((
                 map("ticks_per_rad"),
                 format!(
-                    "joints[{i}].map.ticks_per_rad = {}: must be positive",
+                    "joints[{i}].map.ticks_per_rad = {}: must be positive, at most {MAX_TICKS_PER_RAD}",
                     m.ticks_per_rad
                 ),
             ));

@@ -49,12 +49,56 @@ fn mm_of(p: &Point3<f64>) -> [f64; 3] {
     [p.x, p.y, p.z].map(|v| v * 1000.0)
 }
 
+/// Largest magnitude of any number in a bench file (a million millimetres, pixels or counts).
+const MAX_ABS_NUMBER: f64 = 1.0e6;
+/// Keys (by a part of their name) whose values are probabilities or fractions: 0 to 1.
+const FRACTION_KEYS: [&str; 2] = ["probability", "fraction"];
+/// Keys (by a part of their name) whose values are sizes, noise levels, rates or counts: never negative.
+const NON_NEGATIVE_KEYS: [&str; 11] = [
+    "sigma", "radius", "deadband", "blur", "noise", "exposure", "range", "half_angle", "encoder",
+    "speed", "settle",
+];
+
+/// Every number of the file finite and in range, named by its key path when not.
+fn check_numbers(t: &toml::Table, at: &str) -> Result<(), String> {
+    for (k, v) in t {
+        let key = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
+        let mut values = Vec::new();
+        let mut stack = vec![v];
+        while let Some(v) = stack.pop() {
+            match v {
+                toml::Value::Float(f) => values.push(*f),
+                toml::Value::Integer(i) => values.push(*i as f64),
+                toml::Value::Array(a) => stack.extend(a.iter()),
+                toml::Value::Table(sub) => check_numbers(sub, &key)?,
+                _ => {}
+            }
+        }
+        let lo = if FRACTION_KEYS.iter().chain(&NON_NEGATIVE_KEYS).any(|p| k.contains(p)) {
+            0.0
+        } else {
+            -MAX_ABS_NUMBER
+        };
+        let hi = if FRACTION_KEYS.iter().any(|p| k.contains(p)) {
+            1.0
+        } else {
+            MAX_ABS_NUMBER
+        };
+        if let Some(x) = values.iter().find(|x| !(lo..=hi).contains(*x)) {
+            return Err(format!("{key} = {x} is out of range ({lo} to {hi})"));
+        }
+    }
+    Ok(())
+}
+
 pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> {
     let bad = |message: String| SimError::BenchFile {
         path: path.to_path_buf(),
         message,
     };
-    let f: BenchFile = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+    let table: toml::Table = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+    check_numbers(&table, "").map_err(bad)?;
+    let f: BenchFile = table.try_into().map_err(|e| bad(e.to_string()))?;
     let board_text = toml::to_string(&f.board).map_err(|e| bad(format!("[board]: {e}")))?;
     let board =
         BoardSpec::from_toml_str(&board_text, path).map_err(|e| bad(format!("[board]: {e}")))?;
