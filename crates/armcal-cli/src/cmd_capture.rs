@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use armcal_kinematics::{Model, load_model};
 use armcal_pipeline::capture::{CaptureEnd, capture_session, open_session};
-use armcal_pipeline::plan::{PlanConfig, plan_on_bench, write_plan};
+use armcal_pipeline::plan::{PlanConfig, check_poses, plan_on_bench, write_plan};
 use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec};
 use armcal_sim::{Bench, Tolerances};
 use clap::{Args, ValueEnum};
@@ -14,7 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 /// The bench of `--bench`, or the model's own built-in bench (the Manus bench for every arm without one).
 pub fn bench_of(arg: Option<&str>, model: &Model) -> Result<Bench> {
     Ok(match arg {
-        Some(b) => Bench::load_named(b)?,
+        Some(b) => Bench::load_named(b).with_context(|| format!("--bench {b}"))?,
         None => Bench::for_model(model),
     })
 }
@@ -30,10 +30,10 @@ pub struct PlanArgs {
     #[arg(long)]
     bench: Option<String>,
     /// Largest number of poses (the planner stops earlier when the predicted uncertainty stops improving)
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = crate::checks::count(1, crate::checks::MAX_POSES))]
     max_poses: usize,
     /// Random candidates to choose from
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = crate::checks::count(1, crate::checks::MAX_CANDIDATES))]
     candidates: usize,
     /// Seed
     #[arg(long, default_value_t = 1)]
@@ -51,7 +51,7 @@ pub struct PlanArgs {
 
 /// Runs `armcal plan`.
 pub fn plan(a: &PlanArgs) -> Result<()> {
-    let nominal = load_model(&a.model)?;
+    let nominal = load_model(&a.model).with_context(|| format!("--model {}", a.model))?;
     let bench = bench_of(a.bench.as_deref(), &nominal)?;
     let mut cfg = PlanConfig::for_bench(&bench);
     cfg.max_poses = a.max_poses;
@@ -65,7 +65,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
     let p = plan_on_bench(&nominal, &bench, &cfg, check.as_ref())?;
     let (csv, json) = write_plan(&a.out, &p)?;
     let s = &p.summary;
-    println!(
+    say!(
         "{} poses from {} candidates ({:?}); predicted mean position std {:.3} mm; joint travel {:.1} rad (unordered {:.1})",
         s.n_poses,
         s.n_candidates,
@@ -74,7 +74,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         s.joint_travel_rad,
         s.unordered_joint_travel_rad
     );
-    println!("wrote {} and {}", csv.display(), json.display());
+    say!("wrote {} and {}", csv.display(), json.display());
     Ok(())
 }
 
@@ -140,10 +140,15 @@ enum JointSource {
 
 /// Runs `armcal capture`.
 pub fn capture(a: &CaptureArgs) -> Result<()> {
-    let nominal = load_model(&a.model)?;
+    let nominal = load_model(&a.model).with_context(|| format!("--model {}", a.model))?;
     let (mut session, resumed) = open_session(&a.session, a.plan.as_deref(), a.resume)?;
+    let plan_file = match (&a.plan, a.resume) {
+        (Some(p), false) => p.clone(),
+        _ => a.session.join("plan.csv"),
+    };
+    check_poses(session.plan(), &nominal, &plan_file)?;
     if let Some(r) = resumed {
-        println!(
+        say!(
             "resumed: {} records kept, {} torn bytes cut",
             r.records, r.truncated_bytes
         );
@@ -190,7 +195,7 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
     )?;
     bar.finish();
     let s = &r.summary;
-    println!(
+    say!(
         "{:?}: {} accepted, {} rejected, {} remaining; {} measurements in {}",
         s.end,
         s.accepted,
@@ -215,6 +220,6 @@ pub struct ReportArgs {
 /// Runs `armcal report`.
 pub fn report(a: &ReportArgs) -> Result<()> {
     let html = armcal_pipeline::report::write_report(&a.dir)?;
-    println!("report: {}", html.display());
+    say!("report: {}", html.display());
     Ok(())
 }

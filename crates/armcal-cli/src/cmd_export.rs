@@ -8,7 +8,7 @@ use armcal_drivers::export::manus::{
     default_servo_table, manus_calibration, manus_calibration_to_yaml,
 };
 use armcal_kinematics::{
-    IkOptions, IkTarget, Kinematics, load_model, model_to_toml, model_to_urdf, solve_ik,
+    IkOptions, IkStatus, IkTarget, Kinematics, load_model, model_to_toml, model_to_urdf, solve_ik,
 };
 use clap::{Args, ValueEnum};
 use nalgebra::{Point3, Vector3};
@@ -78,14 +78,14 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             let e = lerobot_calibration(&nom, &model, &existing)?;
             for (j, r) in &e.residual_rad {
                 if r.abs() > 0.0 {
-                    println!(
+                    say!(
                         "  {j}: {:.4}° of the zero correction is below one tick and not exported",
                         r.to_degrees()
                     );
                 }
             }
             if !e.not_exported.is_empty() {
-                println!(
+                say!(
                     "  not expressible in LeRobot's format: {}",
                     e.not_exported.join(", ")
                 );
@@ -93,8 +93,8 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             lerobot_to_json(&e.calibration)
         }
     };
-    std::fs::write(&a.out, text).with_context(|| format!("writing {}", a.out.display()))?;
-    println!("wrote {}", a.out.display());
+    armcal_pipeline::atomic::write_atomic(&a.out, text.as_bytes())?;
+    say!("wrote {}", a.out.display());
     Ok(())
 }
 
@@ -105,7 +105,7 @@ pub struct IkArgs {
     #[arg(long)]
     model: String,
     /// Target position x,y,z in mm (world frame)
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_parser = crate::checks::finite_within(crate::checks::MAX_MM))]
     target_mm: Vec<f64>,
     /// Also point the tool z axis straight down (5-DOF grasp from above)
     #[arg(long)]
@@ -114,7 +114,7 @@ pub struct IkArgs {
 
 /// Runs `armcal ik`.
 pub fn ik(a: &IkArgs) -> Result<()> {
-    let model = load_model(&a.model)?;
+    let model = load_model(&a.model).with_context(|| format!("loading model {}", a.model))?;
     let k = Kinematics::new(&model)?;
     if a.target_mm.len() != 3 {
         bail!("--target-mm takes x,y,z");
@@ -139,12 +139,24 @@ pub fn ik(a: &IkArgs) -> Result<()> {
         .iter()
         .map(|v| format!("{:.3}", v.to_degrees()))
         .collect();
-    println!(
+    say!(
         "{:?}: q = [{}] deg, position error {:.4} mm, angle error {:.4}°",
         sol.status,
         deg.join(", "),
         sol.position_error_m * 1000.0,
         sol.angle_error_rad.to_degrees()
     );
+    if sol.status != IkStatus::Converged {
+        bail!(
+            "--target-mm {},{},{}{}: out of reach of {} (the best solution misses by {:.1} mm, {:.1}°)",
+            a.target_mm[0],
+            a.target_mm[1],
+            a.target_mm[2],
+            if a.down { " pointing down" } else { "" },
+            model.name,
+            sol.position_error_m * 1000.0,
+            sol.angle_error_rad.to_degrees()
+        );
+    }
     Ok(())
 }

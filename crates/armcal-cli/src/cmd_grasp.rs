@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use armcal_kinematics::load_model;
 use armcal_pipeline::grasp::{Attempt, GraspConfig, Verdict, grasp_experiment, park_pose, table2};
 use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
@@ -40,7 +40,7 @@ pub struct GraspArgs {
     #[arg(long)]
     save_frames: Option<PathBuf>,
     /// Cube placements, each tried by both models (sim: set places on the table)
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::checks::count(1, crate::checks::MAX_ATTEMPTS))]
     attempts: usize,
     /// Seed of the places, the servos and the frames
     #[arg(long, default_value_t = 7)]
@@ -58,8 +58,18 @@ pub struct GraspArgs {
 
 /// Runs `armcal grasp`.
 pub fn grasp(a: &GraspArgs) -> Result<()> {
-    let nominal = load_model(&a.model)?;
-    let calibrated = load_model(&a.calibrated.display().to_string())?;
+    let nominal = load_model(&a.model).with_context(|| format!("--model {}", a.model))?;
+    let calibrated = load_model(&a.calibrated.display().to_string())
+        .with_context(|| format!("--calibrated {}", a.calibrated.display()))?;
+    if calibrated.n_joints() != nominal.n_joints() {
+        bail!(
+            "--calibrated {} has {} joints, the nominal model --model {} has {}",
+            a.calibrated.display(),
+            calibrated.n_joints(),
+            a.model,
+            nominal.n_joints()
+        );
+    }
     let spec = match (a.rig, &a.rig_file, &a.truth) {
         (RigKind::Real, Some(path), _) => RigSpec::File(path.clone()),
         (RigKind::Real, None, _) => bail!("--rig real needs --rig-file <rig.toml>"),
@@ -83,7 +93,7 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
         if !prompt {
             return true;
         }
-        println!(
+        say!(
             "placement {}: put the cube on the table and press Enter (q + Enter to finish)",
             k + 1
         );
@@ -120,7 +130,7 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
         } else {
             "calibrated"
         };
-        println!("  placement {} {model} model{at}: {what}", t.placement + 1);
+        say!("  placement {} {model} model{at}: {what}", t.placement + 1);
     };
     let cfg = GraspConfig {
         attempts: a.attempts,
@@ -138,7 +148,7 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
         &mut each,
     )?;
     for (m, c) in counts.iter().enumerate() {
-        println!(
+        say!(
             "{} model: {} grasped, {} missed, {} without a top grasp, {} cube not seen, {} refused by the safety layer",
             if m == 0 { "nominal" } else { "calibrated" },
             c[0],
@@ -148,10 +158,10 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
             c[4]
         );
     }
-    println!("Table 2 analogue (successful grasps of a 20 mm cube, nominal vs calibrated model):");
-    print!("{}", table2(&table));
+    say!("Table 2 analogue (successful grasps of a 20 mm cube, nominal vs calibrated model):");
+    say_raw!("{}", table2(&table));
     for o in &table.arms {
-        println!(
+        say!(
             "cube not found in {} of {} placements{}",
             o.cube_not_seen,
             o.attempts,
@@ -160,7 +170,7 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
         );
     }
     if let Some(dir) = &a.out {
-        println!(
+        say!(
             "wrote {}",
             dir.join(armcal_pipeline::grasp::GRASP_JSON).display()
         );

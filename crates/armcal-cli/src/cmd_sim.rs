@@ -8,6 +8,8 @@ use armcal_kinematics::load_model;
 use armcal_sim::{SimConfig, Tolerances};
 use clap::Args;
 
+use crate::checks;
+
 /// Arguments of `armcal simulate`.
 #[derive(Args)]
 pub struct SimulateArgs {
@@ -15,47 +17,47 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "manus")]
     model: String,
     /// Number of simulated robots
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = checks::count(1, checks::MAX_ROBOTS))]
     robots: usize,
     /// Training and test measurements per robot
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 500, value_parser = checks::count(1, checks::MAX_MEASUREMENTS))]
     n: usize,
     /// Length tolerance, mm (uniform ±)
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = checks::non_negative(checks::MAX_TOL_MM))]
     length_tol_mm: f64,
     /// Angle tolerance, degrees
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = checks::non_negative(checks::MAX_TOL_DEG))]
     angle_tol_deg: f64,
     /// Joint zero tolerance, degrees
-    #[arg(long, default_value_t = 3.5)]
+    #[arg(long, default_value_t = 3.5, value_parser = checks::non_negative(checks::MAX_TOL_DEG))]
     joint_zero_tol_deg: f64,
     /// Joint gain tolerance, percent
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = checks::non_negative(checks::MAX_GAIN_TOL_PERCENT))]
     gain_tol_percent: f64,
     /// Base placement tolerance in the world (board) frame, mm (0: the board defines the base, as in the seed)
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = checks::non_negative(checks::MAX_TOL_MM))]
     base_tol_mm: f64,
     /// Base rotation tolerance, degrees
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = checks::non_negative(checks::MAX_TOL_DEG))]
     base_tol_deg: f64,
     /// Servo dead band, degrees (±)
-    #[arg(long, default_value_t = 0.4)]
+    #[arg(long, default_value_t = 0.4, value_parser = checks::non_negative(checks::MAX_TOL_DEG))]
     deadband_deg: f64,
     /// Camera noise across the view ray, mm (σ)
-    #[arg(long, default_value_t = 0.3)]
+    #[arg(long, default_value_t = 0.3, value_parser = checks::non_negative(checks::MAX_TOL_MM))]
     sigma_across_mm: f64,
     /// Camera noise along the view ray, mm (σ)
-    #[arg(long, default_value_t = 1.5)]
+    #[arg(long, default_value_t = 1.5, value_parser = checks::non_negative(checks::MAX_TOL_MM))]
     sigma_along_mm: f64,
     /// The bench (camera pose, view, noise): a built-in name (manus) or a bench TOML file; default:
     /// the model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,
     /// Move the bench's camera to x,y,z mm in the world (still aimed at the same point)
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_parser = checks::finite_within(checks::MAX_MM))]
     camera_mm: Option<Vec<f64>>,
     /// Fraction of training measurements that are outliers (0..1)
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = checks::fraction)]
     outliers: f64,
     /// Random seed
     #[arg(long, default_value_t = 1)]
@@ -97,12 +99,12 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
     let t0 = Instant::now();
     let robots = armcal_pipeline::simulate::simulate_to_dir(&nominal, &cfg, a.robots, &a.out)?;
     let secs = t0.elapsed().as_secs_f64();
-    println!(
+    say!(
         "{:<10} {:>22} {:>22}",
         "robot", "uncalibrated test mm", "noise floor test mm"
     );
     for r in &robots {
-        println!(
+        say!(
             "{:<10} {:>12.2} ± {:<7.2} {:>12.2} ± {:<7.2}",
             r.dir.file_name().and_then(|s| s.to_str()).unwrap_or("?"),
             r.uncalibrated.mean_mm,
@@ -111,7 +113,7 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
             r.noise_floor.std_mm
         );
     }
-    println!(
+    say!(
         "wrote {} robots under {} in {:.3} s",
         robots.len(),
         a.out.display(),

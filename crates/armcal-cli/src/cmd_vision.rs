@@ -8,7 +8,8 @@ use armcal_pipeline::detect::{detect_files, image_files};
 use armcal_pipeline::rig::VisionSetup;
 use armcal_vision::board::{BoardSpec, board_svg};
 use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images};
-use armcal_vision::intrinsics::{IntrinsicsFormat, save_intrinsics};
+use armcal_pipeline::atomic::{Staged, write_atomic};
+use armcal_vision::intrinsics::{IntrinsicsFormat, format_intrinsics};
 use armcal_vision::pattern::{PatternSpec, pattern_openscad};
 use clap::{Args, Subcommand, ValueEnum};
 
@@ -67,7 +68,7 @@ pub fn camera(cmd: &CameraCommand) -> Result<()> {
     let (views, rejections) = views_from_images(&spec, &images)?;
     for (f, r) in files.iter().zip(&rejections) {
         if let Some(r) = r {
-            println!("  {}: board not usable ({r:?})", f.display());
+            say!("  {}: board not usable ({r:?})", f.display());
         }
     }
     let opts = CamcalOptions {
@@ -77,11 +78,11 @@ pub fn camera(cmd: &CameraCommand) -> Result<()> {
     let cal = calibrate_camera(&views, w, h, &opts)?;
     for (f, e) in files.iter().zip(&cal.per_view_rms_px) {
         if let Some(e) = e {
-            println!("  {}: {:.3} px RMS", f.display(), e);
+            say!("  {}: {:.3} px RMS", f.display(), e);
         }
     }
     let c = &cal.camera;
-    println!(
+    say!(
         "fx {:.2} fy {:.2} cx {:.2} cy {:.2} dist {:?}; RMS {:.3} px over {} of {} views",
         c.fx,
         c.fy,
@@ -97,8 +98,8 @@ pub fn camera(cmd: &CameraCommand) -> Result<()> {
         IntrinsicsArg::OpencvXml => IntrinsicsFormat::OpenCvXml,
         IntrinsicsArg::Ros => IntrinsicsFormat::RosCameraInfo,
     };
-    save_intrinsics(&a.out, c, format)?;
-    println!("wrote {}", a.out.display());
+    write_atomic(&a.out, format_intrinsics(c, format).as_bytes())?;
+    say!("wrote {}", a.out.display());
     Ok(())
 }
 
@@ -118,22 +119,23 @@ pub struct BoardArgs {
 
 /// Runs `armcal board`.
 pub fn board(a: &BoardArgs) -> Result<()> {
-    let spec = match &a.board {
-        Some(p) => BoardSpec::load(p)?,
+    // The default description and the drawing: both new or both old.
+    let mut staged = Staged::new();
+    let (spec, toml_path) = match &a.board {
+        Some(p) => (BoardSpec::load(p)?, None),
         None => {
             let toml_path = a.out.with_extension("toml");
-            std::fs::write(&toml_path, DEFAULT_BOARD_TOML)
-                .with_context(|| format!("writing {}", toml_path.display()))?;
-            println!(
-                "wrote the default board description {}",
-                toml_path.display()
-            );
-            BoardSpec::from_toml_str(DEFAULT_BOARD_TOML, Path::new("default board"))?
+            staged.add(&toml_path, DEFAULT_BOARD_TOML.as_bytes())?;
+            let spec = BoardSpec::from_toml_str(DEFAULT_BOARD_TOML, Path::new("default board"))?;
+            (spec, Some(toml_path))
         }
     };
-    std::fs::write(&a.out, board_svg(&spec)?)
-        .with_context(|| format!("writing {}", a.out.display()))?;
-    println!("wrote {} (print at 100 %)", a.out.display());
+    staged.add(&a.out, board_svg(&spec)?.as_bytes())?;
+    staged.commit()?;
+    if let Some(t) = toml_path {
+        say!("wrote the default board description {}", t.display());
+    }
+    say!("wrote {} (print at 100 %)", a.out.display());
     Ok(())
 }
 
@@ -150,23 +152,22 @@ pub struct PatternArgs {
 
 /// Runs `armcal pattern`.
 pub fn pattern(a: &PatternArgs) -> Result<()> {
-    let spec = match &a.pattern {
-        Some(p) => PatternSpec::load(p)?,
+    let mut staged = Staged::new();
+    let (spec, toml_path) = match &a.pattern {
+        Some(p) => (PatternSpec::load(p)?, None),
         None => {
             let s = PatternSpec::default();
             let toml_path = a.out.with_extension("toml");
-            std::fs::write(&toml_path, s.to_toml_string()?)
-                .with_context(|| format!("writing {}", toml_path.display()))?;
-            println!(
-                "wrote the default pattern description {}",
-                toml_path.display()
-            );
-            s
+            staged.add(&toml_path, s.to_toml_string()?.as_bytes())?;
+            (s, Some(toml_path))
         }
     };
-    std::fs::write(&a.out, pattern_openscad(&spec))
-        .with_context(|| format!("writing {}", a.out.display()))?;
-    println!("wrote {}", a.out.display());
+    staged.add(&a.out, pattern_openscad(&spec).as_bytes())?;
+    staged.commit()?;
+    if let Some(t) = toml_path {
+        say!("wrote the default pattern description {}", t.display());
+    }
+    say!("wrote {}", a.out.display());
     Ok(())
 }
 
@@ -207,10 +208,10 @@ pub fn detect(a: &DetectArgs) -> Result<()> {
     let files = image_files(&a.images)?;
     let records = detect_files(&vision, &files, &a.out, a.overlay.as_deref(), &mut |r| {
         let status = if r.accepted() { "accepted" } else { "rejected" };
-        println!("{}: {status}", r.file.display());
+        say!("{}: {status}", r.file.display());
     })?;
     let acc = records.iter().filter(|r| r.accepted()).count();
-    println!(
+    say!(
         "{acc} accepted, {} rejected; wrote {}",
         records.len() - acc,
         a.out.display()

@@ -16,6 +16,9 @@ use armcal_pipeline::tables::{Table1Row, table1};
 use armcal_sim::{SimConfig, Tolerances};
 use clap::{Parser, Subcommand, ValueEnum};
 
+#[macro_use]
+mod out;
+mod checks;
 mod cmd_capture;
 mod cmd_export;
 mod cmd_grasp;
@@ -55,16 +58,16 @@ enum Command {
     /// experiment; print Tables 1 and 2 and write the HTML report
     Demo {
         /// Number of simulated arms
-        #[arg(long, default_value_t = 4)]
+        #[arg(long, default_value_t = 4, value_parser = checks::count(1, checks::MAX_ROBOTS))]
         arms: usize,
         /// Training and test measurements per arm
-        #[arg(long, default_value_t = 500)]
+        #[arg(long, default_value_t = 500, value_parser = checks::count(1, checks::MAX_MEASUREMENTS))]
         n: usize,
         /// Random seed
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Planned poses per arm captured on the simulated rig, each frame rendered and detected (0: skip)
-        #[arg(long, default_value_t = 60)]
+        #[arg(long, default_value_t = 60, value_parser = checks::count(0, checks::MAX_FRAMES))]
         frames: usize,
         /// Folder for the reports, grasp.json and report.html
         #[arg(long, default_value = "armcal-demo")]
@@ -90,7 +93,7 @@ enum Command {
         #[arg(long, value_enum, default_value_t = LossArg::Huber)]
         loss: LossArg,
         /// Fixed robust threshold in mm (default: estimated from the residuals)
-        #[arg(long)]
+        #[arg(long, value_parser = checks::positive(checks::MAX_TOL_MM))]
         robust_scale_mm: Option<f64>,
         /// Free the joint gains (servo scale errors)
         #[arg(long)]
@@ -102,19 +105,19 @@ enum Command {
         #[arg(long)]
         unknown_world: bool,
         /// Rough world_from_base guess: x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_parser = checks::finite_within(checks::MAX_MM))]
         base_guess: Option<Vec<f64>>,
         /// σ of a position measurement without covariance columns, mm
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, value_parser = checks::positive(checks::MAX_TOL_MM))]
         sigma_mm: f64,
         /// Gaussian prior (manufacturing tolerance): length_mm,angle_deg[,gain]
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', value_parser = checks::positive(checks::MAX_TOL_MM))]
         prior: Option<Vec<f64>>,
         /// Keep these parameters fixed (names as in the report, e.g. row2.d)
         #[arg(long, value_delimiter = ',')]
         fix: Vec<String>,
         /// Gradient steps (paper)
-        #[arg(long, default_value_t = armcal_calib::paper::PAPER_STEPS)]
+        #[arg(long, default_value_t = armcal_calib::paper::PAPER_STEPS, value_parser = checks::count(1, checks::MAX_STEPS))]
         steps: usize,
         /// True model of a simulation (adds the noise floor to the report)
         #[arg(long)]
@@ -192,6 +195,12 @@ fn main() -> Result<()> {
             if base_guess.as_ref().is_some_and(|g| g.len() != 6) {
                 bail!("--base-guess takes x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg");
             }
+            if let Some(a) = base_guess
+                .as_ref()
+                .and_then(|g| g[3..].iter().find(|a| a.abs() > 360.0))
+            {
+                bail!("--base-guess: angle {a}° is out of range (at most ±360°)");
+            }
             let world = if unknown_world || base_guess.is_some() {
                 let guess = base_guess.map(|g| Pose6 {
                     x: g[0] / 1000.0,
@@ -240,7 +249,17 @@ fn main() -> Result<()> {
             };
             opts.paper.steps = steps;
             let truth = match &truth_model {
-                Some(tm) => Some(load_model(tm)?),
+                Some(tm) => {
+                    let t = load_model(tm).with_context(|| format!("--truth-model {tm}"))?;
+                    if t.n_joints() != nominal.n_joints() {
+                        bail!(
+                            "--truth-model {tm} has {} joints, the model {model} has {}",
+                            t.n_joints(),
+                            nominal.n_joints()
+                        );
+                    }
+                    Some(t)
+                }
                 None => None,
             };
             let job = CalibrateJob {
@@ -253,7 +272,7 @@ fn main() -> Result<()> {
             };
             let r = calibrate_files(&job)?;
             print_report(&r.report, r.seconds);
-            println!(
+            say!(
                 "wrote {} and {}",
                 job.out.join("model.toml").display(),
                 job.out.join("report.json").display()
@@ -261,9 +280,9 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Predict { model, joints, out } => {
-            let m = load_model(&model)?;
+            let m = load_model(&model).with_context(|| format!("loading model {model}"))?;
             let n = armcal_pipeline::predict::predict_file(&m, &joints, &out)?;
-            println!("wrote {n} tool positions to {}", out.display());
+            say!("wrote {n} tool positions to {}", out.display());
             Ok(())
         }
         Command::Export(a) => cmd_export::export(&a),
@@ -281,7 +300,7 @@ fn main() -> Result<()> {
 
 fn print_report(r: &CalibrationReport, secs: f64) {
     let s = &r.calibration.solver;
-    println!(
+    say!(
         "method {}: {:?} after {} iterations in {:.1} ms",
         method_name(s.method),
         s.termination,
@@ -290,14 +309,14 @@ fn print_report(r: &CalibrationReport, secs: f64) {
     );
     if let Some(id) = &r.calibration.identifiability {
         for f in &id.findings {
-            println!("  identifiability: {}", f.message);
+            say!("  identifiability: {}", f.message);
         }
     }
     for c in &r.calibration.correlations {
-        println!("  correlated: {} ~ {} (ρ = {:+.3})", c.a, c.b, c.rho);
+        say!("  correlated: {} ~ {} (ρ = {:+.3})", c.a, c.b, c.rho);
     }
     let row = Table1Row::from_report(r.model.clone(), r);
-    println!("Table 1 (mean ± std distance, mm):\n{}", table1(&[row]));
+    say!("Table 1 (mean ± std distance, mm):\n{}", table1(&[row]));
 }
 
 /// Ctrl-C (and SIGTERM) raise `stop`: the safety layer then holds the arm and the stage ends cleanly.
@@ -318,7 +337,7 @@ fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<(
         tolerances: Tolerances::seed_like(),
         ..SimConfig::default()
     };
-    println!(
+    say!(
         "armcal demo: {arms} simulated Manus arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°), {n} train + {n} test measurements each (seed {seed})"
     );
     let t0 = Instant::now();
@@ -329,19 +348,19 @@ fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<(
         grasp: GraspConfig::default(),
     };
     let result =
-        armcal_pipeline::demo::run_demo(&nominal, &cfg, out, &|msg: &str| println!("  {msg}"))?;
-    println!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
-    print!("{}", table1(&result.rows));
-    println!(
+        armcal_pipeline::demo::run_demo(&nominal, &cfg, out, &|msg: &str| say!("  {msg}"))?;
+    say!("\nTable 1 analogue (mean ± std distance between model and measurement, mm):");
+    say_raw!("{}", table1(&result.rows));
+    say!(
         "noise floor = the true model on the same test data; vs truth = calibrated model against the noise-free truth\n\
          paper, lm: the camera noise model and commanded joints (±0.4° dead band unknown, as the seed's servos);\n\
          lm, rendered: {frames} planned poses captured on the simulated rig, rendered and detected, joints read back from the encoders"
     );
-    println!(
+    say!(
         "\nTable 2 analogue (successful grasps of a 20 mm cube, nominal vs lm-calibrated model):"
     );
-    print!("{}", armcal_pipeline::grasp::table2(&result.grasp));
-    println!("\nreport: {}", result.html.display());
-    println!("done in {:.2} s", t0.elapsed().as_secs_f64());
+    say_raw!("{}", armcal_pipeline::grasp::table2(&result.grasp));
+    say!("\nreport: {}", result.html.display());
+    say!("done in {:.2} s", t0.elapsed().as_secs_f64());
     Ok(())
 }

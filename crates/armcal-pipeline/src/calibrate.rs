@@ -4,9 +4,10 @@
 use std::path::{Path, PathBuf};
 
 use armcal_calib::{BeforeAfter, CalibOptions, Calibration, ErrorStats, Method, calibrate};
-use armcal_kinematics::{Dataset, Model, ParamKind, read_dataset, save_model};
+use armcal_kinematics::{Dataset, Model, ParamKind, model_to_toml, read_dataset};
 use serde::{Deserialize, Serialize};
 
+use crate::atomic::Staged;
 use crate::error::{PipelineError, io_err};
 
 /// A parameter in display units.
@@ -106,17 +107,26 @@ pub fn run(
     Ok(report_of(nominal, &cal))
 }
 
-/// Writes `model.toml` and `report.json` into `out`.
+/// Writes `model.toml` and `report.json` into `out`, both or neither (see [`crate::atomic`]).
 pub fn write(report: &CalibrationReport, out: &Path) -> Result<(), PipelineError> {
+    let mut staged = Staged::new();
+    stage(report, out, &mut staged)?;
+    staged.commit()
+}
+
+/// Stages `model.toml` and `report.json` of `out` into `staged`.
+fn stage(report: &CalibrationReport, out: &Path, staged: &mut Staged) -> Result<(), PipelineError> {
     std::fs::create_dir_all(out).map_err(io_err(out))?;
-    save_model(&report.calibration.model, &out.join("model.toml"))?;
+    staged.add(
+        &out.join("model.toml"),
+        model_to_toml(&report.calibration.model).as_bytes(),
+    )?;
     let path = out.join("report.json");
     let text = serde_json::to_string_pretty(report).map_err(|e| PipelineError::Json {
         path: path.clone(),
         message: e.to_string(),
     })?;
-    std::fs::write(&path, text).map_err(io_err(&path))?;
-    Ok(())
+    staged.add(&path, text.as_bytes())
 }
 
 /// The method's name as on the command line.
@@ -172,10 +182,13 @@ pub fn calibrate_files(job: &CalibrateJob) -> Result<CalibrateResult, PipelineEr
             t,
         )?);
     }
-    write(&report, &job.out)?;
+    // model.toml, report.json and residuals.json: all new or all old.
+    let mut staged = Staged::new();
+    stage(&report, &job.out, &mut staged)?;
     if let Some(t) = &test {
         let r = crate::report::residuals_of(&job.nominal, &report.calibration.model, t, "test")?;
-        crate::report::write_residuals(&job.out, &r)?;
+        crate::report::stage_residuals(&job.out, &r, &mut staged)?;
     }
+    staged.commit()?;
     Ok(CalibrateResult { report, seconds })
 }

@@ -2,7 +2,6 @@
 //! (`detections.jsonl`). A record holds the vision result itself ([`FrameMeasurement`] or
 //! [`Rejection`]), so whatever the vision stage reports is written and read back by the same types.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use armcal_vision::measure::{FrameMeasurement, FrameResult, Rejection, process_frame, read_frame};
@@ -77,8 +76,9 @@ pub fn image_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, PipelineError> {
         }
     }
     if out.is_empty() {
+        let given: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
         return Err(PipelineError::InvalidInput {
-            reason: "no images given".into(),
+            reason: format!("no PNG or JPEG images in {}", given.join(", ")),
         });
     }
     Ok(out)
@@ -94,13 +94,33 @@ pub fn detect_files(
     overlay: Option<&Path>,
     each: &mut dyn FnMut(&DetectionRecord),
 ) -> Result<Vec<DetectionRecord>, PipelineError> {
-    let mut file = std::fs::File::create(out).map_err(io_err(out))?;
+    let mut text = String::new();
     if let Some(dir) = overlay {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
     let mut records = Vec::with_capacity(files.len());
     for f in files {
-        let frame = read_frame(f)?;
+        let frame = match read_frame(f)? {
+            // A file given as a frame that is no image is a bad input, not a rejected frame.
+            Err(rejection) => {
+                return Err(PipelineError::InvalidInput {
+                    reason: format!("{}: not a readable image: {rejection:?}", f.display()),
+                });
+            }
+            Ok(image) if image.dimensions() != (vision.camera.width_px, vision.camera.height_px) => {
+                return Err(PipelineError::InvalidInput {
+                    reason: format!(
+                        "{}: the frame is {}x{} px but the camera intrinsics are for {}x{} px images",
+                        f.display(),
+                        image.width(),
+                        image.height(),
+                        vision.camera.width_px,
+                        vision.camera.height_px
+                    ),
+                });
+            }
+            Ok(image) => Ok::<_, armcal_vision::measure::Rejection>(image),
+        };
         // No nominal prediction of the pattern pose is known here: the correspondence must be unique by itself.
         let result = match &frame {
             Ok(image) => {
@@ -135,10 +155,11 @@ pub fn detect_files(
             message: e.to_string(),
         })?;
         line.push('\n');
-        file.write_all(line.as_bytes()).map_err(io_err(out))?;
+        text.push_str(&line);
         each(&record);
         records.push(record);
     }
+    crate::atomic::write_atomic(out, text.as_bytes())?;
     Ok(records)
 }
 

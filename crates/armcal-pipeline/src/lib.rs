@@ -23,6 +23,7 @@
 //! - Libraries print nothing: stages return values and text tables; the binary prints.
 //! - Errors are [`PipelineError`]; rejected frames and refused moves are results with reasons.
 
+pub mod atomic;
 pub mod calibrate;
 pub mod capture;
 pub mod demo;

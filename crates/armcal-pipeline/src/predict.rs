@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use armcal_kinematics::{
-    Dataset, Kinematics, Measurement, Model, read_joint_states, write_dataset,
+    Dataset, Kinematics, Measurement, Model, dataset_to_csv, read_joint_states,
 };
 
 use crate::error::PipelineError;
@@ -18,6 +18,6 @@ pub fn predict_file(model: &Model, joints: &Path, out: &Path) -> Result<usize, P
         data.measurements
             .push(Measurement::position(q.clone(), k.tool_position(q)?));
     }
-    write_dataset(out, &data)?;
+    crate::atomic::write_atomic(out, dataset_to_csv(&data).as_bytes())?;
     Ok(data.len())
 }

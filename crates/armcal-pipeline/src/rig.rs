@@ -270,6 +270,17 @@ impl Rig {
         let (mut arm, sensor, vision, truth) = match spec {
             RigSpec::File(path) => {
                 let file = RigFile::load(path)?;
+                let n = options.body.n_joints();
+                if file.joints.len() != n {
+                    return Err(PipelineError::InvalidInput {
+                        reason: format!(
+                            "{}: {} joints (servos), but the model {} has {n} joints q1..q{n}",
+                            path.display(),
+                            file.joints.len(),
+                            options.body.name
+                        ),
+                    });
+                }
                 let vision = VisionSetup::load(&file.vision)?;
                 let arm = guard(options, file.open_arm()?, file.max_speed_rad_s, &stop)?;
                 (arm, Sensor::Camera(file.open_camera()?), vision, None)

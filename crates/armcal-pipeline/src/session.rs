@@ -16,7 +16,7 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use armcal_kinematics::{Dataset, Measurement, write_dataset};
+use armcal_kinematics::{Dataset, Measurement, dataset_to_csv};
 use nalgebra::{Matrix3, Point3};
 use serde::{Deserialize, Serialize};
 
@@ -186,7 +186,7 @@ impl Session {
     pub fn create(dir: &Path, poses: &[Vec<f64>]) -> Result<Self, PipelineError> {
         if poses.is_empty() {
             return Err(PipelineError::InvalidInput {
-                reason: "the plan has no poses".into(),
+                reason: "the plan has no poses (no rows after the q1..qN header)".into(),
             });
         }
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
@@ -377,7 +377,7 @@ impl Session {
         use_read_joints: bool,
     ) -> Result<usize, PipelineError> {
         let data = self.dataset(use_read_joints);
-        write_dataset(path, &data)?;
+        crate::atomic::write_atomic(path, dataset_to_csv(&data).as_bytes())?;
         Ok(data.len())
     }
 }

@@ -371,7 +371,10 @@ pub fn capture_session(
     let dir = session.dir().to_path_buf();
     if let Some(truth) = &rig.truth {
         // The simulated rig's true kinematics, so that results can be checked against the truth.
-        armcal_kinematics::save_model(truth.model(), &dir.join("truth.toml"))?;
+        crate::atomic::write_atomic(
+            &dir.join("truth.toml"),
+            armcal_kinematics::model_to_toml(truth.model()).as_bytes(),
+        )?;
         if save_frames {
             truth.bench.write_setup_files(&dir)?;
         }

@@ -51,10 +51,11 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Vec<f64>>, PipelineError> {
         }
         let q: Vec<f64> = line
             .split(',')
-            .map(|v| {
-                v.trim()
-                    .parse::<f64>()
-                    .map_err(|e| bad(i + 1, format!("`{v}`: {e}")))
+            .enumerate()
+            .map(|(j, v)| match v.trim().parse::<f64>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                Ok(x) => Err(bad(i + 1, format!("q{}: {x} is not a finite number", j + 1))),
+                Err(e) => Err(bad(i + 1, format!("q{}: `{v}`: {e}", j + 1))),
             })
             .collect::<Result<_, _>>()?;
         if q.len() != n {
@@ -63,24 +64,59 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Vec<f64>>, PipelineError> {
                 format!("{} values, the header has {n}", q.len()),
             ));
         }
-        if !q.iter().all(|v| v.is_finite()) {
-            return Err(bad(i + 1, "joint value is not finite".into()));
-        }
         poses.push(q);
     }
     Ok(poses)
+}
+
+/// Checks a plan's poses against the model that will move through them: `q1..qN` for its N
+/// joints, every value inside the joint's limits; errors name the file, the line and the joint.
+pub fn check_poses(
+    poses: &[Vec<f64>],
+    model: &armcal_kinematics::Model,
+    path: &Path,
+) -> Result<(), PipelineError> {
+    let limits = model.joint_limits();
+    for (i, q) in poses.iter().enumerate() {
+        let bad = |message: String| PipelineError::BadLine {
+            path: path.to_path_buf(),
+            line: i + 2,
+            message,
+        };
+        if q.len() != limits.len() {
+            return Err(bad(format!(
+                "{} joint values (q1..q{}), but the model {} has {} joints",
+                q.len(),
+                q.len(),
+                model.name,
+                limits.len()
+            )));
+        }
+        for (j, (v, (lo, hi))) in q.iter().zip(&limits).enumerate() {
+            if v < lo || v > hi {
+                return Err(bad(format!(
+                    "q{} = {v} is outside the model's limits [{lo}, {hi}]",
+                    j + 1
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Writes `<dir>/plan.csv` (`q1..qN`, radians) and `<dir>/plan.json` (the summary); returns both paths.
 pub fn write_plan(dir: &Path, plan: &Plan) -> Result<(PathBuf, PathBuf), PipelineError> {
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let csv = dir.join("plan.csv");
-    std::fs::write(&csv, poses_to_csv(&plan.poses)).map_err(io_err(&csv))?;
     let json = dir.join("plan.json");
     let text = serde_json::to_string_pretty(&plan.summary).map_err(|e| PipelineError::Json {
         path: json.clone(),
         message: e.to_string(),
     })?;
-    std::fs::write(&json, text).map_err(io_err(&json))?;
+    // plan.csv and plan.json: both new or both old.
+    let mut staged = crate::atomic::Staged::new();
+    staged.add(&csv, poses_to_csv(&plan.poses).as_bytes())?;
+    staged.add(&json, text.as_bytes())?;
+    staged.commit()?;
     Ok((csv, json))
 }

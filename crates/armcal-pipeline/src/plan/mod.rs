@@ -28,7 +28,7 @@ use crate::error::PipelineError;
 mod files;
 mod tour;
 
-pub use files::{poses_to_csv, read_poses_csv, write_plan};
+pub use files::{check_poses, poses_to_csv, read_poses_csv, write_plan};
 pub use tour::{joint_distance, order_poses, tour_length};
 
 /// Attempts per wanted candidate before the workspace is declared too small.

@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 
 pub use advice::{Advice, Level, advise};
 pub use residuals::{
-    JointInfo, RESIDUALS_FILE, Residuals, read_residuals, residuals_of, write_residuals,
+    JointInfo, RESIDUALS_FILE, Residuals, read_residuals, residuals_of, stage_residuals,
+    write_residuals,
 };
 
 use crate::calibrate::CalibrationReport;
@@ -73,7 +74,7 @@ pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Pip
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    std::fs::write(path, text).map_err(io_err(path))
+    crate::atomic::write_atomic(path, text.as_bytes())
 }
 
 fn load_run(dir: &Path, rel: &Path, label: String) -> Result<Run, PipelineError> {
@@ -183,13 +184,13 @@ pub fn write_report(dir: &Path) -> Result<PathBuf, PipelineError> {
     std::fs::create_dir_all(&plots_dir).map_err(io_err(&plots_dir))?;
     for (_, f) in &figs {
         let svg = plots_dir.join(format!("{}.svg", f.name));
-        std::fs::write(&svg, &f.svg).map_err(io_err(&svg))?;
+        crate::atomic::write_atomic(&svg, f.svg.as_bytes())?;
         let png = plots_dir.join(format!("{}.png", f.name));
-        std::fs::write(&png, &f.png).map_err(io_err(&png))?;
+        crate::atomic::write_atomic(&png, &f.png)?;
     }
     write_json(&dir.join(REPORT_DATA_JSON), &data)?;
     let page = html::page(&data, &figs);
     let path = dir.join(REPORT_HTML);
-    std::fs::write(&path, page).map_err(io_err(&path))?;
+    crate::atomic::write_atomic(&path, page.as_bytes())?;
     Ok(path)
 }

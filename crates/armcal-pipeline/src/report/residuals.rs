@@ -98,13 +98,25 @@ pub fn write_residuals(
     dir: &Path,
     residuals: &Residuals,
 ) -> Result<std::path::PathBuf, PipelineError> {
+    let mut staged = crate::atomic::Staged::new();
+    let path = stage_residuals(dir, residuals, &mut staged)?;
+    staged.commit()?;
+    Ok(path)
+}
+
+/// Stages `residuals.json` of `dir` (created if needed) into `staged`; returns its path.
+pub fn stage_residuals(
+    dir: &Path,
+    residuals: &Residuals,
+    staged: &mut crate::atomic::Staged,
+) -> Result<std::path::PathBuf, PipelineError> {
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let path = dir.join(RESIDUALS_FILE);
     let text = serde_json::to_string(residuals).map_err(|e| PipelineError::Json {
         path: path.clone(),
         message: e.to_string(),
     })?;
-    std::fs::write(&path, text).map_err(io_err(&path))?;
+    staged.add(&path, text.as_bytes())?;
     Ok(path)
 }
 
