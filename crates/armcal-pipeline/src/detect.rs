@@ -119,16 +119,12 @@ pub fn detect_files(
                     ),
                 });
             }
-            Ok(image) => Ok::<_, armcal_vision::measure::Rejection>(image),
+            Ok(image) => image,
         };
         // No nominal prediction of the pattern pose is known here: the correspondence must be unique by itself.
-        let result = match &frame {
-            Ok(image) => {
-                process_frame(image, &vision.camera, &vision.board, &vision.pattern, None)?
-            }
-            Err(rejection) => FrameResult::Rejected(rejection.clone()),
-        };
-        if let (Some(dir), Ok(image)) = (overlay, &frame) {
+        let image = &frame;
+        let result = process_frame(image, &vision.camera, &vision.board, &vision.pattern, None)?;
+        if let Some(dir) = overlay {
             let stem = f
                 .file_stem()
                 .map_or_else(|| "frame".into(), |s| s.to_string_lossy());
