@@ -64,7 +64,9 @@ pub fn positive(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send
         if v > 0.0 && v <= max {
             Ok(v)
         } else {
-            Err(format!("{v} is out of range (greater than 0, at most {max})"))
+            Err(format!(
+                "{v} is out of range (greater than 0, at most {max})"
+            ))
         }
     }
 }
@@ -75,7 +77,9 @@ pub fn fraction(s: &str) -> Result<f64, String> {
     if (0.0..1.0).contains(&v) {
         Ok(v)
     } else {
-        Err(format!("{v} is not a fraction from 0 up to (not including) 1"))
+        Err(format!(
+            "{v} is not a fraction from 0 up to (not including) 1"
+        ))
     }
 }
 

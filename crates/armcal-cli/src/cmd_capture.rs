@@ -150,7 +150,8 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
     if let Some(r) = resumed {
         say!(
             "resumed: {} records kept, {} torn bytes cut",
-            r.records, r.truncated_bytes
+            r.records,
+            r.truncated_bytes
         );
     }
     let spec = match (a.rig, &a.rig_file) {

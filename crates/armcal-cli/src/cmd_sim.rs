@@ -101,7 +101,9 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
     let secs = t0.elapsed().as_secs_f64();
     say!(
         "{:<10} {:>22} {:>22}",
-        "robot", "uncalibrated test mm", "noise floor test mm"
+        "robot",
+        "uncalibrated test mm",
+        "noise floor test mm"
     );
     for r in &robots {
         say!(

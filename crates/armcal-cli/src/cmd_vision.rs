@@ -4,11 +4,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use armcal_drivers::rig::VisionFiles;
+use armcal_pipeline::atomic::{Staged, write_atomic};
 use armcal_pipeline::detect::{detect_files, image_files};
 use armcal_pipeline::rig::VisionSetup;
 use armcal_vision::board::{BoardSpec, board_svg};
 use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images};
-use armcal_pipeline::atomic::{Staged, write_atomic};
 use armcal_vision::intrinsics::{IntrinsicsFormat, format_intrinsics};
 use armcal_vision::pattern::{PatternSpec, pattern_openscad};
 use clap::{Args, Subcommand, ValueEnum};

@@ -356,9 +356,7 @@ fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<(
          paper, lm: the camera noise model and commanded joints (±0.4° dead band unknown, as the seed's servos);\n\
          lm, rendered: {frames} planned poses captured on the simulated rig, rendered and detected, joints read back from the encoders"
     );
-    say!(
-        "\nTable 2 analogue (successful grasps of a 20 mm cube, nominal vs lm-calibrated model):"
-    );
+    say!("\nTable 2 analogue (successful grasps of a 20 mm cube, nominal vs lm-calibrated model):");
     say_raw!("{}", armcal_pipeline::grasp::table2(&result.grasp));
     say!("\nreport: {}", result.html.display());
     say!("done in {:.2} s", t0.elapsed().as_secs_f64());

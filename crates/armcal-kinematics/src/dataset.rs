@@ -113,9 +113,8 @@ fn find_columns(
             .chain(QUAT_COLUMNS.iter())
             .chain(COV_COLUMNS.iter())
             .any(|k| h.eq_ignore_ascii_case(k))
-            || (h.len() > 1
-                && h[..1].eq_ignore_ascii_case("q")
-                && h[1..].bytes().all(|b| b.is_ascii_digit()));
+            || h.strip_prefix(['q', 'Q'])
+                .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
         if known
             && headers[..i]
                 .iter()
@@ -125,7 +124,11 @@ fn find_columns(
                 path,
                 1,
                 h,
-                format!("column {h} appears twice (columns {} and {})", find(h).map_or(0, |k| k + 1), i + 1),
+                format!(
+                    "column {h} appears twice (columns {} and {})",
+                    find(h).map_or(0, |k| k + 1),
+                    i + 1
+                ),
             ));
         }
     }
@@ -286,7 +289,9 @@ fn parse(
                     path,
                     line,
                     name,
-                    format!("{v} is out of range (at most ±{MAX_ABS_VALUE}: radians, metres or m²)"),
+                    format!(
+                        "{v} is out of range (at most ±{MAX_ABS_VALUE}: radians, metres or m²)"
+                    ),
                 ));
             }
             Ok(v)

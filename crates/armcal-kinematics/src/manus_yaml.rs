@@ -54,7 +54,9 @@ fn limit(entry: &Yaml, key: &str, path: &Path, at: &str) -> Result<Option<f64>, 
         return Ok(None);
     }
     match number(found) {
-        Some(v) if v.is_finite() && v.to_radians().abs() <= crate::model::MAX_ANGLE_RAD => Ok(Some(v)),
+        Some(v) if v.is_finite() && v.to_radians().abs() <= crate::model::MAX_ANGLE_RAD => {
+            Ok(Some(v))
+        }
         Some(v) => Err(err(
             path,
             format!(

@@ -400,7 +400,8 @@ impl Model {
                     JointKind::Revolute => MAX_ANGLE_RAD,
                     JointKind::Prismatic => MAX_LENGTH_M,
                 };
-                if j.lower.abs() > max || j.upper.abs() > max || !GAIN_RANGE.contains(&j.gain.abs()) {
+                if j.lower.abs() > max || j.upper.abs() > max || !GAIN_RANGE.contains(&j.gain.abs())
+                {
                     return Err(KinError::InvalidModel {
                         reason: format!(
                             "row {} joint {}: limits {}..{} (at most ±{max}) or gain {} (magnitude {GAIN_RANGE:?}) out of range",

@@ -131,7 +131,10 @@ mod tests {
         s.add(&dir.path().join("b.txt"), b"b").unwrap();
         s.commit().unwrap();
         assert_eq!(std::fs::read_to_string(&a).unwrap(), "new");
-        assert_eq!(std::fs::read_to_string(dir.path().join("b.txt")).unwrap(), "b");
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("b.txt")).unwrap(),
+            "b"
+        );
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
     }
 }

@@ -86,7 +86,9 @@ pub fn image_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, PipelineError> {
 
 /// Runs the vision stage on every frame of `files` and writes one record a line to `out`; with
 /// `overlay`, also draws what was found on each frame as `<overlay>/<name>.overlay.png`. `each` is
-/// told every record as it is written.
+/// told every record as it is made. A file that is no readable image, or a frame of another size
+/// than the intrinsics, is an error naming the file; `out` is written atomically once every frame
+/// is done, so a failed run leaves an earlier `out` as it was.
 pub fn detect_files(
     vision: &VisionSetup,
     files: &[PathBuf],
@@ -107,7 +109,9 @@ pub fn detect_files(
                     reason: format!("{}: not a readable image: {rejection:?}", f.display()),
                 });
             }
-            Ok(image) if image.dimensions() != (vision.camera.width_px, vision.camera.height_px) => {
+            Ok(image)
+                if image.dimensions() != (vision.camera.width_px, vision.camera.height_px) =>
+            {
                 return Err(PipelineError::InvalidInput {
                     reason: format!(
                         "{}: the frame is {}x{} px but the camera intrinsics are for {}x{} px images",

@@ -274,8 +274,14 @@ impl Rig {
                 if file.joints.len() != n {
                     return Err(PipelineError::InvalidInput {
                         reason: format!(
-                            "{}: {} joints (servos), but the model {} has {n} joints q1..q{n}",
+                            "{}{}: {} joints (servos), but the model {} has {n} joints q1..q{n}",
                             path.display(),
+                            file.servo_table
+                                .as_ref()
+                                .map_or_else(String::new, |t| format!(
+                                    " (servo table {})",
+                                    t.display()
+                                )),
                             file.joints.len(),
                             options.body.name
                         ),

@@ -47,7 +47,10 @@ pub fn simulate_to_dir(
         ] {
             staged.add(&dir.join(name), dataset_to_csv(data).as_bytes())?;
         }
-        staged.add(&dir.join("truth.toml"), model_to_toml(&robot.truth).as_bytes())?;
+        staged.add(
+            &dir.join("truth.toml"),
+            model_to_toml(&robot.truth).as_bytes(),
+        )?;
         let uncalibrated = evaluate(&k_nom, &robot.test)?;
         let noise_floor = evaluate(&Kinematics::new(&robot.truth)?, &robot.test)?;
         all.push(RobotFiles {

@@ -124,12 +124,23 @@ fn yaml_lines(text: &str) -> Result<Vec<Line>, String> {
                 number,
             });
         }
-        open_brackets +=
-            trimmed.matches(['[', '{']).count() as i32 - trimmed.matches([']', '}']).count() as i32;
+        for c in trimmed.chars() {
+            match c {
+                '[' | '{' => open_brackets += 1,
+                ']' | '}' => open_brackets -= 1,
+                _ => {}
+            }
+            if open_brackets > MAX_NESTING as i32 {
+                return Err(format!(
+                    "line {number}: brackets nested deeper than any intrinsics file (at most {MAX_NESTING})"
+                ));
+            }
+        }
         if open_brackets < 0 {
             return Err(format!("line {number}: unbalanced `]`"));
         }
-        if open_brackets > MAX_NESTING as i32 || trimmed.len() - trimmed.trim_start().len() > MAX_INDENT
+        if open_brackets > MAX_NESTING as i32
+            || trimmed.len() - trimmed.trim_start().len() > MAX_INDENT
         {
             return Err(format!(
                 "line {number}: nested deeper than any intrinsics file (at most {MAX_NESTING} brackets, {MAX_INDENT} columns of indentation)"

@@ -178,7 +178,9 @@ impl PatternSpec {
             ));
         }
         if !(d <= MAX_PATTERN_MM) {
-            return Err(format!("sphere_diameter_mm = {d} is out of range (at most {MAX_PATTERN_MM})"));
+            return Err(format!(
+                "sphere_diameter_mm = {d} is out of range (at most {MAX_PATTERN_MM})"
+            ));
         }
         if self.centres_mm.len() > MAX_SPHERES {
             return Err(format!(
@@ -188,15 +190,29 @@ impl PatternSpec {
         }
         let within = |key: &str, values: &[f64], max: f64| -> Result<(), String> {
             match values.iter().find(|v| !(v.is_finite() && v.abs() <= max)) {
-                Some(v) => Err(format!("{key} = {v} is out of range (a finite number, at most ±{max})")),
+                Some(v) => Err(format!(
+                    "{key} = {v} is out of range (a finite number, at most ±{max})"
+                )),
                 None => Ok(()),
             }
         };
         let centres: Vec<f64> = self.centres_mm.iter().flatten().copied().collect();
         within("centres_mm", &centres, MAX_PATTERN_MM)?;
-        within("tool_point_in_flange_mm", &self.tool_point_in_flange_mm, MAX_PATTERN_MM)?;
-        within("flange_from_pattern.xyz_mm", &self.flange_from_pattern.xyz_mm, MAX_PATTERN_MM)?;
-        within("flange_from_pattern.rpy_deg", &self.flange_from_pattern.rpy_deg, 360.0)?;
+        within(
+            "tool_point_in_flange_mm",
+            &self.tool_point_in_flange_mm,
+            MAX_PATTERN_MM,
+        )?;
+        within(
+            "flange_from_pattern.xyz_mm",
+            &self.flange_from_pattern.xyz_mm,
+            MAX_PATTERN_MM,
+        )?;
+        within(
+            "flange_from_pattern.rpy_deg",
+            &self.flange_from_pattern.rpy_deg,
+            360.0,
+        )?;
         let c = &self.colour;
         for (key, v, max) in [
             ("colour.hue_min_deg", c.hue_min_deg, 360.0),

@@ -26,15 +26,69 @@ fn args(parts: &[&[&str]]) -> Vec<&'static str> {
 fn model_cmd(i: usize, file: &str) -> Vec<&'static str> {
     let m = &*Box::leak(format!("{{C}}/{file}").into_boxed_str());
     match i % 7 {
-        0 => args(&[&["calibrate", "--model", m, "--train", TRAIN, "--out", "{C}/o"]]),
-        1 => args(&[&["predict", "--model", m, "--joints", TRAIN, "--out", "{C}/o/pred.csv"]]),
-        2 => args(&[&["simulate", "--model", m, "--robots", "1", "--n", "10", "--out", "{C}/o/sim"]]),
-        3 => args(&[&["plan", "--model", m, "--candidates", "300", "--max-poses", "3", "--no-early-stop", "--out", "{C}/o"]]),
+        0 => args(&[&[
+            "calibrate",
+            "--model",
+            m,
+            "--train",
+            TRAIN,
+            "--out",
+            "{C}/o",
+        ]]),
+        1 => args(&[&[
+            "predict",
+            "--model",
+            m,
+            "--joints",
+            TRAIN,
+            "--out",
+            "{C}/o/pred.csv",
+        ]]),
+        2 => args(&[&[
+            "simulate",
+            "--model",
+            m,
+            "--robots",
+            "1",
+            "--n",
+            "10",
+            "--out",
+            "{C}/o/sim",
+        ]]),
+        3 => args(&[&[
+            "plan",
+            "--model",
+            m,
+            "--candidates",
+            "300",
+            "--max-poses",
+            "3",
+            "--no-early-stop",
+            "--out",
+            "{C}/o",
+        ]]),
         4 => args(&[&["ik", "--model", m, "--target-mm", "150,0,150"]]),
-        5 => args(&[&["export", "--model", m, "--format", "urdf", "--out", "{C}/o/export.out"]]),
+        5 => args(&[&[
+            "export",
+            "--model",
+            m,
+            "--format",
+            "urdf",
+            "--out",
+            "{C}/o/export.out",
+        ]]),
         _ => args(&[&[
-            "calibrate", "--model", "manus", "--train", TRAIN, "--truth-model", m, "--test",
-            "{B}/sim/robot1/test.csv", "--out", "{C}/o",
+            "calibrate",
+            "--model",
+            "manus",
+            "--train",
+            TRAIN,
+            "--truth-model",
+            m,
+            "--test",
+            "{B}/sim/robot1/test.csv",
+            "--out",
+            "{C}/o",
         ]]),
     }
 }
@@ -42,9 +96,32 @@ fn model_cmd(i: usize, file: &str) -> Vec<&'static str> {
 fn csv_cases(base: &Base, out: &mut Vec<Case>) {
     let data = Csv::parse(&base.text("sim/robot1/train.csv"));
     let targets: [(&str, Vec<&str>, Vec<&str>); 3] = [
-        ("train", args(&[CALIBRATE, &["--train", "{C}/train.csv"]]), data.header.iter().map(|s| &*Box::leak(s.clone().into_boxed_str())).collect()),
-        ("test", args(&[CALIBRATE, &["--train", TRAIN, "--test", "{C}/test.csv"]]), vec!["q2", "x", "z"]),
-        ("joints", args(&[&["predict", "--model", "manus", "--joints", "{C}/joints.csv", "--out", "{C}/o/pred.csv"]]), vec!["q1", "q3", "q5"]),
+        (
+            "train",
+            args(&[CALIBRATE, &["--train", "{C}/train.csv"]]),
+            data.header
+                .iter()
+                .map(|s| &*Box::leak(s.clone().into_boxed_str()))
+                .collect(),
+        ),
+        (
+            "test",
+            args(&[CALIBRATE, &["--train", TRAIN, "--test", "{C}/test.csv"]]),
+            vec!["q2", "x", "z"],
+        ),
+        (
+            "joints",
+            args(&[&[
+                "predict",
+                "--model",
+                "manus",
+                "--joints",
+                "{C}/joints.csv",
+                "--out",
+                "{C}/o/pred.csv",
+            ]]),
+            vec!["q1", "q3", "q5"],
+        ),
     ];
     for (name, cmd, cols) in &targets {
         let file = format!("{name}.csv");
@@ -63,21 +140,73 @@ fn csv_cases(base: &Base, out: &mut Vec<Case>) {
         }
         let q1 = data.col("q1");
         let x = data.col("x");
-        let n_q = data.header.iter().filter(|h| h.starts_with('q') && h.len() == 2).count();
+        let n_q = data
+            .header
+            .iter()
+            .filter(|h| h.starts_with('q') && h.len() == 2)
+            .count();
         let (short, long) = (format!("{file}:3|line 3"), format!("{file}:4|line 4"));
         let structural: Vec<(&str, String, Vec<&str>)> = vec![
             ("empty", String::new(), vec![&file]),
             ("header-only", Csv::text(&data.header, &[]), vec![&file]),
-            ("no-header", data.rows.iter().map(|r| r.join(",") + "\n").collect(), vec![&file]),
-            ("dup-x", data.with_header(data.col("y"), "x"), vec![&file, "x"]),
-            ("dup-q1", data.with_header(data.col("q2"), "q1"), vec![&file, "q1"]),
-            ("missing-z", data.without_col(data.col("z")), vec![&file, "z"]),
-            ("missing-q-last", data.without_col(data.col(&format!("q{n_q}"))), vec![&file, "q"]),
-            ("extra-joint", data.with_col(q1 + n_q, &format!("q{}", n_q + 1), "0.1"), vec![&file, "joint"]),
-            ("short-row", { let mut r = data.rows.clone(); r[1].pop(); Csv::text(&data.header, &r) }, vec![&file, &short]),
-            ("long-row", { let mut r = data.rows.clone(); r[2].push("1".into()); Csv::text(&data.header, &r) }, vec![&file, &long]),
-            ("binary", String::from_utf8_lossy(&mutate::garbage(4000, 3)).into_owned(), vec![&file]),
-            ("x-only-header", format!("x\n{}\n", data.rows[0][x]), vec![&file]),
+            (
+                "no-header",
+                data.rows.iter().map(|r| r.join(",") + "\n").collect(),
+                vec![&file],
+            ),
+            (
+                "dup-x",
+                data.with_header(data.col("y"), "x"),
+                vec![&file, "x"],
+            ),
+            (
+                "dup-q1",
+                data.with_header(data.col("q2"), "q1"),
+                vec![&file, "q1"],
+            ),
+            (
+                "missing-z",
+                data.without_col(data.col("z")),
+                vec![&file, "z"],
+            ),
+            (
+                "missing-q-last",
+                data.without_col(data.col(&format!("q{n_q}"))),
+                vec![&file, "q"],
+            ),
+            (
+                "extra-joint",
+                data.with_col(q1 + n_q, &format!("q{}", n_q + 1), "0.1"),
+                vec![&file, "joint"],
+            ),
+            (
+                "short-row",
+                {
+                    let mut r = data.rows.clone();
+                    r[1].pop();
+                    Csv::text(&data.header, &r)
+                },
+                vec![&file, &short],
+            ),
+            (
+                "long-row",
+                {
+                    let mut r = data.rows.clone();
+                    r[2].push("1".into());
+                    Csv::text(&data.header, &r)
+                },
+                vec![&file, &long],
+            ),
+            (
+                "binary",
+                String::from_utf8_lossy(&mutate::garbage(4000, 3)).into_owned(),
+                vec![&file],
+            ),
+            (
+                "x-only-header",
+                format!("x\n{}\n", data.rows[0][x]),
+                vec![&file],
+            ),
         ];
         for (what, text, m) in structural {
             out.push(Case::fail(format!("csv-{name}-{what}"), cmd, &m).file(&file, text));
@@ -87,7 +216,14 @@ fn csv_cases(base: &Base, out: &mut Vec<Case>) {
 
 fn plan_cases(base: &Base, out: &mut Vec<Case>) {
     let plan = Csv::parse(&base.text("p/plan.csv"));
-    let cmd = args(&[&["capture", "--plan", "{C}/plan.csv", "--session", "{C}/sess", "--no-render"]]);
+    let cmd = args(&[&[
+        "capture",
+        "--plan",
+        "{C}/plan.csv",
+        "--session",
+        "{C}/sess",
+        "--no-render",
+    ]]);
     for col in plan.header.clone() {
         let c = plan.col(&col);
         for v in ["NaN", "inf", "1e308", "-1e308", "abc", "", "100"] {
@@ -100,12 +236,36 @@ fn plan_cases(base: &Base, out: &mut Vec<Case>) {
     let n = plan.header.len();
     let structural: Vec<(&str, String, Vec<&str>)> = vec![
         ("empty", String::new(), vec!["plan.csv"]),
-        ("header-only", Csv::text(&plan.header, &[]), vec!["plan.csv"]),
-        ("three-joints", Csv::parse(&plan.without_col(4)).without_col(3), vec!["plan.csv", "3"]),
-        ("seven-joints", Csv::parse(&plan.with_col(n, "q6", "0")).with_col(n + 1, "q7", "0"), vec!["plan.csv", "7"]),
+        (
+            "header-only",
+            Csv::text(&plan.header, &[]),
+            vec!["plan.csv"],
+        ),
+        (
+            "three-joints",
+            Csv::parse(&plan.without_col(4)).without_col(3),
+            vec!["plan.csv", "3"],
+        ),
+        (
+            "seven-joints",
+            Csv::parse(&plan.with_col(n, "q6", "0")).with_col(n + 1, "q7", "0"),
+            vec!["plan.csv", "7"],
+        ),
         ("dup-q1", plan.with_header(1, "q1"), vec!["plan.csv", "q1"]),
-        ("no-header", plan.rows.iter().map(|r| r.join(",") + "\n").collect(), vec!["plan.csv"]),
-        ("short-row", { let mut r = plan.rows.clone(); r[0].pop(); Csv::text(&plan.header, &r) }, vec!["plan.csv", "2"]),
+        (
+            "no-header",
+            plan.rows.iter().map(|r| r.join(",") + "\n").collect(),
+            vec!["plan.csv"],
+        ),
+        (
+            "short-row",
+            {
+                let mut r = plan.rows.clone();
+                r[0].pop();
+                Csv::text(&plan.header, &r)
+            },
+            vec!["plan.csv", "2"],
+        ),
     ];
     for (what, text, m) in structural {
         out.push(Case::fail(format!("plan-{what}"), &cmd, &m).file("plan.csv", text));
@@ -129,8 +289,12 @@ fn field_cases(
         // The field by its key, or its line (a matrix's numbers are named by the matrix).
         let field = format!("{}|line {line}", f.key);
         for v in bad {
-            let mut c = Case::fail(format!("{family}-{}={v}", f.key), &cmd_of(i), &[file, &field])
-                .file(file, mutate::replace(text, &f, v));
+            let mut c = Case::fail(
+                format!("{family}-{}={v}", f.key),
+                &cmd_of(i),
+                &[file, &field],
+            )
+            .file(file, mutate::replace(text, &f, v));
             for (rel, t) in extra_files {
                 c = c.file(rel, t.clone());
             }
@@ -139,7 +303,14 @@ fn field_cases(
         }
     }
     let cut = &text[..text.len() / 2];
-    let structural = [("empty", String::new()), ("truncated", cut.to_string()), ("binary", String::from_utf8_lossy(&mutate::garbage(3000, 11)).into_owned())];
+    let structural = [
+        ("empty", String::new()),
+        ("truncated", cut.to_string()),
+        (
+            "binary",
+            String::from_utf8_lossy(&mutate::garbage(3000, 11)).into_owned(),
+        ),
+    ];
     for (what, t) in structural {
         let mut c = Case::fail(format!("{family}-{what}"), &cmd_of(i), &[file]).file(file, t);
         for (rel, t) in extra_files {
@@ -152,19 +323,41 @@ fn field_cases(
 
 fn model_cases(base: &Base, out: &mut Vec<Case>) {
     let toml = base.text("sim/nominal.toml");
-    field_cases(out, "model-toml", "m.toml", &toml, '=', TOML_BAD, &[], &|i| model_cmd(i, "m.toml"));
+    field_cases(
+        out,
+        "model-toml",
+        "m.toml",
+        &toml,
+        '=',
+        TOML_BAD,
+        &[],
+        &|i| model_cmd(i, "m.toml"),
+    );
     let lim = mutate::number_fields(&toml, '=')
         .into_iter()
         .filter(|f| f.key.starts_with("lower") || f.key.starts_with("min"))
         .collect::<Vec<_>>();
     if let Some(f) = lim.first() {
         out.push(
-            Case::fail("model-toml-lower-above-upper", &model_cmd(0, "m.toml"), &["m.toml", &f.key])
-                .file("m.toml", mutate::replace(&toml, f, "1000")),
+            Case::fail(
+                "model-toml-lower-above-upper",
+                &model_cmd(0, "m.toml"),
+                &["m.toml", &f.key],
+            )
+            .file("m.toml", mutate::replace(&toml, f, "1000")),
         );
     }
     let manus = manus_yaml_model();
-    field_cases(out, "model-yaml", "m.yaml", &manus, ':', YAML_BAD, &[], &|i| model_cmd(i, "m.yaml"));
+    field_cases(
+        out,
+        "model-yaml",
+        "m.yaml",
+        &manus,
+        ':',
+        YAML_BAD,
+        &[],
+        &|i| model_cmd(i, "m.yaml"),
+    );
     for (i, (what, t)) in [
         ("alias-bomb", mutate::yaml_alias_bomb()),
         ("deep", mutate::yaml_deep(100_000)),
@@ -173,7 +366,14 @@ fn model_cases(base: &Base, out: &mut Vec<Case>) {
     .into_iter()
     .enumerate()
     {
-        out.push(Case::fail(format!("model-yaml-{what}"), &model_cmd(i, "m.yaml"), &["m.yaml"]).file("m.yaml", t));
+        out.push(
+            Case::fail(
+                format!("model-yaml-{what}"),
+                &model_cmd(i, "m.yaml"),
+                &["m.yaml"],
+            )
+            .file("m.yaml", t),
+        );
     }
     let urdf = base.text("manus.urdf");
     let mut i = 0;
@@ -191,7 +391,10 @@ fn model_cases(base: &Base, out: &mut Vec<Case>) {
         ("entity-bomb".into(), "<?xml version=\"1.0\"?>\n<!DOCTYPE r [<!ENTITY a \"aaaaaaaaaa\"><!ENTITY b \"&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;\"><!ENTITY c \"&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;\"><!ENTITY d \"&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;\"><!ENTITY e \"&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;\"><!ENTITY f \"&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;\">]>\n<robot name=\"&f;\"/>\n".into()),
     ];
     for (what, t) in urdf_bad {
-        out.push(Case::fail(format!("urdf-{what}"), &model_cmd(i, "m.urdf"), &["m.urdf"]).file("m.urdf", t));
+        out.push(
+            Case::fail(format!("urdf-{what}"), &model_cmd(i, "m.urdf"), &["m.urdf"])
+                .file("m.urdf", t),
+        );
         i += 1;
     }
 }
@@ -199,7 +402,13 @@ fn model_cases(base: &Base, out: &mut Vec<Case>) {
 /// A five-joint Manus YAML model (millimetres and degrees).
 fn manus_yaml_model() -> String {
     let mut s = String::from("name: manus-test\njoints:\n");
-    for (d, a, alpha) in [(110.0, 0.0, 90.0), (0.0, 120.0, 0.0), (0.0, 110.0, 0.0), (0.0, 0.0, 90.0), (90.0, 0.0, 0.0)] {
+    for (d, a, alpha) in [
+        (110.0, 0.0, 90.0),
+        (0.0, 120.0, 0.0),
+        (0.0, 110.0, 0.0),
+        (0.0, 0.0, 90.0),
+        (90.0, 0.0, 0.0),
+    ] {
         s.push_str(&format!(
             "  - type: rotation\n    dh: {{theta: 0.0, alpha: {alpha}, d: {d}, a: {a}}}\n    min: -90.0\n    max: 90.0\n"
         ));
@@ -209,16 +418,45 @@ fn manus_yaml_model() -> String {
 
 fn vision_cases(base: &Base, out: &mut Vec<Case>) {
     let cam = base.text("s/camera.yaml");
-    let detect_cam = args(&[&["detect", "--camera", "{C}/cam.yaml", "--board", "{B}/s/board.toml", "--pattern", "{B}/s/pattern.toml"], DETECT_OUT]);
-    field_cases(out, "camera-yaml", "cam.yaml", &cam, ':', YAML_BAD, &[], &|_| detect_cam.clone());
+    let detect_cam = args(&[
+        &[
+            "detect",
+            "--camera",
+            "{C}/cam.yaml",
+            "--board",
+            "{B}/s/board.toml",
+            "--pattern",
+            "{B}/s/pattern.toml",
+        ],
+        DETECT_OUT,
+    ]);
+    field_cases(
+        out,
+        "camera-yaml",
+        "cam.yaml",
+        &cam,
+        ':',
+        YAML_BAD,
+        &[],
+        &|_| detect_cam.clone(),
+    );
     for key in ["image_width", "width"] {
         if cam.contains(key) {
             let f = number_fields(&cam, ':').into_iter().find(|f| f.key == key);
             if let Some(f) = f {
                 let big = mutate::replace(&cam, &f, "100000");
-                let g = number_fields(&big, ':').into_iter().find(|g| g.key.contains("height"));
+                let g = number_fields(&big, ':')
+                    .into_iter()
+                    .find(|g| g.key.contains("height"));
                 let big = g.map_or(big.clone(), |g| mutate::replace(&big, &g, "100000"));
-                out.push(Case::fail("camera-yaml-100000x100000", &detect_cam, &["cam.yaml", "640"]).file("cam.yaml", big));
+                out.push(
+                    Case::fail(
+                        "camera-yaml-100000x100000",
+                        &detect_cam,
+                        &["cam.yaml", "640"],
+                    )
+                    .file("cam.yaml", big),
+                );
             }
         }
     }
@@ -227,24 +465,111 @@ fn vision_cases(base: &Base, out: &mut Vec<Case>) {
     }
     let board = base.text("s/board.toml");
     let board_cmds = [
-        args(&[&["detect", "--camera", "{B}/s/camera.yaml", "--board", "{C}/b.toml", "--pattern", "{B}/s/pattern.toml"], DETECT_OUT]),
+        args(&[
+            &[
+                "detect",
+                "--camera",
+                "{B}/s/camera.yaml",
+                "--board",
+                "{C}/b.toml",
+                "--pattern",
+                "{B}/s/pattern.toml",
+            ],
+            DETECT_OUT,
+        ]),
         args(&[&["board", "--board", "{C}/b.toml", "--out", "{C}/o/board.svg"]]),
-        args(&[&["camera", "calibrate", "--board", "{C}/b.toml", "--out", "{C}/o/cam.yaml", "{B}/s/frames"]]),
+        args(&[&[
+            "camera",
+            "calibrate",
+            "--board",
+            "{C}/b.toml",
+            "--out",
+            "{C}/o/cam.yaml",
+            "{B}/s/frames",
+        ]]),
     ];
-    field_cases(out, "board", "b.toml", &board, '=', TOML_BAD, &[], &|i| board_cmds[i % 3].clone());
-    for (i, (key, v)) in [("squares_x", "0"), ("squares_y", "100000"), ("square_length_m", "0"), ("square_length_m", "-0.04"), ("marker_length_m", "0.5"), ("marker_length_m", "0")].into_iter().enumerate() {
-        let f = number_fields(&board, '=').into_iter().find(|f| f.key == key).unwrap();
-        out.push(Case::fail(format!("board-{key}={v}"), &board_cmds[i % 3], &["b.toml", key]).file("b.toml", mutate::replace(&board, &f, v)));
+    field_cases(out, "board", "b.toml", &board, '=', TOML_BAD, &[], &|i| {
+        board_cmds[i % 3].clone()
+    });
+    for (i, (key, v)) in [
+        ("squares_x", "0"),
+        ("squares_y", "100000"),
+        ("square_length_m", "0"),
+        ("square_length_m", "-0.04"),
+        ("marker_length_m", "0.5"),
+        ("marker_length_m", "0"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let f = number_fields(&board, '=')
+            .into_iter()
+            .find(|f| f.key == key)
+            .unwrap();
+        out.push(
+            Case::fail(
+                format!("board-{key}={v}"),
+                &board_cmds[i % 3],
+                &["b.toml", key],
+            )
+            .file("b.toml", mutate::replace(&board, &f, v)),
+        );
     }
     let pattern = base.text("s/pattern.toml");
     let pattern_cmds = [
-        args(&[&["detect", "--camera", "{B}/s/camera.yaml", "--board", "{B}/s/board.toml", "--pattern", "{C}/pt.toml"], DETECT_OUT]),
-        args(&[&["pattern", "--pattern", "{C}/pt.toml", "--out", "{C}/o/pattern.scad"]]),
+        args(&[
+            &[
+                "detect",
+                "--camera",
+                "{B}/s/camera.yaml",
+                "--board",
+                "{B}/s/board.toml",
+                "--pattern",
+                "{C}/pt.toml",
+            ],
+            DETECT_OUT,
+        ]),
+        args(&[&[
+            "pattern",
+            "--pattern",
+            "{C}/pt.toml",
+            "--out",
+            "{C}/o/pattern.scad",
+        ]]),
     ];
-    field_cases(out, "pattern", "pt.toml", &pattern, '=', TOML_BAD, &[], &|i| pattern_cmds[i % 2].clone());
-    for (i, (key, v)) in [("hue_min_deg", "500"), ("hue_max_deg", "-1"), ("saturation_min", "1.5"), ("value_min", "-0.5"), ("sphere_diameter_mm", "0"), ("sphere_diameter_mm", "-20")].into_iter().enumerate() {
-        let f = number_fields(&pattern, '=').into_iter().find(|f| f.key == key).unwrap();
-        out.push(Case::fail(format!("pattern-{key}={v}"), &pattern_cmds[i % 2], &["pt.toml", key]).file("pt.toml", mutate::replace(&pattern, &f, v)));
+    field_cases(
+        out,
+        "pattern",
+        "pt.toml",
+        &pattern,
+        '=',
+        TOML_BAD,
+        &[],
+        &|i| pattern_cmds[i % 2].clone(),
+    );
+    for (i, (key, v)) in [
+        ("hue_min_deg", "500"),
+        ("hue_max_deg", "-1"),
+        ("saturation_min", "1.5"),
+        ("value_min", "-0.5"),
+        ("sphere_diameter_mm", "0"),
+        ("sphere_diameter_mm", "-20"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let f = number_fields(&pattern, '=')
+            .into_iter()
+            .find(|f| f.key == key)
+            .unwrap();
+        out.push(
+            Case::fail(
+                format!("pattern-{key}={v}"),
+                &pattern_cmds[i % 2],
+                &["pt.toml", key],
+            )
+            .file("pt.toml", mutate::replace(&pattern, &f, v)),
+        );
     }
     let images: Vec<(&str, Vec<u8>)> = vec![
         ("empty", Vec::new()),
@@ -252,28 +577,114 @@ fn vision_cases(base: &Base, out: &mut Vec<Case>) {
         ("huge-declared", mutate::png_with_size(100_000, 100_000)),
         ("zero-size", mutate::png_with_size(0, 0)),
         ("garbage", mutate::garbage(5000, 5)),
-        ("jpeg-header", vec![0xFF, 0xD8, 0xFF, 0xE0, 0, 16, b'J', b'F', b'I', b'F', 0]),
+        (
+            "jpeg-header",
+            vec![0xFF, 0xD8, 0xFF, 0xE0, 0, 16, b'J', b'F', b'I', b'F', 0],
+        ),
     ];
     for (what, bytes) in images {
-        let detect = args(&[&["detect", "--camera", "{B}/s/camera.yaml", "--board", "{B}/s/board.toml", "--pattern", "{B}/s/pattern.toml", "--out", "{C}/o/detections.jsonl", "{C}/img/f.png"]]);
-        out.push(Case::fail(format!("image-detect-{what}"), &detect, &["f.png"]).file("img/f.png", bytes.clone()));
-        let camcal = args(&[&["camera", "calibrate", "--board", "{B}/s/board.toml", "--out", "{C}/o/cam.yaml", "{C}/img"]]);
-        out.push(Case::fail(format!("image-camcal-{what}"), &camcal, &["f.png"]).file("img/f.png", bytes));
+        let detect = args(&[&[
+            "detect",
+            "--camera",
+            "{B}/s/camera.yaml",
+            "--board",
+            "{B}/s/board.toml",
+            "--pattern",
+            "{B}/s/pattern.toml",
+            "--out",
+            "{C}/o/detections.jsonl",
+            "{C}/img/f.png",
+        ]]);
+        out.push(
+            Case::fail(format!("image-detect-{what}"), &detect, &["f.png"])
+                .file("img/f.png", bytes.clone()),
+        );
+        let camcal = args(&[&[
+            "camera",
+            "calibrate",
+            "--board",
+            "{B}/s/board.toml",
+            "--out",
+            "{C}/o/cam.yaml",
+            "{C}/img",
+        ]]);
+        out.push(
+            Case::fail(format!("image-camcal-{what}"), &camcal, &["f.png"])
+                .file("img/f.png", bytes),
+        );
     }
-    let empty_dir = args(&[&["detect", "--camera", "{B}/s/camera.yaml", "--board", "{B}/s/board.toml", "--pattern", "{B}/s/pattern.toml", "--out", "{C}/o/detections.jsonl", "{C}/nothing"]]);
+    let empty_dir = args(&[&[
+        "detect",
+        "--camera",
+        "{B}/s/camera.yaml",
+        "--board",
+        "{B}/s/board.toml",
+        "--pattern",
+        "{B}/s/pattern.toml",
+        "--out",
+        "{C}/o/detections.jsonl",
+        "{C}/nothing",
+    ]]);
     out.push(Case::fail("image-empty-folder", &empty_dir, &["nothing"]).dir("nothing"));
-    let camcal_empty = args(&[&["camera", "calibrate", "--board", "{B}/s/board.toml", "--out", "{C}/o/cam.yaml", "{C}/nothing"]]);
+    let camcal_empty = args(&[&[
+        "camera",
+        "calibrate",
+        "--board",
+        "{B}/s/board.toml",
+        "--out",
+        "{C}/o/cam.yaml",
+        "{C}/nothing",
+    ]]);
     out.push(Case::fail("image-camcal-empty-folder", &camcal_empty, &["nothing"]).dir("nothing"));
 }
 
 fn bench_cases(base: &Base, out: &mut Vec<Case>) {
     let bench = base.text("s/bench.toml");
     let cmds = [
-        args(&[&["plan", "--bench", "{C}/bench.toml", "--candidates", "300", "--max-poses", "3", "--no-early-stop", "--out", "{C}/o"]]),
-        args(&[&["simulate", "--bench", "{C}/bench.toml", "--robots", "1", "--n", "10", "--out", "{C}/o/sim"]]),
-        args(&[&["capture", "--bench", "{C}/bench.toml", "--plan", "{B}/p/plan.csv", "--session", "{C}/sess", "--no-render"]]),
+        args(&[&[
+            "plan",
+            "--bench",
+            "{C}/bench.toml",
+            "--candidates",
+            "300",
+            "--max-poses",
+            "3",
+            "--no-early-stop",
+            "--out",
+            "{C}/o",
+        ]]),
+        args(&[&[
+            "simulate",
+            "--bench",
+            "{C}/bench.toml",
+            "--robots",
+            "1",
+            "--n",
+            "10",
+            "--out",
+            "{C}/o/sim",
+        ]]),
+        args(&[&[
+            "capture",
+            "--bench",
+            "{C}/bench.toml",
+            "--plan",
+            "{B}/p/plan.csv",
+            "--session",
+            "{C}/sess",
+            "--no-render",
+        ]]),
     ];
-    field_cases(out, "bench", "bench.toml", &bench, '=', &["nan", "inf", "1e308", "-1e308"], &[], &|i| cmds[i % 3].clone());
+    field_cases(
+        out,
+        "bench",
+        "bench.toml",
+        &bench,
+        '=',
+        &["nan", "inf", "1e308", "-1e308"],
+        &[],
+        &|i| cmds[i % 3].clone(),
+    );
 }
 
 /// A valid five-joint Feetech rig file (the port does not exist: a valid file fails only there).
@@ -293,21 +704,88 @@ const SERVOS: &str = "motors:\n  - {id: 17, min: 164, max: 3920, center: 2264, f
 
 fn rig_cases(out: &mut Vec<Case>) {
     let rig = rig_text();
-    let capture = args(&[&["capture", "--rig", "real", "--rig-file", "{C}/rig.toml", "--plan", "{B}/p/plan.csv", "--session", "{C}/sess"]]);
-    let grasp = args(&[&["grasp", "--rig", "real", "--rig-file", "{C}/rig.toml", "--calibrated", "{B}/cal/model.toml", "--no-prompt", "--attempts", "1"]]);
-    let pick = |i: usize| if i % 4 == 3 { grasp.clone() } else { capture.clone() };
+    let capture = args(&[&[
+        "capture",
+        "--rig",
+        "real",
+        "--rig-file",
+        "{C}/rig.toml",
+        "--plan",
+        "{B}/p/plan.csv",
+        "--session",
+        "{C}/sess",
+    ]]);
+    let grasp = args(&[&[
+        "grasp",
+        "--rig",
+        "real",
+        "--rig-file",
+        "{C}/rig.toml",
+        "--calibrated",
+        "{B}/cal/model.toml",
+        "--no-prompt",
+        "--attempts",
+        "1",
+    ]]);
+    let pick = |i: usize| {
+        if i % 4 == 3 {
+            grasp.clone()
+        } else {
+            capture.clone()
+        }
+    };
     field_cases(out, "rig", "rig.toml", &rig, '=', TOML_BAD, &[], &pick);
-    for (i, (key, v)) in [("baud", "0"), ("baud", "-1"), ("max_speed_rad_s", "0"), ("max_speed_rad_s", "-1"), ("ticks_per_rad", "0"), ("min_ticks", "-1"), ("max_ticks", "70000")].into_iter().enumerate() {
-        let f = number_fields(&rig, '=').into_iter().find(|f| f.key == key).unwrap();
-        out.push(Case::fail(format!("rig-{key}={v}"), &pick(i), &["rig.toml", key]).file("rig.toml", mutate::replace(&rig, &f, v)));
+    for (i, (key, v)) in [
+        ("baud", "0"),
+        ("baud", "-1"),
+        ("max_speed_rad_s", "0"),
+        ("max_speed_rad_s", "-1"),
+        ("ticks_per_rad", "0"),
+        ("min_ticks", "-1"),
+        ("max_ticks", "70000"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let f = number_fields(&rig, '=')
+            .into_iter()
+            .find(|f| f.key == key)
+            .unwrap();
+        out.push(
+            Case::fail(format!("rig-{key}={v}"), &pick(i), &["rig.toml", key])
+                .file("rig.toml", mutate::replace(&rig, &f, v)),
+        );
     }
     let structural = [
-        ("three-joints", rig.split("\n[[joints]]").take(4).collect::<Vec<_>>().join("\n[[joints]]"), "joint"),
-        ("unknown-protocol", rig.replace("\"feetech\"", "\"carrier-pigeon\""), "protocol"),
-        ("ticks-reversed", rig.replacen("min_ticks = 0, max_ticks = 4095", "min_ticks = 4000, max_ticks = 100", 1), "min_ticks"),
+        (
+            "three-joints",
+            rig.split("\n[[joints]]")
+                .take(4)
+                .collect::<Vec<_>>()
+                .join("\n[[joints]]"),
+            "joint",
+        ),
+        (
+            "unknown-protocol",
+            rig.replace("\"feetech\"", "\"carrier-pigeon\""),
+            "protocol",
+        ),
+        (
+            "ticks-reversed",
+            rig.replacen(
+                "min_ticks = 0, max_ticks = 4095",
+                "min_ticks = 4000, max_ticks = 100",
+                1,
+            ),
+            "min_ticks",
+        ),
         ("dup-id", rig.replacen("id = 2", "id = 1", 1), "id"),
         ("id-300", rig.replacen("id = 2", "id = 300", 1), "id"),
-        ("baud-odd", rig.replace("baud = 1000000", "baud = 12345"), "baud"),
+        (
+            "baud-odd",
+            rig.replace("baud = 1000000", "baud = 12345"),
+            "baud",
+        ),
         ("no-bus", rig.replace("[bus]", "[bux]"), "bus"),
     ];
     for (i, (what, t, m)) in structural.into_iter().enumerate() {
@@ -320,12 +798,27 @@ fn rig_cases(out: &mut Vec<Case>) {
             .replace("protocol = \"feetech\"", "protocol = \"openservo\"")
             .replace("baud = 1000000\n", "")
     );
-    field_cases(out, "servo-yaml", "servos.yaml", SERVOS, ':', &[".nan", ".inf", "1e308", "-1e308"], &[("rig.toml", os_rig.clone())], &pick);
+    field_cases(
+        out,
+        "servo-yaml",
+        "servos.yaml",
+        SERVOS,
+        ':',
+        &[".nan", ".inf", "1e308", "-1e308"],
+        &[("rig.toml", os_rig.clone())],
+        &pick,
+    );
     for (i, (what, t)) in [
         ("alias-bomb", mutate::yaml_alias_bomb()),
         ("deep", mutate::yaml_deep(100_000)),
-        ("min-above-max", SERVOS.replacen("min: 164, max: 3920", "min: 3920, max: 164", 1)),
-        ("two-motors", SERVOS.lines().take(3).collect::<Vec<_>>().join("\n")),
+        (
+            "min-above-max",
+            SERVOS.replacen("min: 164, max: 3920", "min: 3920, max: 164", 1),
+        ),
+        (
+            "two-motors",
+            SERVOS.lines().take(3).collect::<Vec<_>>().join("\n"),
+        ),
     ]
     .into_iter()
     .enumerate()
@@ -339,19 +832,56 @@ fn rig_cases(out: &mut Vec<Case>) {
 }
 
 fn other_file_cases(base: &Base, out: &mut Vec<Case>) {
-    let lerobot = args(&[&["export", "--model", "{B}/cal/model.toml", "--format", "lerobot", "--nominal", "so101", "--lerobot-base", "{C}/lr.json", "--out", "{C}/o/export.out"]]);
-    for (what, t) in [("empty", ""), ("garbage", "{\"shoulder_pan\": {\"id\": 1, \"drive_mode\": 0, \"homing_offset\": NaN"), ("wrong-types", "{\"shoulder_pan\": 5}")] {
+    let lerobot = args(&[&[
+        "export",
+        "--model",
+        "{B}/cal/model.toml",
+        "--format",
+        "lerobot",
+        "--nominal",
+        "so101",
+        "--lerobot-base",
+        "{C}/lr.json",
+        "--out",
+        "{C}/o/export.out",
+    ]]);
+    for (what, t) in [
+        ("empty", ""),
+        (
+            "garbage",
+            "{\"shoulder_pan\": {\"id\": 1, \"drive_mode\": 0, \"homing_offset\": NaN",
+        ),
+        ("wrong-types", "{\"shoulder_pan\": 5}"),
+    ] {
         out.push(Case::fail(format!("lerobot-{what}"), &lerobot, &["lr.json"]).file("lr.json", t));
     }
     let report = args(&[&["report", "{C}/rep"]]);
     let rep = base.text("cal/report.json");
-    for (what, t) in [("empty", String::new()), ("truncated", rep[..rep.len() / 2].to_string()), ("garbage", "[1,2,3]".to_string()), ("nan-mean", rep.replacen("\"mean_mm\": ", "\"mean_mm\": NaN, \"x\": ", 1))] {
-        out.push(Case::fail(format!("report-{what}"), &report, &["report.json"]).file("rep/report.json", t));
+    for (what, t) in [
+        ("empty", String::new()),
+        ("truncated", rep[..rep.len() / 2].to_string()),
+        ("garbage", "[1,2,3]".to_string()),
+        (
+            "nan-mean",
+            rep.replacen("\"mean_mm\": ", "\"mean_mm\": NaN, \"x\": ", 1),
+        ),
+    ] {
+        out.push(
+            Case::fail(format!("report-{what}"), &report, &["report.json"])
+                .file("rep/report.json", t),
+        );
     }
     out.push(Case::fail("report-empty-folder", &report, &["report.json"]).dir("rep"));
-    let log = args(&[&["capture", "--session", "{C}/sess", "--resume", "--no-render"]]);
+    let log = args(&[&[
+        "capture",
+        "--session",
+        "{C}/sess",
+        "--resume",
+        "--no-render",
+    ]]);
     out.push(
-        Case::fail("session-plan-missing", &log, &["plan.csv"]).file("sess/session.jsonl", "garbage\n"),
+        Case::fail("session-plan-missing", &log, &["plan.csv"])
+            .file("sess/session.jsonl", "garbage\n"),
     );
 }
 

@@ -7,7 +7,7 @@
 //! its output folder before is byte for byte unchanged. The summary table counts crashes, hangs,
 //! accepted invalid inputs, unclear errors and clobbered outputs.
 //!
-//! `ARMCAL_BADINPUTS_FILTER=<text>` runs only the cases whose name contains the text.
+//! `ARMCAL_BADINPUTS_FILTER=<text>[,<text>…]` runs only the cases whose name contains one of the texts.
 
 mod files;
 mod mutate;
@@ -206,7 +206,7 @@ pub fn corpus(base: &Base) -> Vec<Case> {
     let mut cases = files::cases(base);
     cases.extend(options::cases(base));
     let filter = std::env::var("ARMCAL_BADINPUTS_FILTER").unwrap_or_default();
-    cases.retain(|c| c.name.contains(&filter));
+    cases.retain(|c| filter.split(',').any(|f| c.name.contains(f)));
     cases
 }
 
@@ -258,7 +258,9 @@ fn run_case(bin: &Path, base: &Path, case: &Case, root: &Path) -> Outcome {
     let args: Vec<String> = case.args.iter().map(|a| subst(a, &c, base)).collect();
     let mut cmd = Command::new("sh");
     cmd.arg("-c")
-        .arg(format!("ulimit -v {MEMORY_LIMIT_KIB} && exec \"$0\" \"$@\""))
+        .arg(format!(
+            "ulimit -v {MEMORY_LIMIT_KIB} && exec \"$0\" \"$@\""
+        ))
         .arg(bin)
         .args(&args)
         .current_dir(&c)
@@ -317,9 +319,7 @@ fn run_case(bin: &Path, base: &Path, case: &Case, root: &Path) -> Outcome {
                     let missing: Vec<&String> = case
                         .mentions
                         .iter()
-                        .filter(|m| {
-                            !m.split('|').any(|alt| low.contains(&alt.to_lowercase()))
-                        })
+                        .filter(|m| !m.split('|').any(|alt| low.contains(&alt.to_lowercase())))
                         .collect();
                     if !missing.is_empty() {
                         o.unclear = true;

@@ -155,7 +155,9 @@ impl Csv {
 
 /// A YAML "billion laughs": about 700 bytes whose aliases expand to ~10⁹ nodes.
 pub fn yaml_alias_bomb() -> String {
-    let mut s = String::from("a: &a [\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\"]\n");
+    let mut s = String::from(
+        "a: &a [\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\",\"lol\"]\n",
+    );
     let names = ["b", "c", "d", "e", "f", "g", "h", "i"];
     let mut prev = "a";
     for n in names {
@@ -169,7 +171,11 @@ pub fn yaml_alias_bomb() -> String {
 
 /// YAML nested `depth` flow sequences deep.
 pub fn yaml_deep(depth: usize) -> String {
-    format!("camera_matrix: {}{}\n", "[".repeat(depth), "]".repeat(depth))
+    format!(
+        "camera_matrix: {}{}\n",
+        "[".repeat(depth),
+        "]".repeat(depth)
+    )
 }
 
 /// XML nested `depth` elements deep.
@@ -214,7 +220,9 @@ pub fn png_with_size(w: u32, h: u32) -> Vec<u8> {
     // A stored (uncompressed) deflate block holding a few zero bytes.
     chunk(
         b"IDAT",
-        &[0x78, 0x01, 0x01, 0x04, 0x00, 0xFB, 0xFF, 0, 0, 0, 0, 0, 4, 0, 1],
+        &[
+            0x78, 0x01, 0x01, 0x04, 0x00, 0xFB, 0xFF, 0, 0, 0, 0, 0, 4, 0, 1,
+        ],
     );
     chunk(b"IEND", &[]);
     out

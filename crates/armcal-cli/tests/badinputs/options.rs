@@ -5,8 +5,24 @@ use super::{Base, Case, Expect};
 
 const TRAIN: &str = "{B}/sim/robot1/train.csv";
 const TEST: &str = "{B}/sim/robot1/test.csv";
-const CAL: &[&str] = &["calibrate", "--model", "manus", "--train", TRAIN, "--out", "{C}/o"];
-const SIM: &[&str] = &["simulate", "--robots", "1", "--n", "10", "--out", "{C}/o/sim"];
+const CAL: &[&str] = &[
+    "calibrate",
+    "--model",
+    "manus",
+    "--train",
+    TRAIN,
+    "--out",
+    "{C}/o",
+];
+const SIM: &[&str] = &[
+    "simulate",
+    "--robots",
+    "1",
+    "--n",
+    "10",
+    "--out",
+    "{C}/o/sim",
+];
 const PLAN: &[&str] = &[
     "plan",
     "--candidates",
@@ -51,19 +67,37 @@ fn values(out: &mut Vec<Case>, cmd: &[&str], opt: &str, vals: &[&str]) {
 }
 
 fn calibrate(out: &mut Vec<Case>) {
-    values(out, CAL, "--sigma-mm", &["-1", "0", "nan", "inf", "-inf", "1e308"]);
-    values(out, CAL, "--robust-scale-mm", &["0", "-5", "nan", "inf", "1e308"]);
+    values(
+        out,
+        CAL,
+        "--sigma-mm",
+        &["-1", "0", "nan", "inf", "-inf", "1e308"],
+    );
+    values(
+        out,
+        CAL,
+        "--robust-scale-mm",
+        &["0", "-5", "nan", "inf", "1e308"],
+    );
     values(
         out,
         CAL,
         "--prior",
-        &["nan,1", "-3,1", "1,inf", "1,1,nan", "1,1,-1", "0,0", "1", "1,2,3,4"],
+        &[
+            "nan,1", "-3,1", "1,inf", "1,1,nan", "1,1,-1", "0,0", "1", "1,2,3,4",
+        ],
     );
     values(
         out,
         CAL,
         "--base-guess",
-        &["1e308,0,0,0,0,0", "nan,0,0,0,0,0", "0,0,0,0,0,inf", "1,2,3", "0,0,0,1e308,0,0"],
+        &[
+            "1e308,0,0,0,0,0",
+            "nan,0,0,0,0,0",
+            "0,0,0,0,0,inf",
+            "1,2,3",
+            "0,0,0,1e308,0,0",
+        ],
     );
     let paper = with(CAL, &["--method", "paper"]);
     let paper: Vec<&str> = paper.iter().map(String::as_str).collect();
@@ -76,7 +110,18 @@ fn calibrate(out: &mut Vec<Case>) {
     ));
     out.push(case(
         "opt-calibrate-model-unknown".into(),
-        with(&["calibrate", "--model", "nosuchmodel", "--train", TRAIN, "--out", "{C}/o"], &[]),
+        with(
+            &[
+                "calibrate",
+                "--model",
+                "nosuchmodel",
+                "--train",
+                TRAIN,
+                "--out",
+                "{C}/o",
+            ],
+            &[],
+        ),
         &["nosuchmodel"],
     ));
     out.push(case(
@@ -157,8 +202,16 @@ fn plan_capture_grasp(out: &mut Vec<Case>) {
         with(&["capture", "--rig", "real", "--session", "{C}/sess"], &[]),
         &["--rig-file"],
     ));
-    out.push(case("opt-report-missing".into(), with(&["report", "{C}/none"], &[]), &["none"]));
-    out.push(case("opt-report-no-json".into(), with(&["report", "{C}/o"], &[]), &["report.json"]));
+    out.push(case(
+        "opt-report-missing".into(),
+        with(&["report", "{C}/none"], &[]),
+        &["none"],
+    ));
+    out.push(case(
+        "opt-report-no-json".into(),
+        with(&["report", "{C}/o"], &[]),
+        &["report.json"],
+    ));
     let demo = &["demo", "--out", "{C}/o/demo"];
     values(out, demo, "--arms", &["0", "100000000000"]);
     values(out, demo, "--n", &["0", "100000000000"]);
@@ -167,7 +220,14 @@ fn plan_capture_grasp(out: &mut Vec<Case>) {
 
 fn ik_export(out: &mut Vec<Case>) {
     let ik = &["ik", "--model", "manus"];
-    for t in ["10000,0,0", "0,0,-5000", "1e308,0,0", "nan,0,0", "1,2", "0,0,0,0"] {
+    for t in [
+        "10000,0,0",
+        "0,0,-5000",
+        "1e308,0,0",
+        "nan,0,0",
+        "1,2",
+        "0,0,0,0",
+    ] {
         out.push(case(
             format!("opt-ik-target={t}"),
             with(ik, &[&format!("--target-mm={t}")]),
@@ -179,7 +239,13 @@ fn ik_export(out: &mut Vec<Case>) {
         with(ik, &["--target-mm=900,0,10", "--down"]),
         &["reach"],
     ));
-    let exp = &["export", "--model", "{B}/cal/model.toml", "--out", "{C}/o/export.out"];
+    let exp = &[
+        "export",
+        "--model",
+        "{B}/cal/model.toml",
+        "--out",
+        "{C}/o/export.out",
+    ];
     out.push(case(
         "opt-export-manus-no-nominal".into(),
         with(exp, &["--format", "manus"]),
@@ -196,7 +262,11 @@ fn ik_export(out: &mut Vec<Case>) {
         &["joint"],
     ));
     let board = &["board", "--out", "{C}/o/none/board.svg"];
-    out.push(case("opt-board-out-missing-dir".into(), with(board, &[]), &["board"]));
+    out.push(case(
+        "opt-board-out-missing-dir".into(),
+        with(board, &[]),
+        &["board"],
+    ));
 }
 
 fn vision_opts(out: &mut Vec<Case>) {
@@ -218,7 +288,21 @@ fn vision_opts(out: &mut Vec<Case>) {
     ));
     out.push(case(
         "opt-detect-camera-missing".into(),
-        with(&["detect", "--camera", "{C}/nocam.yaml", "--board", "{B}/s/board.toml", "--pattern", "{B}/s/pattern.toml", "--out", "{C}/o/detections.jsonl", "{B}/s/frames"], &[]),
+        with(
+            &[
+                "detect",
+                "--camera",
+                "{C}/nocam.yaml",
+                "--board",
+                "{B}/s/board.toml",
+                "--pattern",
+                "{B}/s/pattern.toml",
+                "--out",
+                "{C}/o/detections.jsonl",
+                "{B}/s/frames",
+            ],
+            &[],
+        ),
         &["nocam.yaml"],
     ));
 }
@@ -226,19 +310,37 @@ fn vision_opts(out: &mut Vec<Case>) {
 /// Outputs that cannot be written: every earlier output must stay as it was.
 fn clobbers(out: &mut Vec<Case>) {
     out.push(
-        case("clobber-calibrate-report".into(), with(CAL, &[]), &["report.json"]).dir("o/report.json"),
+        case(
+            "clobber-calibrate-report".into(),
+            with(CAL, &[]),
+            &["report.json"],
+        )
+        .dir("o/report.json"),
     );
     out.push(
-        case("clobber-calibrate-residuals".into(), with(CAL, &["--test", TEST]), &["residuals.json"])
-            .dir("o/residuals.json"),
+        case(
+            "clobber-calibrate-residuals".into(),
+            with(CAL, &["--test", TEST]),
+            &["residuals.json"],
+        )
+        .dir("o/residuals.json"),
     );
     out.push(case("clobber-plan-json".into(), with(PLAN, &[]), &["plan.json"]).dir("o/plan.json"));
     out.push(
-        case("clobber-simulate-test".into(), with(SIM, &[]), &["test.csv"]).dir("o/sim/robot1/test.csv"),
+        case(
+            "clobber-simulate-test".into(),
+            with(SIM, &[]),
+            &["test.csv"],
+        )
+        .dir("o/sim/robot1/test.csv"),
     );
     out.push(
-        case("clobber-board-svg".into(), with(&["board", "--out", "{C}/o/board.svg"], &[]), &["board.svg"])
-            .dir("o/board.svg"),
+        case(
+            "clobber-board-svg".into(),
+            with(&["board", "--out", "{C}/o/board.svg"], &[]),
+            &["board.svg"],
+        )
+        .dir("o/board.svg"),
     );
     out.push(
         case(
@@ -254,8 +356,25 @@ fn closed_stdout(out: &mut Vec<Case>) {
     let cmds: Vec<(&str, Vec<String>)> = vec![
         ("calibrate", with(CAL, &["--test", TEST])),
         ("simulate", with(SIM, &[])),
-        ("predict", with(&["predict", "--model", "manus", "--joints", TRAIN, "--out", "{C}/o/pred.csv"], &[])),
-        ("ik", with(&["ik", "--model", "manus", "--target-mm", "150,0,150"], &[])),
+        (
+            "predict",
+            with(
+                &[
+                    "predict",
+                    "--model",
+                    "manus",
+                    "--joints",
+                    TRAIN,
+                    "--out",
+                    "{C}/o/pred.csv",
+                ],
+                &[],
+            ),
+        ),
+        (
+            "ik",
+            with(&["ik", "--model", "manus", "--target-mm", "150,0,150"], &[]),
+        ),
         ("plan", with(PLAN, &[])),
     ];
     for (name, args) in cmds {

@@ -337,10 +337,15 @@ pub fn open_session(
     let plan = plan.ok_or_else(|| PipelineError::InvalidInput {
         reason: "a new session needs a plan (plan.csv), or resume an existing one".into(),
     })?;
-    Ok((
-        Session::create(dir, &crate::plan::read_poses_csv(plan)?)?,
-        None,
-    ))
+    let poses = crate::plan::read_poses_csv(plan)?;
+    if poses.is_empty() {
+        return Err(PipelineError::BadLine {
+            path: plan.to_path_buf(),
+            line: 2,
+            message: "the plan has no poses (no rows after the q1..qN header)".into(),
+        });
+    }
+    Ok((Session::create(dir, &poses)?, None))
 }
 
 /// The measurements file of a session folder.

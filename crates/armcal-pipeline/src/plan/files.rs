@@ -54,7 +54,10 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Vec<f64>>, PipelineError> {
             .enumerate()
             .map(|(j, v)| match v.trim().parse::<f64>() {
                 Ok(x) if x.is_finite() => Ok(x),
-                Ok(x) => Err(bad(i + 1, format!("q{}: {x} is not a finite number", j + 1))),
+                Ok(x) => Err(bad(
+                    i + 1,
+                    format!("q{}: {x} is not a finite number", j + 1),
+                )),
                 Err(e) => Err(bad(i + 1, format!("q{}: `{v}`: {e}", j + 1))),
             })
             .collect::<Result<_, _>>()?;

@@ -55,14 +55,27 @@ const MAX_ABS_NUMBER: f64 = 1.0e6;
 const FRACTION_KEYS: [&str; 2] = ["probability", "fraction"];
 /// Keys (by a part of their name) whose values are sizes, noise levels, rates or counts: never negative.
 const NON_NEGATIVE_KEYS: [&str; 11] = [
-    "sigma", "radius", "deadband", "blur", "noise", "exposure", "range", "half_angle", "encoder",
-    "speed", "settle",
+    "sigma",
+    "radius",
+    "deadband",
+    "blur",
+    "noise",
+    "exposure",
+    "range",
+    "half_angle",
+    "encoder",
+    "speed",
+    "settle",
 ];
 
 /// Every number of the file finite and in range, named by its key path when not.
 fn check_numbers(t: &toml::Table, at: &str) -> Result<(), String> {
     for (k, v) in t {
-        let key = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
+        let key = if at.is_empty() {
+            k.clone()
+        } else {
+            format!("{at}.{k}")
+        };
         let mut values = Vec::new();
         let mut stack = vec![v];
         while let Some(v) = stack.pop() {
@@ -74,7 +87,11 @@ fn check_numbers(t: &toml::Table, at: &str) -> Result<(), String> {
                 _ => {}
             }
         }
-        let lo = if FRACTION_KEYS.iter().chain(&NON_NEGATIVE_KEYS).any(|p| k.contains(p)) {
+        let lo = if FRACTION_KEYS
+            .iter()
+            .chain(&NON_NEGATIVE_KEYS)
+            .any(|p| k.contains(p))
+        {
             0.0
         } else {
             -MAX_ABS_NUMBER
