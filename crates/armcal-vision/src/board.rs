@@ -125,7 +125,7 @@ impl BoardSpec {
                 file.squares_x, file.squares_y
             )));
         }
-        if !(file.square_length_m <= MAX_SQUARE_M) {
+        if file.square_length_m.is_nan() || file.square_length_m > MAX_SQUARE_M {
             return Err(parse(format!(
                 "square_length_m: {} is out of range (at most {MAX_SQUARE_M} m)",
                 file.square_length_m

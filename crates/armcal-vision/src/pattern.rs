@@ -177,7 +177,7 @@ impl PatternSpec {
                 self.centres_mm.len()
             ));
         }
-        if !(d <= MAX_PATTERN_MM) {
+        if d > MAX_PATTERN_MM {
             return Err(format!(
                 "sphere_diameter_mm = {d} is out of range (at most {MAX_PATTERN_MM})"
             ));

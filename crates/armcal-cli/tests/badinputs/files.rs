@@ -376,7 +376,6 @@ fn model_cases(base: &Base, out: &mut Vec<Case>) {
         );
     }
     let urdf = base.text("manus.urdf");
-    let mut i = 0;
     let urdf_bad: Vec<(String, String)> = vec![
         ("xyz-nan".into(), urdf.replacen("xyz=\"", "xyz=\"nan ", 2)),
         ("xyz-huge".into(), urdf.replacen("xyz=\"", "xyz=\"1e308 ", 2)),
@@ -390,12 +389,11 @@ fn model_cases(base: &Base, out: &mut Vec<Case>) {
         ("empty".into(), String::new()),
         ("entity-bomb".into(), "<?xml version=\"1.0\"?>\n<!DOCTYPE r [<!ENTITY a \"aaaaaaaaaa\"><!ENTITY b \"&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;\"><!ENTITY c \"&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;\"><!ENTITY d \"&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;\"><!ENTITY e \"&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;\"><!ENTITY f \"&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;\">]>\n<robot name=\"&f;\"/>\n".into()),
     ];
-    for (what, t) in urdf_bad {
+    for (i, (what, t)) in urdf_bad.into_iter().enumerate() {
         out.push(
             Case::fail(format!("urdf-{what}"), &model_cmd(i, "m.urdf"), &["m.urdf"])
                 .file("m.urdf", t),
         );
-        i += 1;
     }
 }
 

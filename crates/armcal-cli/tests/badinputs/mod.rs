@@ -7,7 +7,11 @@
 //! its output folder before is byte for byte unchanged. The summary table counts crashes, hangs,
 //! accepted invalid inputs, unclear errors and clobbered outputs.
 //!
+//! Test helpers: a failed setup step panics with its reason.
+//!
 //! `ARMCAL_BADINPUTS_FILTER=<text>[,<text>…]` runs only the cases whose name contains one of the texts.
+
+#![allow(clippy::unwrap_used, clippy::panic)]
 
 mod files;
 mod mutate;
