@@ -13,6 +13,7 @@
 
 #![allow(clippy::unwrap_used, clippy::panic)]
 
+mod devices;
 mod files;
 mod mutate;
 mod options;
