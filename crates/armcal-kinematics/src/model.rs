@@ -6,6 +6,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::terms::{Branch, ComplianceAxis, Coupling, MassField, NonlinearTerm, RowTerms, Statics};
 
+/// Largest length (or prismatic travel) of a model, metres: no arm this tool calibrates is larger.
+pub const MAX_LENGTH_M: f64 = 100.0;
+/// Largest angle (offset or joint limit) of a model, radians: four turns.
+pub const MAX_ANGLE_RAD: f64 = 8.0 * std::f64::consts::PI;
+/// Magnitudes a joint gain (servo scale) may have: a gear ratio off by more is a wrong model.
+pub const GAIN_RANGE: std::ops::RangeInclusive<f64> = 0.01..=100.0;
+
 /// A rigid transform written as `Tx(x)·Ty(y)·Tz(z)·Rz(yaw)·Ry(pitch)·Rx(roll)` (URDF's `xyz` + `rpy`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pose6 {

@@ -74,6 +74,17 @@ impl Unit {
             Unit::Mass | Unit::Acceleration => v,
         }
     }
+    /// The largest magnitude a value of this unit may have in a model file (SI units).
+    fn max_abs_si(self) -> f64 {
+        match self {
+            Unit::Length => crate::model::MAX_LENGTH_M,
+            Unit::Angle => crate::model::MAX_ANGLE_RAD,
+            // A joint that turns a radian under one newton-metre is no joint.
+            Unit::Compliance => 1.0,
+            Unit::Mass => 1000.0,
+            Unit::Acceleration => 100.0,
+        }
+    }
     fn si_to_edge(self, v: f64) -> f64 {
         match self {
             Unit::Length => v * 1000.0,
@@ -229,18 +240,29 @@ impl Reader<'_> {
     ) -> Result<Option<f64>, KinError> {
         let edge = format!("{key}{}", unit.edge_suffix());
         let si = format!("{key}{}", unit.si_suffix());
-        if edge == si {
-            return t
-                .get(&edge)
-                .map(|v| self.num(v, &format!("{at}.{edge}")))
-                .transpose();
+        let (key, v) = match (t.get(&edge), t.get(&si)) {
+            (Some(_), Some(_)) if edge != si => {
+                return Err(self.err(format!("{at}: both {edge} and {si} given")));
+            }
+            (Some(v), _) => {
+                let x = unit.edge_to_si(self.num(v, &format!("{at}.{edge}"))?);
+                (edge, x)
+            }
+            (None, Some(v)) => {
+                let x = self.num(v, &format!("{at}.{si}"))?;
+                (si, x)
+            }
+            (None, None) => return Ok(None),
+        };
+        if v.abs() > unit.max_abs_si() {
+            let max = unit.si_to_edge(unit.max_abs_si());
+            return Err(self.err(format!(
+                "{at}.{key}: {} is out of range (at most ±{max} {})",
+                unit.si_to_edge(v),
+                &unit.edge_suffix()[1..]
+            )));
         }
-        match (t.get(&edge), t.get(&si)) {
-            (Some(_), Some(_)) => Err(self.err(format!("{at}: both {edge} and {si} given"))),
-            (Some(v), None) => Ok(Some(unit.edge_to_si(self.num(v, &format!("{at}.{edge}"))?))),
-            (None, Some(v)) => Ok(Some(self.num(v, &format!("{at}.{si}"))?)),
-            (None, None) => Ok(None),
-        }
+        Ok(Some(v))
     }
 
     pub(crate) fn unit(
@@ -459,6 +481,22 @@ fn read_joint(r: &Reader, jt: &Table, at: &str) -> Result<Joint, KinError> {
         Some(v) => r.num(v, &format!("{at}.gain"))?,
         None => 1.0,
     };
+    if !(crate::model::GAIN_RANGE.contains(&gain.abs())) {
+        return Err(r.err(format!(
+            "{at}.gain: {gain} is out of range (magnitude {:?})",
+            crate::model::GAIN_RANGE
+        )));
+    }
+    let (lower, upper) = (
+        r.unit(jt, "min", unit, at, None)?,
+        r.unit(jt, "max", unit, at, None)?,
+    );
+    if lower > upper {
+        return Err(r.err(format!(
+            "{at}: min{s} is above max{s}",
+            s = unit.edge_suffix()
+        )));
+    }
     Ok(Joint {
         name: jt
             .get("name")
@@ -467,8 +505,8 @@ fn read_joint(r: &Reader, jt: &Table, at: &str) -> Result<Joint, KinError> {
             .to_string(),
         kind,
         gain,
-        lower: r.unit(jt, "min", unit, at, None)?,
-        upper: r.unit(jt, "max", unit, at, None)?,
+        lower,
+        upper,
     })
 }
 

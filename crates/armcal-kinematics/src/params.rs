@@ -8,6 +8,7 @@ use crate::error::KinError;
 use crate::model::{
     DhConvention, DhField, Joint, JointKind, Model, ParamId, PoseField, Row, RowGeometry, Tool,
 };
+use crate::model::{GAIN_RANGE, MAX_ANGLE_RAD, MAX_LENGTH_M, ParamKind};
 use crate::terms::{ComplianceAxis, MassField, NonlinearTerm};
 
 fn tool_get(tool: &Tool, f: PoseField) -> Option<f64> {
@@ -189,6 +190,17 @@ impl Model {
                         j.name, j.lower, j.upper, j.gain
                     )));
                 }
+                let max = match j.kind {
+                    JointKind::Revolute => MAX_ANGLE_RAD,
+                    JointKind::Prismatic => MAX_LENGTH_M,
+                };
+                if j.lower.abs() > max || j.upper.abs() > max || !GAIN_RANGE.contains(&j.gain.abs())
+                {
+                    return Err(invalid(format!(
+                        "{at} joint {}: limits {}..{} (at most ±{max}) or gain {} (magnitude {GAIN_RANGE:?}) out of range",
+                        j.name, j.lower, j.upper, j.gain
+                    )));
+                }
             }
             if let Some(c) = &row.coupling {
                 if c.terms.is_empty() {
@@ -238,8 +250,16 @@ impl Model {
         }
         for id in self.params() {
             let v = self.get(id).unwrap_or(f64::NAN);
-            if !v.is_finite() {
-                return Err(invalid(format!("parameter {} is {v}", id.name())));
+            let max = match id.kind() {
+                ParamKind::Length => MAX_LENGTH_M,
+                ParamKind::Angle => MAX_ANGLE_RAD,
+                ParamKind::Scale => *GAIN_RANGE.end(),
+            };
+            if !v.is_finite() || v.abs() > max {
+                return Err(invalid(format!(
+                    "parameter {} is {v} (at most ±{max})",
+                    id.name()
+                )));
             }
         }
         Ok(())

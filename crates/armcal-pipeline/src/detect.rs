@@ -2,7 +2,6 @@
 //! (`detections.jsonl`). A record holds the vision result itself ([`FrameMeasurement`] or
 //! [`Rejection`]), so whatever the vision stage reports is written and read back by the same types.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use armcal_vision::measure::{FrameMeasurement, FrameResult, Rejection, process_frame, read_frame};
@@ -77,8 +76,9 @@ pub fn image_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, PipelineError> {
         }
     }
     if out.is_empty() {
+        let given: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
         return Err(PipelineError::InvalidInput {
-            reason: "no images given".into(),
+            reason: format!("no PNG or JPEG images in {}", given.join(", ")),
         });
     }
     Ok(out)
@@ -86,7 +86,9 @@ pub fn image_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, PipelineError> {
 
 /// Runs the vision stage on every frame of `files` and writes one record a line to `out`; with
 /// `overlay`, also draws what was found on each frame as `<overlay>/<name>.overlay.png`. `each` is
-/// told every record as it is written.
+/// told every record as it is made. A file that is no readable image, or a frame of another size
+/// than the intrinsics, is an error naming the file; `out` is written atomically once every frame
+/// is done, so a failed run leaves an earlier `out` as it was.
 pub fn detect_files(
     vision: &VisionSetup,
     files: &[PathBuf],
@@ -94,21 +96,39 @@ pub fn detect_files(
     overlay: Option<&Path>,
     each: &mut dyn FnMut(&DetectionRecord),
 ) -> Result<Vec<DetectionRecord>, PipelineError> {
-    let mut file = std::fs::File::create(out).map_err(io_err(out))?;
+    let mut text = String::new();
     if let Some(dir) = overlay {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
     let mut records = Vec::with_capacity(files.len());
     for f in files {
-        let frame = read_frame(f)?;
-        // No nominal prediction of the pattern pose is known here: the correspondence must be unique by itself.
-        let result = match &frame {
-            Ok(image) => {
-                process_frame(image, &vision.camera, &vision.board, &vision.pattern, None)?
+        let frame = match read_frame(f)? {
+            // A file given as a frame that is no image is a bad input, not a rejected frame.
+            Err(rejection) => {
+                return Err(PipelineError::InvalidInput {
+                    reason: format!("{}: not a readable image: {rejection:?}", f.display()),
+                });
             }
-            Err(rejection) => FrameResult::Rejected(rejection.clone()),
+            Ok(image)
+                if image.dimensions() != (vision.camera.width_px, vision.camera.height_px) =>
+            {
+                return Err(PipelineError::InvalidInput {
+                    reason: format!(
+                        "{}: the frame is {}x{} px but the camera intrinsics are for {}x{} px images",
+                        f.display(),
+                        image.width(),
+                        image.height(),
+                        vision.camera.width_px,
+                        vision.camera.height_px
+                    ),
+                });
+            }
+            Ok(image) => image,
         };
-        if let (Some(dir), Ok(image)) = (overlay, &frame) {
+        // No nominal prediction of the pattern pose is known here: the correspondence must be unique by itself.
+        let image = &frame;
+        let result = process_frame(image, &vision.camera, &vision.board, &vision.pattern, None)?;
+        if let Some(dir) = overlay {
             let stem = f
                 .file_stem()
                 .map_or_else(|| "frame".into(), |s| s.to_string_lossy());
@@ -135,10 +155,11 @@ pub fn detect_files(
             message: e.to_string(),
         })?;
         line.push('\n');
-        file.write_all(line.as_bytes()).map_err(io_err(out))?;
+        text.push_str(&line);
         each(&record);
         records.push(record);
     }
+    crate::atomic::write_atomic(out, text.as_bytes())?;
     Ok(records)
 }
 

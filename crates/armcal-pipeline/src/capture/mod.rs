@@ -337,10 +337,15 @@ pub fn open_session(
     let plan = plan.ok_or_else(|| PipelineError::InvalidInput {
         reason: "a new session needs a plan (plan.csv), or resume an existing one".into(),
     })?;
-    Ok((
-        Session::create(dir, &crate::plan::read_poses_csv(plan)?)?,
-        None,
-    ))
+    let poses = crate::plan::read_poses_csv(plan)?;
+    if poses.is_empty() {
+        return Err(PipelineError::BadLine {
+            path: plan.to_path_buf(),
+            line: 2,
+            message: "the plan has no poses (no rows after the q1..qN header)".into(),
+        });
+    }
+    Ok((Session::create(dir, &poses)?, None))
 }
 
 /// The measurements file of a session folder.
@@ -371,7 +376,10 @@ pub fn capture_session(
     let dir = session.dir().to_path_buf();
     if let Some(truth) = &rig.truth {
         // The simulated rig's true kinematics, so that results can be checked against the truth.
-        armcal_kinematics::save_model(truth.model(), &dir.join("truth.toml"))?;
+        crate::atomic::write_atomic(
+            &dir.join("truth.toml"),
+            armcal_kinematics::model_to_toml(truth.model()).as_bytes(),
+        )?;
         if save_frames {
             truth.bench.write_setup_files(&dir)?;
         }
