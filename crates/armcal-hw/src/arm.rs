@@ -43,27 +43,50 @@ pub trait Arm {
         tolerance_rad: f64,
         timeout: Duration,
     ) -> Result<Vec<f64>, HwError> {
-        if target.len() != self.n_joints() {
-            return Err(HwError::WrongJointCount {
-                expected: self.n_joints(),
-                got: target.len(),
+        poll_until_settled(
+            self,
+            target,
+            tolerance_rad,
+            timeout,
+            |_| Ok(()),
+            |_, period| std::thread::sleep(period),
+        )
+    }
+}
+
+/// The settling loop behind every [`Arm::wait_settled`]: check the joint count, then read the joints every
+/// [`SETTLE_POLL_PERIOD`] until each is within `tolerance_rad` of `target` (returns that reading) or `timeout`
+/// has passed ([`HwError::NotSettled`]). `before_read` runs before each reading (a decorator checks its stop
+/// flag there); `sleep` waits one poll period.
+pub(crate) fn poll_until_settled<A: Arm + ?Sized>(
+    arm: &mut A,
+    target: &[f64],
+    tolerance_rad: f64,
+    timeout: Duration,
+    mut before_read: impl FnMut(&mut A) -> Result<(), HwError>,
+    mut sleep: impl FnMut(&mut A, Duration),
+) -> Result<Vec<f64>, HwError> {
+    if target.len() != arm.n_joints() {
+        return Err(HwError::WrongJointCount {
+            expected: arm.n_joints(),
+            got: target.len(),
+        });
+    }
+    let start = Instant::now();
+    loop {
+        before_read(arm)?;
+        let q = arm.read_joints()?;
+        let max_error_rad = max_abs_difference(&q, target);
+        if max_error_rad <= tolerance_rad {
+            return Ok(q);
+        }
+        if start.elapsed() >= timeout {
+            return Err(HwError::NotSettled {
+                timeout,
+                max_error_rad,
             });
         }
-        let start = Instant::now();
-        loop {
-            let q = self.read_joints()?;
-            let max_error_rad = max_abs_difference(&q, target);
-            if max_error_rad <= tolerance_rad {
-                return Ok(q);
-            }
-            if start.elapsed() >= timeout {
-                return Err(HwError::NotSettled {
-                    timeout,
-                    max_error_rad,
-                });
-            }
-            std::thread::sleep(SETTLE_POLL_PERIOD);
-        }
+        sleep(arm, SETTLE_POLL_PERIOD);
     }
 }
 

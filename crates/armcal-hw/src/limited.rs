@@ -1,11 +1,11 @@
 //! The safety decorator: every command to an arm goes through [`Limited`].
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{SETTLE_POLL_PERIOD, max_abs_difference};
+use crate::arm::poll_until_settled;
 use crate::{Arm, BodyModel, HwError, JointLimits, StopFlag};
 
 /// Longest move, in steps, before a plan is refused: at 20 ms a step this is over three minutes.
@@ -376,27 +376,17 @@ impl<A: Arm> Arm for Limited<A> {
         tolerance_rad: f64,
         timeout: Duration,
     ) -> Result<Vec<f64>, HwError> {
-        if target.len() != self.n_joints() {
-            return Err(HwError::WrongJointCount {
-                expected: self.n_joints(),
-                got: target.len(),
-            });
-        }
-        let start = Instant::now();
-        loop {
-            self.check_stop()?;
-            let q = self.read_joints()?;
-            let max_error_rad = max_abs_difference(&q, target);
-            if max_error_rad <= tolerance_rad {
-                return Ok(q);
-            }
-            if start.elapsed() >= timeout {
-                return Err(self.safe_stop(HwError::NotSettled {
-                    timeout,
-                    max_error_rad,
-                }));
-            }
-            (self.sleep)(SETTLE_POLL_PERIOD);
+        let result = poll_until_settled(
+            self,
+            target,
+            tolerance_rad,
+            timeout,
+            |s| s.check_stop(),
+            |s, period| (s.sleep)(period),
+        );
+        match result {
+            Err(e @ HwError::NotSettled { .. }) => Err(self.safe_stop(e)),
+            other => other,
         }
     }
 }
