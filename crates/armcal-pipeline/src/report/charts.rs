@@ -5,7 +5,8 @@ use plotters::prelude::*;
 
 use crate::calibrate::ParamRow;
 use crate::report::plots::{
-    AFTER, BEFORE, Drawn, FONT, GRID, HISTOGRAM_BINS, LIGHT_GRID, draw_legend, max_of, tick,
+    AFTER, Axes, BEFORE, Backend, Drawn, FONT, GRID, HISTOGRAM_BINS, LIGHT_GRID, draw_legend, grid,
+    max_of, tick, xy_chart,
 };
 use crate::report::residuals::Residuals;
 
@@ -26,13 +27,7 @@ fn heat(t: f64) -> RGBColor {
     }
 }
 
-pub(super) fn draw_workspace<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    r: &Residuals,
-) -> Drawn
-where
-    DB::ErrorType: 'static,
-{
+pub(super) fn draw_workspace<DB: Backend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn {
     let (w, _) = area.dim_in_pixel();
     let (plot, bar) = area.split_horizontally(w.saturating_sub(110));
     let xs = r.position_mm.iter().map(|p| p[0]);
@@ -52,28 +47,20 @@ where
     };
     let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
     let emax = max_of(r.after_mm.iter().copied()).max(1e-9);
-    let mut chart = ChartBuilder::on(&plot)
-        .caption(
-            format!(
-                "Figure 5b: calibrated error over the workspace ({} set, top view)",
-                r.set
-            ),
-            (FONT, 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .light_line_style(LIGHT_GRID)
-        .bold_line_style(GRID)
-        .x_desc("x (mm)")
-        .y_desc("y (mm)")
-        .label_style((FONT, 13))
-        .draw()?;
+    let mut chart = xy_chart(
+        &plot,
+        &format!(
+            "Figure 5b: calibrated error over the workspace ({} set, top view)",
+            r.set
+        ),
+        Axes {
+            x: x0..x1,
+            y: y0..y1,
+            x_desc: "x (mm)",
+            y_desc: "y (mm)",
+            y_label_px: 60,
+        },
+    )?;
     chart.draw_series(
         r.position_mm
             .iter()
@@ -114,13 +101,7 @@ fn counts(v: &[f64], width: f64) -> Vec<usize> {
     c
 }
 
-pub(super) fn draw_histogram<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    r: &Residuals,
-) -> Drawn
-where
-    DB::ErrorType: 'static,
-{
+pub(super) fn draw_histogram<DB: Backend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn {
     let xmax = max_of(r.before_mm.iter().chain(&r.after_mm).copied()).max(1e-6) * 1.0001;
     let width = xmax / HISTOGRAM_BINS as f64;
     let (before, after) = (counts(&r.before_mm, width), counts(&r.after_mm, width));
@@ -131,28 +112,20 @@ where
         .max()
         .unwrap_or(1)
         .max(1);
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!(
-                "Distribution of the {} errors before and after calibration",
-                r.set
-            ),
-            (FONT, 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0f64..xmax, 0f64..cmax as f64 * 1.08)?;
-    chart
-        .configure_mesh()
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .light_line_style(LIGHT_GRID)
-        .bold_line_style(GRID)
-        .x_desc("distance (mm)")
-        .y_desc("measurements")
-        .label_style((FONT, 13))
-        .draw()?;
+    let mut chart = xy_chart(
+        area,
+        &format!(
+            "Distribution of the {} errors before and after calibration",
+            r.set
+        ),
+        Axes {
+            x: 0f64..xmax,
+            y: 0f64..cmax as f64 * 1.08,
+            x_desc: "distance (mm)",
+            y_desc: "measurements",
+            y_label_px: 55,
+        },
+    )?;
     for (c, counts, label) in [
         (BEFORE, &before, "uncalibrated"),
         (AFTER, &after, "calibrated"),
@@ -178,10 +151,7 @@ where
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
-pub(super) fn draw_joints<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn
-where
-    DB::ErrorType: 'static,
-{
+pub(super) fn draw_joints<DB: Backend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn {
     let n = r.joints.len().max(1);
     let cols = n.min(3);
     let rows = n.div_ceil(cols);
@@ -223,14 +193,7 @@ where
             .x_label_area_size(32)
             .y_label_area_size(45)
             .build_cartesian_2d(lo..hi, 0f64..emax)?;
-        chart
-            .configure_mesh()
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .light_line_style(LIGHT_GRID)
-            .bold_line_style(GRID)
-            .x_desc(format!("q{} ({unit})", j + 1))
-            .y_desc("error (mm)")
+        grid(&mut chart, &format!("q{} ({unit})", j + 1), "error (mm)")
             .x_labels(5)
             .y_labels(5)
             .label_style((FONT, 11))
@@ -245,14 +208,11 @@ where
     Ok(())
 }
 
-pub(super) fn draw_params<DB: DrawingBackend>(
+pub(super) fn draw_params<DB: Backend>(
     area: &DrawingArea<DB, Shift>,
     unit: &str,
     rows: &[&ParamRow],
-) -> Drawn
-where
-    DB::ErrorType: 'static,
-{
+) -> Drawn {
     let (shown_unit, s) = if unit == "ratio" {
         ("%", 100.0)
     } else {

@@ -2,6 +2,7 @@
 //! Text uses the vendored DejaVu Sans (`assets/DejaVuSans.ttf`), registered with ab_glyph.
 
 use std::error::Error;
+use std::ops::Range;
 use std::sync::OnceLock;
 
 use armcal_calib::CurvePoint;
@@ -45,14 +46,63 @@ pub(super) const AFTER: RGBColor = RGBColor(0, 114, 178);
 
 pub(super) type Drawn = Result<(), Box<dyn Error>>;
 
+/// A drawing backend whose errors can be boxed into [`Drawn`]: what every chart of the report draws on.
+pub(super) trait Backend: DrawingBackend<ErrorType: 'static> {}
+impl<DB: DrawingBackend<ErrorType: 'static>> Backend for DB {}
+
+/// A chart over two `f64` axes.
+pub(super) type XyChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The axes of a full-size chart: ranges, names, and the room left of the plot for the y tick labels.
+pub(super) struct Axes<'s> {
+    pub x: Range<f64>,
+    pub y: Range<f64>,
+    pub x_desc: &'s str,
+    pub y_desc: &'s str,
+    pub y_label_px: u32,
+}
+
+/// A full-size chart of the report: the title over it, the axes, and the common light grid with tidy ticks.
+pub(super) fn xy_chart<'a, DB: Backend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    axes: Axes,
+) -> Result<XyChart<'a, DB>, Box<dyn Error>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(axes.y_label_px)
+        .build_cartesian_2d(axes.x, axes.y)?;
+    grid(&mut chart, axes.x_desc, axes.y_desc)
+        .label_style((FONT, 13))
+        .draw()?;
+    Ok(chart)
+}
+
+/// The mesh of every chart over two `f64` axes: tidy ticks, the light grid, the axes' names.
+pub(super) fn grid<'a, 'b, DB: Backend>(
+    chart: &'b mut XyChart<'a, DB>,
+    x_desc: &str,
+    y_desc: &str,
+) -> MeshStyle<'a, 'b, RangedCoordf64, RangedCoordf64, DB> {
+    let mut mesh = chart.configure_mesh();
+    mesh.x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .light_line_style(LIGHT_GRID)
+        .bold_line_style(GRID)
+        .x_desc(x_desc)
+        .y_desc(y_desc);
+    mesh
+}
+
 /// The legend box of every chart of the report, at `position`.
 pub(super) fn draw_legend<'a, DB, CT>(
     chart: &mut ChartContext<'a, DB, CT>,
     position: SeriesLabelPosition,
 ) -> Drawn
 where
-    DB: DrawingBackend + 'a,
-    DB::ErrorType: 'static,
+    DB: Backend + 'a,
     CT: CoordTranslate,
 {
     chart
@@ -136,10 +186,7 @@ impl Plot<'_> {
         }
     }
 
-    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Drawn
-    where
-        DB::ErrorType: 'static,
-    {
+    fn draw<DB: Backend>(&self, area: &DrawingArea<DB, Shift>) -> Drawn {
         area.fill(&WHITE)?;
         match self {
             Plot::Curves(s) => draw_curves(area, s),
@@ -203,10 +250,7 @@ pub(super) fn legend_dot(c: RGBColor) -> impl Fn((i32, i32)) -> Circle<(i32, i32
     move |(x, y)| Circle::new((x + 10, y), 4, c.filled())
 }
 
-fn draw_curves<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, series: &[CurveSeries]) -> Drawn
-where
-    DB::ErrorType: 'static,
-{
+fn draw_curves<DB: Backend>(area: &DrawingArea<DB, Shift>, series: &[CurveSeries]) -> Drawn {
     let steps = series
         .iter()
         .filter_map(|s| s.curve.last())
@@ -221,25 +265,17 @@ where
             .flat_map(|p| [Some(p.train_mean_mm), p.test_mean_mm])
             .flatten(),
     );
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            "Figure 4: mean distance per step of the seed's method (solid train, dashed test)",
-            (FONT, 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0f64..steps as f64, 0f64..(ymax * 1.05).max(1.0))?;
-    chart
-        .configure_mesh()
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .light_line_style(LIGHT_GRID)
-        .bold_line_style(GRID)
-        .x_desc("optimisation step")
-        .y_desc("mean distance (mm)")
-        .label_style((FONT, 13))
-        .draw()?;
+    let mut chart = xy_chart(
+        area,
+        "Figure 4: mean distance per step of the seed's method (solid train, dashed test)",
+        Axes {
+            x: 0f64..steps as f64,
+            y: 0f64..(ymax * 1.05).max(1.0),
+            x_desc: "optimisation step",
+            y_desc: "mean distance (mm)",
+            y_label_px: 55,
+        },
+    )?;
     for (i, s) in series.iter().enumerate() {
         let c = PALETTE[i % PALETTE.len()];
         chart
@@ -266,52 +302,37 @@ where
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
-fn draw_sorted<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn
-where
-    DB::ErrorType: 'static,
-{
+fn draw_sorted<DB: Backend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Drawn {
     let mut order: Vec<usize> = (0..r.len()).collect();
     order.sort_by(|&a, &b| r.before_mm[a].total_cmp(&r.before_mm[b]));
     let ymax = max_of(r.before_mm.iter().chain(&r.after_mm).copied());
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!(
-                "Figure 5: error of each {} measurement before and after calibration",
-                r.set
-            ),
-            (FONT, 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0f64..r.len().max(1) as f64, 0f64..(ymax * 1.05).max(1.0))?;
-    chart
-        .configure_mesh()
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .light_line_style(LIGHT_GRID)
-        .bold_line_style(GRID)
-        .x_desc("measurement, sorted by the uncalibrated error")
-        .y_desc("distance (mm)")
-        .label_style((FONT, 13))
-        .draw()?;
-    chart
-        .draw_series(
-            order
-                .iter()
-                .enumerate()
-                .map(|(i, &k)| Circle::new((i as f64, r.before_mm[k]), 2, BEFORE.filled())),
-        )?
-        .label("uncalibrated")
-        .legend(legend_dot(BEFORE));
-    chart
-        .draw_series(
-            order
-                .iter()
-                .enumerate()
-                .map(|(i, &k)| Circle::new((i as f64, r.after_mm[k]), 2, AFTER.filled())),
-        )?
-        .label("calibrated")
-        .legend(legend_dot(AFTER));
+    let mut chart = xy_chart(
+        area,
+        &format!(
+            "Figure 5: error of each {} measurement before and after calibration",
+            r.set
+        ),
+        Axes {
+            x: 0f64..r.len().max(1) as f64,
+            y: 0f64..(ymax * 1.05).max(1.0),
+            x_desc: "measurement, sorted by the uncalibrated error",
+            y_desc: "distance (mm)",
+            y_label_px: 55,
+        },
+    )?;
+    for (c, errors_mm, label) in [
+        (BEFORE, &r.before_mm, "uncalibrated"),
+        (AFTER, &r.after_mm, "calibrated"),
+    ] {
+        chart
+            .draw_series(
+                order
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &k)| Circle::new((i as f64, errors_mm[k]), 2, c.filled())),
+            )?
+            .label(label)
+            .legend(legend_dot(c));
+    }
     draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)
 }
