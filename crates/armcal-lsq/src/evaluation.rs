@@ -236,6 +236,26 @@ impl Evaluation {
         }
     }
 
+    /// Gathers the block's free columns and stacks them row-major into `jf` (`m` rows × the free
+    /// columns): `column(c)` is block column `c`, whitened, as a function of the row.
+    fn stack_free_columns<C: Fn(usize) -> f64>(
+        &mut self,
+        b: &Block<'_>,
+        m: usize,
+        column: impl Fn(usize) -> C,
+    ) {
+        self.gather_free_columns(b);
+        let k = self.cols.len();
+        self.jf.clear();
+        self.jf.resize(m * k, 0.0);
+        for (a, &c) in self.src.iter().enumerate() {
+            let col = column(c);
+            for t in 0..m {
+                self.jf[t * k + a] = col(t);
+            }
+        }
+    }
+
     /// The Jacobian of an `M`-row block (whitened `L·J`, weighted by ρ'): stacked for the one dense
     /// product, added to a small dense system directly, or added by runs of consecutive columns.
     fn jacobian_block<const M: usize>(
@@ -272,16 +292,10 @@ impl Evaluation {
             }
             return;
         }
-        self.gather_free_columns(b);
-        let k = self.cols.len();
-        self.jf.clear();
-        self.jf.resize(M * k, 0.0);
-        for (a, &c) in self.src.iter().enumerate() {
+        self.stack_free_columns(b, M, |c| {
             let col = column(c);
-            for t in 0..M {
-                self.jf[t * k + a] = col[t];
-            }
-        }
+            move |t| col[t]
+        });
         let acc = Accumulator {
             jtj: &mut self.jtj,
             jtr: &mut self.jtr,
@@ -310,16 +324,10 @@ impl Evaluation {
             self.dense_r.extend(self.r.iter().map(|v| v * w));
             return;
         }
-        self.gather_free_columns(b);
-        let k = self.cols.len();
-        self.jf.clear();
-        self.jf.resize(m * k, 0.0);
-        for (a, &c) in self.src.iter().enumerate() {
+        self.stack_free_columns(b, m, |c| {
             let col = &b.jacobian[c * m..(c + 1) * m];
-            for t in 0..m {
-                self.jf[t * k + a] = whitened(b.sqrt_info, col, t);
-            }
-        }
+            move |t| whitened(b.sqrt_info, col, t)
+        });
         let acc = Accumulator {
             jtj: &mut self.jtj,
             jtr: &mut self.jtr,
