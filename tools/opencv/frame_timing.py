@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """OpenCV's board detection + solvePnP on the frames written by
-`cargo run --release -p armcal-pipeline --example frame_timing -- <dir>`, timed side by side with armcal's
+`cargo run --release -p armcal-pipeline --example render_frames -- <dir>`, timed side by side with armcal's
 whole frame processing on the same files (which also finds the sphere pattern).
 Usage: tools/.venv/bin/python tools/opencv/frame_timing.py <dir> [png|jpg]"""
 import glob

@@ -9,11 +9,12 @@ cd "$(dirname "$0")/../.."
 dir="${1:-target/frames}"
 n="${2:-20}"
 [ -x tools/.venv/bin/python ] || bash tools/opencv/setup.sh
-cargo build --release -q -p armcal-pipeline --example frame_timing
+cargo build --release -q -p armcal-pipeline --example render_frames
 cargo build --release -q -p armcal-vision --example file_timing
 pin=()
 command -v taskset >/dev/null && pin=(taskset -c 0)
-"${pin[@]}" target/release/examples/frame_timing "$dir" "$n"
+target/release/examples/render_frames "$dir" "$n"
+"${pin[@]}" target/release/examples/file_timing "$dir" png
 "${pin[@]}" tools/.venv/bin/python tools/opencv/frame_timing.py "$dir" png
 tools/.venv/bin/python tools/opencv/to_jpeg.py "$dir"
 "${pin[@]}" target/release/examples/file_timing "$dir/jpeg" jpg

@@ -1,7 +1,7 @@
 //! Times armcal's whole frame processing (read + decode, exposure, spheres → G, board → W, M) on
 //! the frames of a directory with the files `camera.yaml`, `board.toml`, `pattern.toml`, and writes
-//! the median to `armcal_timing.json` there (for `tools/opencv/frame_timing.py`). Used on the JPEG
-//! copies of the rendered frames: `cargo run --release -p armcal-vision --example file_timing -- <dir> jpg`
+//! the median to `armcal_timing.json` there (for `tools/opencv/frame_timing.py`). Used on the frames
+//! armcal-pipeline's `render_frames` example writes and on their JPEG copies: `cargo run --release -p armcal-vision --example file_timing -- <dir> jpg`
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -1,5 +1,5 @@
 //! Times each stage of armcal's frame processing on a directory written by the pipeline's
-//! `frame_timing` example (`frame*.png`, `camera.yaml`, `board.toml`, `pattern.toml`), and prints
+//! `render_frames` example (`frame*.png`, `camera.yaml`, `board.toml`, `pattern.toml`), and prints
 //! the median per stage, so a slow stage is easy to find.
 //! `cargo run --release -p armcal-vision --example stage_timing -- <dir>`
 
