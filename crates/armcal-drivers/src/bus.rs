@@ -64,6 +64,16 @@ pub enum Decoded<P> {
     Need(usize),
 }
 
+impl<P> Decoded<P> {
+    /// The packet and the bytes it used, or `None` while more bytes are needed.
+    pub fn packet(self) -> Option<(P, usize)> {
+        match self {
+            Decoded::Packet(p, used) => Some((p, used)),
+            Decoded::Need(_) => None,
+        }
+    }
+}
+
 /// A register: its address and width.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Register {

@@ -173,10 +173,7 @@ pub fn decode_stream(bytes: &[u8]) -> Result<Decoded<Packet>, DriverError> {
 /// Decode the first packet in `bytes`: `Ok(None)` while incomplete, else the packet and the bytes consumed
 /// (leading garbage included). A checksum error consumes the bad packet.
 pub fn decode(bytes: &[u8]) -> Result<Option<(Packet, usize)>, DriverError> {
-    Ok(match decode_stream(bytes)? {
-        Decoded::Packet(p, used) => Some((p, used)),
-        Decoded::Need(_) => None,
-    })
+    Ok(decode_stream(bytes)?.packet())
 }
 
 /// The Feetech framing, with the servo family (register byte order).
