@@ -121,10 +121,7 @@ impl BoardSpec {
 
     /// Reads a board TOML file.
     pub fn load(path: &Path) -> Result<Self, VisionError> {
-        let text = std::fs::read_to_string(path).map_err(|source| VisionError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(VisionError::io(path))?;
         Self::from_toml_str(&text, path)
     }
 

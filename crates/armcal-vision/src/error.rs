@@ -1,6 +1,6 @@
 //! The error type of the vision crate.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything that can go wrong in the vision crate. Rejected frames are not errors: see the rejection types.
 #[derive(Debug, thiserror::Error)]
@@ -68,4 +68,14 @@ pub enum VisionError {
         /// What is wrong.
         reason: String,
     },
+}
+
+impl VisionError {
+    /// The [`VisionError::Io`] of the file at `path`, for `.map_err(VisionError::io(path))`.
+    pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> VisionError + '_ {
+        move |source| VisionError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
 }

@@ -120,19 +120,19 @@ pub struct ToolMeasurement {
     #[serde(with = "crate::serde_fields::pose")]
     pub base_from_pattern: Isometry3<f64>,
     /// Its covariance (base frame).
-    #[serde(with = "crate::serde_fields::matrix6")]
+    #[serde(with = "crate::serde_fields::matrix")]
     pub base_from_pattern_covariance: Matrix6<f64>,
     /// `W⁻¹·G·pattern_from_flange`: the measured flange pose.
     #[serde(with = "crate::serde_fields::pose")]
     pub base_from_flange: Isometry3<f64>,
     /// Its covariance (base frame).
-    #[serde(with = "crate::serde_fields::matrix6")]
+    #[serde(with = "crate::serde_fields::matrix")]
     pub base_from_flange_covariance: Matrix6<f64>,
     /// The tool point in the base frame, metres.
     #[serde(with = "crate::serde_fields::point3")]
     pub tool_in_base: Point3<f64>,
     /// Its covariance, m².
-    #[serde(with = "crate::serde_fields::matrix3")]
+    #[serde(with = "crate::serde_fields::matrix")]
     pub tool_covariance: Matrix3<f64>,
 }
 
@@ -191,7 +191,7 @@ pub struct BoardObservation {
     #[serde(with = "crate::serde_fields::pose")]
     pub camera_from_base: Isometry3<f64>,
     /// Its covariance of `(δt [m], δω [rad])` (camera frame).
-    #[serde(with = "crate::serde_fields::matrix6")]
+    #[serde(with = "crate::serde_fields::matrix")]
     pub covariance: Matrix6<f64>,
     /// RMS corner reprojection error, pixels.
     pub rms_px: f64,
@@ -263,10 +263,7 @@ pub fn decode_frame(bytes: &[u8]) -> Result<RgbImage, Rejection> {
 
 /// Reads and decodes a frame; `Err` only when the file cannot be read at all.
 pub fn read_frame(path: &Path) -> Result<Result<RgbImage, Rejection>, VisionError> {
-    let bytes = std::fs::read(path).map_err(|source| VisionError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
+    let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
     Ok(decode_frame(&bytes))
 }
 

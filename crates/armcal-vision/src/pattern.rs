@@ -146,10 +146,7 @@ impl PatternSpec {
 
     /// Reads a pattern file.
     pub fn load(path: &Path) -> Result<Self, VisionError> {
-        let text = std::fs::read_to_string(path).map_err(|source| VisionError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(VisionError::io(path))?;
         Self::from_toml_str(&text, path)
     }
 

@@ -388,7 +388,8 @@ mod round_trips {
         Isometry3::from_parts(t, rot)
     }
 
-    fn object(rng: &mut ChaCha8Rng, n: usize, half_thickness: f64) -> Vec<Point3<f64>> {
+    /// Points in a box of half-sizes 0.1 × 0.1 × `half_thickness` about the origin.
+    pub(super) fn object(rng: &mut ChaCha8Rng, n: usize, half_thickness: f64) -> Vec<Point3<f64>> {
         (0..n)
             .map(|_| {
                 let z = if half_thickness > 0.0 {

@@ -4,9 +4,7 @@
 //! - a covariance (`Matrix6`, `Matrix3`) is its rows, `[[…], …]` (units of the field's doc);
 //! - a pixel (`Point2`) is `[x, y]`, a point (`Point3`) `[x, y, z]` in metres.
 
-use nalgebra::{
-    Isometry3, Matrix3, Matrix6, Point2, Point3, Quaternion, Translation3, UnitQuaternion,
-};
+use nalgebra::{Isometry3, Point2, Point3, Quaternion, SMatrix, Translation3, UnitQuaternion};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 #[derive(Serialize, Deserialize)]
@@ -42,37 +40,32 @@ pub mod pose {
     }
 }
 
-/// `Matrix6<f64>` as six rows.
-pub mod matrix6 {
+/// A square matrix (`Matrix3<f64>`, `Matrix6<f64>`) as its rows.
+pub mod matrix {
     use super::*;
 
     /// Writes the rows.
-    pub fn serialize<S: Serializer>(m: &Matrix6<f64>, s: S) -> Result<S::Ok, S::Error> {
-        let rows: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+    pub fn serialize<S: Serializer, const N: usize>(
+        m: &SMatrix<f64, N, N>,
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        let rows: Vec<Vec<f64>> = (0..N)
+            .map(|i| (0..N).map(|j| m[(i, j)]).collect())
+            .collect();
         rows.serialize(s)
     }
 
-    /// Reads the rows.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Matrix6<f64>, D::Error> {
-        let rows = <[[f64; 6]; 6]>::deserialize(d)?;
-        Ok(Matrix6::from_fn(|i, j| rows[i][j]))
-    }
-}
-
-/// `Matrix3<f64>` as three rows.
-pub mod matrix3 {
-    use super::*;
-
-    /// Writes the rows.
-    pub fn serialize<S: Serializer>(m: &Matrix3<f64>, s: S) -> Result<S::Ok, S::Error> {
-        let rows: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
-        rows.serialize(s)
-    }
-
-    /// Reads the rows.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Matrix3<f64>, D::Error> {
-        let rows = <[[f64; 3]; 3]>::deserialize(d)?;
-        Ok(Matrix3::from_fn(|i, j| rows[i][j]))
+    /// Reads the rows (exactly `N` of `N` numbers).
+    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+        d: D,
+    ) -> Result<SMatrix<f64, N, N>, D::Error> {
+        let rows = Vec::<Vec<f64>>::deserialize(d)?;
+        if rows.len() != N || rows.iter().any(|r| r.len() != N) {
+            return Err(serde::de::Error::custom(format!(
+                "expected {N} rows of {N} numbers"
+            )));
+        }
+        Ok(SMatrix::from_fn(|i, j| rows[i][j]))
     }
 }
 

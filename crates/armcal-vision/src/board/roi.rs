@@ -140,8 +140,8 @@ pub fn crop(image: &GrayImage, region: Region) -> GrayImage {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_checker_patch_on_grey_gives_its_box_grown_by_the_margin() {
+    /// A 160 × 120 px checker patch (20 px squares) at (200, 300) on a grey 640 × 480 image.
+    fn checker_patch() -> GrayImage {
         let mut image = GrayImage::from_pixel(640, 480, image::Luma([120]));
         for y in 300..420 {
             for x in 200..360 {
@@ -149,6 +149,12 @@ mod tests {
                 image.put_pixel(x, y, image::Luma([v]));
             }
         }
+        image
+    }
+
+    #[test]
+    fn a_checker_patch_on_grey_gives_its_box_grown_by_the_margin() {
+        let image = checker_patch();
         let r = board_region(&image).expect("a region");
         assert!(r.x0 <= 200 - MARGIN_PX && r.y0 <= 300 - MARGIN_PX, "{r:?}");
         assert!(
@@ -161,13 +167,7 @@ mod tests {
 
     #[test]
     fn small_bright_spots_away_from_the_board_do_not_grow_the_region() {
-        let mut image = GrayImage::from_pixel(640, 480, image::Luma([120]));
-        for y in 300..420 {
-            for x in 200..360 {
-                let v = if (x / 20 + y / 20) % 2 == 0 { 20 } else { 230 };
-                image.put_pixel(x, y, image::Luma([v]));
-            }
-        }
+        let mut image = checker_patch();
         for (cx, cy) in [(500, 60), (80, 100), (560, 200)] {
             for y in cy..cy + 5 {
                 for x in cx..cx + 5 {

@@ -276,16 +276,8 @@ mod tests {
             Translation3::new(0.3, -0.2, 0.05),
             UnitQuaternion::from_euler_angles(0.3, -0.5, 1.0),
         );
-        (0..n)
-            .map(|_| {
-                let z = if half_thickness > 0.0 {
-                    rng.random_range(-half_thickness..half_thickness)
-                } else {
-                    0.0
-                };
-                tilt * Point3::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), z)
-            })
-            .collect()
+        let points = crate::pnp::tests::object(rng, n, half_thickness);
+        points.iter().map(|p| tilt * p).collect()
     }
 
     fn rays(
