@@ -25,14 +25,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::PipelineError;
 
+mod candidates;
 mod files;
 mod tour;
 
+pub use candidates::{PoseFilter, candidates, candidates_with};
 pub use files::{poses_to_csv, read_poses_csv, write_plan};
 pub use tour::{joint_distance, order_poses, tour_length};
 
-/// Attempts per wanted candidate before the workspace is declared too small.
-const MAX_ATTEMPTS_PER_CANDIDATE: usize = 500;
 /// Regularisation of the information matrix (columns are normalised to unit mean information per pose):
 /// small enough not to bias the choice once the parameters are determined, large enough to keep the first,
 /// rank-deficient steps finite.
@@ -208,77 +208,6 @@ fn expected_covariance(
         cfg.sigma_along_m,
         cfg.sigma_across_m,
     ) + armcal_sim::measure::deadband_covariance(d_position_d_joints, cfg.joint_deadband_rad)
-}
-
-/// Whether `q` passes the candidate checks on the nominal kinematics.
-fn acceptable(k: &Kinematics, q: &[f64], cfg: &PlanConfig) -> Result<bool, PipelineError> {
-    let frames = k.frames(q)?;
-    let min_z = cfg.table_z_m + cfg.clearance_m;
-    if frames
-        .iter()
-        .skip(1)
-        .any(|f| f.translation.vector.z < min_z)
-    {
-        return Ok(false);
-    }
-    let Some(tool) = frames.last() else {
-        return Ok(false);
-    };
-    let p = Point3::from(tool.translation.vector);
-    if !cfg.view.contains(&p) {
-        return Ok(false);
-    }
-    if let Some(n) = cfg.pattern_normal_in_tool {
-        let n_world = tool.rotation * Vector3::from(n);
-        let to_cam = Point3::from(cfg.view.camera_position_m) - p;
-        let cos = n_world.dot(&to_cam) / (n_world.norm() * to_cam.norm()).max(f64::MIN_POSITIVE);
-        if cos < cfg.max_pattern_tilt_rad.cos() {
-            return Ok(false);
-        }
-    }
-    Ok(true)
-}
-
-/// Seeded random joint states that pass the candidate checks.
-pub fn candidates(k: &Kinematics, cfg: &PlanConfig) -> Result<Vec<Vec<f64>>, PipelineError> {
-    candidates_with(k, cfg, &|_| true)
-}
-
-/// A further test a candidate must pass (e.g. a renderer's prediction that no sphere is hidden).
-pub type PoseFilter<'a> = &'a dyn Fn(&[f64]) -> bool;
-
-/// [`candidates`] that also pass `filter`.
-pub fn candidates_with(
-    k: &Kinematics,
-    cfg: &PlanConfig,
-    filter: PoseFilter,
-) -> Result<Vec<Vec<f64>>, PipelineError> {
-    let sampler = JointSampler::with_margin(k.model(), cfg.joint_margin_rad);
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut out = Vec::with_capacity(cfg.n_candidates);
-    let max_attempts = MAX_ATTEMPTS_PER_CANDIDATE * (cfg.n_candidates + 1);
-    let mut attempts = 0;
-    while out.len() < cfg.n_candidates {
-        attempts += 1;
-        if attempts > max_attempts {
-            // Fewer candidates than asked for still make a plan if there are more than the poses wanted.
-            if out.len() >= 2 * cfg.max_poses.max(1) {
-                return Ok(out);
-            }
-            return Err(PipelineError::InvalidInput {
-                reason: format!(
-                    "only {} of {} candidate poses are clear of the table and in the camera's view",
-                    out.len(),
-                    cfg.n_candidates
-                ),
-            });
-        }
-        let q = sampler.sample(&mut rng);
-        if acceptable(k, &q, cfg)? && filter(&q) {
-            out.push(q);
-        }
-    }
-    Ok(out)
 }
 
 /// Per candidate: the whitened Jacobian `L·J` and the plain `J`, both 3 × F over `free`.
@@ -543,13 +472,25 @@ pub fn plan_poses_with(
 mod tests {
     use super::*;
 
-    #[test]
-    fn plan_is_inside_limits_in_view_and_identifies_the_parameters() {
+    /// The Manus arm's plan on the default bench from `n_candidates`, at most `max_poses`, with the
+    /// pattern normal if given.
+    fn manus_plan(
+        n_candidates: usize,
+        max_poses: usize,
+        pattern_normal_in_tool: Option<[f64; 3]>,
+    ) -> (Model, PlanConfig, Plan) {
         let nominal = armcal_kinematics::builtin("manus").unwrap();
         let mut cfg = PlanConfig::for_bench(&armcal_sim::Bench::default());
-        cfg.n_candidates = 400;
-        cfg.max_poses = 30;
+        cfg.n_candidates = n_candidates;
+        cfg.max_poses = max_poses;
+        cfg.pattern_normal_in_tool = pattern_normal_in_tool;
         let plan = plan_poses(&nominal, &cfg).unwrap();
+        (nominal, cfg, plan)
+    }
+
+    #[test]
+    fn plan_is_inside_limits_in_view_and_identifies_the_parameters() {
+        let (nominal, cfg, plan) = manus_plan(400, 30, None);
         let k = Kinematics::new(&nominal).unwrap();
         assert!(!plan.poses.is_empty() && plan.poses.len() <= 30);
         for q in &plan.poses {
@@ -578,12 +519,7 @@ mod tests {
 
     #[test]
     fn pattern_faces_the_camera_and_selection_stops_on_small_gain() {
-        let nominal = armcal_kinematics::builtin("manus").unwrap();
-        let mut cfg = PlanConfig::for_bench(&armcal_sim::Bench::default());
-        cfg.n_candidates = 300;
-        cfg.max_poses = 300;
-        cfg.pattern_normal_in_tool = Some([0.0, 0.0, 1.0]);
-        let plan = plan_poses(&nominal, &cfg).unwrap();
+        let (nominal, cfg, plan) = manus_plan(300, 300, Some([0.0, 0.0, 1.0]));
         assert_eq!(plan.summary.stop_reason, StopReason::SmallGain);
         println!(
             "stopped after {} poses at {:.3} mm predicted mean position std",
