@@ -17,10 +17,8 @@
 
 use armcal_calib::calibrate::HAYATI_MAX_ANGLE_DEG;
 use armcal_calib::{default_free, identify};
-use armcal_kinematics::{JointSampler, Kinematics, Model, Scratch};
-use nalgebra::{DMatrix, Matrix3, Point3, Vector3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use armcal_kinematics::{Kinematics, Model, Scratch};
+use nalgebra::{DMatrix, Matrix3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::PipelineError;
@@ -471,6 +469,7 @@ pub fn plan_poses_with(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     /// The Manus arm's plan on the default bench from `n_candidates`, at most `max_poses`, with the
     /// pattern normal if given.

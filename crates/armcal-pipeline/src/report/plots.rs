@@ -7,7 +7,9 @@ use std::sync::OnceLock;
 
 use armcal_calib::CurvePoint;
 use image::{ExtendedColorType, ImageEncoder, codecs::png::PngEncoder};
+use plotters::chart::MeshStyle;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 

@@ -276,7 +276,7 @@ mod tests {
             Translation3::new(0.3, -0.2, 0.05),
             UnitQuaternion::from_euler_angles(0.3, -0.5, 1.0),
         );
-        let points = crate::pnp::tests::object(rng, n, half_thickness);
+        let points = crate::pnp::round_trips::object(rng, n, half_thickness);
         points.iter().map(|p| tilt * p).collect()
     }
 
