@@ -28,6 +28,7 @@ pub mod identify;
 pub mod lm;
 pub mod paper;
 pub mod problem;
+pub mod result;
 pub mod stats;
 
 pub use calibrate::{

@@ -201,6 +201,23 @@ fn steepest_descent(at: &impl Fn(f64) -> Option<f32>, t0: f64) -> Option<f64> {
     Some(t + offset * GRADIENT_SAMPLE_PX)
 }
 
+/// The steepest fall of `sign · at(t)` per pixel between `from` and `to`, in steps of
+/// `SLOPE_STEP_PX` (each sample read once: the far end of one step is the near end of the next).
+fn steepest_slope(at: &impl Fn(f64) -> Option<f32>, from: f64, to: f64, sign: f32) -> f32 {
+    let mut max_slope = 0.0f32;
+    let mut t = from;
+    let mut near = at(t);
+    while t < to {
+        let far = at(t + SLOPE_STEP_PX);
+        if let (Some(p), Some(q)) = (near, far) {
+            max_slope = max_slope.max(sign * (p - q) / SLOPE_STEP_PX as f32);
+        }
+        t += SLOPE_STEP_PX;
+        near = far;
+    }
+    max_slope
+}
+
 /// Luma contrast over the steepest luma slope across the boundary at `tc` along the ray, pixels;
 /// `None` where the luma contrast is too weak (an orange sphere can have the luma of its background).
 fn luma_width(score: &ScoreImage<'_>, cx: f64, cy: f64, ux: f64, uy: f64, tc: f64) -> Option<f64> {
@@ -209,15 +226,12 @@ fn luma_width(score: &ScoreImage<'_>, cx: f64, cy: f64, ux: f64, uy: f64, tc: f6
     if contrast.abs() < MIN_LUMA_CONTRAST {
         return None;
     }
-    let sign = contrast.signum();
-    let mut max_slope = 0.0f32;
-    let mut t = tc - LUMA_SLOPE_REACH_PX;
-    while t < tc + LUMA_SLOPE_REACH_PX {
-        if let (Some(p), Some(q)) = (at(t), at(t + SLOPE_STEP_PX)) {
-            max_slope = max_slope.max(sign * (p - q) / SLOPE_STEP_PX as f32);
-        }
-        t += SLOPE_STEP_PX;
-    }
+    let max_slope = steepest_slope(
+        &at,
+        tc - LUMA_SLOPE_REACH_PX,
+        tc + LUMA_SLOPE_REACH_PX,
+        contrast.signum(),
+    );
     (max_slope > 0.0).then(|| f64::from(contrast.abs() / max_slope))
 }
 
@@ -273,14 +287,12 @@ pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
             out.luma_widths_px.push((angle, w));
         }
         // Sharpness: full contrast over the steepest descent near the edge.
-        let mut max_slope = 0.0f32;
-        let mut t = (tc - SLOPE_REACH_PX).max(0.0);
-        while t < tc + SLOPE_REACH_PX {
-            if let (Some(p), Some(q)) = (at(t), at(t + SLOPE_STEP_PX)) {
-                max_slope = max_slope.max((p - q) / SLOPE_STEP_PX as f32);
-            }
-            t += SLOPE_STEP_PX;
-        }
+        let max_slope = steepest_slope(
+            &at,
+            (tc - SLOPE_REACH_PX).max(0.0),
+            tc + SLOPE_REACH_PX,
+            1.0,
+        );
         if let (Some(p), Some(q)) = (
             at(tc - WIDTH_LEVEL_OFFSET_PX),
             at(tc + WIDTH_LEVEL_OFFSET_PX),
