@@ -178,14 +178,7 @@ pub fn so101() -> Model {
     let mut rows = Vec::new();
     for (name, xyz, rpy, lo, hi) in urdf_joints {
         rows.push(Row {
-            geometry: RowGeometry::Rigid(Pose6 {
-                x: xyz[0],
-                y: xyz[1],
-                z: xyz[2],
-                roll: rpy[0],
-                pitch: rpy[1],
-                yaw: rpy[2],
-            }),
+            geometry: RowGeometry::Rigid(Pose6::from_xyz_rpy(xyz, rpy)),
             joint: None,
             coupling: None,
             terms: Default::default(),

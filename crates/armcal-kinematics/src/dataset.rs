@@ -346,7 +346,7 @@ fn parse(
                     .iter()
                     .map(|&i| field(i))
                     .collect::<Result<Vec<_>, _>>()?;
-                let m = Matrix3::new(v[0], v[1], v[2], v[1], v[3], v[4], v[2], v[4], v[5]);
+                let m = covariance_from_array(&[v[0], v[1], v[2], v[3], v[4], v[5]]);
                 if m.cholesky().is_none() {
                     return Err(data_err(
                         path,
@@ -410,17 +410,7 @@ pub fn dataset_to_csv(data: &Dataset) -> String {
             f.push(m.weight.to_string());
         }
         if let (true, Some(c)) = (has_cov, m.covariance) {
-            f.extend(
-                [
-                    c[(0, 0)],
-                    c[(0, 1)],
-                    c[(0, 2)],
-                    c[(1, 1)],
-                    c[(1, 2)],
-                    c[(2, 2)],
-                ]
-                .map(|v| v.to_string()),
-            );
+            f.extend(covariance_to_array(&c).map(|v| v.to_string()));
         }
         s.push_str(&f.join(","));
         s.push('\n');
@@ -434,4 +424,21 @@ pub fn write_dataset(path: &Path, data: &Dataset) -> Result<(), KinError> {
         path: PathBuf::from(path),
         source,
     })
+}
+
+/// `[xx, xy, xz, yy, yz, zz]` of a symmetric matrix.
+pub fn covariance_to_array(c: &Matrix3<f64>) -> [f64; 6] {
+    [
+        c[(0, 0)],
+        c[(0, 1)],
+        c[(0, 2)],
+        c[(1, 1)],
+        c[(1, 2)],
+        c[(2, 2)],
+    ]
+}
+
+/// The symmetric matrix of `[xx, xy, xz, yy, yz, zz]`.
+pub fn covariance_from_array(a: &[f64; 6]) -> Matrix3<f64> {
+    Matrix3::new(a[0], a[1], a[2], a[1], a[3], a[4], a[2], a[4], a[5])
 }

@@ -43,8 +43,8 @@ pub mod urdf;
 pub use builtin::{BUILTIN_NAMES, WAM_LINK_MASSES, builtin};
 pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};
 pub use dataset::{
-    Dataset, Measurement, dataset_to_csv, parse_dataset, parse_joint_states, read_dataset,
-    read_joint_states, write_dataset,
+    Dataset, Measurement, covariance_from_array, covariance_to_array, dataset_to_csv,
+    parse_dataset, parse_joint_states, read_dataset, read_joint_states, write_dataset,
 };
 pub use dataset_extras::{
     DatasetWithExtras, MeasurementExtras, parse_dataset_with_extras, read_dataset_with_extras,

@@ -129,8 +129,10 @@ impl MarkedEventReceiver for YamlSize {
     }
 }
 
-/// Refuses YAML that would expand to a huge document or nest too deeply, before it is loaded.
-fn check_yaml_size(text: &str, path: &Path) -> Result<(), KinError> {
+/// Refuses YAML that would expand to a huge document (more than 100 000 nodes, aliases counted as
+/// often as they are used) or nest deeper than 32 levels, before it is loaded; the error names
+/// `path` and the line.
+pub fn check_yaml_size(text: &str, path: &Path) -> Result<(), KinError> {
     let mut size = YamlSize::default();
     let parsed = Parser::new_from_str(text).load(&mut size, true);
     if let Some((reason, line)) = size.error {

@@ -77,10 +77,16 @@ impl Pose6 {
     pub fn from_isometry(iso: &nalgebra::Isometry3<f64>) -> Self {
         let (roll, pitch, yaw) = iso.rotation.euler_angles();
         let t = iso.translation.vector;
+        Pose6::from_xyz_rpy([t.x, t.y, t.z], [roll, pitch, yaw])
+    }
+
+    /// The `Pose6` of a translation `xyz` (metres) and fixed-axis angles `rpy` (radians).
+    pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Self {
+        let ([x, y, z], [roll, pitch, yaw]) = (xyz, rpy);
         Pose6 {
-            x: t.x,
-            y: t.y,
-            z: t.z,
+            x,
+            y,
+            z,
             roll,
             pitch,
             yaw,

@@ -58,14 +58,7 @@ pub fn pose6_from_isometry(iso: &Isometry3<f64>) -> Pose6 {
     let pitch = (-r[(2, 0)]).atan2(m00);
     let roll = (-m12).atan2(m11);
     let t = iso.translation.vector;
-    Pose6 {
-        x: t.x,
-        y: t.y,
-        z: t.z,
-        roll,
-        pitch,
-        yaw,
-    }
+    Pose6::from_xyz_rpy([t.x, t.y, t.z], [roll, pitch, yaw])
 }
 
 /// A fixed transform being collected; `exact` keeps a rigid row's own numbers while it is alone.
@@ -409,14 +402,7 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
             name,
             kind,
             parent,
-            origin: Pose6 {
-                x: xyz[0],
-                y: xyz[1],
-                z: xyz[2],
-                roll: rpy[0],
-                pitch: rpy[1],
-                yaw: rpy[2],
-            },
+            origin: Pose6::from_xyz_rpy(xyz, rpy),
             axis: Vector3::from(axis),
             limits,
             mimic: child_el(j, "mimic").is_some(),

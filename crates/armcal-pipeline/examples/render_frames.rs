@@ -39,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .save(&path)?;
         files.push(path);
     }
-    bench.write_setup_files(&dir)?;
+    armcal_pipeline::atomic::write_bench_setup(&bench, &dir)?;
     println!("wrote {n} frames and the setup files to {}", dir.display());
     Ok(())
 }

@@ -133,18 +133,14 @@ pub fn detect_files(
                 .file_stem()
                 .map_or_else(|| "frame".into(), |s| s.to_string_lossy());
             let path = dir.join(format!("{stem}.overlay.png"));
-            draw_overlay(
+            let drawn = draw_overlay(
                 image,
                 &vision.camera,
                 &vision.board,
                 &vision.pattern,
                 &result,
-            )
-            .save(&path)
-            .map_err(|e| PipelineError::Io {
-                path: path.clone(),
-                source: std::io::Error::other(e),
-            })?;
+            );
+            crate::atomic::write_png(&path, &drawn)?;
         }
         let record = DetectionRecord {
             file: f.clone(),

@@ -528,7 +528,7 @@ pub fn grasp_experiment(
     each: &mut dyn FnMut(&Attempt),
 ) -> Result<GraspTable, PipelineError> {
     if let (Some(dir), Some(truth)) = (setup_files, &rig.truth) {
-        truth.bench.write_setup_files(dir)?;
+        crate::atomic::write_bench_setup(&truth.bench, dir)?;
     }
     let outcome = run_grasp(rig, nominal, calibrated, 1, cfg, before, each)?;
     let table = GraspTable {

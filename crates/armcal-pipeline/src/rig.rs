@@ -248,16 +248,8 @@ impl Rig {
         options: &RigOptions,
     ) -> Result<Self, PipelineError> {
         let stop = StopFlag::new();
-        let mut arm = guard(options, arm, max_speed_rad_s, &stop)?;
-        let home = arm.read_joints()?;
-        Ok(Self {
-            arm,
-            sensor,
-            vision,
-            stop,
-            home,
-            truth: None,
-        })
+        let arm = guard(options, arm, max_speed_rad_s, &stop)?;
+        Self::assemble(arm, sensor, vision, stop, None)
     }
 
     /// Opens the rig `spec`, guarded as `options` say.
@@ -267,7 +259,7 @@ impl Rig {
         if let Some(dir) = &options.save_frames {
             saved = count_frames(dir)?;
         }
-        let (mut arm, sensor, vision, truth) = match spec {
+        let (arm, sensor, vision, truth) = match spec {
             RigSpec::File(path) => {
                 let file = RigFile::load(path)?;
                 let n = options.body.n_joints();
@@ -301,6 +293,17 @@ impl Rig {
             })),
             (s, _) => s,
         };
+        Self::assemble(arm, sensor, vision, stop, truth)
+    }
+
+    /// The rig of its parts, at home where the arm is now.
+    fn assemble(
+        mut arm: Limited<Box<dyn GripperArm + Send>>,
+        sensor: Sensor,
+        vision: VisionSetup,
+        stop: StopFlag,
+        truth: Option<SimTruth>,
+    ) -> Result<Self, PipelineError> {
         let home = arm.read_joints()?;
         Ok(Self {
             arm,
@@ -435,14 +438,14 @@ impl Camera for SavingCamera {
         let path = self.dir.join(format!("frame{:06}.png", self.saved));
         let image = RgbImage::from_raw(frame.width(), frame.height(), frame.rgb().to_vec());
         let written = match image {
-            Some(image) => image.save(&path).map_err(|e| e.to_string()),
-            None => Err("a frame with the wrong number of bytes".into()),
+            Some(image) => crate::atomic::write_png(&path, &image).map_err(|e| e.to_string()),
+            None => Err(format!(
+                "{}: a frame with the wrong number of bytes",
+                path.display()
+            )),
         };
         written.map_err(|message| HwError::Device {
-            source: Box::new(std::io::Error::other(format!(
-                "{}: {message}",
-                path.display()
-            ))),
+            source: Box::new(std::io::Error::other(message)),
         })?;
         Ok(frame)
     }

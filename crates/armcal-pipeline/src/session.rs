@@ -17,7 +17,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use armcal_kinematics::{Dataset, Measurement, dataset_to_csv};
-use nalgebra::{Matrix3, Point3};
+pub use armcal_kinematics::{covariance_from_array, covariance_to_array};
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use crate::capture::RejectReason;
@@ -94,23 +95,6 @@ impl Record {
         self.time = time;
         self
     }
-}
-
-/// `[xx, xy, xz, yy, yz, zz]` of a symmetric matrix.
-pub fn covariance_to_array(c: &Matrix3<f64>) -> [f64; 6] {
-    [
-        c[(0, 0)],
-        c[(0, 1)],
-        c[(0, 2)],
-        c[(1, 1)],
-        c[(1, 2)],
-        c[(2, 2)],
-    ]
-}
-
-/// The symmetric matrix of `[xx, xy, xz, yy, yz, zz]`.
-pub fn covariance_from_array(a: &[f64; 6]) -> Matrix3<f64> {
-    Matrix3::new(a[0], a[1], a[2], a[1], a[3], a[4], a[2], a[4], a[5])
 }
 
 /// The complete records of a log, and where its torn tail starts.

@@ -453,25 +453,22 @@ impl Bench {
         )?)
     }
 
-    /// Writes what `armcal detect` needs to process this bench's frames into `dir`: `camera.yaml`
-    /// (OpenCV), `board.toml`, `pattern.toml`, and the bench itself as `bench.toml`.
-    pub fn write_setup_files(&self, dir: &Path) -> Result<(), SimError> {
-        let write = |name: &str, text: String| {
-            let path = dir.join(name);
-            std::fs::write(&path, text).map_err(|source| SimError::Io { path, source })
-        };
-        std::fs::create_dir_all(dir).map_err(|source| SimError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
-        armcal_vision::intrinsics::save_intrinsics(
-            &dir.join("camera.yaml"),
-            &self.camera,
-            armcal_vision::intrinsics::IntrinsicsFormat::OpenCvYaml,
-        )?;
-        write("board.toml", self.board.to_toml()?)?;
-        write("pattern.toml", self.pattern.to_toml_string()?)?;
-        write("bench.toml", self.to_toml()?)
+    /// What `armcal detect` needs to process this bench's frames, as (file name, text): `camera.yaml`
+    /// (OpenCV), `board.toml`, `pattern.toml`, and the bench itself as `bench.toml`. The caller
+    /// writes them (the pipeline writes them atomically, all new or all old).
+    pub fn setup_files(&self) -> Result<Vec<(&'static str, String)>, SimError> {
+        Ok(vec![
+            (
+                "camera.yaml",
+                armcal_vision::intrinsics::format_intrinsics(
+                    &self.camera,
+                    armcal_vision::intrinsics::IntrinsicsFormat::OpenCvYaml,
+                ),
+            ),
+            ("board.toml", self.board.to_toml()?),
+            ("pattern.toml", self.pattern.to_toml_string()?),
+            ("bench.toml", self.to_toml()?),
+        ])
     }
 }
 

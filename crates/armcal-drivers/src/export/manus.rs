@@ -355,6 +355,7 @@ pub fn manus_calibration_from_yaml(
         }
         .into()
     };
+    armcal_kinematics::manus_yaml::check_yaml_size(text, path)?;
     let docs = YamlLoader::load_from_str(text).map_err(|e| err(format!("YAML: {e}")))?;
     let doc = docs
         .first()

@@ -95,6 +95,26 @@ fn manus_calibration_round_trips_through_yaml_to_the_calibrated_fk() {
 }
 
 #[test]
+fn manus_calibration_yaml_alias_bombs_are_refused_before_loading() {
+    use armcal_drivers::export::manus::*;
+    // Nine levels of ten aliases each: 10^9 nodes from a few hundred bytes.
+    let mut text = String::from("a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n");
+    for i in 1..9 {
+        let p = i - 1;
+        text.push_str(&format!(
+            "a{i}: &a{i} [*a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}]\n"
+        ));
+    }
+    let err = manus_calibration_from_yaml(&text, std::path::Path::new("bomb.yaml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("bomb.yaml") && err.contains("100000 nodes"),
+        "{err}"
+    );
+}
+
+#[test]
 fn manus_theta_correction_lowers_the_center_and_gain_goes_into_the_factor() {
     use armcal_drivers::export::manus::*;
     use armcal_kinematics::RowGeometry;

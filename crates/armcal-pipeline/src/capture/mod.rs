@@ -381,7 +381,7 @@ pub fn capture_session(
             armcal_kinematics::model_to_toml(truth.model()).as_bytes(),
         )?;
         if save_frames {
-            truth.bench.write_setup_files(&dir)?;
+            crate::atomic::write_bench_setup(&truth.bench, &dir)?;
         }
     }
     let cfg = CaptureConfig {
