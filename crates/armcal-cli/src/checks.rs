@@ -33,42 +33,39 @@ fn number(s: &str) -> Result<f64, String> {
     }
 }
 
-/// A finite number with magnitude at most `max`.
-pub fn finite_within(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
+/// A parser of finite numbers `v` with `ok(v, max)`; others are refused as out of `range(max)`.
+fn ranged(
+    max: f64,
+    ok: fn(f64, f64) -> bool,
+    range: fn(f64) -> String,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
     move |s| {
         let v = number(s)?;
-        if v.abs() <= max {
+        if ok(v, max) {
             Ok(v)
         } else {
-            Err(format!("{v} is out of range (at most ±{max})"))
+            Err(format!("{v} is out of range ({})", range(max)))
         }
     }
+}
+
+/// A finite number with magnitude at most `max`.
+pub fn finite_within(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
+    ranged(max, |v, m| v.abs() <= m, |m| format!("at most ±{m}"))
 }
 
 /// A number in `0..=max`.
 pub fn non_negative(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
-    move |s| {
-        let v = number(s)?;
-        if (0.0..=max).contains(&v) {
-            Ok(v)
-        } else {
-            Err(format!("{v} is out of range (0 to {max})"))
-        }
-    }
+    ranged(max, |v, m| (0.0..=m).contains(&v), |m| format!("0 to {m}"))
 }
 
 /// A number in `0 < v <= max`.
 pub fn positive(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
-    move |s| {
-        let v = number(s)?;
-        if v > 0.0 && v <= max {
-            Ok(v)
-        } else {
-            Err(format!(
-                "{v} is out of range (greater than 0, at most {max})"
-            ))
-        }
-    }
+    ranged(
+        max,
+        |v, m| v > 0.0 && v <= m,
+        |m| format!("greater than 0, at most {m}"),
+    )
 }
 
 /// A fraction in `0 <= v < 1`.

@@ -169,17 +169,7 @@ impl Kinematics {
                         Some(_) => Some((Motion::Rot(1), p(DhField::Beta)?, None)),
                         None => None,
                     };
-                    match dh.convention {
-                        DhConvention::Standard => {
-                            pending.extend([tz, rz, tx, rx]);
-                            pending.extend(ry);
-                        }
-                        DhConvention::Modified => {
-                            pending.push(rx);
-                            pending.extend(ry);
-                            pending.extend([tx, rz, tz]);
-                        }
-                    }
+                    pending.extend(dh_order(dh.convention, [tz, rz, tx, rx], ry));
                 }
                 RowGeometry::Rigid(_) => {
                     for (f, m) in pose_motions() {
@@ -528,4 +518,27 @@ pub(crate) fn pose_motions() -> [(PoseField, Motion); 6] {
         (PoseField::Pitch, Motion::Rot(1)),
         (PoseField::Roll, Motion::Rot(0)),
     ]
+}
+
+/// A DH row's elementary motions in the order they apply: `Tz(d)·Rz(θ)·Tx(a)·Rx(α)[·Ry(β)]` for
+/// standard DH, `Rx(α)[·Ry(β)]·Tx(a)·Rz(θ)·Tz(d)` for modified; `[tz, rz, tx, rx]` in, `ry` for a
+/// Hayati β.
+pub(crate) fn dh_order<T>(
+    convention: DhConvention,
+    [tz, rz, tx, rx]: [T; 4],
+    ry: Option<T>,
+) -> Vec<T> {
+    let mut order = Vec::with_capacity(5);
+    match convention {
+        DhConvention::Standard => {
+            order.extend([tz, rz, tx, rx]);
+            order.extend(ry);
+        }
+        DhConvention::Modified => {
+            order.push(rx);
+            order.extend(ry);
+            order.extend([tx, rz, tz]);
+        }
+    }
+    order
 }

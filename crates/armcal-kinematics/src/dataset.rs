@@ -85,7 +85,12 @@ struct Columns {
     cov: Option<[usize; 6]>,
 }
 
-fn data_err(path: &Path, line: usize, column: &str, message: impl Into<String>) -> KinError {
+pub(crate) fn data_err(
+    path: &Path,
+    line: usize,
+    column: &str,
+    message: impl Into<String>,
+) -> KinError {
     KinError::Data {
         path: path.to_path_buf(),
         line,
@@ -237,12 +242,11 @@ pub fn read_joint_states(
     parse_joint_states(&bytes, path, expected_joints)
 }
 
-fn parse(
-    bytes: &[u8],
+/// A CSV reader over `bytes` (trimmed fields, every row as long as the header) and its header cells.
+pub(crate) fn csv_with_headers<'a>(
+    bytes: &'a [u8],
     path: &Path,
-    expected_joints: Option<usize>,
-    positions_required: bool,
-) -> Result<Dataset, KinError> {
+) -> Result<(csv::Reader<&'a [u8]>, Vec<String>), KinError> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
@@ -254,6 +258,16 @@ fn parse(
         .iter()
         .map(str::to_string)
         .collect();
+    Ok((rdr, headers))
+}
+
+fn parse(
+    bytes: &[u8],
+    path: &Path,
+    expected_joints: Option<usize>,
+    positions_required: bool,
+) -> Result<Dataset, KinError> {
+    let (mut rdr, headers) = csv_with_headers(bytes, path)?;
     if headers.iter().all(|h| h.is_empty()) {
         return Err(data_err(
             path,

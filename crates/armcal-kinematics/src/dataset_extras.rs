@@ -12,6 +12,7 @@ use std::path::Path;
 
 use nalgebra::Point3;
 
+use crate::dataset::data_err;
 use crate::dataset::{Dataset, parse_dataset};
 use crate::error::KinError;
 
@@ -33,15 +34,6 @@ pub struct DatasetWithExtras {
     pub extras: Vec<MeasurementExtras>,
 }
 
-fn err(path: &Path, line: usize, column: &str, message: impl Into<String>) -> KinError {
-    KinError::Data {
-        path: path.to_path_buf(),
-        line,
-        column: column.to_string(),
-        message: message.into(),
-    }
-}
-
 /// Parses a dataset with approach directions and branch tool points (`branches`: the branch names whose
 /// `x_<name>, y_<name>, z_<name>` columns must be present).
 pub fn parse_dataset_with_extras(
@@ -52,22 +44,13 @@ pub fn parse_dataset_with_extras(
 ) -> Result<DatasetWithExtras, KinError> {
     let dataset = parse_dataset(bytes, path, expected_joints)?;
     let n = dataset.n_joints().unwrap_or(0);
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .from_reader(bytes);
-    let headers: Vec<String> = rdr
-        .headers()
-        .map_err(|e| err(path, 1, "", format!("cannot read the header: {e}")))?
-        .iter()
-        .map(str::to_string)
-        .collect();
+    let (mut rdr, headers) = crate::dataset::csv_with_headers(bytes, path)?;
     let find = |name: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(name));
     let dir_cols: Vec<Option<usize>> = (1..=n).map(|j| find(&format!("dir{j}"))).collect();
     let dirs = match dir_cols.iter().position(Option::is_none) {
         None if n > 0 => Some(dir_cols.iter().flatten().copied().collect::<Vec<_>>()),
         Some(missing) if dir_cols.iter().any(Option::is_some) => {
-            return Err(err(
+            return Err(data_err(
                 path,
                 1,
                 &format!("dir{}", missing + 1),
@@ -82,7 +65,7 @@ pub fn parse_dataset_with_extras(
         for (k, axis) in ["x", "y", "z"].iter().enumerate() {
             let name = format!("{axis}_{b}");
             c[k] = find(&name).ok_or_else(|| {
-                err(
+                data_err(
                     path,
                     1,
                     &name,
@@ -95,12 +78,12 @@ pub fn parse_dataset_with_extras(
     let mut extras = Vec::with_capacity(dataset.len());
     for (k, rec) in rdr.records().enumerate() {
         let line = k + 2;
-        let rec = rec.map_err(|e| err(path, line, "", format!("{e}")))?;
+        let rec = rec.map_err(|e| data_err(path, line, "", format!("{e}")))?;
         let cell = |i: usize| rec.get(i).unwrap_or("");
         let number = |i: usize| -> Result<f64, KinError> {
             let s = cell(i);
             s.parse::<f64>()
-                .map_err(|_| err(path, line, &headers[i], format!("'{s}' is not a number")))
+                .map_err(|_| data_err(path, line, &headers[i], format!("'{s}' is not a number")))
         };
         let row_dirs = match &dirs {
             None => None,
@@ -109,7 +92,7 @@ pub fn parse_dataset_with_extras(
                 for &i in cols {
                     let d = number(i)?;
                     if !(-1.0..=1.0).contains(&d) {
-                        return Err(err(
+                        return Err(data_err(
                             path,
                             line,
                             &headers[i],
@@ -132,7 +115,7 @@ pub fn parse_dataset_with_extras(
             for (k, &i) in c.iter().enumerate() {
                 p[k] = number(i)?;
                 if !p[k].is_finite() {
-                    return Err(err(
+                    return Err(data_err(
                         path,
                         line,
                         &headers[i],

@@ -21,9 +21,7 @@ use nalgebra::{DMatrix, Isometry3, Vector3};
 
 use crate::chain::{Frame, Motion, pose_motions};
 use crate::error::KinError;
-use crate::model::{
-    DhConvention, DhField, JointKind, Model, ParamId, PoseField, Row, RowGeometry, Tool,
-};
+use crate::model::{DhField, JointKind, Model, ParamId, PoseField, Row, RowGeometry, Tool};
 use crate::terms::{ComplianceAxis, MassField, NonlinearTerm, StaticSolve};
 
 /// Largest number of fixed-point iterations of the static equilibrium.
@@ -178,18 +176,7 @@ impl Builder<'_> {
                     Some(_) => Some((Motion::Rot(1), p(self, DhField::Beta)?)),
                     None => None,
                 };
-                let mut order = Vec::new();
-                match dh.convention {
-                    DhConvention::Standard => {
-                        order.extend([tz, rz, tx, rx]);
-                        order.extend(ry);
-                    }
-                    DhConvention::Modified => {
-                        order.push(rx);
-                        order.extend(ry);
-                        order.extend([tx, rz, tz]);
-                    }
-                }
+                let order = crate::chain::dh_order(dh.convention, [tz, rz, tx, rx], ry);
                 let driven = if kind == Some(JointKind::Prismatic) {
                     Motion::Trans(2)
                 } else {

@@ -99,6 +99,29 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
     s.commit()
 }
 
+/// Writes a simulated bench's setup files ([`armcal_sim::Bench::setup_files`]) into `dir` (made if
+/// missing), all new or all old.
+pub fn write_bench_setup(bench: &armcal_sim::Bench, dir: &Path) -> Result<(), PipelineError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let mut staged = Staged::new();
+    for (name, text) in bench.setup_files()? {
+        staged.add(&dir.join(name), text.as_bytes())?;
+    }
+    staged.commit()
+}
+
+/// Writes `image` as a PNG at `path`, atomically.
+pub fn write_png(path: &Path, image: &image::RgbImage) -> Result<(), PipelineError> {
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|e| PipelineError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        })?;
+    write_atomic(path, bytes.get_ref())
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -137,27 +160,4 @@ mod tests {
         );
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
     }
-}
-
-/// Writes a simulated bench's setup files ([`armcal_sim::Bench::setup_files`]) into `dir` (made if
-/// missing), all new or all old.
-pub fn write_bench_setup(bench: &armcal_sim::Bench, dir: &Path) -> Result<(), PipelineError> {
-    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    let mut staged = Staged::new();
-    for (name, text) in bench.setup_files()? {
-        staged.add(&dir.join(name), text.as_bytes())?;
-    }
-    staged.commit()
-}
-
-/// Writes `image` as a PNG at `path`, atomically.
-pub fn write_png(path: &Path, image: &image::RgbImage) -> Result<(), PipelineError> {
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    image
-        .write_to(&mut bytes, image::ImageFormat::Png)
-        .map_err(|e| PipelineError::Io {
-            path: path.to_path_buf(),
-            source: std::io::Error::other(e),
-        })?;
-    write_atomic(path, bytes.get_ref())
 }
