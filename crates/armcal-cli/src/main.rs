@@ -125,6 +125,9 @@ enum Command {
         /// Output folder
         #[arg(long)]
         out: PathBuf,
+        /// Print every identifiability finding and correlation (report.json always holds them)
+        #[arg(short, long)]
+        verbose: bool,
     },
     /// Export a calibrated model for other tools: armcal TOML, URDF, Manus calibration YAML, LeRobot JSON
     Export(cmd_export::ExportArgs),
@@ -190,6 +193,7 @@ fn main() -> Result<()> {
             steps,
             truth_model,
             out,
+            verbose,
         } => {
             let nominal = load_model(&model).with_context(|| format!("loading model {model}"))?;
             if base_guess.as_ref().is_some_and(|g| g.len() != 6) {
@@ -271,7 +275,7 @@ fn main() -> Result<()> {
                 out,
             };
             let r = calibrate_files(&job)?;
-            print_report(&r.report, r.seconds);
+            print_report(&r.report, r.seconds, verbose);
             say!(
                 "wrote {} and {}",
                 job.out.join("model.toml").display(),
@@ -298,7 +302,10 @@ fn main() -> Result<()> {
     }
 }
 
-fn print_report(r: &CalibrationReport, secs: f64) {
+/// Findings and correlations printed without `--verbose`; the rest are counted.
+const SUMMARY_LINES: usize = 3;
+
+fn print_report(r: &CalibrationReport, secs: f64, verbose: bool) {
     let s = &r.calibration.solver;
     say!(
         "method {}: {:?} after {} iterations in {:.1} ms",
@@ -307,13 +314,33 @@ fn print_report(r: &CalibrationReport, secs: f64) {
         s.iterations,
         secs * 1000.0
     );
-    if let Some(id) = &r.calibration.identifiability {
-        for f in &id.findings {
+    let shown = if verbose { usize::MAX } else { SUMMARY_LINES };
+    if let Some(id) = &r.calibration.identifiability
+        && !id.findings.is_empty()
+    {
+        say!(
+            "  {} parameters cannot be told apart from others in this data and keep their nominal values:",
+            id.findings.len()
+        );
+        for f in id.findings.iter().take(shown) {
             say!("  identifiability: {}", f.message);
         }
+        if id.findings.len() > shown {
+            say!(
+                "  ... and {} more (`-v` prints them; report.json and the report list them all)",
+                id.findings.len() - shown
+            );
+        }
     }
-    for c in &r.calibration.correlations {
+    let correlations = &r.calibration.correlations;
+    for c in correlations.iter().take(shown) {
         say!("  correlated: {} ~ {} (ρ = {:+.3})", c.a, c.b, c.rho);
+    }
+    if correlations.len() > shown {
+        say!(
+            "  ... and {} more correlated pairs (`-v` prints them)",
+            correlations.len() - shown
+        );
     }
     let row = Table1Row::from_report(r.model.clone(), r);
     say!("Table 1 (mean ± std distance, mm):\n{}", table1(&[row]));

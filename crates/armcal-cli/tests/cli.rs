@@ -71,6 +71,23 @@ fn simulate_calibrate_predict_export_report() {
     assert!(text.contains("Table 1"), "{text}");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d("cal/report.json")).unwrap()).unwrap();
+    // A short summary of the identifiability findings by default, every one with -v.
+    let findings = report["calibration"]["identifiability"]["findings"]
+        .as_array()
+        .map_or(0, Vec::len);
+    let printed = |t: &str| t.matches("identifiability: ").count();
+    assert_eq!(printed(&text), findings.min(3), "{text}");
+    let all = ok(&[
+        "calibrate",
+        "--model",
+        "manus",
+        "--train",
+        &d("sim/robot1/train.csv"),
+        "--out",
+        &d("cal-v"),
+        "-v",
+    ]);
+    assert_eq!(printed(&all), findings, "{all}");
     for set in ["train", "test"] {
         for when in ["before", "after"] {
             for key in ["mean_mm", "std_mm", "median_mm", "p95_mm", "max_mm", "n"] {
