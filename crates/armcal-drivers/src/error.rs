@@ -124,11 +124,19 @@ pub enum DriverError {
         what: String,
     },
     /// A webcam could not be opened or did not give a frame.
-    #[error("camera {index}: {reason}")]
+    #[error("camera {device}: {reason}")]
     Camera {
-        /// `/dev/videoN`'s N.
-        index: u32,
-        /// The camera library's message.
+        /// The device (`/dev/video0`).
+        device: String,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A raw camera frame that does not decode (truncated, damaged, not the stream's format).
+    #[error("{source_name}: {reason}")]
+    Frame {
+        /// Where the frame came from: the device, or the recorded stream's frame file.
+        source_name: String,
+        /// The decoder's message.
         reason: String,
     },
     /// A rig file that cannot be read or is wrong (the message names the line and the field).

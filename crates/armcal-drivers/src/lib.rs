@@ -20,15 +20,17 @@
 //! - [`rig`]: a real rig in a TOML file (bus, joint mapping or a Manus servo table, camera or replayed
 //!   frames, vision files), checked field by field and opened as a boxed [`armcal_hw::Arm`] (the
 //!   servos' own speed and acceleration caps written) and [`armcal_hw::Camera`];
-//! - `webcam` (feature `camera`, off by default): V4L2 webcams through `nokhwa`, an [`armcal_hw::Camera`].
-//!   It needs `libclang-dev clang` (`install-system-deps.sh`).
+//! - [`webcam`]: V4L2 webcams in pure Rust (no system packages): device listing, MJPEG (Huffman
+//!   tables supplied where the camera leaves them out) and YUYV (BT.601) decoding, and recorded raw
+//!   streams that replay through the same decoding; [`webcam::Webcam`] is an [`armcal_hw::Camera`].
 //!
 //! ## Conventions
 //! - f64, SI units and radians inside. Servo ticks exist only here, with the unit in the name (`_ticks`);
 //!   durations are `std::time::Duration` (or `_secs` in files).
 //! - Errors are [`DriverError`], with fields; they convert into [`armcal_hw::HwError::Device`].
 //! - No unwrap, expect or panic in library code. Timeouts and retry counts are named consts with a reason.
-//! - The only `unsafe` is the `I2C_SLAVE` ioctl in `i2c::sys`, with a SAFETY comment.
+//! - The only `unsafe` is the `I2C_SLAVE` ioctl in `i2c::sys`, with a SAFETY comment (the V4L2 ioctls
+//!   are the `linuxvideo` crate's).
 
 pub mod bus;
 pub mod dynamixel;
@@ -43,7 +45,6 @@ pub mod rig;
 pub mod serial;
 pub mod servo_arm;
 pub mod transport;
-#[cfg(feature = "camera")]
 pub mod webcam;
 
 pub use error::DriverError;

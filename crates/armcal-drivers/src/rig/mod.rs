@@ -16,11 +16,13 @@
 //! family = "sts"                # feetech only: sts or scs
 //!
 //! [camera]
-//! index = 0                     # /dev/video0 (needs the `camera` feature), or:
+//! device = "/dev/video0"        # a V4L2 webcam (or `index = 0`; `armcal camera list` shows them), or:
+//! # stream_dir = "stream"      # replay a raw stream recorded by `armcal camera record`, or:
 //! # frames_dir = "frames"      # replay the image files of a folder in name order
 //! width_px = 640
 //! height_px = 480
 //! fps = 30
+//! # format = "mjpeg"           # or "yuyv"; default: MJPEG if the webcam offers it
 //!
 //! [vision]
 //! intrinsics = "camera.yaml"
@@ -63,6 +65,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::feetech::Family;
 use crate::openservo::OpenServoBus;
+use crate::webcam::{StreamRequest, Webcam};
 use crate::{ArmMapping, DriverError, I2cBus, ServoArm, ServoBus, ServoJoint};
 
 mod check;
@@ -115,12 +118,16 @@ fn default_baud() -> u32 {
     1_000_000
 }
 
-/// The camera.
+/// The camera: one of `device`, `index`, `stream_dir` or `frames_dir`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
-    /// `/dev/videoN`'s N (a webcam, with the `camera` feature).
+    /// A V4L2 webcam's node (`/dev/video0`).
+    pub device: Option<PathBuf>,
+    /// `/dev/videoN`'s N (the same as `device = "/dev/videoN"`).
     pub index: Option<u32>,
+    /// A raw stream recorded by `armcal camera record`, replayed through the webcam's decoding.
+    pub stream_dir: Option<PathBuf>,
     /// A folder of frames to replay in name order instead of a webcam.
     pub frames_dir: Option<PathBuf>,
     /// Requested width, pixels (default 640).
@@ -129,17 +136,22 @@ pub struct CameraConfig {
     pub height_px: u32,
     /// Requested frame rate (default 30).
     pub fps: u32,
+    /// Pixel format to ask the webcam for (default: MJPEG if offered, else YUYV).
+    pub format: Option<crate::webcam::PixelFormat>,
 }
 
 impl Default for CameraConfig {
     /// No camera chosen yet; VGA at 30 frames a second, what every webcam offers.
     fn default() -> Self {
         Self {
+            device: None,
             index: None,
+            stream_dir: None,
             frames_dir: None,
             width_px: 640,
             height_px: 480,
             fps: 30,
+            format: None,
         }
     }
 }
@@ -236,13 +248,34 @@ impl RigFile {
         }
         .validate()
         .map_err(|e| err(format!("joints: {e}")))?;
-        if rig.camera.index.is_none() && rig.camera.frames_dir.is_none() {
-            return Err(err("camera: give `index` (a webcam) or `frames_dir`".into()));
+        let c = &rig.camera;
+        let given = [
+            c.device.is_some(),
+            c.index.is_some(),
+            c.stream_dir.is_some(),
+            c.frames_dir.is_some(),
+        ];
+        match given.iter().filter(|&&g| g).count() {
+            0 => {
+                return Err(err(
+                    "camera: give `device` (a webcam, e.g. \"/dev/video0\"), `index`, `stream_dir` or `frames_dir`".into(),
+                ));
+            }
+            1 => {}
+            _ => {
+                return Err(err(
+                    "camera: give only one of `device`, `index`, `stream_dir` and `frames_dir`"
+                        .into(),
+                ));
+            }
         }
         resolve(&mut rig.vision.intrinsics);
         resolve(&mut rig.vision.board);
         resolve(&mut rig.vision.pattern);
         if let Some(f) = rig.camera.frames_dir.as_mut() {
+            resolve(f);
+        }
+        if let Some(f) = rig.camera.stream_dir.as_mut() {
             resolve(f);
         }
         Ok(rig)
@@ -308,32 +341,27 @@ impl RigFile {
         self.set_up(arm)
     }
 
-    /// Opens the camera: the replayed folder if given, else the webcam (not `Send`: V4L2 handles stay
-    /// on the thread that opened them).
+    /// Opens the camera: the replayed folder or recorded stream if given, else the webcam (not
+    /// `Send`: V4L2 handles stay on the thread that opened them).
     pub fn open_camera(&self) -> Result<Box<dyn Camera>, DriverError> {
         let c = &self.camera;
         if let Some(dir) = &c.frames_dir {
             return Ok(Box::new(ReplayCamera::open(dir)?));
         }
-        let index = c.index.unwrap_or(0);
-        #[cfg(feature = "camera")]
-        {
-            Ok(Box::new(crate::webcam::Webcam::open(
-                crate::webcam::WebcamConfig {
-                    index,
-                    width_px: c.width_px,
-                    height_px: c.height_px,
-                    fps: c.fps,
-                },
-            )?))
+        if let Some(dir) = &c.stream_dir {
+            return Ok(Box::new(Webcam::replay(dir)?));
         }
-        #[cfg(not(feature = "camera"))]
-        {
-            Err(DriverError::Camera {
-                index,
-                reason: "this build has no webcam support: run `bash install-system-deps.sh`, then build with `--features camera`".into(),
-            })
-        }
+        let device = c
+            .device
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("/dev/video{}", c.index.unwrap_or(0))));
+        let request = StreamRequest {
+            width_px: c.width_px,
+            height_px: c.height_px,
+            fps: c.fps,
+            format: c.format,
+        };
+        Ok(Box::new(Webcam::open(&device, &request)?))
     }
 }
 
