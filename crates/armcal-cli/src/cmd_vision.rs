@@ -1,4 +1,4 @@
-//! `armcal camera calibrate`, `armcal board`, `armcal pattern`, `armcal detect`.
+//! `armcal camera calibrate` (and the dispatch of the webcam commands in `cmd_camera`), `armcal board`, `armcal pattern`, `armcal detect`.
 
 use std::path::{Path, PathBuf};
 
@@ -16,6 +16,13 @@ use clap::{Args, Subcommand, ValueEnum};
 /// `armcal camera …`
 #[derive(Subcommand)]
 pub enum CameraCommand {
+    /// List the webcams (/dev/video*) with their names, formats and frame sizes
+    List,
+    /// Grab one frame from a webcam (or a recorded stream) into a PNG
+    Grab(crate::cmd_camera::GrabArgs),
+    /// Record a webcam's raw frames (MJPEG or YUYV as it sends them) into a folder, to replay with
+    /// `--replay` or a rig file's `stream_dir`
+    Record(crate::cmd_camera::RecordArgs),
     /// Calibrate a webcam from images of a ChArUco board: Zhang's start, then LM; writes the intrinsics
     Calibrate(CamcalArgs),
 }
@@ -51,9 +58,18 @@ pub struct CamcalArgs {
     images: Vec<PathBuf>,
 }
 
-/// Runs `armcal camera calibrate`.
+/// Runs `armcal camera …`.
 pub fn camera(cmd: &CameraCommand) -> Result<()> {
-    let CameraCommand::Calibrate(a) = cmd;
+    match cmd {
+        CameraCommand::List => crate::cmd_camera::list(),
+        CameraCommand::Grab(a) => crate::cmd_camera::grab(a),
+        CameraCommand::Record(a) => crate::cmd_camera::record(a),
+        CameraCommand::Calibrate(a) => calibrate(a),
+    }
+}
+
+/// Runs `armcal camera calibrate`.
+fn calibrate(a: &CamcalArgs) -> Result<()> {
     let spec = BoardSpec::load(&a.board)?;
     let files = image_files(&a.images)?;
     let mut images = Vec::with_capacity(files.len());

@@ -19,6 +19,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 #[macro_use]
 mod out;
 mod checks;
+mod cmd_camera;
 mod cmd_capture;
 mod cmd_export;
 mod cmd_grasp;
@@ -130,7 +131,7 @@ enum Command {
     Export(cmd_export::ExportArgs),
     /// Inverse kinematics of a model for a target position (optionally pointing down)
     Ik(cmd_export::IkArgs),
-    /// Camera tools
+    /// Webcams (list, grab, record; V4L2, MJPEG and YUYV) and camera calibration
     #[command(subcommand)]
     Camera(cmd_vision::CameraCommand),
     /// Write a printable SVG of the table board at true scale, with the robot base marked

@@ -405,3 +405,128 @@ fn real_rig_grasp_loop_drives_joints_and_gripper_on_an_emulated_bus() {
     let g = bus.registers(6, reg::GOAL_POSITION as usize, 2).unwrap();
     assert_eq!(u16::from_le_bytes([g[0], g[1]]), 2600, "{text}");
 }
+
+/// The recorded webcam streams of armcal-drivers' tests (raw MJPEG and YUYV frames as a webcam sends
+/// them, with OpenCV's decoding beside them).
+fn webcam_fixtures() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../armcal-drivers/tests/fixtures/webcam")
+}
+
+/// `armcal camera list` is in the default build and ends cleanly: on a machine without webcams (as
+/// CI) it prints "no video devices (/dev/video*): plug in a webcam …" and exits 0; with webcams,
+/// one line per node.
+#[test]
+fn camera_list_runs_in_the_default_build_and_exits_cleanly() {
+    let out = ok(&["camera", "list"]);
+    let has_nodes = std::fs::read_dir("/dev").unwrap().any(|e| {
+        let name = e.unwrap().file_name();
+        let name = name.to_string_lossy();
+        name.strip_prefix("video")
+            .is_some_and(|n| n.parse::<u32>().is_ok())
+    });
+    if has_nodes {
+        assert!(out.lines().any(|l| l.starts_with("/dev/video")), "{out}");
+    } else {
+        assert!(out.starts_with("no video devices (/dev/video*)"), "{out}");
+    }
+}
+
+/// Mean absolute difference of two RGB images' channel values.
+fn mean_abs_difference(a: &image::RgbImage, b: &image::RgbImage) -> f64 {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let sum: u64 = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(x, y)| u64::from(x.abs_diff(*y)))
+        .sum();
+    sum as f64 / a.as_raw().len() as f64
+}
+
+#[test]
+fn camera_grab_and_record_go_through_the_webcam_decoding_of_a_recorded_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixtures = webcam_fixtures();
+    // An MJPEG frame without Huffman tables, grabbed to a PNG: as OpenCV decodes it.
+    let png = dir.path().join("grab.png");
+    let stream = fixtures.join("mjpeg_no_dht");
+    let out = ok(&[
+        "camera",
+        "grab",
+        "--replay",
+        stream.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(out.contains("160×120 mjpeg"), "{out}");
+    let ours = image::open(&png).unwrap().into_rgb8();
+    let opencv = image::open(stream.join("expected/frame000000.png"))
+        .unwrap()
+        .into_rgb8();
+    let d = mean_abs_difference(&ours, &opencv);
+    assert!(d < 1.0, "mean difference {d}");
+    // Recording a YUYV stream keeps the raw frames and the format; the copy replays the same frames.
+    let rec = dir.path().join("rec");
+    let source = fixtures.join("yuyv_padded");
+    let out = ok(&[
+        "camera",
+        "record",
+        "--replay",
+        source.to_str().unwrap(),
+        "--frames",
+        "2",
+        "--out",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(out.contains("wrote 2 frames"), "{out}");
+    for f in ["frame000000.raw", "frame000001.raw"] {
+        assert_eq!(
+            std::fs::read(rec.join(f)).unwrap(),
+            std::fs::read(source.join(f)).unwrap()
+        );
+    }
+    let toml = std::fs::read_to_string(rec.join("stream.toml")).unwrap();
+    assert!(toml.contains("format = \"yuyv\"") && toml.contains("bytes_per_line = 336"));
+    let png2 = dir.path().join("second.png");
+    ok(&[
+        "camera",
+        "grab",
+        "--replay",
+        rec.to_str().unwrap(),
+        "--skip",
+        "1",
+        "--out",
+        png2.to_str().unwrap(),
+    ]);
+    let second = image::open(&png2).unwrap().into_rgb8();
+    let opencv = image::open(source.join("expected/frame000001.png"))
+        .unwrap()
+        .into_rgb8();
+    assert!(mean_abs_difference(&second, &opencv) < 0.1);
+    // A second recording into the same folder is refused; a missing webcam is named.
+    let again = armcal(&[
+        "camera",
+        "record",
+        "--replay",
+        source.to_str().unwrap(),
+        "--out",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("not empty"));
+    let missing = dir.path().join("video9");
+    let e = armcal(&[
+        "camera",
+        "grab",
+        "--device",
+        missing.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(!e.status.success());
+    let msg = String::from_utf8_lossy(&e.stderr);
+    assert!(
+        msg.contains("video9") && msg.contains("no such device"),
+        "{msg}"
+    );
+}

@@ -424,5 +424,6 @@ pub fn cases(base: &Base) -> Vec<Case> {
     super::devices::bench_cases(base, &mut out);
     super::devices::rig_cases(&mut out);
     super::devices::other_file_cases(base, &mut out);
+    super::camera::camera_cases(&mut out);
     out
 }

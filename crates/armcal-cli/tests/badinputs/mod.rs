@@ -13,6 +13,7 @@
 
 #![allow(clippy::unwrap_used, clippy::panic)]
 
+mod camera;
 mod devices;
 mod files;
 mod mutate;

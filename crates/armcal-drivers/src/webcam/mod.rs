@@ -190,12 +190,17 @@ impl<S: FrameSource> Webcam<S> {
     /// The next frame, decoded.
     pub fn grab_image(&mut self) -> Result<(RgbImage, f64), DriverError> {
         let raw = self.source.next_raw()?;
-        let image =
-            decode(&self.source.format(), &raw.bytes).map_err(|reason| DriverError::Frame {
-                source_name: self.source.name(),
-                reason,
-            })?;
+        let image = self.decode_raw(&raw)?;
         Ok((image, raw.timestamp_secs))
+    }
+
+    /// Decodes the raw frame the source gave last (the error names it: the device, or the frame
+    /// file of a recorded stream).
+    pub fn decode_raw(&self, raw: &RawFrame) -> Result<RgbImage, DriverError> {
+        decode(&self.source.format(), &raw.bytes).map_err(|reason| DriverError::Frame {
+            source_name: self.source.name(),
+            reason,
+        })
     }
 }
 

@@ -18,6 +18,8 @@ const FRAME_EXT: &str = "raw";
 const MAX_FRAME_BYTES: u64 = 64 << 20;
 /// Largest frame side accepted from a metadata file (V4L2 sizes are far below).
 const MAX_SIDE_PX: u32 = 16384;
+/// Highest frame rate accepted from a metadata file (high-speed USB cameras stop near 1000 fps).
+const MAX_FPS: f64 = 10_000.0;
 
 /// The file name of frame `i` in a recorded stream.
 pub fn frame_file_name(i: usize) -> String {
@@ -60,25 +62,26 @@ impl StreamFormat {
             }
         }
         if self.format == PixelFormat::Yuyv {
-            if self.width_px % 2 != 0 {
+            if !self.width_px.is_multiple_of(2) {
                 return Err(format!(
                     "width_px = {}: YUYV frames have an even width",
                     self.width_px
                 ));
             }
             if let Some(b) = self.bytes_per_line {
-                if u64::from(b) < 2 * u64::from(self.width_px) {
+                if u64::from(b) < 2 * u64::from(self.width_px) || b > 4 * MAX_SIDE_PX {
                     return Err(format!(
-                        "bytes_per_line = {b}: a YUYV row of {} pixels has at least {} bytes",
+                        "bytes_per_line = {b}: a YUYV row of {} pixels has {}…{} bytes",
                         self.width_px,
-                        2 * u64::from(self.width_px)
+                        2 * u64::from(self.width_px),
+                        4 * MAX_SIDE_PX
                     ));
                 }
             }
         }
         if let Some(f) = self.fps {
-            if !(f.is_finite() && f > 0.0) {
-                return Err(format!("fps = {f}: give a positive rate"));
+            if !(f.is_finite() && f > 0.0 && f <= MAX_FPS) {
+                return Err(format!("fps = {f}: give a rate in (0, {MAX_FPS}]"));
             }
         }
         Ok(())

@@ -136,6 +136,8 @@ fn formats(device: &Device) -> Vec<FormatInfo> {
 /// The reason a node does not open, in the user's words where the cause is common.
 fn open_reason(e: &std::io::Error) -> String {
     match e.raw_os_error() {
+        // ENOENT: no such node.
+        Some(2) => format!("{e}: no such device (`armcal camera list` shows the webcams)"),
         // ENOTTY: the node answers no V4L2 ioctl.
         Some(25) => format!("not a V4L2 device ({e})"),
         // EACCES: the user is not in the `video` group.

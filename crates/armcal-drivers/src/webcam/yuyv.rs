@@ -44,7 +44,7 @@ pub fn decode_yuyv(
     height: u32,
     bytes_per_line: u32,
 ) -> Result<RgbImage, String> {
-    if width == 0 || height == 0 || width % 2 != 0 {
+    if width == 0 || height == 0 || !width.is_multiple_of(2) {
         return Err(format!(
             "YUYV: {width}×{height} pixels: the width must be even and the size not zero"
         ));

@@ -105,24 +105,23 @@ fn openservo_boards_answer() {
     }
 }
 
-/// The webcam exists only with the `camera` feature:
-/// `ARMCAL_CAMERA=0 cargo test -p armcal-drivers --features camera --test drivers -- --ignored webcam`.
-#[cfg(feature = "camera")]
+/// A real webcam: `ARMCAL_CAMERA=/dev/video0 cargo test -p armcal-drivers --test drivers -- --ignored webcam`.
 #[test]
-#[ignore = "needs hardware: set ARMCAL_CAMERA=0 (the N of /dev/videoN)"]
+#[ignore = "needs hardware: set ARMCAL_CAMERA=/dev/video0"]
 fn webcam_gives_rgb_frames_with_rising_timestamps() {
-    use armcal_drivers::webcam::{Webcam, WebcamConfig};
+    use armcal_drivers::webcam::{StreamRequest, Webcam};
     use armcal_hw::Camera;
-    let index = env("ARMCAL_CAMERA").parse().expect("ARMCAL_CAMERA");
-    let mut cam = Webcam::open(WebcamConfig {
-        index,
-        width_px: 1280,
-        height_px: 720,
-        fps: 30,
-    })
-    .unwrap();
-    let a = cam.grab().unwrap();
-    let b = cam.grab().unwrap();
-    assert_eq!(a.rgb().len(), a.width() as usize * a.height() as usize * 3);
-    assert!(b.timestamp_secs() > a.timestamp_secs());
+    let device = std::path::PathBuf::from(env("ARMCAL_CAMERA"));
+    for format in [None, Some(armcal_drivers::webcam::PixelFormat::Yuyv)] {
+        let request = StreamRequest {
+            format,
+            ..StreamRequest::default()
+        };
+        let mut cam = Webcam::open(&device, &request).unwrap();
+        eprintln!("{}: {:?}", device.display(), cam.format());
+        let a = cam.grab().unwrap();
+        let b = cam.grab().unwrap();
+        assert_eq!(a.rgb().len(), a.width() as usize * a.height() as usize * 3);
+        assert!(b.timestamp_secs() > a.timestamp_secs());
+    }
 }

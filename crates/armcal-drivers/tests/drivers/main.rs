@@ -1,8 +1,10 @@
 //! The integration tests of armcal-drivers: the emulated buses on a pty, the servo-file exports, and
-//! the hardware tests (ignored).
+//! the recorded webcam streams against OpenCV's
+//! decoding, and the hardware tests (ignored).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod emulator;
 mod exports;
 mod hardware;
 mod rig;
+mod webcam;
