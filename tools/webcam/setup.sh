@@ -8,5 +8,5 @@ if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
 "$venv/bin/python" -m pip install --quiet --upgrade pip
-"$venv/bin/python" -m pip install --quiet "opencv-python-headless<5" "Pillow" "numpy"
+"$venv/bin/python" -m pip install --quiet "opencv-contrib-python-headless<5" "Pillow" "numpy"
 "$venv/bin/python" -c "import cv2, PIL, numpy; print('cv2', cv2.__version__, 'Pillow', PIL.__version__, 'numpy', numpy.__version__)"

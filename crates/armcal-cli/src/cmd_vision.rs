@@ -7,7 +7,7 @@ use armcal_drivers::rig::VisionFiles;
 use armcal_pipeline::atomic::{Staged, write_atomic};
 use armcal_pipeline::detect::{detect_files, image_files};
 use armcal_pipeline::rig::VisionSetup;
-use armcal_vision::board::{BoardSpec, board_svg};
+use armcal_vision::board::{BoardSpec, DEFAULT_BOARD_TOML, Paper, board_sheet_svg, board_svg};
 use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images};
 use armcal_vision::intrinsics::{IntrinsicsFormat, format_intrinsics};
 use armcal_vision::pattern::{PatternSpec, pattern_openscad};
@@ -152,18 +152,29 @@ fn calibrate(a: &CamcalArgs) -> Result<()> {
     Ok(())
 }
 
-/// A printable default table board: ChArUco 7×5 squares of 40 mm on A3, the robot base 60 mm beyond its edge.
-const DEFAULT_BOARD_TOML: &str = "squares_x = 7\nsquares_y = 5\nsquare_length_m = 0.04\nmarker_length_m = 0.03\ndictionary = \"DICT_4X4_50\"\n\n[base_from_board]\nxyz_mm = [60.0, -100.0, 0.0]\nrpy_deg = [0.0, 0.0, 0.0]\n";
+/// Paper sizes of `armcal board`.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PaperArg {
+    /// ISO A4 (210 × 297 mm)
+    A4,
+    /// US Letter (8.5 × 11 in)
+    Letter,
+    /// A sheet of the drawing's own size (a large board for a print shop)
+    Fit,
+}
 
 /// Arguments of `armcal board`.
 #[derive(Args)]
 pub struct BoardArgs {
-    /// Board description (TOML); without it a default board is written and described
+    /// Board description (TOML); without it the default board (8×6 squares of 25 mm) is written and drawn
     #[arg(long)]
     board: Option<PathBuf>,
-    /// Output SVG (true scale, millimetres; the robot base position marked)
+    /// Output SVG (true scale, millimetres; the robot base position and axes marked)
     #[arg(long)]
     out: PathBuf,
+    /// Paper: the drawing is centred on it, portrait or landscape, 6.35 mm from every edge
+    #[arg(long, value_enum, default_value_t = PaperArg::A4)]
+    paper: PaperArg,
 }
 
 /// Runs `armcal board`.
@@ -179,12 +190,35 @@ pub fn board(a: &BoardArgs) -> Result<()> {
             (spec, Some(toml_path))
         }
     };
-    staged.add(&a.out, board_svg(&spec)?.as_bytes())?;
+    let (svg, page) = match a.paper {
+        PaperArg::Fit => (board_svg(&spec)?, None),
+        PaperArg::A4 | PaperArg::Letter => {
+            let paper = if matches!(a.paper, PaperArg::A4) {
+                Paper::A4
+            } else {
+                Paper::Letter
+            };
+            let (svg, layout) = board_sheet_svg(&spec, paper)?;
+            let orientation = if layout.landscape {
+                "landscape"
+            } else {
+                "portrait"
+            };
+            (svg, Some(format!("{} {orientation}", paper.name())))
+        }
+    };
+    staged.add(&a.out, svg.as_bytes())?;
     staged.commit()?;
     if let Some(t) = toml_path {
         say!("wrote the default board description {}", t.display());
     }
-    say!("wrote {} (print at 100 %)", a.out.display());
+    match page {
+        Some(p) => say!(
+            "wrote {} ({p}; print at 100 %, no fit to page)",
+            a.out.display()
+        ),
+        None => say!("wrote {} (print at 100 %)", a.out.display()),
+    }
     Ok(())
 }
 

@@ -530,3 +530,29 @@ fn camera_grab_and_record_go_through_the_webcam_decoding_of_a_recorded_stream() 
         "{msg}"
     );
 }
+
+/// `armcal board` draws the default board on an A4 landscape page by default and on US Letter on
+/// request, and writes its description with the base upright (roll 180°: base z out of the table).
+#[test]
+fn the_default_board_sheet_is_a4_or_letter_with_the_base_upright() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("board.svg");
+    let out = ok(&["board", "--out", svg.to_str().unwrap()]);
+    assert!(out.contains("A4 landscape"), "{out}");
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.contains("width=\"297.000mm\" height=\"210.000mm\""));
+    let toml = std::fs::read_to_string(dir.path().join("board.toml")).unwrap();
+    assert!(toml.contains("squares_x = 8") && toml.contains("square_length_m = 0.025"));
+    assert!(toml.contains("rpy_deg = [180.0, 0.0, 0.0]"), "{toml}");
+    let letter = dir.path().join("letter.svg");
+    let out = ok(&[
+        "board",
+        "--paper",
+        "letter",
+        "--out",
+        letter.to_str().unwrap(),
+    ]);
+    assert!(out.contains("US Letter landscape"), "{out}");
+    let text = std::fs::read_to_string(&letter).unwrap();
+    assert!(text.contains("width=\"279.400mm\" height=\"215.900mm\""));
+}

@@ -21,9 +21,13 @@
 
 mod detect;
 pub mod roi;
+mod sheet;
 
 pub use detect::{
     CornerRefiner, detect_corners, detect_corners_in_whole_frame, detect_corners_with,
+};
+pub use sheet::{
+    DEFAULT_BOARD_TOML, PRINT_MARGIN_MM, Paper, SheetLayout, board_sheet_svg, board_svg,
 };
 
 use std::path::Path;
@@ -51,8 +55,6 @@ const OUTLIER_CORNER_FLOOR_PX: f64 = 1.0;
 pub const CALIB_TARGETS_TO_OPENCV_PX: f64 = 0.0;
 /// ArUco marker border width in bits (OpenCV's `borderBits`, 1 on every standard board).
 const MARKER_BORDER_BITS: usize = 1;
-/// White margin around the printed board in the SVG, millimetres.
-const SVG_MARGIN_MM: f64 = 10.0;
 
 /// A ChArUco board and where it lies in the robot base frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -512,77 +514,6 @@ pub fn board_pose_from_corners(
         n_corners: n,
         corners,
     }))
-}
-
-/// A printable SVG of the board at true scale (millimetres), with the robot base origin and axes marked
-/// (projected onto the board plane). Print at 100 % and check the scale bar.
-pub fn board_svg(spec: &BoardSpec) -> Result<String, VisionError> {
-    let layout = spec.layout()?;
-    let (w_m, h_m) = spec.size_m();
-    let (w, h) = (w_m * 1e3, h_m * 1e3);
-    let board_from_base = spec.base_from_board.inverse();
-    let base = board_from_base * Point3::origin();
-    let axis = |v: Vector3<f64>| board_from_base * Point3::from(v * 0.03);
-    let (bx, by) = (base.x * 1e3, base.y * 1e3);
-    let min_x = (-SVG_MARGIN_MM).min(bx - 2.0 * SVG_MARGIN_MM);
-    let min_y = (-SVG_MARGIN_MM).min(by - 2.0 * SVG_MARGIN_MM);
-    let max_x = (w + SVG_MARGIN_MM).max(bx + 2.0 * SVG_MARGIN_MM);
-    let max_y = (h + 2.0 * SVG_MARGIN_MM).max(by + 2.0 * SVG_MARGIN_MM);
-    let (vw, vh) = (max_x - min_x, max_y - min_y);
-    let mut svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{vw:.3}mm\" height=\"{vh:.3}mm\" viewBox=\"{min_x:.3} {min_y:.3} {vw:.3} {vh:.3}\">\n\
-         <rect x=\"{min_x:.3}\" y=\"{min_y:.3}\" width=\"{vw:.3}\" height=\"{vh:.3}\" fill=\"white\"/>\n"
-    );
-    // Sample each marker cell / square at its centre; the layout is piecewise constant on this grid.
-    let s = spec.square_length_m;
-    let bits = layout.dictionary.marker_size() + 2 * MARKER_BORDER_BITS;
-    let cell = spec.marker_length_m / bits as f64;
-    let offset = 0.5 * (s - spec.marker_length_m);
-    for j in 0..spec.squares_y {
-        for i in 0..spec.squares_x {
-            let (x0, y0) = (f64::from(i) * s, f64::from(j) * s);
-            if spec.marker_id_at(i, j).is_none() {
-                svg.push_str(&rect_mm(x0, y0, s, s));
-                continue;
-            }
-            for cy in 0..bits {
-                for cx in 0..bits {
-                    let (x, y) = (
-                        x0 + offset + cx as f64 * cell,
-                        y0 + offset + cy as f64 * cell,
-                    );
-                    if layout.intensity_at(Point2::new(x + 0.5 * cell, y + 0.5 * cell)) == Some(0.0)
-                    {
-                        svg.push_str(&rect_mm(x, y, cell, cell));
-                    }
-                }
-            }
-        }
-    }
-    let (ax, ay) = (axis(Vector3::x()), axis(Vector3::y()));
-    svg.push_str(&format!(
-        "<g stroke=\"red\" stroke-width=\"0.5\" fill=\"none\">\n<circle cx=\"{bx:.3}\" cy=\"{by:.3}\" r=\"4\"/>\n\
-         <line x1=\"{bx:.3}\" y1=\"{by:.3}\" x2=\"{:.3}\" y2=\"{:.3}\"/>\n<line x1=\"{bx:.3}\" y1=\"{by:.3}\" x2=\"{:.3}\" y2=\"{:.3}\" stroke-dasharray=\"1,1\"/>\n</g>\n\
-         <text x=\"{:.3}\" y=\"{:.3}\" font-size=\"3\" fill=\"red\">robot base (solid: x, dashed: y)</text>\n",
-        ax.x * 1e3, ax.y * 1e3, ay.x * 1e3, ay.y * 1e3, bx + 5.0, by - 5.0
-    ));
-    svg.push_str(&format!(
-        "<text x=\"0\" y=\"{:.3}\" font-size=\"3\">{}x{} squares of {:.3} mm, markers {:.3} mm, {}{}; scale bar 50 mm:</text>\n\
-         <line x1=\"0\" y1=\"{:.3}\" x2=\"50\" y2=\"{:.3}\" stroke=\"black\" stroke-width=\"0.5\"/>\n</svg>\n",
-        h + 5.0, spec.squares_x, spec.squares_y, s * 1e3, spec.marker_length_m * 1e3, spec.dictionary,
-        if spec.legacy { " legacy" } else { "" }, h + 8.0, h + 8.0
-    ));
-    Ok(svg)
-}
-
-fn rect_mm(x_m: f64, y_m: f64, w_m: f64, h_m: f64) -> String {
-    format!(
-        "<rect x=\"{:.4}\" y=\"{:.4}\" width=\"{:.4}\" height=\"{:.4}\" fill=\"black\"/>\n",
-        x_m * 1e3,
-        y_m * 1e3,
-        w_m * 1e3,
-        h_m * 1e3
-    )
 }
 
 /// Renders the board as seen by `camera` at `camera_from_board` (ray casting, `supersample`² samples per pixel,

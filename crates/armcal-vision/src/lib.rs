@@ -20,7 +20,7 @@
 //! - [`pnp::solve_pnp`] (closed-form start: homography, EPnP, P3P; then LM on the least-squares core
 //!   [`armcal_lsq`], covariance) and [`pnp::p3p`] (up to 4 closed-form poses).
 //! - [`board::BoardSpec`] (TOML), [`board::board_intensity_at`], [`board::detect_board`] → `camera_from_base`,
-//!   [`board::board_svg`], [`board::render_board`].
+//!   [`board::board_svg`], [`board::board_sheet_svg`] (A4 / US Letter), [`board::render_board`].
 //! - [`intrinsics::load_intrinsics`] / [`intrinsics::save_intrinsics`] (OpenCV YAML/XML, Manus, ROS).
 //! - [`overlay::draw_overlay`]: what a frame's detection found, drawn over it.
 //! - [`camcal::calibrate_camera`] from [`camcal::CalibrationView`]s (e.g. [`board::detect_corners`] per image).

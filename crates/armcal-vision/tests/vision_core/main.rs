@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 mod board;
 mod camcal;
 mod pnp;
+mod sheet;
 
 type TestResult = Result<(), Box<dyn std::error::Error>>;
 
