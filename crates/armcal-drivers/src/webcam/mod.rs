@@ -80,8 +80,8 @@ pub struct StreamFormat {
     /// Bytes from one row to the next (YUYV; default `2 * width_px`; ignored for MJPEG).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bytes_per_line: Option<u32>,
-    /// Frames a second the device was asked for, if known (recorded streams replay one frame
-    /// every `1 / fps` seconds of timestamp).
+    /// Frames a second the device streams at, if known (recorded streams replay one frame every
+    /// `1 / fps` seconds of timestamp, or every second without it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fps: Option<f64>,
 }
