@@ -30,8 +30,9 @@ pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
         .map_err(|e| e.to_string())
 }
 
-/// Strict JPEG decoding: the whole entropy-coded data must be there, up to the end-of-image marker.
-fn decode_jpeg(bytes: &[u8]) -> Result<RgbImage, String> {
+/// Strict JPEG decoding: the whole entropy-coded data must be there, up to the end-of-image marker
+/// (webcam MJPEG frames, once their Huffman tables are supplied, go through here too).
+pub fn decode_jpeg(bytes: &[u8]) -> Result<RgbImage, String> {
     check_jpeg_end(bytes)?;
     let options = DecoderOptions::default()
         .set_strict_mode(true)

@@ -12,23 +12,15 @@
 use std::borrow::Cow;
 
 use image::RgbImage;
-use zune_core::bytestream::ZCursor;
-use zune_core::colorspace::ColorSpace;
-use zune_core::options::DecoderOptions;
 
 /// JPEG marker prefix.
 const MARKER: u8 = 0xFF;
 /// Start of image.
 const SOI: u8 = 0xD8;
-/// End of image.
-const EOI: u8 = 0xD9;
 /// Start of scan.
 const SOS: u8 = 0xDA;
 /// Define Huffman tables.
 const DHT: u8 = 0xC4;
-/// Bytes after the end-of-image marker that are still a complete frame (UVC buffers are often
-/// padded with zeros).
-const MAX_TRAILING_PADDING: usize = 4096;
 
 /// Table K.3: luminance DC, code lengths 1…16 then symbols.
 const DC_LUMA_BITS: [u8; 16] = [0, 1, 5, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0];
@@ -129,49 +121,13 @@ pub fn with_huffman_tables(bytes: &[u8]) -> Cow<'_, [u8]> {
 /// Decodes one MJPEG frame to RGB8, strictly: the Huffman tables supplied if missing, the whole
 /// scan present up to the end-of-image marker. `Err` is what is wrong.
 pub fn decode_mjpeg(bytes: &[u8]) -> Result<RgbImage, String> {
-    check_end(bytes)?;
-    let bytes = with_huffman_tables(bytes);
-    let options = DecoderOptions::default()
-        .set_strict_mode(true)
-        .set_max_width(usize::from(u16::MAX))
-        .set_max_height(usize::from(u16::MAX))
-        .jpeg_set_out_colorspace(ColorSpace::RGB);
-    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(&*bytes), options);
-    let data = decoder.decode().map_err(|e| format!("JPEG: {e:?}"))?;
-    let (w, h) = decoder
-        .dimensions()
-        .ok_or_else(|| "JPEG: no dimensions after decoding".to_owned())?;
-    let (w, h) = (
-        u32::try_from(w).map_err(|e| e.to_string())?,
-        u32::try_from(h).map_err(|e| e.to_string())?,
-    );
-    let expected = w as usize * h as usize * 3;
-    if data.len() != expected {
-        return Err(format!(
-            "JPEG: decoded {} bytes, a {w}×{h} RGB image has {expected}",
-            data.len()
-        ));
-    }
-    RgbImage::from_raw(w, h, data).ok_or_else(|| "JPEG: buffer does not fit the size".to_owned())
-}
-
-/// A complete frame starts with FF D8 and ends with FF D9 (zero padding allowed after it).
-fn check_end(bytes: &[u8]) -> Result<(), String> {
     if !bytes.starts_with(&[MARKER, SOI]) {
         return Err(format!(
             "not a JPEG frame: {} bytes that do not start with FF D8",
             bytes.len()
         ));
     }
-    let end = bytes.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
-    let trailing = bytes.len() - end;
-    if end >= 2 && bytes[end - 2..end] == [MARKER, EOI] && trailing <= MAX_TRAILING_PADDING {
-        return Ok(());
-    }
-    Err(format!(
-        "JPEG frame truncated: no end-of-image marker (FF D9) at the end of {} bytes",
-        bytes.len()
-    ))
+    armcal_vision::decode::decode_jpeg(&with_huffman_tables(bytes))
 }
 
 #[cfg(test)]
@@ -226,8 +182,8 @@ mod tests {
         assert!(stripped.len() < full.len());
         // Without the tables a strict decoder cannot read the frame…
         let mut plain = zune_jpeg::JpegDecoder::new_with_options(
-            ZCursor::new(&stripped),
-            DecoderOptions::default().set_strict_mode(true),
+            zune_core::bytestream::ZCursor::new(&stripped),
+            zune_core::options::DecoderOptions::default().set_strict_mode(true),
         );
         assert!(plain.decode().is_err());
         // …with them put back it reads the same pixels as the original.
