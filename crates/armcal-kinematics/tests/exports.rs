@@ -340,7 +340,9 @@ fn urdf_round_trip_keeps_fk_of_the_builtins_and_random_models() {
 fn urdf_export_of_so101_writes_the_published_joint_origins() {
     let text = armcal_kinematics::model_to_urdf(&builtin("so101").unwrap()).unwrap();
     assert!(
-        text.contains("<origin xyz=\"0.0207909 -0.0230745 0.0948817\" rpy=\"-3.14159 0 1.5708\"/>"),
+        text.contains(
+            "<origin xyz=\"0.0388353 -8.97657e-9 0.0624\" rpy=\"3.14159 4.18253e-17 -3.14159\"/>"
+        ),
         "{text}"
     );
     assert!(!text.contains("calibration"));

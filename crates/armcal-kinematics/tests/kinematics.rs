@@ -25,6 +25,53 @@ fn repo_path(rel: &str) -> PathBuf {
         .join(rel)
 }
 
+/// The built-in SO-101 against its own URDF (m): the same rows and numbers, so only rounding differs.
+const SO101_URDF_TOLERANCE_M: f64 = 1e-12;
+/// The SO-101 tip at q = 0 as the URDF's README states it, to its three decimals (m).
+const SO101_TIP_ROUNDING_M: f64 = 0.0005;
+
+#[test]
+fn so101_builtin_is_the_current_urdf_to_the_gripper_frame() {
+    let path = repo_path("data/so101/so101_new_calib.urdf");
+    let imported = load_urdf(&path, Some("gripper_frame_link")).unwrap();
+    let built = builtin("so101").unwrap();
+    assert_eq!(imported.rows, built.rows, "rows differ from the URDF's");
+    assert_eq!(imported.world_from_base, built.world_from_base);
+    let Tool::Frame(tip) = imported.tool else {
+        panic!("the URDF's gripper frame is rotated: {:?}", imported.tool)
+    };
+    assert_eq!(built.tool, Tool::Point([tip.x, tip.y, tip.z]));
+    let (ki, kb) = (
+        Kinematics::new(&imported).unwrap(),
+        Kinematics::new(&built).unwrap(),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(101);
+    let limits = built.joint_limits();
+    let mut worst = 0.0_f64;
+    for _ in 0..1000 {
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|&(lo, hi)| rng.random_range(lo..=hi))
+            .collect();
+        worst = worst.max((ki.tool_position(&q).unwrap() - kb.tool_position(&q).unwrap()).norm());
+    }
+    assert!(worst < SO101_URDF_TOLERANCE_M, "{worst:e} m");
+    let p0 = kb.tool_position(&[0.0; 5]).unwrap();
+    assert!(
+        (p0 - Point3::new(0.391, 0.0, 0.226)).abs().max() < SO101_TIP_ROUNDING_M,
+        "{p0}"
+    );
+    let wrist_roll = built.rows[9].joint.as_ref().unwrap();
+    assert_eq!(
+        (wrist_roll.name.as_str(), wrist_roll.lower, wrist_roll.upper),
+        ("wrist_roll", -2.74385, 2.84121)
+    );
+    let RowGeometry::Rigid(before_roll) = built.rows[8].geometry else {
+        panic!("no rigid row before wrist_roll")
+    };
+    assert_eq!(before_roll.pitch, 0.0486795);
+}
+
 #[test]
 fn manus_tip_positions_match_the_issue() {
     let k = Kinematics::new(&builtin("manus").unwrap()).unwrap();
