@@ -25,7 +25,7 @@ pub struct PlanArgs {
     /// Nominal model (built-in name or file)
     #[arg(long, default_value = "manus")]
     model: String,
-    /// The simulated bench (camera, board, pattern, noise): a built-in name (manus) or a bench TOML
+    /// The simulated bench (camera, board, pattern, noise): a built-in name (manus, so101) or a bench TOML
     /// file (see armcal_sim::bench); default: the model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,
@@ -99,7 +99,7 @@ pub struct CaptureArgs {
     /// Nominal model (built-in name or file); the safety checks use it
     #[arg(long, default_value = "manus")]
     model: String,
-    /// The simulated rig's bench: a built-in name (manus) or a bench TOML file; default: the
+    /// The simulated rig's bench: a built-in name (manus, so101) or a bench TOML file; default: the
     /// model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,

@@ -19,7 +19,7 @@ pub struct GraspArgs {
     /// Nominal model (built-in name or file)
     #[arg(long, default_value = "manus")]
     model: String,
-    /// The simulated rig's bench: a built-in name (manus) or a bench TOML file; default: the
+    /// The simulated rig's bench: a built-in name (manus, so101) or a bench TOML file; default: the
     /// model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,

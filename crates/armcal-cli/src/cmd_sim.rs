@@ -49,7 +49,7 @@ pub struct SimulateArgs {
     /// Camera noise along the view ray, mm (σ)
     #[arg(long, default_value_t = 1.5, value_parser = checks::non_negative(checks::MAX_TOL_MM))]
     sigma_along_mm: f64,
-    /// The bench (camera pose, view, noise): a built-in name (manus) or a bench TOML file; default:
+    /// The bench (camera pose, view, noise): a built-in name (manus, so101) or a bench TOML file; default:
     /// the model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,

@@ -99,7 +99,8 @@ pub struct SimRigSpec {
     pub bench: Bench,
     /// The true arm.
     pub truth: SimTruthSource,
-    /// Where the arm rests at the start (default: the middle of the joint ranges).
+    /// Where the arm rests at the start (default: the bench's rest pose, else the middle of the joint
+    /// ranges).
     pub start: Option<Vec<f64>>,
     /// Seed of the servos (dead band, dropped packets) and of the camera noise.
     pub seed: u64,
@@ -335,13 +336,27 @@ fn open_sim(
         }
         SimTruthSource::Model(m) => m.clone(),
     };
-    let start = s.start.clone().unwrap_or_else(|| {
-        s.nominal
-            .joint_limits()
-            .iter()
-            .map(|(lo, hi)| 0.5 * (lo + hi))
-            .collect()
-    });
+    let start = s
+        .start
+        .clone()
+        .or_else(|| s.bench.home_rad.clone())
+        .unwrap_or_else(|| {
+            s.nominal
+                .joint_limits()
+                .iter()
+                .map(|(lo, hi)| 0.5 * (lo + hi))
+                .collect()
+        });
+    if start.len() != s.nominal.n_joints() {
+        return Err(PipelineError::InvalidInput {
+            reason: format!(
+                "the simulated arm's start (bench `{}`) has {} joint values, the model {}",
+                s.bench.name,
+                start.len(),
+                s.nominal.n_joints()
+            ),
+        });
+    }
     let servos = SimRig::new(start, s.bench.servos, s.seed);
     let true_arm = TrueArm::new(&model, servos.probe())?;
     let table = Table::default();

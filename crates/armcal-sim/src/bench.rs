@@ -4,8 +4,10 @@
 //! the renderer's settings. Planning, rendering, the noise model and the visibility checks all read it.
 //!
 //! A bench is data: it reads from and writes to a TOML file ([`Bench::load`], [`Bench::to_toml`]; the
-//! keys are those of the example below). The built-in benches are listed by [`Bench::builtin`]; the
-//! default is the Manus arm's ([`Bench::default`]).
+//! keys are those of the example below, plus an optional top-level `home_deg = [...]`, the arm's rest
+//! pose, see [`Bench::home_rad`]). The built-in benches, one per arm that has one (`manus`, `so101`, see
+//! [`BUILTIN_BENCHES`]), are given by [`Bench::builtin`] and chosen by model name by [`Bench::for_model`];
+//! the default is the Manus arm's ([`Bench::default`]).
 //!
 //! Where real-arm physics goes: servo effects (dead band today; backlash, scale errors) belong to
 //! [`ServoModel`] and [`crate::rig::SimRig`], which turn a commanded joint value into the angle the
@@ -90,6 +92,7 @@
 //! # Ok::<(), armcal_sim::SimError>(())
 //! ```
 
+mod builtins;
 mod file;
 mod units;
 mod visibility;
@@ -100,17 +103,18 @@ use std::time::Duration;
 use armcal_kinematics::{Kinematics, Model, Tool};
 use armcal_vision::CameraModel;
 use armcal_vision::board::BoardSpec;
-use armcal_vision::pattern::{PatternSpec, PoseMmDeg};
+use armcal_vision::pattern::PatternSpec;
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
 use crate::render::{self, BoardTexture, Capsule, Cuboid, RenderSettings, Scene};
 
+pub use builtins::{SO101_HOME_DEG, SO101_MIN_TOOL_HEIGHT_M, SO101_TIP_IN_FLANGE_MM};
 pub use visibility::{UNCERTAINTY_SIGMAS, VisibilityCheck, VisibilityFailure};
 
 /// Names of the built-in benches.
-pub const BUILTIN_BENCHES: [&str; 1] = ["manus"];
+pub const BUILTIN_BENCHES: [&str; 2] = ["manus", "so101"];
 
 /// The arm's body as the renderer draws it and the visibility check sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -279,6 +283,10 @@ pub struct Bench {
     pub view: ViewLimits,
     /// Noise, blur and supersampling of the renderer.
     pub render: RenderSettings,
+    /// The arm's rest pose on this bench, radians (file: `home_deg`): where the simulated arm starts,
+    /// what a capture retreats to, and where the planner requires a straight joint move clear of the
+    /// table to every planned pose. `None`: the middle of the joint ranges, and no such requirement.
+    pub home_rad: Option<Vec<f64>>,
 }
 
 /// `world_from_camera` of a camera at `eye` aimed at `target`, its image x axis level.
@@ -294,42 +302,11 @@ pub fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
 }
 
 impl Default for Bench {
-    /// The Manus bench: a webcam 0.6 m from the arm looking down at the workspace (the Manus webcam's
-    /// intrinsics with some distortion), an 8 × 6 ChArUco board beside the base, the default pattern.
+    /// The Manus bench: a webcam 0.6 m from the arm looking down at the workspace
+    /// (the Manus webcam's intrinsics with some distortion), an 8 × 6 ChArUco board beside the base,
+    /// the default pattern.
     fn default() -> Self {
-        let mut camera = CameraModel::manus_default();
-        camera.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
-        let eye = Point3::new(0.15, -0.55, 0.45);
-        let look_at_m = Point3::new(0.15, -0.05, 0.08);
-        Self {
-            name: "manus".into(),
-            camera,
-            world_from_camera: look_at(eye, look_at_m),
-            look_at_m,
-            board: BoardSpec {
-                squares_x: 8,
-                squares_y: 6,
-                square_length_m: 0.03,
-                marker_length_m: 0.022,
-                dictionary: "DICT_4X4_50".into(),
-                legacy: false,
-                base_from_board: PoseMmDeg {
-                    xyz_mm: [60.0, -120.0, 0.0],
-                    rpy_deg: [180.0, 0.0, 0.0],
-                }
-                .to_isometry(),
-            },
-            pattern: PatternSpec::default(),
-            arm: ArmBody::default(),
-            servos: ServoModel::default(),
-            noise: NoiseModel::default(),
-            view: ViewLimits::default(),
-            render: RenderSettings {
-                noise_sigma: 2.0,
-                defocus_sigma_px: 0.5,
-                ..RenderSettings::default()
-            },
-        }
+        builtins::manus()
     }
 }
 
@@ -337,7 +314,8 @@ impl Bench {
     /// A built-in bench by name (see [`BUILTIN_BENCHES`]).
     pub fn builtin(name: &str) -> Result<Self, SimError> {
         match name.to_ascii_lowercase().as_str() {
-            "manus" => Ok(Self::default()),
+            "manus" => Ok(builtins::manus()),
+            "so101" => Ok(builtins::so101()),
             _ => Err(SimError::UnknownBench {
                 name: name.into(),
                 known: BUILTIN_BENCHES.join(", "),
@@ -520,6 +498,35 @@ mod tests {
         let axis = b.world_from_camera.rotation * Vector3::z();
         let to_target = (b.look_at_m - b.camera_position()).normalize();
         assert!((axis - to_target).norm() < 1e-12);
+    }
+
+    #[test]
+    fn every_builtin_bench_round_trips_and_the_so101_gets_its_own() {
+        for name in BUILTIN_BENCHES {
+            let b = Bench::builtin(name).unwrap();
+            let text = b.to_toml().unwrap();
+            let back = Bench::from_toml_str(&text, Path::new("b.toml")).unwrap();
+            assert_eq!(back, b, "{text}");
+        }
+        let so101 = armcal_kinematics::builtin("so101").unwrap();
+        let bench = Bench::for_model(&so101);
+        assert_eq!(bench.name, "so101");
+        assert!(bench.to_toml().unwrap().contains("home_deg"));
+        // The pattern's tool point is the model's tool point: the truth measures the gripper frame.
+        let (Tool::Point(a), Tool::Point(b)) = (bench.with_pattern_tool(&so101).tool, so101.tool)
+        else {
+            panic!("tool points")
+        };
+        assert!((0..3).all(|i| (a[i] - b[i]).abs() < 1e-15), "{a:?} {b:?}");
+        // The rest pose is inside the joint limits and the tip well above the table.
+        let home = bench.home_rad.clone().unwrap();
+        let k = Kinematics::new(&so101).unwrap();
+        for (q, (lo, hi)) in home.iter().zip(so101.joint_limits()) {
+            assert!((lo..=hi).contains(q));
+        }
+        assert!(k.tool_position(&home).unwrap().z > 0.2);
+        let ur5 = armcal_kinematics::builtin("ur5").unwrap();
+        assert_eq!(Bench::for_model(&ur5), Bench::default());
     }
 
     #[test]

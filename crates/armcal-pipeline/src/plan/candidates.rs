@@ -1,6 +1,7 @@
 //! Step 1 of the plan: seeded random joint states inside the joint limits (less a margin) where every
 //! body point of the nominal model is clear of the table, the tool is inside the camera's view cone
-//! and in range, and, if a pattern normal is given, the pattern faces the camera.
+//! and in range, if a pattern normal is given, the pattern faces the camera, and, if a rest pose is
+//! given, a straight joint move from it keeps the body clear of the table.
 
 use armcal_kinematics::{JointSampler, Kinematics};
 use nalgebra::{Point3, Vector3};
@@ -12,6 +13,41 @@ use crate::plan::PlanConfig;
 
 /// Attempts per wanted candidate before the workspace is declared too small.
 const MAX_ATTEMPTS_PER_CANDIDATE: usize = 500;
+/// Points checked along the straight joint move from the rest pose (`reach_from`): at most about 6° of
+/// joint motion apart on a 180° move, where a hobby arm's tip moves under 3 cm.
+const REACH_PATH_SAMPLES: usize = 32;
+
+/// Whether the straight joint move from `from` to `q` keeps every body point of the nominal model
+/// [`PlanConfig::DEFAULT_CLEARANCE_M`] above the table.
+fn reachable(
+    k: &Kinematics,
+    from: &[f64],
+    q: &[f64],
+    cfg: &PlanConfig,
+) -> Result<bool, PipelineError> {
+    if from.len() != q.len() {
+        return Err(PipelineError::InvalidInput {
+            reason: format!(
+                "the rest pose has {} joint values, the model {}",
+                from.len(),
+                q.len()
+            ),
+        });
+    }
+    let min_z = cfg.table_z_m + PlanConfig::DEFAULT_CLEARANCE_M;
+    for i in 0..=REACH_PATH_SAMPLES {
+        let t = i as f64 / REACH_PATH_SAMPLES as f64;
+        let on_path: Vec<f64> = from.iter().zip(q).map(|(a, b)| a + (b - a) * t).collect();
+        if k.frames(&on_path)?
+            .iter()
+            .skip(1)
+            .any(|f| f.translation.vector.z < min_z)
+        {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
 
 /// Whether `q` passes the candidate checks on the nominal kinematics.
 fn acceptable(k: &Kinematics, q: &[f64], cfg: &PlanConfig) -> Result<bool, PipelineError> {
@@ -77,7 +113,14 @@ pub fn candidates_with(
             });
         }
         let q = sampler.sample(&mut rng);
-        if acceptable(k, &q, cfg)? && filter(&q) {
+        // The rest-pose move last: it is the dearest check and the others reject most candidates.
+        if acceptable(k, &q, cfg)?
+            && filter(&q)
+            && match &cfg.reach_from {
+                Some(from) => reachable(k, from, &q, cfg)?,
+                None => true,
+            }
+        {
             out.push(q);
         }
     }

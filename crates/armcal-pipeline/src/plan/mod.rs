@@ -2,7 +2,8 @@
 //!
 //! 1. **Candidates**: seeded random joint states inside the joint limits (less a margin) where every body
 //!    point of the nominal model is clear of the table, the tool is inside the camera's view cone (less a
-//!    margin) and in range, and, if a pattern normal is given, the pattern faces the camera.
+//!    margin) and in range, if a pattern normal is given, the pattern faces the camera, and, if a rest
+//!    pose is given (`reach_from`, from the bench), a straight joint move from it keeps the body clear.
 //! 2. **Identifiable parameters**: calib's [`default_free`] set (on the model with Hayati β where calib adds
 //!    them), reduced by [`armcal_calib::identify::analyse`] on the candidates.
 //! 3. **Greedy D-optimal selection**: each pose contributes `AᵢᵀAᵢ`, with `Aᵢ = Lᵢ·Jᵢ` its 3 × F position
@@ -90,6 +91,11 @@ pub struct PlanConfig {
     pub hayati: bool,
     /// Where the arm starts (the tour begins near it), if known.
     pub start: Option<Vec<f64>>,
+    /// A rest pose from which every candidate must be reached by a straight joint move that keeps
+    /// every body point [`PlanConfig::DEFAULT_CLEARANCE_M`] above the table (so a capture that retreats
+    /// there can always go on), if required.
+    #[serde(default)]
+    pub reach_from: Option<Vec<f64>>,
     /// The selection criterion.
     pub criterion: Criterion,
     /// Seed of the candidates.
@@ -108,7 +114,7 @@ impl PlanConfig {
     /// Default joint margin: 4°, a little more than the safety layer's 3° so no plan is refused.
     pub const DEFAULT_JOINT_MARGIN_RAD: f64 = 4.0 * std::f64::consts::PI / 180.0;
 
-    /// Settings matching a bench's camera, view, noise and servos (table at z = 0).
+    /// Settings matching a bench's camera, view, noise, servos and rest pose (table at z = 0).
     pub fn for_bench(bench: &armcal_sim::Bench) -> Self {
         Self {
             n_candidates: Self::DEFAULT_CANDIDATES,
@@ -126,7 +132,8 @@ impl PlanConfig {
             joint_deadband_rad: bench.servos.deadband_rad,
             free_gains: false,
             hayati: true,
-            start: None,
+            start: bench.home_rad.clone(),
+            reach_from: bench.home_rad.clone(),
             criterion: Criterion::DOptimal,
             seed: 1,
         }

@@ -17,6 +17,9 @@ use crate::render::RenderSettings;
 #[serde(deny_unknown_fields)]
 struct BenchFile {
     name: String,
+    /// The arm's rest pose, degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    home_deg: Option<Vec<f64>>,
     camera: CameraFile,
     /// A board file's keys (parsed by [`BoardSpec::from_toml_str`]).
     board: toml::Table,
@@ -150,6 +153,9 @@ pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> 
         noise: f.noise,
         view: f.view,
         render: f.render,
+        home_rad: f
+            .home_deg
+            .map(|h| h.iter().map(|d| d.to_radians()).collect()),
     })
 }
 
@@ -161,6 +167,10 @@ pub(super) fn to_toml(b: &Bench) -> Result<String, SimError> {
     let board: toml::Table = toml::from_str(&b.board.to_toml()?).map_err(|e| err(e.to_string()))?;
     let f = BenchFile {
         name: b.name.clone(),
+        home_deg: b
+            .home_rad
+            .as_ref()
+            .map(|h| h.iter().map(|r| r.to_degrees()).collect()),
         camera: CameraFile {
             eye_mm: mm_of(&b.camera_position()),
             look_at_mm: mm_of(&b.look_at_m),
