@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use armcal_kinematics::{Model, load_model};
+use armcal_kinematics::Model;
+
+use crate::load_model;
 use armcal_pipeline::capture::{CaptureEnd, capture_session, open_session};
 use armcal_pipeline::plan::{PlanConfig, check_poses, plan_on_bench, write_plan};
 use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec};

@@ -8,9 +8,11 @@ use armcal_drivers::export::manus::{
     default_servo_table, manus_calibration, manus_calibration_to_yaml,
 };
 use armcal_kinematics::{
-    IkOptions, IkStatus, IkTarget, Kinematics, load_model, model_to_toml, model_to_urdf, solve_ik,
+    IkOptions, IkStatus, IkTarget, Kinematics, model_to_toml, model_to_urdf, solve_ik,
 };
 use clap::{Args, ValueEnum};
+
+use crate::load_model;
 use nalgebra::{Point3, Vector3};
 
 /// Export formats.

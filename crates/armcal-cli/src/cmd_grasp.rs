@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
+use crate::load_model;
 use anyhow::{Context, Result, bail};
-use armcal_kinematics::load_model;
 use armcal_pipeline::grasp::{Attempt, GraspConfig, Verdict, grasp_experiment, park_pose, table2};
 use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
 use clap::Args;

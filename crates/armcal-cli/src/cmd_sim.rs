@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use crate::load_model;
 use anyhow::{Context, Result};
-use armcal_kinematics::load_model;
 use armcal_sim::{SimConfig, Tolerances};
 use clap::Args;
 

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use armcal_calib::{CalibOptions, LossKind, Method, Priors, WorldFrame};
-use armcal_kinematics::{Pose6, load_model};
+use armcal_kinematics::Pose6;
 use armcal_pipeline::calibrate::{CalibrateJob, CalibrationReport, calibrate_files, method_name};
 use armcal_pipeline::demo::DemoConfig;
 use armcal_pipeline::grasp::GraspConfig;
@@ -33,8 +33,29 @@ mod cmd_vision;
     about = "Calibrate the geometric model of low-cost robot arms with one webcam"
 )]
 struct Cli {
+    /// The tip link of URDF model files (`--model robot.urdf`): default `tool0`, else the only leaf
+    /// link (the SO-101's URDF has two leaves: `--tip gripper_frame_link`)
+    #[arg(long, global = true, value_name = "LINK")]
+    tip: Option<String>,
     #[command(subcommand)]
     command: Command,
+}
+
+/// The `--tip` given on the command line.
+static TIP_LINK: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+
+/// A built-in model by name, or a model file; a URDF file's chain ends at `--tip` when given.
+pub(crate) fn load_model(
+    name_or_path: &str,
+) -> Result<armcal_kinematics::Model, armcal_kinematics::KinError> {
+    let is_urdf = std::path::Path::new(name_or_path)
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("urdf"));
+    let tip = TIP_LINK
+        .get()
+        .and_then(Option::as_deref)
+        .filter(|_| is_urdf);
+    armcal_kinematics::load_model_to_tip(name_or_path, tip)
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -168,6 +189,7 @@ enum Command {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    TIP_LINK.get_or_init(|| cli.tip.clone());
     match cli.command {
         Command::Demo {
             arms,

@@ -55,7 +55,10 @@ pub use model::{
     DhConvention, DhField, DhRow, Joint, JointKind, Model, ParamId, ParamKind, Pose6, PoseField,
     Row, RowGeometry, Tool,
 };
-pub use model_file::{load_model, load_model_file, model_from_toml, model_to_toml, save_model};
+pub use model_file::{
+    load_model, load_model_file, load_model_file_to_tip, load_model_to_tip, model_from_toml,
+    model_to_toml, save_model,
+};
 pub use sample::JointSampler;
 pub use terms::{
     Branch, Compliance, ComplianceAxis, Coupling, MassField, NonlinearTerm, PointMass, RowTerms,

@@ -511,8 +511,14 @@ fn read_joint(r: &Reader, jt: &Table, at: &str) -> Result<Joint, KinError> {
 }
 
 /// Reads a model file: armcal TOML (`.toml`), a Manus YAML model (`.yaml`, `.yml`) or a URDF (`.urdf`,
-/// the chain from the root to the last link).
+/// the chain from the root to `tool0` or the only leaf link).
 pub fn load_model_file(path: &Path) -> Result<Model, KinError> {
+    load_model_file_to_tip(path, None)
+}
+
+/// [`load_model_file`] with the tip link of a URDF named (`None`: `tool0`, else the only leaf); a
+/// tip for another kind of file is an error.
+pub fn load_model_file_to_tip(path: &Path, tip_link: Option<&str>) -> Result<Model, KinError> {
     let text = std::fs::read_to_string(path).map_err(|source| KinError::Io {
         path: path.to_path_buf(),
         source,
@@ -523,17 +529,33 @@ pub fn load_model_file(path: &Path) -> Result<Model, KinError> {
         .map(str::to_ascii_lowercase)
         .as_deref()
     {
+        Some("urdf") => crate::urdf::model_from_urdf(&text, tip_link, path),
+        _ if tip_link.is_some() => Err(KinError::ModelFile {
+            path: path.to_path_buf(),
+            message: "a tip link can only be chosen for a URDF (.urdf) model".into(),
+        }),
         Some("yaml") | Some("yml") => crate::manus_yaml::model_from_manus_yaml(&text, path),
-        Some("urdf") => crate::urdf::model_from_urdf(&text, None, path),
         _ => model_from_toml(&text, path),
     }
 }
 
 /// A built-in model by name, or a model file by path.
 pub fn load_model(name_or_path: &str) -> Result<Model, KinError> {
+    load_model_to_tip(name_or_path, None)
+}
+
+/// [`load_model`] with the tip link of a URDF named (see [`load_model_file_to_tip`]); a tip for a
+/// built-in model is an error.
+pub fn load_model_to_tip(name_or_path: &str, tip_link: Option<&str>) -> Result<Model, KinError> {
     let p = Path::new(name_or_path);
     if p.exists() || name_or_path.contains('/') || name_or_path.contains('.') {
-        load_model_file(p)
+        load_model_file_to_tip(p, tip_link)
+    } else if let Some(tip) = tip_link {
+        Err(KinError::InvalidModel {
+            reason: format!(
+                "the built-in model {name_or_path} has its own tool; a tip link ({tip}) is for URDF files"
+            ),
+        })
     } else {
         crate::builtin::builtin(name_or_path)
     }

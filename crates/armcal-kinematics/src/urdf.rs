@@ -429,7 +429,7 @@ pub fn model_from_urdf(text: &str, tip_link: Option<&str>, path: &Path) -> Resul
                 [one] => *one,
                 _ => {
                     return Err(err(format!(
-                        "name the tip link: the leaves are {}",
+                        "name the tip link (armcal's --tip <link>): the leaves are {}",
                         leaves.join(", ")
                     )));
                 }
