@@ -15,7 +15,9 @@ use plotters::style::{FontStyle, register_font};
 
 use crate::calibrate::ParamRow;
 use crate::error::PipelineError;
-use crate::report::charts::{draw_histogram, draw_joints, draw_params, draw_workspace};
+use crate::report::charts::{
+    JOINT_COLUMNS, draw_histogram, draw_joints, draw_params, draw_workspace,
+};
 use crate::report::residuals::Residuals;
 
 /// The vendored font (DejaVu Sans, Bitstream Vera licence: `assets/DejaVuSans-LICENSE.txt`).
@@ -24,10 +26,14 @@ static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub(super) const FONT: &str = "sans-serif";
 static FONT_READY: OnceLock<bool> = OnceLock::new();
 
-/// Bins of the error histograms.
-pub(super) const HISTOGRAM_BINS: usize = 30;
-/// Width of every plot, pixels.
-pub const PLOT_WIDTH: u32 = 900;
+/// Width of every plot, pixels: narrow enough that [`TEXT_PX`] text is still about 9 px on a 390 px wide
+/// phone, where a plot is shown about 355 px wide.
+pub const PLOT_WIDTH: u32 = 600;
+/// Size of the plots' titles (plotters writes SVG text at this size / 1.24).
+pub(super) const TITLE_PX: u32 = 22;
+/// Size of every other text of the plots (ticks, axis names, legends): 20 / 1.24 × 355 / 600 ≈ 9.5 px on a
+/// phone.
+pub(super) const TEXT_PX: u32 = 20;
 
 /// Colours for arms and series (a colour-blind friendly set).
 const PALETTE: [RGBColor; 8] = [
@@ -71,13 +77,13 @@ pub(super) fn xy_chart<'a, DB: Backend>(
     axes: Axes,
 ) -> Result<XyChart<'a, DB>, Box<dyn Error>> {
     let mut chart = ChartBuilder::on(area)
-        .caption(title, (FONT, 18))
-        .margin(12)
-        .x_label_area_size(40)
+        .caption(title, (FONT, TITLE_PX))
+        .margin(10)
+        .x_label_area_size(56)
         .y_label_area_size(axes.y_label_px)
         .build_cartesian_2d(axes.x, axes.y)?;
     grid(&mut chart, axes.x_desc, axes.y_desc)
-        .label_style((FONT, 13))
+        .label_style((FONT, TEXT_PX))
         .draw()?;
     Ok(chart)
 }
@@ -94,7 +100,8 @@ pub(super) fn grid<'a, 'b, DB: Backend>(
         .light_line_style(LIGHT_GRID)
         .bold_line_style(GRID)
         .x_desc(x_desc)
-        .y_desc(y_desc);
+        .y_desc(y_desc)
+        .axis_desc_style((FONT, TEXT_PX));
     mesh
 }
 
@@ -112,7 +119,7 @@ where
         .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font((FONT, 13))
+        .label_font((FONT, TEXT_PX))
         .draw()?;
     Ok(())
 }
@@ -182,8 +189,9 @@ impl Plot<'_> {
     /// Height in pixels that suits the content.
     pub fn height(&self) -> u32 {
         match self {
-            Plot::Joints(r) => 260 * (r.joints.len().div_ceil(3).max(1) as u32) + 40,
-            Plot::Params { rows, .. } => 110 + 22 * rows.len() as u32,
+            Plot::Joints(r) => 300 * (r.joints.len().div_ceil(JOINT_COLUMNS).max(1) as u32) + 40,
+            Plot::Params { rows, .. } => 130 + 28 * rows.len() as u32,
+            Plot::Histogram(_) => 600,
             _ => 420,
         }
     }
@@ -269,13 +277,13 @@ fn draw_curves<DB: Backend>(area: &DrawingArea<DB, Shift>, series: &[CurveSeries
     );
     let mut chart = xy_chart(
         area,
-        "Figure 4: mean distance per step of the seed's method (solid train, dashed test)",
+        "Figure 4: mean distance per step",
         Axes {
             x: 0f64..steps as f64,
             y: 0f64..(ymax * 1.05).max(1.0),
             x_desc: "optimisation step",
             y_desc: "mean distance (mm)",
-            y_label_px: 55,
+            y_label_px: 72,
         },
     )?;
     for (i, s) in series.iter().enumerate() {
@@ -310,16 +318,13 @@ fn draw_sorted<DB: Backend>(area: &DrawingArea<DB, Shift>, r: &Residuals) -> Dra
     let ymax = max_of(r.before_mm.iter().chain(&r.after_mm).copied());
     let mut chart = xy_chart(
         area,
-        &format!(
-            "Figure 5: error of each {} measurement before and after calibration",
-            r.set
-        ),
+        &format!("Figure 5: error of each {} measurement", r.set),
         Axes {
             x: 0f64..r.len().max(1) as f64,
             y: 0f64..(ymax * 1.05).max(1.0),
-            x_desc: "measurement, sorted by the uncalibrated error",
+            x_desc: "measurement (sorted by uncalibrated error)",
             y_desc: "distance (mm)",
-            y_label_px: 55,
+            y_label_px: 72,
         },
     )?;
     for (c, errors_mm, label) in [
