@@ -81,6 +81,11 @@ fn out_dir() -> (Option<tempfile::TempDir>, PathBuf) {
 
 /// Runs headless Chromium on the page and returns the DOM, or `None` if Chromium is not installed.
 fn dump_dom(page: &Path) -> Option<String> {
+    run_chromium(page, &[])
+}
+
+/// [`dump_dom`] with extra Chromium flags.
+fn run_chromium(page: &Path, extra: &[String]) -> Option<String> {
     let chromium = chromium();
     if !chromium.exists() {
         let msg = format!(
@@ -107,6 +112,7 @@ fn dump_dom(page: &Path) -> Option<String> {
             "--disable-sync",
         ])
         .arg(format!("--user-data-dir={}", profile.path().display()))
+        .args(extra)
         .arg("--dump-dom")
         .arg(&url)
         .output()
@@ -117,6 +123,129 @@ fn dump_dom(page: &Path) -> Option<String> {
         String::from_utf8_lossy(&out.stderr)
     );
     Some(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// What the page measures in the browser (written by [`PROBE_SCRIPT`] into the DOM).
+#[derive(Debug, serde::Deserialize)]
+#[allow(dead_code)] // every field is printed; some are asserted only at one width
+struct Layout {
+    inner_width: f64,
+    scroll_width: f64,
+    /// With every `<details>` folded, as the page opens.
+    scroll_height: f64,
+    /// With every `<details>` unfolded.
+    scroll_width_open: f64,
+    /// Table 1 may be wider than a phone: it scrolls inside its own box, not the page.
+    table1_width: f64,
+    /// Smallest rendered font size of any chart text (px on screen).
+    min_chart_font_px: f64,
+    /// The text that is smallest.
+    min_chart_font_text: String,
+    /// Resources the page fetched (`performance` entries): nothing may leave the page.
+    fetched: Vec<String>,
+}
+
+/// Measures the page (the `srcdoc` of a `WIDTH` px wide frame: headless Chromium's windows are at least
+/// 500 px wide) after layout, and writes the result as JSON into `#probe`.
+const PROBE_SCRIPT: &str = r#"<script>
+const f = document.getElementById('page');
+f.addEventListener('load', () => {
+  const doc = f.contentDocument, win = f.contentWindow;
+  const t1 = doc.querySelector('#table1 table');
+  const scrollHeight = doc.documentElement.scrollHeight;
+  doc.querySelectorAll('details').forEach(d => { d.open = true; });
+  let minFont = Infinity, minText = '';
+  for (const svg of doc.querySelectorAll('svg')) {
+    const shown = svg.getBoundingClientRect().width;
+    const vb = svg.viewBox.baseVal && svg.viewBox.baseVal.width ? svg.viewBox.baseVal.width : svg.width.baseVal.value;
+    for (const t of svg.querySelectorAll('text')) {
+      const px = parseFloat(win.getComputedStyle(t).fontSize) * shown / vb;
+      if (t.textContent.trim() && shown > 0 && px < minFont) { minFont = px; minText = t.textContent; }
+    }
+  }
+  const r = {
+    inner_width: win.innerWidth,
+    scroll_width: doc.documentElement.scrollWidth,
+    scroll_height: scrollHeight,
+    scroll_width_open: doc.documentElement.scrollWidth,
+    table1_width: t1 ? t1.getBoundingClientRect().width : -1,
+    min_chart_font_px: Number.isFinite(minFont) ? minFont : -1,
+    min_chart_font_text: minText,
+    fetched: win.performance.getEntriesByType('resource').map(e => e.name)
+      .concat(performance.getEntriesByType('resource').map(e => e.name)),
+  };
+  const pre = document.createElement('pre');
+  pre.id = 'probe';
+  pre.textContent = JSON.stringify(r);
+  document.body.appendChild(pre);
+});
+</script>"#;
+
+/// Loads `page` in a `width` px wide frame with [`PROBE_SCRIPT`] and returns what it measured, or `None`
+/// if Chromium is not installed.
+fn layout_at(page: &Path, width: u32) -> Option<Layout> {
+    let html = std::fs::read_to_string(page).unwrap();
+    let srcdoc = html.replace('&', "&amp;").replace('"', "&quot;");
+    let probe_page = page.with_file_name(format!("probe-{width}.html"));
+    std::fs::write(
+        &probe_page,
+        format!(
+            "<!DOCTYPE html><html><head><meta charset=\"utf-8\"></head><body style=\"margin:0\"><iframe id=\"page\" style=\"border:0;width:{width}px;height:844px\" srcdoc=\"{srcdoc}\"></iframe>{PROBE_SCRIPT}</body></html>"
+        ),
+    )
+    .unwrap();
+    let dom = run_chromium(
+        &probe_page,
+        &[
+            format!("--window-size={},900", width.max(500) + 100),
+            "--virtual-time-budget=10000".into(),
+        ],
+    );
+    std::fs::remove_file(&probe_page).unwrap();
+    let dom = dom?;
+    let json = dom
+        .split("<pre id=\"probe\">")
+        .nth(1)
+        .and_then(|s| s.split("</pre>").next())
+        .unwrap_or_else(|| {
+            panic!(
+                "the probe wrote nothing: {}",
+                &dom[dom.len().saturating_sub(2000)..]
+            )
+        });
+    let json = json
+        .replace("&quot;", "\"")
+        .replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&amp;", "&");
+    let l: Layout = serde_json::from_str(&json).unwrap();
+    eprintln!("layout at {width} px: {l:?}");
+    Some(l)
+}
+
+/// The phone checks: no sideways scrolling, chart text legible, nothing fetched.
+fn assert_readable_on_a_phone(page: &Path) {
+    let desktop = layout_at(page, 1280);
+    if let Some(l) = layout_at(page, 390) {
+        assert_eq!(l.inner_width, 390.0, "the window is not 390 px wide: {l:?}");
+        assert!(
+            l.scroll_width <= l.inner_width,
+            "the page scrolls sideways at 390 px: {l:?}"
+        );
+        assert!(
+            l.scroll_width_open <= l.inner_width,
+            "the page scrolls sideways at 390 px once its sections are unfolded: {l:?}"
+        );
+        assert!(
+            l.min_chart_font_px >= 9.0,
+            "chart text is too small to read at 390 px: {l:?}"
+        );
+        assert!(l.fetched.is_empty(), "the page fetched {:?}", l.fetched);
+    }
+    if let Some(l) = desktop {
+        assert!(l.scroll_width <= l.inner_width, "{l:?}");
+        assert!(l.fetched.is_empty(), "the page fetched {:?}", l.fetched);
+    }
 }
 
 #[test]
@@ -159,11 +288,27 @@ fn report_of_fresh_calibrations_renders_in_chromium() {
         !html.contains("id=\"table2\""),
         "no grasp.json, so no Table 2"
     );
-    // Table 1 shows the calibrated test error of each report as computed.
+    // Table 1 shows the calibrated test error of each report as computed, one row for the arm with the
+    // methods side by side.
+    let table1 = html
+        .split("id=\"table1\"")
+        .nth(1)
+        .and_then(|s| s.split("</table>").next())
+        .unwrap();
     for r in &reports {
         let t = r.test.unwrap().after;
-        assert!(html.contains(&format!("{:.2} ± {:.2}", t.mean_mm, t.std_mm)));
+        let cell = format!(
+            "<td>{:.2}<span class=\"sd\"> ± {:.2}</span></td>",
+            t.mean_mm, t.std_mm
+        );
+        assert!(table1.contains(&cell), "Table 1 lacks {cell}: {table1}");
     }
+    assert_eq!(
+        table1.matches("<tr><td").count(),
+        1,
+        "one row per arm: {table1}"
+    );
+    assert!(table1.contains("<th>paper</th><th>lm</th>"), "{table1}");
     // Plot files beside the page, the data it was made from, and one residual plot set per run.
     for stem in [
         "figure4",
@@ -207,6 +352,34 @@ fn report_of_fresh_calibrations_renders_in_chromium() {
             "every inline plot parsed"
         );
     }
+    assert_readable_on_a_phone(&page);
+}
+
+/// The demo's report (4 arms; `ARMCAL_DEMO_FRAMES` rendered frames per arm, default 0) measured at
+/// 390 and 1280 px. Slow, so it runs on request: `cargo test --test report -- --ignored demo_report`.
+#[test]
+#[ignore = "slow: the whole demo; run with --ignored to measure the demo's page"]
+fn demo_report_is_readable_on_a_phone() {
+    let (_keep, dir) = out_dir();
+    let nominal = builtin("manus").unwrap();
+    let frames = std::env::var("ARMCAL_DEMO_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let cfg = armcal_pipeline::demo::DemoConfig {
+        sim: SimConfig {
+            n_train: 500,
+            n_test: 500,
+            seed: 1,
+            tolerances: armcal_sim::Tolerances::seed_like(),
+            ..SimConfig::default()
+        },
+        arms: 4,
+        frames,
+        grasp: armcal_pipeline::grasp::GraspConfig::default(),
+    };
+    let result = armcal_pipeline::demo::run_demo(&nominal, &cfg, &dir, &|_: &str| {}).unwrap();
+    assert_readable_on_a_phone(&result.html);
 }
 
 #[test]
@@ -243,8 +416,19 @@ fn a_large_joint_zero_correction_says_which_servo_to_re_zero() {
         .find(|p| p.name == "row3.theta" && p.estimated)
         .unwrap();
     p.correction = 2.9;
-    let texts: Vec<String> = advise(&rep).into_iter().map(|a| a.text).collect();
-    assert!(texts.iter().any(|t| t.starts_with("joint 3 zero is off by +2.9°") && t.contains("re-zero servo 3")), "{texts:?}");
+    let advice = advise(&rep);
+    let texts: Vec<String> = advice.iter().map(|a| a.text.clone()).collect();
+    let zero = advice
+        .iter()
+        .find(|a| a.text.starts_with("joint 3 zero is off by +2.9°"))
+        .unwrap_or_else(|| panic!("{texts:?}"));
+    // In the user's words: the joint, and how to apply it on a Manus arm; the internal name only as a tag.
+    assert!(
+        zero.text.contains("--format manus") && zero.text.contains("servo 3"),
+        "{zero:?}"
+    );
+    assert!(!zero.text.contains("row3"), "{zero:?}");
+    assert_eq!(zero.parameter.as_deref(), Some("row3.theta"));
     assert!(
         !texts.iter().any(|t| t.starts_with("joint 2 zero")),
         "{texts:?}"
@@ -264,22 +448,40 @@ fn re_zero_advice_matches_the_simulated_truth() {
     let (reports, truth) = calibrate_with_truth(dir.path(), 300, &[Method::Lm]);
     let rep = &reports[0];
     let nominal = builtin("manus").unwrap();
-    let texts: Vec<String> = advise(rep).into_iter().map(|a| a.text).collect();
+    let advice = advise(rep);
+    let texts: Vec<String> = advice.iter().map(|a| a.text.clone()).collect();
     let mut checked = 0;
-    for t in texts
+    for (t, param) in advice
         .iter()
-        .filter(|t| t.starts_with("joint ") && t.contains("re-zero") && !t.contains("stands for"))
+        .filter(|a| {
+            a.text.starts_with("joint ")
+                && a.text.contains(" zero is off by ")
+                && !a.text.contains("stands for")
+        })
+        .map(|a| (&a.text, a.parameter.as_deref().unwrap()))
     {
-        // "joint J zero is off by +X.X° (rowR.theta): …"
-        let row: usize = t
-            .split("(row")
-            .nth(1)
+        // "joint J zero is off by +X.X°: …", about rowR.theta
+        let row: usize = param
+            .strip_prefix("row")
+            .and_then(|p| p.strip_suffix(".theta"))
             .unwrap()
-            .split('.')
+            .parse()
+            .unwrap();
+        let joint: usize = t["joint ".len()..]
+            .split(' ')
             .next()
             .unwrap()
             .parse()
             .unwrap();
+        let joint_row = nominal
+            .rows
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.joint.is_some())
+            .nth(joint - 1)
+            .unwrap()
+            .0;
+        assert_eq!(joint_row + 1, row, "{t} names the wrong joint for {param}");
         let said: f64 = t
             .split("off by ")
             .nth(1)

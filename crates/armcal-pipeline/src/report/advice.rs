@@ -47,10 +47,116 @@ pub struct Advice {
     pub level: Level,
     /// The advice in plain words.
     pub text: String,
+    /// The parameter it is about, as `report.json` and the parameter table name it (`row3.theta`).
+    #[serde(default)]
+    pub parameter: Option<String>,
 }
 
 fn item(level: Level, text: String) -> Advice {
-    Advice { level, text }
+    Advice {
+        level,
+        text,
+        parameter: None,
+    }
+}
+
+fn about(level: Level, text: String, parameter: &str) -> Advice {
+    Advice {
+        level,
+        text,
+        parameter: Some(parameter.to_string()),
+    }
+}
+
+/// `joint 3` or `joint 3 (elbow_flex)` when the model names its joints other than `q3`.
+fn joint_label(model: &Model, j: usize) -> String {
+    let name = model
+        .rows
+        .iter()
+        .filter_map(|r| r.joint.as_ref())
+        .nth(j.wrapping_sub(1))
+        .map(|jt| jt.name.as_str());
+    match name {
+        Some(n) if n != format!("q{j}") && !n.is_empty() => format!("joint {j} ({n})"),
+        _ => format!("joint {j}"),
+    }
+}
+
+/// The 1-based number of the first joint at or after 1-based row `row1`.
+fn next_joint(model: &Model, row1: usize) -> Option<usize> {
+    let skip = row1.checked_sub(1)?;
+    let before = model
+        .rows
+        .get(..skip)?
+        .iter()
+        .filter(|r| r.joint.is_some())
+        .count();
+    model.rows[skip..]
+        .iter()
+        .any(|r| r.joint.is_some())
+        .then_some(before + 1)
+}
+
+/// A parameter in the words of the person holding the arm: `row3.theta` → "the zero of joint 3",
+/// `base.yaw` → "the base's turn about the vertical (yaw)". Names it does not know stay as they are.
+pub fn plain_name(model: &Model, name: &str) -> String {
+    let pose = |f: &str| match f {
+        "x" | "y" | "z" => format!("position along {f}"),
+        "roll" => "tilt about x (roll)".to_string(),
+        "pitch" => "tilt about y (pitch)".to_string(),
+        "yaw" => "turn about z (yaw)".to_string(),
+        other => other.to_string(),
+    };
+    if let Some(f) = name.strip_prefix("base.") {
+        return format!("the base's {} (where the arm stands on the table)", pose(f));
+    }
+    if let Some(f) = name.strip_prefix("tool.") {
+        return format!("the tool point's {} (the pattern on the wrist)", pose(f));
+    }
+    let Some((row, field)) = row_field(name) else {
+        return name.to_string();
+    };
+    match (joint_of_row(model, row), field) {
+        (Some((j, _)), "theta") => format!("the zero of {}", joint_label(model, j)),
+        (Some((j, _)), "gain") => format!("the scale of {}", joint_label(model, j)),
+        (Some((j, _)), f) => {
+            let what = match f {
+                "a" => "length (a)",
+                "d" => "offset along its axis (d)",
+                "alpha" => "twist (α)",
+                "beta" => "tilt (β)",
+                _ => return format!("{} of {}", f, joint_label(model, j)),
+            };
+            format!("the {what} of the link moved by {}", joint_label(model, j))
+        }
+        (None, f) => match next_joint(model, row) {
+            Some(j) => format!(
+                "the {} of the fixed part before {}",
+                pose(f),
+                joint_label(model, j)
+            ),
+            None => format!("the {} of the fixed part after the last joint", pose(f)),
+        },
+    }
+}
+
+/// How to move a joint's zero by `c` degrees on this kind of arm.
+fn how_to_re_zero(model_name: &str, j: usize, c: f64) -> String {
+    let lower = model_name.to_ascii_lowercase();
+    if lower.starts_with("so10") {
+        format!(
+            "write it into LeRobot's calibration file with `armcal export --format lerobot --model <calibrate out>/model.toml --nominal {model_name} --lerobot-base <your calibration>.json --out <new>.json` (it shifts servo {j}'s homing offset), or run LeRobot's calibration again; or keep using the calibrated model"
+        )
+    } else if lower.starts_with("manus") {
+        format!(
+            "write it into the Manus servo file with `armcal export --format manus --model <calibrate out>/model.toml --nominal {model_name} --out calibration.yaml` (servo {j}'s offset); or keep using the calibrated model"
+        )
+    } else {
+        format!(
+            "shift servo {j}'s zero by {:+.1}° in its controller, or keep using the calibrated model",
+            -c
+        )
+    }
 }
 
 /// For a 1-based row number, the 1-based joint number and its kind, if the row has a joint.
@@ -107,7 +213,11 @@ fn parameter_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
     let model = &r.calibration.model;
     for p in r.parameters.iter().filter(|p| p.estimated) {
         let c = p.correction;
-        let others = absorbed(r, &p.name);
+        let others: Vec<String> = absorbed(r, &p.name)
+            .iter()
+            .map(|n| plain_name(model, n))
+            .collect();
+        let said = plain_name(model, &p.name);
         let also = stands_for(&others);
         let parts = if others.is_empty() {
             "that part"
@@ -118,28 +228,32 @@ fn parameter_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
         let joint = rf.and_then(|(row, _)| joint_of_row(model, row));
         match (p.unit.as_str(), rf, joint) {
             ("deg", Some((row, "theta")), Some((j, JointKind::Revolute))) if is_dh_row(model, row) && c.abs() > JOINT_ZERO_DEG => {
-                out.push(item(
+                out.push(about(
                     Level::Action,
                     format!(
-                        "joint {j} zero is off by {c:+.1}° ({}{also}): re-zero servo {j} (or keep using the calibrated model)",
-                        p.name
+                        "{} zero is off by {c:+.1}°{also}: {}",
+                        joint_label(model, j),
+                        how_to_re_zero(&r.model, j, c)
                     ),
+                    &p.name,
                 ));
             }
-            ("mm", _, _) if c.abs() > LENGTH_MM => out.push(item(
+            ("mm", _, _) if c.abs() > LENGTH_MM => out.push(about(
                 Level::Action,
                 format!(
-                    "{} differs from the nominal model by {c:+.1} mm{also}: measure {parts} and fix the nominal dimensions or the print",
-                    p.name
+                    "{said} differs from the drawing by {c:+.1} mm{also}: measure {parts} and fix the nominal model or the print, or keep using the calibrated model"
                 ),
+                &p.name,
             )),
-            ("deg", _, _) if c.abs() > ANGLE_DEG => out.push(item(
+            ("deg", _, _) if c.abs() > ANGLE_DEG => out.push(about(
                 Level::Action,
-                format!("{} differs from the nominal model by {c:+.1}°{also}: check that {parts} are mounted square", p.name),
+                format!("{said} differs from the drawing by {c:+.1}°{also}: check that {parts} are mounted square, or keep using the calibrated model"),
+                &p.name,
             )),
-            ("ratio", _, _) if (c.abs() * 100.0) > GAIN_PERCENT => out.push(item(
+            ("ratio", _, _) if (c.abs() * 100.0) > GAIN_PERCENT => out.push(about(
                 Level::Action,
-                format!("{} is off by {:+.1} %: the servo's scale differs from nominal; keep the gain in the model", p.name, c * 100.0),
+                format!("{said} is off by {:+.1} %: the servo turns more or less than its ticks say; keep using the calibrated model, which has the corrected scale", c * 100.0),
+                &p.name,
             )),
             _ => {}
         }
@@ -227,8 +341,12 @@ fn solver_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
         out.push(item(
             Level::Action,
             format!(
-                "{} and {} are strongly correlated (ρ = {:+.2}): add poses that move them differently (wider joint ranges, other arm configurations)",
-                c.a, c.b, c.rho
+                "{} and {} cannot be told apart well (correlation {:+.2}; {} and {} in the parameter table): add poses that move them differently (wider joint ranges, other arm configurations)",
+                plain_name(&cal.model, &c.a),
+                plain_name(&cal.model, &c.b),
+                c.rho,
+                c.a,
+                c.b
             ),
         ));
     }
@@ -280,5 +398,26 @@ mod tests {
         assert_eq!(row_field("row3.theta"), Some((3, "theta")));
         assert_eq!(row_field("base.x"), None);
         assert_eq!(row_field("rowx.a"), None);
+    }
+
+    #[test]
+    fn parameters_are_named_in_the_users_words() {
+        let manus = armcal_kinematics::builtin("manus").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(plain_name(&manus, "row3.theta"), "the zero of joint 3");
+        assert_eq!(
+            plain_name(&manus, "row2.a"),
+            "the length (a) of the link moved by joint 2"
+        );
+        assert!(plain_name(&manus, "base.yaw").starts_with("the base's turn about z"));
+        assert_eq!(plain_name(&manus, "something.else"), "something.else");
+        let so101 = armcal_kinematics::builtin("so101").unwrap_or_else(|e| panic!("{e}"));
+        let named = plain_name(&so101, "row2.theta");
+        assert!(named.starts_with("the zero of joint 1 ("), "{named}");
+        assert!(!named.contains("row"), "{named}");
+        let fixed = plain_name(&so101, "row1.x");
+        assert!(fixed.contains("fixed part before joint 1"), "{fixed}");
+        assert!(how_to_re_zero("so101", 2, 1.5).contains("--format lerobot"));
+        assert!(how_to_re_zero("manus", 2, 1.5).contains("--format manus"));
+        assert!(how_to_re_zero("ur5", 2, 1.5).contains("by -1.5°"));
     }
 }

@@ -6,21 +6,29 @@ use armcal_calib::{BeforeAfter, ErrorStats, Method};
 
 use crate::calibrate::{CalibrationReport, method_name};
 use crate::report::plots::Figure;
-use crate::report::{GraspTable, Level, ReportData, Run, advise};
+use crate::report::{GraspTable, Level, ReportData, Run, advise, plain_name};
 
 const CSS: &str = "
+html{-webkit-text-size-adjust:100%;text-size-adjust:100%}
 body{font-family:'DejaVu Sans',Verdana,sans-serif;margin:0 auto;max-width:1000px;padding:16px 24px;color:#222;line-height:1.4}
+p,li,figcaption,summary{overflow-wrap:anywhere}
 h1{font-size:1.7em;margin-bottom:.2em}h2{border-bottom:2px solid #0072b2;padding-bottom:3px;margin-top:1.8em}
 h3{margin-bottom:.3em}
+.scroll{max-width:100%;overflow-x:auto}
 table{border-collapse:collapse;margin:.5em 0 1em;font-size:.9em}
 th,td{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eef3f8}
 td.l,th.l{text-align:left}
+.sd{white-space:nowrap}
 figure{margin:1em 0}figure svg{max-width:100%;height:auto;display:block}
 figcaption{font-size:.85em;color:#555}
+details{margin:.6em 0}summary{cursor:pointer}summary h2,summary h3{display:inline;border:0}
+details.run>summary{border-bottom:2px solid #0072b2;padding-bottom:3px;margin-top:1.2em;font-size:1.5em;font-weight:bold}
+details details{margin-left:.3em}
 ul.advice li{margin:.25em 0}
 .action::before{content:'▶ ';color:#d55e00}.note::before{content:'• ';color:#0072b2}.good::before{content:'✓ ';color:#009e73}
 .muted{color:#666;font-size:.9em}
 .kept{color:#888}
+@media (max-width:600px){body{padding:8px 10px}h1{font-size:1.4em}table{font-size:.8em}th,td{padding:2px 4px}.sd{display:block;font-size:.85em;color:#555}}
 ";
 
 /// Makes a label safe for file names and HTML ids.
@@ -69,45 +77,138 @@ fn pm(s: Option<&ErrorStats>) -> String {
     }
 }
 
+/// A Table 1 cell: the mean, and the standard deviation beside it (below it on a phone).
+fn pm_cell(s: Option<&ErrorStats>) -> String {
+    match s {
+        Some(s) => format!(
+            "<td>{}<span class=\"sd\"> ± {}</span></td>",
+            num(s.mean_mm, 2),
+            num(s.std_mm, 2)
+        ),
+        None => "<td>–</td>".into(),
+    }
+}
+
+/// The arm and the method of a run: `arm3-lm-rendered` → (`3`, `lm-rendered`); any other label is an arm
+/// of its own, named by its label, with the solver's method.
+fn arm_and_method(run: &Run) -> (String, String) {
+    if let Some((arm, method)) = run
+        .label
+        .strip_prefix("arm")
+        .and_then(|rest| rest.split_once('-'))
+        .filter(|(arm, method)| !arm.is_empty() && !method.is_empty())
+    {
+        return (arm.to_string(), method.to_string());
+    }
+    (
+        run.label.clone(),
+        method_name(run.report.calibration.solver.method).to_string(),
+    )
+}
+
+/// Runs grouped by arm (in folder order), and the methods in order of first appearance.
+type ArmRows<'a> = Vec<(String, Vec<(String, &'a Run)>)>;
+
+fn by_arm(data: &ReportData) -> (ArmRows<'_>, Vec<String>) {
+    let mut arms: ArmRows<'_> = Vec::new();
+    let mut methods: Vec<String> = Vec::new();
+    for r in &data.runs {
+        let (arm, method) = arm_and_method(r);
+        if !methods.contains(&method) {
+            methods.push(method.clone());
+        }
+        match arms.iter_mut().find(|(a, _)| *a == arm) {
+            Some((_, runs)) => runs.push((method, r)),
+            None => arms.push((arm, vec![(method, r)])),
+        }
+    }
+    (arms, methods)
+}
+
+/// Table 1 as the seed lays it out: one row per arm, uncalibrated then calibrated, train then test, the
+/// methods side by side under each calibrated column.
 fn table1(o: &mut String, data: &ReportData) {
+    let (arms, methods) = by_arm(data);
     let floor = data.runs.iter().any(|r| r.report.noise_floor.is_some());
     let truth = data.runs.iter().any(|r| r.report.vs_truth.is_some());
-    o.push_str("<section id=\"table1\"><h2>Table 1: mean distance ± standard deviation (mm)</h2>\n<table><tr><th class=\"l\">calibration</th><th class=\"l\">model</th><th class=\"l\">method</th><th>uncalibrated train</th><th>uncalibrated test</th><th>calibrated train</th><th>calibrated test</th>");
+    let m = methods.len();
+    let two = m > 1;
+    let rs = if two { " rowspan=\"2\"" } else { "" };
+    let _ = write!(
+        o,
+        "<section id=\"table1\"><h2>Table 1: mean distance ± standard deviation (mm)</h2>\n<div class=\"scroll\"><table><tr><th class=\"l\"{rs}>arm</th><th{rs}>uncalibrated train</th><th{rs}>uncalibrated test</th><th colspan=\"{m}\">calibrated train</th><th colspan=\"{m}\">calibrated test</th>"
+    );
     if floor {
-        o.push_str("<th>noise floor (test)</th>");
+        let _ = write!(o, "<th{rs}>noise floor (test)</th>");
     }
     if truth {
-        o.push_str("<th>calibrated vs truth</th>");
+        let _ = write!(o, "<th colspan=\"{m}\">calibrated vs truth</th>");
     }
     o.push_str("</tr>\n");
-    for r in &data.runs {
-        let rep = &r.report;
-        let t = rep.test.as_ref();
+    if two {
+        let heads: String = methods
+            .iter()
+            .map(|x| format!("<th>{}</th>", esc(x)))
+            .collect();
+        let groups = if truth { 3 } else { 2 };
+        let _ = writeln!(o, "<tr>{}</tr>", heads.repeat(groups));
+    }
+    let mut own_before = Vec::new();
+    for (arm, runs) in &arms {
+        // The uncalibrated errors are the first run's; a run on other measurements is named below.
+        let first = &runs[0].1.report;
+        for (method, r) in &runs[1..] {
+            if r.report.train.before != first.train.before {
+                own_before.push(format!("{arm} ({method})"));
+            }
+        }
+        let find = |method: &str| runs.iter().find(|(x, _)| x == method).map(|(_, r)| r);
         let _ = write!(
             o,
-            "<tr><td class=\"l\"><a href=\"#{}\">{}</a></td><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
-            slug(&r.label),
-            esc(&r.label),
-            esc(&rep.model),
-            method_name(rep.calibration.solver.method),
-            pm(Some(&rep.train.before)),
-            pm(t.map(|t| &t.before)),
-            pm(Some(&rep.train.after)),
-            pm(t.map(|t| &t.after)),
+            "<tr><td class=\"l\"><a href=\"#{}\">{}</a></td>{}{}",
+            slug(&runs[0].1.label),
+            esc(arm),
+            pm_cell(Some(&first.train.before)),
+            pm_cell(first.test.as_ref().map(|t| &t.before)),
         );
+        for method in &methods {
+            let _ = write!(
+                o,
+                "{}",
+                pm_cell(find(method).map(|r| &r.report.train.after))
+            );
+        }
+        for method in &methods {
+            let test = find(method).and_then(|r| r.report.test.as_ref());
+            let _ = write!(o, "{}", pm_cell(test.map(|t| &t.after)));
+        }
         if floor {
-            let _ = write!(o, "<td>{}</td>", pm(rep.noise_floor.as_ref()));
+            let _ = write!(o, "{}", pm_cell(first.noise_floor.as_ref()));
         }
         if truth {
-            let _ = write!(o, "<td>{}</td>", pm(rep.vs_truth.as_ref()));
+            for method in &methods {
+                let _ = write!(
+                    o,
+                    "{}",
+                    pm_cell(find(method).and_then(|r| r.report.vs_truth.as_ref()))
+                );
+            }
         }
         o.push_str("</tr>\n");
     }
-    o.push_str("</table>\n<p class=\"muted\">Distances are between the model's tool point and the measured one. The noise floor is the error of the true model on the test set (known in simulations only); \"vs truth\" compares the calibrated model with the noise-free positions. The seed reports 3.6–5.3 mm mean test error after calibration on its four real arms (18.5–24.9 mm before).</p></section>\n");
+    o.push_str("</table></div>\n<p class=\"muted\">Distances are between the model's tool point and the measured one. ");
+    if !own_before.is_empty() {
+        let _ = write!(
+            o,
+            "The uncalibrated columns are the first method's; {} calibrated on measurements of its own (its uncalibrated errors are in its section below). ",
+            esc(&own_before.join(", "))
+        );
+    }
+    o.push_str("The noise floor is the error of the true model on the test set (known in simulations only); \"vs truth\" compares the calibrated model with the noise-free positions. The seed reports 3.6–5.3 mm mean test error after calibration on its four real arms (18.5–24.9 mm before).</p></section>\n");
 }
 
 fn table2(o: &mut String, g: &GraspTable) {
-    o.push_str("<section id=\"table2\"><h2>Table 2: successful moves of the cube</h2>\n<table><tr><th class=\"l\">arm</th><th>uncalibrated</th><th>calibrated</th><th>attempts</th></tr>\n");
+    o.push_str("<section id=\"table2\"><h2>Table 2: successful moves of the cube</h2>\n<div class=\"scroll\"><table><tr><th class=\"l\">arm</th><th>uncalibrated</th><th>calibrated</th><th>attempts</th></tr>\n");
     for a in &g.arms {
         let _ = writeln!(
             o,
@@ -115,7 +216,7 @@ fn table2(o: &mut String, g: &GraspTable) {
             a.arm, a.nominal_successes, a.calibrated_successes, a.attempts
         );
     }
-    o.push_str("</table><p class=\"muted\">From grasp.json in this folder.</p></section>\n");
+    o.push_str("</table></div><p class=\"muted\">From grasp.json in this folder.</p></section>\n");
 }
 
 fn figure(o: &mut String, f: &Figure, caption: &str) {
@@ -153,7 +254,7 @@ fn caption_of(name: &str) -> &'static str {
 }
 
 fn stats_table(o: &mut String, sets: &[(&str, &BeforeAfter)], floor: Option<&ErrorStats>) {
-    o.push_str("<table><tr><th class=\"l\">set</th><th class=\"l\">model</th><th>mean</th><th>std</th><th>rms</th><th>median</th><th>p95</th><th>max</th><th>n</th></tr>\n");
+    o.push_str("<div class=\"scroll\"><table><tr><th class=\"l\">set</th><th class=\"l\">model</th><th>mean</th><th>std</th><th>rms</th><th>median</th><th>p95</th><th>max</th><th>n</th></tr>\n");
     let mut row = |set: &str, which: &str, s: &ErrorStats| {
         let _ = writeln!(
             o,
@@ -174,18 +275,19 @@ fn stats_table(o: &mut String, sets: &[(&str, &BeforeAfter)], floor: Option<&Err
     if let Some(f) = floor {
         row("test", "true model (noise floor)", f);
     }
-    o.push_str("</table>\n");
+    o.push_str("</table></div>\n");
 }
 
 fn params_table(o: &mut String, rep: &CalibrationReport) {
-    o.push_str("<h3>Parameters</h3><table><tr><th class=\"l\">parameter</th><th class=\"l\">unit</th><th>nominal</th><th>calibrated</th><th>correction</th><th>± std</th><th class=\"l\">status</th></tr>\n");
+    o.push_str("<details><summary><h3>Parameters</h3></summary><div class=\"scroll\"><table><tr><th class=\"l\">parameter</th><th class=\"l\">what it is</th><th class=\"l\">unit</th><th>nominal</th><th>calibrated</th><th>correction</th><th>± std</th><th class=\"l\">status</th></tr>\n");
     for p in &rep.parameters {
         let d = if p.unit == "ratio" { 5 } else { 3 };
         let _ = writeln!(
             o,
-            "<tr{}><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+            "<tr{}><td class=\"l\">{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
             if p.estimated { "" } else { " class=\"kept\"" },
             esc(&p.name),
+            esc(&plain_name(&rep.calibration.model, &p.name)),
             esc(&p.unit),
             num(p.nominal, d),
             num(p.calibrated, d),
@@ -194,12 +296,12 @@ fn params_table(o: &mut String, rep: &CalibrationReport) {
             if p.estimated { "estimated" } else { "kept" }
         );
     }
-    o.push_str("</table>\n");
+    o.push_str("</table></div></details>\n");
 }
 
 fn findings(o: &mut String, rep: &CalibrationReport) {
     let cal = &rep.calibration;
-    o.push_str("<h3>Identifiability and solver</h3><ul>\n");
+    o.push_str("<details><summary><h3>Identifiability and solver</h3></summary><ul>\n");
     let status = match (cal.solver.method, cal.solver.termination.converged()) {
         (Method::Paper, _) => " (the seed's method always runs its fixed number of steps)",
         (Method::Lm, true) => " (converged)",
@@ -263,14 +365,30 @@ fn findings(o: &mut String, rep: &CalibrationReport) {
         }
         None => o.push_str("<li>Noise floor: unknown (real measurements; the seed puts the arm's repeatability at about ±3 mm).</li>\n"),
     }
-    o.push_str("</ul>\n");
+    o.push_str("</ul></details>\n");
 }
 
 fn run_section(o: &mut String, i: usize, run: &Run, figs: &[(Option<usize>, Figure)]) {
     let rep = &run.report;
+    let test = rep
+        .test
+        .map(|t| {
+            format!(
+                "test error {} → {} mm",
+                num(t.before.mean_mm, 2),
+                num(t.after.mean_mm, 2)
+            )
+        })
+        .unwrap_or_else(|| {
+            format!(
+                "training error {} → {} mm",
+                num(rep.train.before.mean_mm, 2),
+                num(rep.train.after.mean_mm, 2)
+            )
+        });
     let _ = writeln!(
         o,
-        "<section class=\"run\" id=\"{}\"><h2>{}</h2>",
+        "<section class=\"run\" id=\"{}\"><details class=\"run\"><summary>{} <span class=\"muted\">({test})</span></summary>",
         slug(&run.label),
         esc(&run.label)
     );
@@ -295,14 +413,22 @@ fn run_section(o: &mut String, i: usize, run: &Run, figs: &[(Option<usize>, Figu
     }
     params_table(o, rep);
     findings(o, rep);
-    o.push_str("</section>\n");
+    o.push_str("</details></section>\n");
 }
 
 fn next_steps(o: &mut String, data: &ReportData) {
     o.push_str("<section id=\"next\"><h2>What to do next</h2>\n");
+    let open = if data.runs.len() == 1 { " open" } else { "" };
     for r in &data.runs {
         let items = advise(&r.report);
-        let _ = writeln!(o, "<h3>{}</h3><ul class=\"advice\">", esc(&r.label));
+        let count = |l: Level| items.iter().filter(|a| a.level == l).count();
+        let _ = writeln!(
+            o,
+            "<details{open}><summary><h3>{}</h3> <span class=\"muted\">({} to do, {} to know)</span></summary><ul class=\"advice\">",
+            esc(&r.label),
+            count(Level::Action),
+            count(Level::Note)
+        );
         if items.is_empty() {
             o.push_str("<li class=\"good\">nothing stands out in the numbers</li>\n");
         }
@@ -312,9 +438,14 @@ fn next_steps(o: &mut String, data: &ReportData) {
                 Level::Note => "note",
                 Level::Good => "good",
             };
-            let _ = writeln!(o, "<li class=\"{class}\">{}</li>", esc(&a.text));
+            let param = a
+                .parameter
+                .as_deref()
+                .map(|p| format!(" <span class=\"muted\">(<code>{}</code>)</span>", esc(p)))
+                .unwrap_or_default();
+            let _ = writeln!(o, "<li class=\"{class}\">{}{param}</li>", esc(&a.text));
         }
-        o.push_str("</ul>\n");
+        o.push_str("</ul></details>\n");
     }
     o.push_str("</section>\n");
 }

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub use advice::{Advice, Level, advise};
+pub use advice::{Advice, Level, advise, plain_name};
 pub use residuals::{
     JointInfo, RESIDUALS_FILE, Residuals, read_residuals, residuals_of, stage_residuals,
     write_residuals,
