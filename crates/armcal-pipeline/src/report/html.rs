@@ -18,7 +18,7 @@ h3{margin-bottom:.3em}
 table{border-collapse:collapse;margin:.5em 0 1em;font-size:.9em}
 th,td{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eef3f8}
 td.l,th.l{text-align:left}
-.sd{white-space:nowrap}
+.sd{white-space:nowrap}#table1 .sd{display:block;font-size:.85em;color:#555}
 figure{margin:1em 0}figure svg{max-width:100%;height:auto;display:block}
 figcaption{font-size:.85em;color:#555}
 details{margin:.6em 0}summary{cursor:pointer}summary h2,summary h3{display:inline;border:0}
@@ -28,7 +28,7 @@ ul.advice li{margin:.25em 0}
 .action::before{content:'▶ ';color:#d55e00}.note::before{content:'• ';color:#0072b2}.good::before{content:'✓ ';color:#009e73}
 .muted{color:#666;font-size:.9em}
 .kept{color:#888}
-@media (max-width:600px){body{padding:8px 10px}h1{font-size:1.4em}table{font-size:.8em}th,td{padding:2px 4px}.sd{display:block;font-size:.85em;color:#555}}
+@media (max-width:600px){body{padding:8px 10px}h1{font-size:1.4em}table{font-size:.8em}th,td{padding:2px 4px}}
 ";
 
 /// Makes a label safe for file names and HTML ids.
@@ -122,6 +122,8 @@ fn by_arm(data: &ReportData) -> (ArmRows<'_>, Vec<String>) {
             None => arms.push((arm, vec![(method, r)])),
         }
     }
+    // The seed's method first, as its Table 1 is the one to compare with.
+    methods.sort_by_key(|m| m != method_name(Method::Paper));
     (arms, methods)
 }
 
@@ -130,7 +132,6 @@ fn by_arm(data: &ReportData) -> (ArmRows<'_>, Vec<String>) {
 fn table1(o: &mut String, data: &ReportData) {
     let (arms, methods) = by_arm(data);
     let floor = data.runs.iter().any(|r| r.report.noise_floor.is_some());
-    let truth = data.runs.iter().any(|r| r.report.vs_truth.is_some());
     let m = methods.len();
     let two = m > 1;
     let rs = if two { " rowspan=\"2\"" } else { "" };
@@ -141,17 +142,13 @@ fn table1(o: &mut String, data: &ReportData) {
     if floor {
         let _ = write!(o, "<th{rs}>noise floor (test)</th>");
     }
-    if truth {
-        let _ = write!(o, "<th colspan=\"{m}\">calibrated vs truth</th>");
-    }
     o.push_str("</tr>\n");
     if two {
         let heads: String = methods
             .iter()
             .map(|x| format!("<th>{}</th>", esc(x)))
             .collect();
-        let groups = if truth { 3 } else { 2 };
-        let _ = writeln!(o, "<tr>{}</tr>", heads.repeat(groups));
+        let _ = writeln!(o, "<tr>{}</tr>", heads.repeat(2));
     }
     let mut own_before = Vec::new();
     for (arm, runs) in &arms {
@@ -185,15 +182,6 @@ fn table1(o: &mut String, data: &ReportData) {
         if floor {
             let _ = write!(o, "{}", pm_cell(first.noise_floor.as_ref()));
         }
-        if truth {
-            for method in &methods {
-                let _ = write!(
-                    o,
-                    "{}",
-                    pm_cell(find(method).and_then(|r| r.report.vs_truth.as_ref()))
-                );
-            }
-        }
         o.push_str("</tr>\n");
     }
     o.push_str("</table></div>\n<p class=\"muted\">Distances are between the model's tool point and the measured one. ");
@@ -204,7 +192,7 @@ fn table1(o: &mut String, data: &ReportData) {
             esc(&own_before.join(", "))
         );
     }
-    o.push_str("The noise floor is the error of the true model on the test set (known in simulations only); \"vs truth\" compares the calibrated model with the noise-free positions. The seed reports 3.6–5.3 mm mean test error after calibration on its four real arms (18.5–24.9 mm before).</p></section>\n");
+    o.push_str("The noise floor is the error of the true model on the test set (known in simulations only); each calibration's section compares its model with the noise-free positions too. The seed reports 3.6–5.3 mm mean test error after calibration on its four real arms (18.5–24.9 mm before).</p></section>\n");
 }
 
 fn table2(o: &mut String, g: &GraspTable) {
@@ -253,7 +241,12 @@ fn caption_of(name: &str) -> &'static str {
     }
 }
 
-fn stats_table(o: &mut String, sets: &[(&str, &BeforeAfter)], floor: Option<&ErrorStats>) {
+fn stats_table(
+    o: &mut String,
+    sets: &[(&str, &BeforeAfter)],
+    floor: Option<&ErrorStats>,
+    vs_truth: Option<&ErrorStats>,
+) {
     o.push_str("<div class=\"scroll\"><table><tr><th class=\"l\">set</th><th class=\"l\">model</th><th>mean</th><th>std</th><th>rms</th><th>median</th><th>p95</th><th>max</th><th>n</th></tr>\n");
     let mut row = |set: &str, which: &str, s: &ErrorStats| {
         let _ = writeln!(
@@ -274,6 +267,9 @@ fn stats_table(o: &mut String, sets: &[(&str, &BeforeAfter)], floor: Option<&Err
     }
     if let Some(f) = floor {
         row("test", "true model (noise floor)", f);
+    }
+    if let Some(t) = vs_truth {
+        row("noise-free", "calibrated vs truth", t);
     }
     o.push_str("</table></div>\n");
 }
@@ -404,7 +400,7 @@ fn run_section(o: &mut String, i: usize, run: &Run, figs: &[(Option<usize>, Figu
     if let Some(t) = &rep.test {
         sets.push(("test", t));
     }
-    stats_table(o, &sets, rep.noise_floor.as_ref());
+    stats_table(o, &sets, rep.noise_floor.as_ref(), rep.vs_truth.as_ref());
     if run.residuals.is_none() {
         o.push_str("<p class=\"muted\">No residuals.json beside this report: the per-measurement plots (Figure 5, histograms, error against each joint) are left out.</p>\n");
     }
