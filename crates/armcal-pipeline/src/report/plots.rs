@@ -26,7 +26,7 @@ static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub(super) const FONT: &str = "sans-serif";
 static FONT_READY: OnceLock<bool> = OnceLock::new();
 
-/// Width of every plot, pixels: narrow enough that [`TEXT_PX`] text is still about 9 px on a 390 px wide
+/// Width of every plot, pixels: narrow enough that the plots' text (`TEXT_PX`) is still about 9 px on a 390 px wide
 /// phone, where a plot is shown about 355 px wide.
 pub const PLOT_WIDTH: u32 = 600;
 /// Size of the plots' titles (plotters writes SVG text at this size / 1.24).
