@@ -1,6 +1,8 @@
 //! Property tests of every input reader: a valid file mutated at random (bytes replaced, inserted,
 //! deleted; bad tokens spliced in) never panics, and either is refused or reads as finite values.
 
+mod so101_urdf;
+
 use std::path::Path;
 
 use armcal_kinematics::{Dataset, Kinematics, Measurement, Model, builtin, model_to_toml};
