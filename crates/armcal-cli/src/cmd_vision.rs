@@ -7,8 +7,9 @@ use armcal_drivers::rig::VisionFiles;
 use armcal_pipeline::atomic::{Staged, write_atomic};
 use armcal_pipeline::detect::{detect_files, image_files};
 use armcal_pipeline::rig::VisionSetup;
+use armcal_vision::board::CornerRefiner;
 use armcal_vision::board::{BoardSpec, DEFAULT_BOARD_TOML, Paper, board_sheet_svg, board_svg};
-use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images};
+use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images_with};
 use armcal_vision::intrinsics::{IntrinsicsFormat, format_intrinsics};
 use armcal_vision::pattern::{PatternSpec, pattern_openscad};
 use clap::{Args, Subcommand, ValueEnum};
@@ -38,6 +39,17 @@ pub enum IntrinsicsArg {
     Ros,
 }
 
+/// Sub-pixel corner refiners of `armcal camera calibrate`.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum RefinerArg {
+    /// Quadratic saddle-point fit
+    Saddle,
+    /// Saddle point, then gradient-orthogonality refinement in a window clear of the markers (OpenCV's CharucoDetector positions)
+    Subpix,
+    /// Centre of mass of the ChESS response
+    CenterOfMass,
+}
+
 /// Arguments of `armcal camera calibrate`.
 #[derive(Args)]
 pub struct CamcalArgs {
@@ -53,6 +65,9 @@ pub struct CamcalArgs {
     /// Keep k3 at zero (narrow lenses)
     #[arg(long)]
     fix_k3: bool,
+    /// Sub-pixel corner localisation
+    #[arg(long, value_enum, default_value_t = RefinerArg::Saddle)]
+    corner_refiner: RefinerArg,
     /// Images (PNG/JPEG) or folders of them
     #[arg(required = true)]
     images: Vec<PathBuf>,
@@ -81,7 +96,12 @@ fn calibrate(a: &CamcalArgs) -> Result<()> {
         );
     }
     let (w, h) = images.first().map(|i| i.dimensions()).unwrap_or((0, 0));
-    let (views, rejections) = views_from_images(&spec, &images)?;
+    let refiner = match a.corner_refiner {
+        RefinerArg::Subpix => CornerRefiner::MarkerLimitedSubPix,
+        RefinerArg::Saddle => CornerRefiner::SaddlePoint,
+        RefinerArg::CenterOfMass => CornerRefiner::CenterOfMass,
+    };
+    let (views, rejections) = views_from_images_with(&spec, &images, refiner)?;
     for (f, r) in files.iter().zip(&rejections) {
         if let Some(r) = r {
             say!("  {}: board not usable ({r:?})", f.display());
@@ -108,6 +128,8 @@ fn calibrate(a: &CamcalArgs) -> Result<()> {
             "image": f.display().to_string(),
             "corners": corners,
             "corners_dropped": dropped,
+            "corner_ids": corner_ids(&spec, &views[i].object_points),
+            "corners_px": views[i].image_px.iter().map(|p| [round4(p.x), round4(p.y)]).collect::<Vec<_>>(),
             "used": cal.used[i],
             "rms_px": rms,
             "rejection": rejections[i].as_ref().map(|r| format!("{r:?}")),
@@ -146,10 +168,30 @@ fn calibrate(a: &CamcalArgs) -> Result<()> {
         (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
     )?;
     say!(
-        "wrote {} (per-view corner counts and RMS)",
+        "wrote {} (per-view corners, their ids and pixels, and RMS)",
         views_path.display()
     );
     Ok(())
+}
+
+/// ChArUco corner ids (OpenCV numbering) of a view's board points, to compare corner for corner with other tools.
+fn corner_ids(spec: &BoardSpec, object_points: &[nalgebra::Point3<f64>]) -> Vec<u32> {
+    let inner_x = f64::from(spec.squares_x.saturating_sub(1));
+    object_points
+        .iter()
+        .map(|p| {
+            let (i, j) = (
+                (p.x / spec.square_length_m).round() - 1.0,
+                (p.y / spec.square_length_m).round() - 1.0,
+            );
+            (j * inner_x + i) as u32
+        })
+        .collect()
+}
+
+/// A pixel coordinate to 1e-4 px, the JSON's precision.
+fn round4(v: f64) -> f64 {
+    (v * 1e4).round() / 1e4
 }
 
 /// Paper sizes of `armcal board`.

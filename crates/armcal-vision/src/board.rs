@@ -22,6 +22,7 @@
 mod detect;
 pub mod roi;
 mod sheet;
+pub mod subpix;
 
 pub use detect::{
     CornerRefiner, detect_corners, detect_corners_in_whole_frame, detect_corners_with,

@@ -7,7 +7,7 @@
 
 use nalgebra::{DMatrix, Isometry3, Matrix3, Point2, Point3};
 
-use crate::board::{BoardRejection, BoardSpec, detect_corners};
+use crate::board::{BoardRejection, BoardSpec, CornerRefiner, detect_corners_with};
 use crate::camera::CameraModel;
 use crate::error::VisionError;
 use crate::pnp::{smallest_eigenvector, solve_pnp};
@@ -93,10 +93,19 @@ pub fn views_from_images(
     spec: &BoardSpec,
     images: &[image::GrayImage],
 ) -> Result<(Vec<CalibrationView>, Vec<Option<BoardRejection>>), VisionError> {
+    views_from_images_with(spec, images, CornerRefiner::default())
+}
+
+/// [`views_from_images`] with a chosen sub-pixel corner refiner.
+pub fn views_from_images_with(
+    spec: &BoardSpec,
+    images: &[image::GrayImage],
+    refiner: CornerRefiner,
+) -> Result<(Vec<CalibrationView>, Vec<Option<BoardRejection>>), VisionError> {
     let mut views = Vec::with_capacity(images.len());
     let mut rejections = Vec::with_capacity(images.len());
     for img in images {
-        match detect_corners(spec, img)? {
+        match detect_corners_with(spec, img, refiner)? {
             Ok(c) => {
                 views.push(CalibrationView {
                     object_points: c.object_points,

@@ -2,9 +2,10 @@
 
 use calib_targets::charuco::{CharucoBoardSpec, CharucoParams};
 use image::GrayImage;
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 
 use super::roi::{board_region, crop};
+use super::subpix;
 use super::{
     BoardCorners, BoardRejection, BoardSpec, CALIB_TARGETS_TO_OPENCV_PX, MIN_BOARD_CORNERS,
 };
@@ -18,6 +19,10 @@ pub enum CornerRefiner {
     /// Quadratic saddle-point fit on the image (0.05 px RMS on the rendered test board).
     #[default]
     SaddlePoint,
+    /// The saddle point, then OpenCV's gradient-orthogonality refinement (`cornerSubPix`) in a window kept
+    /// clear of the markers, as OpenCV's `CharucoDetector` ([`super::subpix`]): OpenCV's positions to
+    /// 0.01 px on the shared photos, for results comparable with OpenCV's.
+    MarkerLimitedSubPix,
 }
 
 fn charuco_params(spec: &BoardSpec, refiner: CornerRefiner) -> Result<CharucoParams, VisionError> {
@@ -36,7 +41,7 @@ fn charuco_params(spec: &BoardSpec, refiner: CornerRefiner) -> Result<CharucoPar
         spec.resolved_dictionary()?,
     );
     let mut params = CharucoParams::for_board(board);
-    if refiner == CornerRefiner::SaddlePoint {
+    if refiner != CornerRefiner::CenterOfMass {
         params.chess = params
             .chess
             .with_refiner(calib_targets::detect::ImageRefiner::saddle_point());
@@ -68,10 +73,10 @@ pub fn detect_corners_with(
             && d.corners.len() >= MIN_BOARD_CORNERS
         {
             let offset = (f64::from(region.x0), f64::from(region.y0));
-            return Ok(Ok(corners_of(spec, &d, offset)));
+            return Ok(Ok(corners_of(spec, &d, offset, image, refiner)));
         }
     }
-    whole_frame(spec, image, &params)
+    whole_frame(spec, image, &params, refiner)
 }
 
 /// [`detect_corners_with`] searching the whole frame, without first looking for the board's
@@ -81,13 +86,14 @@ pub fn detect_corners_in_whole_frame(
     image: &GrayImage,
     refiner: CornerRefiner,
 ) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
-    whole_frame(spec, image, &charuco_params(spec, refiner)?)
+    whole_frame(spec, image, &charuco_params(spec, refiner)?, refiner)
 }
 
 fn whole_frame(
     spec: &BoardSpec,
     image: &GrayImage,
     params: &CharucoParams,
+    refiner: CornerRefiner,
 ) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
     let detection = match calib_targets::detect::detect_charuco(image, params) {
         Ok(d) => d,
@@ -97,7 +103,7 @@ fn whole_frame(
             }));
         }
     };
-    Ok(Ok(corners_of(spec, &detection, (0.0, 0.0))))
+    Ok(Ok(corners_of(spec, &detection, (0.0, 0.0), image, refiner)))
 }
 
 /// The detected corners with their board positions, in full-frame OpenCV pixels (`offset` is the
@@ -106,6 +112,8 @@ fn corners_of(
     spec: &BoardSpec,
     detection: &calib_targets::charuco::CharucoDetection,
     offset: (f64, f64),
+    image: &GrayImage,
+    refiner: CornerRefiner,
 ) -> BoardCorners {
     let mut corners = BoardCorners {
         ids: Vec::new(),
@@ -123,5 +131,49 @@ fn corners_of(
         ));
         corners.object_points.push(object);
     }
+    if refiner == CornerRefiner::MarkerLimitedSubPix {
+        refine_clear_of_markers(spec, image, &mut corners);
+    }
     corners
+}
+
+/// [`subpix::refine_corner`] on every corner, its window from the distance to the nearest marker corner
+/// measured with the local square vectors (from the neighbouring corners found); a corner without a
+/// found neighbour, or whose refinement fails, keeps its position.
+fn refine_clear_of_markers(spec: &BoardSpec, image: &GrayImage, corners: &mut BoardCorners) {
+    let inner_x = spec.squares_x.saturating_sub(1);
+    if inner_x == 0 {
+        return;
+    }
+    let at: std::collections::HashMap<(i64, i64), Point2<f64>> = corners
+        .ids
+        .iter()
+        .zip(&corners.image_px)
+        .map(|(id, p)| ((i64::from(id % inner_x), i64::from(id / inner_x)), *p))
+        .collect();
+    // The marker corner nearest a chessboard corner is (s − m)/2 from it along both board axes.
+    let gap = 0.5 * (spec.square_length_m - spec.marker_length_m) / spec.square_length_m;
+    let step = |i: i64, j: i64, di: i64, dj: i64| -> Option<Vector2<f64>> {
+        let here = at.get(&(i, j))?;
+        match (at.get(&(i + di, j + dj)), at.get(&(i - di, j - dj))) {
+            (Some(a), Some(b)) => Some((a - b) / 2.0),
+            (Some(a), None) => Some(a - here),
+            (None, Some(b)) => Some(here - b),
+            (None, None) => None,
+        }
+    };
+    for (id, p) in corners.ids.iter().zip(corners.image_px.iter_mut()) {
+        let (i, j) = (i64::from(id % inner_x), i64::from(id / inner_x));
+        let perpendicular = |v: Vector2<f64>| Vector2::new(-v.y, v.x);
+        let (ex, ey) = match (step(i, j, 1, 0), step(i, j, 0, 1)) {
+            (Some(ex), Some(ey)) => (ex, ey),
+            (Some(ex), None) => (ex, perpendicular(ex)),
+            (None, Some(ey)) => (perpendicular(ey), ey),
+            (None, None) => continue,
+        };
+        let distance = ((ex + ey).norm().min((ex - ey).norm())) * gap;
+        if let Some(q) = subpix::refine_corner(image, *p, subpix::half_window_px(distance)) {
+            *p = q;
+        }
+    }
 }

@@ -135,7 +135,7 @@ fn camcal_recovers_a_known_camera_from_synthetic_views() -> TestResult {
     Ok(())
 }
 
-fn photo_board() -> BoardSpec {
+pub(super) fn photo_board() -> BoardSpec {
     BoardSpec {
         squares_x: 20,
         squares_y: 20,
@@ -147,14 +147,14 @@ fn photo_board() -> BoardSpec {
     }
 }
 
-fn read_json(name: &str) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+pub(super) fn read_json(name: &str) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
     Ok(serde_json::from_str(&std::fs::read_to_string(fixture(
         name,
     ))?)?)
 }
 
 /// OpenCV's corners of one photo: id → pixel.
-fn opencv_corners(
+pub(super) fn opencv_corners(
     json: &serde_json::Value,
     image: &str,
 ) -> Result<std::collections::HashMap<u32, Point2<f64>>, Box<dyn std::error::Error>> {

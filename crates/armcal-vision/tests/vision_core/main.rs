@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 mod board;
 mod camcal;
+mod photos;
 mod pnp;
 mod sheet;
 
