@@ -32,7 +32,7 @@ from spatialmath import SE3
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "crates/armcal-kinematics/tests/fixtures/rtb_fk.json"
-UR5_JSON = Path(os.environ.get("UR5_JSON", "/work/shared/data/ur5-laser-tracker/ur5.json"))
+UR5_JSON = Path(os.environ.get("UR5_JSON", ROOT.parent / "shared/data/ur5-laser-tracker/ur5.json"))
 SEED = 20261213
 TOL = 1e-12
 RTB_VERSION = version("roboticstoolbox-python")
