@@ -7,9 +7,9 @@ use armcal_drivers::rig::VisionFiles;
 use armcal_pipeline::atomic::{Staged, write_atomic};
 use armcal_pipeline::detect::{detect_files, image_files};
 use armcal_pipeline::rig::VisionSetup;
-use armcal_vision::board::CornerRefiner;
 use armcal_vision::board::{BoardSpec, DEFAULT_BOARD_TOML, Paper, board_sheet_svg, board_svg};
-use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images_with};
+use armcal_vision::board::{CornerOptions, CornerRefiner, CornerRule};
+use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images_opts};
 use armcal_vision::intrinsics::{IntrinsicsFormat, format_intrinsics};
 use armcal_vision::pattern::{PatternSpec, pattern_openscad};
 use clap::{Args, Subcommand, ValueEnum};
@@ -37,6 +37,15 @@ pub enum IntrinsicsArg {
     OpencvXml,
     /// ROS camera_info YAML
     Ros,
+}
+
+/// Which found corners `armcal camera calibrate` keeps.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum CornerRuleArg {
+    /// Only corners whose two touching markers were decoded (ChArUco's rule, as OpenCV's CharucoDetector)
+    BothMarkers,
+    /// Every labelled corner, also at the board's edge and beside undecoded markers
+    All,
 }
 
 /// Sub-pixel corner refiners of `armcal camera calibrate`.
@@ -68,6 +77,9 @@ pub struct CamcalArgs {
     /// Sub-pixel corner localisation
     #[arg(long, value_enum, default_value_t = RefinerArg::Saddle)]
     corner_refiner: RefinerArg,
+    /// Which found corners are kept
+    #[arg(long, value_enum, default_value_t = CornerRuleArg::BothMarkers)]
+    corner_rule: CornerRuleArg,
     /// Images (PNG/JPEG) or folders of them
     #[arg(required = true)]
     images: Vec<PathBuf>,
@@ -101,7 +113,12 @@ fn calibrate(a: &CamcalArgs) -> Result<()> {
         RefinerArg::Saddle => CornerRefiner::SaddlePoint,
         RefinerArg::CenterOfMass => CornerRefiner::CenterOfMass,
     };
-    let (views, rejections) = views_from_images_with(&spec, &images, refiner)?;
+    let rule = match a.corner_rule {
+        CornerRuleArg::BothMarkers => CornerRule::BothMarkers,
+        CornerRuleArg::All => CornerRule::AllLabelled,
+    };
+    let options = CornerOptions { refiner, rule };
+    let (views, rejections) = views_from_images_opts(&spec, &images, options)?;
     for (f, r) in files.iter().zip(&rejections) {
         if let Some(r) = r {
             say!("  {}: board not usable ({r:?})", f.display());

@@ -25,7 +25,8 @@ mod sheet;
 pub mod subpix;
 
 pub use detect::{
-    CornerRefiner, detect_corners, detect_corners_in_whole_frame, detect_corners_with,
+    CornerOptions, CornerRefiner, CornerRule, detect_corners, detect_corners_in_whole_frame,
+    detect_corners_opts, detect_corners_with,
 };
 pub use sheet::{
     DEFAULT_BOARD_TOML, PRINT_MARGIN_MM, Paper, SheetLayout, board_sheet_svg, board_svg,

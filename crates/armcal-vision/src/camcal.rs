@@ -7,7 +7,7 @@
 
 use nalgebra::{DMatrix, Isometry3, Matrix3, Point2, Point3};
 
-use crate::board::{BoardRejection, BoardSpec, CornerRefiner, detect_corners_with};
+use crate::board::{BoardRejection, BoardSpec, CornerOptions, CornerRefiner, detect_corners_opts};
 use crate::camera::CameraModel;
 use crate::error::VisionError;
 use crate::pnp::{smallest_eigenvector, solve_pnp};
@@ -102,10 +102,23 @@ pub fn views_from_images_with(
     images: &[image::GrayImage],
     refiner: CornerRefiner,
 ) -> Result<(Vec<CalibrationView>, Vec<Option<BoardRejection>>), VisionError> {
+    let options = CornerOptions {
+        refiner,
+        ..CornerOptions::default()
+    };
+    views_from_images_opts(spec, images, options)
+}
+
+/// [`views_from_images`] with chosen [`CornerOptions`] (refiner and corner rule).
+pub fn views_from_images_opts(
+    spec: &BoardSpec,
+    images: &[image::GrayImage],
+    options: CornerOptions,
+) -> Result<(Vec<CalibrationView>, Vec<Option<BoardRejection>>), VisionError> {
     let mut views = Vec::with_capacity(images.len());
     let mut rejections = Vec::with_capacity(images.len());
     for img in images {
-        match detect_corners_with(spec, img, refiner)? {
+        match detect_corners_opts(spec, img, options)? {
             Ok(c) => {
                 views.push(CalibrationView {
                     object_points: c.object_points,

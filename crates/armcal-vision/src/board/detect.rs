@@ -25,6 +25,27 @@ pub enum CornerRefiner {
     MarkerLimitedSubPix,
 }
 
+/// Which of the found chessboard corners are kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CornerRule {
+    /// Every corner calib-targets labels, including corners at the board's edge or next to an occlusion
+    /// whose neighbouring markers were not decoded (the most corners; the robot-frame default).
+    #[default]
+    AllLabelled,
+    /// ChArUco's own rule, as OpenCV's `CharucoDetector` (`minMarkers = 2`): a corner is kept only when
+    /// both markers that touch it were decoded, so every kept corner is identified by its own markers.
+    BothMarkers,
+}
+
+/// How corners are found: the sub-pixel refiner and the rule for which corners are kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CornerOptions {
+    /// Sub-pixel localisation.
+    pub refiner: CornerRefiner,
+    /// Which labelled corners are kept.
+    pub rule: CornerRule,
+}
+
 fn charuco_params(spec: &BoardSpec, refiner: CornerRefiner) -> Result<CharucoParams, VisionError> {
     spec.validate()?;
     if spec.parity_offset() != 0 {
@@ -64,19 +85,36 @@ pub fn detect_corners_with(
     image: &GrayImage,
     refiner: CornerRefiner,
 ) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
-    let params = charuco_params(spec, refiner)?;
+    detect_corners_opts(
+        spec,
+        image,
+        CornerOptions {
+            refiner,
+            ..CornerOptions::default()
+        },
+    )
+}
+
+/// [`detect_corners`] with chosen [`CornerOptions`].
+pub fn detect_corners_opts(
+    spec: &BoardSpec,
+    image: &GrayImage,
+    options: CornerOptions,
+) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
+    let params = charuco_params(spec, options.refiner)?;
     // The board's region first (most frames show the board in part of the image); the whole frame
     // when that finds too few corners, so the crop never loses a board.
     if let Some(region) = board_region(image) {
         let crop = crop(image, region);
-        if let Ok(d) = calib_targets::detect::detect_charuco(&crop, &params)
-            && d.corners.len() >= MIN_BOARD_CORNERS
-        {
+        if let Ok(d) = calib_targets::detect::detect_charuco(&crop, &params) {
             let offset = (f64::from(region.x0), f64::from(region.y0));
-            return Ok(Ok(corners_of(spec, &d, offset, image, refiner)));
+            let corners = corners_of(spec, &d, offset, image, options);
+            if corners.ids.len() >= MIN_BOARD_CORNERS {
+                return Ok(Ok(corners));
+            }
         }
     }
-    whole_frame(spec, image, &params, refiner)
+    whole_frame(spec, image, &params, options)
 }
 
 /// [`detect_corners_with`] searching the whole frame, without first looking for the board's
@@ -86,14 +124,18 @@ pub fn detect_corners_in_whole_frame(
     image: &GrayImage,
     refiner: CornerRefiner,
 ) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
-    whole_frame(spec, image, &charuco_params(spec, refiner)?, refiner)
+    let options = CornerOptions {
+        refiner,
+        ..CornerOptions::default()
+    };
+    whole_frame(spec, image, &charuco_params(spec, refiner)?, options)
 }
 
 fn whole_frame(
     spec: &BoardSpec,
     image: &GrayImage,
     params: &CharucoParams,
-    refiner: CornerRefiner,
+    options: CornerOptions,
 ) -> Result<Result<BoardCorners, BoardRejection>, VisionError> {
     let detection = match calib_targets::detect::detect_charuco(image, params) {
         Ok(d) => d,
@@ -103,7 +145,7 @@ fn whole_frame(
             }));
         }
     };
-    Ok(Ok(corners_of(spec, &detection, (0.0, 0.0), image, refiner)))
+    Ok(Ok(corners_of(spec, &detection, (0.0, 0.0), image, options)))
 }
 
 /// The detected corners with their board positions, in full-frame OpenCV pixels (`offset` is the
@@ -113,17 +155,25 @@ fn corners_of(
     detection: &calib_targets::charuco::CharucoDetection,
     offset: (f64, f64),
     image: &GrayImage,
-    refiner: CornerRefiner,
+    options: CornerOptions,
 ) -> BoardCorners {
     let mut corners = BoardCorners {
         ids: Vec::new(),
         image_px: Vec::new(),
         object_points: Vec::new(),
     };
+    let decoded: std::collections::HashSet<u32> = detection.markers.iter().map(|m| m.id).collect();
     for c in &detection.corners {
         let Some(object) = spec.corner_position(c.id) else {
             continue;
         };
+        if options.rule == CornerRule::BothMarkers
+            && !touching_markers(spec, c.id)
+                .iter()
+                .all(|m| decoded.contains(m))
+        {
+            continue;
+        }
         corners.ids.push(c.id);
         corners.image_px.push(Point2::new(
             f64::from(c.position.x) + CALIB_TARGETS_TO_OPENCV_PX + offset.0,
@@ -131,10 +181,21 @@ fn corners_of(
         ));
         corners.object_points.push(object);
     }
-    if refiner == CornerRefiner::MarkerLimitedSubPix {
+    if options.refiner == CornerRefiner::MarkerLimitedSubPix {
         refine_clear_of_markers(spec, image, &mut corners);
     }
     corners
+}
+
+/// The ids of the markers on the four squares around inner corner `id` (two on a ChArUco board; fewer
+/// only in a layout whose markers do not fill the white squares).
+fn touching_markers(spec: &BoardSpec, id: u32) -> Vec<u32> {
+    let inner_x = spec.squares_x.saturating_sub(1).max(1);
+    let (i, j) = (id % inner_x, id / inner_x);
+    [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)]
+        .into_iter()
+        .filter_map(|(x, y)| spec.marker_id_at(x, y))
+        .collect()
 }
 
 /// [`subpix::refine_corner`] on every corner, its window from the distance to the nearest marker corner

@@ -17,7 +17,9 @@
 
 use super::camcal::{opencv_corners, photo_board, read_json};
 use super::*;
-use armcal_vision::board::{CornerRefiner, detect_corners_with};
+use armcal_vision::board::{
+    CornerOptions, CornerRefiner, CornerRule, detect_corners_opts, detect_corners_with,
+};
 
 /// Largest mean distance to OpenCV's corner with the OpenCV-style refiner, pixels (measured 0.011, 0.008).
 const SUBPIX_MEAN_PX: f64 = 0.02;
@@ -89,6 +91,58 @@ fn every_opencv_corner_of_the_photos_is_found_at_opencvs_position() -> TestResul
                 "{image} {refiner:?}: corner {worst_id} {worst} px off"
             );
         }
+    }
+    Ok(())
+}
+
+/// With ChArUco's own rule (both touching markers decoded, as OpenCV's `minMarkers = 2`) armcal keeps no
+/// corner OpenCV does not have on these photos (measured: cal01 73 of OpenCV's 86, cal12 84 of 88; the
+/// rest touch a marker calib-targets did not keep), where keeping every labelled corner adds 13 and 22
+/// edge corners. On the 16 shared photos both sides calibrate well (cal13 and cal15 left out: OpenCV's
+/// corners there fit at 6.4 and 4.6 px), `armcal camera calibrate` with this rule gives fx 2854.23
+/// fy 2854.80 cx 614.35 cy 548.34, RMS 0.844 px, against cv2.calibrateCamera on OpenCV's corners fx
+/// 2851.56 ± 7.64, fy 2851.36 ± 7.59, cx 607.43 ± 5.61, cy 550.38 ± 4.66, RMS 0.901 px (0.35, 0.45,
+/// 1.24, 0.44 σ); keeping every labelled corner gave fx 2842.57, cx 620.38 (1.18, 2.31 σ), RMS 1.033.
+#[test]
+fn both_markers_rule_keeps_only_corners_opencv_also_finds() -> TestResult {
+    let json = read_json("opencv/charuco_corners.json")?;
+    let spec = photo_board();
+    for (image, fewest) in [("cal01.jpg", 70), ("cal12.jpg", 80)] {
+        let gray = image::open(fixture(&format!("photos/{image}")))?.to_luma8();
+        let theirs = opencv_corners(&json, image)?;
+        let options = CornerOptions {
+            refiner: CornerRefiner::SaddlePoint,
+            rule: CornerRule::BothMarkers,
+        };
+        let ours =
+            detect_corners_opts(&spec, &gray, options)?.map_err(|r| format!("{image}: {r:?}"))?;
+        let all = detect_corners_with(&spec, &gray, CornerRefiner::SaddlePoint)?
+            .map_err(|r| format!("{image}: {r:?}"))?;
+        let extra: Vec<u32> = ours
+            .ids
+            .iter()
+            .filter(|id| !theirs.contains_key(id))
+            .copied()
+            .collect();
+        let extra_all = all.ids.iter().filter(|id| !theirs.contains_key(id)).count();
+        eprintln!(
+            "{image}: both markers {} corners ({} not OpenCV's), all labelled {} ({extra_all} not OpenCV's), OpenCV {}",
+            ours.ids.len(),
+            extra.len(),
+            all.ids.len(),
+            theirs.len()
+        );
+        assert!(
+            extra.is_empty(),
+            "{image}: corners {extra:?} kept that OpenCV does not find"
+        );
+        assert!(
+            ours.ids.len() >= fewest,
+            "{image}: only {} corners",
+            ours.ids.len()
+        );
+        assert!(extra_all > 0, "{image}: the rule made no difference");
+        assert!(ours.ids.iter().all(|id| all.ids.contains(id)));
     }
     Ok(())
 }
