@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point2, Point3};
 
 use crate::CameraModel;
 use crate::pattern::HsvRange;
-use crate::spheres::segment::{colour_mask, connected_components};
+use crate::spheres::segment::{colour_mask_balanced, connected_components};
 
 /// Blobs smaller than this are not the object (pixels).
 pub const MIN_OBJECT_AREA_PX: usize = 40;
@@ -46,7 +46,7 @@ pub fn locate_on_table(
     colour: &HsvRange,
     height_m: f64,
 ) -> Result<TableObject, ObjectRejection> {
-    let mask = colour_mask(image, colour);
+    let mask = colour_mask_balanced(image, colour);
     let blobs = connected_components(&mask, image.width(), image.height(), MIN_OBJECT_AREA_PX);
     let blob = blobs.first().ok_or(ObjectRejection::NotFound)?;
     if blob.touches_border {

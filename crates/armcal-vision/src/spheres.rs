@@ -156,14 +156,16 @@ pub fn detect_spheres(
     camera: &CameraModel,
     pattern: &PatternSpec,
 ) -> SphereDetections {
-    let mask = segment::colour_mask(image, &pattern.colour);
+    // The light's colour from the scene's white, so a cast does not move the colour test or the edges.
+    let gains = segment::white_balance_gains(image);
+    let mask = segment::colour_mask_with_gains(image, &pattern.colour, gains);
     let blobs = segment::connected_components(
         &mask,
         image.width(),
         image.height(),
         segment::MIN_BLOB_AREA_PX,
     );
-    let score = edges::ScoreImage::new(image);
+    let score = edges::ScoreImage::with_gains(image, gains);
     let focal = 0.5 * (camera.fx + camera.fy);
     let mut out = SphereDetections::default();
     for blob in &blobs {
@@ -276,13 +278,17 @@ fn sharpness(scan: &edges::EdgeScan) -> Option<(f64, Option<f64>)> {
         let k = ((a * BLUR_DIRECTION_BINS as f64) as usize).min(BLUR_DIRECTION_BINS - 1);
         bins[k].push(w);
     }
-    let widest = bins
+    let medians: Vec<f64> = bins
         .iter_mut()
         .filter(|b| b.len() >= MIN_RAYS_PER_BIN)
         .map(|b| {
             b.sort_by(f64::total_cmp);
             b[b.len() / 2]
         })
+        .collect();
+    let widest = medians
+        .iter()
+        .copied()
         .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
     Some((chroma, widest))
 }

@@ -53,15 +53,23 @@ pub struct ScoreImage<'a> {
     image: &'a RgbImage,
     width: usize,
     height: usize,
+    /// White-balance gains of the channels (see [`super::segment::white_balance_gains`]).
+    gains: [f32; 3],
 }
 
 impl<'a> ScoreImage<'a> {
     /// The score of `image`.
     pub fn new(image: &'a RgbImage) -> Self {
+        Self::with_gains(image, [1.0; 3])
+    }
+
+    /// The score of `image` with its channels multiplied by `gains` (its white balance corrected).
+    pub fn with_gains(image: &'a RgbImage, gains: [f64; 3]) -> Self {
         Self {
             image,
             width: image.width() as usize,
             height: image.height() as usize,
+            gains: gains.map(|g| g as f32),
         }
     }
 
@@ -69,7 +77,7 @@ impl<'a> ScoreImage<'a> {
         let i = 3 * (y * self.width + x);
         let raw = self.image.as_raw();
         match (raw.get(i), raw.get(i + 2)) {
-            (Some(&r), Some(&b)) => f32::from(r) - f32::from(b),
+            (Some(&r), Some(&b)) => self.gains[0] * f32::from(r) - self.gains[2] * f32::from(b),
             _ => 0.0,
         }
     }
@@ -78,9 +86,9 @@ impl<'a> ScoreImage<'a> {
         let i = 3 * (y * self.width + x);
         match self.image.as_raw().get(i..i + 3) {
             Some(p) => {
-                LUMA_WEIGHTS[0] * f32::from(p[0])
-                    + LUMA_WEIGHTS[1] * f32::from(p[1])
-                    + LUMA_WEIGHTS[2] * f32::from(p[2])
+                LUMA_WEIGHTS[0] * self.gains[0] * f32::from(p[0])
+                    + LUMA_WEIGHTS[1] * self.gains[1] * f32::from(p[1])
+                    + LUMA_WEIGHTS[2] * self.gains[2] * f32::from(p[2])
             }
             None => 0.0,
         }

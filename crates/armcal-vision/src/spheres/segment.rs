@@ -66,18 +66,109 @@ impl Blob {
     }
 }
 
+/// Fraction of the (unclipped) pixels, brightest luma first, taken as the scene's white: on armcal's
+/// frames the board's white squares cover 5–10 % of the image, the spheres' highlights well under 1 %.
+const WHITE_FRACTION: f64 = 0.03;
+/// Pixels with a channel at or above this level are clipped and say nothing about the light's colour.
+const CLIPPED_LEVEL: u8 = 250;
+/// Gains within this fraction of 1 are left alone (the frame is taken as white-balanced).
+const BALANCED_WITHIN: f64 = 0.03;
+/// Largest correction of a channel (a gain in `[1/MAX_GAIN, MAX_GAIN]`).
+const MAX_GAIN: f64 = 2.0;
+/// Sampling step (both directions) of the white estimate.
+const WHITE_SAMPLE_STEP: usize = 3;
+
+/// Per-channel gains `[r, g, b]` (green 1) that make the brightest unclipped pixels of the image grey:
+/// a white-patch estimate of the light's colour, so a warm or cold cast (a webcam's white balance off,
+/// tungsten light) does not turn a grey table orange. `[1, 1, 1]` when the frame is already balanced
+/// within 3 % or has too few unclipped bright pixels.
+pub fn white_balance_gains(image: &RgbImage) -> [f64; 3] {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let raw = image.as_raw();
+    let mut histogram = [0usize; 256];
+    let mut sums = [[0u64; 3]; 256];
+    for y in (0..h).step_by(WHITE_SAMPLE_STEP) {
+        for x in (0..w).step_by(WHITE_SAMPLE_STEP) {
+            let i = 3 * (y * w + x);
+            let (r, g, b) = (raw[i], raw[i + 1], raw[i + 2]);
+            if r.max(g).max(b) >= CLIPPED_LEVEL {
+                continue;
+            }
+            let luma = ((2 * u32::from(r) + 5 * u32::from(g) + u32::from(b)) / 8) as usize;
+            histogram[luma] += 1;
+            for (s, v) in sums[luma].iter_mut().zip([r, g, b]) {
+                *s += u64::from(v);
+            }
+        }
+    }
+    let total: usize = histogram.iter().sum();
+    let wanted = ((total as f64 * WHITE_FRACTION) as usize).max(1);
+    let (mut n, mut rgb) = (0usize, [0u64; 3]);
+    for level in (0..256).rev() {
+        if n >= wanted {
+            break;
+        }
+        n += histogram[level];
+        for (a, s) in rgb.iter_mut().zip(sums[level]) {
+            *a += s;
+        }
+    }
+    if n < 50 || rgb.iter().any(|&c| c == 0) {
+        return [1.0; 3];
+    }
+    let g = rgb[1] as f64;
+    let gains = [
+        (g / rgb[0] as f64).clamp(1.0 / MAX_GAIN, MAX_GAIN),
+        1.0,
+        (g / rgb[2] as f64).clamp(1.0 / MAX_GAIN, MAX_GAIN),
+    ];
+    if gains.iter().all(|k| (k - 1.0).abs() <= BALANCED_WITHIN) {
+        [1.0; 3]
+    } else {
+        gains
+    }
+}
+
 /// The mask of pixels in the colour range: exactly [`rgb_to_hsv`] followed by
 /// [`HsvRange::contains`], after a conservative integer pre-test of value and saturation (with a
 /// margin of one level) that rejects most pixels of a scene (grey, black, white) without floating
 /// point.
 pub fn colour_mask(image: &RgbImage, range: &HsvRange) -> Vec<bool> {
+    colour_mask_with_gains(image, range, [1.0; 3])
+}
+
+/// [`colour_mask`] after the white balance of [`white_balance_gains`]: the colour test a frame from a
+/// webcam with its white balance off needs.
+pub fn colour_mask_balanced(image: &RgbImage, range: &HsvRange) -> Vec<bool> {
+    colour_mask_with_gains(image, range, white_balance_gains(image))
+}
+
+/// [`colour_mask`] on the colours multiplied by per-channel `gains` (rounded, clamped to 255).
+pub fn colour_mask_with_gains(image: &RgbImage, range: &HsvRange, gains: [f64; 3]) -> Vec<bool> {
+    let lut = |k: f64| -> [u8; 256] {
+        let mut t = [0u8; 256];
+        for (v, o) in t.iter_mut().enumerate() {
+            *o = (v as f64 * k).round().clamp(0.0, 255.0) as u8;
+        }
+        t
+    };
+    let identity = gains == [1.0; 3];
+    let (lr, lg, lb) = (lut(gains[0]), lut(gains[1]), lut(gains[2]));
     // max < v_floor means v < value_min; delta·1024 < s_num·max − 1024 means s < saturation_min.
     let v_floor = (range.value_min * 255.0 - 1.0).floor().max(0.0) as i32;
     let s_num = (range.saturation_min * 1024.0).floor().max(0.0) as i32;
     let raw = image.as_raw();
     let mut mask = vec![false; raw.len() / 3];
     for (m, p) in mask.iter_mut().zip(raw.chunks_exact(3)) {
-        let (r, g, b) = (p[0], p[1], p[2]);
+        let (r, g, b) = if identity {
+            (p[0], p[1], p[2])
+        } else {
+            (
+                lr[usize::from(p[0])],
+                lg[usize::from(p[1])],
+                lb[usize::from(p[2])],
+            )
+        };
         let max = i32::from(r.max(g).max(b));
         let min = i32::from(r.min(g).min(b));
         if max < v_floor || (max - min) * 1024 < s_num * max - 1024 {
@@ -187,6 +278,51 @@ mod tests {
                 .collect();
             assert_eq!(colour_mask(&image, &range), plain);
         }
+    }
+
+    #[test]
+    fn a_warm_cast_is_balanced_and_a_neutral_frame_left_alone() {
+        // A grey table, a white board patch and an orange sphere, then the same under a warm cast.
+        let scene = |cast: [f64; 3]| {
+            let mut image = RgbImage::new(90, 90);
+            for (x, y, p) in image.enumerate_pixels_mut() {
+                let base = if x < 30 && y < 30 {
+                    [190.0, 190.0, 190.0]
+                } else if (f64::from(x) - 60.0).hypot(f64::from(y) - 60.0) < 10.0 {
+                    [180.0, 90.0, 20.0]
+                } else {
+                    [118.0, 110.0, 100.0]
+                };
+                let c = |k: usize| (base[k] * cast[k]).round().clamp(0.0, 249.0) as u8;
+                *p = image::Rgb([c(0), c(1), c(2)]);
+            }
+            image
+        };
+        assert_eq!(white_balance_gains(&scene([1.0, 1.0, 1.0])), [1.0; 3]);
+        let warm = scene([1.25, 1.0, 0.7]);
+        let gains = white_balance_gains(&warm);
+        assert!(
+            (gains[0] - 1.0 / 1.25).abs() < 0.02 && (gains[2] - 1.0 / 0.7).abs() < 0.03,
+            "{gains:?}"
+        );
+        let range = HsvRange::orange();
+        let plain = colour_mask(&warm, &range).iter().filter(|m| **m).count();
+        let balanced = colour_mask_balanced(&warm, &range)
+            .iter()
+            .filter(|m| **m)
+            .count();
+        let sphere = colour_mask(&scene([1.0; 3]), &range)
+            .iter()
+            .filter(|m| **m)
+            .count();
+        assert!(
+            plain > 5 * sphere,
+            "the cast table is not orange without balance: {plain} vs {sphere}"
+        );
+        assert!(
+            balanced.abs_diff(sphere) <= sphere / 50,
+            "{balanced} vs {sphere}"
+        );
     }
 
     #[test]

@@ -423,6 +423,7 @@ fn robustness_matrix_every_webcam_condition() -> TestResult {
             tally.add(&o, cond.blurred);
         }
         lines.push(tally.line(cond.name));
+        eprintln!("{}", tally.line(cond.name));
         if cond.blurred {
             assert_eq!(
                 tally.blurred_rejected,
