@@ -113,7 +113,7 @@ pub fn white_balance_gains(image: &RgbImage) -> [f64; 3] {
             *a += s;
         }
     }
-    if n < 50 || rgb.iter().any(|&c| c == 0) {
+    if n < 50 || rgb.contains(&0) {
         return [1.0; 3];
     }
     let g = rgb[1] as f64;
