@@ -1,17 +1,18 @@
-//! Calibration exports to the robots' servo files: the Manus platform's calibration YAML
-//! ([`manus`]) and LeRobot's SO-100/SO-101 calibration JSON ([`lerobot`]). They live with the drivers
-//! because they are written in servo ticks: every tick ↔ radian step goes through
-//! [`crate::mapping::TickScale`]. URDF is in `armcal_kinematics::urdf`, the armcal TOML model in
-//! `armcal_kinematics::model_file`.
+//! Calibration exports to the robots' servo files: the Manus platform's manipulator description and
+//! servo file ([`manus`]; its rows and their forward kinematics in [`manus_rows`]) and LeRobot's
+//! SO-100/SO-101 calibration JSON ([`lerobot`]). They live with the drivers because they are written
+//! in servo ticks: every tick ↔ radian step goes through [`crate::mapping::TickScale`]. URDF is in
+//! `armcal_kinematics::urdf`, the armcal TOML model in `armcal_kinematics::model_file`.
 //!
-//! Both formats describe a calibrated robot as *corrections on top of* the nominal model and the
-//! servo calibration the joint values were read with, so each export takes the nominal model, the
-//! calibrated model (same rows, same joints) and the servo table in use; each has a reader and an
-//! `apply_*` function that rebuilds the calibrated [`Model`] from the nominal one,
-//! for round-trip tests and for loading.
+//! Both formats hold a calibrated robot *relative to* the servo calibration the joint values were
+//! read with, so each export takes the nominal model, the calibrated model (same rows, same joints)
+//! and the servo table in use. LeRobot's has a reader and an `apply_*` function that rebuilds the
+//! calibrated [`Model`]; Manus's has readers that follow Manus's own and its forward kinematics
+//! ([`manus::manus_fk`]), for round-trip tests and for loading.
 
 pub mod lerobot;
 pub mod manus;
+pub mod manus_rows;
 
 use armcal_kinematics::{DhRow, KinError, Model, Row, RowGeometry};
 

@@ -1,5 +1,6 @@
-//! The Manus and LeRobot calibration exports (moved here from armcal-kinematics with their tests):
-//! round trips through the files, what the formats cannot hold, and golden files of their output.
+//! The LeRobot calibration export (moved here from armcal-kinematics with its tests): round trips
+//! through the file, what the format cannot hold, and golden files of its output; the calibrated
+//! models the Manus tests share.
 
 use armcal_kinematics::{Kinematics, Model, builtin};
 use rand::{Rng, SeedableRng};
@@ -14,7 +15,12 @@ fn random_q(rng: &mut ChaCha8Rng, model: &Model) -> Vec<f64> {
 }
 
 /// The largest position and angle difference of the tool between two models over random joint states.
-fn max_fk_difference(a: &Model, b: &Model, rng: &mut ChaCha8Rng, states: usize) -> (f64, f64) {
+pub(super) fn max_fk_difference(
+    a: &Model,
+    b: &Model,
+    rng: &mut ChaCha8Rng,
+    states: usize,
+) -> (f64, f64) {
     let (ka, kb) = (Kinematics::new(a).unwrap(), Kinematics::new(b).unwrap());
     assert_eq!(a.n_joints(), b.n_joints());
     let (mut dp, mut da) = (0.0_f64, 0.0_f64);
@@ -28,7 +34,7 @@ fn max_fk_difference(a: &Model, b: &Model, rng: &mut ChaCha8Rng, states: usize) 
 }
 
 /// `m` with the base and tool of a calibration and the name of a calibrated `model`.
-fn with_calibrated_frames(mut m: Model, model: &Model) -> Model {
+pub(super) fn with_calibrated_frames(mut m: Model, model: &Model) -> Model {
     use armcal_kinematics::{Pose6, Tool};
     m.world_from_base = Pose6 {
         x: 0.4,
@@ -48,13 +54,13 @@ fn fixture_dir() -> std::path::PathBuf {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Manus calibration YAML
+// Calibrated-looking models (shared with the Manus tests)
 
 /// Export → read → apply → FK must equal the calibrated FK to this (m).
 const EXPORT_ROUND_TRIP_TOLERANCE_M: f64 = 1e-9;
 
 /// The Manus arm with every DH number, every gain, the base and the tool moved.
-fn perturbed(model: &Model, rng: &mut ChaCha8Rng, gains: bool) -> Model {
+pub(super) fn perturbed(model: &Model, rng: &mut ChaCha8Rng, gains: bool) -> Model {
     use armcal_kinematics::RowGeometry;
     let mut m = model.clone();
     for row in &mut m.rows {
@@ -69,105 +75,6 @@ fn perturbed(model: &Model, rng: &mut ChaCha8Rng, gains: bool) -> Model {
         }
     }
     with_calibrated_frames(m, model)
-}
-
-#[test]
-fn manus_calibration_round_trips_through_yaml_to_the_calibrated_fk() {
-    use armcal_drivers::export::manus::*;
-    let nominal = builtin("manus").unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut servos = default_servo_table(&nominal);
-    servos[1].center = 512.0;
-    servos[2].factor = -0.00094;
-    let mut worst = 0.0_f64;
-    for _ in 0..50 {
-        let calibrated = perturbed(&nominal, &mut rng, true);
-        let cal = manus_calibration(&nominal, &calibrated, &servos).unwrap();
-        let text = manus_calibration_to_yaml(&cal);
-        let back = manus_calibration_from_yaml(&text, std::path::Path::new("cal.yaml")).unwrap();
-        assert_eq!(back.joints.len(), nominal.rows.len());
-        let applied = apply_manus_calibration(&nominal, &back, &servos).unwrap();
-        let (dp, _) = max_fk_difference(&calibrated, &applied, &mut rng, 50);
-        assert!(dp <= EXPORT_ROUND_TRIP_TOLERANCE_M, "{dp} m\n{text}");
-        worst = worst.max(dp);
-    }
-    println!("Manus YAML round trip: worst {worst:.2e} m");
-}
-
-#[test]
-fn manus_calibration_yaml_alias_bombs_are_refused_before_loading() {
-    use armcal_drivers::export::manus::*;
-    // Nine levels of ten aliases each: 10^9 nodes from a few hundred bytes.
-    let mut text = String::from("a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n");
-    for i in 1..9 {
-        let p = i - 1;
-        text.push_str(&format!(
-            "a{i}: &a{i} [*a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}, *a{p}]\n"
-        ));
-    }
-    let err = manus_calibration_from_yaml(&text, std::path::Path::new("bomb.yaml"))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("bomb.yaml") && err.contains("100000 nodes"),
-        "{err}"
-    );
-}
-
-#[test]
-fn manus_theta_correction_lowers_the_center_and_gain_goes_into_the_factor() {
-    use armcal_drivers::export::manus::*;
-    use armcal_kinematics::RowGeometry;
-    let nominal = builtin("manus").unwrap();
-    let servos = default_servo_table(&nominal);
-    let mut calibrated = nominal.clone();
-    let RowGeometry::Dh(dh) = &mut calibrated.rows[0].geometry else {
-        panic!()
-    };
-    dh.theta += 0.0094; // 10 ticks of 0.00094 rad
-    calibrated.rows[2].joint.as_mut().unwrap().gain = 1.01;
-    let cal = manus_calibration(&nominal, &calibrated, &servos).unwrap();
-    let s0 = cal.joints[0].servo.unwrap();
-    assert!(
-        (s0.center - (servos[0].center - 10.0)).abs() < 1e-9,
-        "{}",
-        s0.center
-    );
-    let s2 = cal.joints[2].servo.unwrap();
-    assert!((s2.factor - 0.00094 * 1.01).abs() < 1e-15);
-    let text = manus_calibration_to_yaml(&cal);
-    assert!(
-        text.contains("- type: fixed\n    dh: {theta: 0, alpha: 0, d: 0, a: 0}"),
-        "{text}"
-    );
-}
-
-#[test]
-fn manus_export_refuses_what_the_format_cannot_hold() {
-    use armcal_drivers::export::manus::*;
-    use armcal_kinematics::{DhConvention, RowGeometry};
-    let nominal = builtin("manus").unwrap();
-    let servos = default_servo_table(&nominal);
-    let mut beta = nominal.clone();
-    let RowGeometry::Dh(dh) = &mut beta.rows[1].geometry else {
-        panic!()
-    };
-    dh.beta = Some(0.01);
-    assert!(
-        manus_calibration(&nominal, &beta, &servos)
-            .unwrap_err()
-            .to_string()
-            .contains("Hayati")
-    );
-    let mut mdh = nominal.clone();
-    let RowGeometry::Dh(dh) = &mut mdh.rows[1].geometry else {
-        panic!()
-    };
-    dh.convention = DhConvention::Modified;
-    assert!(manus_calibration(&nominal, &mdh, &servos).is_err());
-    assert!(manus_calibration(&nominal, &nominal, &servos[..4]).is_err());
-    let so101 = builtin("so101").unwrap();
-    assert!(manus_calibration(&so101, &so101, &default_servo_table(&so101)).is_err());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -263,7 +170,7 @@ fn lerobot_reports_the_sub_tick_residual_and_what_it_cannot_export() {
 // Golden files: the exports' output, byte for byte, as they wrote it before they moved here
 
 /// A calibrated-looking model without random numbers (so the golden files never depend on an RNG).
-fn smoothly_perturbed(model: &Model, k: f64, gains: bool) -> Model {
+pub(super) fn smoothly_perturbed(model: &Model, k: f64, gains: bool) -> Model {
     use armcal_kinematics::RowGeometry;
     let mut m = model.clone();
     for (i, row) in m.rows.iter_mut().enumerate() {
@@ -285,37 +192,6 @@ const GOLDEN_CASES: [(f64, bool); 3] = [(0.37, true), (1.1, false), (2.9, true)]
 
 fn golden(name: &str) -> String {
     std::fs::read_to_string(fixture_dir().join(format!("golden_{name}"))).unwrap()
-}
-
-#[test]
-fn manus_export_output_is_byte_identical_to_the_golden_files() {
-    use armcal_drivers::export::manus::*;
-    let nominal = builtin("manus").unwrap();
-    let mut custom = default_servo_table(&nominal);
-    custom[1].center = 512.25;
-    custom[2].factor = -0.00094;
-    // The first servo of a published Manus table (address 0x11).
-    custom[0] = ServoCalib {
-        id: 17,
-        min: 164,
-        max: 3920,
-        center: 2264.0,
-        factor: 0.0009380807,
-    };
-    for (k, gains) in GOLDEN_CASES {
-        for (name, servos) in [
-            ("default", default_servo_table(&nominal)),
-            ("custom", custom.clone()),
-        ] {
-            let calibrated = smoothly_perturbed(&nominal, k, gains);
-            let cal = manus_calibration(&nominal, &calibrated, &servos).unwrap();
-            assert_eq!(
-                manus_calibration_to_yaml(&cal),
-                golden(&format!("manus_{k}_{gains}_{name}.yaml")),
-                "{k} {gains} {name}"
-            );
-        }
-    }
 }
 
 #[test]

@@ -6,5 +6,6 @@
 mod emulator;
 mod exports;
 mod hardware;
+mod manus;
 mod rig;
 mod webcam;
