@@ -127,6 +127,13 @@ pub fn ur5() -> Model {
     }
 }
 
+/// The SO-ARM100 URDF the built-in `so101` is (`data/so101/so101_new_calib.urdf`, commit `fda892c`): the
+/// names, limits and tip frame a URDF export of an SO-101 model writes
+/// ([`crate::urdf_source::model_to_urdf_from`]).
+pub const SO101_URDF: &str = include_str!("../../../data/so101/so101_new_calib.urdf");
+/// The tip link of the built-in `so101` in [`SO101_URDF`].
+pub const SO101_TIP_LINK: &str = "gripper_frame_link";
+
 /// A URDF joint: name, origin xyz (m), origin rpy (rad), lower and upper limit (rad).
 type UrdfJoint = (&'static str, [f64; 3], [f64; 3], f64, f64);
 

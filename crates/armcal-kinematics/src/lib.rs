@@ -39,6 +39,7 @@ pub mod sample;
 pub mod terms;
 mod tree;
 pub mod urdf;
+pub mod urdf_source;
 
 pub use builtin::{BUILTIN_NAMES, WAM_LINK_MASSES, builtin};
 pub use chain::{Kinematics, MotionInfo, Scratch, ToolJacobians};

@@ -12,8 +12,10 @@
 //! joint's `origin`. Links are `world`, `base_link`, `link_1` … `link_n`, `tool0`; the base is the fixed
 //! joint `base_joint` (`world` → `base_link`, origin `world_from_base`), the tool the fixed joint
 //! `tool0_joint` (origin = the rest of the chain · the tool point or frame; for a tool *point* the `tool0`
-//! frame has the flange orientation). No `<calibration>` tags; `effort` and `velocity` are written as 0
-//! (unknown). URDF has no joint gain: a model with a gain ≠ 1 (beyond [`URDF_GAIN_TOLERANCE`]) is refused
+//! frame has the flange orientation). No `<calibration>` tags; `effort` and `velocity` are
+//! [`crate::urdf_source::DEFAULT_EFFORT`] and [`crate::urdf_source::DEFAULT_VELOCITY_RAD_S`]. A model
+//! that came from a URDF is exported in that URDF's terms with [`crate::urdf_source::model_to_urdf_from`]:
+//! its link, tip and robot names, its limits, and its tip frame's rotation. URDF has no joint gain: a model with a gain ≠ 1 (beyond [`URDF_GAIN_TOLERANCE`]) is refused
 //! with [`KinError::Unsupported`] rather than exported with a different meaning of `q` (`<mimic>` cannot
 //! scale a joint by itself). Numbers are written in the shortest form that reads back bit for bit, so the
 //! same model always gives the same text.
@@ -36,6 +38,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::error::KinError;
 use crate::model::{DhConvention, DhRow, Joint, JointKind, Model, Pose6, Row, RowGeometry, Tool};
+pub use crate::urdf_source::UrdfNames;
 
 /// A joint gain this close to 1 is exported as 1: over ±2π it moves the joint by under 1e-11 rad.
 pub const URDF_GAIN_TOLERANCE: f64 = 1e-12;
@@ -209,13 +212,20 @@ fn write_fixed(out: &mut String, name: &str, parent: &str, child: &str, p: &Pose
 /// The model as URDF text (see the module docs for the layout). Refuses gains ≠ 1 and duplicate or
 /// reserved joint names.
 pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
+    model_to_urdf_named(model, &UrdfNames::generic(model))
+}
+
+/// [`model_to_urdf`] with the robot, link and tip names and the joint limits of `names` (see
+/// [`crate::urdf_source`] for those of the URDF a model came from).
+pub fn model_to_urdf_named(model: &Model, names: &UrdfNames) -> Result<String, KinError> {
     model.validate()?;
+    names.check(model)?;
     if let Some(what) = model.tree_structure() {
         return Err(unsupported(format!(
             "this serial-chain URDF export cannot hold {what}"
         )));
     }
-    let mut names: Vec<&str> = vec!["base_joint", "tool0_joint"];
+    let mut used: Vec<&str> = vec!["base_joint", names.tip_joint.as_str()];
     for j in model.joints() {
         if (j.gain - 1.0).abs() > URDF_GAIN_TOLERANCE {
             return Err(unsupported(format!(
@@ -224,13 +234,13 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
                 j.name, j.gain
             )));
         }
-        if j.name.is_empty() || names.contains(&j.name.as_str()) {
+        if j.name.is_empty() || used.contains(&j.name.as_str()) {
             return Err(unsupported(format!(
                 "joint name '{}' is empty, repeated or reserved",
                 j.name
             )));
         }
-        names.push(&j.name);
+        used.push(&j.name);
     }
     let mut out = String::new();
     let _ = writeln!(out, "<?xml version=\"1.0\"?>");
@@ -238,17 +248,17 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
         out,
         "<!-- Exported by armcal: joint axes are z, joint zero offsets are in the origins. -->"
     );
-    let _ = writeln!(out, "<robot name=\"{}\">", xml_escape(&model.name));
+    let _ = writeln!(out, "<robot name=\"{}\">", xml_escape(&names.robot));
     let _ = writeln!(out, "  <link name=\"world\"/>");
     write_fixed(
         &mut out,
         "base_joint",
         "world",
-        "base_link",
+        &xml_escape(&names.base_link),
         &model.world_from_base,
     );
     let mut pending = Pending::new();
-    let mut parent = "base_link".to_string();
+    let mut parent = xml_escape(&names.base_link);
     let mut k = 0;
     for row in &model.rows {
         let (before, after): (Vec<Elem>, Vec<Elem>) = match &row.geometry {
@@ -274,7 +284,7 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
         }
         if let Some(j) = &row.joint {
             k += 1;
-            let child = format!("link_{k}");
+            let child = xml_escape(&names.links[k - 1]);
             let kind = match j.kind {
                 JointKind::Revolute => "revolute",
                 JointKind::Prismatic => "prismatic",
@@ -291,9 +301,11 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
             let _ = writeln!(out, "    <axis xyz=\"0 0 1\"/>");
             let _ = writeln!(
                 out,
-                "    <limit lower=\"{}\" upper=\"{}\" effort=\"0\" velocity=\"0\"/>",
+                "    <limit lower=\"{}\" upper=\"{}\" effort=\"{}\" velocity=\"{}\"/>",
                 num(j.lower),
-                num(j.upper)
+                num(j.upper),
+                num(names.efforts[k - 1]),
+                num(names.velocities[k - 1])
             );
             let _ = writeln!(out, "  </joint>");
             parent = child;
@@ -307,7 +319,13 @@ pub fn model_to_urdf(model: &Model) -> Result<String, KinError> {
         Tool::Point(p) => (0..3).for_each(|k| pending.push_elem(Elem::T(k, p[k]))),
         Tool::Frame(p) => pending.push_pose(p),
     }
-    write_fixed(&mut out, "tool0_joint", &parent, "tool0", &pending.pose());
+    write_fixed(
+        &mut out,
+        &xml_escape(&names.tip_joint),
+        &parent,
+        &xml_escape(&names.tip_link),
+        &pending.pose(),
+    );
     let _ = writeln!(out, "</robot>");
     Ok(out)
 }

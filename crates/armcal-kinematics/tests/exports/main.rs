@@ -5,6 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod urdf;
+mod urdf_named;
 
 use urdf::random_model;
 

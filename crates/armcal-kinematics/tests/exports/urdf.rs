@@ -259,7 +259,7 @@ const INDEPENDENT_TOLERANCE: f64 = 1e-9;
 /// armcal's FK now vs the FK stored in the fixture.
 const FIXTURE_FK_TOLERANCE: f64 = 1e-12;
 
-fn fixture_dir() -> std::path::PathBuf {
+pub(super) fn fixture_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/exports")
 }
 
@@ -370,7 +370,7 @@ fn fixture_models() -> Vec<Model> {
     models
 }
 
-fn pose_json(pose: &nalgebra::Isometry3<f64>) -> serde_json::Value {
+pub(super) fn pose_json(pose: &nalgebra::Isometry3<f64>) -> serde_json::Value {
     let r = pose.rotation.to_rotation_matrix().into_inner();
     let rows: Vec<Vec<f64>> = (0..3)
         .map(|i| (0..3).map(|j| r[(i, j)]).collect())
@@ -378,7 +378,7 @@ fn pose_json(pose: &nalgebra::Isometry3<f64>) -> serde_json::Value {
     serde_json::json!({ "position": pose.translation.vector.iter().collect::<Vec<_>>(), "rotation": rows })
 }
 
-fn pose_from_json(v: &serde_json::Value) -> nalgebra::Isometry3<f64> {
+pub(super) fn pose_from_json(v: &serde_json::Value) -> nalgebra::Isometry3<f64> {
     let p: Vec<f64> = serde_json::from_value(v["position"].clone()).unwrap();
     let r: Vec<Vec<f64>> = serde_json::from_value(v["rotation"].clone()).unwrap();
     let m = nalgebra::Matrix3::from_fn(|i, j| r[i][j]);
