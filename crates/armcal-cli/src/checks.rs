@@ -24,6 +24,26 @@ pub const MAX_TOL_DEG: f64 = 180.0;
 /// Largest joint gain tolerance, percent (a gain must stay positive).
 pub const MAX_GAIN_TOL_PERCENT: f64 = 50.0;
 
+/// Largest image side, pixels (a 16K frame).
+pub const MAX_IMAGE_SIDE_PX: u32 = 16_384;
+
+/// An image size `WxH` in pixels, each side 1 to [`MAX_IMAGE_SIDE_PX`].
+pub fn image_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("`{s}`: expected WxH, e.g. 640x480"))?;
+    let side = |v: &str| -> Result<u32, String> {
+        v.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|p| (1..=MAX_IMAGE_SIDE_PX).contains(p))
+            .ok_or_else(|| {
+                format!("`{s}`: each side is a whole number of pixels, 1 to {MAX_IMAGE_SIDE_PX}")
+            })
+    };
+    Ok((side(w)?, side(h)?))
+}
+
 fn number(s: &str) -> Result<f64, String> {
     let v: f64 = s.trim().parse().map_err(|e| format!("`{s}`: {e}"))?;
     if v.is_finite() {

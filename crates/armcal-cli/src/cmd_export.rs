@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use armcal_drivers::export::lerobot::{lerobot_calibration, lerobot_from_json, lerobot_to_json};
 use armcal_drivers::export::manus::{
-    default_servo_table, manus_calibration, manus_calibration_to_yaml,
+    manus_export, manus_model_to_yaml, manus_servos_to_yaml, max_fk_difference,
 };
 use armcal_kinematics::{
     IkOptions, IkStatus, IkTarget, Kinematics, model_to_toml, model_to_urdf, solve_ik,
@@ -22,7 +22,9 @@ pub enum Format {
     Toml,
     /// URDF with calibrated joint origins
     Urdf,
-    /// Manus platform calibration YAML (offset, per-joint servo and additive dh corrections)
+    /// Manus manipulator description and servo file (`--out` and `<out stem>_servos.yaml`), exact:
+    /// base, tool, Hayati β and sub-tick zero corrections as fixed rows, servo centres and factors
+    /// from the arm's servo file (`--manus-servos`)
     Manus,
     /// LeRobot SO-100/SO-101 calibration JSON (homing offsets), on top of an existing file
     Lerobot,
@@ -43,9 +45,61 @@ pub struct ExportArgs {
     /// The existing LeRobot calibration JSON to update (lerobot)
     #[arg(long)]
     lerobot_base: Option<PathBuf>,
+    /// The URDF the model came from (a file, or `so101` for the built-in SO-101's SO-ARM100 URDF), to
+    /// export in its terms: its link and tip names, its joint `effort`/`velocity` limits, its tip
+    /// frame's rotation (urdf). Default: the `--model` file itself when it is a URDF, the bundled
+    /// URDF for `--model so101`
+    #[arg(long, value_name = "FILE|so101")]
+    urdf_source: Option<String>,
+    /// The arm's own Manus servo file (`motors: [{id, min, max, center, factor}]`, one motor per
+    /// joint and the gripper's last), the one the joint values were read with (manus)
+    #[arg(long)]
+    manus_servos: Option<PathBuf>,
     /// Output file
     #[arg(long)]
     out: PathBuf,
+}
+
+/// Tick readings the Manus export checks its files on.
+const MANUS_CHECK_SAMPLES: usize = 200;
+
+/// Where the Manus servo file goes: `<out stem>_servos.yaml` beside `--out`.
+fn manus_servos_path(out: &std::path::Path) -> PathBuf {
+    let stem = out.file_stem().map_or_else(
+        || "manipulator".into(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    out.with_file_name(format!("{stem}_servos.yaml"))
+}
+
+/// The URDF the exported model came from, if any (see `--urdf-source`).
+fn urdf_source(a: &ExportArgs) -> Result<Option<armcal_kinematics::urdf_source::UrdfSource>> {
+    use armcal_kinematics::builtin::{SO101_TIP_LINK, SO101_URDF};
+    use armcal_kinematics::urdf_source::urdf_source as read_source;
+    let is_urdf = |p: &str| {
+        std::path::Path::new(p)
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("urdf"))
+    };
+    let named = a
+        .urdf_source
+        .as_deref()
+        .or(if is_urdf(&a.model) || a.model == "so101" {
+            Some(a.model.as_str())
+        } else {
+            None
+        });
+    let Some(name) = named else {
+        return Ok(None);
+    };
+    if name == "so101" {
+        let path = std::path::Path::new("so101_new_calib.urdf");
+        return Ok(Some(read_source(SO101_URDF, Some(SO101_TIP_LINK), path)?));
+    }
+    let path = std::path::Path::new(name);
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {name}"))?;
+    let tip = crate::TIP_LINK.get().and_then(Option::as_deref);
+    Ok(Some(read_source(&text, tip, path)?))
 }
 
 /// Runs `armcal export`.
@@ -60,11 +114,56 @@ pub fn export(a: &ExportArgs) -> Result<()> {
     };
     let text = match a.format {
         Format::Toml => model_to_toml(&model),
-        Format::Urdf => model_to_urdf(&model)?,
+        Format::Urdf => match urdf_source(a)? {
+            Some(source) => {
+                say!(
+                    "  in the terms of {}: links {}, tip {}",
+                    source.names.robot,
+                    source.names.links.join(", "),
+                    source.names.tip_link
+                );
+                armcal_kinematics::urdf_source::model_to_urdf_from(&model, &source)?
+            }
+            None => model_to_urdf(&model)?,
+        },
         Format::Manus => {
             let nom = nominal()?;
-            let servos = default_servo_table(&nom);
-            manus_calibration_to_yaml(&manus_calibration(&nom, &model, &servos)?)
+            if nom.n_joints() != model.n_joints() || nom.rows.len() != model.rows.len() {
+                bail!(
+                    "--nominal {}: {} joints in {} rows, but the calibrated model has {} joints in {} rows",
+                    a.nominal.as_deref().unwrap_or_default(),
+                    nom.n_joints(),
+                    nom.rows.len(),
+                    model.n_joints(),
+                    model.rows.len()
+                );
+            }
+            let path = a
+                .manus_servos
+                .as_ref()
+                .context("--manus-servos <servos.yaml> (the arm's own servo file) is needed")?;
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let servos = armcal_drivers::openservo::servo_table_from_manus_yaml(&text, path)?;
+            let files = manus_export(&nom, &model, &servos)?;
+            for (joint, ticks, left) in &files.centre_shifts {
+                say!(
+                    "  {joint}: centre {ticks:+} ticks, {:+.5}° below a tick as a fixed row",
+                    left.to_degrees()
+                );
+            }
+            let worst = max_fk_difference(&model, &files, &servos, MANUS_CHECK_SAMPLES)?;
+            say!(
+                "  Manus's forward kinematics from these files is the calibrated model's within {:.2e} mm ({MANUS_CHECK_SAMPLES} readings)",
+                worst * 1000.0
+            );
+            let servos_out = manus_servos_path(&a.out);
+            armcal_pipeline::atomic::write_atomic(
+                &servos_out,
+                manus_servos_to_yaml(&files).as_bytes(),
+            )?;
+            say!("wrote {}", servos_out.display());
+            manus_model_to_yaml(&files)
         }
         Format::Lerobot => {
             let nom = nominal()?;

@@ -302,6 +302,10 @@ pub struct DetectArgs {
     /// Camera intrinsics (OpenCV YAML/XML, ROS camera_info, Manus)
     #[arg(long)]
     camera: PathBuf,
+    /// Image size WxH (e.g. 640x480) for an intrinsics file that gives none, such as Manus's
+    /// `calibration.xml`; a size in the file wins
+    #[arg(long, value_name = "WxH", value_parser = crate::checks::image_size)]
+    image_size: Option<(u32, u32)>,
     /// Table board description (TOML)
     #[arg(long)]
     board: PathBuf,
@@ -325,11 +329,14 @@ pub struct DetectArgs {
 
 /// Runs `armcal detect`.
 pub fn detect(a: &DetectArgs) -> Result<()> {
-    let vision = VisionSetup::load(&VisionFiles {
-        intrinsics: a.camera.clone(),
-        board: a.board.clone(),
-        pattern: a.pattern.clone(),
-    })?;
+    let vision = VisionSetup::load(
+        &VisionFiles {
+            intrinsics: a.camera.clone(),
+            board: a.board.clone(),
+            pattern: a.pattern.clone(),
+        },
+        a.image_size,
+    )?;
     let files = image_files(&a.images)?;
     let records = detect_files(&vision, &files, &a.out, a.overlay.as_deref(), &mut |r| {
         let status = if r.accepted() { "accepted" } else { "rejected" };

@@ -180,6 +180,35 @@ fn simulate_calibrate_predict_export_report() {
         .collect();
     assert_eq!(a.len(), b.len());
     assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9));
+    // The Manus export: the description and the servo file, checked against the model on export.
+    std::fs::write(
+        d("servos.yaml"),
+        "motors:\n  - {id: 17, min: 164, max: 3920, center: 2264, factor: 0.0009380807}\n  \
+         - {id: 18, min: 540, max: 3920, center: 880, factor: 0.0009349769}\n  \
+         - {id: 19, min: 184, max: 3906, center: 2836, factor: 0.0009304994}\n  \
+         - {id: 20, min: 16, max: 3732, center: 1836, factor: 0.0008597145}\n  \
+         - {id: 21, min: 16, max: 4076, center: 2196, factor: 0.0008597145}\n  \
+         - {id: 22, min: 1200, max: 2800, center: 2000, factor: 0.001}\n",
+    )
+    .unwrap();
+    let said = ok(&[
+        "export",
+        "--model",
+        &d("cal/model.toml"),
+        "--nominal",
+        "manus",
+        "--format",
+        "manus",
+        "--manus-servos",
+        &d("servos.yaml"),
+        "--out",
+        &d("manipulator.yaml"),
+    ]);
+    assert!(said.contains("forward kinematics"), "{said}");
+    let motors = std::fs::read_to_string(d("manipulator_servos.yaml")).unwrap();
+    assert_eq!(motors.matches("- {id: ").count(), 6, "{motors}");
+    let description = std::fs::read_to_string(d("manipulator.yaml")).unwrap();
+    assert!(description.contains("- type: gripper") && description.contains("version: 1.0"));
     let html = ok(&["report", &d("cal")]);
     assert!(html.contains("report.html") && Path::new(&d("cal/report.html")).exists());
 }

@@ -57,10 +57,15 @@ pub struct VisionSetup {
 }
 
 impl VisionSetup {
-    /// The vision files a rig file names.
-    pub fn load(files: &armcal_drivers::rig::VisionFiles) -> Result<Self, PipelineError> {
+    /// The vision files a rig file names. `image_size` (width, height in pixels) is the camera's
+    /// image size for an intrinsics file that does not give one (Manus's `calibration.xml`); a size
+    /// in the file wins.
+    pub fn load(
+        files: &armcal_drivers::rig::VisionFiles,
+        image_size: Option<(u32, u32)>,
+    ) -> Result<Self, PipelineError> {
         Ok(Self {
-            camera: armcal_vision::intrinsics::load_intrinsics(&files.intrinsics, None)?,
+            camera: armcal_vision::intrinsics::load_intrinsics(&files.intrinsics, image_size)?,
             board: BoardSpec::load(&files.board)?,
             pattern: PatternSpec::load(&files.pattern)?,
         })
@@ -280,7 +285,9 @@ impl Rig {
                         ),
                     });
                 }
-                let vision = VisionSetup::load(&file.vision)?;
+                // The webcam's requested size stands in for an intrinsics file without one.
+                let size = (file.camera.width_px, file.camera.height_px);
+                let vision = VisionSetup::load(&file.vision, Some(size))?;
                 let arm = guard(options, file.open_arm()?, file.max_speed_rad_s, &stop)?;
                 (arm, Sensor::Camera(file.open_camera()?), vision, None)
             }

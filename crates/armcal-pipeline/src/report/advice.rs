@@ -149,7 +149,7 @@ fn how_to_re_zero(model_name: &str, j: usize, c: f64) -> String {
         )
     } else if lower.starts_with("manus") {
         format!(
-            "write it into the Manus servo file with `armcal export --format manus --model <calibrate out>/model.toml --nominal {model_name} --out calibration.yaml` (servo {j}'s offset); or keep using the calibrated model"
+            "write it into the Manus files with `armcal export --format manus --model <calibrate out>/model.toml --nominal {model_name} --manus-servos servos.yaml --out manipulator.yaml` (servo {j}'s centre in `manipulator_servos.yaml`); or keep using the calibrated model"
         )
     } else {
         format!(

@@ -48,6 +48,38 @@ fn intrinsics_golden_files_written_by_opencv_and_ros_layout() -> TestResult {
     Ok(())
 }
 
+/// Manus's own camera file (`res/calibration.xml` of manus-project/manus, copied unchanged):
+/// OpenCV XML with `intrinsic`/`distortion`, four coefficients, floats written `0.` and
+/// `6.57591187e+002`, and no image size: read with the size given from elsewhere.
+#[test]
+fn manus_calibration_xml_reads_with_an_image_size_from_elsewhere() -> TestResult {
+    use armcal_vision::intrinsics::load_intrinsics;
+    let path = fixture("intrinsics/manus_calibration.xml");
+    let cam = load_intrinsics(&path, Some((640, 480)))?;
+    assert_eq!((cam.width_px, cam.height_px), (640, 480));
+    assert_eq!((cam.fx, cam.fy), (657.591187, 660.952637));
+    assert_eq!((cam.cx, cam.cy), (316.504272, 227.605789));
+    assert_eq!(
+        cam.dist,
+        [
+            -0.0149060376,
+            0.205916256,
+            -0.0057680821,
+            -0.00843471102,
+            0.0
+        ]
+    );
+    let err = load_intrinsics(&path, None)
+        .err()
+        .ok_or("no size")?
+        .to_string();
+    assert!(
+        err.contains("manus_calibration.xml") && err.contains("image_width"),
+        "{err}"
+    );
+    Ok(())
+}
+
 fn synthetic_views(
     cam: &CameraModel,
     n_views: usize,
