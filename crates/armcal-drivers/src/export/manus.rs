@@ -169,7 +169,7 @@ pub fn manus_export(
                 let (delta, nominal_part) = kind_offset;
                 let exact = f64::from(m.center) - delta / factor;
                 let center = exact.round();
-                if !(center.abs() <= f64::from(i32::MAX)) {
+                if !center.is_finite() || center.abs() > f64::from(i32::MAX) {
                     return Err(unsupported(format!(
                         "{at}: servo centre {exact} out of range"
                     )));
