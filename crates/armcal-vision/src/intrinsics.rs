@@ -191,22 +191,45 @@ pub fn format_intrinsics(camera: &CameraModel, format: IntrinsicsFormat) -> Stri
             list(&k, " "),
             list(&c.dist, " ")
         ),
-        IntrinsicsFormat::RosCameraInfo => format!(
-            "image_width: {}\nimage_height: {}\ncamera_name: armcal\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\n\
-             distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}]\n\
-             rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\nprojection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}]\n",
-            c.width_px,
-            c.height_px,
-            list(&k, ", "),
-            list(&c.dist, ", "),
-            list(
-                &[
+        IntrinsicsFormat::RosCameraInfo => {
+            let ros_list = |v: &[f64]| {
+                v.iter()
+                    .map(|&x| ros_number(x))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            format!(
+                "image_width: {}\nimage_height: {}\ncamera_name: armcal\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\n\
+                 distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}]\n\
+                 rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\nprojection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}]\n",
+                c.width_px,
+                c.height_px,
+                ros_list(&k),
+                ros_list(&c.dist),
+                ros_list(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+                ros_list(&[
                     c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0
-                ],
-                ", "
+                ])
             )
-        ),
+        }
     }
+}
+
+/// A matrix entry of a ROS `camera_info` file: the shortest decimal that reads back as exactly `v`,
+/// never in exponent form and always with a decimal point, so that PyYAML (YAML 1.1, which ROS's Python
+/// camera tools read it with) takes it as a float: YAML 1.1 reads `2.851307159855629e3` and `0e0` as
+/// strings (its float needs a `.` and a signed exponent) and `0` as an integer, which ROS 2's float64
+/// arrays refuse. Non-finite values are written as YAML's `.nan`, `.inf` and `-.inf`.
+pub fn ros_number(v: f64) -> String {
+    if v.is_nan() {
+        return ".nan".into();
+    }
+    if v.is_infinite() {
+        return if v > 0.0 { ".inf" } else { "-.inf" }.into();
+    }
+    // `Display` of an f64 is the shortest round-trip decimal and never uses an exponent.
+    let s = format!("{v}");
+    if s.contains('.') { s } else { s + ".0" }
 }
 
 /// Writes `camera` to `path` in `format`.
@@ -235,6 +258,58 @@ mod tests {
             let back = parse_intrinsics(&format_intrinsics(&cam, format), None)?;
             assert_eq!(back, cam, "{format:?}");
         }
+        Ok(())
+    }
+
+    /// Whether PyYAML (YAML 1.1 resolver, `yaml.safe_load`) reads `s` as a float: an optional sign,
+    /// digits with one `.`, an optional exponent with a sign (its `tag:yaml.org,2002:float` pattern
+    /// without the sexagesimal and `_` forms, which this writer never makes).
+    fn pyyaml_reads_as_float(s: &str) -> bool {
+        if matches!(s, ".nan" | ".inf" | "-.inf" | "+.inf") {
+            return true;
+        }
+        let body = s.strip_prefix(['-', '+']).unwrap_or(s);
+        let (mantissa, exponent) = match body.find(['e', 'E']) {
+            Some(i) => (&body[..i], Some(&body[i + 1..])),
+            None => (body, None),
+        };
+        let mantissa_ok = mantissa.matches('.').count() == 1
+            && mantissa.chars().all(|c| c.is_ascii_digit() || c == '.')
+            && mantissa.chars().any(|c| c.is_ascii_digit());
+        let exponent_ok = exponent.is_none_or(|e| {
+            e.len() > 1 && e.starts_with(['-', '+']) && e[1..].chars().all(|c| c.is_ascii_digit())
+        });
+        mantissa_ok && exponent_ok
+    }
+
+    #[test]
+    fn ros_numbers_have_no_exponent_and_a_decimal_point_for_pyyaml() -> Result<(), String> {
+        let mut cam = CameraModel::manus_default();
+        cam.fx = 2851.307159855629;
+        cam.dist = [0.0, -1e-7, 3.25e-12, -0.0, 1250.0];
+        cam.cy = 240.0;
+        let text = format_intrinsics(&cam, IntrinsicsFormat::RosCameraInfo);
+        let mut numbers = 0;
+        for line in text.lines().filter(|l| l.trim_start().starts_with("data:")) {
+            let inner = line
+                .split_once('[')
+                .and_then(|(_, r)| r.strip_suffix(']'))
+                .ok_or(format!("not a flow list: {line}"))?;
+            for n in inner.split(',').map(str::trim) {
+                numbers += 1;
+                assert!(!n.contains(['e', 'E']), "exponent in {n:?}: {line}");
+                assert!(
+                    pyyaml_reads_as_float(n),
+                    "PyYAML reads {n:?} as a string or an int"
+                );
+            }
+        }
+        assert_eq!(numbers, 9 + 5 + 9 + 12);
+        // The old writer's forms are what the check catches.
+        for bad in ["2.851307159855629e3", "0e0", "0", "1e-7"] {
+            assert!(!pyyaml_reads_as_float(bad), "{bad}");
+        }
+        assert_eq!(parse_intrinsics(&text, None)?, cam);
         Ok(())
     }
 

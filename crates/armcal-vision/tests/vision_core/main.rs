@@ -17,6 +17,7 @@ mod board;
 mod camcal;
 mod photos;
 mod pnp;
+mod ros_yaml;
 mod sheet;
 
 type TestResult = Result<(), Box<dyn std::error::Error>>;
