@@ -13,6 +13,8 @@
 //!   parameters are its mask.
 //! - [`Method::Paper`]: the seed's gradient descent (mean distance + λ·Σ|Δ|, learning rate 0.1, λ = 0.05,
 //!   millimetres and degrees), with the train/test curve per step ([`paper`]).
+//! - [`fit_subset`]: a chosen subset of the parameters refitted, the rest held ([`refit`]): what a
+//!   calibration becomes in an export that holds only joint zeros.
 //! - [`evaluate`]: error statistics (mean, std, median, p95, max) of a model on a dataset.
 //!
 //! ## Conventions
@@ -28,6 +30,7 @@ pub mod identify;
 pub mod lm;
 pub mod paper;
 pub mod problem;
+pub mod refit;
 pub mod result;
 pub mod stats;
 
@@ -40,4 +43,5 @@ pub use identify::{Finding, Identifiability};
 pub use lm::{LmOptions, Termination};
 pub use paper::{CurvePoint, PaperOptions};
 pub use problem::Loss;
+pub use refit::{ParamGroup, SubsetFit, fit_subset};
 pub use stats::{ErrorStats, evaluate};

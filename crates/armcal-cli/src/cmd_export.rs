@@ -3,12 +3,17 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use armcal_drivers::export::lerobot::{lerobot_calibration, lerobot_from_json, lerobot_to_json};
+use armcal_drivers::export::lerobot::{lerobot_from_json, lerobot_to_json};
+use armcal_drivers::export::lerobot_home::lerobot_calibration_path;
 use armcal_drivers::export::manus::{
     default_servo_table, manus_calibration, manus_calibration_to_yaml,
 };
 use armcal_kinematics::{
-    IkOptions, IkStatus, IkTarget, Kinematics, model_to_toml, model_to_urdf, solve_ik,
+    IkOptions, IkStatus, IkTarget, Kinematics, model_to_toml, model_to_urdf, read_dataset, solve_ik,
+};
+use armcal_pipeline::atomic::write_keeping_backup;
+use armcal_pipeline::export::{
+    DEFAULT_FIT_STATES, lerobot_export, lerobot_summary, sample_fit_states,
 };
 use clap::{Args, ValueEnum};
 
@@ -24,7 +29,8 @@ pub enum Format {
     Urdf,
     /// Manus platform calibration YAML (offset, per-joint servo and additive dh corrections)
     Manus,
-    /// LeRobot SO-100/SO-101 calibration JSON (homing offsets), on top of an existing file
+    /// LeRobot SO-100/SO-101 calibration JSON: the joint zeros refitted alone (all LeRobot's homing
+    /// offsets can hold) and written on top of an existing file; prints what accuracy survives
     Lerobot,
 }
 
@@ -40,12 +46,29 @@ pub struct ExportArgs {
     /// The nominal model the corrections are relative to (manus, lerobot)
     #[arg(long)]
     nominal: Option<String>,
-    /// The existing LeRobot calibration JSON to update (lerobot)
+    /// The LeRobot calibration JSON the joint values were read with, to update (lerobot; default with
+    /// --lerobot-id: the file LeRobot keeps for that id)
     #[arg(long)]
     lerobot_base: Option<PathBuf>,
-    /// Output file
+    /// Write the LeRobot file where LeRobot keeps it: $HF_LEROBOT_CALIBRATION (default
+    /// ~/.cache/huggingface/lerobot/calibration)/robots/<--lerobot-robot>/<ID>.json; an existing file
+    /// is kept as <ID>.json.bak (.bak.2, …)
+    #[arg(long, value_name = "ID")]
+    lerobot_id: Option<String>,
+    /// LeRobot's robot folder for --lerobot-id: so_follower (SO-100/SO-101 followers in current LeRobot;
+    /// releases before 2026 used so101_follower)
+    #[arg(long, default_value = armcal_drivers::export::lerobot_home::SO_FOLLOWER, value_name = "NAME")]
+    lerobot_robot: String,
+    /// Joint states to refit the joint zeros at (lerobot): a dataset CSV, best the calibration's own
+    /// training set; default: 500 states spread within the joint limits
     #[arg(long)]
-    out: PathBuf,
+    data: Option<PathBuf>,
+    /// A test set (dataset CSV) to report the error through the exported file on (lerobot)
+    #[arg(long)]
+    test: Option<PathBuf>,
+    /// Output file (needed unless --lerobot-id gives it); an existing LeRobot file is kept as <name>.bak
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 /// Runs `armcal export`.
@@ -58,6 +81,12 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             .context("--nominal <name|file> is needed for this format")?;
         load_model(n).with_context(|| format!("loading {n}"))
     };
+    if !matches!(a.format, Format::Lerobot)
+        && (a.lerobot_id.is_some() || a.data.is_some() || a.test.is_some())
+    {
+        bail!("--lerobot-id, --data and --test are options of --format lerobot");
+    }
+    let out = |a: &ExportArgs| a.out.clone().context("--out <file> is needed");
     let text = match a.format {
         Format::Toml => model_to_toml(&model),
         Format::Urdf => model_to_urdf(&model)?,
@@ -66,37 +95,97 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             let servos = default_servo_table(&nom);
             manus_calibration_to_yaml(&manus_calibration(&nom, &model, &servos)?)
         }
-        Format::Lerobot => {
-            let nom = nominal()?;
-            let base = a
-                .lerobot_base
-                .as_ref()
-                .context("--lerobot-base <calibration.json> is needed")?;
-            let existing = lerobot_from_json(
-                &std::fs::read_to_string(base)
-                    .with_context(|| format!("reading {}", base.display()))?,
-                base,
-            )?;
-            let e = lerobot_calibration(&nom, &model, &existing)?;
-            for (j, r) in &e.residual_rad {
-                if r.abs() > 0.0 {
-                    say!(
-                        "  {j}: {:.4}° of the zero correction is below one tick and not exported",
-                        r.to_degrees()
-                    );
-                }
-            }
-            if !e.not_exported.is_empty() {
-                say!(
-                    "  not expressible in LeRobot's format: {}",
-                    e.not_exported.join(", ")
-                );
-            }
-            lerobot_to_json(&e.calibration)
-        }
+        Format::Lerobot => return export_lerobot(a, &nominal()?, &model),
     };
-    armcal_pipeline::atomic::write_atomic(&a.out, text.as_bytes())?;
-    say!("wrote {}", a.out.display());
+    let path = out(a)?;
+    armcal_pipeline::atomic::write_atomic(&path, text.as_bytes())?;
+    say!("wrote {}", path.display());
+    Ok(())
+}
+
+fn export_lerobot(
+    a: &ExportArgs,
+    nominal: &armcal_kinematics::Model,
+    model: &armcal_kinematics::Model,
+) -> Result<()> {
+    let env = |k: &str| std::env::var(k).ok();
+    let id_path = match &a.lerobot_id {
+        Some(id) => Some(lerobot_calibration_path(&env, &a.lerobot_robot, id)?),
+        None => None,
+    };
+    let target = match (&a.out, &id_path) {
+        (Some(o), _) => o.clone(),
+        (None, Some(p)) => p.clone(),
+        (None, None) => bail!("--out <file> or --lerobot-id <id> is needed"),
+    };
+    let base = match (&a.lerobot_base, &id_path) {
+        (Some(b), _) => b.clone(),
+        (None, Some(p)) if p.is_file() => p.clone(),
+        (None, Some(p)) => bail!(
+            "{} does not exist: give the LeRobot calibration the joint values were read with as --lerobot-base",
+            p.display()
+        ),
+        (None, None) => bail!("--lerobot-base <calibration.json> is needed"),
+    };
+    let existing = lerobot_from_json(
+        &std::fs::read_to_string(&base).with_context(|| format!("reading {}", base.display()))?,
+        &base,
+    )?;
+    let n = nominal.n_joints();
+    let states: Vec<Vec<f64>> = match &a.data {
+        Some(p) => read_dataset(p, Some(n))?
+            .measurements
+            .into_iter()
+            .map(|m| m.q)
+            .collect(),
+        None => sample_fit_states(nominal, DEFAULT_FIT_STATES),
+    };
+    let test = match &a.test {
+        Some(p) => Some(read_dataset(p, Some(n))?),
+        None => None,
+    };
+    let report = lerobot_export(nominal, model, &existing, &states, test.as_ref())?;
+    say!(
+        "joint zeros refitted alone at {} joint states ({}):",
+        states.len(),
+        a.data.as_ref().map_or_else(
+            || "spread within the joint limits; --data <train.csv> fits the measured workspace".into(),
+            |p| p.display().to_string()
+        )
+    );
+    for line in lerobot_summary(&report) {
+        say!("{line}");
+    }
+    for (j, r) in &report.export.residual_rad {
+        if r.abs() > 0.0 {
+            say!(
+                "  {j}: {:.4}° of the zero correction is below one tick and not exported",
+                r.to_degrees()
+            );
+        }
+    }
+    if !report.not_held.is_empty() {
+        say!(
+            "  not expressible in LeRobot's format: {}",
+            report.not_held.join(", ")
+        );
+    }
+    let text = lerobot_to_json(&report.export.calibration);
+    if let Some(b) = write_keeping_backup(&target, text.as_bytes())? {
+        say!("kept the earlier {} as {}", target.display(), b.display());
+    }
+    say!("wrote {}", target.display());
+    match (&a.lerobot_id, &id_path) {
+        (Some(id), Some(p)) if *p == target => say!(
+            "LeRobot loads it for --robot.id={id} (robot folder {}); it writes the homing offsets into the servos when it connects",
+            a.lerobot_robot
+        ),
+        _ => {
+            let example = lerobot_calibration_path(&env, &a.lerobot_robot, "<id>")
+                .map_or_else(|e| e.to_string(), |p| p.display().to_string());
+            say!("LeRobot looks for {example} (write it there with --lerobot-id <id>)");
+        }
+    }
     Ok(())
 }
 

@@ -23,6 +23,7 @@ mod cmd_camera;
 mod cmd_capture;
 mod cmd_export;
 mod cmd_grasp;
+mod cmd_rig;
 mod cmd_sim;
 mod cmd_vision;
 
@@ -153,6 +154,9 @@ enum Command {
     },
     /// Export a calibrated model for other tools: armcal TOML, URDF, Manus calibration YAML, LeRobot JSON
     Export(cmd_export::ExportArgs),
+    /// Rig files: start one from a LeRobot calibration JSON (`rig from-lerobot`)
+    #[command(subcommand)]
+    Rig(cmd_rig::RigCommand),
     /// Inverse kinematics of a model for a target position (optionally pointing down)
     Ik(cmd_export::IkArgs),
     /// Webcams (list, grab, record; V4L2, MJPEG and YUYV) and camera calibration
@@ -313,6 +317,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Export(a) => cmd_export::export(&a),
+        Command::Rig(c) => cmd_rig::rig(&c),
         Command::Plan(a) => cmd_capture::plan(&a),
         Command::Camera(c) => cmd_vision::camera(&c),
         Command::Board(a) => cmd_vision::board(&a),

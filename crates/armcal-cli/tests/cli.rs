@@ -6,6 +6,7 @@ use std::path::Path;
 use std::process::Command;
 
 mod badinputs;
+mod lerobot;
 mod readers;
 
 /// The generated bad-input corpus: no crash, hang, accepted invalid input, unclear error or

@@ -99,6 +99,46 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
     s.commit()
 }
 
+/// Writes `bytes` to `path` atomically, first copying an existing file at `path` to the first free
+/// `<name>.bak`, `<name>.bak.2`, … beside it (nothing already there is lost); returns the backup
+/// made, if any. An existing file with the same content is left as it is, without a backup.
+pub fn write_keeping_backup(path: &Path, bytes: &[u8]) -> Result<Option<PathBuf>, PipelineError> {
+    let backup = match std::fs::read(path) {
+        Ok(old) if old == bytes => return Ok(None),
+        Ok(_) => {
+            let name = path
+                .file_name()
+                .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+            let mut n = 1;
+            let free = loop {
+                let candidate = if n == 1 {
+                    path.with_file_name(format!("{name}.bak"))
+                } else {
+                    path.with_file_name(format!("{name}.bak.{n}"))
+                };
+                if !candidate.exists() {
+                    break candidate;
+                }
+                n += 1;
+            };
+            std::fs::copy(path, &free).map_err(io_err(&free))?;
+            Some(free)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => {
+            return Err(PipelineError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            });
+        }
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    }
+    write_atomic(path, bytes)?;
+    Ok(backup)
+}
+
 /// Writes a simulated bench's setup files ([`armcal_sim::Bench::setup_files`]) into `dir` (made if
 /// missing), all new or all old.
 pub fn write_bench_setup(bench: &armcal_sim::Bench, dir: &Path) -> Result<(), PipelineError> {
@@ -159,5 +199,19 @@ mod tests {
             "b"
         );
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn writing_over_a_file_keeps_every_earlier_version_as_a_backup() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("sub").join("arm.json");
+        assert_eq!(write_keeping_backup(&a, b"one").unwrap(), None);
+        let b1 = write_keeping_backup(&a, b"two").unwrap().unwrap();
+        assert_eq!(b1, a.with_file_name("arm.json.bak"));
+        assert_eq!(write_keeping_backup(&a, b"two").unwrap(), None);
+        let b2 = write_keeping_backup(&a, b"three").unwrap().unwrap();
+        assert_eq!(b2, a.with_file_name("arm.json.bak.2"));
+        let read = |p: &Path| std::fs::read_to_string(p).unwrap();
+        assert_eq!((read(&a), read(&b1), read(&b2)), ("three".into(), "one".into(), "two".into()));
     }
 }

@@ -14,7 +14,8 @@
 //! grasp::run_grasp(rig, nominal, calibrated)             → grasp.json (Table 2)
 //! report::write_report(folder)                           → report.html
 //! ```
-//! `simulate` writes datasets straight from the noise model; `demo` runs the whole chain on simulated
+//! `export::lerobot_export` refits a calibration in the joint zeros LeRobot's file holds and says what
+//! survives; `simulate` writes datasets straight from the noise model; `demo` runs the whole chain on simulated
 //! arms; `predict` writes a model's tool positions. Real hardware enters only through the
 //! `armcal-hw` traits (`Arm`, `Gripper`, `Camera`), opened from a rig file by [`rig::Rig::open`].
 //!
@@ -30,6 +31,7 @@ pub mod demo;
 pub mod detect;
 pub mod error;
 pub mod evaluate;
+pub mod export;
 pub mod grasp;
 pub mod plan;
 pub mod predict;

@@ -6,19 +6,32 @@
 //! the project's code search):
 //! - the STS3215 servo reports `Present_Position = Actual_Position − Homing_Offset` (feetech.py,
 //!   `_get_half_turn_homings`), in ticks of 4096 per turn; LeRobot writes `homing_offset` into the
-//!   servo's `Homing_Offset` register and `range_min`/`range_max` into its position limits;
-//! - in `MotorNormMode.DEGREES` (SO-101 with `use_degrees`), `_normalize` gives
-//!   `degrees = (Present_Position − mid)·360/max_res` with `mid = (range_min + range_max)/2` and
-//!   `max_res = 4096 − 1`; `drive_mode` is not used in that mode.
+//!   servo's `Homing_Offset` register (sign-magnitude, sign bit 11: at most ±2047) and
+//!   `range_min`/`range_max` into its position limits (`write_calibration`);
+//! - in `MotorNormMode.DEGREES` (the SO-101 follower's arm joints with `use_degrees`), `_normalize`
+//!   gives `degrees = (Present_Position − mid)·360/max_res` with `mid = (range_min + range_max)/2` and
+//!   `max_res = 4096 − 1`, unclamped; `drive_mode` is not used in that mode. In
+//!   `MotorNormMode.RANGE_M100_100` (without `use_degrees`) the value is
+//!   `((clamp(Present_Position) − range_min)/(range_max − range_min))·200 − 100`, negated for
+//!   `drive_mode` 1: its zero is the same `mid`, so a homing offset change moves both modes' zero alike.
+//!   The gripper is `RANGE_0_100` and not a joint of the arm's model.
 //!
 //! armcal reads the joint value as those degrees in radians: `q = (Present_Position − mid)·2π/4095`.
-//! A calibrated joint zero `θ = θ₀ + Δθ + g·q` is exported by changing the homing offset by
+//! A joint zero correction `Δθ` (`θ = θ₀ + Δθ + g·q`) is exported by changing the homing offset by
 //! `δ = −Δθ/(g·2π/4095)` ticks (rounded to an integer: LeRobot's fields are integers, so up to half a
 //! tick, 0.044°, is left over and reported per joint), keeping `range_min`/`range_max` (so the
-//! servo's position limits move with the new zero by δ ticks). The format has no place for other
-//! geometric corrections (link lengths, twists, base, tool) nor for a gain change: those are not
-//! exported and are listed in [`LerobotExport::not_exported`]. Motors that are not joints of the model
-//! (the gripper) are passed through unchanged.
+//! servo's position limits move with the new zero by δ ticks, reported in
+//! [`LerobotExport::shift_ticks`]). The format has no place for other geometric corrections (link
+//! lengths, twists, base, tool) nor for a gain change: those are not exported and are listed in
+//! [`LerobotExport::not_exported`]. Motors that are not joints of the model (the gripper) are passed
+//! through unchanged.
+//!
+//! A full calibration is *not* what to pass here as `calibrated`: inside each identifiability group the
+//! calibration keeps one representative, often not the joint zero (`row1.yaw`, `row2.beta`), so its θ
+//! corrections alone miss most of the arm's zero errors. Refit the joint zeros alone first
+//! (`armcal_calib::fit_subset` over `ParamGroup::JointZeros`, from the nominal model, to the calibrated
+//! model's predictions), as `armcal export --format lerobot` does through `armcal_pipeline::export`,
+//! and pass that model.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -137,6 +150,9 @@ pub struct LerobotExport {
     pub residual_rad: Vec<(String, f64)>,
     /// Parameters that differ between the models but have no place in the format.
     pub not_exported: Vec<String>,
+    /// Per joint: how far the homing offset moved (ticks), so how far the servo's position limits move
+    /// with the new zero, `(joint name, δ)`.
+    pub shift_ticks: Vec<(String, i64)>,
 }
 
 /// New homing offsets on top of `existing` that carry the joint zero corrections from `nominal` to
@@ -149,6 +165,7 @@ pub fn lerobot_calibration(
     let rows = paired_rows("LeRobot calibration export", nominal, calibrated)?;
     let mut out = existing.clone();
     let mut residual_rad = Vec::new();
+    let mut shift_ticks = Vec::new();
     for (i, (row, dh)) in rows.into_iter().enumerate() {
         let (Some(j), Some((n, c))) = (&row.joint, dh) else {
             continue;
@@ -184,6 +201,7 @@ pub fn lerobot_calibration(
             ));
         }
         m.homing_offset = h;
+        shift_ticks.push((j.name.clone(), delta as i64));
         residual_rad.push((
             j.name.clone(),
             LEROBOT_SCALE.row_angle_of_ticks(delta - ticks, j.gain),
@@ -208,6 +226,7 @@ pub fn lerobot_calibration(
         calibration: out,
         residual_rad,
         not_exported,
+        shift_ticks,
     })
 }
 

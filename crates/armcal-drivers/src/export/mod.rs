@@ -11,6 +11,7 @@
 //! for round-trip tests and for loading.
 
 pub mod lerobot;
+pub mod lerobot_home;
 pub mod manus;
 
 use armcal_kinematics::{DhRow, KinError, Model, Row, RowGeometry};

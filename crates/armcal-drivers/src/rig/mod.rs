@@ -69,6 +69,7 @@ use crate::webcam::{StreamRequest, Webcam};
 use crate::{ArmMapping, DriverError, I2cBus, ServoArm, ServoBus, ServoJoint};
 
 mod check;
+pub mod lerobot;
 
 pub use check::{MAX_ACCEL_RAD_S2, MAX_SPEED_RAD_S};
 

@@ -145,7 +145,7 @@ fn how_to_re_zero(model_name: &str, j: usize, c: f64) -> String {
     let lower = model_name.to_ascii_lowercase();
     if lower.starts_with("so10") {
         format!(
-            "write it into LeRobot's calibration file with `armcal export --format lerobot --model <calibrate out>/model.toml --nominal {model_name} --lerobot-base <your calibration>.json --out <new>.json` (it shifts servo {j}'s homing offset), or run LeRobot's calibration again; or keep using the calibrated model"
+            "write it into LeRobot's calibration file with `armcal export --format lerobot --model <calibrate out>/model.toml --nominal {model_name} --data <train.csv> --lerobot-base <your calibration>.json --out <new>.json` (it refits the joint zeros alone and shifts servo {j}'s homing offset; `--lerobot-id <id>` writes it where LeRobot loads it), or run LeRobot's calibration again; or keep using the calibrated model"
         )
     } else if lower.starts_with("manus") {
         format!(
