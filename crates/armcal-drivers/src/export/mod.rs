@@ -11,6 +11,7 @@
 //! ([`manus::manus_fk`]), for round-trip tests and for loading.
 
 pub mod lerobot;
+pub mod lerobot_home;
 pub mod manus;
 pub mod manus_rows;
 
