@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use crate::load_model;
 use anyhow::{Context, Result, bail};
-use armcal_pipeline::grasp::{Attempt, GraspConfig, Verdict, grasp_experiment, park_pose, table2};
+use armcal_pipeline::grasp::{
+    Attempt, GraspConfig, Verdict, grasp_experiment, park_pose_on, table2,
+};
 use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
 use clap::Args;
 
@@ -70,6 +72,7 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
             nominal.n_joints()
         );
     }
+    let bench = bench_of(a.bench.as_deref(), &nominal)?;
     let spec = match (a.rig, &a.rig_file, &a.truth) {
         (RigKind::Real, Some(path), _) => RigSpec::File(path.clone()),
         (RigKind::Real, None, _) => bail!("--rig real needs --rig-file <rig.toml>"),
@@ -77,9 +80,9 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
         (RigKind::Sim, _, Some(truth)) => RigSpec::Sim(Box::new(SimRigSpec {
             truth: SimTruthSource::Model(load_model(&truth.display().to_string())?),
             // The simulated arm waits turned away from the places.
-            start: Some(park_pose(&nominal)),
+            start: Some(park_pose_on(&bench, &nominal)),
             render: !a.no_render,
-            ..SimRigSpec::new(&nominal, bench_of(a.bench.as_deref(), &nominal)?, a.seed)
+            ..SimRigSpec::new(&nominal, bench.clone(), a.seed)
         })),
     };
     let options = RigOptions {
@@ -135,7 +138,7 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
     let cfg = GraspConfig {
         attempts: a.attempts,
         seed: a.seed,
-        ..GraspConfig::default()
+        ..GraspConfig::for_bench(&bench)
     };
     let table = grasp_experiment(
         &mut rig,

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::calibrate::{CalibrationReport, method_name, run};
 use crate::capture::{CaptureConfig, run_capture};
 use crate::error::{PipelineError, io_err};
-use crate::grasp::{GraspConfig, GraspOutcome, GraspTable, park_pose, run_grasp};
+use crate::grasp::{GraspConfig, GraspOutcome, GraspTable, park_pose_on, run_grasp};
 use crate::plan::{PlanConfig, plan_on_bench};
 use crate::report::Residuals;
 use crate::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
@@ -223,7 +223,7 @@ fn demo_arm(job: &ArmJob<'_>) -> Result<DemoArm, PipelineError> {
     // The cube is found in rendered frames when the demo renders, else by the noise model.
     let spec = SimRigSpec {
         truth: SimTruthSource::Model(robot.truth.clone()),
-        start: Some(park_pose(nominal)),
+        start: Some(park_pose_on(bench, nominal)),
         render: cfg.frames > 0,
         ..SimRigSpec::new(nominal, bench.clone(), seed)
     };

@@ -15,6 +15,7 @@ use std::time::Duration;
 
 use armcal_hw::{Arm, Grip, Gripper, Limited};
 use armcal_kinematics::{IkOptions, IkTarget, Kinematics, Model, solve_ik};
+use armcal_sim::{Bench, GripperAxis};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -71,6 +72,16 @@ pub fn park_pose(model: &Model) -> Vec<f64> {
         .collect()
 }
 
+/// Where the arm waits on `bench`: the bench's `park_deg` if it has one (opening a rig checks that it
+/// has one value per joint), else [`park_pose`].
+pub fn park_pose_on(bench: &Bench, model: &Model) -> Vec<f64> {
+    bench
+        .grasp
+        .park_rad
+        .clone()
+        .unwrap_or_else(|| park_pose(model))
+}
+
 /// The cube's centre in the base frame from one frame: the board gives W, then the cube's colour is
 /// located on the table through it; `Ok(Err(reason))` when the board or the cube is not found.
 pub fn locate_cube(
@@ -115,6 +126,31 @@ pub struct GraspConfig {
     pub grip_time: Duration,
     /// Tries of a move that fails with a device error.
     pub move_attempts: usize,
+    /// The flange axis the gripper points along (a top grasp points it straight down).
+    #[serde(default = "default_gripper_axis")]
+    pub gripper_axis: GripperAxis,
+}
+
+fn default_gripper_axis() -> GripperAxis {
+    GripperAxis::PlusZ
+}
+
+impl GraspConfig {
+    /// The experiment on `bench`: its cube places and its gripper's axis (see
+    /// [`armcal_sim::GraspSetup`]), the rest as [`GraspConfig::default`].
+    pub fn for_bench(bench: &Bench) -> Self {
+        Self {
+            radius_m: bench.grasp.places_radius_m,
+            half_angle_rad: bench.grasp.places_half_angle_rad,
+            gripper_axis: bench.grasp.gripper_axis,
+            ..Self::default()
+        }
+    }
+
+    /// The world direction of the tool z axis in a top grasp.
+    fn approach(&self) -> Vector3<f64> {
+        Vector3::from(self.gripper_axis.flange_z_in_top_grasp())
+    }
 }
 
 impl Default for GraspConfig {
@@ -130,6 +166,7 @@ impl Default for GraspConfig {
             settle_timeout: CaptureConfig::DEFAULT_SETTLE_TIMEOUT,
             grip_time: Duration::from_millis(800),
             move_attempts: CaptureConfig::DEFAULT_MOVE_ATTEMPTS,
+            gripper_axis: GripperAxis::PlusZ,
         }
     }
 }
@@ -230,11 +267,14 @@ fn places(
         let out_c = c + Vector3::new(a.cos(), a.sin(), 0.0) * PLACE_REACH_SPARE_M;
         let mut reachable = true;
         for target in [c, out_c] {
-            reachable &= match plan(&models[0], &target)? {
-                Some(seed) => {
-                    plan_near(&models[1], &target, &[&seed, &middle_of_limits(&models[1])])?
-                        .is_some()
-                }
+            reachable &= match plan(&models[0], &target, cfg)? {
+                Some(seed) => plan_near(
+                    &models[1],
+                    &target,
+                    &[&seed, &middle_of_limits(&models[1])],
+                    cfg,
+                )?
+                .is_some(),
                 None => false,
             };
         }
@@ -257,8 +297,9 @@ fn middle_of_limits(k: &Kinematics) -> Vec<f64> {
 pub(crate) fn plan(
     k: &Kinematics,
     target: &Point3<f64>,
+    cfg: &GraspConfig,
 ) -> Result<Option<Vec<f64>>, PipelineError> {
-    plan_from(k, target, &middle_of_limits(k))
+    plan_from(k, target, &middle_of_limits(k), cfg)
 }
 
 /// A top grasp at `target` from the first of `seeds` that gives one.
@@ -266,9 +307,10 @@ fn plan_near(
     k: &Kinematics,
     target: &Point3<f64>,
     seeds: &[&[f64]],
+    cfg: &GraspConfig,
 ) -> Result<Option<Vec<f64>>, PipelineError> {
     for seed in seeds {
-        if let Some(q) = plan_from(k, target, seed)? {
+        if let Some(q) = plan_from(k, target, seed, cfg)? {
             return Ok(Some(q));
         }
     }
@@ -281,10 +323,11 @@ pub(crate) fn plan_from(
     k: &Kinematics,
     target: &Point3<f64>,
     seed: &[f64],
+    cfg: &GraspConfig,
 ) -> Result<Option<Vec<f64>>, PipelineError> {
     let t = IkTarget::PositionApproach {
         position: *target,
-        approach: -Vector3::z(),
+        approach: cfg.approach(),
     };
     let opts = IkOptions {
         position_tolerance_m: GRASP_POSITION_TOLERANCE_M,
@@ -364,16 +407,16 @@ fn grasp_attempt(
         Err(reason) => return Ok((None, Verdict::CubeNotSeen(reason))),
     };
     let middle = middle_of_limits(model);
-    let nominal_plan = plan(nominal, &cube)?;
+    let nominal_plan = plan(nominal, &cube, cfg)?;
     let mut seeds: Vec<&[f64]> = nominal_plan.iter().map(Vec::as_slice).collect();
     seeds.push(&middle);
-    let Some(q_grasp) = plan_near(model, &cube, &seeds)? else {
+    let Some(q_grasp) = plan_near(model, &cube, &seeds, cfg)? else {
         return Ok((Some(cube), Verdict::NoPlan));
     };
     let mut q_above = None;
     for f in APPROACH_FRACTIONS {
         let above = cube + Vector3::z() * (cfg.approach_height_m * f);
-        q_above = plan_near(model, &above, &[&q_grasp, &middle])?;
+        q_above = plan_near(model, &above, &[&q_grasp, &middle], cfg)?;
         if q_above.is_some() {
             break;
         }

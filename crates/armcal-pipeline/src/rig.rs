@@ -33,9 +33,10 @@ use rand_chacha::ChaCha8Rng;
 use crate::capture::{MeasureOutcome, RejectReason};
 use crate::error::{PipelineError, io_err};
 
-/// Half-size of the box round the base the arm's body must stay in, metres (beyond any hobby arm's
-/// reach: the table and the joint limits are the real bounds).
-pub const WORKSPACE_HALF_M: f64 = 1.0;
+/// Half-size of the box round the base the arm's body must stay in, metres (beyond the reach of every
+/// arm armcal has a bench for, a UR5's 0.85 m and its 1 m high upright pose included: the table and
+/// the joint limits are the real bounds).
+pub const WORKSPACE_HALF_M: f64 = 2.0;
 /// Clearance of the arm's body (joints and gripper centre, by the calibrated model) above the table
 /// while grasping, metres: the 20 mm cube's centre is 10 mm up.
 pub const GRASP_BODY_MARGIN_M: f64 = 0.005;

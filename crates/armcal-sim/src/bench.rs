@@ -5,8 +5,9 @@
 //!
 //! A bench is data: it reads from and writes to a TOML file ([`Bench::load`], [`Bench::to_toml`]; the
 //! keys are those of the example below, plus an optional top-level `home_deg = [...]`, the arm's rest
-//! pose, see [`Bench::home_rad`]). The built-in benches, one per arm that has one (`manus`, `so101`, see
-//! [`BUILTIN_BENCHES`]), are given by [`Bench::builtin`] and chosen by model name by [`Bench::for_model`];
+//! pose, see [`Bench::home_rad`]). The built-in benches, one per arm that has one (`manus`, `so101`, `ur5`,
+//! see [`BUILTIN_BENCHES`]), are given by [`Bench::builtin`] and chosen by the start of the model's
+//! name by [`Bench::for_model`];
 //! the default is the Manus arm's ([`Bench::default`]).
 //!
 //! Where real-arm physics goes: servo effects (dead band today; backlash, scale errors) belong to
@@ -86,6 +87,13 @@
 //! defocus_sigma_px = 0.5
 //! motion_blur_px = [0.0, 0.0]
 //! exposure = 1.0
+//!
+//! [grasp]                             # the grasping experiment (armcal grasp, demo)
+//! places_radius_mm = [140.0, 240.0]   # the simulated cube's places: distance from the base's z axis
+//! places_half_angle_deg = 60.0        # ... within this angle of the base's x axis
+//! gripper_axis = "+z"                 # the flange axis the gripper points along ("+z" or "-z")
+//! # park_deg = [180.0, 90.0, 0.0, 0.0, 0.0]  # where the arm waits while the camera looks (default:
+//! #                                   # turned half a turn away from the places, upper arm raised)
 //! "#;
 //! let bench = armcal_sim::Bench::from_toml_str(text, std::path::Path::new("manus.toml"))?;
 //! assert_eq!(bench, armcal_sim::Bench::default());
@@ -94,6 +102,7 @@
 
 mod builtins;
 mod file;
+mod grasp;
 mod units;
 mod visibility;
 
@@ -110,11 +119,16 @@ use serde::{Deserialize, Serialize};
 use crate::error::SimError;
 use crate::render::{self, BoardTexture, Capsule, Cuboid, RenderSettings, Scene};
 
-pub use builtins::{SO101_HOME_DEG, SO101_MIN_TOOL_HEIGHT_M, SO101_TIP_IN_FLANGE_MM};
+pub use builtins::{
+    SO101_HOME_DEG, SO101_MIN_TOOL_HEIGHT_M, SO101_PARK_DEG, SO101_PLACES_RADIUS_M,
+    SO101_TIP_IN_FLANGE_MM, UR5_HOME_DEG, UR5_MIN_TOOL_HEIGHT_M, UR5_PARK_DEG,
+    UR5_TOOL_IN_FLANGE_MM,
+};
+pub use grasp::{GraspSetup, GripperAxis};
 pub use visibility::{UNCERTAINTY_SIGMAS, VisibilityCheck, VisibilityFailure};
 
 /// Names of the built-in benches.
-pub const BUILTIN_BENCHES: [&str; 2] = ["manus", "so101"];
+pub const BUILTIN_BENCHES: [&str; 3] = ["manus", "so101", "ur5"];
 
 /// The arm's body as the renderer draws it and the visibility check sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -287,6 +301,8 @@ pub struct Bench {
     /// what a capture retreats to, and where the planner requires a straight joint move clear of the
     /// table to every planned pose. `None`: the middle of the joint ranges, and no such requirement.
     pub home_rad: Option<Vec<f64>>,
+    /// The grasping experiment's setup: the cube's places, the gripper's axis, the park pose.
+    pub grasp: GraspSetup,
 }
 
 /// `world_from_camera` of a camera at `eye` aimed at `target`, its image x axis level.
@@ -316,6 +332,7 @@ impl Bench {
         match name.to_ascii_lowercase().as_str() {
             "manus" => Ok(builtins::manus()),
             "so101" => Ok(builtins::so101()),
+            "ur5" => Ok(builtins::ur5()),
             _ => Err(SimError::UnknownBench {
                 name: name.into(),
                 known: BUILTIN_BENCHES.join(", "),
@@ -332,9 +349,15 @@ impl Bench {
         }
     }
 
-    /// The bench of a model: its own built-in bench if it has one, else the Manus bench.
+    /// The bench of a model: the built-in bench whose name starts the model's name (so an SO-101
+    /// imported from `so101_new_calib.urdf` gets the `so101` bench), else the Manus bench.
     pub fn for_model(model: &Model) -> Self {
-        Self::builtin(&model.name).unwrap_or_default()
+        let name = model.name.to_ascii_lowercase();
+        BUILTIN_BENCHES
+            .iter()
+            .find(|b| name.starts_with(*b))
+            .and_then(|b| Self::builtin(b).ok())
+            .unwrap_or_default()
     }
 
     /// Reads a bench file.
@@ -523,7 +546,56 @@ mod tests {
         }
         assert!(k.tool_position(&home).unwrap().z > 0.2);
         let ur5 = armcal_kinematics::builtin("ur5").unwrap();
-        assert_eq!(Bench::for_model(&ur5), Bench::default());
+        assert_eq!(Bench::for_model(&ur5).name, "ur5");
+        // A model imported from the SO-101's URDF is named after the file's robot.
+        let mut imported = so101.clone();
+        imported.name = "so101_new_calib".into();
+        assert_eq!(Bench::for_model(&imported), bench);
+        imported.name = "my_arm".into();
+        assert_eq!(Bench::for_model(&imported), Bench::default());
+    }
+
+    #[test]
+    fn each_arm_rests_and_parks_inside_its_limits_above_the_table() {
+        for name in ["so101", "ur5"] {
+            let model = armcal_kinematics::builtin(name).unwrap();
+            let bench = Bench::for_model(&model);
+            let k = Kinematics::new(&model).unwrap();
+            let limits = model.joint_limits();
+            for q in [bench.home_rad.clone(), bench.grasp.park_rad.clone()] {
+                let q = q.unwrap();
+                assert_eq!(q.len(), model.n_joints(), "{name}");
+                for (v, (lo, hi)) in q.iter().zip(&limits) {
+                    assert!(*lo < *v && v < hi, "{name}: {q:?}");
+                }
+                let frames = k.frames(&q).unwrap();
+                let lowest = frames
+                    .iter()
+                    .map(|f| f.translation.z)
+                    .fold(f64::MAX, f64::min);
+                assert!(
+                    lowest > -1e-9,
+                    "{name}: {q:?} takes a joint below the table"
+                );
+                assert!(k.tool_position(&q).unwrap().z > 0.2, "{name}: {q:?}");
+            }
+            // Parked, the tool is outside the sector the cube is put in, on the side away from the
+            // camera.
+            let park = k
+                .tool_position(bench.grasp.park_rad.as_ref().unwrap())
+                .unwrap();
+            let (inner, outer) = bench.grasp.places_radius_m;
+            let r = park.xy().coords.norm();
+            assert!(
+                park.y.atan2(park.x).abs() > bench.grasp.places_half_angle_rad
+                    || !(inner..=outer).contains(&r),
+                "{name}: parked at {park:?}"
+            );
+            assert!(
+                park.y > bench.camera_position().y,
+                "{name}: parked at {park:?}"
+            );
+        }
     }
 
     #[test]

@@ -28,7 +28,9 @@ pub mod render;
 pub mod rig;
 pub mod world;
 
-pub use bench::{ArmBody, Bench, NoiseModel, ServoModel, ViewCone, ViewLimits};
+pub use bench::{
+    ArmBody, Bench, GraspSetup, GripperAxis, NoiseModel, ServoModel, ViewCone, ViewLimits,
+};
 pub use camera::{NoiseSensor, SimCamera, ToolReading};
 pub use error::SimError;
 pub use measure::{SimConfig, SimulatedRobot, Tolerances, perturb, simulate_robot};

@@ -1,4 +1,4 @@
-//! The built-in benches, one per built-in arm (chosen by the model's name, [`Bench::for_model`]): the
+//! The built-in benches, one per built-in arm (`manus`, `so101`, `ur5`) (chosen by the model's name, [`Bench::for_model`]): the
 //! camera placed to see the arm's workspace, the table board in front of the base, the sphere pattern
 //! mounted on the arm's tip. Each is also what a user's own bench file for that arm starts from
 //! (`Bench::builtin(name)?.to_toml()`).
@@ -8,16 +8,21 @@ use armcal_vision::board::BoardSpec;
 use armcal_vision::pattern::{PatternSpec, PoseMmDeg};
 use nalgebra::Point3;
 
-use super::{ArmBody, Bench, NoiseModel, ServoModel, ViewLimits, look_at};
+use super::{ArmBody, Bench, GraspSetup, GripperAxis, NoiseModel, ServoModel, ViewLimits, look_at};
 use crate::render::RenderSettings;
 
 /// The 8 × 6 ChArUco board of 30 mm squares both hobby benches print, placed by `base_from_board`.
 fn hobby_board(base_from_board: PoseMmDeg) -> BoardSpec {
+    board_8x6(0.03, 0.022, base_from_board)
+}
+
+/// An 8 × 6 ChArUco board (DICT_4X4_50) of `square_m` squares and `marker_m` markers.
+fn board_8x6(square_m: f64, marker_m: f64, base_from_board: PoseMmDeg) -> BoardSpec {
     BoardSpec {
         squares_x: 8,
         squares_y: 6,
-        square_length_m: 0.03,
-        marker_length_m: 0.022,
+        square_length_m: square_m,
+        marker_length_m: marker_m,
         dictionary: "DICT_4X4_50".into(),
         legacy: false,
         base_from_board: base_from_board.to_isometry(),
@@ -56,6 +61,7 @@ fn hobby_bench(
             ..RenderSettings::default()
         },
         home_rad: None,
+        grasp: GraspSetup::default(),
     }
 }
 
@@ -116,6 +122,115 @@ pub(super) fn so101() -> Bench {
         pattern,
     );
     bench.view.min_tool_height_m = SO101_MIN_TOOL_HEIGHT_M;
-    bench.home_rad = Some(SO101_HOME_DEG.iter().map(|d| d.to_radians()).collect());
+    bench.home_rad = Some(radians(&SO101_HOME_DEG));
+    bench.grasp = GraspSetup {
+        places_radius_m: SO101_PLACES_RADIUS_M,
+        places_half_angle_rad: 60f64.to_radians(),
+        gripper_axis: GripperAxis::MinusZ,
+        park_rad: Some(radians(&SO101_PARK_DEG)),
+    };
+    bench
+}
+
+/// Degrees to radians.
+fn radians(deg: &[f64]) -> Vec<f64> {
+    deg.iter().map(|d| d.to_radians()).collect()
+}
+
+/// The SO-101's cube places, metres from the base's z axis: it grasps pointing straight down out to
+/// about 0.30 m (the gripper tip 0.1 m below the wrist); nearer than 0.14 m the wrist meets the base.
+pub const SO101_PLACES_RADIUS_M: (f64, f64) = (0.14, 0.26);
+
+/// Where the SO-101 waits while the camera looks for the cube, degrees: the rest pose turned 100° to
+/// the left (+y; the URDF's pan turns the other way), away from the camera (which stands to the right)
+/// and out of the places' sector in front.
+pub const SO101_PARK_DEG: [f64; 5] = [-100.0, -90.0, 0.0, 90.0, 0.0];
+
+/// The UR5's rest pose on its bench, degrees: turned to face +x (the workspace in front of the
+/// camera), the upper arm up, the forearm level, the tool flange pointing down 0.40 m above the table
+/// and 0.49 m in front of the base.
+pub const UR5_HOME_DEG: [f64; 6] = [180.0, -90.0, 90.0, -90.0, -90.0, 0.0];
+
+/// Where the UR5 waits while the camera looks for the cube, degrees: the rest pose turned half a turn,
+/// behind the base as the camera sees it.
+pub const UR5_PARK_DEG: [f64; 6] = [0.0, -90.0, 90.0, -90.0, -90.0, 0.0];
+
+/// Lowest tool height the UR5 bench plans for, metres: its straight joint moves are long (0.85 m
+/// reach), so the margin for the tool dipping between two poses is larger than the hobby arms'; the
+/// planner keeps every joint origin this high, so it must stay below the shoulder's 0.089 m.
+pub const UR5_MIN_TOOL_HEIGHT_M: f64 = 0.08;
+
+/// The UR5's tool point in its flange frame, mm: the built-in model's (a 31 mm mount on `tool0`).
+pub const UR5_TOOL_IN_FLANGE_MM: [f64; 3] = [0.0, 0.0, 31.0];
+
+/// Height of the UR5's pattern plate above its tool flange, mm: an 80 mm stand-off keeps the spheres
+/// clear of the wrist (drawn 35 mm thick) as the camera sees them.
+const UR5_PATTERN_ON_FLANGE_MM: f64 = 80.0;
+
+/// The UR5 bench, everything scaled to an arm of 0.85 m reach. A 1280 × 960 camera with twice the
+/// hobby webcam's focal length (the same field of view) 1.45 m from the workspace in front of the base
+/// (+x), so a millimetre there covers about as many pixels as on the hobby benches at 0.6 m; an 8 × 6
+/// board of 60 mm squares (480 × 360 mm) on the table between the camera and the arm; the pattern
+/// spread twice as wide with 30 mm spheres, 80 mm above the tool flange, its tool point the model's;
+/// links drawn 35 mm thick; servos of an industrial arm (0.005° dead band, 19-bit encoders). The arm rests at
+/// [`UR5_HOME_DEG`].
+pub(super) fn ur5() -> Bench {
+    let base = PatternSpec::default();
+    let pattern = PatternSpec {
+        sphere_diameter_mm: 1.5 * base.sphere_diameter_mm,
+        centres_mm: base.centres_mm.iter().map(|c| c.map(|v| 2.0 * v)).collect(),
+        flange_from_pattern: PoseMmDeg {
+            xyz_mm: [0.0, 0.0, UR5_PATTERN_ON_FLANGE_MM],
+            rpy_deg: [0.0, 0.0, 0.0],
+        },
+        tool_point_in_flange_mm: UR5_TOOL_IN_FLANGE_MM,
+        ..base
+    };
+    let webcam = hobby_webcam();
+    let camera = CameraModel {
+        width_px: 2 * webcam.width_px,
+        height_px: 2 * webcam.height_px,
+        fx: 2.0 * webcam.fx,
+        fy: 2.0 * webcam.fy,
+        cx: 2.0 * webcam.cx + 0.5,
+        cy: 2.0 * webcam.cy + 0.5,
+        dist: webcam.dist,
+    };
+    let look_at_m = Point3::new(0.45, -0.15, 0.05);
+    let mut bench = hobby_bench(
+        "ur5",
+        Point3::new(0.45, -1.30, 1.10),
+        look_at_m,
+        board_8x6(
+            0.06,
+            0.044,
+            PoseMmDeg {
+                xyz_mm: [210.0, -350.0, 0.0],
+                rpy_deg: [180.0, 0.0, 0.0],
+            },
+        ),
+        pattern,
+    );
+    bench.camera = camera;
+    bench.arm.link_radius_m = 0.035;
+    bench.servos = ServoModel {
+        deadband_rad: 0.005f64.to_radians(),
+        encoder_resolution_rad: std::f64::consts::TAU / 524_288.0,
+        move_failure_probability: 0.0,
+        max_speed_rad_s: 1.0,
+        ..ServoModel::default()
+    };
+    bench.view = ViewLimits {
+        half_angle_rad: 30f64.to_radians(),
+        max_range_m: 2.5,
+        min_tool_height_m: UR5_MIN_TOOL_HEIGHT_M,
+    };
+    bench.home_rad = Some(radians(&UR5_HOME_DEG));
+    bench.grasp = GraspSetup {
+        places_radius_m: (0.35, 0.65),
+        places_half_angle_rad: 45f64.to_radians(),
+        gripper_axis: GripperAxis::PlusZ,
+        park_rad: Some(radians(&UR5_PARK_DEG)),
+    };
     bench
 }

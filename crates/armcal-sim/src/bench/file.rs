@@ -9,7 +9,7 @@ use armcal_vision::pattern::PatternSpec;
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use super::{ArmBody, Bench, NoiseModel, ServoModel, ViewLimits, look_at};
+use super::{ArmBody, Bench, GraspSetup, NoiseModel, ServoModel, ViewLimits, look_at};
 use crate::error::SimError;
 use crate::render::RenderSettings;
 
@@ -34,6 +34,8 @@ struct BenchFile {
     view: ViewLimits,
     #[serde(default)]
     render: RenderSettings,
+    #[serde(default)]
+    grasp: GraspSetup,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -141,6 +143,7 @@ pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> 
     if !(f.servos.max_speed_rad_s.is_finite() && f.servos.max_speed_rad_s > 0.0) {
         return Err(bad("[servos]: max_speed_rad_s must be positive".into()));
     }
+    f.grasp.validate().map_err(bad)?;
     Ok(Bench {
         name: f.name,
         camera: f.camera.intrinsics,
@@ -156,6 +159,7 @@ pub(super) fn from_toml_str(text: &str, path: &Path) -> Result<Bench, SimError> 
         home_rad: f
             .home_deg
             .map(|h| h.iter().map(|d| d.to_radians()).collect()),
+        grasp: f.grasp,
     })
 }
 
@@ -183,6 +187,7 @@ pub(super) fn to_toml(b: &Bench) -> Result<String, SimError> {
         noise: b.noise,
         view: b.view,
         render: b.render,
+        grasp: b.grasp.clone(),
     };
     toml::to_string(&f).map_err(|e| err(e.to_string()))
 }

@@ -85,3 +85,21 @@ pub mod per_turn {
         Ok(std::f64::consts::TAU / n)
     }
 }
+
+/// An optional list of angles: radians inside, degrees in the file.
+pub mod opt_deg_vec {
+    use super::*;
+
+    /// Writes degrees.
+    pub fn serialize<S: Serializer>(rad: &Option<Vec<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        let deg = rad
+            .as_ref()
+            .map(|v| v.iter().map(|r| r.to_degrees()).collect::<Vec<_>>());
+        serde::Serialize::serialize(&deg, s)
+    }
+
+    /// Reads degrees.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Vec<f64>>, D::Error> {
+        Ok(Option::<Vec<f64>>::deserialize(d)?.map(|v| v.iter().map(|d| d.to_radians()).collect()))
+    }
+}

@@ -22,8 +22,12 @@ const SIGHT_BEYOND_M: f64 = 0.5;
 pub const UNCERTAINTY_SIGMAS: f64 = 2.5;
 /// Samples per segment in the distance between two segments.
 const SEGMENT_SAMPLES: usize = 32;
-/// Range of pattern distances the detector is specified for, metres.
+/// Range of pattern distances the detector is specified for, metres, with a sphere radius and focal
+/// length whose product is [`PATTERN_RANGE_REFERENCE_PX_M`] (20 mm spheres, the hobby webcam): the
+/// range scales with the sphere's image size, so a bigger pattern or a longer lens is seen further.
 const PATTERN_RANGE_M: (f64, f64) = (0.3, 0.9);
+/// Focal length × sphere radius the detector's range is given for, pixel·metres.
+const PATTERN_RANGE_REFERENCE_PX_M: f64 = 657.59 * 0.010;
 
 /// A nominal model with the uncertainty of the arm it stands for: the visibility check of
 /// [`Bench::predicted_visible_with`] (the margin for the model's uncertainty).
@@ -135,6 +139,8 @@ impl Bench {
         let wfp = flange(model, &frames)? * self.pattern.flange_from_pattern();
         let cfw = self.world_from_camera.inverse();
         let r = self.pattern.radius();
+        let scale = self.camera.fx * r / PATTERN_RANGE_REFERENCE_PX_M;
+        let range = (PATTERN_RANGE_M.0 * scale, PATTERN_RANGE_M.1 * scale);
         let mut px: Vec<(Point2<f64>, f64)> = Vec::new();
         for c in self.pattern.centres() {
             let w = wfp * c;
@@ -142,7 +148,7 @@ impl Bench {
             if w.z < MIN_SPHERE_HEIGHT_M + extra_m {
                 return Ok(Some(VisibilityFailure::NearTable));
             }
-            if in_cam.z < PATTERN_RANGE_M.0 || in_cam.z > PATTERN_RANGE_M.1 {
+            if in_cam.z < range.0 || in_cam.z > range.1 {
                 return Ok(Some(VisibilityFailure::OutOfRange));
             }
             let Some(p) = self.camera.project(&in_cam) else {
