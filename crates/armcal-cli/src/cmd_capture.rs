@@ -1,6 +1,6 @@
 //! `armcal plan`, `armcal capture` and `armcal report`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use armcal_kinematics::Model;
@@ -13,11 +13,14 @@ use armcal_sim::{Bench, Tolerances};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
-/// The bench of `--bench`, or the model's own built-in bench (the Manus bench for every arm without one).
-pub fn bench_of(arg: Option<&str>, model: &Model) -> Result<Bench> {
-    Ok(match arg {
-        Some(b) => Bench::load_named(b).with_context(|| format!("--bench {b}"))?,
-        None => Bench::for_model(model),
+/// The bench of `--bench`, else that of the rig file (its `bench`, with its `[vision]` files), else the
+/// model's own built-in bench (the Manus bench for every arm without one).
+pub fn bench_of(arg: Option<&str>, rig_file: Option<&Path>, model: &Model) -> Result<Bench> {
+    Ok(match (arg, rig_file) {
+        (Some(b), _) => Bench::load_named(b).with_context(|| format!("--bench {b}"))?,
+        (None, Some(path)) => armcal_pipeline::rig_bench::bench_of_rig_file(path, model)
+            .with_context(|| format!("the bench of --rig-file {}", path.display()))?,
+        (None, None) => Bench::for_model(model),
     })
 }
 
@@ -27,10 +30,13 @@ pub struct PlanArgs {
     /// Nominal model (built-in name or file)
     #[arg(long, default_value = "manus")]
     model: String,
-    /// The simulated bench (camera, board, pattern, noise): a built-in name (manus, so101) or a bench TOML
-    /// file (see armcal_sim::bench); default: the model's own, else the Manus bench
+    /// The bench (camera, board, pattern, noise): a built-in name (manus, so101, ur5) or a bench TOML
+    /// file (see armcal_sim::bench); default: the --rig-file's, else the model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,
+    /// A rig file: plan on its bench (its `bench` or the model's, with its [vision] files)
+    #[arg(long)]
+    rig_file: Option<PathBuf>,
     /// Largest number of poses (the planner stops earlier when the predicted uncertainty stops improving)
     #[arg(long, default_value_t = 50, value_parser = crate::checks::count(1, crate::checks::MAX_POSES))]
     max_poses: usize,
@@ -54,7 +60,7 @@ pub struct PlanArgs {
 /// Runs `armcal plan`.
 pub fn plan(a: &PlanArgs) -> Result<()> {
     let nominal = load_model(&a.model).with_context(|| format!("--model {}", a.model))?;
-    let bench = bench_of(a.bench.as_deref(), &nominal)?;
+    let bench = bench_of(a.bench.as_deref(), a.rig_file.as_deref(), &nominal)?;
     let mut cfg = PlanConfig::for_bench(&bench);
     cfg.max_poses = a.max_poses;
     cfg.n_candidates = a.candidates;
@@ -95,14 +101,15 @@ pub struct CaptureArgs {
     /// Rig
     #[arg(long, value_enum, default_value_t = RigKind::Sim)]
     rig: RigKind,
-    /// The real rig's TOML file (bus, joints, camera, vision files; see armcal_drivers::rig)
+    /// The real rig's TOML file (bus, joints, camera, vision files, bench; see armcal_drivers::rig);
+    /// with --rig sim, the simulated rig takes its bench
     #[arg(long, required_if_eq("rig", "real"))]
     rig_file: Option<PathBuf>,
     /// Nominal model (built-in name or file); the safety checks use it
     #[arg(long, default_value = "manus")]
     model: String,
-    /// The simulated rig's bench: a built-in name (manus, so101) or a bench TOML file; default: the
-    /// model's own, else the Manus bench
+    /// The simulated rig's bench: a built-in name (manus, so101, ur5) or a bench TOML file; default:
+    /// the --rig-file's, else the model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,
     /// Plan CSV (q1..qN), e.g. from `armcal plan`; required for a new session
@@ -163,7 +170,7 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
             render: !a.no_render,
             ..SimRigSpec::new(
                 &nominal,
-                bench_of(a.bench.as_deref(), &nominal)?,
+                bench_of(a.bench.as_deref(), a.rig_file.as_deref(), &nominal)?,
                 a.robot_seed,
             )
         })),

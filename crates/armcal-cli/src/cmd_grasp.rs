@@ -21,7 +21,8 @@ pub struct GraspArgs {
     /// Nominal model (built-in name or file)
     #[arg(long, default_value = "manus")]
     model: String,
-    /// The simulated rig's bench: a built-in name (manus, so101) or a bench TOML file; default: the
+    /// The bench (the simulated rig's world; for every rig the cube places and the gripper's axis): a
+    /// built-in name (manus, so101, ur5) or a bench TOML file; default: the --rig-file's, else the
     /// model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,
@@ -31,7 +32,8 @@ pub struct GraspArgs {
     /// The simulated arm's true model, which decides success (e.g. <capture --session>/truth.toml)
     #[arg(long, required_if_eq("rig", "sim"))]
     truth: Option<PathBuf>,
-    /// The real rig's TOML file, with a [gripper] (see `armcal capture --rig real`)
+    /// The real rig's TOML file, with a [gripper] (see `armcal capture --rig real`); with --rig sim,
+    /// the simulated rig takes its bench
     #[arg(long, required_if_eq("rig", "real"))]
     rig_file: Option<PathBuf>,
     /// Real rig: do not wait for Enter before each placement (the cube stays where it is)
@@ -72,7 +74,7 @@ pub fn grasp(a: &GraspArgs) -> Result<()> {
             nominal.n_joints()
         );
     }
-    let bench = bench_of(a.bench.as_deref(), &nominal)?;
+    let bench = bench_of(a.bench.as_deref(), a.rig_file.as_deref(), &nominal)?;
     let spec = match (a.rig, &a.rig_file, &a.truth) {
         (RigKind::Real, Some(path), _) => RigSpec::File(path.clone()),
         (RigKind::Real, None, _) => bail!("--rig real needs --rig-file <rig.toml>"),

@@ -49,7 +49,7 @@ pub struct SimulateArgs {
     /// Camera noise along the view ray, mm (σ)
     #[arg(long, default_value_t = 1.5, value_parser = checks::non_negative(checks::MAX_TOL_MM))]
     sigma_along_mm: f64,
-    /// The bench (camera pose, view, noise): a built-in name (manus, so101) or a bench TOML file; default:
+    /// The bench (camera pose, view, noise): a built-in name (manus, so101, ur5) or a bench TOML file; default:
     /// the model's own, else the Manus bench
     #[arg(long)]
     bench: Option<String>,
@@ -70,7 +70,7 @@ pub struct SimulateArgs {
 /// Runs `armcal simulate`.
 pub fn simulate(a: &SimulateArgs) -> Result<()> {
     let nominal = load_model(&a.model).with_context(|| format!("loading model {}", a.model))?;
-    let mut bench = crate::cmd_capture::bench_of(a.bench.as_deref(), &nominal)?;
+    let mut bench = crate::cmd_capture::bench_of(a.bench.as_deref(), None, &nominal)?;
     bench.servos.deadband_rad = a.deadband_deg.to_radians();
     bench.noise.sigma_across_m = a.sigma_across_mm / 1000.0;
     bench.noise.sigma_along_m = a.sigma_along_mm / 1000.0;

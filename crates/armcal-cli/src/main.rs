@@ -75,10 +75,14 @@ enum LossArg {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Simulate four Manus arms as the seed did: calibrate each with `paper` and `lm`, capture planned
-    /// poses on the simulated rig with rendered frames and calibrate them, run the grasping
-    /// experiment; print Tables 1 and 2 and write the HTML report
+    /// Simulate four Manus arms as the seed did (or another arm with --model): calibrate each with
+    /// `paper` and `lm`, capture planned poses on the simulated rig with rendered frames and calibrate
+    /// them, run the grasping experiment; print Tables 1 and 2 and write the HTML report
     Demo {
+        /// The arm: a built-in model (manus, so101, ur5) or a model file, simulated on its own bench
+        /// (a built-in one by the model's name, else the Manus bench)
+        #[arg(long, default_value = "manus")]
+        model: String,
         /// Number of simulated arms
         #[arg(long, default_value_t = 4, value_parser = checks::count(1, checks::MAX_ROBOTS))]
         arms: usize,
@@ -192,12 +196,13 @@ fn main() -> Result<()> {
     TIP_LINK.get_or_init(|| cli.tip.clone());
     match cli.command {
         Command::Demo {
+            model,
             arms,
             n,
             seed,
             frames,
             out,
-        } => demo(arms, n, seed, frames, &out),
+        } => demo(&model, arms, n, seed, frames, &out),
         Command::Simulate(args) => cmd_sim::simulate(&args),
         Command::Calibrate {
             model,
@@ -378,24 +383,30 @@ fn stop_on_ctrl_c(stop: &armcal_hw::StopFlag) -> Result<()> {
     Ok(())
 }
 
-fn demo(arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<()> {
-    let nominal = armcal_kinematics::builtin("manus")?;
+fn demo(model: &str, arms: usize, n: usize, seed: u64, frames: usize, out: &Path) -> Result<()> {
+    let nominal = load_model(model).with_context(|| format!("--model {model}"))?;
+    let bench = armcal_sim::Bench::for_model(&nominal);
     let sim = SimConfig {
         n_train: n,
         n_test: n,
         seed,
         tolerances: Tolerances::seed_like(),
-        ..SimConfig::default()
+        bench: bench.clone(),
+    };
+    let arm = if nominal.name == "manus" {
+        "Manus".to_string()
+    } else {
+        format!("{} (on the {} bench)", nominal.name, bench.name)
     };
     say!(
-        "armcal demo: {arms} simulated Manus arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°), {n} train + {n} test measurements each (seed {seed})"
+        "armcal demo: {arms} simulated {arm} arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°), {n} train + {n} test measurements each (seed {seed})"
     );
     let t0 = Instant::now();
     let cfg = DemoConfig {
         sim,
         arms,
         frames,
-        grasp: GraspConfig::default(),
+        grasp: GraspConfig::for_bench(&bench),
     };
     let result =
         armcal_pipeline::demo::run_demo(&nominal, &cfg, out, &|msg: &str| say!("  {msg}"))?;

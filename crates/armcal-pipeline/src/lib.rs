@@ -35,6 +35,7 @@ pub mod plan;
 pub mod predict;
 pub mod report;
 pub mod rig;
+pub mod rig_bench;
 pub mod session;
 pub mod simulate;
 pub mod tables;

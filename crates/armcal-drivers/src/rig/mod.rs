@@ -29,6 +29,14 @@
 //! board = "board.toml"
 //! pattern = "pattern.toml"
 //!
+//! [bench]                       # optional (default: the arm's built-in bench, e.g. so101): where the
+//! name = "my-so101"             # camera stands and looks, the board lies, the pattern is mounted, with
+//! home_deg = [0.0, -90.0, 0.0, 90.0, 0.0]   # the keys of a bench file (armcal_sim::bench); or
+//! [bench.camera]                # `bench = "so101"` / `bench = "my-bench.toml"`. Its intrinsics, board
+//! eye_mm = [200.0, -600.0, 450.0]            # and pattern are replaced by the [vision] files'.
+//! look_at_mm = [200.0, 0.0, 100.0]
+//! # …[bench.camera.intrinsics], [bench.board], [bench.pattern] as in a bench file
+//!
 //! [gripper]                     # optional: one more servo (armcal grasp --rig real)
 //! id = 6
 //! open_ticks = 2600
@@ -168,6 +176,19 @@ pub struct VisionFiles {
     pub pattern: PathBuf,
 }
 
+/// The rig's bench (where the camera stands and looks, where the board lies, how the pattern is
+/// mounted): a built-in bench's name or a bench file (`bench = "so101"`, `bench = "my-bench.toml"`),
+/// or the bench written out in the rig file (`[bench]` with the keys of a bench file, see
+/// `armcal_sim::bench`). The drivers keep it as written; the pipeline reads it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum BenchEntry {
+    /// A built-in bench's name or a bench file's path (relative to the rig file).
+    Named(String),
+    /// The bench file's keys.
+    Inline(toml::Table),
+}
+
 /// A rig file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -195,6 +216,10 @@ pub struct RigFile {
     /// the default top speed in a quarter of a second).
     #[serde(default = "default_accel")]
     pub max_accel_rad_s2: f64,
+    /// The bench (default: the arm's built-in one); its camera, board and pattern are replaced by the
+    /// `[vision]` files.
+    #[serde(default)]
+    pub bench: Option<BenchEntry>,
 }
 
 fn default_speed() -> f64 {
