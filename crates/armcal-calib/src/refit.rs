@@ -127,7 +127,9 @@ pub fn fit_subset(
     opts: &LmOptions,
 ) -> Result<SubsetFit, CalibError> {
     if data.is_empty() {
-        return Err(CalibError::NoMeasurements { set: "refit".into() });
+        return Err(CalibError::NoMeasurements {
+            set: "refit".into(),
+        });
     }
     let mut k = Kinematics::new(start)?;
     let ids = k.param_ids().to_vec();
@@ -145,13 +147,7 @@ pub fn fit_subset(
     }
     let mut kept = Vec::new();
     if !candidates.is_empty() {
-        let probe = Problem::new(
-            data,
-            candidates.clone(),
-            REFIT_SIGMA_M,
-            None,
-            Loss::Squared,
-        )?;
+        let probe = Problem::new(data, candidates.clone(), REFIT_SIGMA_M, None, Loss::Squared)?;
         kept = analyse(&k, &candidates, &probe.normal(&k)?.jtj).kept;
     }
     let held: Vec<String> = candidates
@@ -208,7 +204,13 @@ mod tests {
         }
         let free = ParamGroup::JointZeros.params(&nominal);
         assert_eq!(free.len(), 5);
-        let fit = fit_subset(&nominal, &data_of(&truth, 200), &free, &LmOptions::default()).unwrap();
+        let fit = fit_subset(
+            &nominal,
+            &data_of(&truth, 200),
+            &free,
+            &LmOptions::default(),
+        )
+        .unwrap();
         assert!(fit.error.max_mm < 1e-6, "{:?}", fit.error);
         for id in nominal.params() {
             let (a, b) = (truth.get(id).unwrap(), fit.model.get(id).unwrap());

@@ -248,7 +248,8 @@ fn export_lerobot(
         "joint zeros refitted alone at {} joint states ({}):",
         states.len(),
         a.data.as_ref().map_or_else(
-            || "spread within the joint limits; --data <train.csv> fits the measured workspace".into(),
+            || "spread within the joint limits; --data <train.csv> fits the measured workspace"
+                .into(),
             |p| p.display().to_string()
         )
     );

@@ -212,6 +212,9 @@ mod tests {
         let b2 = write_keeping_backup(&a, b"three").unwrap().unwrap();
         assert_eq!(b2, a.with_file_name("arm.json.bak.2"));
         let read = |p: &Path| std::fs::read_to_string(p).unwrap();
-        assert_eq!((read(&a), read(&b1), read(&b2)), ("three".into(), "one".into(), "two".into()));
+        assert_eq!(
+            (read(&a), read(&b1), read(&b2)),
+            ("three".into(), "one".into(), "two".into())
+        );
     }
 }

@@ -137,8 +137,14 @@ fn the_lerobot_file_carries_the_joint_zero_calibration_read_with_lerobots_arithm
             &CalibOptions::default(),
         )
         .unwrap();
-        let states: Vec<Vec<f64>> = robot.train.measurements.iter().map(|m| m.q.clone()).collect();
-        let report = lerobot_export(&nominal, &cal.model, &base, &states, Some(&robot.test)).unwrap();
+        let states: Vec<Vec<f64>> = robot
+            .train
+            .measurements
+            .iter()
+            .map(|m| m.q.clone())
+            .collect();
+        let report =
+            lerobot_export(&nominal, &cal.model, &base, &states, Some(&robot.test)).unwrap();
         let new_text = lerobot_to_json(&report.export.calibration);
         // The gripper is no joint of the model: its entry passes through as it was.
         let (b, n): (serde_json::Value, serde_json::Value) = (
@@ -166,7 +172,12 @@ fn the_lerobot_file_carries_the_joint_zero_calibration_read_with_lerobots_arithm
         let old = lerobot_calibration(&nominal, &cal.model, &base).unwrap();
         let old_mm = mean_mm(
             &nominal,
-            &read_through(&robot.test, &joints, &base_text, &lerobot_to_json(&old.calibration)),
+            &read_through(
+                &robot.test,
+                &joints,
+                &base_text,
+                &lerobot_to_json(&old.calibration),
+            ),
         );
         let share = (nominal_mm - exported) / (nominal_mm - zero_level);
         println!(
@@ -216,7 +227,13 @@ fn lerobot_loads_the_exported_file_and_reads_its_degrees_as_armcal_does() {
     let loaded_names: Vec<&String> = loaded["motors"].as_object().unwrap().keys().collect();
     assert_eq!(names, loaded_names);
     for name in &names {
-        for f in ["id", "drive_mode", "homing_offset", "range_min", "range_max"] {
+        for f in [
+            "id",
+            "drive_mode",
+            "homing_offset",
+            "range_min",
+            "range_max",
+        ] {
             assert_eq!(exported[name][f], loaded["motors"][name][f], "{name}.{f}");
         }
     }
@@ -236,8 +253,14 @@ fn lerobot_loads_the_exported_file_and_reads_its_degrees_as_armcal_does() {
             let (p, d) = (p.as_i64().unwrap(), d.as_f64().unwrap());
             let ours = degrees_from_actual(p as f64 + m.homing_offset, &m);
             let rig_deg = rig.joints[j].map.rad_from_ticks(p as i32).to_degrees();
-            assert!((ours - d).abs() < 1e-9, "{name} at {p}: {ours} vs LeRobot {d}");
-            assert!((rig_deg - d).abs() < 1e-9, "{name} at {p}: rig {rig_deg} vs LeRobot {d}");
+            assert!(
+                (ours - d).abs() < 1e-9,
+                "{name} at {p}: {ours} vs LeRobot {d}"
+            );
+            assert!(
+                (rig_deg - d).abs() < 1e-9,
+                "{name} at {p}: rig {rig_deg} vs LeRobot {d}"
+            );
             checked += 1;
         }
     }
@@ -253,10 +276,13 @@ fn lerobot_loads_the_exported_file_and_reads_its_degrees_as_armcal_does() {
     // LeRobot's path for the id, under the HF_LEROBOT_CALIBRATION the script set.
     let paths = &loaded["paths"];
     assert_eq!(paths["so_follower_name"], SO_FOLLOWER);
-    let root = paths["HF_LEROBOT_CALIBRATION"].as_str().unwrap().to_string();
+    let root = paths["HF_LEROBOT_CALIBRATION"]
+        .as_str()
+        .unwrap()
+        .to_string();
     let env = |k: &str| (k == "HF_LEROBOT_CALIBRATION").then(|| root.clone());
-    let ours = lerobot_calibration_path(&env, SO_FOLLOWER, loaded["robot_id"].as_str().unwrap())
-        .unwrap();
+    let ours =
+        lerobot_calibration_path(&env, SO_FOLLOWER, loaded["robot_id"].as_str().unwrap()).unwrap();
     assert_eq!(
         ours.to_str().unwrap(),
         paths["calibration_fpath"].as_str().unwrap()

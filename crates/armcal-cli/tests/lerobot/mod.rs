@@ -28,7 +28,17 @@ fn lerobot_export_in_place_keeps_the_old_file_and_starts_a_rig() {
         .join("../armcal-drivers/tests/fixtures/exports/so101_lerobot_calibration.json");
     let base_text = std::fs::read_to_string(&base).unwrap();
     run(
-        &["simulate", "--model", "so101", "--robots", "1", "--n", "200", "--out", &d("sim")],
+        &[
+            "simulate",
+            "--model",
+            "so101",
+            "--robots",
+            "1",
+            "--n",
+            "200",
+            "--out",
+            &d("sim"),
+        ],
         &root,
     );
     run(
@@ -92,10 +102,19 @@ fn lerobot_export_in_place_keeps_the_old_file_and_starts_a_rig() {
     let hint = root.join("robots/so_follower/<id>.json");
     assert!(text.contains(&hint.display().to_string()), "{text}");
     let text = run(
-        &["rig", "from-lerobot", &in_place.display().to_string(), "--out", &d("rig.toml")],
+        &[
+            "rig",
+            "from-lerobot",
+            &in_place.display().to_string(),
+            "--out",
+            &d("rig.toml"),
+        ],
         &root,
     );
-    assert!(text.contains("5 joints") && text.contains("gripper"), "{text}");
+    assert!(
+        text.contains("5 joints") && text.contains("gripper"),
+        "{text}"
+    );
     let rig = armcal_drivers::rig::RigFile::load(Path::new(&d("rig.toml"))).unwrap();
     assert_eq!(rig.joints.len(), 5);
 }

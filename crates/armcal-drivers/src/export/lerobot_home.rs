@@ -105,7 +105,11 @@ mod tests {
             PathBuf::from("/c/huggingface/lerobot/calibration").join(tail)
         );
         assert_eq!(
-            p(&[("HOME", "/home/u"), ("XDG_CACHE_HOME", "/c"), ("HF_HOME", "~/hf")]),
+            p(&[
+                ("HOME", "/home/u"),
+                ("XDG_CACHE_HOME", "/c"),
+                ("HF_HOME", "~/hf")
+            ]),
             PathBuf::from("/home/u/hf/lerobot/calibration").join(tail)
         );
         assert_eq!(
@@ -113,12 +117,17 @@ mod tests {
             PathBuf::from("/lr/calibration").join(tail)
         );
         assert_eq!(
-            p(&[("HF_LEROBOT_HOME", "/lr"), ("HF_LEROBOT_CALIBRATION", "/cal")]),
+            p(&[
+                ("HF_LEROBOT_HOME", "/lr"),
+                ("HF_LEROBOT_CALIBRATION", "/cal")
+            ]),
             PathBuf::from("/cal").join(tail)
         );
         assert!(lerobot_calibration_path(&env_of(&[]), SO_FOLLOWER, "a").is_err());
         for bad in ["", "..", "a/b"] {
-            assert!(lerobot_calibration_path(&env_of(&[("HOME", "/h")]), SO_FOLLOWER, bad).is_err());
+            assert!(
+                lerobot_calibration_path(&env_of(&[("HOME", "/h")]), SO_FOLLOWER, bad).is_err()
+            );
         }
     }
 }

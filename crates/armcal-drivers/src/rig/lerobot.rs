@@ -38,7 +38,11 @@ pub fn rig_from_lerobot(
         i32::try_from(v)
             .ok()
             .filter(|t| (0..=4095).contains(t))
-            .ok_or_else(|| bad(format!("LeRobot motor {name}: {field} {v} is not in 0..=4095")))
+            .ok_or_else(|| {
+                bad(format!(
+                    "LeRobot motor {name}: {field} {v} is not in 0..=4095"
+                ))
+            })
     };
     let mut out = Vec::with_capacity(joints.len());
     for name in joints {
@@ -99,6 +103,7 @@ pub fn rig_from_lerobot(
         gripper,
         max_speed_rad_s: super::default_speed(),
         max_accel_rad_s2: super::default_accel(),
+        bench: None,
     })
 }
 
