@@ -92,8 +92,8 @@
 //! places_radius_mm = [140.0, 240.0]   # the simulated cube's places: distance from the base's z axis
 //! places_half_angle_deg = 60.0        # ... within this angle of the base's x axis
 //! gripper_axis = "+z"                 # the flange axis the gripper points along ("+z" or "-z")
-//! # park_deg = [180.0, 90.0, 0.0, 0.0, 0.0]  # where the arm waits while the camera looks (default:
-//! #                                   # turned half a turn away from the places, upper arm raised)
+//! ## park_deg = [180.0, 90.0, 0.0, 0.0, 0.0]  # where the arm waits while the camera looks (default:
+//! ##                                  # turned half a turn away from the places, upper arm raised)
 //! "#;
 //! let bench = armcal_sim::Bench::from_toml_str(text, std::path::Path::new("manus.toml"))?;
 //! assert_eq!(bench, armcal_sim::Bench::default());

@@ -161,7 +161,7 @@ impl BoardSpec {
 
     /// The TOML description (round-trips through [`Self::from_toml_str`]).
     pub fn to_toml(&self) -> Result<String, VisionError> {
-        let t = self.base_from_board.translation.vector * 1e3;
+        let t = self.base_from_board.translation.vector.map(mm_of_m);
         let (roll, pitch, yaw) = self.base_from_board.rotation.euler_angles();
         let file = BoardFile {
             squares_x: self.squares_x,
@@ -557,4 +557,13 @@ pub fn render_board(
         pixel.0 = [(mean * 255.0).round().clamp(0.0, 255.0) as u8];
     }
     Ok(img)
+}
+
+/// Millimetres of `m` metres as written in a file: the shortest of `m·1000` rounded to a picometre
+/// and `m·1000` itself that reads back (`· 1e-3`) as exactly `m`, so a board written from a file
+/// value such as −350 mm is written as −350, not −350.00000000000006.
+fn mm_of_m(m: f64) -> f64 {
+    let mm = m * 1e3;
+    let rounded = (mm * 1e9).round() / 1e9;
+    if rounded * 1e-3 == m { rounded } else { mm }
 }
