@@ -26,7 +26,7 @@
 //! correction (the true arm's θ minus the nominal θ on every revolute joint row), i.e. what a perfect
 //! joint-zero calibration could give. The test error through the exported file must fall by at least
 //! [`MIN_SHARE_OF_JOINT_ZERO_LEVEL`] of the fall that level reaches.
-#![allow(clippy::unwrap_used, clippy::expect_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use armcal_calib::{CalibOptions, calibrate, evaluate};
 use armcal_drivers::export::lerobot::{lerobot_calibration, lerobot_from_json, lerobot_to_json};
