@@ -256,6 +256,13 @@ fn walkthrough_so101_commands_all_run_in_order() {
         "docs/so101.md's commands changed: update EXPECTED and what the test does for them"
     );
 
+    for (page, _) in SMALLER {
+        assert!(
+            commands.iter().any(|c| c.contains(page)),
+            "docs/so101.md no longer has `{page}`: update SMALLER"
+        );
+    }
+
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let run = Run {
