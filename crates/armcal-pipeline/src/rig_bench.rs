@@ -35,7 +35,9 @@ pub fn bench_of_rig_file(path: &Path, model: &Model) -> Result<Bench, PipelineEr
             Bench::from_toml_str(&text, path)?
         }
     };
-    let vision = VisionSetup::load(&file.vision)?;
+    // The webcam's requested size stands in for an intrinsics file without one (as the capture does).
+    let size = (file.camera.width_px, file.camera.height_px);
+    let vision = VisionSetup::load(&file.vision, Some(size))?;
     bench.camera = vision.camera;
     bench.board = vision.board;
     bench.pattern = vision.pattern;

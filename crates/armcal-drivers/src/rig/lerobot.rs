@@ -99,6 +99,7 @@ pub fn rig_from_lerobot(
         gripper,
         max_speed_rad_s: super::default_speed(),
         max_accel_rad_s2: super::default_accel(),
+        bench: None,
     })
 }
 
