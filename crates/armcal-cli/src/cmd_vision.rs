@@ -11,7 +11,8 @@ use armcal_vision::board::{BoardSpec, DEFAULT_BOARD_TOML, Paper, board_sheet_svg
 use armcal_vision::board::{CornerOptions, CornerRefiner, CornerRule};
 use armcal_vision::camcal::{CamcalOptions, calibrate_camera, views_from_images_opts};
 use armcal_vision::intrinsics::{IntrinsicsFormat, format_intrinsics};
-use armcal_vision::pattern::{PatternSpec, pattern_openscad};
+use armcal_vision::pattern::PatternSpec;
+use armcal_vision::pattern_scad::{PatternMount, PatternPart, pattern_openscad_parts};
 use clap::{Args, Subcommand, ValueEnum};
 
 /// `armcal camera …`
@@ -281,35 +282,105 @@ pub fn board(a: &BoardArgs) -> Result<()> {
     Ok(())
 }
 
+/// Which part the written SCAD file renders (its `part` variable; `openscad -D 'part="plate"'` switches it).
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PartArg {
+    /// The plate, posts, pegs and mount (one colour)
+    Plate,
+    /// The spheres, each with a flat seat and a socket for its post's peg (the spheres' colour)
+    Spheres,
+    /// Both, assembled in the pattern frame (a two-colour print loads the two parts as one object)
+    All,
+}
+
+/// How the printed pattern is fixed to the arm.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum MountArg {
+    /// Four M5 holes on a 31.5 mm bolt circle and a centring recess (a small ISO-style tool flange)
+    Flange,
+    /// A sleeve over the SO-101's fixed jaw, clamped by two M3 screws (jaw sizes are parameters in the file)
+    So101,
+    /// A tab that the Manus gripper holds, its root a stop for the jaws' tips (sizes are parameters)
+    Manus,
+    /// A plain plate (glue or strap it on)
+    None,
+}
+
 /// Arguments of `armcal pattern`.
 #[derive(Args)]
 pub struct PatternArgs {
     /// Pattern description (TOML); without it the default pattern (five 20 mm spheres) is used and written
+    /// next to --out, with the mount's nominal `flange_from_pattern` and tool point for so101 and manus
     #[arg(long)]
     pattern: Option<PathBuf>,
-    /// Output OpenSCAD file
+    /// Output OpenSCAD file (modules plate() and spheres(); the sphere centres are the description's)
     #[arg(long)]
     out: PathBuf,
+    /// Part the file renders by default: plate, spheres or all
+    #[arg(long, value_enum, default_value = "all")]
+    part: PartArg,
+    /// Mount under the plate: flange, so101, manus or none (where the pattern frame sits is printed and
+    /// written in the file)
+    #[arg(long, value_enum, default_value = "flange")]
+    mount: MountArg,
 }
 
 /// Runs `armcal pattern`.
 pub fn pattern(a: &PatternArgs) -> Result<()> {
+    let part = match a.part {
+        PartArg::Plate => PatternPart::Plate,
+        PartArg::Spheres => PatternPart::Spheres,
+        PartArg::All => PatternPart::All,
+    };
+    let mount = match a.mount {
+        MountArg::Flange => PatternMount::Flange,
+        MountArg::So101 => PatternMount::So101,
+        MountArg::Manus => PatternMount::Manus,
+        MountArg::None => PatternMount::None,
+    };
     let mut staged = Staged::new();
     let (spec, toml_path) = match &a.pattern {
         Some(p) => (PatternSpec::load(p)?, None),
         None => {
-            let s = PatternSpec::default();
+            let mut s = PatternSpec::default();
+            if let Some((pose, tool)) = mount.nominal_pose(&s) {
+                s.flange_from_pattern = pose;
+                s.tool_point_in_flange_mm = tool;
+            }
             let toml_path = a.out.with_extension("toml");
             staged.add(&toml_path, s.to_toml_string()?.as_bytes())?;
             (s, Some(toml_path))
         }
     };
-    staged.add(&a.out, pattern_openscad(&spec).as_bytes())?;
+    staged.add(
+        &a.out,
+        pattern_openscad_parts(&spec, part, mount).as_bytes(),
+    )?;
     staged.commit()?;
     if let Some(t) = toml_path {
         say!("wrote the default pattern description {}", t.display());
     }
-    say!("wrote {}", a.out.display());
+    say!(
+        "wrote {} (part {}, mount {}; render a part with openscad -D 'part=\"plate\"' or \"spheres\")",
+        a.out.display(),
+        part.name(),
+        mount.name()
+    );
+    say!("pattern frame: {}", mount.tool_frame(&spec));
+    if let Some((pose, tool)) = mount.nominal_pose(&spec)
+        && (pose != spec.flange_from_pattern || tool != spec.tool_point_in_flange_mm)
+    {
+        say!(
+            "note: the pattern file's flange_from_pattern {:?} mm / {:?} deg and tool point {:?} mm differ \
+             from the mount's nominal {:?} mm / {:?} deg and {:?} mm",
+            spec.flange_from_pattern.xyz_mm,
+            spec.flange_from_pattern.rpy_deg,
+            spec.tool_point_in_flange_mm,
+            pose.xyz_mm,
+            pose.rpy_deg,
+            tool
+        );
+    }
     Ok(())
 }
 

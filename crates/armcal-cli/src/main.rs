@@ -168,7 +168,8 @@ enum Command {
     Camera(cmd_vision::CameraCommand),
     /// Write a printable SVG of the table board at true scale, with the robot base marked
     Board(cmd_vision::BoardArgs),
-    /// Write an OpenSCAD model of the sphere pattern to print
+    /// Write an OpenSCAD model of the sphere pattern to print: a plate part and a spheres part (two
+    /// colours, joined by pegs), with a mount for a tool flange, the SO-101's fixed jaw or the Manus gripper
     Pattern(cmd_vision::PatternArgs),
     /// Find the board and the sphere pattern in frames: tool pose per frame, or the reason for rejecting it
     Detect(cmd_vision::DetectArgs),

@@ -603,3 +603,54 @@ fn the_default_board_sheet_is_a4_or_letter_with_the_base_upright() {
     let text = std::fs::read_to_string(&letter).unwrap();
     assert!(text.contains("width=\"279.400mm\" height=\"215.900mm\""));
 }
+
+#[test]
+fn pattern_parts_and_mounts_say_where_the_pattern_frame_sits() {
+    use armcal_vision::pattern::PatternSpec;
+    use armcal_vision::pattern_scad::PatternMount;
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    let out = ok(&[
+        "pattern",
+        "--mount",
+        "so101",
+        "--part",
+        "plate",
+        "--out",
+        &d("so101.scad"),
+    ]);
+    assert!(out.contains("part plate, mount so101"), "{out}");
+    assert!(out.contains("pattern frame: the fixed jaw's tip"), "{out}");
+    let scad = std::fs::read_to_string(d("so101.scad")).unwrap();
+    assert!(scad.contains("\npart = \"plate\";") && scad.contains("\njaw_width = "));
+    assert!(scad.contains("module spheres()") && scad.contains("Nominal pattern file entries"));
+    // The default description written beside it carries the mount's nominal pose.
+    let spec = PatternSpec::load(&dir.path().join("so101.toml")).unwrap();
+    let (pose, tool) = PatternMount::So101
+        .nominal_pose(&PatternSpec::default())
+        .unwrap();
+    assert_eq!(spec.flange_from_pattern, pose);
+    assert_eq!(spec.tool_point_in_flange_mm, tool);
+    assert_eq!(spec.centres_mm, PatternSpec::default().centres_mm);
+    // A given description is used as it is; a pose unlike the mount's nominal one is pointed out.
+    let out = ok(&[
+        "pattern",
+        "--pattern",
+        &d("so101.toml"),
+        "--mount",
+        "manus",
+        "--out",
+        &d("manus.scad"),
+    ]);
+    assert!(
+        out.contains("part all, mount manus") && out.contains("note:"),
+        "{out}"
+    );
+    assert!(!dir.path().join("manus.toml").exists());
+    let scad = std::fs::read_to_string(d("manus.scad")).unwrap();
+    assert!(scad.contains("\npart = \"all\";") && scad.contains("\ntab_width = "));
+    let bad = armcal(&["pattern", "--mount", "ur5", "--out", &d("x.scad")]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("so101") && err.contains("manus"), "{err}");
+}

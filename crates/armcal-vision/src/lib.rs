@@ -35,6 +35,7 @@ pub mod measure;
 pub mod object;
 pub mod overlay;
 pub mod pattern;
+pub mod pattern_scad;
 pub mod pnp;
 pub mod serde_fields;
 pub mod spheres;

@@ -16,7 +16,6 @@
 //! rpy_deg = [0, 0, 0]
 //! ```
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
@@ -278,105 +277,6 @@ impl PatternSpec {
     }
 }
 
-/// Plate thickness of the printed model, mm.
-const PLATE_THICKNESS_MM: f64 = 6.0;
-/// Post diameter of the printed model, mm (thin, so posts hide little of the spheres).
-const POST_DIAMETER_MM: f64 = 6.0;
-/// Margin of the plate around the outermost post, mm.
-const PLATE_MARGIN_MM: f64 = 14.0;
-/// Flange bolt circle (ISO 9409-1-31.5-4-M5 style small flange), mm.
-const FLANGE_BOLT_CIRCLE_MM: f64 = 31.5;
-/// Bolt hole diameter for M5 with clearance, mm.
-const BOLT_HOLE_MM: f64 = 5.5;
-
-/// A printable OpenSCAD model of the pattern: spheres on posts standing on a plate, with a flange
-/// mount (bolt circle) centred under the pattern origin. The pattern frame is the model frame, in mm;
-/// the plate lies below the lowest sphere.
-pub fn pattern_openscad(spec: &PatternSpec) -> String {
-    let r = spec.sphere_diameter_mm / 2.0;
-    let z_low = spec
-        .centres_mm
-        .iter()
-        .map(|c| c[2])
-        .fold(f64::INFINITY, f64::min);
-    let plate_top = z_low - r - 4.0;
-    let plate_bottom = plate_top - PLATE_THICKNESS_MM;
-    let (mut x0, mut x1, mut y0, mut y1) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for c in &spec.centres_mm {
-        x0 = x0.min(c[0]);
-        x1 = x1.max(c[0]);
-        y0 = y0.min(c[1]);
-        y1 = y1.max(c[1]);
-    }
-    let m = PLATE_MARGIN_MM;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "// armcal sphere pattern \"{}\" (generated; units mm)",
-        spec.name
-    );
-    let _ = writeln!(
-        s,
-        "// Print the spheres in orange, the plate and posts in any dark colour."
-    );
-    let _ = writeln!(
-        s,
-        "// Pattern frame = model frame. Sphere diameter {:.2} mm.",
-        2.0 * r
-    );
-    let _ = writeln!(s, "$fn = 64;");
-    let _ = writeln!(s, "module sphere_on_post(c) {{");
-    let _ = writeln!(s, "  translate(c) sphere(d = {:.3});", 2.0 * r);
-    let _ = writeln!(s, "  translate([c[0], c[1], {plate_top:.3} - 0.01])");
-    let _ = writeln!(
-        s,
-        "    cylinder(d = {POST_DIAMETER_MM:.3}, h = c[2] - {plate_top:.3});"
-    );
-    let _ = writeln!(s, "}}");
-    let _ = writeln!(s, "difference() {{");
-    let _ = writeln!(s, "  union() {{");
-    let _ = writeln!(
-        s,
-        "    translate([{:.3}, {:.3}, {plate_bottom:.3}]) cube([{:.3}, {:.3}, {PLATE_THICKNESS_MM:.3}]);",
-        x0 - m,
-        y0 - m,
-        x1 - x0 + 2.0 * m,
-        y1 - y0 + 2.0 * m
-    );
-    for c in &spec.centres_mm {
-        let _ = writeln!(
-            s,
-            "    sphere_on_post([{:.3}, {:.3}, {:.3}]);",
-            c[0], c[1], c[2]
-        );
-    }
-    let _ = writeln!(s, "  }}");
-    let _ = writeln!(
-        s,
-        "  // flange mount: four bolt holes and a centring recess"
-    );
-    for k in 0..4 {
-        let a = (45.0 + 90.0 * f64::from(k)).to_radians();
-        let (bx, by) = (
-            0.5 * FLANGE_BOLT_CIRCLE_MM * a.cos(),
-            0.5 * FLANGE_BOLT_CIRCLE_MM * a.sin(),
-        );
-        let _ = writeln!(
-            s,
-            "  translate([{bx:.3}, {by:.3}, {:.3}]) cylinder(d = {BOLT_HOLE_MM:.3}, h = {:.3});",
-            plate_bottom - 1.0,
-            PLATE_THICKNESS_MM + 2.0
-        );
-    }
-    let _ = writeln!(
-        s,
-        "  translate([0, 0, {:.3}]) cylinder(d = 20.0, h = 2.0);",
-        plate_bottom - 0.01
-    );
-    let _ = writeln!(s, "}}");
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -414,17 +314,6 @@ mod tests {
         assert!(
             matches!(err, Err(VisionError::Parse { ref path, .. }) if path == Path::new("p.toml"))
         );
-    }
-
-    #[test]
-    fn openscad_has_one_sphere_per_centre() {
-        let spec = PatternSpec::default();
-        let scad = pattern_openscad(&spec);
-        assert_eq!(
-            scad.matches("sphere_on_post([").count(),
-            spec.sphere_count()
-        );
-        assert_eq!(scad.matches('{').count(), scad.matches('}').count());
     }
 
     #[test]
