@@ -423,3 +423,110 @@ mod tests {
         assert!(PatternMount::Flange.nominal_pose(&spec).is_none());
     }
 }
+
+/// The check of the generated SCAD by OpenSCAD itself (`tools/openscad/check.sh`): its committed
+/// summary must describe what the generator writes today.
+#[cfg(test)]
+mod openscad_fixture {
+    use super::*;
+
+    /// How far a sphere centre measured in OpenSCAD's STL may lie from the description, mm: the
+    /// sphere's vertices lie on the true sphere and STL keeps about 7 significant digits, so a few
+    /// micrometres is rounding; anything more is a misplaced sphere or seat.
+    const CENTRE_TOLERANCE_MM: f64 = 0.005;
+
+    fn fnv1a64(bytes: &[u8]) -> String {
+        let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+        format!("{h:016x}")
+    }
+
+    fn points(v: &serde_json::Value) -> Vec<[f64; 3]> {
+        v.as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|p| {
+                        let c = |i: usize| p.get(i).and_then(serde_json::Value::as_f64);
+                        [
+                            c(0).unwrap_or(f64::NAN),
+                            c(1).unwrap_or(f64::NAN),
+                            c(2).unwrap_or(f64::NAN),
+                        ]
+                    })
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    fn max_error(measured: &[[f64; 3]], expected: &[[f64; 3]]) -> f64 {
+        assert_eq!(measured.len(), expected.len());
+        measured
+            .iter()
+            .zip(expected)
+            .map(|(m, e)| {
+                let d: f64 = (0..3).map(|i| (m[i] - e[i]).powi(2)).sum();
+                d.sqrt()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn pattern_openscad_check_fixture_matches_the_generator() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/openscad/check.json"
+        );
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        let summary: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        let files = summary["files"].as_array().cloned().unwrap_or_default();
+        let spec = PatternSpec::default();
+        for mount in PatternMount::ALL {
+            let entry = files
+                .iter()
+                .find(|f| f["mount"] == mount.name())
+                .unwrap_or_else(|| panic!("{path}: no entry for mount {}", mount.name()));
+            let scad = pattern_openscad_parts(&spec, PatternPart::All, mount);
+            assert_eq!(
+                entry["scad_fnv1a64"].as_str(),
+                Some(fnv1a64(scad.as_bytes()).as_str()),
+                "the SCAD generator for mount {} changed since tools/openscad/check.sh last ran: re-run it",
+                mount.name()
+            );
+            for part in ["plate", "spheres", "all"] {
+                let p = &entry["parts"][part];
+                assert_eq!(p["exit_code"], 0, "{} {part}", mount.name());
+                assert_eq!(p["warnings_and_errors"].as_array().map(Vec::len), Some(0));
+                // CGAL's own verdict on the rendered polyhedron: a 2-manifold.
+                assert_eq!(p["cgal_simple"], "yes", "{} {part}", mount.name());
+                assert_eq!(
+                    p["is_volume"],
+                    true,
+                    "{} {part} is not a closed solid",
+                    mount.name()
+                );
+                assert!(p["volume_mm3"].as_f64().is_some_and(|v| v > 0.0));
+            }
+            let spheres = &entry["parts"]["spheres"];
+            assert_eq!(
+                spheres["bodies"].as_u64(),
+                Some(spec.centres_mm.len() as u64)
+            );
+            let measured = points(&spheres["centres_mm"]);
+            let err = max_error(&measured, &spec.centres_mm);
+            assert!(
+                err < CENTRE_TOLERANCE_MM,
+                "{}: sphere centres off by {err} mm",
+                mount.name()
+            );
+            let seats = points(&entry["parts"]["plate"]["seat_implied_centres_mm"]);
+            let err = max_error(&seats, &spec.centres_mm);
+            assert!(
+                err < CENTRE_TOLERANCE_MM,
+                "{}: seats off by {err} mm",
+                mount.name()
+            );
+            assert_eq!(entry["parts"]["plate"]["bodies"].as_u64(), Some(1));
+        }
+    }
+}
