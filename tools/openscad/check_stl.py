@@ -5,8 +5,9 @@ For each `pattern_<mount>.scad` (with the pattern description `pattern_<mount>.t
 to it) this renders the parts "plate", "spheres" and "all" to STL (`openscad -D part="..."`), records
 OpenSCAD's warnings and errors, loads each STL with trimesh and checks it is a closed solid
 (watertight, consistent winding, positive volume), fits a sphere to each body of the spheres part and
-compares the centres with the description's `centres_mm`, and finds each post's peg in the plate part
-(the seat it carries implies a sphere centre `seat_depth` above it). Writes one JSON summary with the
+compares the centres with the description's `centres_mm`, finds each post's peg in the plate part
+(the seat it carries implies a sphere centre `seat_depth` above it), and renders the spheres in their
+print layout (`spheres_layout="print"`: every seat on the bed, z = 0). Writes one JSON summary with the
 FNV-1a 64 hash of each SCAD file, which armcal's Rust test compares with what the generator writes now.
 """
 
@@ -42,8 +43,9 @@ def scad_number(text: str, name: str) -> float:
     return float(m.group(1))
 
 
-def render(openscad: str, scad: pathlib.Path, part: str, stl: pathlib.Path) -> dict:
-    cmd = [openscad, "-o", str(stl), "-D", f'part="{part}"', str(scad)]
+def render(openscad: str, scad: pathlib.Path, part: str, stl: pathlib.Path, layout="assembled") -> dict:
+    cmd = [openscad, "-o", str(stl), "-D", f'part="{part}"', "-D", f'spheres_layout="{layout}"',
+           str(scad)]
     p = subprocess.run(cmd, capture_output=True, text=True)
     log = (p.stdout + p.stderr).splitlines()
     problems = [l for l in log if l.startswith(("WARNING", "ERROR")) or "DEPRECATED" in l]
@@ -193,6 +195,21 @@ def main():
                   + (f", max seat error {info['max_seat_error_mm']} mm" if part == "plate" else ""))
             if bad:
                 failed.append(f"{scad.name} {part}")
+        # The spheres laid out for a separate print: each body's seat on the bed (z = 0).
+        stl = scad.with_name(f"{scad.stem}_spheres_print.stl")
+        info = render(a.openscad, scad, "spheres", stl, layout="print")
+        mesh = trimesh.load(stl, force="mesh")
+        info.update(mesh_facts(mesh))
+        bottoms = [float(mesh.vertices[idx][:, 2].min()) for idx in components(mesh)]
+        info["bodies"] = len(bottoms)
+        info["body_bottoms_z_mm"] = [round(z, 6) for z in bottoms]
+        entry["parts"]["spheres_print"] = info
+        print(f"{scad.name} spheres (print layout): exit {info['exit_code']}, "
+              f"{len(info['warnings_and_errors'])} warnings/errors, watertight {info['watertight']}, "
+              f"bodies {len(bottoms)}, lowest points z {min(bottoms)}..{max(bottoms)} mm")
+        if (info["exit_code"] != 0 or info["warnings_and_errors"] or not info["is_volume"]
+                or max(abs(z) for z in bottoms) > TOLERANCE_MM or len(bottoms) != len(centres)):
+            failed.append(f"{scad.name} spheres (print layout)")
         summary["files"].append(entry)
     a.summary.write_text(json.dumps(summary, indent=1) + "\n")
     print(f"wrote {a.summary}")

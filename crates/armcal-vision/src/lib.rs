@@ -23,6 +23,8 @@
 //!   [`board::board_svg`], [`board::board_sheet_svg`] (A4 / US Letter), [`board::render_board`].
 //! - [`intrinsics::load_intrinsics`] / [`intrinsics::save_intrinsics`] (OpenCV YAML/XML, Manus, ROS).
 //! - [`overlay::draw_overlay`]: what a frame's detection found, drawn over it.
+//! - [`pattern::PatternSpec`] (TOML) and [`pattern_scad::pattern_openscad_parts`]: the printable pattern as a
+//!   plate part and a spheres part (pegs and seats), with a mount ([`pattern_scad::PatternMount`]).
 //! - [`camcal::calibrate_camera`] from [`camcal::CalibrationView`]s (e.g. [`board::detect_corners`] per image).
 
 pub mod board;

@@ -1,6 +1,7 @@
 //! The sphere pattern fixed to the robot's tool: its geometry, colour and mount, read from TOML.
 //!
 //! File units are millimetres and degrees (`_mm`, `_deg`); the accessors return metres and radians.
+//! The printable model of a pattern is [`crate::pattern_scad`].
 //!
 //! ```toml
 //! name = "armcal-5"

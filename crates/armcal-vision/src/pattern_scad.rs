@@ -22,8 +22,9 @@ pub use mount::{PatternMount, SO101_GRIPPER_FRAME_IN_FLANGE_MM};
 /// sliding fit, so a separately printed sphere goes on by hand and is glued.
 pub const PRINT_CLEARANCE_MM: f64 = 0.2;
 /// The seat (a flat cut off the sphere) lies this fraction of the radius below the centre: an 8.7 mm
-/// flat on a 20 mm sphere, wide enough to print on without supports, small enough that its post
-/// hides it from most views.
+/// flat on a 20 mm sphere, a base to print the sphere on and small enough that its post hides it from
+/// most views. The band just above it (about 2 mm on a 20 mm sphere) overhangs more than 45°: print
+/// it with supports from the bed, or accept a rougher band there, which the post also hides.
 pub const SEAT_DEPTH_FRACTION: f64 = 0.9;
 /// Peg diameter, mm (at most half the post's).
 const PEG_DIAMETER_MM: f64 = 3.0;
@@ -507,6 +508,26 @@ mod openscad_fixture {
                 );
                 assert!(p["volume_mm3"].as_f64().is_some_and(|v| v > 0.0));
             }
+            let print = &entry["parts"]["spheres_print"];
+            assert_eq!(
+                print["is_volume"],
+                true,
+                "{} spheres (print layout)",
+                mount.name()
+            );
+            assert_eq!(
+                print["warnings_and_errors"].as_array().map(Vec::len),
+                Some(0)
+            );
+            let bottoms: Vec<f64> = print["body_bottoms_z_mm"]
+                .as_array()
+                .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
+                .unwrap_or_default();
+            assert_eq!(bottoms.len(), spec.centres_mm.len());
+            assert!(
+                bottoms.iter().all(|z| z.abs() < CENTRE_TOLERANCE_MM),
+                "{bottoms:?}"
+            );
             let spheres = &entry["parts"]["spheres"];
             assert_eq!(
                 spheres["bodies"].as_u64(),
