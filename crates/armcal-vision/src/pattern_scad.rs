@@ -508,6 +508,18 @@ mod openscad_fixture {
                 );
                 assert!(p["volume_mm3"].as_f64().is_some_and(|v| v > 0.0));
             }
+            // The two parts share no volume: assembled, their volumes add up (to the STL's rounding).
+            let volume = |part: &str| {
+                entry["parts"][part]["volume_mm3"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            };
+            let overlap_mm3 = volume("plate") + volume("spheres") - volume("all");
+            assert!(
+                overlap_mm3.abs() < 0.01,
+                "{}: parts overlap by {overlap_mm3} mm³",
+                mount.name()
+            );
             let print = &entry["parts"]["spheres_print"];
             assert_eq!(
                 print["is_volume"],
