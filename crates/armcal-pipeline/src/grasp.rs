@@ -21,7 +21,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::capture::{CaptureConfig, RejectReason, move_with_retries};
+use crate::capture::{CaptureConfig, RejectReason, Settle, move_with_retries};
 use crate::error::PipelineError;
 use crate::rig::Rig;
 
@@ -339,21 +339,29 @@ pub(crate) fn plan_from(
 }
 
 /// Moves to `q` and waits until settled; a refused direct path is tried again after turning the
-/// first joint alone. `Ok(Err(reason))` when the safety layer refuses or the move keeps failing.
+/// first joint alone (settled there before going on). `Ok(Err(reason))` when the safety layer
+/// refuses or the move keeps failing.
 fn go<A: Arm>(
     arm: &mut Limited<A>,
     q: &[f64],
     cfg: &GraspConfig,
 ) -> Result<Result<(), String>, PipelineError> {
-    match move_with_retries(arm, q, cfg.move_attempts, None)? {
+    let settle = Settle {
+        tolerance_rad: cfg.settle_tolerance_rad,
+        timeout: cfg.settle_timeout,
+    };
+    match move_with_retries(arm, q, cfg.move_attempts, None, settle)? {
         Ok(()) => {}
         Err(RejectReason::Refused { message }) => {
             let mut waypoint = arm.read_joints()?;
             if let (Some(w), Some(&q0)) = (waypoint.first_mut(), q.first()) {
                 *w = q0;
             }
-            for target in [&waypoint[..], q] {
-                match move_with_retries(arm, target, cfg.move_attempts, None)? {
+            for (k, target) in [&waypoint[..], q].into_iter().enumerate() {
+                match move_with_retries(arm, target, cfg.move_attempts, None, settle)? {
+                    Ok(()) if k == 0 => {
+                        arm.wait_settled(target, cfg.settle_tolerance_rad, cfg.settle_timeout)?;
+                    }
                     Ok(()) => {}
                     Err(e) => {
                         return Ok(Err(format!(

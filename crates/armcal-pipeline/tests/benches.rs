@@ -22,8 +22,9 @@ const SO101_CANDIDATES: usize = 500;
 /// Mean distance of the SO-101 calibrated from `SO101_POSES` rendered poses to the noise-free truth over
 /// its whole joint range, mm (3× the 0.25 mm measured with these seeds; the uncalibrated arm is 15 mm off).
 const SO101_VS_TRUTH_MM: f64 = 0.75;
-/// Poses of the comparison of the SO-101 with the Manus (the Manus rendered-capture test's number).
-const COMPARISON_POSES: usize = 100;
+/// Poses of the comparisons of the SO-101 with the Manus: the SO-101's default plan (`armcal plan
+/// --model so101` stops at 40) and the Manus rendered-capture test's number.
+const COMPARISON_POSES: [usize; 2] = [40, 100];
 /// The SO-101's error vs truth may be at most this many times the Manus's, same number of poses (the
 /// issue's acceptance).
 const SO101_VS_MANUS_RATIO: f64 = 1.5;
@@ -118,16 +119,24 @@ fn so101_plans_captures_and_calibrates_on_its_own_bench() {
 #[test]
 #[ignore = "slow (renders 200 frames): cargo test -p armcal-pipeline --test benches -- --ignored"]
 fn so101_error_vs_truth_is_within_1_5_times_the_manus_for_the_same_poses() {
-    let manus = plan_capture_calibrate("manus", COMPARISON_POSES, 4000, 3);
-    let so101 = plan_capture_calibrate("so101", COMPARISON_POSES, 2000, 3);
-    for f in [&manus, &so101] {
-        let accepted = f.accepted as f64 / f.planned as f64;
-        assert!(accepted >= MIN_ACCEPTED_FRACTION, "{accepted:.3} accepted");
+    for poses in COMPARISON_POSES {
+        let manus = plan_capture_calibrate("manus", poses, 4000, 3);
+        let so101 = plan_capture_calibrate("so101", poses, 2000, 3);
+        for f in [&manus, &so101] {
+            let accepted = f.accepted as f64 / f.planned as f64;
+            assert!(accepted >= MIN_ACCEPTED_FRACTION, "{accepted:.3} accepted");
+        }
+        println!(
+            "{poses} poses: SO-101 {:.3} mm vs Manus {:.3} mm ({:.2}x)",
+            so101.after_mm,
+            manus.after_mm,
+            so101.after_mm / manus.after_mm
+        );
+        assert!(
+            so101.after_mm <= SO101_VS_MANUS_RATIO * manus.after_mm,
+            "{poses} poses: SO-101 {:.3} mm vs Manus {:.3} mm",
+            so101.after_mm,
+            manus.after_mm
+        );
     }
-    assert!(
-        so101.after_mm <= SO101_VS_MANUS_RATIO * manus.after_mm,
-        "SO-101 {:.3} mm vs Manus {:.3} mm",
-        so101.after_mm,
-        manus.after_mm
-    );
 }

@@ -139,13 +139,24 @@ enum Step {
     Stop,
 }
 
+/// When a joint state counts as reached: every joint within `tolerance_rad` of it, waited for at most
+/// `timeout`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Settle {
+    pub tolerance_rad: f64,
+    pub timeout: Duration,
+}
+
 /// Moves to `q`, retrying device errors; routes through the retreat pose when the direct path is
-/// refused. `Ok(Err(reason))` when the move was refused or failed on every try.
+/// refused, waiting there until the arm has settled (`settle`): the safety layer checks the next move
+/// from where the arm is, and a servo still on its way to the retreat pose is somewhere else.
+/// `Ok(Err(reason))` when the move was refused or failed on every try.
 pub(crate) fn move_with_retries<A: Arm>(
     arm: &mut Limited<A>,
     q: &[f64],
     attempts: usize,
     retreat: Option<&[f64]>,
+    settle: Settle,
 ) -> Result<Result<(), RejectReason>, PipelineError> {
     let mut last = RejectReason::MoveFailed {
         message: "no attempt".into(),
@@ -155,7 +166,10 @@ pub(crate) fn move_with_retries<A: Arm>(
     while attempt < attempts.max(1) {
         attempt += 1;
         let r = match (retreat, via_retreat) {
-            (Some(home), true) => arm.move_to(home).and_then(|()| arm.move_to(q)),
+            (Some(home), true) => arm
+                .move_to(home)
+                .and_then(|()| arm.wait_settled(home, settle.tolerance_rad, settle.timeout))
+                .and_then(|_| arm.move_to(q)),
             _ => arm.move_to(q),
         };
         match r {
@@ -194,7 +208,17 @@ fn capture_pose(
     let rejected = |rec: Record, reason: RejectReason| {
         Ok(Step::Record(Box::new(rec.rejected(reason, unix_time()))))
     };
-    match move_with_retries(&mut rig.arm, q, cfg.move_attempts, cfg.retreat.as_deref()) {
+    let settle = Settle {
+        tolerance_rad: cfg.settle_tolerance_rad,
+        timeout: cfg.settle_timeout,
+    };
+    match move_with_retries(
+        &mut rig.arm,
+        q,
+        cfg.move_attempts,
+        cfg.retreat.as_deref(),
+        settle,
+    ) {
         Ok(Ok(())) => {}
         Ok(Err(reason)) => return rejected(rec, reason),
         Err(PipelineError::Hw(HwError::Stopped)) => return Ok(Step::Stop),
