@@ -20,6 +20,7 @@
 //! ```
 
 mod detect;
+mod edge;
 pub mod roi;
 mod sheet;
 pub mod subpix;

@@ -14,7 +14,7 @@
 
 mod epnp;
 mod p3p;
-mod start;
+pub(crate) mod start;
 
 use armcal_lsq::{
     Block, Evaluation, Feasibility, LsqError, Normal, Options, Problem, Solver, SqrtInfo,

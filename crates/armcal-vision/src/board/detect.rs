@@ -4,6 +4,7 @@ use calib_targets::charuco::{CharucoBoardSpec, CharucoParams};
 use image::GrayImage;
 use nalgebra::{Point2, Vector2};
 
+use super::edge;
 use super::roi::{board_region, crop};
 use super::subpix;
 use super::{
@@ -108,7 +109,7 @@ pub fn detect_corners_opts(
         let crop = crop(image, region);
         if let Ok(d) = calib_targets::detect::detect_charuco(&crop, &params) {
             let offset = (f64::from(region.x0), f64::from(region.y0));
-            let corners = corners_of(spec, &d, offset, image, options);
+            let corners = corners_of(spec, &params, &d, offset, image, options);
             if corners.ids.len() >= MIN_BOARD_CORNERS {
                 return Ok(Ok(corners));
             }
@@ -145,13 +146,21 @@ fn whole_frame(
             }));
         }
     };
-    Ok(Ok(corners_of(spec, &detection, (0.0, 0.0), image, options)))
+    Ok(Ok(corners_of(
+        spec,
+        params,
+        &detection,
+        (0.0, 0.0),
+        image,
+        options,
+    )))
 }
 
 /// The detected corners with their board positions, in full-frame OpenCV pixels (`offset` is the
 /// top-left of the searched region).
 fn corners_of(
     spec: &BoardSpec,
+    params: &CharucoParams,
     detection: &calib_targets::charuco::CharucoDetection,
     offset: (f64, f64),
     image: &GrayImage,
@@ -162,7 +171,14 @@ fn corners_of(
         image_px: Vec::new(),
         object_points: Vec::new(),
     };
-    let decoded: std::collections::HashSet<u32> = detection.markers.iter().map(|m| m.id).collect();
+    let mut decoded: std::collections::HashSet<u32> =
+        detection.markers.iter().map(|m| m.id).collect();
+    if options.rule == CornerRule::BothMarkers {
+        let labelled = edge::labelled_px(detection, offset);
+        decoded.extend(edge::outer_markers(
+            spec, params, image, &labelled, &decoded,
+        ));
+    }
     for c in &detection.corners {
         let Some(object) = spec.corner_position(c.id) else {
             continue;

@@ -1,0 +1,139 @@
+//! Markers along the board's edge on frames rendered as the SO-101 bench's webcam sees a hand-held
+//! board (the views of the SO-101 walkthrough): every marker fully in the image is decoded, so the
+//! `BothMarkers` rule keeps every corner whose two markers are visible.
+
+use armcal_vision::CameraModel;
+use armcal_vision::board::{
+    BoardSpec, CornerOptions, CornerRule, DEFAULT_BOARD_TOML, detect_corners_opts, render_board,
+};
+use image::GrayImage;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+type TestResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Views rendered (as the walkthrough).
+const VIEWS: usize = 15;
+/// Grey around the board.
+const BACKGROUND: f64 = 0.55;
+/// A marker counts as visible when its corners are at least this far inside the image, pixels.
+const VISIBLE_MARGIN_PX: f64 = 2.0;
+
+/// The SO-101 bench's webcam.
+fn webcam() -> CameraModel {
+    let mut c = CameraModel::manus_default();
+    c.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
+    c
+}
+
+/// View `k`'s board pose: 0.45–0.65 m away, tilted up to about 30° each way, spread over the image.
+fn pose(k: usize, spec: &BoardSpec) -> Isometry3<f64> {
+    let (w, h) = spec.size_m();
+    let t = k as f64;
+    let z = 0.45 + 0.1 * (k % 3) as f64;
+    let centre = Vector3::new(0.07 * (1.3 * t).sin(), 0.045 * (0.9 * t + 1.0).cos(), z);
+    let tilt = UnitQuaternion::from_euler_angles(
+        0.5 * (0.7 * t + 0.3).sin(),
+        0.5 * (1.1 * t).cos(),
+        0.25 * (0.5 * t).sin(),
+    );
+    let to_centre = tilt * Vector3::new(w / 2.0, h / 2.0, 0.0);
+    Isometry3::from_parts(Translation3::from(centre - to_centre), tilt)
+}
+
+fn board_7x5() -> Result<BoardSpec, armcal_vision::VisionError> {
+    BoardSpec::from_toml_str(
+        "squares_x = 7\nsquares_y = 5\nsquare_length_m = 0.03\nmarker_length_m = 0.022\ndictionary = \"DICT_4X4_50\"\n[base_from_board]\nxyz_mm = [0.0, 0.0, 0.0]\nrpy_deg = [180.0, 0.0, 0.0]\n",
+        std::path::Path::new("7x5.toml"),
+    )
+}
+
+fn default_board() -> Result<BoardSpec, armcal_vision::VisionError> {
+    BoardSpec::from_toml_str(DEFAULT_BOARD_TOML, std::path::Path::new("default.toml"))
+}
+
+/// Whether marker square `(i, j)` projects fully inside the image.
+fn marker_visible(spec: &BoardSpec, cam: &CameraModel, pose: &Isometry3<f64>, i: u32, j: u32) -> bool {
+    let s = spec.square_length_m;
+    let m = spec.marker_length_m;
+    let gap = 0.5 * (s - m);
+    let (x0, y0) = (f64::from(i) * s + gap, f64::from(j) * s + gap);
+    [(0.0, 0.0), (m, 0.0), (0.0, m), (m, m)].iter().all(|(dx, dy)| {
+        cam.project(&(pose * Point3::new(x0 + dx, y0 + dy, 0.0)))
+            .is_some_and(|p| cam.contains(&p, VISIBLE_MARGIN_PX))
+    })
+}
+
+/// Corner ids whose two touching markers are fully visible.
+fn expected_corners(spec: &BoardSpec, cam: &CameraModel, pose: &Isometry3<f64>) -> Vec<u32> {
+    let inner_x = spec.squares_x - 1;
+    (0..inner_x * (spec.squares_y - 1))
+        .filter(|id| {
+            let (i, j) = (id % inner_x, id / inner_x);
+            [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)]
+                .into_iter()
+                .filter(|&(x, y)| spec.marker_id_at(x, y).is_some())
+                .all(|(x, y)| marker_visible(spec, cam, pose, x, y))
+        })
+        .collect()
+}
+
+struct Counts {
+    found: usize,
+    expected: usize,
+    kept: usize,
+    missing: usize,
+}
+
+fn count(spec: &BoardSpec, label: &str) -> Result<Counts, Box<dyn std::error::Error>> {
+    let cam = webcam();
+    let mut c = Counts { found: 0, expected: 0, kept: 0, missing: 0 };
+    for k in 0..VIEWS {
+        let p = pose(k, spec);
+        let img: GrayImage = render_board(spec, &cam, &p, 2, BACKGROUND)?;
+        if let Ok(dir) = std::env::var("ARMCAL_SAVE_EDGE_FRAMES") {
+            img.save(format!("{dir}/{label}_{k:02}.png"))?;
+        }
+        let expected = expected_corners(spec, &cam, &p);
+        let opts = CornerOptions { rule: CornerRule::BothMarkers, ..CornerOptions::default() };
+        let all = CornerOptions { rule: CornerRule::AllLabelled, ..CornerOptions::default() };
+        let kept = match detect_corners_opts(spec, &img, opts)? {
+            Ok(corners) => corners.ids,
+            Err(_) => Vec::new(),
+        };
+        let labelled = match detect_corners_opts(spec, &img, all)? {
+            Ok(corners) => corners.ids.len(),
+            Err(_) => 0,
+        };
+        let missing = expected.iter().filter(|id| !kept.contains(id)).count();
+        println!(
+            "{label} view {k:2}: {} corners expected, {} kept (both markers), {labelled} labelled, {missing} missing",
+            expected.len(),
+            kept.len()
+        );
+        c.found += usize::from(!kept.is_empty());
+        c.expected += expected.len();
+        c.kept += kept.iter().filter(|id| expected.contains(id)).count();
+        c.missing += missing;
+    }
+    println!(
+        "{label}: board found on {}/{VIEWS} views; both-markers keeps {}/{} expected corners ({} missing)",
+        c.found, c.kept, c.expected, c.missing
+    );
+    Ok(c)
+}
+
+#[test]
+fn the_default_board_is_found_and_keeps_every_corner_of_visible_markers() -> TestResult {
+    let c = count(&default_board()?, "default")?;
+    assert_eq!(c.found, VIEWS);
+    assert_eq!(c.missing, 0);
+    Ok(())
+}
+
+#[test]
+fn a_7x5_board_keeps_every_corner_of_visible_markers() -> TestResult {
+    let c = count(&board_7x5()?, "7x5")?;
+    assert_eq!(c.found, VIEWS);
+    assert_eq!(c.missing, 0);
+    Ok(())
+}
