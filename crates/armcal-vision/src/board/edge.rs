@@ -12,7 +12,7 @@
 
 use std::collections::HashSet;
 
-use calib_targets::aruco::{Matcher, MarkerCell, ScanDecodeConfig, decode_marker_in_cell};
+use calib_targets::aruco::{MarkerCell, Matcher, ScanDecodeConfig, decode_marker_in_cell};
 use calib_targets::charuco::{CharucoDetection, CharucoParams};
 use calib_targets::core::GrayImageView;
 use image::GrayImage;
@@ -65,7 +65,9 @@ pub(super) fn outer_markers(
     for j in 0..spec.squares_y {
         for i in 0..spec.squares_x {
             let outer = i == 0 || j == 0 || i + 1 == spec.squares_x || j + 1 == spec.squares_y;
-            let Some(id) = spec.marker_id_at(i, j).filter(|id| outer && !decoded.contains(id))
+            let Some(id) = spec
+                .marker_id_at(i, j)
+                .filter(|id| outer && !decoded.contains(id))
             else {
                 continue;
             };
@@ -111,10 +113,12 @@ fn square_in_image(
     let h = homography(&src, &dst)?;
     let (x0, y0) = (f64::from(i), f64::from(j));
     let mut quad = [nalgebra::Point2::new(0.0f32, 0.0); 4];
-    for (q, (x, y)) in quad
-        .iter_mut()
-        .zip([(x0, y0), (x0 + 1.0, y0), (x0 + 1.0, y0 + 1.0), (x0, y0 + 1.0)])
-    {
+    for (q, (x, y)) in quad.iter_mut().zip([
+        (x0, y0),
+        (x0 + 1.0, y0),
+        (x0 + 1.0, y0 + 1.0),
+        (x0, y0 + 1.0),
+    ]) {
         let p = h * Vector3::new(x, y, 1.0);
         if p.z.abs() < f64::EPSILON {
             return None;
