@@ -27,15 +27,26 @@ fn bad_input_corpus_is_refused_clearly_without_harm() {
 }
 
 fn armcal(args: &[&str]) -> std::process::Output {
+    armcal_with_env(args, &[])
+}
+
+/// `armcal args` with extra environment variables.
+fn armcal_with_env(args: &[&str], env: &[(&str, &std::ffi::OsStr)]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_armcal"))
         .args(args)
         .env("RUST_BACKTRACE", "0")
+        .envs(env.iter().copied())
         .output()
         .unwrap()
 }
 
 fn ok(args: &[&str]) -> String {
-    let out = armcal(args);
+    ok_with_env(args, &[])
+}
+
+/// [`ok`] with extra environment variables.
+fn ok_with_env(args: &[&str], env: &[(&str, &std::ffi::OsStr)]) -> String {
+    let out = armcal_with_env(args, env);
     assert!(
         out.status.success(),
         "armcal {args:?} failed:\n{}",

@@ -22,10 +22,8 @@ const BACKGROUND: f64 = 0.55;
 const VISIBLE_MARGIN_PX: f64 = 2.0;
 
 /// The SO-101 bench's webcam.
-fn webcam() -> CameraModel {
-    let mut c = CameraModel::manus_default();
-    c.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
-    c
+fn webcam() -> Result<CameraModel, armcal_sim::SimError> {
+    Ok(armcal_sim::Bench::builtin("so101")?.camera)
 }
 
 /// View `k`'s board pose: 0.45–0.65 m away, tilted up to about 30° each way, spread over the image.
@@ -96,7 +94,7 @@ struct Counts {
 }
 
 fn count(spec: &BoardSpec, label: &str) -> Result<Counts, Box<dyn std::error::Error>> {
-    let cam = webcam();
+    let cam = webcam()?;
     let mut c = Counts {
         found: 0,
         expected: 0,

@@ -2,21 +2,13 @@
 //! file it replaces, and `armcal rig from-lerobot` starts a rig from the result.
 
 use std::path::Path;
-use std::process::Command;
 
+/// `armcal args` with LeRobot's calibration folder at `calibration_root`; its standard output.
 fn run(args: &[&str], calibration_root: &Path) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_armcal"))
-        .args(args)
-        .env("HF_LEROBOT_CALIBRATION", calibration_root)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "armcal {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    super::ok_with_env(
+        args,
+        &[("HF_LEROBOT_CALIBRATION", calibration_root.as_os_str())],
+    )
 }
 
 #[test]

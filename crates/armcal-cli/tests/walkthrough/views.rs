@@ -15,12 +15,11 @@ const BACKGROUND: f64 = 0.55;
 /// Samples per pixel side of the board renderer.
 const SUPERSAMPLE: u32 = 2;
 
-/// The SO-101 bench's webcam (the simulated rig renders the arm with it too): the Manus webcam's
-/// intrinsics with some lens distortion.
+/// The SO-101 bench's webcam (the simulated rig renders the arm with it too).
 pub fn webcam() -> CameraModel {
-    let mut c = CameraModel::manus_default();
-    c.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
-    c
+    armcal_sim::Bench::builtin("so101")
+        .expect("the built-in SO-101 bench")
+        .camera
 }
 
 /// View `k`'s board pose, as the walkthrough asks for them: 0.45–0.65 m away, tilted up to about
