@@ -83,6 +83,12 @@ pub struct CalibOptions {
     pub robust_scale_m: Option<f64>,
     /// Free the joint gains (servo scale errors).
     pub free_gains: bool,
+    /// Free the joint compliances the model has (`rowN.compliance`; its point masses stay fixed).
+    #[serde(default)]
+    pub free_compliance: bool,
+    /// Free the servo non-linearity terms the model has (`rowN.nl_sin`, `rowN.nl_cos`).
+    #[serde(default)]
+    pub free_nonlinear: bool,
     /// Give nearly parallel consecutive axes a Hayati β.
     pub hayati: bool,
     /// What is known about the world frame.
@@ -110,6 +116,8 @@ impl Default for CalibOptions {
             loss: LossKind::Huber,
             robust_scale_m: None,
             free_gains: false,
+            free_compliance: false,
+            free_nonlinear: false,
             hayati: true,
             world: WorldFrame::Known,
             position_sigma_m: 1e-3,
@@ -153,13 +161,27 @@ fn check_data(model: &Model, data: &Dataset, set: &str) -> Result<(), CalibError
 }
 
 /// The default free parameters: every row number, the base, the tool point (and the tool rotation when
-/// orientations are measured), and the gains if asked.
+/// orientations are measured), and the gains if asked; no non-geometric term.
 pub fn default_free(k: &Kinematics, free_gains: bool, with_orientation: bool) -> Vec<usize> {
+    let opts = CalibOptions {
+        free_gains,
+        ..CalibOptions::default()
+    };
+    free_params(k, &opts, with_orientation)
+}
+
+/// The free parameters of `opts`: [`default_free`] plus the compliances and non-linearity terms the
+/// model has when asked. Point masses and backlash are never free (a common scale of masses and
+/// compliances is not identifiable; the datasets carry no approach directions).
+pub fn free_params(k: &Kinematics, opts: &CalibOptions, with_orientation: bool) -> Vec<usize> {
     k.param_ids()
         .iter()
         .enumerate()
         .filter(|(_, id)| match id {
-            ParamId::Gain { .. } => free_gains,
+            ParamId::Gain { .. } => opts.free_gains,
+            ParamId::Compliance { .. } => opts.free_compliance,
+            ParamId::Nonlinear { .. } => opts.free_nonlinear,
+            ParamId::Mass { .. } | ParamId::Backlash { .. } => false,
             ParamId::Tool(f) => with_orientation || !f.is_angle(),
             _ => true,
         })
@@ -320,6 +342,7 @@ pub fn calibrate(
         curve,
         train: train_stats,
         test: test_stats,
+        selection: None,
     })
 }
 
@@ -356,7 +379,7 @@ fn run_lm(
     opts: &CalibOptions,
 ) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
-    let mut candidates = default_free(k, opts.free_gains, with_orientation);
+    let mut candidates = free_params(k, opts, with_orientation);
     if !opts.fix.is_empty() {
         let names: Vec<String> = k.param_ids().iter().map(ParamId::name).collect();
         for f in &opts.fix {

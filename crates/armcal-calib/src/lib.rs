@@ -15,6 +15,8 @@
 //!   millimetres and degrees), with the train/test curve per step ([`paper`]).
 //! - [`fit_subset`]: a chosen subset of the parameters refitted, the rest held ([`refit`]): what a
 //!   calibration becomes in an export that holds only joint zeros.
+//! - [`calibrate_selecting`]: the model chosen from the data — servo scale, gravity compliance and servo
+//!   non-linearity freed where k-fold cross-validation on the training set says they help ([`select`]).
 //! - [`evaluate`]: error statistics (mean, std, median, p95, max) of a model on a dataset.
 //!
 //! ## Conventions
@@ -32,11 +34,13 @@ pub mod paper;
 pub mod problem;
 pub mod refit;
 pub mod result;
+pub mod select;
 pub mod stats;
 
 pub use calibrate::{
     BeforeAfter, CalibOptions, Calibration, Correlation, LossKind, Method, ParamReport, Priors,
     SolverReport, WorkspaceUncertainty, WorldFrame, align_rigid, calibrate, default_free,
+    free_params,
 };
 pub use error::CalibError;
 pub use identify::{Finding, Identifiability};
@@ -44,4 +48,5 @@ pub use lm::{LmOptions, Termination};
 pub use paper::{CurvePoint, PaperOptions};
 pub use problem::Loss;
 pub use refit::{ParamGroup, SubsetFit, fit_subset};
+pub use select::{SelectOptions, Selection, Term, TermDecision, calibrate_selecting};
 pub use stats::{ErrorStats, evaluate};

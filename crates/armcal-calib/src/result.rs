@@ -99,4 +99,8 @@ pub struct Calibration {
     pub train: BeforeAfter,
     /// Test set statistics, if a test set was given.
     pub test: Option<BeforeAfter>,
+    /// Which terms beyond geometry the data supports, when the model was chosen from the data
+    /// ([`crate::select`]).
+    #[serde(default)]
+    pub selection: Option<crate::select::Selection>,
 }

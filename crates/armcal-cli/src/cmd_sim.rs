@@ -34,6 +34,11 @@ pub struct SimulateArgs {
     /// Joint gain tolerance, percent
     #[arg(long, default_value_t = 0.0, value_parser = checks::non_negative(checks::MAX_GAIN_TOL_PERCENT))]
     gain_tol_percent: f64,
+    /// Real-arm physics in the simulated arms: gravity compliance (0.3–1° of sag at full reach per joint,
+    /// masses ±30 % off a lumped model) and servo non-linearity (±0.2°); add `--gain-tol-percent 1` for
+    /// servo scale errors
+    #[arg(long)]
+    physics: bool,
     /// Base placement tolerance in the world (board) frame, mm (0: the board defines the base, as in the seed)
     #[arg(long, default_value_t = 0.0, value_parser = checks::non_negative(checks::MAX_TOL_MM))]
     base_tol_mm: f64,
@@ -92,6 +97,7 @@ pub fn simulate(a: &SimulateArgs) -> Result<()> {
             gain: a.gain_tol_percent / 100.0,
             base_length_m: a.base_tol_mm / 1000.0,
             base_angle_rad: a.base_tol_deg.to_radians(),
+            physics: a.physics.then(armcal_sim::Physics::hobby_servo),
         },
         bench,
         seed: a.seed,

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use armcal_calib::{CalibOptions, LossKind, Method, Priors, WorldFrame};
+use armcal_calib::{CalibOptions, LossKind, Method, Priors, SelectOptions, Term, WorldFrame};
 use armcal_kinematics::Pose6;
 use armcal_pipeline::calibrate::{CalibrateJob, CalibrationReport, calibrate_files, method_name};
 use armcal_pipeline::demo::DemoConfig;
@@ -122,9 +122,14 @@ enum Command {
         /// Fixed robust threshold in mm (default: estimated from the residuals)
         #[arg(long, value_parser = checks::positive(checks::MAX_TOL_MM))]
         robust_scale_mm: Option<f64>,
-        /// Free the joint gains (servo scale errors)
+        /// Free the joint gains (servo scale errors) whatever the data says
         #[arg(long)]
         free_gains: bool,
+        /// Terms beyond geometry: `auto` (default) frees servo scale (gains), gravity compliance and servo
+        /// non-linearity where 4-fold cross-validation on the training set says they help; `geometry` frees
+        /// none; a list (`gains,compliance,nonlinear`) frees exactly those
+        #[arg(long, default_value = "auto", value_parser = parse_terms)]
+        terms: TermsArg,
         /// Do not give nearly parallel axes a Hayati β
         #[arg(long)]
         no_hayati: bool,
@@ -217,6 +222,7 @@ fn main() -> Result<()> {
             loss,
             robust_scale_mm,
             free_gains,
+            terms,
             no_hayati,
             unknown_world,
             base_guess,
@@ -299,12 +305,24 @@ fn main() -> Result<()> {
                 }
                 None => None,
             };
+            let select = Some(match terms {
+                TermsArg::Auto => SelectOptions::default(),
+                TermsArg::Exactly(list) => SelectOptions {
+                    forced_off: Term::ALL
+                        .into_iter()
+                        .filter(|t| !list.contains(t) && !(free_gains && *t == Term::Gains))
+                        .collect(),
+                    forced_on: list,
+                    ..SelectOptions::default()
+                },
+            });
             let job = CalibrateJob {
                 nominal,
                 train,
                 test,
                 truth,
                 opts,
+                select,
                 out,
             };
             let r = calibrate_files(&job)?;
@@ -338,6 +356,32 @@ fn main() -> Result<()> {
 
 /// Findings and correlations printed without `--verbose`; the rest are counted.
 const SUMMARY_LINES: usize = 3;
+
+/// `--terms`: chosen from the data, or exactly these.
+#[derive(Debug, Clone, PartialEq)]
+enum TermsArg {
+    Auto,
+    Exactly(Vec<Term>),
+}
+
+fn parse_terms(s: &str) -> Result<TermsArg, String> {
+    match s.trim() {
+        "auto" => Ok(TermsArg::Auto),
+        "geometry" | "none" => Ok(TermsArg::Exactly(Vec::new())),
+        list => list
+            .split(',')
+            .map(|t| {
+                Term::parse(t.trim()).ok_or_else(|| {
+                    format!(
+                        "unknown term `{}`: give auto, geometry, or a list of gains, compliance, nonlinear",
+                        t.trim()
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map(TermsArg::Exactly),
+    }
+}
 
 fn print_report(r: &CalibrationReport, secs: f64, verbose: bool) {
     let s = &r.calibration.solver;
@@ -375,6 +419,21 @@ fn print_report(r: &CalibrationReport, secs: f64, verbose: bool) {
             "  ... and {} more correlated pairs (`-v` prints them)",
             correlations.len() - shown
         );
+    }
+    if let Some(sel) = &r.calibration.selection {
+        match (sel.geometric_held_out_mm, sel.chosen_held_out_mm) {
+            (Some(a), Some(b)) => say!(
+                "model chosen from the data ({}-fold cross-validation on the training set): held-out error {a:.2} → {b:.2} mm",
+                sel.folds
+            ),
+            _ => say!("terms beyond geometry:"),
+        }
+        for d in &sel.decisions {
+            say!("  {}", d.summary);
+        }
+        for n in &sel.notes {
+            say!("  {n}");
+        }
     }
     let row = Table1Row::from_report(r.model.clone(), r);
     say!("Table 1 (mean ± std distance, mm):\n{}", table1(&[row]));

@@ -157,3 +157,101 @@ pub enum NonlinearTerm {
     /// Coefficient of `cos q − 1`.
     Cos,
 }
+
+/// A nominal lumped mass model of a hobby servo arm: one point mass per joint servo (with half of the
+/// printed links next to it) at the output frame of the row before it, and the payload (pattern, gripper)
+/// at the tool point. Only ratios of masses matter to a calibration that fits the compliances (a common
+/// scale of every mass is absorbed by them), so rough numbers are enough.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LumpedMasses {
+    /// Mass of a servo and its share of the links, kg.
+    pub servo_kg: f64,
+    /// Mass at the tool point, kg.
+    pub payload_kg: f64,
+}
+
+impl Default for LumpedMasses {
+    /// An STS3215-class servo (55 g) with about 25 g of printed parts; 120 g of pattern and gripper.
+    fn default() -> Self {
+        LumpedMasses {
+            servo_kg: 0.08,
+            payload_kg: 0.12,
+        }
+    }
+}
+
+impl crate::model::Model {
+    /// Whether any row of the main chain carries a point mass.
+    pub fn has_masses(&self) -> bool {
+        self.rows.iter().any(|r| r.terms.mass.is_some())
+    }
+
+    /// Adds the lumped masses of `m` to the main chain where no row has a mass yet: the payload on the last
+    /// row at the tool point, a servo mass on the output frame of every other row that drives a joint; and
+    /// points gravity along the robot base's −z (an arm standing upright on its table), in the world frame.
+    /// A model that already has masses is left as it is.
+    pub fn with_lumped_masses(&self, m: &LumpedMasses) -> crate::model::Model {
+        let mut out = self.clone();
+        if out.has_masses() || out.rows.is_empty() {
+            return out;
+        }
+        let last = out.rows.len() - 1;
+        for row in &mut out.rows[..last] {
+            if row.joint.is_some() || row.coupling.is_some() {
+                row.terms.mass = Some(PointMass {
+                    kg: m.servo_kg,
+                    position: [0.0; 3],
+                });
+            }
+        }
+        let tool = match out.tool {
+            Tool::Point(p) => p,
+            Tool::Frame(f) => [f.x, f.y, f.z],
+        };
+        out.rows[last].terms.mass = Some(PointMass {
+            kg: m.payload_kg,
+            position: tool,
+        });
+        let g = out.world_from_base.to_isometry().rotation
+            * nalgebra::Vector3::new(0.0, 0.0, -STANDARD_GRAVITY);
+        out.statics.gravity = [g.x, g.y, g.z];
+        out
+    }
+
+    /// Gives every revolute joint row of the main chain a joint compliance (0: the kinematics do not
+    /// change) where it has none; returns the rows (0-based) that got one.
+    pub fn add_joint_compliance(&mut self) -> Vec<usize> {
+        self.add_to_revolute_rows(|t| {
+            t.compliance.is_none().then(|| {
+                t.compliance = Some(Compliance::default());
+            })
+        })
+    }
+
+    /// Gives every revolute joint row of the main chain servo non-linearity terms (0) where it has none;
+    /// returns the rows (0-based) that got them.
+    pub fn add_servo_nonlinearity(&mut self) -> Vec<usize> {
+        self.add_to_revolute_rows(|t| {
+            t.nonlinear.is_none().then(|| {
+                t.nonlinear = Some([0.0; 2]);
+            })
+        })
+    }
+
+    fn add_to_revolute_rows(
+        &mut self,
+        mut add: impl FnMut(&mut RowTerms) -> Option<()>,
+    ) -> Vec<usize> {
+        let mut rows = Vec::new();
+        for (i, row) in self.rows.iter_mut().enumerate() {
+            let revolute = row
+                .joint
+                .as_ref()
+                .is_some_and(|j| j.kind == JointKind::Revolute);
+            if revolute && add(&mut row.terms).is_some() {
+                rows.push(i);
+            }
+        }
+        rows
+    }
+}

@@ -3,7 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use armcal_calib::{BeforeAfter, CalibOptions, Calibration, ErrorStats, Method, calibrate};
+use armcal_calib::{
+    BeforeAfter, CalibOptions, Calibration, ErrorStats, Method, SelectOptions, calibrate,
+    calibrate_selecting,
+};
 use armcal_kinematics::{Dataset, Model, ParamKind, model_to_toml, read_dataset};
 use serde::{Deserialize, Serialize};
 
@@ -107,6 +110,22 @@ pub fn run(
     Ok(report_of(nominal, &cal))
 }
 
+/// Calibrates with the terms beyond geometry chosen from the training data (`select`; `None`: exactly
+/// the terms `opts` frees) and builds the report (nothing written).
+pub fn run_selecting(
+    nominal: &Model,
+    train: &Dataset,
+    test: Option<&Dataset>,
+    opts: &CalibOptions,
+    select: Option<&SelectOptions>,
+) -> Result<CalibrationReport, PipelineError> {
+    let cal = match select {
+        Some(sel) => calibrate_selecting(nominal, train, test, opts, sel)?,
+        None => calibrate(nominal, train, test, opts)?,
+    };
+    Ok(report_of(nominal, &cal))
+}
+
 /// Writes `model.toml` and `report.json` into `out`, both or neither (see [`crate::atomic`]).
 pub fn write(report: &CalibrationReport, out: &Path) -> Result<(), PipelineError> {
     let mut staged = Staged::new();
@@ -150,6 +169,8 @@ pub struct CalibrateJob {
     pub truth: Option<Model>,
     /// The calibration's options.
     pub opts: CalibOptions,
+    /// How the terms beyond geometry are chosen from the data (`None`: exactly those `opts` frees).
+    pub select: Option<SelectOptions>,
     /// Output folder.
     pub out: PathBuf,
 }
@@ -173,7 +194,13 @@ pub fn calibrate_files(job: &CalibrateJob) -> Result<CalibrateResult, PipelineEr
         None => None,
     };
     let t0 = std::time::Instant::now();
-    let mut report = run(&job.nominal, &train, test.as_ref(), &job.opts)?;
+    let mut report = run_selecting(
+        &job.nominal,
+        &train,
+        test.as_ref(),
+        &job.opts,
+        job.select.as_ref(),
+    )?;
     let seconds = t0.elapsed().as_secs_f64();
     if let (Some(truth), Some(t)) = (&job.truth, &test) {
         report.set_truth(crate::evaluate::against_truth(

@@ -11,6 +11,8 @@
 //! - [`camera`]: [`SimCamera`] ([`armcal_hw::Camera`]: renders where the arm really is) and the
 //!   camera-less [`NoiseSensor`];
 //! - [`measure`]: "true" robots perturbed from a nominal model and datasets with noise-free truth;
+//! - [`physics`]: real-arm physics of the simulated arms (gravity compliance, servo scale and
+//!   non-linearity);
 //! - [`render`]: synthetic camera frames of a scene.
 //!
 //! ## Conventions
@@ -24,6 +26,7 @@ pub mod bench;
 pub mod camera;
 pub mod error;
 pub mod measure;
+pub mod physics;
 pub mod render;
 pub mod rig;
 pub mod world;
@@ -34,4 +37,5 @@ pub use bench::{
 pub use camera::{NoiseSensor, SimCamera, ToolReading};
 pub use error::SimError;
 pub use measure::{SimConfig, SimulatedRobot, Tolerances, perturb, simulate_robot};
+pub use physics::{Physics, apply_physics};
 pub use world::{SimArm, Table, TrueArm};

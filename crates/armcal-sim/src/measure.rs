@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bench::{Bench, NoiseModel};
 use crate::error::SimError;
+use crate::physics::{Physics, apply_physics};
 
 /// Attempts per accepted joint state before giving up (the visible workspace is too small).
 const MAX_SAMPLING_ATTEMPTS_PER_STATE: usize = 2000;
@@ -33,6 +34,8 @@ pub struct Tolerances {
     pub base_length_m: f64,
     /// Rotation of the true base in the world, radians (0 by default, see `base_length_m`).
     pub base_angle_rad: f64,
+    /// Real-arm physics beyond geometry (gravity compliance, servo non-linearity), if simulated.
+    pub physics: Option<Physics>,
 }
 
 impl Default for Tolerances {
@@ -46,6 +49,7 @@ impl Default for Tolerances {
             gain: 0.0,
             base_length_m: 0.0,
             base_angle_rad: 0.0,
+            physics: None,
         }
     }
 }
@@ -102,12 +106,16 @@ fn sym(rng: &mut ChaCha8Rng, half: f64) -> f64 {
     }
 }
 
-/// A "true" robot: every parameter of `nominal` perturbed uniformly within the tolerances.
+/// A "true" robot: every parameter of `nominal` perturbed uniformly within the tolerances, and the
+/// tolerances' physics, if any, added.
 pub fn perturb(nominal: &Model, tol: &Tolerances, rng: &mut ChaCha8Rng) -> Result<Model, SimError> {
     let mut m = nominal.clone();
     for id in nominal.params() {
         let v = nominal.get(id).unwrap_or(0.0);
         m.set(id, v + sym(rng, tol.half_range(nominal, id)))?;
+    }
+    if let Some(p) = &tol.physics {
+        m = apply_physics(&m, p, rng)?;
     }
     m.name = format!("{} (true)", nominal.name);
     Ok(m)
@@ -123,6 +131,16 @@ impl Tolerances {
             angle_rad: 1.5f64.to_radians(),
             joint_zero_rad: 7f64.to_radians(),
             ..Tolerances::default()
+        }
+    }
+
+    /// The seed's arms with real-arm physics: [`Tolerances::seed_like`] plus servo scale errors of ±1 %,
+    /// gravity compliance and servo non-linearity ([`Physics::hobby_servo`]).
+    pub fn seed_like_physics() -> Self {
+        Tolerances {
+            gain: 0.01,
+            physics: Some(Physics::hobby_servo()),
+            ..Tolerances::seed_like()
         }
     }
 

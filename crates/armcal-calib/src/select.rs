@@ -1,0 +1,423 @@
+//! The model chosen from the data: which terms beyond geometry (servo scale, gravity compliance, servo
+//! non-linearity) the training measurements support, decided by k-fold cross-validation on the training
+//! set alone (never the test set).
+//!
+//! Forward selection: starting from the geometric model (plus any term forced on), each round calibrates
+//! every remaining candidate on k − 1 folds and measures the held-out error on the k-th; the candidate that
+//! lowers the held-out error most is freed if it lowers it by at least [`SelectOptions::min_gain`]
+//! (relative); the search stops when no candidate does. The final model is calibrated on the whole training
+//! set. Gravity compliance is fitted with the model's own point masses, or the nominal lumped masses
+//! ([`LumpedMasses`]) where it has none: only the compliances are free (a common scale of masses and
+//! compliances is not identifiable).
+//!
+//! The held-out error of a fold is the mean distance over its best [`TRIM_KEEP`] of measurements, so a few
+//! outliers in a fold do not decide.
+
+use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, ParamId};
+use serde::{Deserialize, Serialize};
+
+use crate::calibrate::{CalibOptions, Calibration, Method, calibrate};
+use crate::error::CalibError;
+
+/// Share of each fold's held-out distances (the smallest) that the held-out error averages.
+pub const TRIM_KEEP: f64 = 0.95;
+/// Fewest training measurements for which terms are chosen by cross-validation.
+pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
+
+/// A term beyond the geometric model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Term {
+    /// Joint gains (servo scale errors).
+    Gains,
+    /// Joint compliance under gravity.
+    Compliance,
+    /// Servo non-linearity (`nl_sin`, `nl_cos` per joint).
+    Nonlinear,
+}
+
+impl Term {
+    /// Every term, in the order they are tried.
+    pub const ALL: [Term; 3] = [Term::Gains, Term::Compliance, Term::Nonlinear];
+
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Term::Gains => "gains",
+            Term::Compliance => "compliance",
+            Term::Nonlinear => "nonlinear",
+        }
+    }
+
+    /// What it is, in a user's words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Term::Gains => "servo scale (joint gains)",
+            Term::Compliance => "gravity compliance of the joints",
+            Term::Nonlinear => "servo non-linearity",
+        }
+    }
+
+    /// The term named `s` on the command line.
+    pub fn parse(s: &str) -> Option<Term> {
+        Term::ALL.into_iter().find(|t| t.name() == s)
+    }
+}
+
+/// How the terms are chosen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SelectOptions {
+    /// Terms freed whatever the data says.
+    pub forced_on: Vec<Term>,
+    /// Terms never freed.
+    pub forced_off: Vec<Term>,
+    /// Number of folds.
+    pub folds: usize,
+    /// Smallest relative fall of the held-out error for which a term is freed.
+    pub min_gain: f64,
+    /// The masses gravity compliance is fitted with when the model has none.
+    pub masses: LumpedMasses,
+}
+
+impl Default for SelectOptions {
+    fn default() -> Self {
+        SelectOptions {
+            forced_on: Vec::new(),
+            forced_off: Vec::new(),
+            folds: 4,
+            min_gain: 0.01,
+            masses: LumpedMasses::default(),
+        }
+    }
+}
+
+/// What was decided about one term.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TermDecision {
+    /// The term.
+    pub term: Term,
+    /// Whether it is free in the final model.
+    pub freed: bool,
+    /// Forced on or off by the options (not decided by the data).
+    pub forced: bool,
+    /// Held-out error before and with it, mm (when it was tried).
+    pub held_out_mm: Option<(f64, f64)>,
+    /// The decision in plain words.
+    pub summary: String,
+}
+
+/// The model chosen from the data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Selection {
+    /// Number of folds (0 when there were too few measurements to choose).
+    pub folds: usize,
+    /// Held-out error of the geometric model (with the forced terms), mm.
+    pub geometric_held_out_mm: Option<f64>,
+    /// Held-out error of the chosen model, mm.
+    pub chosen_held_out_mm: Option<f64>,
+    /// One decision per term.
+    pub decisions: Vec<TermDecision>,
+    /// Notes in plain words (why nothing was chosen, what the freed terms came to).
+    pub notes: Vec<String>,
+}
+
+impl Selection {
+    /// The freed terms.
+    pub fn freed(&self) -> Vec<Term> {
+        self.decisions
+            .iter()
+            .filter(|d| d.freed)
+            .map(|d| d.term)
+            .collect()
+    }
+}
+
+/// The nominal model and options that calibrate with `terms` free.
+fn prepared(
+    nominal: &Model,
+    opts: &CalibOptions,
+    terms: &[Term],
+    sel: &SelectOptions,
+) -> (Model, CalibOptions) {
+    let mut model = nominal.clone();
+    let mut o = opts.clone();
+    o.free_gains = opts.free_gains || terms.contains(&Term::Gains);
+    if terms.contains(&Term::Compliance) {
+        model = model.with_lumped_masses(&sel.masses);
+        model.add_joint_compliance();
+        o.free_compliance = true;
+    }
+    if terms.contains(&Term::Nonlinear) {
+        model.add_servo_nonlinearity();
+        o.free_nonlinear = true;
+    }
+    (model, o)
+}
+
+fn subset(data: &Dataset, keep: impl Fn(usize) -> bool) -> Dataset {
+    Dataset {
+        measurements: data
+            .measurements
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| keep(*i))
+            .map(|(_, m)| m.clone())
+            .collect(),
+    }
+}
+
+/// Mean of the smallest [`TRIM_KEEP`] of the distances of `model` on `data`, metres.
+fn trimmed_error(model: &Model, data: &Dataset) -> Result<f64, CalibError> {
+    let k = Kinematics::new(model)?;
+    let mut d = data
+        .measurements
+        .iter()
+        .map(|m| Ok((k.tool_position(&m.q)? - m.position).norm()))
+        .collect::<Result<Vec<f64>, CalibError>>()?;
+    d.sort_by(f64::total_cmp);
+    let keep = ((d.len() as f64 * TRIM_KEEP).ceil() as usize).clamp(1, d.len().max(1));
+    Ok(d[..keep.min(d.len())].iter().sum::<f64>() / keep as f64)
+}
+
+/// Held-out error (m) of calibrating with `terms` free, over `sel.folds` interleaved folds; `None` when a
+/// fold cannot be calibrated with these terms.
+fn held_out(
+    nominal: &Model,
+    train: &Dataset,
+    opts: &CalibOptions,
+    terms: &[Term],
+    sel: &SelectOptions,
+) -> Result<Option<f64>, CalibError> {
+    let (model, o) = prepared(nominal, opts, terms, sel);
+    let k = sel.folds;
+    let mut sum = 0.0;
+    for f in 0..k {
+        let fit = subset(train, |i| i % k != f);
+        let check = subset(train, |i| i % k == f);
+        let cal = match calibrate(&model, &fit, None, &o) {
+            Ok(c) => c,
+            Err(CalibError::Degenerate { .. } | CalibError::TooFewMeasurements { .. }) => {
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        };
+        sum += trimmed_error(&cal.model, &check)?;
+    }
+    Ok(Some(sum / k as f64))
+}
+
+/// Calibrates `nominal` on `train` with the terms the training data supports (see the module docs);
+/// evaluates on `test` if given. The calibration's `selection` says what was decided and why.
+pub fn calibrate_selecting(
+    nominal: &Model,
+    train: &Dataset,
+    test: Option<&Dataset>,
+    opts: &CalibOptions,
+    sel: &SelectOptions,
+) -> Result<Calibration, CalibError> {
+    if sel.folds < 2 {
+        return Err(CalibError::InvalidOption {
+            reason: format!("model selection needs at least 2 folds, not {}", sel.folds),
+        });
+    }
+    let mut chosen: Vec<Term> = sel.forced_on.clone();
+    if opts.free_gains && !chosen.contains(&Term::Gains) {
+        chosen.push(Term::Gains);
+    }
+    let mut decisions: Vec<TermDecision> = Vec::new();
+    let mut notes = Vec::new();
+    let candidates: Vec<Term> = Term::ALL
+        .into_iter()
+        .filter(|t| !chosen.contains(t) && !sel.forced_off.contains(t))
+        .collect();
+    let too_few = train.len() < MIN_MEASUREMENTS_TO_SELECT;
+    let mut geometric = None;
+    let mut current = None;
+    if opts.method == Method::Paper {
+        notes.push("the seed's method fits geometry only: no term beyond it was tried".into());
+    } else if too_few && !candidates.is_empty() {
+        notes.push(format!(
+            "{} training measurements are too few to choose terms beyond geometry by cross-validation \
+             (at least {MIN_MEASUREMENTS_TO_SELECT}): geometry only",
+            train.len()
+        ));
+    } else if !candidates.is_empty() {
+        current = held_out(nominal, train, opts, &chosen, sel)?;
+        geometric = current;
+        let mut left = candidates.clone();
+        let mut tried: Vec<(Term, f64, f64)> = Vec::new();
+        while let (false, Some(base)) = (left.is_empty(), current) {
+            let mut best: Option<(Term, f64)> = None;
+            for &t in &left {
+                let mut with = chosen.clone();
+                with.push(t);
+                if let Some(e) = held_out(nominal, train, opts, &with, sel)? {
+                    tried.retain(|x| x.0 != t);
+                    tried.push((t, base, e));
+                    if best.is_none_or(|b| e < b.1) {
+                        best = Some((t, e));
+                    }
+                }
+            }
+            match best {
+                Some((t, e)) if e < base * (1.0 - sel.min_gain) => {
+                    chosen.push(t);
+                    left.retain(|&x| x != t);
+                    decisions.push(TermDecision {
+                        term: t,
+                        freed: true,
+                        forced: false,
+                        held_out_mm: Some((base * 1e3, e * 1e3)),
+                        summary: format!(
+                            "{}: freed (held-out error {:.2} → {:.2} mm)",
+                            t.describe(),
+                            base * 1e3,
+                            e * 1e3
+                        ),
+                    });
+                    current = Some(e);
+                }
+                _ => break,
+            }
+        }
+        for t in left {
+            let held = tried
+                .iter()
+                .find(|x| x.0 == t)
+                .map(|x| (x.1 * 1e3, x.2 * 1e3));
+            let summary = match held {
+                Some((a, b)) => format!(
+                    "{}: not freed (held-out error {a:.2} → {b:.2} mm, less than {:.0} % better)",
+                    t.describe(),
+                    sel.min_gain * 100.0
+                ),
+                None => format!(
+                    "{}: not freed (these measurements cannot fit it)",
+                    t.describe()
+                ),
+            };
+            decisions.push(TermDecision {
+                term: t,
+                freed: false,
+                forced: false,
+                held_out_mm: held,
+                summary,
+            });
+        }
+    }
+    for t in Term::ALL {
+        if decisions.iter().any(|d| d.term == t) {
+            continue;
+        }
+        let on = chosen.contains(&t);
+        let how = if sel.forced_off.contains(&t) || sel.forced_on.contains(&t) || opts.free_gains {
+            "as asked"
+        } else {
+            "not tried"
+        };
+        decisions.push(TermDecision {
+            term: t,
+            freed: on,
+            forced: true,
+            held_out_mm: None,
+            summary: format!(
+                "{}: {} ({how})",
+                t.describe(),
+                if on { "freed" } else { "not freed" }
+            ),
+        });
+    }
+    decisions.sort_by_key(|d| d.term);
+    let (model, o) = prepared(nominal, opts, &chosen, sel);
+    let mut cal = calibrate(&model, train, test, &o)?;
+    notes.extend(findings_in_words(&cal, train, &chosen)?);
+    if chosen.contains(&Term::Compliance) && !nominal.has_masses() {
+        notes.push(format!(
+            "the compliances are per N·m of gravity torque from a nominal lumped mass model ({:.0} g per \
+             servo, {:.0} g at the tool): they scale inversely with the arm's real masses",
+            sel.masses.servo_kg * 1e3,
+            sel.masses.payload_kg * 1e3
+        ));
+    }
+    cal.selection = Some(Selection {
+        folds: if geometric.is_some() { sel.folds } else { 0 },
+        geometric_held_out_mm: geometric.map(|e| e * 1e3),
+        chosen_held_out_mm: current.map(|e| e * 1e3),
+        decisions,
+        notes,
+    });
+    Ok(cal)
+}
+
+/// What the freed terms came to, per joint, in plain words.
+fn findings_in_words(
+    cal: &Calibration,
+    train: &Dataset,
+    chosen: &[Term],
+) -> Result<Vec<String>, CalibError> {
+    let k = Kinematics::new(&cal.model)?;
+    let joint_of_row = |row: usize| -> String {
+        let before = cal.model.rows[..row]
+            .iter()
+            .filter(|r| r.joint.is_some())
+            .count();
+        match &cal.model.rows[row].joint {
+            Some(j) if j.name.is_empty() => format!("joint {}", before + 1),
+            Some(j) => format!("joint {} ({})", before + 1, j.name),
+            None => format!("row {}", row + 1),
+        }
+    };
+    let mut out = Vec::new();
+    if chosen.contains(&Term::Gains) {
+        let mut gains: Vec<(usize, f64, Option<f64>)> = cal
+            .params
+            .iter()
+            .zip(k.param_ids())
+            .filter_map(|(p, id)| match id {
+                ParamId::Gain { row } if p.estimated => Some((*row, p.calibrated - 1.0, p.std)),
+                _ => None,
+            })
+            .filter(|(_, g, s)| g.abs() > 0.002 && s.is_none_or(|s| g.abs() > 3.0 * s))
+            .collect();
+        gains.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+        let words: Vec<String> = gains
+            .iter()
+            .map(|(r, g, _)| format!("{}'s scale is off by {:+.1} %", joint_of_row(*r), g * 100.0))
+            .collect();
+        if !words.is_empty() {
+            out.push(words.join("; "));
+        }
+    }
+    if chosen.contains(&Term::Compliance) {
+        let mut peak = vec![0.0f64; cal.model.rows.len()];
+        for m in &train.measurements {
+            for (id, d) in k.deflections(&m.q, None)? {
+                if let ParamId::Compliance { row, .. } = id {
+                    if let Some(p) = peak.get_mut(row) {
+                        *p = p.max(d.abs());
+                    }
+                }
+            }
+        }
+        let words: Vec<String> = cal
+            .model
+            .rows
+            .iter()
+            .enumerate()
+            .filter_map(|(r, row)| {
+                let c = row.terms.compliance?.joint;
+                (peak[r] > 0.05f64.to_radians()).then(|| {
+                    format!(
+                        "gravity compliance of {}: {:.2}°/N·m (up to {:.2}° of sag in these poses)",
+                        joint_of_row(r),
+                        c.to_degrees(),
+                        peak[r].to_degrees()
+                    )
+                })
+            })
+            .collect();
+        if !words.is_empty() {
+            out.push(words.join("; "));
+        }
+    }
+    Ok(out)
+}
