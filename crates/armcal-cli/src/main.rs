@@ -310,7 +310,7 @@ fn main() -> Result<()> {
                 TermsArg::Exactly(list) => SelectOptions {
                     forced_off: Term::ALL
                         .into_iter()
-                        .filter(|t| !list.contains(t) && !(free_gains && *t == Term::Gains))
+                        .filter(|t| !(list.contains(t) || (free_gains && *t == Term::Gains)))
                         .collect(),
                     forced_on: list,
                     ..SelectOptions::default()
