@@ -21,6 +21,8 @@ use crate::error::CalibError;
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
 pub const TRIM_KEEP: f64 = 0.95;
+/// Largest believable joint compliance, rad per N·m (57°/N·m; a hobby servo gives about 1°/N·m).
+pub const MAX_COMPLIANCE_RAD_PER_NM: f64 = 1.0;
 /// Fewest training measurements for which terms are chosen by cross-validation.
 pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
 
@@ -131,19 +133,59 @@ impl Selection {
     }
 }
 
+/// A joint gets a compliance only if its largest gravity torque over the training poses is at least this
+/// share of the most loaded joint's: a joint that carries almost no torque (a wrist roll, a base yaw)
+/// cannot show a compliance, and a free one there only fits noise.
+pub const MIN_TORQUE_SHARE: f64 = 0.2;
+
+/// `nominal` with its (or the nominal lumped) masses and a free-able compliance on every joint that
+/// carries a gravity torque in the training poses (see [`MIN_TORQUE_SHARE`]).
+fn with_compliance(
+    nominal: &Model,
+    train: &Dataset,
+    masses: &LumpedMasses,
+) -> Result<Model, CalibError> {
+    let mut model = nominal.with_lumped_masses(masses);
+    let rows = model.add_joint_compliance();
+    let mut unit = model.clone();
+    for &r in &rows {
+        if let Some(c) = &mut unit.rows[r].terms.compliance {
+            c.joint = 1.0;
+        }
+    }
+    // With every compliance 1 rad/(N·m), the first-order deflections are the gravity torques.
+    let k = Kinematics::new(&unit)?;
+    let mut peak = vec![0.0f64; model.rows.len()];
+    for m in &train.measurements {
+        for (id, tau) in k.deflections(&m.q, None)? {
+            if let ParamId::Compliance { row, .. } = id {
+                if let Some(p) = peak.get_mut(row) {
+                    *p = p.max(tau.abs());
+                }
+            }
+        }
+    }
+    let most = peak.iter().copied().fold(0.0, f64::max);
+    for &r in &rows {
+        if !(most > 0.0 && peak[r] >= MIN_TORQUE_SHARE * most) {
+            model.rows[r].terms.compliance = None;
+        }
+    }
+    Ok(model)
+}
+
 /// The nominal model and options that calibrate with `terms` free.
 fn prepared(
     nominal: &Model,
+    compliant: &Model,
     opts: &CalibOptions,
     terms: &[Term],
-    sel: &SelectOptions,
 ) -> (Model, CalibOptions) {
     let mut model = nominal.clone();
     let mut o = opts.clone();
     o.free_gains = opts.free_gains || terms.contains(&Term::Gains);
     if terms.contains(&Term::Compliance) {
-        model = model.with_lumped_masses(&sel.masses);
-        model.add_joint_compliance();
+        model = compliant.clone();
         o.free_compliance = true;
     }
     if terms.contains(&Term::Nonlinear) {
@@ -182,12 +224,13 @@ fn trimmed_error(model: &Model, data: &Dataset) -> Result<f64, CalibError> {
 /// fold cannot be calibrated with these terms.
 fn held_out(
     nominal: &Model,
+    compliant: &Model,
     train: &Dataset,
     opts: &CalibOptions,
     terms: &[Term],
     sel: &SelectOptions,
 ) -> Result<Option<f64>, CalibError> {
-    let (model, o) = prepared(nominal, opts, terms, sel);
+    let (model, o) = prepared(nominal, compliant, opts, terms);
     let k = sel.folds;
     let mut sum = 0.0;
     for f in 0..k {
@@ -230,6 +273,7 @@ pub fn calibrate_selecting(
         .filter(|t| !chosen.contains(t) && !sel.forced_off.contains(t))
         .collect();
     let too_few = train.len() < MIN_MEASUREMENTS_TO_SELECT;
+    let compliant = with_compliance(nominal, train, &sel.masses)?;
     let mut geometric = None;
     let mut current = None;
     if opts.method == Method::Paper {
@@ -241,7 +285,7 @@ pub fn calibrate_selecting(
             train.len()
         ));
     } else if !candidates.is_empty() {
-        current = held_out(nominal, train, opts, &chosen, sel)?;
+        current = held_out(nominal, &compliant, train, opts, &chosen, sel)?;
         geometric = current;
         let mut left = candidates.clone();
         let mut tried: Vec<(Term, f64, f64)> = Vec::new();
@@ -250,7 +294,7 @@ pub fn calibrate_selecting(
             for &t in &left {
                 let mut with = chosen.clone();
                 with.push(t);
-                if let Some(e) = held_out(nominal, train, opts, &with, sel)? {
+                if let Some(e) = held_out(nominal, &compliant, train, opts, &with, sel)? {
                     tried.retain(|x| x.0 != t);
                     tried.push((t, base, e));
                     if best.is_none_or(|b| e < b.1) {
@@ -327,8 +371,27 @@ pub fn calibrate_selecting(
         });
     }
     decisions.sort_by_key(|d| d.term);
-    let (model, o) = prepared(nominal, opts, &chosen, sel);
+    let (model, o) = prepared(nominal, &compliant, opts, &chosen);
     let mut cal = calibrate(&model, train, test, &o)?;
+    let wild = cal
+        .model
+        .rows
+        .iter()
+        .filter_map(|r| r.terms.compliance)
+        .find(|c| c.joint.abs() > MAX_COMPLIANCE_RAD_PER_NM);
+    if let (Some(c), true) = (wild, chosen.contains(&Term::Compliance)) {
+        chosen.retain(|&t| t != Term::Compliance);
+        for d in decisions.iter_mut().filter(|d| d.term == Term::Compliance) {
+            d.freed = false;
+            d.summary = format!(
+                "{}: not freed (a fitted compliance of {:.0}°/N·m is no servo's: it fits something else)",
+                Term::Compliance.describe(),
+                c.joint.to_degrees()
+            );
+        }
+        let (model, o) = prepared(nominal, &compliant, opts, &chosen);
+        cal = calibrate(&model, train, test, &o)?;
+    }
     notes.extend(findings_in_words(&cal, train, &chosen)?);
     if chosen.contains(&Term::Compliance) && !nominal.has_masses() {
         notes.push(format!(

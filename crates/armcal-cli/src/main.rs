@@ -455,7 +455,7 @@ fn demo(model: &str, arms: usize, n: usize, seed: u64, frames: usize, out: &Path
         n_train: n,
         n_test: n,
         seed,
-        tolerances: Tolerances::seed_like(),
+        tolerances: Tolerances::seed_like_physics(),
         bench: bench.clone(),
     };
     let arm = if nominal.name == "manus" {
@@ -464,7 +464,7 @@ fn demo(model: &str, arms: usize, n: usize, seed: u64, frames: usize, out: &Path
         format!("{} (on the {} bench)", nominal.name, bench.name)
     };
     say!(
-        "armcal demo: {arms} simulated {arm} arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°), {n} train + {n} test measurements each (seed {seed})"
+        "armcal demo: {arms} simulated {arm} arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°) and with real-arm physics (servo scale ±1 %, joints that sag up to 1° under gravity, servo non-linearity ±0.2°), {n} train + {n} test measurements each (seed {seed})"
     );
     let t0 = Instant::now();
     let cfg = DemoConfig {

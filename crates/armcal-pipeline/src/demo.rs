@@ -1,5 +1,7 @@
-//! The `demo`: simulated Manus arms as in the seed (500 train + 500 test each), calibrated with the
-//! seed's method and with LM against the noise floor and the noise-free truth; then, per arm, planned
+//! The `demo`: simulated Manus arms as in the seed (500 train + 500 test each; the CLI's arms have
+//! real-arm physics, [`armcal_sim::Tolerances::seed_like_physics`]), calibrated with the seed's method
+//! (geometry only) and with armcal's default (LM, terms beyond geometry chosen from the data) against
+//! the noise floor and the noise-free truth; then, per arm, planned
 //! poses captured on the simulated rig (rendered frames through the whole vision chain, the same
 //! capture as `armcal capture --rig sim`) and calibrated; then the grasping experiment on the
 //! simulated rig (the same loop as `armcal grasp`). The arms run in parallel; each is seeded alone,
@@ -7,12 +9,12 @@
 
 use std::path::{Path, PathBuf};
 
-use armcal_calib::{CalibOptions, Method};
+use armcal_calib::{CalibOptions, Method, SelectOptions};
 use armcal_kinematics::{Dataset, Kinematics, Model};
 use armcal_sim::{SimConfig, Tolerances, simulate_robot};
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::{CalibrationReport, method_name, run};
+use crate::calibrate::{CalibrationReport, method_name, run_selecting};
 use crate::capture::{CaptureConfig, run_capture};
 use crate::error::{PipelineError, io_err};
 use crate::grasp::{GraspConfig, GraspOutcome, GraspTable, park_pose_on, run_grasp};
@@ -194,7 +196,15 @@ fn demo_arm(job: &ArmJob<'_>) -> Result<DemoArm, PipelineError> {
             method,
             ..CalibOptions::default()
         };
-        let mut report = run(nominal, &robot.train, Some(&robot.test), &opts)?;
+        // The seed's method fits geometry; armcal's default chooses the terms beyond it from the data.
+        let select = (method == Method::Lm).then(SelectOptions::default);
+        let mut report = run_selecting(
+            nominal,
+            &robot.train,
+            Some(&robot.test),
+            &opts,
+            select.as_ref(),
+        )?;
         report.set_truth(crate::evaluate::against_truth(
             &robot.truth,
             &report.calibration.model,
@@ -300,7 +310,13 @@ fn rendered_run(job: &ArmJob<'_>, truth: &Model, test: &Dataset) -> Result<DemoR
         data.len()
     ));
     let test_truth = crate::evaluate::noise_free(&Kinematics::new(&truth)?, test)?;
-    let mut report = run(nominal, &data, Some(&test_truth), &CalibOptions::default())?;
+    let mut report = run_selecting(
+        nominal,
+        &data,
+        Some(&test_truth),
+        &CalibOptions::default(),
+        Some(&SelectOptions::default()),
+    )?;
     report.vs_truth = report.test.map(|t| t.after);
     progress(&format!(
         "arm {arm} rendered lm: vs truth {:.2} mm (uncalibrated {:.2} mm)",
