@@ -146,25 +146,8 @@ fn with_compliance(
     masses: &LumpedMasses,
 ) -> Result<Model, CalibError> {
     let mut model = nominal.with_lumped_masses(masses);
+    let peak = model.gravity_torque_peaks(train.measurements.iter().map(|m| m.q.as_slice()))?;
     let rows = model.add_joint_compliance();
-    let mut unit = model.clone();
-    for &r in &rows {
-        if let Some(c) = &mut unit.rows[r].terms.compliance {
-            c.joint = 1.0;
-        }
-    }
-    // With every compliance 1 rad/(N·m), the first-order deflections are the gravity torques.
-    let k = Kinematics::new(&unit)?;
-    let mut peak = vec![0.0f64; model.rows.len()];
-    for m in &train.measurements {
-        for (id, tau) in k.deflections(&m.q, None)? {
-            if let ParamId::Compliance { row, .. } = id {
-                if let Some(p) = peak.get_mut(row) {
-                    *p = p.max(tau.abs());
-                }
-            }
-        }
-    }
     let most = peak.iter().copied().fold(0.0, f64::max);
     for &r in &rows {
         if !(most > 0.0 && peak[r] >= MIN_TORQUE_SHARE * most) {

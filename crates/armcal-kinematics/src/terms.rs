@@ -238,6 +238,44 @@ impl crate::model::Model {
         })
     }
 
+    /// The largest gravity torque (N·m, absolute) each row's joint carries over the joint `states`, with
+    /// this model's masses and gravity (0 for rows without a revolute joint). A compliance can only show
+    /// on a joint whose torque varies over the data.
+    pub fn gravity_torque_peaks<'a>(
+        &self,
+        states: impl IntoIterator<Item = &'a [f64]>,
+    ) -> Result<Vec<f64>, crate::error::KinError> {
+        // With every compliance 1 rad/(N·m), the first-order deflections are the gravity torques.
+        let mut unit = self.clone();
+        unit.statics.solve = StaticSolve::FirstOrder;
+        let rows = unit.add_to_revolute_rows(|t| {
+            t.compliance = Some(Compliance {
+                joint: 1.0,
+                transversal: None,
+            });
+            Some(())
+        });
+        let k = crate::chain::Kinematics::new(&unit)?;
+        let mut peak = vec![0.0f64; self.rows.len()];
+        if rows.is_empty() {
+            return Ok(peak);
+        }
+        for q in states {
+            for (id, tau) in k.deflections(q, None)? {
+                if let crate::model::ParamId::Compliance {
+                    row,
+                    axis: ComplianceAxis::Joint,
+                } = id
+                {
+                    if let Some(p) = peak.get_mut(row) {
+                        *p = p.max(tau.abs());
+                    }
+                }
+            }
+        }
+        Ok(peak)
+    }
+
     fn add_to_revolute_rows(
         &mut self,
         mut add: impl FnMut(&mut RowTerms) -> Option<()>,

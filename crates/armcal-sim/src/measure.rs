@@ -98,7 +98,8 @@ pub struct SimulatedRobot {
     pub train_outliers: Vec<bool>,
 }
 
-fn sym(rng: &mut ChaCha8Rng, half: f64) -> f64 {
+/// Uniform within ±`half` (0 when `half` is 0).
+pub(crate) fn sym(rng: &mut ChaCha8Rng, half: f64) -> f64 {
     if half > 0.0 {
         rng.random_range(-half..=half)
     } else {

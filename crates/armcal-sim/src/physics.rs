@@ -6,12 +6,13 @@
 //! Backlash (a direction-dependent offset) is not simulated yet: the datasets do not record the
 //! direction from which each joint approached its pose.
 
-use armcal_kinematics::{Compliance, JointSampler, Kinematics, LumpedMasses, Model, ParamId};
+use armcal_kinematics::{Compliance, JointSampler, LumpedMasses, Model};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
+use crate::measure::sym;
 
 /// Joint states sampled to find each joint's largest gravity torque.
 const TORQUE_SAMPLES: usize = 300;
@@ -49,14 +50,6 @@ impl Physics {
     }
 }
 
-fn sym(rng: &mut ChaCha8Rng, half: f64) -> f64 {
-    if half > 0.0 {
-        rng.random_range(-half..=half)
-    } else {
-        0.0
-    }
-}
-
 /// Gives the true arm `truth` the physics `p`: lumped masses drawn around the nominal ones, a joint
 /// compliance per revolute joint scaled to the drawn sag at its largest gravity torque, and a servo
 /// non-linearity.
@@ -73,27 +66,10 @@ pub fn apply_physics(truth: &Model, p: &Physics, rng: &mut ChaCha8Rng) -> Result
             }
         }
     }
-    // With every compliance 1 rad/(N·m), the first-order deflections are the gravity torques.
-    let rows = m.add_joint_compliance();
-    for &r in &rows {
-        m.rows[r].terms.compliance = Some(Compliance {
-            joint: 1.0,
-            transversal: None,
-        });
-    }
-    let unit = Kinematics::new(&m)?;
     let sampler = JointSampler::new(&m);
-    let mut peak = vec![0.0f64; m.rows.len()];
-    for _ in 0..TORQUE_SAMPLES {
-        let q = sampler.sample(rng);
-        for (id, tau) in unit.deflections(&q, None)? {
-            if let ParamId::Compliance { row, .. } = id {
-                if let Some(pk) = peak.get_mut(row) {
-                    *pk = pk.max(tau.abs());
-                }
-            }
-        }
-    }
+    let states: Vec<Vec<f64>> = (0..TORQUE_SAMPLES).map(|_| sampler.sample(rng)).collect();
+    let peak = m.gravity_torque_peaks(states.iter().map(Vec::as_slice))?;
+    let rows = m.add_joint_compliance();
     let [lo, hi] = p.sag_at_reach_rad;
     let most = peak.iter().copied().fold(0.0, f64::max);
     for &r in &rows {

@@ -1,6 +1,6 @@
 //! "What to do next": plain-words actions derived from the numbers of a calibration report.
 
-use armcal_calib::Method;
+use armcal_calib::{Method, Term};
 use armcal_kinematics::{JointKind, Model, RowGeometry};
 use serde::{Deserialize, Serialize};
 
@@ -293,8 +293,9 @@ fn error_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
             Some(floor) if after > ABOVE_FLOOR_RATIO * floor.mean_mm => out.push(item(
                 Level::Action,
                 format!(
-                    "calibrated test error {after:.2} mm is well above the noise floor {:.2} mm: the model misses an effect (try joint gains, Hayati β, an unknown base pose)",
-                    floor.mean_mm
+                    "calibrated test error {after:.2} mm is well above the noise floor {:.2} mm: the model misses an effect ({})",
+                    floor.mean_mm,
+                    missing_effect_hint(r)
                 ),
             )),
             Some(floor) => out.push(item(
@@ -306,6 +307,70 @@ fn error_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
             )),
             None => {}
         }
+    }
+}
+
+/// What to try when the model misses an effect, given what the calibration already chose.
+fn missing_effect_hint(r: &CalibrationReport) -> String {
+    let freed = r
+        .calibration
+        .selection
+        .as_ref()
+        .map(|s| s.freed())
+        .unwrap_or_default();
+    let untried: Vec<&str> = Term::ALL
+        .into_iter()
+        .filter(|t| !freed.contains(t))
+        .map(Term::describe)
+        .collect();
+    if untried.is_empty() {
+        "servo scale, gravity compliance and non-linearity are already free: look for backlash (approach every pose from one side), an unknown base pose or a loose part".into()
+    } else {
+        format!(
+            "calibrate with `--terms auto` to let the data choose {}; also Hayati β or an unknown base pose",
+            untried.join(", ")
+        )
+    }
+}
+
+/// The terms beyond geometry the data chose, and what that means for the exports.
+fn selection_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
+    let Some(sel) = &r.calibration.selection else {
+        return;
+    };
+    let freed = sel.freed();
+    for d in sel.decisions.iter().filter(|d| d.freed) {
+        out.push(item(Level::Note, d.summary.clone()));
+    }
+    for n in &sel.notes {
+        out.push(item(Level::Note, n.clone()));
+    }
+    let suggested: Vec<String> = sel
+        .decisions
+        .iter()
+        .filter(|d| !d.freed && d.forced)
+        .filter_map(|d| d.held_out_mm.map(|(a, b)| (d, a, b)))
+        .filter(|(_, a, b)| b < a)
+        .map(|(d, a, b)| format!("{} (held-out error {a:.2} → {b:.2} mm)", d.term.describe()))
+        .collect();
+    if !suggested.is_empty() {
+        out.push(item(
+            Level::Action,
+            format!(
+                "the data suggests terms that were kept fixed as asked: {}",
+                suggested.join("; ")
+            ),
+        ));
+    }
+    if !freed.is_empty() {
+        let what: Vec<&str> = freed.iter().map(|t| t.describe()).collect();
+        out.push(item(
+            Level::Note,
+            format!(
+                "{} are in the calibrated model (model.toml, used by `armcal predict`, `ik` and `grasp`); LeRobot's and Manus's calibration files hold joint offsets only, so an export there refits the joint zeros and loses them (it says how much accuracy survives)",
+                what.join(", ")
+            ),
+        ));
     }
 }
 
@@ -379,6 +444,7 @@ pub fn advise(r: &CalibrationReport) -> Vec<Advice> {
     let mut out = Vec::new();
     parameter_advice(r, &mut out);
     error_advice(r, &mut out);
+    selection_advice(r, &mut out);
     solver_advice(r, &mut out);
     let rank = |l: Level| match l {
         Level::Action => 0,
