@@ -341,16 +341,39 @@ pub fn calibrate_selecting(
         } else {
             "not tried"
         };
-        decisions.push(TermDecision {
-            term: t,
-            freed: on,
-            forced: true,
-            held_out_mm: None,
-            summary: format!(
+        // A term kept off as asked: what the data would say of it, when there is data to say it.
+        let mut held = None;
+        if !on && opts.method == Method::Lm && !too_few {
+            if current.is_none() {
+                current = held_out(nominal, &compliant, train, opts, &chosen, sel)?;
+                geometric = geometric.or(current);
+            }
+            let mut with = chosen.clone();
+            with.push(t);
+            if let (Some(base), Some(e)) = (
+                current,
+                held_out(nominal, &compliant, train, opts, &with, sel)?,
+            ) {
+                held = Some((base * 1e3, e * 1e3));
+            }
+        }
+        let summary = match held {
+            Some((a, b)) => format!(
+                "{}: not freed ({how}; freeing it would take the held-out error {a:.2} → {b:.2} mm)",
+                t.describe()
+            ),
+            None => format!(
                 "{}: {} ({how})",
                 t.describe(),
                 if on { "freed" } else { "not freed" }
             ),
+        };
+        decisions.push(TermDecision {
+            term: t,
+            freed: on,
+            forced: true,
+            held_out_mm: held,
+            summary,
         });
     }
     decisions.sort_by_key(|d| d.term);

@@ -151,3 +151,36 @@ fn forced_terms_and_too_few_measurements_are_said_not_decided() {
             .any(|p| p.name.ends_with(".gain") && p.estimated)
     );
 }
+
+#[test]
+fn terms_kept_off_as_asked_are_reported_with_what_freeing_them_would_do() {
+    let nominal = builtin("manus").unwrap();
+    let cfg = SimConfig {
+        n_train: 200,
+        n_test: 50,
+        tolerances: Tolerances::seed_like_physics(),
+        ..SimConfig::default()
+    };
+    let r = simulate_robot(&nominal, &cfg, 21).unwrap();
+    let geometry_only = calibrate_selecting(
+        &nominal,
+        &r.train,
+        Some(&r.test),
+        &CalibOptions::default(),
+        &SelectOptions {
+            forced_off: Term::ALL.to_vec(),
+            ..SelectOptions::default()
+        },
+    )
+    .unwrap();
+    let s = geometry_only.selection.unwrap();
+    assert!(s.freed().is_empty());
+    let gains = s.decisions.iter().find(|d| d.term == Term::Gains).unwrap();
+    let (a, b) = gains.held_out_mm.expect("gains were evaluated");
+    assert!(b < a, "{gains:?}");
+    assert!(
+        gains.summary.contains("freeing it would"),
+        "{}",
+        gains.summary
+    );
+}

@@ -1,6 +1,6 @@
 //! "What to do next": plain-words actions derived from the numbers of a calibration report.
 
-use armcal_calib::{Method, Term};
+use armcal_calib::{Method, SelectOptions, Term};
 use armcal_kinematics::{JointKind, Model, RowGeometry};
 use serde::{Deserialize, Serialize};
 
@@ -350,7 +350,7 @@ fn selection_advice(r: &CalibrationReport, out: &mut Vec<Advice>) {
         .iter()
         .filter(|d| !d.freed && d.forced)
         .filter_map(|d| d.held_out_mm.map(|(a, b)| (d, a, b)))
-        .filter(|(_, a, b)| b < a)
+        .filter(|(_, a, b)| *b < a * (1.0 - SelectOptions::default().min_gain))
         .map(|(d, a, b)| format!("{} (held-out error {a:.2} → {b:.2} mm)", d.term.describe()))
         .collect();
     if !suggested.is_empty() {
