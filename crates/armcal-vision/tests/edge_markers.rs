@@ -7,7 +7,8 @@
 
 use armcal_vision::CameraModel;
 use armcal_vision::board::{
-    BoardSpec, CornerOptions, CornerRule, DEFAULT_BOARD_TOML, detect_corners_opts, render_board,
+    BoardSpec, CornerOptions, CornerRefiner, CornerRule, DEFAULT_BOARD_TOML, detect_corners,
+    detect_corners_in_whole_frame, detect_corners_opts, render_board,
 };
 use image::GrayImage;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -182,6 +183,37 @@ fn a_7x5_board_keeps_the_corners_of_its_edge_markers() -> TestResult {
         "kept {}/{}",
         c.kept,
         c.expected
+    );
+    Ok(())
+}
+
+/// A frame of the SO-101 walkthrough's simulated capture (`fixtures/so101_bench`): the 7x5 board on
+/// the table about 0.7 m from the 640x480 webcam, some 22 px a square, fully in view.
+fn far_board_frame() -> Result<GrayImage, Box<dyn std::error::Error>> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/so101_bench/table_board_far.png");
+    Ok(image::open(path)?.to_luma8())
+}
+
+/// Corners of the 7x5 board the far frame must give (all 24 inner corners are in view).
+const FAR_BOARD_MIN_CORNERS: usize = 20;
+
+#[test]
+fn a_board_too_small_for_the_frames_own_scale_is_found_in_it_upscaled() -> TestResult {
+    let spec = board_7x5()?;
+    let img = far_board_frame()?;
+    // calib-targets' chessboard stage misses the board at the frame's own scale ...
+    assert!(
+        detect_corners_in_whole_frame(&spec, &img, CornerRefiner::default())?.is_err(),
+        "found at the frame's own scale: the fixture no longer shows the case"
+    );
+    // ... and the detection finds it in the frame upscaled, with the corners' ids confirmed by
+    // their markers.
+    let corners = detect_corners(&spec, &img)?.map_err(|r| format!("{r:?}"))?;
+    assert!(
+        corners.ids.len() >= FAR_BOARD_MIN_CORNERS,
+        "{} corners",
+        corners.ids.len()
     );
     Ok(())
 }

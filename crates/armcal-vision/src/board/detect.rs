@@ -115,8 +115,25 @@ pub fn detect_corners_opts(
             }
         }
     }
-    whole_frame(spec, image, &params, options)
+    match whole_frame(spec, image, &params, options)? {
+        Err(BoardRejection::NotFound { reason }) => {
+            // Small squares (a board far off in a webcam frame, ~20 px a square) defeat the
+            // chessboard stage at the image's own scale; it finds them in the frame upscaled 2x.
+            let mut upscaled = params;
+            upscaled.chess = upscaled
+                .chess
+                .with_upscale(chess_corners::UpscaleConfig::Fixed(UPSCALE_FACTOR));
+            match whole_frame(spec, image, &upscaled, options)? {
+                Ok(corners) if corners.ids.len() >= MIN_BOARD_CORNERS => Ok(Ok(corners)),
+                _ => Ok(Err(BoardRejection::NotFound { reason })),
+            }
+        }
+        other => Ok(other),
+    }
 }
+
+/// Upscaling of the frame when the board is not found at its own scale.
+const UPSCALE_FACTOR: u32 = 2;
 
 /// [`detect_corners_with`] searching the whole frame, without first looking for the board's
 /// region (the reference the region search is tested against).
