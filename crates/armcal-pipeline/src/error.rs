@@ -55,6 +55,21 @@ pub enum PipelineError {
         /// What is wrong.
         reason: String,
     },
+    /// A simulated grasping experiment found no set place that both models can grasp from above,
+    /// so it would test nothing.
+    #[error(
+        "no cube place for the grasping experiment: of {candidates} places tried in the sector, the \
+         nominal model plans a top grasp at {nominal} and the calibrated model at none of those \
+         (within {tilt_deg:.0}° of the gripper pointing straight down)"
+    )]
+    NoGraspPlaces {
+        /// Places tried.
+        candidates: usize,
+        /// Of those, the places the nominal model grasps from above.
+        nominal: usize,
+        /// The tilt of the approach a top grasp tolerates, degrees.
+        tilt_deg: f64,
+    },
     /// A JSON file could not be made or read.
     #[error("{path}: {message}")]
     Json {

@@ -250,14 +250,15 @@ pub struct Attempt {
 const PLACE_REACH_SPARE_M: f64 = 0.003;
 
 /// The set places: a deterministic spread over the sector, each one where both models plan a top
-/// grasp inside the safety layer's limits (a place no model can reach tests neither).
+/// grasp inside the safety layer's limits (a place no model can reach tests neither). Finding none
+/// is an error that says which model reached none.
 fn places(
     models: &[Kinematics; 2],
     cfg: &GraspConfig,
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<Point3<f64>>, PipelineError> {
     let mut out = Vec::with_capacity(cfg.attempts);
-    let mut tries = 0;
+    let (mut tries, mut nominal) = (0, 0);
     while out.len() < cfg.attempts && tries < 100 * cfg.attempts.max(1) {
         tries += 1;
         let r = rng.random_range(cfg.radius_m.0..=cfg.radius_m.1);
@@ -265,9 +266,11 @@ fn places(
         let c = Point3::new(r * a.cos(), r * a.sin(), CUBE_SIZE_M / 2.0);
         // Reachable also a little further out, where the camera's error may put the cube.
         let out_c = c + Vector3::new(a.cos(), a.sin(), 0.0) * PLACE_REACH_SPARE_M;
-        let mut reachable = true;
+        let (mut by_nominal, mut by_both) = (true, true);
         for target in [c, out_c] {
-            reachable &= match plan(&models[0], &target, cfg)? {
+            let seed = plan(&models[0], &target, cfg)?;
+            by_nominal &= seed.is_some();
+            by_both &= match seed {
                 Some(seed) => plan_near(
                     &models[1],
                     &target,
@@ -278,9 +281,17 @@ fn places(
                 None => false,
             };
         }
-        if reachable {
+        nominal += usize::from(by_nominal);
+        if by_both {
             out.push(c);
         }
+    }
+    if out.is_empty() {
+        return Err(PipelineError::NoGraspPlaces {
+            candidates: tries,
+            nominal,
+            tilt_deg: GRASP_APPROACH_TOLERANCE_RAD.to_degrees(),
+        });
     }
     Ok(out)
 }

@@ -5,6 +5,7 @@
 
 use armcal_calib::{CalibOptions, calibrate};
 use armcal_kinematics::builtin;
+use armcal_pipeline::PipelineError;
 use armcal_pipeline::grasp::{GraspConfig, park_pose, run_grasp};
 use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
 use armcal_sim::{SimConfig, Tolerances, simulate_robot};
@@ -69,5 +70,50 @@ fn calibrated_models_grasp_the_rendered_cube_and_nominal_ones_miss() {
             g.nominal_successes + MIN_NOMINAL_SHORTFALL <= g.calibrated_successes,
             "{g:?}"
         );
+    }
+}
+
+/// A calibrated model that plans no top grasp anywhere (here: its joints held near zero) made the
+/// experiment end at once with 0 of 0 placements and no frames, which the next step mistook for a
+/// missing camera; it is an error that says which model reached no place.
+#[test]
+fn a_calibrated_model_without_any_top_grasp_is_an_error_not_an_empty_table() {
+    let nominal = builtin("manus").unwrap();
+    let mut stiff = nominal.clone();
+    for j in stiff.rows.iter_mut().filter_map(|r| r.joint.as_mut()) {
+        (j.lower, j.upper) = (-0.01, 0.01);
+    }
+    let bench = armcal_sim::Bench::builtin("manus").unwrap();
+    let spec = SimRigSpec {
+        truth: SimTruthSource::Model(nominal.clone()),
+        start: Some(park_pose(&nominal)),
+        render: false,
+        ..SimRigSpec::new(&nominal, bench, 1)
+    };
+    let mut rig = Rig::open(&RigSpec::Sim(Box::new(spec)), &RigOptions::grasp(&nominal)).unwrap();
+    let cfg = GraspConfig {
+        attempts: 2,
+        ..GraspConfig::default()
+    };
+    let err = run_grasp(
+        &mut rig,
+        &nominal,
+        &stiff,
+        1,
+        &cfg,
+        &mut |_| true,
+        &mut |_| {},
+    )
+    .unwrap_err();
+    match &err {
+        PipelineError::NoGraspPlaces {
+            candidates,
+            nominal,
+            ..
+        } => {
+            assert_eq!(*candidates, 200, "{err}");
+            assert!(*nominal > 0, "{err}");
+        }
+        other => panic!("{other}"),
     }
 }
