@@ -15,7 +15,7 @@
 //!   test runs `capture --rig sim … --save-frames` (or `grasp --rig sim … --save-frames`) first and
 //!   points the rig file's `[camera]` at those frames (`frames_dir`) in place of `device`, and
 //!   takes the poses the simulated safety layer refused out of the plan (no frame exists for them);
-//! - counts are smaller than the page's (`--max-poses 40` → 12, `--max-poses 20` → 6,
+//! - counts are smaller than the page's (`--max-poses 40` → 24, `--max-poses 20` → 6,
 //!   `--attempts 10` → 2; `ARMCAL_WALKTHROUGH_FULL=1` keeps the page's), the rig's
 //!   `max_speed_rad_s` is raised to 20 rad/s (the emulated servos arrive at once) and
 //!   `grasp --rig real` gets `--no-prompt` (nobody places the cube).
@@ -55,9 +55,12 @@ const EXPECTED: [&str; 18] = [
     "armcal report calib",
 ];
 
-/// The counts the test runs with instead of the page's (see the module docs).
+/// The counts the test runs with instead of the page's (see the module docs). The training plan
+/// must still pin down what the calibration fits: with every pose measured it estimates 23
+/// parameters of the SO-101, and from 12 poses (36 coordinates) it made a model whose gripper
+/// cannot come within 3° of pointing straight down anywhere, so the grasp check had no place to test.
 const SMALLER: [(&str, &str); 3] = [
-    ("--max-poses 40", "--max-poses 12"),
+    ("--max-poses 40", "--max-poses 24"),
     ("--max-poses 20", "--max-poses 6"),
     ("--attempts 10", "--attempts 2"),
 ];
