@@ -69,3 +69,36 @@ fn full_calibration_500_manus(bencher: divan::Bencher) {
         )
     });
 }
+
+/// The default of `armcal calibrate`: terms beyond geometry chosen by 4-fold cross-validation (issue
+/// target: under 100 ms on one core), on an arm with geometric errors only and on one with real-arm
+/// physics (servo scale, gravity compliance, non-linearity).
+#[divan::bench(args = ["geometric", "physics"], sample_count = 3)]
+fn default_calibration_with_model_selection_500_manus(bencher: divan::Bencher, arms: &str) {
+    let Ok(manus) = builtin("manus") else { return };
+    let cfg = SimConfig {
+        tolerances: if arms == "physics" {
+            armcal_sim::Tolerances::seed_like_physics()
+        } else {
+            armcal_sim::Tolerances::seed_like()
+        },
+        ..SimConfig::default()
+    };
+    let Ok(r) = simulate_robot(&manus, &cfg, 20) else {
+        return;
+    };
+    let sel = armcal_calib::SelectOptions::default();
+    bencher.bench_local(|| {
+        divan::black_box(
+            armcal_calib::calibrate_selecting(
+                &manus,
+                &r.train,
+                Some(&r.test),
+                &CalibOptions::default(),
+                &sel,
+            )
+            .map(|c| c.solver.iterations)
+            .ok(),
+        )
+    });
+}
