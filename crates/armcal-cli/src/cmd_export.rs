@@ -141,6 +141,38 @@ pub fn export(a: &ExportArgs) -> Result<()> {
         bail!("--lerobot-id, --data and --test are options of --format lerobot");
     }
     let out = |a: &ExportArgs| a.out.clone().context("--out <file> is needed");
+    // Manus's files and URDF hold geometry only: a model with terms beyond it is exported as its
+    // geometric stand-in, and the loss is said.
+    let full = model;
+    let model = match a.format {
+        Format::Manus | Format::Urdf => {
+            let states = sample_fit_states(&full, DEFAULT_FIT_STATES);
+            let keep_gains = matches!(a.format, Format::Manus);
+            match armcal_pipeline::export::geometric_stand_in(&full, &states, keep_gains)? {
+                Some((m, err)) => {
+                    let mut lost = armcal_pipeline::export::non_geometric_terms(&full);
+                    if !keep_gains
+                        && full
+                            .rows
+                            .iter()
+                            .filter_map(|r| r.joint.as_ref())
+                            .any(|j| j.gain != 1.0)
+                    {
+                        lost.push("joint gains (servo scale)");
+                    }
+                    say!(
+                        "  {} of the calibrated model: not expressible in this format; exported its geometry refitted to the calibrated model at {DEFAULT_FIT_STATES} joint states within the limits (mean {:.2} mm, largest {:.2} mm from it); keep using the calibrated model where that matters",
+                        lost.join(", "),
+                        err.mean_mm,
+                        err.max_mm
+                    );
+                    m
+                }
+                None => full,
+            }
+        }
+        _ => full,
+    };
     let text = match a.format {
         Format::Toml => model_to_toml(&model),
         Format::Urdf => match urdf_source(a)? {

@@ -666,3 +666,75 @@ fn pattern_parts_and_mounts_say_where_the_pattern_frame_sits() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("so101") && err.contains("manus"), "{err}");
 }
+
+/// Arms with real-arm physics: `calibrate` with no term flags says which terms it freed, and the
+/// geometry-only formats (URDF, Manus) export the calibrated model's geometric stand-in and say what
+/// they lose.
+#[test]
+fn default_calibration_chooses_its_terms_and_geometric_exports_say_what_they_lose() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).display().to_string();
+    ok(&[
+        "simulate",
+        "--physics",
+        "--gain-tol-percent",
+        "1",
+        "--robots",
+        "1",
+        "--n",
+        "150",
+        "--out",
+        &d("sim"),
+    ]);
+    let text = ok(&[
+        "calibrate",
+        "--model",
+        "manus",
+        "--train",
+        &d("sim/robot1/train.csv"),
+        "--test",
+        &d("sim/robot1/test.csv"),
+        "--out",
+        &d("cal"),
+    ]);
+    assert!(text.contains("model chosen from the data"), "{text}");
+    assert!(text.contains("servo scale (joint gains): freed"), "{text}");
+    let report = std::fs::read_to_string(d("cal/report.json")).unwrap();
+    assert!(report.contains("\"selection\""));
+    let geometry = ok(&[
+        "calibrate",
+        "--model",
+        "manus",
+        "--train",
+        &d("sim/robot1/train.csv"),
+        "--terms",
+        "geometry",
+        "--out",
+        &d("cal-geo"),
+    ]);
+    assert!(
+        geometry.contains("freeing it would take the held-out error"),
+        "{geometry}"
+    );
+    let urdf = ok(&[
+        "export",
+        "--model",
+        &d("cal/model.toml"),
+        "--format",
+        "urdf",
+        "--out",
+        &d("arm.urdf"),
+    ]);
+    assert!(urdf.contains("not expressible in this format"), "{urdf}");
+    assert!(urdf.contains("joint gains (servo scale)"), "{urdf}");
+    // The stand-in loads and predicts.
+    ok(&[
+        "predict",
+        "--model",
+        &d("arm.urdf"),
+        "--joints",
+        &d("sim/robot1/test.csv"),
+        "--out",
+        &d("pred.csv"),
+    ]);
+}

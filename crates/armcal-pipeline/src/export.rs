@@ -141,9 +141,11 @@ pub fn lerobot_export(
     };
     let on_fit_states = survival(&fit_data)?;
     let on_test = test.map(survival).transpose()?;
+    // Point masses are inputs of the compliance model, not calibrated numbers.
     let not_held: Vec<String> = calibrated
         .params()
         .into_iter()
+        .filter(|id| !matches!(id, ParamId::Mass { .. }))
         .filter(|&id| ParamGroup::of(calibrated, id) != ParamGroup::JointZeros)
         .filter(|&id| {
             let (a, b) = (nominal.get(id).unwrap_or(0.0), calibrated.get(id));
@@ -186,6 +188,62 @@ pub fn lerobot_export(
         not_held,
         would_need,
     })
+}
+
+/// The terms beyond geometry a model carries, in a user's words (masses are inputs, not named).
+pub fn non_geometric_terms(model: &Model) -> Vec<&'static str> {
+    let rows = || model.rows.iter().map(|r| &r.terms);
+    let mut out = Vec::new();
+    if rows().any(|t| t.compliance.is_some()) {
+        out.push("gravity compliance");
+    }
+    if rows().any(|t| t.nonlinear.is_some()) {
+        out.push("servo non-linearity");
+    }
+    if rows().any(|t| t.backlash.is_some()) {
+        out.push("backlash");
+    }
+    out
+}
+
+/// A geometric stand-in for a calibrated model with terms beyond geometry (compliance, non-linearity,
+/// backlash, point masses), for formats that hold geometry only (Manus's files, URDF): the model without
+/// those terms (and with unit gains unless `keep_gains`: URDF has none), every geometric parameter refitted to the calibrated model's tool
+/// positions at `states`. `None` when there is nothing to drop. The error is the stand-in's distance to
+/// the calibrated model at `states`: what the format loses.
+pub fn geometric_stand_in(
+    calibrated: &Model,
+    states: &[Vec<f64>],
+    keep_gains: bool,
+) -> Result<Option<(Model, ErrorStats)>, PipelineError> {
+    let unit_gains = calibrated
+        .rows
+        .iter()
+        .filter_map(|r| r.joint.as_ref())
+        .all(|j| j.gain == 1.0);
+    if calibrated.rows.iter().all(|r| r.terms.is_empty()) && (keep_gains || unit_gains) {
+        return Ok(None);
+    }
+    if states.is_empty() {
+        return Err(PipelineError::InvalidInput {
+            reason: "geometric export: no joint states to refit the geometry at".into(),
+        });
+    }
+    let mut stripped = calibrated.clone();
+    for r in &mut stripped.rows {
+        r.terms = Default::default();
+        if let (false, Some(j)) = (keep_gains, r.joint.as_mut()) {
+            j.gain = 1.0;
+        }
+    }
+    let data = targets(calibrated, states)?;
+    let free: Vec<ParamId> = stripped
+        .params()
+        .into_iter()
+        .filter(|id| keep_gains || !matches!(id, ParamId::Gain { .. }))
+        .collect();
+    let fit = fit_subset(&stripped, &data, &free, &LmOptions::default())?;
+    Ok(Some((fit.model, fit.error)))
 }
 
 /// The report as lines for a terminal.
