@@ -49,4 +49,4 @@ pub use paper::{CurvePoint, PaperOptions};
 pub use problem::Loss;
 pub use refit::{ParamGroup, SubsetFit, fit_subset};
 pub use select::{SelectOptions, Selection, Term, TermDecision, calibrate_selecting};
-pub use stats::{ErrorStats, evaluate};
+pub use stats::{ErrorStats, RotationStats, evaluate};

@@ -22,6 +22,36 @@ pub struct ErrorStats {
     pub max_mm: f64,
     /// Number of measurements.
     pub n: usize,
+    /// Orientation errors, when every measurement has a measured orientation.
+    #[serde(default)]
+    pub rotation: Option<RotationStats>,
+}
+
+/// Statistics of the angle between the model's and the measured tool orientation, degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RotationStats {
+    /// Mean angle.
+    pub mean_deg: f64,
+    /// 95th percentile.
+    pub p95_deg: f64,
+    /// Largest angle.
+    pub max_deg: f64,
+}
+
+impl RotationStats {
+    /// Statistics of a list of angles in radians (`None` when empty).
+    pub fn from_angles_rad(a: &[f64]) -> Option<RotationStats> {
+        if a.is_empty() {
+            return None;
+        }
+        let mut deg: Vec<f64> = a.iter().map(|v| v.to_degrees()).collect();
+        deg.sort_by(f64::total_cmp);
+        Some(RotationStats {
+            mean_deg: deg.iter().sum::<f64>() / deg.len() as f64,
+            p95_deg: percentile_sorted(&deg, 0.95),
+            max_deg: deg[deg.len() - 1],
+        })
+    }
 }
 
 impl ErrorStats {
@@ -37,6 +67,7 @@ impl ErrorStats {
                 p95_mm: 0.0,
                 max_mm: 0.0,
                 n,
+                rotation: None,
             };
         }
         let mut mm: Vec<f64> = d.iter().map(|v| v * 1000.0).collect();
@@ -53,6 +84,7 @@ impl ErrorStats {
             p95_mm: percentile_sorted(&mm, 0.95),
             max_mm: mm[n - 1],
             n,
+            rotation: None,
         }
     }
 }
@@ -77,9 +109,27 @@ pub fn distances_m(k: &Kinematics, data: &Dataset) -> Result<Vec<f64>, CalibErro
         .collect()
 }
 
-/// Error statistics of a model on a dataset.
+/// Angles (radians) between the model's tool orientation and each measured one, when every measurement
+/// has an orientation (else `None`).
+pub fn angles_rad(k: &Kinematics, data: &Dataset) -> Result<Option<Vec<f64>>, CalibError> {
+    if data.is_empty() || data.measurements.iter().any(|m| m.orientation.is_none()) {
+        return Ok(None);
+    }
+    data.measurements
+        .iter()
+        .map(|m| {
+            let model = k.tool_pose(&m.q)?.rotation;
+            Ok(m.orientation.map_or(0.0, |o| model.angle_to(&o)))
+        })
+        .collect::<Result<Vec<f64>, CalibError>>()
+        .map(Some)
+}
+
+/// Error statistics of a model on a dataset: positions, and orientations when every measurement has one.
 pub fn evaluate(k: &Kinematics, data: &Dataset) -> Result<ErrorStats, CalibError> {
-    Ok(ErrorStats::from_distances_m(&distances_m(k, data)?))
+    let mut s = ErrorStats::from_distances_m(&distances_m(k, data)?);
+    s.rotation = angles_rad(k, data)?.and_then(|a| RotationStats::from_angles_rad(&a));
+    Ok(s)
 }
 
 #[cfg(test)]
@@ -93,5 +143,38 @@ mod tests {
         assert!((s.median_mm - 2.5).abs() < 1e-12);
         assert!((s.max_mm - 4.0).abs() < 1e-12);
         assert_eq!(s.n, 4);
+        assert!(s.rotation.is_none());
+        let r =
+            RotationStats::from_angles_rad(&[0.0, 1f64.to_radians(), 3f64.to_radians()]).unwrap();
+        assert!((r.mean_deg - 4.0 / 3.0).abs() < 1e-12);
+        assert!((r.max_deg - 3.0).abs() < 1e-12);
+        assert!(RotationStats::from_angles_rad(&[]).is_none());
+    }
+
+    #[test]
+    fn orientation_errors_are_the_angles_to_the_measured_orientations() -> Result<(), CalibError> {
+        let model = armcal_kinematics::builtin("manus")?;
+        let k = Kinematics::new(&model)?;
+        let tilt = nalgebra::UnitQuaternion::from_euler_angles(2f64.to_radians(), 0.0, 0.0);
+        let mut data = Dataset::default();
+        for i in 0..5 {
+            let q = vec![0.1 * i as f64, 0.2, -0.3, 0.4, 0.1];
+            let pose = k.tool_pose(&q)?;
+            let mut m = armcal_kinematics::Measurement::position(
+                q,
+                nalgebra::Point3::from(pose.translation.vector),
+            );
+            m.orientation = Some(pose.rotation * tilt);
+            data.measurements.push(m);
+        }
+        let rot = evaluate(&k, &data)?
+            .rotation
+            .ok_or(CalibError::NoMeasurements {
+                set: "orientations".into(),
+            })?;
+        assert!((rot.mean_deg - 2.0).abs() < 1e-9 && (rot.max_deg - 2.0).abs() < 1e-9);
+        data.measurements[0].orientation = None;
+        assert!(evaluate(&k, &data)?.rotation.is_none());
+        Ok(())
     }
 }

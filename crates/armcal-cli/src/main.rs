@@ -420,6 +420,13 @@ fn print_report(r: &CalibrationReport, secs: f64, verbose: bool) {
             correlations.len() - shown
         );
     }
+    if r.train.after.rotation.is_some()
+        && matches!(r.calibration.model.tool, armcal_kinematics::Tool::Point(_))
+    {
+        say!(
+            "  warning: the measurements have orientations but the model's tool is a point: the orientation errors are the flange's; give the model a tool frame to calibrate and predict the tool's orientation"
+        );
+    }
     if let Some(sel) = &r.calibration.selection {
         match (sel.geometric_held_out_mm, sel.chosen_held_out_mm) {
             (Some(a), Some(b)) => say!(

@@ -46,7 +46,21 @@ fn cell(s: Option<&ErrorStats>) -> String {
     }
 }
 
-/// Formats Table 1 (mean ± std, mm); the floor and truth columns appear when any row has them.
+/// The calibrated orientation error of a row (test set, else training), when measured.
+fn rotation_cell(r: &Table1Row) -> String {
+    let rot = r
+        .test_after
+        .as_ref()
+        .and_then(|t| t.rotation)
+        .or(r.train_after.rotation);
+    match rot {
+        Some(x) => format!("{:5.2} / {:5.2} / {:5.2}", x.mean_deg, x.p95_deg, x.max_deg),
+        None => format!("{:>21}", "–"),
+    }
+}
+
+/// Formats Table 1 (mean ± std, mm); the floor and truth columns appear when any row has them, and the
+/// calibrated orientation error (mean / p95 / max, degrees) when any row has measured orientations.
 pub fn table1(rows: &[Table1Row]) -> String {
     let extra = rows.iter().any(|r| r.floor.is_some());
     let mut s = String::new();
@@ -56,6 +70,12 @@ pub fn table1(rows: &[Table1Row]) -> String {
     ));
     if extra {
         s.push_str(&format!(" {:>15} {:>15}", "noise floor", "vs truth"));
+    }
+    let rotation = rows.iter().any(|r| {
+        r.train_after.rotation.is_some() || r.test_after.is_some_and(|t| t.rotation.is_some())
+    });
+    if rotation {
+        s.push_str(&format!(" {:>21}", "calib. rot. deg m/p95/max"));
     }
     s.push('\n');
     for r in rows {
@@ -74,7 +94,41 @@ pub fn table1(rows: &[Table1Row]) -> String {
                 cell(r.vs_truth.as_ref())
             ));
         }
+        if rotation {
+            s.push(' ');
+            s.push_str(&rotation_cell(r));
+        }
         s.push('\n');
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armcal_calib::RotationStats;
+
+    #[test]
+    fn the_rotation_column_appears_only_with_measured_orientations() {
+        let pos = ErrorStats::from_distances_m(&[0.001, 0.003]);
+        let row = |rot: Option<RotationStats>| Table1Row {
+            label: "1".into(),
+            train_before: pos,
+            test_before: Some(pos),
+            train_after: ErrorStats {
+                rotation: rot,
+                ..pos
+            },
+            test_after: Some(ErrorStats {
+                rotation: rot,
+                ..pos
+            }),
+            floor: None,
+            vs_truth: None,
+        };
+        assert!(!table1(&[row(None)]).contains("rot."));
+        let t = table1(&[row(RotationStats::from_angles_rad(&[0.01, 0.02]))]);
+        assert!(t.contains("calib. rot. deg"), "{t}");
+        assert!(t.contains(" 0.86 /  1.12 /  1.15"), "{t}");
+    }
 }
