@@ -53,13 +53,16 @@ fn the_current_so101_urdf_imports_unmodified_with_tip() {
         "--out",
         &d("b.csv"),
     ]);
+    // Joints and tool positions (the URDF's tip is a frame, so its predictions add an orientation).
     let read = |p: &str| -> Vec<f64> {
-        std::fs::read_to_string(d(p))
-            .unwrap()
-            .lines()
+        let text = std::fs::read_to_string(d(p)).unwrap();
+        let header = text.lines().next().unwrap();
+        let n = header.split(',').position(|h| h == "z").unwrap() + 1;
+        text.lines()
             .skip(1)
             .flat_map(|l| {
                 l.split(',')
+                    .take(n)
                     .map(|v| v.trim().parse::<f64>().unwrap())
                     .collect::<Vec<_>>()
             })
