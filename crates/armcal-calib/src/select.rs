@@ -457,16 +457,10 @@ fn findings_in_words(
         }
     }
     if chosen.contains(&Term::Compliance) {
-        let mut peak = vec![0.0f64; cal.model.rows.len()];
-        for m in &train.measurements {
-            for (id, d) in k.deflections(&m.q, None)? {
-                if let ParamId::Compliance { row, .. } = id {
-                    if let Some(p) = peak.get_mut(row) {
-                        *p = p.max(d.abs());
-                    }
-                }
-            }
-        }
+        // The largest first-order sag of each joint: its compliance times its largest torque.
+        let torque = cal
+            .model
+            .gravity_torque_peaks(train.measurements.iter().map(|m| m.q.as_slice()))?;
         let words: Vec<String> = cal
             .model
             .rows
@@ -474,12 +468,13 @@ fn findings_in_words(
             .enumerate()
             .filter_map(|(r, row)| {
                 let c = row.terms.compliance?.joint;
-                (peak[r] > 0.05f64.to_radians()).then(|| {
+                let sag = c.abs() * torque.get(r).copied().unwrap_or(0.0);
+                (sag > 0.05f64.to_radians()).then(|| {
                     format!(
                         "gravity compliance of {}: {:.2}°/N·m (up to {:.2}° of sag in these poses)",
                         joint_of_row(r),
                         c.to_degrees(),
-                        peak[r].to_degrees()
+                        sag.to_degrees()
                     )
                 })
             })
