@@ -89,6 +89,9 @@ pub struct CalibOptions {
     /// Free the servo non-linearity terms the model has (`rowN.nl_sin`, `rowN.nl_cos`).
     #[serde(default)]
     pub free_nonlinear: bool,
+    /// Free the backlash terms the model has (`rowN.backlash`; needs approach directions in the data).
+    #[serde(default)]
+    pub free_backlash: bool,
     /// Give nearly parallel consecutive axes a Hayati β.
     pub hayati: bool,
     /// What is known about the world frame.
@@ -118,6 +121,7 @@ impl Default for CalibOptions {
             free_gains: false,
             free_compliance: false,
             free_nonlinear: false,
+            free_backlash: false,
             hayati: true,
             world: WorldFrame::Known,
             position_sigma_m: 1e-3,
@@ -170,9 +174,9 @@ pub fn default_free(k: &Kinematics, free_gains: bool, with_orientation: bool) ->
     free_params(k, &opts, with_orientation)
 }
 
-/// The free parameters of `opts`: [`default_free`] plus the compliances and non-linearity terms the
-/// model has when asked. Point masses and backlash are never free (a common scale of masses and
-/// compliances is not identifiable; the datasets carry no approach directions).
+/// The free parameters of `opts`: [`default_free`] plus the compliances, non-linearity and backlash
+/// terms the model has when asked. Point masses are never free (a common scale of masses and
+/// compliances is not identifiable).
 pub fn free_params(k: &Kinematics, opts: &CalibOptions, with_orientation: bool) -> Vec<usize> {
     k.param_ids()
         .iter()
@@ -181,7 +185,8 @@ pub fn free_params(k: &Kinematics, opts: &CalibOptions, with_orientation: bool) 
             ParamId::Gain { .. } => opts.free_gains,
             ParamId::Compliance { .. } => opts.free_compliance,
             ParamId::Nonlinear { .. } => opts.free_nonlinear,
-            ParamId::Mass { .. } | ParamId::Backlash { .. } => false,
+            ParamId::Backlash { .. } => opts.free_backlash,
+            ParamId::Mass { .. } => false,
             ParamId::Tool(f) => with_orientation || !f.is_angle(),
             _ => true,
         })
@@ -231,7 +236,7 @@ pub fn calibrate(
                     train
                         .measurements
                         .iter()
-                        .map(|m| k0.tool_position(&m.q))
+                        .map(|m| k0.tool_position_at(&m.q, m.dirs()))
                         .collect::<Result<_, _>>()?
                 };
                 let world_pts: Vec<Point3<f64>> =
@@ -507,9 +512,21 @@ fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, C
     let mut d = Dataset::default();
     for _ in 0..STRUCTURAL_POSES {
         let q = sampler.sample(&mut rng);
-        let pose = k.tool_pose(&q)?;
+        // Approaches from either side, so a backlash term is seen like any other.
+        let dirs: Vec<f64> = q
+            .iter()
+            .map(|_| {
+                if rand::Rng::random_bool(&mut rng, 0.5) {
+                    1.0
+                } else {
+                    -1.0
+                }
+            })
+            .collect();
+        let pose = k.tool_pose_at(&q, Some(&dirs))?;
         let mut m =
             armcal_kinematics::Measurement::position(q, Point3::from(pose.translation.vector));
+        m.dirs = Some(dirs);
         if with_orientation {
             m.orientation = Some(pose.rotation);
         }
@@ -530,7 +547,7 @@ fn position_uncertainty(
     let mut jac = vec![0.0; 3 * k.n_params()];
     let mut stacked = DMatrix::<f64>::zeros(3 * data.len(), free.len());
     for (i, m) in data.measurements.iter().enumerate() {
-        k.position_and_jacobian_into(&m.q, &mut scratch, &mut jac, None)?;
+        k.position_and_jacobian_at(&m.q, m.dirs(), &mut scratch, &mut jac, None)?;
         for (c, &fi) in free.iter().enumerate() {
             for t in 0..3 {
                 stacked[(3 * i + t, c)] = jac[3 * fi + t];

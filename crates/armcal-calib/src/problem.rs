@@ -20,6 +20,8 @@ struct Prepared {
     /// The same, row-major, for the core.
     sqrt_info_rows: [f64; 9],
     orientation: Option<UnitQuaternion<f64>>,
+    /// Approach directions, if recorded (backlash).
+    dirs: Option<Vec<f64>>,
 }
 
 /// The calibration problem on a training set.
@@ -75,6 +77,7 @@ impl Problem {
                 sqrt_info,
                 sqrt_info_rows: std::array::from_fn(|e| sqrt_info[(e / 3, e % 3)]),
                 orientation: m.orientation,
+                dirs: m.dirs.clone(),
             });
         }
         let has_orientation = items.iter().all(|p| p.orientation.is_some());
@@ -132,14 +135,14 @@ impl Problem {
         let mut r = [0.0; 6];
         match (self.orientation_weight, it.orientation) {
             (Some(w), Some(o)) => {
-                let pose = k.tool_pose(&it.q)?;
+                let pose = k.tool_pose_at(&it.q, it.dirs.as_deref())?;
                 let rp = it.sqrt_info * (pose.translation.vector - it.target);
                 let ro = (pose.rotation * o.inverse()).scaled_axis() * w;
                 r[..3].copy_from_slice(rp.as_slice());
                 r[3..].copy_from_slice(ro.as_slice());
             }
             _ => {
-                let p = k.tool_position(&it.q)?;
+                let p = k.tool_position_at(&it.q, it.dirs.as_deref())?;
                 let rp = it.sqrt_info * (p.coords - it.target);
                 r[..3].copy_from_slice(rp.as_slice());
             }
@@ -209,7 +212,7 @@ impl armcal_lsq::Problem for Problem {
         for it in &self.items {
             match (self.orientation_weight, out.wants_jacobian()) {
                 (Some(w), true) => {
-                    let jac = k.jacobians(&it.q)?;
+                    let jac = k.jacobians_at(&it.q, it.dirs.as_deref())?;
                     let e = jac.world_from_tool.translation.vector - it.target;
                     let o = it.orientation.unwrap_or_else(UnitQuaternion::identity);
                     let eo = (jac.world_from_tool.rotation * o.inverse()).scaled_axis();
@@ -228,7 +231,13 @@ impl armcal_lsq::Problem for Problem {
                     });
                 }
                 (None, true) => {
-                    let p = k.position_and_jacobian_into(&it.q, &mut scratch, &mut full, None)?;
+                    let p = k.position_and_jacobian_at(
+                        &it.q,
+                        it.dirs.as_deref(),
+                        &mut scratch,
+                        &mut full,
+                        None,
+                    )?;
                     let e = p.coords - it.target;
                     out.block(&Block {
                         residual: e.as_slice(),

@@ -1,5 +1,5 @@
 //! The model chosen from the data: which terms beyond geometry (servo scale, gravity compliance, servo
-//! non-linearity) the training measurements support, decided by k-fold cross-validation on the training
+//! non-linearity, backlash) the training measurements support, decided by k-fold cross-validation on the training
 //! set alone (never the test set).
 //!
 //! Forward selection: starting from the geometric model (plus any term forced on), each round calibrates
@@ -35,11 +35,19 @@ pub enum Term {
     Compliance,
     /// Servo non-linearity (`nl_sin`, `nl_cos` per joint).
     Nonlinear,
+    /// Backlash: a joint offset by the direction the joint approached its pose from (needs the
+    /// approach directions in the data).
+    Backlash,
 }
 
 impl Term {
     /// Every term, in the order they are tried.
-    pub const ALL: [Term; 3] = [Term::Gains, Term::Compliance, Term::Nonlinear];
+    pub const ALL: [Term; 4] = [
+        Term::Gains,
+        Term::Compliance,
+        Term::Nonlinear,
+        Term::Backlash,
+    ];
 
     /// The name used on the command line.
     pub fn name(self) -> &'static str {
@@ -47,6 +55,7 @@ impl Term {
             Term::Gains => "gains",
             Term::Compliance => "compliance",
             Term::Nonlinear => "nonlinear",
+            Term::Backlash => "backlash",
         }
     }
 
@@ -56,6 +65,7 @@ impl Term {
             Term::Gains => "servo scale (joint gains)",
             Term::Compliance => "gravity compliance of the joints",
             Term::Nonlinear => "servo non-linearity",
+            Term::Backlash => "backlash (by approach direction)",
         }
     }
 
@@ -175,7 +185,46 @@ fn prepared(
         model.add_servo_nonlinearity();
         o.free_nonlinear = true;
     }
+    if terms.contains(&Term::Backlash) {
+        model.add_backlash();
+        o.free_backlash = true;
+    }
     (model, o)
+}
+
+/// Backlash is tried only if some joint approached its poses from each side in at least this share of
+/// the training measurements: one side alone makes it a constant joint offset.
+pub const MIN_APPROACH_SHARE: f64 = 0.1;
+
+/// Why the training data cannot show term `t`, if it cannot.
+fn cannot_show(t: Term, train: &Dataset) -> Option<String> {
+    if t != Term::Backlash {
+        return None;
+    }
+    if !train.has_dirs() {
+        return Some(
+            "the measurements do not record the direction each joint approached its pose from \
+             (columns dir1..dirN; capture records them)"
+                .into(),
+        );
+    }
+    let n = train.n_joints().unwrap_or(0);
+    let share = |j: usize, side: f64| {
+        train
+            .measurements
+            .iter()
+            .filter(|m| m.dirs.as_ref().is_some_and(|d| d[j] * side > 0.5))
+            .count() as f64
+            / train.len() as f64
+    };
+    let both = (0..n).any(|j| share(j, 1.0).min(share(j, -1.0)) >= MIN_APPROACH_SHARE);
+    (!both).then(|| {
+        format!(
+            "no joint approached its poses from both sides (each side in at least {:.0} % of the \
+             measurements): backlash is then a constant joint offset, which geometry already fits",
+            MIN_APPROACH_SHARE * 100.0
+        )
+    })
 }
 
 fn subset(data: &Dataset, keep: impl Fn(usize) -> bool) -> Dataset {
@@ -196,7 +245,7 @@ fn trimmed_error(model: &Model, data: &Dataset) -> Result<f64, CalibError> {
     let mut d = data
         .measurements
         .iter()
-        .map(|m| Ok((k.tool_position(&m.q)? - m.position).norm()))
+        .map(|m| Ok((k.tool_position_at(&m.q, m.dirs())? - m.position).norm()))
         .collect::<Result<Vec<f64>, CalibError>>()?;
     d.sort_by(f64::total_cmp);
     let keep = ((d.len() as f64 * TRIM_KEEP).ceil() as usize).clamp(1, d.len().max(1));
@@ -251,9 +300,12 @@ pub fn calibrate_selecting(
     }
     let mut decisions: Vec<TermDecision> = Vec::new();
     let mut notes = Vec::new();
+    chosen.retain(|&t| cannot_show(t, train).is_none());
     let candidates: Vec<Term> = Term::ALL
         .into_iter()
-        .filter(|t| !chosen.contains(t) && !sel.forced_off.contains(t))
+        .filter(|&t| {
+            !chosen.contains(&t) && !sel.forced_off.contains(&t) && cannot_show(t, train).is_none()
+        })
         .collect();
     let too_few = train.len() < MIN_MEASUREMENTS_TO_SELECT;
     let compliant = with_compliance(nominal, train, &sel.masses)?;
@@ -333,6 +385,16 @@ pub fn calibrate_selecting(
     }
     for t in Term::ALL {
         if decisions.iter().any(|d| d.term == t) {
+            continue;
+        }
+        if let Some(why) = cannot_show(t, train) {
+            decisions.push(TermDecision {
+                term: t,
+                freed: false,
+                forced: false,
+                held_out_mm: None,
+                summary: format!("{}: not tried ({why})", t.describe()),
+            });
             continue;
         }
         let on = chosen.contains(&t);
@@ -477,6 +539,29 @@ fn findings_in_words(
                         sag.to_degrees()
                     )
                 })
+            })
+            .collect();
+        if !words.is_empty() {
+            out.push(words.join("; "));
+        }
+    }
+    if chosen.contains(&Term::Backlash) {
+        let words: Vec<String> = cal
+            .params
+            .iter()
+            .zip(k.param_ids())
+            .filter_map(|(p, id)| match id {
+                ParamId::Backlash { row } if p.estimated => Some((*row, p.calibrated, p.std)),
+                _ => None,
+            })
+            .filter(|(_, b, s)| b.abs() > 0.02f64.to_radians() && s.is_none_or(|s| b.abs() > 3.0 * s))
+            .map(|(r, b, _)| {
+                format!(
+                    "backlash of {}: {:.2}° each way ({:.2}° between approaching from below and from above)",
+                    joint_of_row(r),
+                    b.abs().to_degrees(),
+                    2.0 * b.abs().to_degrees()
+                )
             })
             .collect();
         if !words.is_empty() {

@@ -105,7 +105,7 @@ pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
 pub fn distances_m(k: &Kinematics, data: &Dataset) -> Result<Vec<f64>, CalibError> {
     data.measurements
         .iter()
-        .map(|m| Ok((k.tool_position(&m.q)? - m.position).norm()))
+        .map(|m| Ok((k.tool_position_at(&m.q, m.dirs())? - m.position).norm()))
         .collect()
 }
 
@@ -118,7 +118,7 @@ pub fn angles_rad(k: &Kinematics, data: &Dataset) -> Result<Option<Vec<f64>>, Ca
     data.measurements
         .iter()
         .map(|m| {
-            let model = k.tool_pose(&m.q)?.rotation;
+            let model = k.tool_pose_at(&m.q, m.dirs())?.rotation;
             Ok(m.orientation.map_or(0.0, |o| model.angle_to(&o)))
         })
         .collect::<Result<Vec<f64>, CalibError>>()

@@ -1,5 +1,6 @@
 //! The model chosen from the data on simulated arms with real-arm physics (gravity compliance, servo
-//! scale and non-linearity: `Tolerances::seed_like_physics`) and on arms with geometric errors only.
+//! scale, non-linearity and backlash: `Tolerances::seed_like_physics`) and on arms with geometric errors
+//! only.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
@@ -15,6 +16,9 @@ const PHYSICS_TRUTH_MM: f64 = 0.5;
 /// The seed's method (geometry only) on the same arms stays in the seed's range after calibration, mm
 /// (the seed's real arms: 3.6–5.3 mm; the band is wider by the spread of simulated arms).
 const PAPER_RANGE_MM: std::ops::Range<f64> = 2.8..6.0;
+/// The backlash the default finds on a joint that moves the tool point is within this of the true one,
+/// radians (hobby servos: 0.1–0.3° each way).
+const BACKLASH_RAD: f64 = 0.05 * std::f64::consts::PI / 180.0;
 /// On geometric arms the default may differ from the geometric calibration by at most this, mm.
 const GEOMETRIC_SAME_MM: f64 = 1e-9;
 
@@ -36,7 +40,7 @@ fn selecting(nominal: &Model, train: &Dataset, test: &Dataset) -> Calibration {
 }
 
 #[test]
-fn with_real_arm_physics_the_default_frees_scale_and_compliance_and_reaches_the_floor() {
+fn with_real_arm_physics_the_default_frees_scale_compliance_and_backlash_and_reaches_the_floor() {
     let nominal = builtin("manus").unwrap();
     let cfg = SimConfig {
         tolerances: Tolerances::seed_like_physics(),
@@ -78,6 +82,18 @@ fn with_real_arm_physics_the_default_frees_scale_and_compliance_and_reaches_the_
         assert!(s.freed().contains(&Term::Compliance), "arm {arm}: {s:?}");
         assert!(s.notes.iter().any(|n| n.contains("scale is off by")));
         assert!(s.notes.iter().any(|n| n.contains("°/N·m")));
+        assert!(s.freed().contains(&Term::Backlash), "arm {arm}: {s:?}");
+        assert!(s.notes.iter().any(|n| n.contains("backlash of")));
+        // The backlash found is the arm's, joint by joint (the joints that move the tool point).
+        for (row, (c, t)) in sel.model.rows.iter().zip(&r.truth.rows).enumerate().take(4) {
+            let (c, t) = (c.terms.backlash.unwrap(), t.terms.backlash.unwrap());
+            assert!(
+                (c - t).abs() < BACKLASH_RAD,
+                "arm {arm} row {row}: {:.3}° vs true {:.3}°",
+                c.to_degrees(),
+                t.to_degrees()
+            );
+        }
         assert!(
             after <= floor * (1.0 + PHYSICS_FLOOR_FRACTION),
             "arm {arm}: {after} vs floor {floor}"
@@ -183,4 +199,48 @@ fn terms_kept_off_as_asked_are_reported_with_what_freeing_them_would_do() {
         "{}",
         gains.summary
     );
+}
+
+#[test]
+fn backlash_is_not_tried_without_approach_directions_and_its_error_shows_instead() {
+    let nominal = builtin("manus").unwrap();
+    let cfg = SimConfig {
+        tolerances: Tolerances::seed_like_physics(),
+        ..SimConfig::default()
+    };
+    let r = simulate_robot(&nominal, &cfg, 20).unwrap();
+    let strip = |d: &Dataset| {
+        let mut d = d.clone();
+        for m in &mut d.measurements {
+            m.dirs = None;
+        }
+        d
+    };
+    let (train, test) = (strip(&r.train), strip(&r.test));
+    let without = selecting(&nominal, &train, &test);
+    let s = without.selection.as_ref().unwrap();
+    let backlash = s
+        .decisions
+        .iter()
+        .find(|d| d.term == Term::Backlash)
+        .unwrap();
+    assert!(!backlash.freed, "{s:?}");
+    assert!(
+        backlash.summary.contains("not tried"),
+        "{}",
+        backlash.summary
+    );
+    assert!(
+        backlash.summary.contains("dir1..dirN"),
+        "{}",
+        backlash.summary
+    );
+    // With the directions, the same arm's test error is lower: the backlash was real.
+    let with = selecting(&nominal, &r.train, &r.test);
+    let (a, b) = (
+        without.test.unwrap().after.mean_mm,
+        with.test.unwrap().after.mean_mm,
+    );
+    println!("without approach directions {a:.3} mm, with {b:.3} mm");
+    assert!(b < a, "{b} vs {a}");
 }

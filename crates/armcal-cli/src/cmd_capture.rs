@@ -136,6 +136,11 @@ pub struct CaptureArgs {
     /// servos with encoders), or those commanded (servos that cannot report their position)
     #[arg(long, value_enum, default_value_t = JointSource::Read)]
     joints: JointSource,
+    /// Approach every pose from below on every joint, from this many degrees below it (the classic way
+    /// to cancel backlash: it becomes a constant joint offset); default: straight from the last pose,
+    /// with each joint's approach direction recorded so that `calibrate` can fit the backlash
+    #[arg(long, value_parser = crate::checks::positive(crate::checks::MAX_TOL_DEG))]
+    one_side_deg: Option<f64>,
 }
 
 /// Which joint values go with each measurement.
@@ -191,6 +196,7 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         &mut session,
         matches!(a.joints, JointSource::Read),
         a.save_frames,
+        a.one_side_deg.map(f64::to_radians),
         &mut |p| {
             bar.set_position(p.done as u64);
             let eta = p
@@ -214,6 +220,18 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         r.exported,
         r.measurements.display()
     );
+    match a.one_side_deg {
+        Some(deg) => say!(
+            "approached {} of {} recorded poses from below on every joint ({deg}° below first): their \
+             backlash is a constant joint offset, which the calibration fits",
+            s.from_below,
+            s.accepted + s.rejected
+        ),
+        None => say!(
+            "each pose approached straight from the last one; measurements.csv records each joint's \
+             approach direction (dir1..dirN), so `calibrate` can fit the backlash"
+        ),
+    }
     if matches!(s.end, CaptureEnd::Stopped) {
         bail!("stopped before the plan was finished: run again with --resume");
     }

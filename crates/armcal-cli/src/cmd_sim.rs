@@ -35,8 +35,8 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 0.0, value_parser = checks::non_negative(checks::MAX_GAIN_TOL_PERCENT))]
     gain_tol_percent: f64,
     /// Real-arm physics in the simulated arms: gravity compliance (0.3–1° of sag at full reach per joint,
-    /// masses ±30 % off a lumped model) and servo non-linearity (±0.2°); add `--gain-tol-percent 1` for
-    /// servo scale errors
+    /// masses ±30 % off a lumped model), servo non-linearity (±0.2°) and backlash (0.1–0.3° each way, by
+    /// the approach direction each dataset row records); add `--gain-tol-percent 1` for servo scale errors
     #[arg(long)]
     physics: bool,
     /// Base placement tolerance in the world (board) frame, mm (0: the board defines the base, as in the seed)

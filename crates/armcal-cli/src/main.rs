@@ -125,9 +125,10 @@ enum Command {
         /// Free the joint gains (servo scale errors) whatever the data says
         #[arg(long)]
         free_gains: bool,
-        /// Terms beyond geometry: `auto` (default) frees servo scale (gains), gravity compliance and servo
-        /// non-linearity where 4-fold cross-validation on the training set says they help; `geometry` frees
-        /// none; a list (`gains,compliance,nonlinear`) frees exactly those
+        /// Terms beyond geometry: `auto` (default) frees servo scale (gains), gravity compliance, servo
+        /// non-linearity and backlash (when the data has approach directions, `dir1..dirN`) where 4-fold
+        /// cross-validation on the training set says they help; `geometry` frees none; a list
+        /// (`gains,compliance,nonlinear,backlash`) frees exactly those
         #[arg(long, default_value = "auto", value_parser = parse_terms)]
         terms: TermsArg,
         /// Do not give nearly parallel axes a Hayati β
@@ -373,7 +374,7 @@ fn parse_terms(s: &str) -> Result<TermsArg, String> {
             .map(|t| {
                 Term::parse(t.trim()).ok_or_else(|| {
                     format!(
-                        "unknown term `{}`: give auto, geometry, or a list of gains, compliance, nonlinear",
+                        "unknown term `{}`: give auto, geometry, or a list of gains, compliance, nonlinear, backlash",
                         t.trim()
                     )
                 })
@@ -471,7 +472,7 @@ fn demo(model: &str, arms: usize, n: usize, seed: u64, frames: usize, out: &Path
         format!("{} (on the {} bench)", nominal.name, bench.name)
     };
     say!(
-        "armcal demo: {arms} simulated {arm} arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°) and with real-arm physics (servo scale ±1 %, joints that sag up to 1° under gravity, servo non-linearity ±0.2°), {n} train + {n} test measurements each (seed {seed})"
+        "armcal demo: {arms} simulated {arm} arms as far off their drawings as the seed's (lengths ±3 mm, angles ±1.5°, joint zeros ±7°) and with real-arm physics (servo scale ±1 %, joints that sag up to 1° under gravity, servo non-linearity ±0.2°, backlash 0.1–0.3°), {n} train + {n} test measurements each (seed {seed})"
     );
     let t0 = Instant::now();
     let cfg = DemoConfig {

@@ -296,30 +296,62 @@ impl Kinematics {
         f
     }
 
-    /// The tool pose in the world, `world_from_tool`.
+    /// The tool pose in the world, `world_from_tool` (approach directions unknown: see
+    /// [`Kinematics::tool_pose_at`]).
     pub fn tool_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, KinError> {
+        self.tool_pose_at(q, None)
+    }
+
+    /// The tool pose in the world with the joints' approach directions (`dirs[j]` = +1 / −1 when joint
+    /// j last moved in the positive / negative direction, 0 or `None` when unknown; only backlash
+    /// uses them).
+    pub fn tool_pose_at(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+    ) -> Result<Isometry3<f64>, KinError> {
         self.check_joints(q)?;
         if let Some(t) = &self.tree {
-            let ev = t.eval(&self.values, q, None, false)?;
+            self.check_dirs(dirs)?;
+            let ev = t.eval(&self.values, q, dirs, false)?;
             return Ok(Tree::pose_after(&ev, t.tools[0]));
         }
         Ok(self.walk(q, self.elems.len()).to_isometry())
     }
 
-    /// The tool point in the world.
+    /// The tool point in the world (approach directions unknown).
     pub fn tool_position(&self, q: &[f64]) -> Result<Point3<f64>, KinError> {
+        self.tool_position_at(q, None)
+    }
+
+    /// The tool point in the world with approach directions as in [`Kinematics::tool_pose_at`].
+    pub fn tool_position_at(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+    ) -> Result<Point3<f64>, KinError> {
         self.check_joints(q)?;
         if self.tree.is_some() {
-            return Ok(Point3::from(self.tool_pose(q)?.translation.vector));
+            return Ok(Point3::from(self.tool_pose_at(q, dirs)?.translation.vector));
         }
         Ok(Point3::from(self.walk(q, self.elems.len()).origin))
     }
 
     /// Frames along the chain in the world: after the base, after each row, and the tool frame.
     pub fn frames(&self, q: &[f64]) -> Result<Vec<Isometry3<f64>>, KinError> {
+        self.frames_at(q, None)
+    }
+
+    /// [`Kinematics::frames`] with approach directions as in [`Kinematics::tool_pose_at`].
+    pub fn frames_at(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+    ) -> Result<Vec<Isometry3<f64>>, KinError> {
         self.check_joints(q)?;
         if let Some(t) = &self.tree {
-            let ev = t.eval(&self.values, q, None, false)?;
+            self.check_dirs(dirs)?;
+            let ev = t.eval(&self.values, q, dirs, false)?;
             return Ok(t
                 .main_frames
                 .iter()
@@ -341,6 +373,19 @@ impl Kinematics {
         q: &[f64],
         scratch: &mut Scratch,
         jac: &mut [f64],
+        jac_q: Option<&mut [f64]>,
+    ) -> Result<Point3<f64>, KinError> {
+        self.position_and_jacobian_at(q, None, scratch, jac, jac_q)
+    }
+
+    /// [`Kinematics::position_and_jacobian_into`] with approach directions as in
+    /// [`Kinematics::tool_pose_at`].
+    pub fn position_and_jacobian_at(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        scratch: &mut Scratch,
+        jac: &mut [f64],
         mut jac_q: Option<&mut [f64]>,
     ) -> Result<Point3<f64>, KinError> {
         self.check_joints(q)?;
@@ -360,7 +405,8 @@ impl Kinematics {
             }
         }
         if let Some(t) = &self.tree {
-            let ev = t.eval(&self.values, q, None, true)?;
+            self.check_dirs(dirs)?;
+            let ev = t.eval(&self.values, q, dirs, true)?;
             let (jp, _) = t.jacobian(&ev, t.tools[0]);
             let np = self.ids.len();
             for c in 0..np {
@@ -417,9 +463,14 @@ impl Kinematics {
 
     /// Full Jacobians of tool position and orientation with respect to every parameter and joint.
     pub fn jacobians(&self, q: &[f64]) -> Result<ToolJacobians, KinError> {
+        self.jacobians_at(q, None)
+    }
+
+    /// [`Kinematics::jacobians`] with approach directions as in [`Kinematics::tool_pose_at`].
+    pub fn jacobians_at(&self, q: &[f64], dirs: Option<&[f64]>) -> Result<ToolJacobians, KinError> {
         self.check_joints(q)?;
         if self.tree.is_some() {
-            let mut all = self.tool_jacobians(q, None)?;
+            let mut all = self.tool_jacobians(q, dirs)?;
             return Ok(all.swap_remove(0));
         }
         let (np, nq) = (self.ids.len(), self.n_joints);

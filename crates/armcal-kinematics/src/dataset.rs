@@ -5,7 +5,9 @@
 //! - `x, y, z`: measured tool position in the world frame, metres;
 //! - optional `qw, qx, qy, qz`: measured tool orientation (a unit quaternion, all four or none);
 //! - optional `weight`: a positive weight per row;
-//! - optional `cov_xx, cov_xy, cov_xz, cov_yy, cov_yz, cov_zz`: position covariance, m² (all six or none).
+//! - optional `cov_xx, cov_xy, cov_xz, cov_yy, cov_yz, cov_zz`: position covariance, m² (all six or none);
+//! - optional `dir1..dirN`: each joint's approach direction before the pose (+1 when it last moved in
+//!   the positive direction, −1 negative, 0 unknown; all N or none), read by backlash terms.
 //!
 //! Errors name the file, the 1-based line (the header is line 1) and the column.
 
@@ -33,6 +35,10 @@ pub struct Measurement {
     pub weight: f64,
     /// Covariance of the position, m², if known.
     pub covariance: Option<Matrix3<f64>>,
+    /// The direction from which each joint approached this state (+1 when it last moved in the
+    /// positive direction, −1 negative, 0 unknown), if recorded: columns `dir1..dirN`. Backlash
+    /// terms read them; every other term ignores them.
+    pub dirs: Option<Vec<f64>>,
 }
 
 impl Measurement {
@@ -44,7 +50,13 @@ impl Measurement {
             orientation: None,
             weight: 1.0,
             covariance: None,
+            dirs: None,
         }
+    }
+
+    /// The approach directions as a slice, if recorded.
+    pub fn dirs(&self) -> Option<&[f64]> {
+        self.dirs.as_deref()
     }
 }
 
@@ -59,6 +71,11 @@ impl Dataset {
     /// Number of joints (of the first measurement; all have the same).
     pub fn n_joints(&self) -> Option<usize> {
         self.measurements.first().map(|m| m.q.len())
+    }
+
+    /// Whether every measurement records its approach directions (and there is at least one).
+    pub fn has_dirs(&self) -> bool {
+        !self.is_empty() && self.measurements.iter().all(|m| m.dirs.is_some())
     }
 
     /// Number of measurements.
@@ -83,6 +100,8 @@ struct Columns {
     quat: Option<[usize; 4]>,
     weight: Option<usize>,
     cov: Option<[usize; 6]>,
+    /// `dir1..dirN`, all or none.
+    dirs: Option<Vec<usize>>,
 }
 
 pub(crate) fn data_err(
@@ -118,8 +137,10 @@ fn find_columns(
             .chain(QUAT_COLUMNS.iter())
             .chain(COV_COLUMNS.iter())
             .any(|k| h.eq_ignore_ascii_case(k))
-            || h.strip_prefix(['q', 'Q'])
-                .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+            || ["q", "Q", "dir", "DIR", "Dir"].iter().any(|p| {
+                h.strip_prefix(p)
+                    .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+            });
         if known
             && headers[..i]
                 .iter()
@@ -197,12 +218,16 @@ fn find_columns(
     };
     let quat = group(&QUAT_COLUMNS)?.map(|v| [v[0], v[1], v[2], v[3]]);
     let cov = group(&COV_COLUMNS)?.map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]);
+    let dir_names: Vec<String> = (1..=q.len()).map(|j| format!("dir{j}")).collect();
+    let dir_refs: Vec<&str> = dir_names.iter().map(String::as_str).collect();
+    let dirs = group(&dir_refs)?;
     Ok(Columns {
         q,
         xyz,
         quat,
         weight: find("weight"),
         cov,
+        dirs,
     })
 }
 
@@ -372,12 +397,32 @@ fn parse(
                 Some(m)
             }
         };
+        let dirs = match &cols.dirs {
+            None => None,
+            Some(ix) => {
+                let mut v = Vec::with_capacity(ix.len());
+                for &i in ix {
+                    let d = field(i)?;
+                    if !(-1.0..=1.0).contains(&d) {
+                        return Err(data_err(
+                            path,
+                            line,
+                            &headers[i],
+                            format!("{d} is not an approach direction (-1, 0 or +1)"),
+                        ));
+                    }
+                    v.push(d);
+                }
+                Some(v)
+            }
+        };
         out.measurements.push(Measurement {
             q,
             position,
             orientation,
             weight,
             covariance,
+            dirs,
         });
     }
     if out.measurements.is_empty() {
@@ -401,6 +446,7 @@ pub fn dataset_to_csv(data: &Dataset) -> String {
     let has_quat = data.measurements.iter().all(|m| m.orientation.is_some()) && !data.is_empty();
     let has_cov = data.measurements.iter().all(|m| m.covariance.is_some()) && !data.is_empty();
     let has_weight = data.measurements.iter().any(|m| m.weight != 1.0);
+    let has_dirs = data.has_dirs();
     let mut head: Vec<String> = (1..=n).map(|i| format!("q{i}")).collect();
     head.extend(["x", "y", "z"].map(String::from));
     if has_quat {
@@ -411,6 +457,9 @@ pub fn dataset_to_csv(data: &Dataset) -> String {
     }
     if has_cov {
         head.extend(COV_COLUMNS.map(String::from));
+    }
+    if has_dirs {
+        head.extend((1..=n).map(|i| format!("dir{i}")));
     }
     let mut s = head.join(",");
     s.push('\n');
@@ -425,6 +474,9 @@ pub fn dataset_to_csv(data: &Dataset) -> String {
         }
         if let (true, Some(c)) = (has_cov, m.covariance) {
             f.extend(covariance_to_array(&c).map(|v| v.to_string()));
+        }
+        if let (true, Some(d)) = (has_dirs, &m.dirs) {
+            f.extend(d.iter().map(|v| v.to_string()));
         }
         s.push_str(&f.join(","));
         s.push('\n');

@@ -1,7 +1,7 @@
 //! Dataset columns beyond one tool position: approach directions and the tool points of branches.
 //!
-//! - optional `dir1..dirN`: each joint's approach direction before the pose (+1 when it last moved in the
-//!   positive direction, −1 negative, 0 unknown), all N or none; read by backlash terms;
+//! - optional `dir1..dirN`: each joint's approach direction (also read by
+//!   [`crate::dataset::parse_dataset`] into [`crate::Measurement::dirs`]; repeated here row for row);
 //! - for each branch named `b` that is asked for: `x_b, y_b, z_b` (m, world frame), all three; an empty
 //!   cell (or `nan`) in all three means the branch's tool was not measured in that row.
 //!
@@ -43,22 +43,8 @@ pub fn parse_dataset_with_extras(
     branches: &[&str],
 ) -> Result<DatasetWithExtras, KinError> {
     let dataset = parse_dataset(bytes, path, expected_joints)?;
-    let n = dataset.n_joints().unwrap_or(0);
     let (mut rdr, headers) = crate::dataset::csv_with_headers(bytes, path)?;
     let find = |name: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(name));
-    let dir_cols: Vec<Option<usize>> = (1..=n).map(|j| find(&format!("dir{j}"))).collect();
-    let dirs = match dir_cols.iter().position(Option::is_none) {
-        None if n > 0 => Some(dir_cols.iter().flatten().copied().collect::<Vec<_>>()),
-        Some(missing) if dir_cols.iter().any(Option::is_some) => {
-            return Err(data_err(
-                path,
-                1,
-                &format!("dir{}", missing + 1),
-                format!("missing; give all of dir1..dir{n} or none"),
-            ));
-        }
-        _ => None,
-    };
     let mut branch_cols = Vec::new();
     for b in branches {
         let mut c = [0; 3];
@@ -85,25 +71,7 @@ pub fn parse_dataset_with_extras(
             s.parse::<f64>()
                 .map_err(|_| data_err(path, line, &headers[i], format!("'{s}' is not a number")))
         };
-        let row_dirs = match &dirs {
-            None => None,
-            Some(cols) => {
-                let mut v = Vec::with_capacity(cols.len());
-                for &i in cols {
-                    let d = number(i)?;
-                    if !(-1.0..=1.0).contains(&d) {
-                        return Err(data_err(
-                            path,
-                            line,
-                            &headers[i],
-                            format!("{d} is not a direction (-1, 0 or +1)"),
-                        ));
-                    }
-                    v.push(d);
-                }
-                Some(v)
-            }
-        };
+        let row_dirs = dataset.measurements.get(k).and_then(|m| m.dirs.clone());
         let mut positions = Vec::with_capacity(branch_cols.len());
         for c in &branch_cols {
             let missing = |i: usize| cell(i).is_empty() || cell(i).eq_ignore_ascii_case("nan");

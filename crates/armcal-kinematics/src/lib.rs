@@ -62,7 +62,7 @@ pub use model_file::{
 };
 pub use sample::JointSampler;
 pub use terms::{
-    Branch, Compliance, ComplianceAxis, Coupling, LumpedMasses, MassField, NonlinearTerm,
-    PointMass, RowTerms, StaticSolve, Statics,
+    APPROACH_MIN_MOVE_RAD, ApproachTracker, Branch, Compliance, ComplianceAxis, Coupling,
+    LumpedMasses, MassField, NonlinearTerm, PointMass, RowTerms, StaticSolve, Statics,
 };
 pub use urdf::{load_urdf, model_from_urdf, model_to_urdf, save_urdf};

@@ -19,7 +19,7 @@ impl Kinematics {
         1 + self.model().branches.len()
     }
 
-    fn check_dirs(&self, dirs: Option<&[f64]>) -> Result<(), KinError> {
+    pub(crate) fn check_dirs(&self, dirs: Option<&[f64]>) -> Result<(), KinError> {
         if let Some(d) = dirs {
             if d.len() != self.n_joints {
                 return Err(KinError::JointCount {

@@ -238,6 +238,16 @@ impl crate::model::Model {
         })
     }
 
+    /// Gives every revolute joint row of the main chain a backlash term (0) where it has none; returns
+    /// the rows (0-based) that got one.
+    pub fn add_backlash(&mut self) -> Vec<usize> {
+        self.add_to_revolute_rows(|t| {
+            t.backlash.is_none().then(|| {
+                t.backlash = Some(0.0);
+            })
+        })
+    }
+
     /// The largest gravity torque (N·m, absolute) each row's joint carries over the joint `states`, with
     /// this model's masses and gravity (0 for rows without a revolute joint). A compliance can only show
     /// on a joint whose torque varies over the data.
@@ -291,5 +301,80 @@ impl crate::model::Model {
             }
         }
         rows
+    }
+}
+
+/// Follows the direction from which each joint approached its state over a sequence of commanded
+/// states (the order the arm visits them), the way backlash does: a joint that reverses by no more than
+/// [`APPROACH_MIN_MOVE_RAD`] keeps its side (a servo within its dead band does not move, and a small
+/// reversal does not take up the play); one that has not moved yet is 0 (unknown). Steps of a split
+/// move give the same directions as the move itself.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ApproachTracker {
+    /// Per joint: where its direction was last confirmed, and the direction.
+    anchor: Vec<f64>,
+    dirs: Vec<f64>,
+    started: bool,
+}
+
+/// A joint must move back by more than this (rad or m) to change its approach side.
+pub const APPROACH_MIN_MOVE_RAD: f64 = 0.0175;
+
+impl ApproachTracker {
+    /// A tracker that starts at `q0` (e.g. where the arm rests), or at the first state with `None`.
+    pub fn new(q0: Option<Vec<f64>>) -> Self {
+        match q0 {
+            Some(q) => ApproachTracker {
+                dirs: vec![0.0; q.len()],
+                anchor: q,
+                started: true,
+            },
+            None => ApproachTracker::default(),
+        }
+    }
+
+    /// The directions now.
+    pub fn dirs(&self) -> &[f64] {
+        &self.dirs
+    }
+
+    /// Records a move to `q` and returns each joint's approach direction there.
+    pub fn move_to(&mut self, q: &[f64]) -> Vec<f64> {
+        if !self.started || self.anchor.len() != q.len() {
+            *self = ApproachTracker::new(Some(q.to_vec()));
+            return self.dirs.clone();
+        }
+        for ((a, d), &v) in self.anchor.iter_mut().zip(self.dirs.iter_mut()).zip(q) {
+            let step = v - *a;
+            if *d != 0.0 && step * *d >= 0.0 {
+                *a = v;
+            } else if step.abs() > APPROACH_MIN_MOVE_RAD {
+                *d = step.signum();
+                *a = v;
+            }
+        }
+        self.dirs.clone()
+    }
+}
+
+#[cfg(test)]
+mod approach_tests {
+    use super::*;
+
+    #[test]
+    fn directions_follow_moves_with_play() {
+        let mut t = ApproachTracker::new(Some(vec![0.0, 0.0]));
+        assert_eq!(t.move_to(&[0.005, 0.3]), vec![0.0, 1.0]);
+        // Joint 2 comes back by less than the play: still from below; then by more: from above.
+        assert_eq!(t.move_to(&[0.005, 0.29]), vec![0.0, 1.0]);
+        assert_eq!(t.move_to(&[-0.2, 0.2]), vec![-1.0, -1.0]);
+        // A move split into small steps gives the direction of the move.
+        for k in 1..=20 {
+            t.move_to(&[-0.2 + 0.02 * k as f64, 0.2]);
+        }
+        assert_eq!(t.dirs(), &[1.0, -1.0]);
+        let mut fresh = ApproachTracker::new(None);
+        assert_eq!(fresh.move_to(&[1.0]), vec![0.0]);
+        assert_eq!(fresh.move_to(&[0.5]), vec![-1.0]);
     }
 }

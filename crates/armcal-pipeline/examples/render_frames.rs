@@ -34,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let path = dir.join(format!("frame{:03}.png", files.len()));
         bench
-            .render(&k, &q, &[], files.len() as u64)?
+            .render(&k, &q, None, &[], files.len() as u64)?
             .image
             .save(&path)?;
         files.push(path);

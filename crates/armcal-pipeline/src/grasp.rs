@@ -362,7 +362,7 @@ fn go<A: Arm>(
         timeout: cfg.settle_timeout,
     };
     match move_with_retries(arm, q, cfg.move_attempts, None, settle)? {
-        Ok(()) => {}
+        Ok(_) => {}
         Err(RejectReason::Refused { message }) => {
             let mut waypoint = arm.read_joints()?;
             if let (Some(w), Some(&q0)) = (waypoint.first_mut(), q.first()) {
@@ -370,10 +370,10 @@ fn go<A: Arm>(
             }
             for (k, target) in [&waypoint[..], q].into_iter().enumerate() {
                 match move_with_retries(arm, target, cfg.move_attempts, None, settle)? {
-                    Ok(()) if k == 0 => {
+                    Ok(_) if k == 0 => {
                         arm.wait_settled(target, cfg.settle_tolerance_rad, cfg.settle_timeout)?;
                     }
-                    Ok(()) => {}
+                    Ok(_) => {}
                     Err(e) => {
                         return Ok(Err(format!(
                             "refused by the safety layer: {message}; via a turn first: {e}"

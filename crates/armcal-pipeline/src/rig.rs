@@ -18,7 +18,7 @@ use armcal_hw::{
     Arm, Camera, Frame, GripperArm, HwError, JointLimit, JointLimits, Limited, OnFault,
     SafetyConfig, StopFlag, Workspace,
 };
-use armcal_kinematics::Model;
+use armcal_kinematics::{ApproachTracker, Model};
 use armcal_sim::rig::SimRig;
 use armcal_sim::{Bench, NoiseSensor, SimArm, SimCamera, Table, Tolerances, ToolReading, TrueArm};
 use armcal_vision::CameraModel;
@@ -234,6 +234,9 @@ pub struct Rig {
     pub home: Vec<f64>,
     /// For a simulation, the truth.
     pub truth: Option<SimTruth>,
+    /// The direction from which each joint approached its last commanded target (for backlash),
+    /// followed over the moves a capture commands.
+    pub approach: ApproachTracker,
 }
 
 impl Rig {
@@ -319,6 +322,7 @@ impl Rig {
             sensor,
             vision,
             stop,
+            approach: ApproachTracker::new(Some(home.clone())),
             home,
             truth,
         })

@@ -66,6 +66,9 @@ pub struct Record {
     /// A measurement quality score from the vision stage, if it gives one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quality: Option<f64>,
+    /// The direction from which each joint approached the pose (+1 / −1, 0 unknown), for backlash.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub approach_dirs: Option<Vec<f64>>,
     /// Wall-clock time of the record, seconds since the Unix epoch.
     pub time: f64,
 }
@@ -83,6 +86,7 @@ impl Record {
             position_m: None,
             covariance: None,
             quality: None,
+            approach_dirs: None,
             time: 0.0,
         }
     }
@@ -348,13 +352,15 @@ impl Session {
                 };
                 let mut m = Measurement::position(q, Point3::from(p));
                 m.covariance = r.covariance.as_ref().map(covariance_from_array);
+                m.dirs = r.approach_dirs.clone();
                 Some(m)
             })
             .collect();
         Dataset { measurements }
     }
 
-    /// Writes the accepted records as a dataset CSV (`q1..qN,x,y,z,cov_*`); returns the number of rows.
+    /// Writes the accepted records as a dataset CSV (`q1..qN,x,y,z,cov_*`, and `dir1..dirN` when every
+    /// record has its approach directions); returns the number of rows.
     pub fn export_dataset(
         &self,
         path: &Path,
@@ -386,6 +392,7 @@ mod tests {
             position_m: accepted.then_some([0.1, 0.2, 0.3]),
             covariance: accepted.then_some([1e-6, 0.0, 0.0, 1e-6, 0.0, 4e-6]),
             quality: None,
+            approach_dirs: None,
             time: 0.0,
         }
     }

@@ -17,5 +17,5 @@ fn render_manus_bench_frame(bencher: divan::Bencher) {
     let Ok(k) = Kinematics::new(&model) else {
         return;
     };
-    bencher.bench_local(|| divan::black_box(bench.render(&k, &q, &[], 1).is_ok()));
+    bencher.bench_local(|| divan::black_box(bench.render(&k, &q, None, &[], 1).is_ok()));
 }

@@ -420,15 +420,17 @@ impl Bench {
         Ok(link_segments(k, &frames))
     }
 
-    /// Renders the frame of an arm at `q` with `boxes` on the table (e.g. the grasping cube).
+    /// Renders the frame of an arm at `q` (its joints approached from `dirs`, for backlash) with
+    /// `boxes` on the table (e.g. the grasping cube).
     pub fn render(
         &self,
         arm: &Kinematics,
         q: &[f64],
+        dirs: Option<&[f64]>,
         boxes: &[Cuboid],
         seed: u64,
     ) -> Result<render::RenderedFrame, SimError> {
-        let frames = arm.frames(q)?;
+        let frames = arm.frames_at(q, dirs)?;
         let wff = flange(arm, &frames)?;
         let mut scene = Scene::new(
             &self.pattern,

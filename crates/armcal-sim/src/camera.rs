@@ -56,9 +56,16 @@ impl Camera for SimCamera {
             .map_err(device)?
             .into_iter()
             .collect();
+        let dirs = self.arm.approach_dirs();
         let frame = self
             .bench
-            .render(self.arm.kinematics(), &self.arm.joints(), &boxes, self.seed)
+            .render(
+                self.arm.kinematics(),
+                &self.arm.joints(),
+                Some(&dirs),
+                &boxes,
+                self.seed,
+            )
             .map_err(device)?;
         let (w, h) = frame.image.dimensions();
         Frame::new(

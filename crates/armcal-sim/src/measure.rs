@@ -3,7 +3,8 @@
 //! band, anisotropic camera noise and optional outliers. Deterministic for a seed.
 
 use armcal_kinematics::{
-    Dataset, DhField, JointSampler, Kinematics, Measurement, Model, ParamId, ParamKind, PoseField,
+    ApproachTracker, Dataset, DhField, JointSampler, Kinematics, Measurement, Model, ParamId,
+    ParamKind, PoseField,
 };
 use nalgebra::{DMatrix, Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -234,9 +235,11 @@ pub fn camera_noise(
         + (a * gauss(rng) + b * gauss(rng)) * noise.sigma_across_m
 }
 
-/// Noisy measurements at the commanded `states` by the true kinematics: the bench's dead band on the
-/// joints, its camera noise, the covariance of both, and `outlier_fraction` of outliers. Returns the
-/// noisy dataset, the noise-free truth at the commanded states, and which rows are outliers.
+/// Noisy measurements at the commanded `states`, visited in order, by the true kinematics: the bench's
+/// dead band on the joints, its camera noise, the covariance of both, and `outlier_fraction` of outliers.
+/// Each measurement records the direction from which each joint approached it (from the state before;
+/// 0 for a joint that has not moved yet), which the true arm's backlash follows. Returns the noisy
+/// dataset, the noise-free truth at the commanded states, and which rows are outliers.
 pub fn measure_states(
     truth: &Kinematics,
     states: &[Vec<f64>],
@@ -248,16 +251,18 @@ pub fn measure_states(
     let mut clean = Dataset::default();
     let mut outliers = Vec::with_capacity(states.len());
     let (noise, camera) = (&bench.noise, bench.camera_position());
+    let mut approach = ApproachTracker::new(None);
     for q in states {
-        let exact = truth.tool_position(q)?;
-        clean
-            .measurements
-            .push(Measurement::position(q.clone(), exact));
+        let dirs = approach.move_to(q);
+        let exact = truth.tool_position_at(q, Some(&dirs))?;
+        let mut c = Measurement::position(q.clone(), exact);
+        c.dirs = Some(dirs.clone());
+        clean.measurements.push(c);
         let reached: Vec<f64> = q
             .iter()
             .map(|&v| v + sym(rng, bench.servos.deadband_rad))
             .collect();
-        let jac = truth.jacobians(&reached)?;
+        let jac = truth.jacobians_at(&reached, Some(&dirs))?;
         let p = Point3::from(jac.world_from_tool.translation.vector);
         let mut measured = p + camera_noise(&p, &camera, noise, rng);
         let is_outlier =
@@ -272,6 +277,7 @@ pub fn measure_states(
             + deadband_covariance(&jac.d_position_d_joints, bench.servos.deadband_rad);
         let mut m = Measurement::position(q.clone(), measured);
         m.covariance = Some(cov);
+        m.dirs = Some(dirs);
         noisy.measurements.push(m);
     }
     Ok((noisy, clean, outliers))

@@ -1,10 +1,9 @@
 //! Real-arm physics for the simulated arms: what a DH table cannot express, with magnitudes typical of
-//! hobby servo arms — joints that give under gravity (servo gears and horns are soft), servo scale errors
-//! and a servo non-linearity. The true arm gets these terms in its model ([`armcal_kinematics::RowTerms`]),
-//! so the simulated measurements, the rendered frames and the grasps all see them.
-//!
-//! Backlash (a direction-dependent offset) is not simulated yet: the datasets do not record the
-//! direction from which each joint approached its pose.
+//! hobby servo arms — joints that give under gravity (servo gears and horns are soft), servo scale errors,
+//! a servo non-linearity and backlash (each joint sits a little behind where it was sent, on the side it
+//! came from). The true arm gets these terms in its model ([`armcal_kinematics::RowTerms`]), so the
+//! simulated measurements, the rendered frames and the grasps all see them; the simulated measurements
+//! and the rig follow the direction from which each joint approached its pose.
 
 use armcal_kinematics::{Compliance, JointSampler, LumpedMasses, Model};
 use rand::Rng;
@@ -32,12 +31,17 @@ pub struct Physics {
     pub sag_at_reach_rad: [f64; 2],
     /// Servo non-linearity: each `nl_sin`, `nl_cos` coefficient within ± this, radians.
     pub nonlinear_rad: f64,
+    /// Backlash of each revolute joint, radians each way: drawn uniformly in this range (the joint
+    /// lags behind its command by this much on the side it approached from).
+    #[serde(default)]
+    pub backlash_rad: [f64; 2],
 }
 
 impl Physics {
     /// Hobby servo arms: up to about 1° of sag at full reach (0.3–1.0° per joint at the most loaded
     /// joint's largest torque), masses ±30 % off
-    /// the nominal lumped model, the payload's centre ±10 mm off the tool point, non-linearity ±0.2°.
+    /// the nominal lumped model, the payload's centre ±10 mm off the tool point, non-linearity ±0.2°,
+    /// backlash 0.1–0.3° each way (0.2–0.6° of play).
     /// (Servo scale errors, ±1 %, are [`crate::Tolerances::gain`].)
     pub fn hobby_servo() -> Self {
         Physics {
@@ -46,13 +50,14 @@ impl Physics {
             payload_offset_m: 0.01,
             sag_at_reach_rad: [0.3f64.to_radians(), 1.0f64.to_radians()],
             nonlinear_rad: 0.2f64.to_radians(),
+            backlash_rad: [0.1f64.to_radians(), 0.3f64.to_radians()],
         }
     }
 }
 
 /// Gives the true arm `truth` the physics `p`: lumped masses drawn around the nominal ones, a joint
-/// compliance per revolute joint scaled to the drawn sag at its largest gravity torque, and a servo
-/// non-linearity.
+/// compliance per revolute joint scaled to the drawn sag at its largest gravity torque, a servo
+/// non-linearity and a backlash.
 pub fn apply_physics(truth: &Model, p: &Physics, rng: &mut ChaCha8Rng) -> Result<Model, SimError> {
     let mut m = truth.with_lumped_masses(&p.masses);
     let last = m.rows.len().saturating_sub(1);
@@ -88,6 +93,18 @@ pub fn apply_physics(truth: &Model, p: &Physics, rng: &mut ChaCha8Rng) -> Result
         for r in m.add_servo_nonlinearity() {
             m.rows[r].terms.nonlinear =
                 Some([sym(rng, p.nonlinear_rad), sym(rng, p.nonlinear_rad)]);
+        }
+    }
+    let [lo, hi] = p.backlash_rad;
+    if hi > 0.0 {
+        for r in m.add_backlash() {
+            let b = if hi > lo {
+                rng.random_range(lo..=hi)
+            } else {
+                lo
+            };
+            // θ += backlash·dir: the joint stays behind on the side it came from.
+            m.rows[r].terms.backlash = Some(-b);
         }
     }
     Ok(m)

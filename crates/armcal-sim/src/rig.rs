@@ -6,12 +6,15 @@
 //! [`armcal_hw::Limited`] decorator calls through its sleeper (see [`SimRig::sleeper`]), so a capture
 //! on the rig takes no real time. Encoders read the reached position rounded to `encoder_resolution_rad`.
 //! A `move_to` fails now and then (`move_failure_probability`), like a servo bus that drops a packet.
+//! The rig follows the direction from which each joint approached its last target (from the commanded
+//! targets, as a capture does), for the true arm's backlash ([`RigProbe::approach_dirs`]).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use armcal_hw::{Arm, HwError};
+use armcal_kinematics::ApproachTracker;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -43,6 +46,9 @@ struct ServoState {
     /// Simulated time at which the last motion started.
     started: Duration,
     torque_on: bool,
+    /// The approach direction of each joint to its last commanded target.
+    approach: ApproachTracker,
+    dirs: Vec<f64>,
 }
 
 impl ServoState {
@@ -86,6 +92,12 @@ impl RigProbe {
         lock(&self.state).torque_on
     }
 
+    /// The direction from which each joint approached its last commanded target (+1, −1, or 0 before
+    /// its first move).
+    pub fn approach_dirs(&self) -> Vec<f64> {
+        lock(&self.state).dirs.clone()
+    }
+
     /// The rig's clock.
     pub fn clock(&self) -> &SimClock {
         &self.clock
@@ -106,6 +118,8 @@ impl SimRig {
     /// Servos resting at `q0`, motors on; `seed` drives the dead band and the failed commands.
     pub fn new(q0: Vec<f64>, cfg: ServoModel, seed: u64) -> Self {
         let state = ServoState {
+            dirs: vec![0.0; q0.len()],
+            approach: ApproachTracker::new(Some(q0.clone())),
             from: q0.clone(),
             to: q0,
             started: Duration::ZERO,
@@ -205,6 +219,7 @@ impl Arm for SimRig {
         s.to = to;
         s.started = now;
         s.torque_on = true;
+        s.dirs = s.approach.move_to(q);
         Ok(())
     }
 

@@ -53,14 +53,20 @@ impl TrueArm {
         self.probe.true_joints()
     }
 
-    /// The true tool pose now.
+    /// The direction from which each joint approached its target (for the true arm's backlash).
+    pub fn approach_dirs(&self) -> Vec<f64> {
+        self.probe.approach_dirs()
+    }
+
+    /// The true tool pose now (with the backlash of the joints' approach directions, if it has any).
     pub fn tool_pose(&self) -> Result<Isometry3<f64>, SimError> {
-        Ok(self.kinematics.tool_pose(&self.joints())?)
+        let dirs = self.approach_dirs();
+        Ok(self.kinematics.tool_pose_at(&self.joints(), Some(&dirs))?)
     }
 
     /// The true tool point now.
     pub fn tool_position(&self) -> Result<Point3<f64>, SimError> {
-        Ok(self.kinematics.tool_position(&self.joints())?)
+        Ok(Point3::from(self.tool_pose()?.translation.vector))
     }
 
     /// Whether the motors are on.

@@ -326,8 +326,16 @@ fn dataset_extras_read_directions_and_branch_points() {
         vec![Some(Point3::new(4.0, 5.0, 6.0))]
     );
     assert_eq!(d.extras[1].branch_positions, vec![None]);
-    // the plain reader ignores the new columns
-    assert_eq!(parse(text, Some(2)).unwrap(), d.dataset);
+    // the plain reader reads the directions too, ignores the branch columns, and writes the directions
+    let plain = parse(text, Some(2)).unwrap();
+    assert_eq!(plain, d.dataset);
+    assert_eq!(plain.measurements[1].dirs, Some(vec![0.0, 1.0]));
+    let written = armcal_kinematics::dataset_to_csv(&plain);
+    assert!(
+        written.lines().next().unwrap().ends_with(",dir1,dir2"),
+        "{written}"
+    );
+    assert_eq!(parse(&written, Some(2)).unwrap(), plain);
     let bad = [
         (
             "q1,x,y,z,dir1\n0,1,2,3,2\n",

@@ -8,6 +8,13 @@
 //! stop request holds the arm and returns [`CaptureEnd::Stopped`]; a measurement error or a failed safe
 //! stop holds the arm and returns the error.
 //!
+//! Each record keeps the direction from which each joint approached the pose ([`Record::approach_dirs`],
+//! followed by [`Rig::approach`] over every move commanded), for backlash. With
+//! [`CaptureConfig::one_side_rad`] every pose is approached from below on every joint (first to the
+//! pose minus that much, then to the pose), the classic way to cancel backlash: it then becomes a
+//! constant joint offset, which the geometric calibration fits. A pose whose approach point is refused
+//! is approached directly, and its record says so by its directions.
+//!
 //! Every rig measures the same way ([`crate::rig::Sensor::measure_tool`]): a camera's frame through the
 //! vision stage, or, for the simulator's camera-less noise model, the true tool plus camera noise.
 
@@ -43,6 +50,10 @@ pub struct CaptureConfig {
     pub use_read_joints: bool,
     /// What to do with the arm at the end.
     pub at_end: OnFault,
+    /// Approach every pose from below on every joint, from this far below it (radians, metres for a
+    /// prismatic joint); `None` moves straight from the last pose.
+    #[serde(default)]
+    pub one_side_rad: Option<f64>,
 }
 
 impl CaptureConfig {
@@ -66,6 +77,7 @@ impl Default for CaptureConfig {
             retreat: None,
             use_read_joints: true,
             at_end: OnFault::Hold,
+            one_side_rad: None,
         }
     }
 }
@@ -114,6 +126,9 @@ pub struct CaptureSummary {
     pub rejected: usize,
     /// Poses still without a record.
     pub remaining: usize,
+    /// Records (in the session) whose pose every joint approached from below.
+    #[serde(default)]
+    pub from_below: usize,
 }
 
 fn unix_time() -> f64 {
@@ -150,14 +165,15 @@ pub(crate) struct Settle {
 /// Moves to `q`, retrying device errors; routes through the retreat pose when the direct path is
 /// refused, waiting there until the arm has settled (`settle`): the safety layer checks the next move
 /// from where the arm is, and a servo still on its way to the retreat pose is somewhere else.
-/// `Ok(Err(reason))` when the move was refused or failed on every try.
+/// `Ok(Ok(via_retreat))` when the move was made (through the retreat pose or not), `Ok(Err(reason))`
+/// when it was refused or failed on every try.
 pub(crate) fn move_with_retries<A: Arm>(
     arm: &mut Limited<A>,
     q: &[f64],
     attempts: usize,
     retreat: Option<&[f64]>,
     settle: Settle,
-) -> Result<Result<(), RejectReason>, PipelineError> {
+) -> Result<Result<bool, RejectReason>, PipelineError> {
     let mut last = RejectReason::MoveFailed {
         message: "no attempt".into(),
     };
@@ -173,7 +189,7 @@ pub(crate) fn move_with_retries<A: Arm>(
             _ => arm.move_to(q),
         };
         match r {
-            Ok(()) => return Ok(Ok(())),
+            Ok(()) => return Ok(Ok(via_retreat)),
             Err(HwError::Stopped) => return Err(HwError::Stopped.into()),
             Err(e @ HwError::SafeStopFailed { .. }) => return Err(e.into()),
             Err(e) if is_refusal(&e) => {
@@ -212,6 +228,27 @@ fn capture_pose(
         tolerance_rad: cfg.settle_tolerance_rad,
         timeout: cfg.settle_timeout,
     };
+    if let Some(m) = cfg.one_side_rad {
+        let below: Vec<f64> = q.iter().map(|v| v - m.abs()).collect();
+        // A refused approach point leaves the arm where it was: the pose is then approached directly.
+        match move_with_retries(
+            &mut rig.arm,
+            &below,
+            cfg.move_attempts,
+            cfg.retreat.as_deref(),
+            settle,
+        ) {
+            Ok(Ok(via_retreat)) => {
+                if let (true, Some(home)) = (via_retreat, cfg.retreat.as_deref()) {
+                    rig.approach.move_to(home);
+                }
+                rig.approach.move_to(&below);
+            }
+            Ok(Err(_)) => {}
+            Err(PipelineError::Hw(HwError::Stopped)) => return Ok(Step::Stop),
+            Err(e) => return Err(e),
+        }
+    }
     match move_with_retries(
         &mut rig.arm,
         q,
@@ -219,7 +256,12 @@ fn capture_pose(
         cfg.retreat.as_deref(),
         settle,
     ) {
-        Ok(Ok(())) => {}
+        Ok(Ok(via_retreat)) => {
+            if let (true, Some(home)) = (via_retreat, cfg.retreat.as_deref()) {
+                rig.approach.move_to(home);
+            }
+            rec.approach_dirs = Some(rig.approach.move_to(q));
+        }
         Ok(Err(reason)) => return rejected(rec, reason),
         Err(PipelineError::Hw(HwError::Stopped)) => return Ok(Step::Stop),
         Err(e) => return Err(e),
@@ -339,12 +381,22 @@ pub fn run_capture(
         cfg.at_end
     };
     put_safe(&mut rig.arm, safe_how)?;
+    let from_below = session
+        .records()
+        .iter()
+        .filter(|r| {
+            r.approach_dirs
+                .as_ref()
+                .is_some_and(|d| d.iter().all(|&v| v > 0.5))
+        })
+        .count();
     Ok(CaptureSummary {
         end,
         recorded_now,
         accepted: count(session, Status::Accepted),
         rejected: count(session, Status::Rejected),
         remaining: session.pending().len(),
+        from_below,
     })
 }
 
@@ -389,12 +441,13 @@ pub struct SessionReport {
 /// The whole `capture` command on an open rig: for a simulated rig writes its true model
 /// (`truth.toml`) and, with saved frames, the bench's files `armcal detect` needs; runs the plan
 /// (the arm's starting pose is the retreat), then writes `measurements.csv` with the read-back or the
-/// commanded joints.
+/// commanded joints. `one_side_rad`: see [`CaptureConfig::one_side_rad`].
 pub fn capture_session(
     rig: &mut Rig,
     session: &mut Session,
     use_read_joints: bool,
     save_frames: bool,
+    one_side_rad: Option<f64>,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<SessionReport, PipelineError> {
     let dir = session.dir().to_path_buf();
@@ -411,6 +464,7 @@ pub fn capture_session(
     let cfg = CaptureConfig {
         retreat: Some(rig.home.clone()),
         use_read_joints,
+        one_side_rad,
         ..CaptureConfig::default()
     };
     let summary = run_capture(rig, session, &cfg, progress)?;

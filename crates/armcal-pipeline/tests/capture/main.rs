@@ -493,4 +493,63 @@ fn a_small_plan_is_captured_and_exported() {
         .export_dataset(&dir.path().join("dataset.csv"), true)
         .unwrap();
     assert_eq!(n, summary.accepted);
+    // Every pose reached records the direction each joint approached it from, as the arm itself
+    // followed it (the last pose: nothing moves after it), and the dataset carries them.
+    let last = session
+        .records()
+        .iter()
+        .filter(|r| r.approach_dirs.is_some())
+        .max_by_key(|r| r.index)
+        .unwrap();
+    let truth = rig.truth.as_ref().unwrap();
+    assert_eq!(
+        last.approach_dirs.as_ref().unwrap(),
+        &truth.arm.approach_dirs()
+    );
+    let data = armcal_kinematics::read_dataset(&dir.path().join("dataset.csv"), Some(5)).unwrap();
+    assert!(data.has_dirs());
+    let moved = data
+        .measurements
+        .iter()
+        .flat_map(|m| m.dirs.clone().unwrap())
+        .filter(|d| d.abs() == 1.0)
+        .count();
+    assert!(moved > 3 * 5 * n / 4, "{moved} of {}", 5 * n);
+}
+
+#[test]
+fn one_sided_capture_approaches_every_pose_from_below_and_says_so() {
+    let nominal = builtin("manus").unwrap();
+    let (mut rig, poses) = rig_with_plan(12, 0.0, &RigOptions::capture(&nominal));
+    let dir = tempfile::tempdir().unwrap();
+    let mut session = Session::create(dir.path(), &poses).unwrap();
+    let cfg = CaptureConfig {
+        retreat: Some(rig.home.clone()),
+        one_side_rad: Some(3f64.to_radians()),
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(&mut rig, &mut session, &cfg, &mut |_| {}).unwrap();
+    assert_eq!(summary.end, CaptureEnd::Completed);
+    // Approach points below the lower limit are refused and those poses approached directly: the
+    // summary counts the others, and the arm's own directions agree with the last record's.
+    assert!(summary.from_below >= poses.len() * 2 / 3, "{summary:?}");
+    let last = session
+        .records()
+        .iter()
+        .filter(|r| r.approach_dirs.is_some())
+        .max_by_key(|r| r.index)
+        .unwrap();
+    let truth = rig.truth.as_ref().unwrap();
+    assert_eq!(
+        last.approach_dirs.as_ref().unwrap(),
+        &truth.arm.approach_dirs()
+    );
+    for r in session.records() {
+        if let Some(d) = &r.approach_dirs {
+            assert!(
+                d.iter().all(|&v| v == 1.0 || v == -1.0 || v == 0.0),
+                "{d:?}"
+            );
+        }
+    }
 }
