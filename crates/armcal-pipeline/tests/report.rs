@@ -550,3 +550,39 @@ fn a_calibration_without_test_set_or_residuals_still_renders() {
     assert!(!html.contains("id=\"figure4\""), "LM has no per-step curve");
     assert!(html.contains("Noise floor: unknown"));
 }
+
+#[test]
+fn orientation_errors_get_their_column_in_table_1_only_when_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let nominal = builtin("manus").unwrap();
+    let cfg = SimConfig {
+        n_train: 60,
+        n_test: 20,
+        ..SimConfig::default()
+    };
+    let robot = simulate_robot(&nominal, &cfg, 3).unwrap();
+    let mut rep = run(
+        &nominal,
+        &robot.train,
+        Some(&robot.test),
+        &CalibOptions::default(),
+    )
+    .unwrap();
+    write(&rep, &dir.path().join("arm1-lm")).unwrap();
+    let html = std::fs::read_to_string(write_report(dir.path()).unwrap()).unwrap();
+    assert!(!html.contains("calibrated orientation error"));
+    if let Some(t) = rep.test.as_mut() {
+        t.after.rotation = Some(armcal_calib::RotationStats {
+            mean_deg: 0.4321,
+            p95_deg: 0.9876,
+            max_deg: 1.5555,
+        });
+    }
+    write(&rep, &dir.path().join("arm1-lm")).unwrap();
+    let html = std::fs::read_to_string(write_report(dir.path()).unwrap()).unwrap();
+    assert!(html.contains("calibrated orientation error, mean / p95 / max (°)"));
+    assert!(
+        html.contains("0.43<span class=\"sd\"> / 0.99 / 1.56</span>"),
+        "{html}"
+    );
+}

@@ -89,6 +89,27 @@ fn pm_cell(s: Option<&ErrorStats>) -> String {
     }
 }
 
+/// A Table 1 orientation cell: the calibrated orientation error (test set, else training) as mean / p95
+/// / max degrees, when measured.
+fn rotation_cell(r: Option<&Run>) -> String {
+    let rot = r.and_then(|r| {
+        r.report
+            .test
+            .as_ref()
+            .and_then(|t| t.after.rotation)
+            .or(r.report.train.after.rotation)
+    });
+    match rot {
+        Some(x) => format!(
+            "<td>{}<span class=\"sd\"> / {} / {}</span></td>",
+            num(x.mean_deg, 2),
+            num(x.p95_deg, 2),
+            num(x.max_deg, 2)
+        ),
+        None => "<td>–</td>".into(),
+    }
+}
+
 /// The arm and the method of a run: `arm3-lm-rendered` → (`3`, `lm-rendered`); any other label is an arm
 /// of its own, named by its label, with the solver's method.
 fn arm_and_method(run: &Run) -> (String, String) {
@@ -132,6 +153,13 @@ fn by_arm(data: &ReportData) -> (ArmRows<'_>, Vec<String>) {
 fn table1(o: &mut String, data: &ReportData) {
     let (arms, methods) = by_arm(data);
     let floor = data.runs.iter().any(|r| r.report.noise_floor.is_some());
+    let rotation = data.runs.iter().any(|r| {
+        r.report.train.after.rotation.is_some()
+            || r.report
+                .test
+                .as_ref()
+                .is_some_and(|t| t.after.rotation.is_some())
+    });
     let m = methods.len();
     let two = m > 1;
     let rs = if two { " rowspan=\"2\"" } else { "" };
@@ -139,6 +167,12 @@ fn table1(o: &mut String, data: &ReportData) {
         o,
         "<section id=\"table1\"><h2>Table 1: mean distance ± standard deviation (mm)</h2>\n<div class=\"scroll\"><table><tr><th class=\"l\"{rs}>arm</th><th{rs}>uncalibrated train</th><th{rs}>uncalibrated test</th><th colspan=\"{m}\">calibrated train</th><th colspan=\"{m}\">calibrated test</th>"
     );
+    if rotation {
+        let _ = write!(
+            o,
+            "<th colspan=\"{m}\">calibrated orientation error, mean / p95 / max (°)</th>"
+        );
+    }
     if floor {
         let _ = write!(o, "<th{rs}>noise floor (test)</th>");
     }
@@ -148,7 +182,7 @@ fn table1(o: &mut String, data: &ReportData) {
             .iter()
             .map(|x| format!("<th>{}</th>", esc(x)))
             .collect();
-        let _ = writeln!(o, "<tr>{}</tr>", heads.repeat(2));
+        let _ = writeln!(o, "<tr>{}</tr>", heads.repeat(if rotation { 3 } else { 2 }));
     }
     let mut own_before = Vec::new();
     for (arm, runs) in &arms {
@@ -179,12 +213,20 @@ fn table1(o: &mut String, data: &ReportData) {
             let test = find(method).and_then(|r| r.report.test.as_ref());
             let _ = write!(o, "{}", pm_cell(test.map(|t| &t.after)));
         }
+        if rotation {
+            for method in &methods {
+                o.push_str(&rotation_cell(find(method).copied()));
+            }
+        }
         if floor {
             let _ = write!(o, "{}", pm_cell(first.noise_floor.as_ref()));
         }
         o.push_str("</tr>\n");
     }
     o.push_str("</table></div>\n<p class=\"muted\">Distances are between the model's tool point and the measured one. ");
+    if rotation {
+        o.push_str("Orientation errors are the angles between the model's tool orientation and the measured one (on the test set when there is one). ");
+    }
     if !own_before.is_empty() {
         let _ = write!(
             o,
