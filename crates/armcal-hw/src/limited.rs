@@ -208,10 +208,19 @@ impl<A: Arm> Limited<A> {
 
     /// The table and workspace checks alone.
     fn check_body(&self, q: &[f64]) -> Result<(), HwError> {
+        self.check_body_above(q, None)
+    }
+
+    /// The table and workspace checks, with each body point allowed down to `floors[point]` instead of
+    /// the table plus the margin where that is lower (see [`Limited::plan`]).
+    fn check_body_above(&self, q: &[f64], floors: Option<&[f64]>) -> Result<(), HwError> {
         let m = self.config.body_margin_m;
-        let min_z_m = self.config.table_z_m + m;
+        let table_min_z_m = self.config.table_z_m + m;
         let (lo, hi) = (self.config.workspace.min_m, self.config.workspace.max_m);
         for (point, p) in self.body.body_points(q)?.iter().enumerate() {
+            let min_z_m = floors
+                .and_then(|f| f.get(point))
+                .map_or(table_min_z_m, |&f| f.min(table_min_z_m));
             if p.z.is_nan() || p.z < min_z_m {
                 return Err(HwError::BelowTable {
                     point,
@@ -232,6 +241,11 @@ impl<A: Arm> Limited<A> {
     }
 
     /// The steps from `from` to `to` (the last is `to`), each checked, each no faster than the top speeds.
+    ///
+    /// The target must pass every check. When the arm already is a little below the table margin (a
+    /// servo settled within its dead band under a pose planned right at the margin), the path may leave
+    /// it: each body point along the path may be as low as it is at `from`, never lower, so the arm is
+    /// not trapped where it stands and no point comes nearer the table than it already is.
     pub fn plan(&self, from: &[f64], to: &[f64]) -> Result<Vec<Vec<f64>>, HwError> {
         let n = self.limits.len();
         if from.len() != n || to.len() != n {
@@ -267,9 +281,19 @@ impl<A: Arm> Limited<A> {
         }
         let lerp =
             |t: f64| -> Vec<f64> { from.iter().zip(to).map(|(a, b)| a + (b - a) * t).collect() };
+        // Where the body is now, when it is already below the margin.
+        let floors: Option<Vec<f64>> = match self.check_body(from) {
+            Err(HwError::BelowTable { .. }) => self
+                .body
+                .body_points(from)
+                .ok()
+                .map(|pts| pts.iter().map(|p| p.z).collect())
+                .filter(|z: &Vec<f64>| z.iter().all(|v| v.is_finite())),
+            _ => None,
+        };
         let checks = checks_f as usize;
         for i in 1..checks {
-            self.check_body(&lerp(i as f64 / checks as f64))?;
+            self.check_body_above(&lerp(i as f64 / checks as f64), floors.as_deref())?;
         }
         let steps = steps_f as usize;
         let mut path = Vec::with_capacity(steps);
@@ -279,7 +303,8 @@ impl<A: Arm> Limited<A> {
             } else {
                 lerp(k as f64 / steps as f64)
             };
-            self.check_target(&q)?;
+            self.limits.check(&q, self.config.joint_margin_rad)?;
+            self.check_body_above(&q, floors.as_deref())?;
             path.push(q);
         }
         Ok(path)
@@ -462,6 +487,28 @@ mod tests {
             Err(HwError::OutsideWorkspace { .. })
         ));
         assert!(a.inner().commands().is_empty());
+    }
+
+    #[test]
+    fn an_arm_a_little_below_the_margin_may_leave_but_not_go_lower() {
+        // The shoulder lowered until the body is just below the table margin, as a servo settling
+        // within its dead band under a pose planned at the margin leaves it.
+        let probe = limited(FakeArm::new(vec![0.0, 1.0, 0.0]));
+        let mut s = 1.0;
+        while probe.check_target(&[0.0, s, 0.0]).is_ok() {
+            s -= 0.001;
+        }
+        assert!(matches!(
+            probe.check_target(&[0.0, s, 0.0]),
+            Err(HwError::BelowTable { .. })
+        ));
+        let mut a = limited(FakeArm::new(vec![0.0, s, 0.0]));
+        // Lower still: refused, nothing sent.
+        assert!(a.move_to(&[0.0, s - 0.05, 0.0]).is_err());
+        assert!(a.inner().commands().is_empty());
+        // Up and away: allowed, although the path starts below the margin.
+        a.move_to(&[0.5, 1.0, 0.0]).unwrap();
+        assert_eq!(a.inner().position(), &[0.5, 1.0, 0.0]);
     }
 
     #[test]
