@@ -67,7 +67,7 @@ pub enum IkTarget {
 }
 
 /// Tuning of the solver; [`Default`] uses the `DEFAULT_*` constants.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct IkOptions {
     /// Converged when the position error is at most this (m).
     pub position_tolerance_m: f64,
@@ -79,6 +79,10 @@ pub struct IkOptions {
     pub max_iterations_per_seed: usize,
     /// Number of deterministic spread seeds tried after the given seed.
     pub spread_seeds: usize,
+    /// The direction from which each joint will approach the solution (see
+    /// [`Kinematics::tool_pose_at`]): a model with backlash is solved for where the arm will really
+    /// be; `None` takes the middle of the play.
+    pub dirs: Option<Vec<f64>>,
 }
 
 impl Default for IkOptions {
@@ -89,6 +93,7 @@ impl Default for IkOptions {
             orientation_length_m: DEFAULT_ORIENTATION_LENGTH_M,
             max_iterations_per_seed: DEFAULT_MAX_ITERATIONS,
             spread_seeds: DEFAULT_SPREAD_SEEDS,
+            dirs: None,
         }
     }
 }
@@ -144,8 +149,14 @@ enum Goal {
     Pose(Isometry3<f64>),
 }
 
-fn evaluate(kin: &Kinematics, goal: &Goal, w: f64, q: &[f64]) -> Result<Eval, KinError> {
-    let jac = kin.jacobians(q)?;
+fn evaluate(
+    kin: &Kinematics,
+    goal: &Goal,
+    w: f64,
+    q: &[f64],
+    dirs: Option<&[f64]>,
+) -> Result<Eval, KinError> {
+    let jac = kin.jacobians_at(q, dirs)?;
     let n = q.len();
     let pose = jac.world_from_tool;
     let p = pose.translation.vector;
@@ -293,7 +304,7 @@ fn run_seed(
     let w = opts.orientation_length_m;
     let mut q = seed.to_vec();
     clamp_into(&mut q, limits);
-    let mut eval = evaluate(kin, goal, w, &q)?;
+    let mut eval = evaluate(kin, goal, w, &q, opts.dirs.as_deref())?;
     let mut iterations = 1;
     let mut lambda = f64::NAN;
     while iterations < opts.max_iterations_per_seed {
@@ -321,7 +332,7 @@ fn run_seed(
                 .zip(&q)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
-            let e_new = evaluate(kin, goal, w, &q_new)?;
+            let e_new = evaluate(kin, goal, w, &q_new, opts.dirs.as_deref())?;
             iterations += 1;
             if e_new.cost < eval.cost {
                 q = q_new;

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::calibrate::{CalibrationReport, method_name, run_selecting};
 use crate::capture::{CaptureConfig, run_capture};
 use crate::error::{PipelineError, io_err};
-use crate::grasp::{GraspConfig, GraspOutcome, GraspTable, park_pose_on, run_grasp};
+use crate::grasp::{GraspConfig, GraspOutcome, GraspTable, Verdict, park_pose_on, run_grasp};
 use crate::plan::{PlanConfig, plan_on_bench};
 use crate::report::Residuals;
 use crate::rig::{Rig, RigOptions, RigSpec, SimRigSpec, SimTruthSource};
@@ -241,6 +241,9 @@ fn demo_arm(job: &ArmJob<'_>) -> Result<DemoArm, PipelineError> {
         &RigSpec::Sim(Box::new(spec)),
         &RigOptions::grasp(&calibrated),
     )?;
+    // What became of the attempts that did not grasp, per model, in words.
+    let mut failures: [std::collections::BTreeMap<&'static str, usize>; 2] = Default::default();
+    let mut first_refusal: Option<String> = None;
     let grasp = run_grasp(
         &mut rig,
         nominal,
@@ -248,12 +251,40 @@ fn demo_arm(job: &ArmJob<'_>) -> Result<DemoArm, PipelineError> {
         arm,
         &cfg.grasp,
         &mut |_| true,
-        &mut |_| {},
+        &mut |a| {
+            let kind = match &a.verdict {
+                Verdict::Grasped => return,
+                Verdict::Missed => "missed",
+                Verdict::NoPlan => "no plan",
+                Verdict::CubeNotSeen(_) => "cube not seen",
+                Verdict::Refused(r) => {
+                    first_refusal.get_or_insert_with(|| r.clone());
+                    "refused"
+                }
+            };
+            if let Some(f) = failures.get_mut(a.model) {
+                *f.entry(kind).or_default() += 1;
+            }
+        },
     )?;
+    let words = |f: &std::collections::BTreeMap<&'static str, usize>| {
+        f.iter()
+            .map(|(k, n)| format!("{n} {k}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     progress(&format!(
-        "arm {arm} grasping: {}/{} nominal, {}/{} calibrated",
-        grasp.nominal_successes, grasp.attempts, grasp.calibrated_successes, grasp.attempts
+        "arm {arm} grasping: {}/{} nominal ({}), {}/{} calibrated ({})",
+        grasp.nominal_successes,
+        grasp.attempts,
+        words(&failures[0]),
+        grasp.calibrated_successes,
+        grasp.attempts,
+        words(&failures[1])
     ));
+    if let Some(r) = first_refusal {
+        progress(&format!("arm {arm} grasping: the first refusal: {r}"));
+    }
     Ok(DemoArm { arm, runs, grasp })
 }
 
@@ -284,6 +315,12 @@ fn rendered_run(job: &ArmJob<'_>, truth: &Model, test: &Dataset) -> Result<DemoR
         std::fs::remove_dir_all(&dir).map_err(io_err(&dir))?;
     }
     let mut session = Session::create(&dir, &plan.poses)?;
+    // The true arm, as `capture --rig sim` writes it, so that the demo's arms can be checked again
+    // (`armcal grasp --truth`, `armcal evaluate`).
+    crate::atomic::write_atomic(
+        &dir.join("truth.toml"),
+        armcal_kinematics::model_to_toml(&truth).as_bytes(),
+    )?;
     // One frame per pose, as the seed measured.
     let ccfg = CaptureConfig {
         frames_per_pose: 1,

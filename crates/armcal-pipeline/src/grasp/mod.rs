@@ -14,7 +14,7 @@
 use std::time::Duration;
 
 use armcal_hw::{Arm, Grip, Gripper, Limited};
-use armcal_kinematics::{IkOptions, IkTarget, Kinematics, Model, solve_ik};
+use armcal_kinematics::{Kinematics, Model};
 use armcal_sim::{Bench, GripperAxis};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -24,6 +24,13 @@ use serde::{Deserialize, Serialize};
 use crate::capture::{CaptureConfig, RejectReason, Settle, move_with_retries};
 use crate::error::PipelineError;
 use crate::rig::Rig;
+
+mod plan;
+
+use plan::{
+    PLAN_LIMIT_SLACK_RAD, for_the_approach, inside_limits, middle_of_limits, places, plan,
+    plan_near,
+};
 
 /// Edge of the seed's cube, metres.
 pub const CUBE_SIZE_M: f64 = 0.020;
@@ -245,110 +252,6 @@ pub struct Attempt {
     pub verdict: Verdict,
 }
 
-/// A set place must also be reachable this much further from the base, metres (several times the
-/// camera's cube error, so that a sighting a little off the place still has a top grasp).
-const PLACE_REACH_SPARE_M: f64 = 0.003;
-
-/// The set places: a deterministic spread over the sector, each one where both models plan a top
-/// grasp inside the safety layer's limits (a place no model can reach tests neither). Finding none
-/// is an error that says which model reached none.
-fn places(
-    models: &[Kinematics; 2],
-    cfg: &GraspConfig,
-    rng: &mut ChaCha8Rng,
-) -> Result<Vec<Point3<f64>>, PipelineError> {
-    let mut out = Vec::with_capacity(cfg.attempts);
-    let (mut tries, mut nominal) = (0, 0);
-    while out.len() < cfg.attempts && tries < 100 * cfg.attempts.max(1) {
-        tries += 1;
-        let r = rng.random_range(cfg.radius_m.0..=cfg.radius_m.1);
-        let a = rng.random_range(-cfg.half_angle_rad..=cfg.half_angle_rad);
-        let c = Point3::new(r * a.cos(), r * a.sin(), CUBE_SIZE_M / 2.0);
-        // Reachable also a little further out, where the camera's error may put the cube.
-        let out_c = c + Vector3::new(a.cos(), a.sin(), 0.0) * PLACE_REACH_SPARE_M;
-        let (mut by_nominal, mut by_both) = (true, true);
-        for target in [c, out_c] {
-            let seed = plan(&models[0], &target, cfg)?;
-            by_nominal &= seed.is_some();
-            by_both &= match seed {
-                Some(seed) => plan_near(
-                    &models[1],
-                    &target,
-                    &[&seed, &middle_of_limits(&models[1])],
-                    cfg,
-                )?
-                .is_some(),
-                None => false,
-            };
-        }
-        nominal += usize::from(by_nominal);
-        if by_both {
-            out.push(c);
-        }
-    }
-    if out.is_empty() {
-        return Err(PipelineError::NoGraspPlaces {
-            candidates: tries,
-            nominal,
-            tilt_deg: GRASP_APPROACH_TOLERANCE_RAD.to_degrees(),
-        });
-    }
-    Ok(out)
-}
-
-/// The middle of every joint range.
-fn middle_of_limits(k: &Kinematics) -> Vec<f64> {
-    k.model()
-        .joint_limits()
-        .iter()
-        .map(|(lo, hi)| 0.5 * (lo + hi))
-        .collect()
-}
-
-pub(crate) fn plan(
-    k: &Kinematics,
-    target: &Point3<f64>,
-    cfg: &GraspConfig,
-) -> Result<Option<Vec<f64>>, PipelineError> {
-    plan_from(k, target, &middle_of_limits(k), cfg)
-}
-
-/// A top grasp at `target` from the first of `seeds` that gives one.
-fn plan_near(
-    k: &Kinematics,
-    target: &Point3<f64>,
-    seeds: &[&[f64]],
-    cfg: &GraspConfig,
-) -> Result<Option<Vec<f64>>, PipelineError> {
-    for seed in seeds {
-        if let Some(q) = plan_from(k, target, seed, cfg)? {
-            return Ok(Some(q));
-        }
-    }
-    Ok(None)
-}
-
-/// Plans a top grasp starting the IK from `seed` (the calibrated plan starts from the nominal one, as a
-/// controller refining its nominal plan would).
-pub(crate) fn plan_from(
-    k: &Kinematics,
-    target: &Point3<f64>,
-    seed: &[f64],
-    cfg: &GraspConfig,
-) -> Result<Option<Vec<f64>>, PipelineError> {
-    let t = IkTarget::PositionApproach {
-        position: *target,
-        approach: cfg.approach(),
-    };
-    let opts = IkOptions {
-        position_tolerance_m: GRASP_POSITION_TOLERANCE_M,
-        angle_tolerance_rad: GRASP_APPROACH_TOLERANCE_RAD,
-        ..IkOptions::default()
-    };
-    let sol = solve_ik(k, &t, seed, &opts)?;
-    Ok(if sol.converged() { Some(sol.q) } else { None })
-}
-
 /// Moves to `q` and waits until settled; a refused direct path is tried again after turning the
 /// first joint alone (settled there before going on). `Ok(Err(reason))` when the safety layer
 /// refuses or the move keeps failing.
@@ -388,23 +291,6 @@ fn go<A: Arm>(
     Ok(Ok(()))
 }
 
-/// Grasps are planned this much further inside the joint limits than the safety layer's margin
-/// (the servos' dead band and encoder rounding then cannot push a target over it), radians.
-const PLAN_LIMIT_SLACK_RAD: f64 = 0.01;
-
-/// `model` with every joint range shrunk by `margin_rad` at both ends (ranges narrower than that
-/// are kept).
-fn inside_limits(model: &Model, margin_rad: f64) -> Model {
-    let mut m = model.clone();
-    for j in m.rows.iter_mut().filter_map(|r| r.joint.as_mut()) {
-        if j.upper - j.lower > 2.0 * margin_rad {
-            j.lower += margin_rad;
-            j.upper -= margin_rad;
-        }
-    }
-    m
-}
-
 /// Approach points above the cube tried in turn, as fractions of the configured approach height (a
 /// far place may not be reachable pointing down from the full height).
 const APPROACH_FRACTIONS: [f64; 3] = [1.0, 0.6, 0.3];
@@ -419,7 +305,10 @@ fn grasp_attempt(
     cfg: &GraspConfig,
 ) -> Result<(Option<Point3<f64>>, Verdict), PipelineError> {
     if let Err(r) = go(&mut rig.arm, park, cfg)? {
-        return Ok((None, Verdict::Refused(r)));
+        return Ok((
+            None,
+            Verdict::Refused(format!("going to the park pose: {r}")),
+        ));
     }
     let cube = match rig.sensor.locate_cube(&rig.vision)? {
         Ok(c) => c,
@@ -443,6 +332,7 @@ fn grasp_attempt(
     let Some(q_above) = q_above else {
         return Ok((Some(cube), Verdict::NoPlan));
     };
+    let q_grasp = for_the_approach(model, &cube, park, &q_above, q_grasp, cfg)?;
     for q in [&q_above, &q_grasp] {
         if let Err(e) = rig.arm.check_target(q) {
             return Ok((
@@ -469,11 +359,17 @@ fn grasp_attempt(
     };
     grip(rig, Grip::Open)?;
     if let Err(r) = moves(rig, [&q_above, &q_grasp])? {
-        return Ok((Some(cube), Verdict::Refused(r)));
+        return Ok((
+            Some(cube),
+            Verdict::Refused(format!("going down to the cube: {r}")),
+        ));
     }
     grip(rig, Grip::Closed)?;
     if let Err(r) = moves(rig, [&q_above, park])? {
-        return Ok((Some(cube), Verdict::Refused(r)));
+        return Ok((
+            Some(cube),
+            Verdict::Refused(format!("lifting the cube: {r}")),
+        ));
     }
     let verdict = match rig.sensor.locate_cube(&rig.vision)? {
         Ok(now) if (now - cube).xy().norm() <= cfg.moved_threshold_m => Verdict::Missed,
@@ -481,11 +377,17 @@ fn grasp_attempt(
     };
     // Put it back where it was (or open over the place if it was missed) for the next attempt.
     if let Err(r) = moves(rig, [&q_above, &q_grasp])? {
-        return Ok((Some(cube), Verdict::Refused(r)));
+        return Ok((
+            Some(cube),
+            Verdict::Refused(format!("putting the cube back: {r}")),
+        ));
     }
     grip(rig, Grip::Open)?;
     if let Err(r) = moves(rig, [&q_above, park])? {
-        return Ok((Some(cube), Verdict::Refused(r)));
+        return Ok((
+            Some(cube),
+            Verdict::Refused(format!("back to the park pose: {r}")),
+        ));
     }
     Ok((Some(cube), verdict))
 }
