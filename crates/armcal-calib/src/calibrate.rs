@@ -1,7 +1,7 @@
 //! The calibration: parameter selection, identifiability, robust LM or the seed's gradient descent,
 //! uncertainty, and the evaluation before and after.
 
-use armcal_kinematics::{Dataset, Kinematics, Model, ParamId, ParamKind, Pose6, PoseField, Tool};
+use armcal_kinematics::{Dataset, Kinematics, Model, ParamId, Pose6, PoseField, Tool};
 use nalgebra::{DMatrix, Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
@@ -9,6 +9,8 @@ use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
 use crate::lm::{LmOptions, Termination, solve};
 use crate::paper::{PaperOptions, gradient_descent};
+pub use crate::priors::Priors;
+use crate::priors::is_frame;
 use crate::problem::{Loss, Normal, Problem};
 pub use crate::result::{
     BeforeAfter, Calibration, Correlation, ParamReport, SolverReport, WorkspaceUncertainty,
@@ -61,17 +63,6 @@ pub enum WorldFrame {
     },
 }
 
-/// Gaussian priors on the corrections (manufacturing tolerances), one σ per kind.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Priors {
-    /// σ of length corrections, metres.
-    pub length_m: f64,
-    /// σ of angle corrections, radians.
-    pub angle_rad: f64,
-    /// σ of gain corrections.
-    pub gain: f64,
-}
-
 /// Settings of a calibration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CalibOptions {
@@ -97,7 +88,8 @@ pub struct CalibOptions {
     pub position_sigma_m: f64,
     /// σ of a measured orientation, radians (used when every measurement has one).
     pub orientation_sigma_rad: f64,
-    /// Optional Gaussian priors instead of no regularisation.
+    /// Optional Gaussian priors on the robot's own parameters (never on the base and tool frames, see
+    /// [`Priors`]) instead of no regularisation.
     pub priors: Option<Priors>,
     /// Parameters (by name) to keep fixed in addition to the automatic choice.
     pub fix: Vec<String>,
@@ -394,6 +386,10 @@ fn run_lm(
         }
         candidates.retain(|&i| !opts.fix.contains(&names[i]));
     }
+    if opts.priors.is_some() {
+        // Frames first, so each keeps the part of an offset it shares with a robot number under a prior.
+        candidates.sort_by_key(|&i| !is_frame(&k.param_ids()[i]));
+    }
     let osig = orientation_sigma(train, opts);
     // Structural identifiability: which parameters any rich set of poses can tell apart.
     let structural = if opts.identifiability {
@@ -459,12 +455,9 @@ fn run_lm(
     )?;
     if let Some(pr) = opts.priors {
         for (a, &i) in ident.kept.iter().enumerate() {
-            let sigma = match k.param_ids()[i].kind() {
-                ParamKind::Length => pr.length_m,
-                ParamKind::Angle => pr.angle_rad,
-                ParamKind::Scale => pr.gain,
-            };
-            problem.add_prior(a, k.params()[i], sigma);
+            if let Some(sigma) = pr.sigma(&k.param_ids()[i]) {
+                problem.add_prior(a, k.params()[i], sigma);
+            }
         }
     }
     let mut out = solve(k, &problem, &opts.lm)?;

@@ -31,6 +31,7 @@ pub mod error;
 pub mod identify;
 pub mod lm;
 pub mod paper;
+pub mod priors;
 pub mod problem;
 pub mod refit;
 pub mod result;

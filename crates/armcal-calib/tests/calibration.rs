@@ -5,9 +5,13 @@
 use std::path::Path;
 
 use armcal_calib::*;
-use armcal_kinematics::{Dataset, Kinematics, Measurement, Model, builtin, read_dataset};
-use armcal_sim::{SimConfig, Tolerances, simulate_robot};
-use nalgebra::Point3;
+use armcal_kinematics::{
+    Dataset, Kinematics, Measurement, Model, Pose6, Tool, builtin, read_dataset,
+};
+use armcal_sim::measure::{measure_states, sample_states};
+use armcal_sim::{SimConfig, Tolerances, perturb, simulate_robot};
+use nalgebra::{Point3, Vector3};
+use rand::SeedableRng;
 
 /// `lm` must reach the noise floor on the test set (mean distance) within this fraction.
 const LM_FLOOR_FRACTION: f64 = 0.05;
@@ -17,6 +21,14 @@ const LM_TRUTH_MM: f64 = 0.3;
 const PAPER_FLOOR_MARGIN_MM: f64 = 1.0;
 /// With gain errors and outliers, robust `lm` with gains free against the noise-free truth, mm.
 const HARD_TRUTH_MM: f64 = 0.5;
+/// With priors, the calibrated joint-1 axis (the identifiable part of the base pose) against the truth,
+/// mm at the base: far below the base's 20 mm offset (a prior on the base pulled it 0.63 mm off).
+const PRIOR_BASE_AXIS_MM: f64 = 0.3;
+/// The same axis' direction, degrees: far below the 5° offset (a prior on the base left 0.10°).
+const PRIOR_BASE_AXIS_DEG: f64 = 0.06;
+/// With priors that hold the arm's own tolerances, the model against the noise-free truth may be this
+/// fraction worse than without priors (a prior on the base and tool made it twice as bad).
+const PRIOR_VS_FREE_FRACTION: f64 = 0.1;
 /// UR5: test mean after calibration, mm (the issue's target; the thesis' hybrid method got 0.155 mm).
 const UR5_TEST_MEAN_MM: f64 = 0.12;
 
@@ -306,4 +318,86 @@ fn random_starts_converge_to_the_floor() {
     }
     println!("{ok}/{n} random starts reached the floor");
     assert!(ok >= n - 1);
+}
+
+/// The joint-1 axis of a model in the world: the base origin and its z direction. The base's own z
+/// offset and yaw are confounded with row 1's d and θ, so only this line is comparable with the truth.
+fn joint1_axis(m: &Model) -> (Point3<f64>, Vector3<f64>) {
+    let w = m.world_from_base.to_isometry();
+    (w * Point3::origin(), w * Vector3::z())
+}
+
+/// The distance (mm) and angle (degrees) of a model's joint-1 axis from the true one.
+fn joint1_axis_error(m: &Model, truth: &Model) -> (f64, f64) {
+    let (p_true, u_true) = joint1_axis(truth);
+    let (p, u) = joint1_axis(m);
+    (
+        (p - p_true).cross(&u_true).norm() * 1000.0,
+        u.angle(&u_true).to_degrees(),
+    )
+}
+
+#[test]
+fn priors_leave_the_base_and_tool_frames_free() {
+    // A Manus arm within tight manufacturing tolerances, standing 20 mm and 5° (on every axis) away from
+    // where its nominal base says, and holding its pattern 15 mm off the nominal tool point.
+    let nominal = manus();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+    let deg = |v: f64| v.to_radians();
+    let tolerances = Tolerances {
+        length_m: 0.001,
+        angle_rad: deg(0.5),
+        joint_zero_rad: deg(0.5),
+        ..Tolerances::default()
+    };
+    let mut truth = perturb(&nominal, &tolerances, &mut rng).unwrap();
+    truth.world_from_base = Pose6 {
+        x: 0.020,
+        y: -0.020,
+        z: 0.020,
+        roll: deg(5.0),
+        pitch: deg(-5.0),
+        yaw: deg(5.0),
+    };
+    truth.tool = Tool::Point([0.015, -0.015, 0.015]);
+    let cfg = SimConfig {
+        n_train: 200,
+        ..SimConfig::default()
+    };
+    let k_nominal = Kinematics::new(&nominal).unwrap();
+    let k_true = Kinematics::new(&truth).unwrap();
+    let train_q = sample_states(&k_nominal, cfg.n_train, &cfg.bench, &mut rng).unwrap();
+    let test_q = sample_states(&k_nominal, cfg.n_test, &cfg.bench, &mut rng).unwrap();
+    let (train, _, _) = measure_states(&k_true, &train_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let (test, test_truth, _) =
+        measure_states(&k_true, &test_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let vs_truth = |m: &Model| {
+        evaluate(&Kinematics::new(m).unwrap(), &test_truth)
+            .unwrap()
+            .mean_mm
+    };
+    // Priors that say exactly what the arm's tolerances are: 1 mm, 0.5°, 1 %.
+    let opts = CalibOptions {
+        priors: Some(Priors {
+            length_m: tolerances.length_m,
+            angle_rad: tolerances.angle_rad,
+            gain: 0.01,
+        }),
+        ..CalibOptions::default()
+    };
+    let with = calibrate(&nominal, &train, Some(&test), &opts).unwrap();
+    let without = calibrate(&nominal, &train, Some(&test), &CalibOptions::default()).unwrap();
+    let (axis_mm, axis_deg) = joint1_axis_error(&with.model, &truth);
+    let (free_mm, free_deg) = joint1_axis_error(&without.model, &truth);
+    let (truth_with, truth_without) = (vs_truth(&with.model), vs_truth(&without.model));
+    println!(
+        "with priors: joint-1 axis {axis_mm:.3} mm, {axis_deg:.3}° off, {truth_with:.3} mm against \
+         the noise-free truth; without: {free_mm:.3} mm, {free_deg:.3}°, {truth_without:.3} mm"
+    );
+    assert!(axis_mm < PRIOR_BASE_AXIS_MM, "{axis_mm} mm");
+    assert!(axis_deg < PRIOR_BASE_AXIS_DEG, "{axis_deg}°");
+    assert!(
+        truth_with <= truth_without * (1.0 + PRIOR_VS_FREE_FRACTION),
+        "{truth_with} mm with priors, {truth_without} mm without"
+    );
 }
