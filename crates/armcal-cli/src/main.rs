@@ -142,7 +142,10 @@ enum Command {
         /// σ of a position measurement without covariance columns, mm
         #[arg(long, default_value_t = 1.0, value_parser = checks::positive(checks::MAX_TOL_MM))]
         sigma_mm: f64,
-        /// Gaussian prior (manufacturing tolerance): length_mm,angle_deg[,gain]
+        /// Gaussian priors on the robot's own numbers, its manufacturing tolerances: length_mm,angle_deg[,gain]
+        /// (gain defaults to 0.01), σ of the DH and rigid rows' lengths and angles, the servo non-linearity
+        /// (angle) and the joint gains. The base pose and the tool point or frame are unknown frames of the
+        /// set-up, not tolerances: they stay free without a prior
         #[arg(long, value_delimiter = ',', value_parser = checks::positive(checks::MAX_TOL_MM))]
         prior: Option<Vec<f64>>,
         /// Keep these parameters fixed (names as in the report, e.g. row2.d)
