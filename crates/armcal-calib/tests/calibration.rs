@@ -6,7 +6,8 @@ use std::path::Path;
 
 use armcal_calib::*;
 use armcal_kinematics::{
-    Dataset, Kinematics, Measurement, Model, Pose6, Tool, builtin, read_dataset,
+    Dataset, DhConvention, DhField, DhRow, Joint, Kinematics, Measurement, Model, ParamId, Pose6,
+    Row, RowGeometry, Tool, builtin, read_dataset,
 };
 use armcal_sim::measure::{measure_states, sample_states};
 use armcal_sim::{SimConfig, Tolerances, perturb, simulate_robot};
@@ -29,6 +30,8 @@ const PRIOR_BASE_AXIS_DEG: f64 = 0.06;
 /// With priors that hold the arm's own tolerances, the model against the noise-free truth may be this
 /// fraction worse than without priors (a prior on the base and tool made it twice as bad).
 const PRIOR_VS_FREE_FRACTION: f64 = 0.1;
+/// A modified-DH arm's 1° axis tilts, as recovered by their Hayati β (degrees).
+const BETA_RECOVERY_DEG: f64 = 0.25;
 /// UR5: test mean after calibration, mm (the issue's target; the thesis' hybrid method got 0.155 mm).
 const UR5_TEST_MEAN_MM: f64 = 0.12;
 
@@ -400,4 +403,99 @@ fn priors_leave_the_base_and_tool_frames_free() {
         truth_with <= truth_without * (1.0 + PRIOR_VS_FREE_FRACTION),
         "{truth_with} mm with priors, {truth_without} mm without"
     );
+}
+
+/// A four-joint modified-DH (Craig) arm of the Manus' size: a base yaw, then shoulder, elbow and wrist
+/// pitch about parallel axes.
+fn modified_manus() -> Model {
+    let mdh = |a: f64, d: f64, alpha_deg: f64| {
+        RowGeometry::Dh(DhRow {
+            convention: DhConvention::Modified,
+            a,
+            d,
+            alpha: alpha_deg.to_radians(),
+            theta: 0.0,
+            beta: None,
+        })
+    };
+    let rows = [
+        mdh(0.0, 0.1, 0.0),
+        mdh(0.0, 0.0, 90.0),
+        mdh(0.108, 0.0, 0.0),
+        mdh(0.112, 0.0, 0.0),
+    ];
+    Model {
+        name: "modified".into(),
+        rows: rows
+            .into_iter()
+            .enumerate()
+            .map(|(i, g)| Row::new(g, Some(Joint::revolute(&format!("q{}", i + 1), -1.5, 1.5))))
+            .collect(),
+        world_from_base: Pose6::IDENTITY,
+        tool: Tool::Point([0.02, 0.0, 0.0]),
+        branches: Vec::new(),
+        statics: Default::default(),
+    }
+}
+
+#[test]
+fn modified_dh_arms_get_hayati_beta_on_parallel_axes_too() {
+    // The true arm's parallel axes are tilted (β within the angle tolerance): only a β can say so.
+    let nominal = modified_manus();
+    let mut tilted = nominal.clone();
+    assert_eq!(
+        tilted.add_hayati_beta_where_parallel(5f64.to_radians()),
+        vec![0, 2, 3]
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
+    let mut truth = perturb(&tilted, &Tolerances::default(), &mut rng).unwrap();
+    // The elbow and wrist axes tilted by 1° about their rows' y axes.
+    for (row, beta_deg) in [(2, 1.0f64), (3, -1.0)] {
+        let id = ParamId::Dh {
+            row,
+            field: DhField::Beta,
+        };
+        truth.set(id, beta_deg.to_radians()).unwrap();
+    }
+    let cfg = SimConfig::default();
+    let k_true = Kinematics::new(&truth).unwrap();
+    let k_nominal = Kinematics::new(&nominal).unwrap();
+    let train_q = sample_states(&k_nominal, cfg.n_train, &cfg.bench, &mut rng).unwrap();
+    let test_q = sample_states(&k_nominal, cfg.n_test, &cfg.bench, &mut rng).unwrap();
+    let (train, _, _) = measure_states(&k_true, &train_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let (test, test_truth, _) =
+        measure_states(&k_true, &test_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let cal = calibrate(&nominal, &train, Some(&test), &CalibOptions::default()).unwrap();
+    let plain = calibrate(
+        &nominal,
+        &train,
+        Some(&test),
+        &CalibOptions {
+            hayati: false,
+            ..CalibOptions::default()
+        },
+    )
+    .unwrap();
+    let (floor, vs_truth) = floor_and_truth(&truth, &cal.model, &test, &test_truth);
+    let (_, plain_truth) = floor_and_truth(&truth, &plain.model, &test, &test_truth);
+    let after = cal.test.as_ref().unwrap().after.mean_mm;
+    println!(
+        "modified DH: with β test {after:.3} mm (floor {floor:.3}), {vs_truth:.3} mm against the \
+         truth; without β {plain_truth:.3} mm"
+    );
+    assert_eq!(cal.hayati_rows, vec![0, 2, 3]);
+    assert!(
+        after <= floor * (1.0 + LM_FLOOR_FRACTION),
+        "{after} vs {floor}"
+    );
+    assert!(vs_truth <= LM_TRUTH_MM, "{vs_truth}");
+    assert!(vs_truth < plain_truth, "{vs_truth} vs {plain_truth}");
+    for (name, beta_deg) in [("row3.beta", 1.0), ("row4.beta", -1.0)] {
+        let p = cal.params.iter().find(|p| p.name == name).unwrap();
+        let err_deg = (p.calibrated.to_degrees() - beta_deg).abs();
+        assert!(
+            p.estimated && err_deg < BETA_RECOVERY_DEG,
+            "{name}: {err_deg}°"
+        );
+    }
 }

@@ -18,7 +18,7 @@
 //! d_mm = 100.0
 //! alpha_deg = 90.0
 //! theta_deg = 0.0        # joint zero offset for a revolute row
-//! # beta_deg = 0.0       # optional Hayati β
+//! # beta_deg = 0.0       # optional Hayati β: Ry(β) after Rx(α) (dh: last, mdh: before Tx(a))
 //! joint = { name = "q1", kind = "revolute", gain = 1.0, min_deg = -180.0, max_deg = 180.0 }
 //! ```
 

@@ -5,9 +5,7 @@
 //! likewise ([`Model::joints`]).
 
 use crate::error::KinError;
-use crate::model::{
-    DhConvention, DhField, Joint, JointKind, Model, ParamId, PoseField, Row, RowGeometry, Tool,
-};
+use crate::model::{DhField, Joint, JointKind, Model, ParamId, PoseField, Row, RowGeometry, Tool};
 use crate::model::{GAIN_RANGE, MAX_ANGLE_RAD, MAX_LENGTH_M, ParamKind};
 use crate::terms::{ComplianceAxis, MassField, NonlinearTerm};
 
@@ -496,16 +494,22 @@ impl Model {
         Ok(())
     }
 
-    /// Gives every standard DH row whose output axis z_i is nearly parallel to its input axis z_{i-1}
+    /// Gives every DH row whose output axis z_i is nearly parallel to its input axis z_{i-1}
     /// (|sin α| below `sin(max_angle_rad)`) a Hayati β parameter, β = 0 so the kinematics do not change.
     /// Returns the rows (0-based, global) that got one.
+    ///
+    /// Between nearly parallel axes a small tilt of z_i about the row's y axis is no α (a tilt about x):
+    /// it moves the common normal far along the axes, so d is ill-conditioned (in modified DH the
+    /// previous row's d with it). A rotation β about that y axis takes the tilt instead. Both
+    /// conventions get it next to their α: standard rows as `Tz(d)·Rz(θ)·Tx(a)·Rx(α)·Ry(β)`, modified
+    /// (Craig) rows as `Rx(α)·Ry(β)·Tx(a)·Rz(θ)·Tz(d)`.
     pub fn add_hayati_beta_where_parallel(&mut self, max_angle_rad: f64) -> Vec<usize> {
         let mut added = Vec::new();
         for i in 0..self.row_count() {
             let Some(row) = self.row_mut(i) else { continue };
             if let RowGeometry::Dh(dh) = &mut row.geometry {
                 let parallel = dh.alpha.sin().abs() < max_angle_rad.sin();
-                if dh.convention == DhConvention::Standard && parallel && dh.beta.is_none() {
+                if parallel && dh.beta.is_none() {
                     dh.beta = Some(0.0);
                     added.push(i);
                 }

@@ -2,6 +2,7 @@
 //! against central differences, model files and datasets.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
+mod modified_beta;
 mod terms;
 
 use std::path::{Path, PathBuf};
