@@ -5,9 +5,14 @@
 use std::path::Path;
 
 use armcal_calib::*;
-use armcal_kinematics::{Dataset, Kinematics, Measurement, Model, builtin, read_dataset};
-use armcal_sim::{SimConfig, Tolerances, simulate_robot};
-use nalgebra::Point3;
+use armcal_kinematics::{
+    Dataset, DhConvention, DhField, DhRow, Joint, Kinematics, Measurement, Model, ParamId, Pose6,
+    Row, RowGeometry, Tool, builtin, read_dataset,
+};
+use armcal_sim::measure::{measure_states, sample_states};
+use armcal_sim::{SimConfig, Tolerances, perturb, simulate_robot};
+use nalgebra::{Point3, Vector3};
+use rand::SeedableRng;
 
 /// `lm` must reach the noise floor on the test set (mean distance) within this fraction.
 const LM_FLOOR_FRACTION: f64 = 0.05;
@@ -17,6 +22,16 @@ const LM_TRUTH_MM: f64 = 0.3;
 const PAPER_FLOOR_MARGIN_MM: f64 = 1.0;
 /// With gain errors and outliers, robust `lm` with gains free against the noise-free truth, mm.
 const HARD_TRUTH_MM: f64 = 0.5;
+/// With priors, the calibrated joint-1 axis (the identifiable part of the base pose) against the truth,
+/// mm at the base: far below the base's 20 mm offset (a prior on the base pulled it 0.63 mm off).
+const PRIOR_BASE_AXIS_MM: f64 = 0.3;
+/// The same axis' direction, degrees: far below the 5° offset (a prior on the base left 0.10°).
+const PRIOR_BASE_AXIS_DEG: f64 = 0.06;
+/// With priors that hold the arm's own tolerances, the model against the noise-free truth may be this
+/// fraction worse than without priors (a prior on the base and tool made it twice as bad).
+const PRIOR_VS_FREE_FRACTION: f64 = 0.1;
+/// A modified-DH arm's 1° axis tilts, as recovered by their Hayati β (degrees).
+const BETA_RECOVERY_DEG: f64 = 0.25;
 /// UR5: test mean after calibration, mm (the issue's target; the thesis' hybrid method got 0.155 mm).
 const UR5_TEST_MEAN_MM: f64 = 0.12;
 
@@ -306,4 +321,181 @@ fn random_starts_converge_to_the_floor() {
     }
     println!("{ok}/{n} random starts reached the floor");
     assert!(ok >= n - 1);
+}
+
+/// The joint-1 axis of a model in the world: the base origin and its z direction. The base's own z
+/// offset and yaw are confounded with row 1's d and θ, so only this line is comparable with the truth.
+fn joint1_axis(m: &Model) -> (Point3<f64>, Vector3<f64>) {
+    let w = m.world_from_base.to_isometry();
+    (w * Point3::origin(), w * Vector3::z())
+}
+
+/// The distance (mm) and angle (degrees) of a model's joint-1 axis from the true one.
+fn joint1_axis_error(m: &Model, truth: &Model) -> (f64, f64) {
+    let (p_true, u_true) = joint1_axis(truth);
+    let (p, u) = joint1_axis(m);
+    (
+        (p - p_true).cross(&u_true).norm() * 1000.0,
+        u.angle(&u_true).to_degrees(),
+    )
+}
+
+#[test]
+fn priors_leave_the_base_and_tool_frames_free() {
+    // A Manus arm within tight manufacturing tolerances, standing 20 mm and 5° (on every axis) away from
+    // where its nominal base says, and holding its pattern 15 mm off the nominal tool point.
+    let nominal = manus();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+    let deg = |v: f64| v.to_radians();
+    let tolerances = Tolerances {
+        length_m: 0.001,
+        angle_rad: deg(0.5),
+        joint_zero_rad: deg(0.5),
+        ..Tolerances::default()
+    };
+    let mut truth = perturb(&nominal, &tolerances, &mut rng).unwrap();
+    truth.world_from_base = Pose6 {
+        x: 0.020,
+        y: -0.020,
+        z: 0.020,
+        roll: deg(5.0),
+        pitch: deg(-5.0),
+        yaw: deg(5.0),
+    };
+    truth.tool = Tool::Point([0.015, -0.015, 0.015]);
+    let cfg = SimConfig {
+        n_train: 200,
+        ..SimConfig::default()
+    };
+    let k_nominal = Kinematics::new(&nominal).unwrap();
+    let k_true = Kinematics::new(&truth).unwrap();
+    let train_q = sample_states(&k_nominal, cfg.n_train, &cfg.bench, &mut rng).unwrap();
+    let test_q = sample_states(&k_nominal, cfg.n_test, &cfg.bench, &mut rng).unwrap();
+    let (train, _, _) = measure_states(&k_true, &train_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let (test, test_truth, _) =
+        measure_states(&k_true, &test_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let vs_truth = |m: &Model| {
+        evaluate(&Kinematics::new(m).unwrap(), &test_truth)
+            .unwrap()
+            .mean_mm
+    };
+    // Priors that say exactly what the arm's tolerances are: 1 mm, 0.5°, 1 %.
+    let opts = CalibOptions {
+        priors: Some(Priors {
+            length_m: tolerances.length_m,
+            angle_rad: tolerances.angle_rad,
+            gain: 0.01,
+        }),
+        ..CalibOptions::default()
+    };
+    let with = calibrate(&nominal, &train, Some(&test), &opts).unwrap();
+    let without = calibrate(&nominal, &train, Some(&test), &CalibOptions::default()).unwrap();
+    let (axis_mm, axis_deg) = joint1_axis_error(&with.model, &truth);
+    let (free_mm, free_deg) = joint1_axis_error(&without.model, &truth);
+    let (truth_with, truth_without) = (vs_truth(&with.model), vs_truth(&without.model));
+    println!(
+        "with priors: joint-1 axis {axis_mm:.3} mm, {axis_deg:.3}° off, {truth_with:.3} mm against \
+         the noise-free truth; without: {free_mm:.3} mm, {free_deg:.3}°, {truth_without:.3} mm"
+    );
+    assert!(axis_mm < PRIOR_BASE_AXIS_MM, "{axis_mm} mm");
+    assert!(axis_deg < PRIOR_BASE_AXIS_DEG, "{axis_deg}°");
+    assert!(
+        truth_with <= truth_without * (1.0 + PRIOR_VS_FREE_FRACTION),
+        "{truth_with} mm with priors, {truth_without} mm without"
+    );
+}
+
+/// A four-joint modified-DH (Craig) arm of the Manus' size: a base yaw, then shoulder, elbow and wrist
+/// pitch about parallel axes.
+fn modified_manus() -> Model {
+    let mdh = |a: f64, d: f64, alpha_deg: f64| {
+        RowGeometry::Dh(DhRow {
+            convention: DhConvention::Modified,
+            a,
+            d,
+            alpha: alpha_deg.to_radians(),
+            theta: 0.0,
+            beta: None,
+        })
+    };
+    let rows = [
+        mdh(0.0, 0.1, 0.0),
+        mdh(0.0, 0.0, 90.0),
+        mdh(0.108, 0.0, 0.0),
+        mdh(0.112, 0.0, 0.0),
+    ];
+    Model {
+        name: "modified".into(),
+        rows: rows
+            .into_iter()
+            .enumerate()
+            .map(|(i, g)| Row::new(g, Some(Joint::revolute(&format!("q{}", i + 1), -1.5, 1.5))))
+            .collect(),
+        world_from_base: Pose6::IDENTITY,
+        tool: Tool::Point([0.02, 0.0, 0.0]),
+        branches: Vec::new(),
+        statics: Default::default(),
+    }
+}
+
+#[test]
+fn modified_dh_arms_get_hayati_beta_on_parallel_axes_too() {
+    // The true arm's parallel axes are tilted (β within the angle tolerance): only a β can say so.
+    let nominal = modified_manus();
+    let mut tilted = nominal.clone();
+    assert_eq!(
+        tilted.add_hayati_beta_where_parallel(5f64.to_radians()),
+        vec![0, 2, 3]
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
+    let mut truth = perturb(&tilted, &Tolerances::default(), &mut rng).unwrap();
+    // The elbow and wrist axes tilted by 1° about their rows' y axes.
+    for (row, beta_deg) in [(2, 1.0f64), (3, -1.0)] {
+        let id = ParamId::Dh {
+            row,
+            field: DhField::Beta,
+        };
+        truth.set(id, beta_deg.to_radians()).unwrap();
+    }
+    let cfg = SimConfig::default();
+    let k_true = Kinematics::new(&truth).unwrap();
+    let k_nominal = Kinematics::new(&nominal).unwrap();
+    let train_q = sample_states(&k_nominal, cfg.n_train, &cfg.bench, &mut rng).unwrap();
+    let test_q = sample_states(&k_nominal, cfg.n_test, &cfg.bench, &mut rng).unwrap();
+    let (train, _, _) = measure_states(&k_true, &train_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let (test, test_truth, _) =
+        measure_states(&k_true, &test_q, &cfg.bench, 0.0, &mut rng).unwrap();
+    let cal = calibrate(&nominal, &train, Some(&test), &CalibOptions::default()).unwrap();
+    let plain = calibrate(
+        &nominal,
+        &train,
+        Some(&test),
+        &CalibOptions {
+            hayati: false,
+            ..CalibOptions::default()
+        },
+    )
+    .unwrap();
+    let (floor, vs_truth) = floor_and_truth(&truth, &cal.model, &test, &test_truth);
+    let (_, plain_truth) = floor_and_truth(&truth, &plain.model, &test, &test_truth);
+    let after = cal.test.as_ref().unwrap().after.mean_mm;
+    println!(
+        "modified DH: with β test {after:.3} mm (floor {floor:.3}), {vs_truth:.3} mm against the \
+         truth; without β {plain_truth:.3} mm"
+    );
+    assert_eq!(cal.hayati_rows, vec![0, 2, 3]);
+    assert!(
+        after <= floor * (1.0 + LM_FLOOR_FRACTION),
+        "{after} vs {floor}"
+    );
+    assert!(vs_truth <= LM_TRUTH_MM, "{vs_truth}");
+    assert!(vs_truth < plain_truth, "{vs_truth} vs {plain_truth}");
+    for (name, beta_deg) in [("row3.beta", 1.0), ("row4.beta", -1.0)] {
+        let p = cal.params.iter().find(|p| p.name == name).unwrap();
+        let err_deg = (p.calibrated.to_degrees() - beta_deg).abs();
+        assert!(
+            p.estimated && err_deg < BETA_RECOVERY_DEG,
+            "{name}: {err_deg}°"
+        );
+    }
 }
