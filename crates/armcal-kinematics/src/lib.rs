@@ -38,6 +38,7 @@ pub mod params;
 pub mod sample;
 pub mod terms;
 mod tree;
+mod tree_grad;
 pub mod urdf;
 pub mod urdf_source;
 

@@ -23,6 +23,7 @@ use crate::chain::{Frame, Motion, pose_motions};
 use crate::error::KinError;
 use crate::model::{DhField, JointKind, Model, ParamId, PoseField, Row, RowGeometry, Tool};
 use crate::terms::{ComplianceAxis, MassField, NonlinearTerm, StaticSolve};
+use crate::tree_grad::ValueGrad;
 
 /// Largest number of fixed-point iterations of the static equilibrium.
 const EQUILIBRIUM_MAX_ITERATIONS: usize = 100;
@@ -83,8 +84,8 @@ pub(crate) struct TreeEval {
     axes: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Deflection of each compliant motion, rad.
     pub(crate) deflections: Vec<f64>,
-    /// ∂(motion value incl. deflection)/∂(params, joints), dense `E × (P + N)`, when asked.
-    dvalue: Option<DMatrix<f64>>,
+    /// ∂(motion value incl. deflection)/∂(params, joints), when asked.
+    dvalue: Option<ValueGrad>,
 }
 
 struct Builder<'a> {
@@ -308,14 +309,14 @@ impl Tree {
         p: &[f64],
         q: &[f64],
         dirs: Option<&[f64]>,
-        mut grad: Option<&mut DMatrix<f64>>,
+        mut grad: Option<&mut ValueGrad>,
     ) -> Vec<f64> {
         let np = self.n_params;
         let mut out = Vec::with_capacity(self.elems.len());
-        for (i, e) in self.elems.iter().enumerate() {
+        for e in &self.elems {
             let mut g = |col: usize, v: f64| {
                 if let Some(m) = grad.as_deref_mut() {
-                    m[(i, col)] += v;
+                    m.push(col, v);
                 }
             };
             let mut v = 0.0;
@@ -350,25 +351,50 @@ impl Tree {
                     }
                 }
             }
+            if let Some(m) = grad.as_deref_mut() {
+                m.end_row();
+            }
             out.push(v);
         }
         out
     }
 
     fn walk(&self, v: &[f64]) -> (Vec<Frame>, Vec<(Vector3<f64>, Vector3<f64>)>) {
-        let mut frames: Vec<Frame> = Vec::with_capacity(self.elems.len());
-        let mut axes = Vec::with_capacity(self.elems.len());
-        for (i, e) in self.elems.iter().enumerate() {
+        let n = self.elems.len();
+        let mut walked = (Vec::with_capacity(n), Vec::with_capacity(n));
+        self.walk_on(v, 0, &mut walked);
+        walked
+    }
+
+    /// Continues (or redoes) a walk from motion `from` on: `walked` keeps the frames and axes of the
+    /// motions before it, which must not depend on the motions from `from` on (motions are in
+    /// topological order, parents first).
+    fn walk_on(
+        &self,
+        v: &[f64],
+        from: usize,
+        walked: &mut (Vec<Frame>, Vec<(Vector3<f64>, Vector3<f64>)>),
+    ) {
+        let (frames, axes) = walked;
+        frames.truncate(from);
+        axes.truncate(from);
+        for (i, e) in self.elems.iter().enumerate().skip(from) {
             let mut f = e.parent.map_or(Frame::identity(), |p| frames[p]);
             let k = match e.motion {
                 Motion::Trans(k) | Motion::Rot(k) => k,
             };
             axes.push((f.cols[k], f.origin));
-            let (s, c) = v[i].sin_cos();
-            f.apply(e.motion, v[i], c, s);
+            match e.motion {
+                // A translation needs no sine; a zero angle leaves the frame as it is.
+                Motion::Trans(_) => f.apply(e.motion, v[i], 1.0, 0.0),
+                Motion::Rot(_) if v[i] == 0.0 => {}
+                Motion::Rot(_) => {
+                    let (s, c) = v[i].sin_cos();
+                    f.apply(e.motion, v[i], c, s);
+                }
+            }
             frames.push(f);
         }
-        (frames, axes)
     }
 
     /// Gravity torques about every compliant motion, and (optionally) their derivatives with respect to
@@ -463,7 +489,7 @@ impl Tree {
     ) -> Result<TreeEval, KinError> {
         let (n, np, nq) = (self.elems.len(), self.n_params, self.n_joints);
         let nv = np + nq;
-        let mut dvalue = derivs.then(|| DMatrix::zeros(n, nv));
+        let mut dvalue = derivs.then(|| ValueGrad::new(n, nv));
         let v0 = self.values(p, q, dirs, dvalue.as_mut());
         let k_n = self.compliant.len();
         if k_n == 0 {
@@ -521,7 +547,15 @@ impl Tree {
         }
         if let (Some(dval), Some((dtv, dtm))) = (dvalue.as_mut(), d) {
             // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ
-            let mut rhs = &dtv * &*dval;
+            let mut rhs = DMatrix::zeros(k_n, nv);
+            for k in 0..k_n {
+                for e in 0..n {
+                    let s = dtv[(k, e)];
+                    if s != 0.0 {
+                        dval.add_sparse_scaled(e, s, &mut rhs, k);
+                    }
+                }
+            }
             for k in 0..k_n {
                 for c in 0..np {
                     rhs[(k, c)] += dtm[(k, c)];
@@ -549,13 +583,17 @@ impl Tree {
                 }
             };
             for (k, &(e, _)) in self.compliant.iter().enumerate() {
-                for c in 0..nv {
-                    dval[(e, c)] += ddelta[(k, c)];
-                }
+                dval.set_dense(e, ddelta.row(k).iter().copied());
             }
         }
         let (frames, axes) = match self.solve {
-            StaticSolve::FirstOrder => self.walk(&with(&delta)),
+            StaticSolve::FirstOrder => {
+                // The frames before the first compliant motion do not move.
+                let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
+                let mut walked = (frames_t, axes_t);
+                self.walk_on(&with(&delta), first, &mut walked);
+                walked
+            }
             StaticSolve::Equilibrium => (frames_t, axes_t),
         };
         Ok(TreeEval {
@@ -593,15 +631,12 @@ impl Tree {
                 Motion::Trans(_) => (u, Vector3::zeros()),
                 Motion::Rot(_) => (u.cross(&(p - o)), u),
             };
-            for c in 0..nv {
-                let s = dval[(i, c)];
-                if s != 0.0 {
-                    for r in 0..3 {
-                        jp[(r, c)] += s * dp[r];
-                        jr[(r, c)] += s * dr[r];
-                    }
+            dval.for_each(i, |c, s| {
+                for r in 0..3 {
+                    jp[(r, c)] += s * dp[r];
+                    jr[(r, c)] += s * dr[r];
                 }
-            }
+            });
             e = self.elems[i].parent;
         }
         (jp, jr)

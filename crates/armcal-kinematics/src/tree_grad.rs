@@ -1,0 +1,92 @@
+//! The derivative of every motion's value over `(params, joints)` in a kinematic tree, stored the way
+//! it is: a few entries per motion (its parameter, gain, joint, non-linearity, backlash), and a dense
+//! row only for the compliant motions, whose deflection depends on almost everything. A dense
+//! `motions × (params + joints)` matrix spent most of the tree's Jacobian time on zeros.
+
+use nalgebra::DMatrix;
+
+/// `∂value_e / ∂x_c` for every motion `e`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ValueGrad {
+    /// Number of columns (params + joints).
+    nv: usize,
+    /// Sparse entries `(column, value)` of all rows, row after row (a column may repeat).
+    entries: Vec<(usize, f64)>,
+    /// Where each row's entries start in `entries` (one more than rows: the end).
+    starts: Vec<usize>,
+    /// The rows made dense (compliant motions): `(row, values)` with `nv` values each.
+    dense: Vec<(usize, Vec<f64>)>,
+}
+
+impl ValueGrad {
+    /// An empty gradient over `nv` columns, for `rows` rows filled in order by [`ValueGrad::push`].
+    pub(crate) fn new(rows: usize, nv: usize) -> Self {
+        let mut starts = Vec::with_capacity(rows + 1);
+        starts.push(0);
+        ValueGrad {
+            nv,
+            entries: Vec::with_capacity(4 * rows),
+            starts,
+            dense: Vec::new(),
+        }
+    }
+
+    /// Adds `v` at column `col` of the current (last started) row.
+    pub(crate) fn push(&mut self, col: usize, v: f64) {
+        self.entries.push((col, v));
+    }
+
+    /// Closes the current row.
+    pub(crate) fn end_row(&mut self) {
+        self.starts.push(self.entries.len());
+    }
+
+    /// The sparse entries of row `e` (without any dense part).
+    pub(crate) fn sparse_row(&self, e: usize) -> &[(usize, f64)] {
+        match (self.starts.get(e), self.starts.get(e + 1)) {
+            (Some(&a), Some(&b)) => &self.entries[a..b],
+            _ => &[],
+        }
+    }
+
+    /// `out += s · row e` over the sparse entries (`out` has `nv` values per row of a `k × nv` matrix).
+    pub(crate) fn add_sparse_scaled(&self, e: usize, s: f64, out: &mut DMatrix<f64>, k: usize) {
+        for &(c, v) in self.sparse_row(e) {
+            out[(k, c)] += s * v;
+        }
+    }
+
+    /// Makes row `e` dense: its sparse entries plus `extra` (`nv` values).
+    /// (A row made dense twice gets both extras.)
+    pub(crate) fn set_dense(&mut self, e: usize, extra: impl Iterator<Item = f64>) {
+        if let Some((_, row)) = self.dense.iter_mut().find(|(r, _)| *r == e) {
+            for (x, v) in row.iter_mut().zip(extra) {
+                *x += v;
+            }
+            return;
+        }
+        let mut row: Vec<f64> = extra.take(self.nv).collect();
+        row.resize(self.nv, 0.0);
+        for &(c, v) in self.sparse_row(e) {
+            if let Some(x) = row.get_mut(c) {
+                *x += v;
+            }
+        }
+        self.dense.push((e, row));
+    }
+
+    /// Calls `f(column, value)` for every non-zero entry of row `e` (dense rows in full).
+    pub(crate) fn for_each(&self, e: usize, mut f: impl FnMut(usize, f64)) {
+        if let Some((_, row)) = self.dense.iter().find(|(r, _)| *r == e) {
+            for (c, &v) in row.iter().enumerate() {
+                if v != 0.0 {
+                    f(c, v);
+                }
+            }
+            return;
+        }
+        for &(c, v) in self.sparse_row(e) {
+            f(c, v);
+        }
+    }
+}
