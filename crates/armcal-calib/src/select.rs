@@ -16,7 +16,7 @@
 use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, ParamId};
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::{CalibOptions, Calibration, Method, calibrate};
+use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, calibrate_from};
 use crate::error::CalibError;
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
@@ -265,10 +265,13 @@ fn held_out(
     let (model, o) = prepared(nominal, compliant, opts, terms);
     let k = sel.folds;
     let mut sum = 0.0;
+    // Each fold starts from the previous fold's solution: the folds share three quarters of their
+    // measurements, so the solver starts near its solution and the result is the same.
+    let mut start: Option<Model> = None;
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
         let check = subset(train, |i| i % k == f);
-        let cal = match calibrate(&model, &fit, None, &o) {
+        let cal = match calibrate_from(&model, start.as_ref(), &fit, None, &o) {
             Ok(c) => c,
             Err(CalibError::Degenerate { .. } | CalibError::TooFewMeasurements { .. }) => {
                 return Ok(None);
@@ -276,6 +279,7 @@ fn held_out(
             Err(e) => return Err(e),
         };
         sum += trimmed_error(&cal.model, &check)?;
+        start = Some(cal.model);
     }
     Ok(Some(sum / k as f64))
 }
