@@ -463,6 +463,10 @@ pub fn calibrate_selecting(
         }
         let (model, o) = prepared(nominal, &compliant, opts, &chosen);
         cal = calibrate(&model, train, test, &o)?;
+        // The held-out error of what is now chosen, not of the set with the compliance.
+        if geometric.is_some() {
+            current = held_out(nominal, &compliant, train, opts, &chosen, sel)?;
+        }
     }
     notes.extend(findings_in_words(&cal, train, &chosen)?);
     if chosen.contains(&Term::Compliance) && !nominal.has_masses() {
