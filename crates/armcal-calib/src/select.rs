@@ -11,7 +11,9 @@
 //! compliances is not identifiable).
 //!
 //! The held-out error of a fold is the mean distance over its best [`TRIM_KEEP`] of measurements, so a few
-//! outliers in a fold do not decide.
+//! outliers in a fold do not decide. A term must also lower the held-out distances clearly: their mean
+//! paired fall, measurement by measurement, must exceed [`MIN_STANDARD_ERRORS`] standard errors, so that
+//! with few measurements a term is not freed for a fall that is within their scatter.
 
 use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, ParamId};
 use serde::{Deserialize, Serialize};
@@ -23,6 +25,9 @@ use crate::error::CalibError;
 pub const TRIM_KEEP: f64 = 0.95;
 /// Largest believable joint compliance, rad per N·m (57°/N·m; a hobby servo gives about 1°/N·m).
 pub const MAX_COMPLIANCE_RAD_PER_NM: f64 = 1.0;
+/// A freed term's mean paired fall of the held-out distances must exceed this many of its standard
+/// errors (about 98 % one-sided for a normal scatter).
+pub const MIN_STANDARD_ERRORS: f64 = 2.0;
 /// Fewest training measurements for which terms are chosen by cross-validation.
 pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
 
@@ -252,7 +257,43 @@ fn trimmed_error(model: &Model, data: &Dataset) -> Result<f64, CalibError> {
     Ok(d[..keep.min(d.len())].iter().sum::<f64>() / keep as f64)
 }
 
-/// Held-out error (m) of calibrating with `terms` free, over `sel.folds` interleaved folds; `None` when a
+/// The held-out error of one set of terms.
+#[derive(Debug, Clone)]
+struct HeldOut {
+    /// Mean over the folds of each fold's trimmed mean distance, metres.
+    mean_m: f64,
+    /// Each training measurement's held-out distance (from the fold that left it out), metres.
+    dists: Vec<f64>,
+}
+
+/// Whether `cand` lowers `base`'s held-out distances by more than [`MIN_STANDARD_ERRORS`] standard
+/// errors of their mean paired fall (over the measurements `base` does not trim as outliers).
+fn clearly_better(base: &HeldOut, cand: &HeldOut) -> bool {
+    let n = base.dists.len().min(cand.dists.len());
+    if n < 2 {
+        return false;
+    }
+    let mut sorted = base.dists.clone();
+    sorted.sort_by(f64::total_cmp);
+    let keep = ((n as f64 * TRIM_KEEP).ceil() as usize).clamp(1, n);
+    let cut = sorted[keep - 1];
+    let d: Vec<f64> = base
+        .dists
+        .iter()
+        .zip(&cand.dists)
+        .filter(|(b, _)| **b <= cut)
+        .map(|(b, c)| b - c)
+        .collect();
+    let m = d.len() as f64;
+    if m < 2.0 {
+        return false;
+    }
+    let mean = d.iter().sum::<f64>() / m;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1.0);
+    mean > MIN_STANDARD_ERRORS * (var / m).sqrt()
+}
+
+/// Held-out error of calibrating with `terms` free, over `sel.folds` interleaved folds; `None` when a
 /// fold cannot be calibrated with these terms.
 fn held_out(
     nominal: &Model,
@@ -261,10 +302,11 @@ fn held_out(
     opts: &CalibOptions,
     terms: &[Term],
     sel: &SelectOptions,
-) -> Result<Option<f64>, CalibError> {
+) -> Result<Option<HeldOut>, CalibError> {
     let (model, o) = prepared(nominal, compliant, opts, terms);
     let k = sel.folds;
     let mut sum = 0.0;
+    let mut dists = vec![0.0; train.len()];
     // Each fold starts from the previous fold's solution: the folds share three quarters of their
     // measurements, so the solver starts near its solution and the result is the same.
     let mut start: Option<Model> = None;
@@ -273,15 +315,39 @@ fn held_out(
         let check = subset(train, |i| i % k == f);
         let cal = match calibrate_from(&model, start.as_ref(), &fit, None, &o) {
             Ok(c) => c,
-            Err(CalibError::Degenerate { .. } | CalibError::TooFewMeasurements { .. }) => {
+            // A fold these terms cannot fit: too few measurements, or a solution that runs off to
+            // values no arm has (which the model refuses).
+            Err(
+                CalibError::Degenerate { .. }
+                | CalibError::TooFewMeasurements { .. }
+                | CalibError::Kinematics(armcal_kinematics::KinError::InvalidModel { .. }),
+            ) => {
                 return Ok(None);
             }
             Err(e) => return Err(e),
         };
+        // A solution that ran off to values no arm has (the model refuses them): these terms do not
+        // fit these measurements.
+        let kin = match Kinematics::new(&cal.model) {
+            Ok(k) => k,
+            Err(armcal_kinematics::KinError::InvalidModel { .. }) => return Ok(None),
+            Err(e) => return Err(e.into()),
+        };
         sum += trimmed_error(&cal.model, &check)?;
+        for (i, m) in train
+            .measurements
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % k == f)
+        {
+            dists[i] = (kin.tool_position_at(&m.q, m.dirs())? - m.position).norm();
+        }
         start = Some(cal.model);
     }
-    Ok(Some(sum / k as f64))
+    Ok(Some(HeldOut {
+        mean_m: sum / k as f64,
+        dists,
+    }))
 }
 
 /// Calibrates `nominal` on `train` with the terms the training data supports (see the module docs);
@@ -325,24 +391,28 @@ pub fn calibrate_selecting(
         ));
     } else if !candidates.is_empty() {
         current = held_out(nominal, &compliant, train, opts, &chosen, sel)?;
-        geometric = current;
+        geometric = current.as_ref().map(|h| h.mean_m);
         let mut left = candidates.clone();
-        let mut tried: Vec<(Term, f64, f64)> = Vec::new();
-        while let (false, Some(base)) = (left.is_empty(), current) {
-            let mut best: Option<(Term, f64)> = None;
+        // (term, held-out before, with it, clearly better)
+        let mut tried: Vec<(Term, f64, f64, bool)> = Vec::new();
+        while let (false, Some(base_h)) = (left.is_empty(), current.clone()) {
+            let base = base_h.mean_m;
+            let mut best: Option<(Term, HeldOut, bool)> = None;
             for &t in &left {
                 let mut with = chosen.clone();
                 with.push(t);
-                if let Some(e) = held_out(nominal, &compliant, train, opts, &with, sel)? {
+                if let Some(h) = held_out(nominal, &compliant, train, opts, &with, sel)? {
+                    let clear = clearly_better(&base_h, &h);
                     tried.retain(|x| x.0 != t);
-                    tried.push((t, base, e));
-                    if best.is_none_or(|b| e < b.1) {
-                        best = Some((t, e));
+                    tried.push((t, base, h.mean_m, clear));
+                    if best.as_ref().is_none_or(|b| h.mean_m < b.1.mean_m) {
+                        best = Some((t, h, clear));
                     }
                 }
             }
             match best {
-                Some((t, e)) if e < base * (1.0 - sel.min_gain) => {
+                Some((t, h, true)) if h.mean_m < base * (1.0 - sel.min_gain) => {
+                    let e = h.mean_m;
                     chosen.push(t);
                     left.retain(|&x| x != t);
                     decisions.push(TermDecision {
@@ -357,20 +427,26 @@ pub fn calibrate_selecting(
                             e * 1e3
                         ),
                     });
-                    current = Some(e);
+                    current = Some(h);
                 }
                 _ => break,
             }
         }
         for t in left {
-            let held = tried
-                .iter()
-                .find(|x| x.0 == t)
-                .map(|x| (x.1 * 1e3, x.2 * 1e3));
-            let summary = match held {
-                Some((a, b)) => format!(
-                    "{}: not freed (held-out error {a:.2} → {b:.2} mm, less than {:.0} % better)",
+            let found = tried.iter().find(|x| x.0 == t);
+            let held = found.map(|x| (x.1 * 1e3, x.2 * 1e3));
+            let summary = match found {
+                Some(&(_, a, b, clear)) if b < a * (1.0 - sel.min_gain) && !clear => format!(
+                    "{}: not freed (held-out error {:.2} → {:.2} mm, a fall within the scatter of these measurements)",
                     t.describe(),
+                    a * 1e3,
+                    b * 1e3
+                ),
+                Some(&(_, a, b, _)) => format!(
+                    "{}: not freed (held-out error {:.2} → {:.2} mm, less than {:.0} % better)",
+                    t.describe(),
+                    a * 1e3,
+                    b * 1e3,
                     sel.min_gain * 100.0
                 ),
                 None => format!(
@@ -412,15 +488,15 @@ pub fn calibrate_selecting(
         if !on && opts.method == Method::Lm && !too_few {
             if current.is_none() {
                 current = held_out(nominal, &compliant, train, opts, &chosen, sel)?;
-                geometric = geometric.or(current);
+                geometric = geometric.or(current.as_ref().map(|h| h.mean_m));
             }
             let mut with = chosen.clone();
             with.push(t);
             if let (Some(base), Some(e)) = (
-                current,
+                current.as_ref(),
                 held_out(nominal, &compliant, train, opts, &with, sel)?,
             ) {
-                held = Some((base * 1e3, e * 1e3));
+                held = Some((base.mean_m * 1e3, e.mean_m * 1e3));
             }
         }
         let summary = match held {
@@ -480,7 +556,7 @@ pub fn calibrate_selecting(
     cal.selection = Some(Selection {
         folds: if geometric.is_some() { sel.folds } else { 0 },
         geometric_held_out_mm: geometric.map(|e| e * 1e3),
-        chosen_held_out_mm: current.map(|e| e * 1e3),
+        chosen_held_out_mm: current.map(|e| e.mean_m * 1e3),
         decisions,
         notes,
     });

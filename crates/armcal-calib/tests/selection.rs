@@ -244,3 +244,27 @@ fn backlash_is_not_tried_without_approach_directions_and_its_error_shows_instead
     println!("without approach directions {a:.3} mm, with {b:.3} mm");
     assert!(b < a, "{b} vs {a}");
 }
+
+#[test]
+fn with_few_measurements_of_geometric_arms_the_default_frees_nothing() {
+    // 60 training measurements (a short capture): a fall of the held-out error within the scatter of
+    // so few measurements is no reason to free a term the arm does not have.
+    let nominal = builtin("manus").unwrap();
+    let cfg = SimConfig {
+        n_train: 60,
+        n_test: 200,
+        tolerances: Tolerances::seed_like(),
+        ..SimConfig::default()
+    };
+    let mut freed = Vec::new();
+    for arm in 0..4 {
+        let r = simulate_robot(&nominal, &cfg, 40 + arm).unwrap();
+        let sel = selecting(&nominal, &r.train, &r.test);
+        let s = sel.selection.as_ref().unwrap();
+        for d in &s.decisions {
+            println!("arm {arm}: {}", d.summary);
+        }
+        freed.extend(s.freed());
+    }
+    assert!(freed.is_empty(), "{freed:?}");
+}
