@@ -120,9 +120,9 @@ use crate::error::SimError;
 use crate::render::{self, BoardTexture, Capsule, Cuboid, RenderSettings, Scene};
 
 pub use builtins::{
-    SO101_HOME_DEG, SO101_MIN_TOOL_HEIGHT_M, SO101_PARK_DEG, SO101_PLACES_RADIUS_M,
-    SO101_TIP_IN_FLANGE_MM, UR5_HOME_DEG, UR5_MIN_TOOL_HEIGHT_M, UR5_PARK_DEG,
-    UR5_TOOL_IN_FLANGE_MM,
+    SO101_BOARD_CORNER_MM, SO101_HOME_DEG, SO101_MIN_TOOL_HEIGHT_M, SO101_PARK_DEG,
+    SO101_PLACES_RADIUS_M, SO101_TIP_IN_FLANGE_MM, UR5_HOME_DEG, UR5_MIN_TOOL_HEIGHT_M,
+    UR5_PARK_DEG, UR5_TOOL_IN_FLANGE_MM,
 };
 pub use grasp::{GraspSetup, GripperAxis};
 pub use visibility::{UNCERTAINTY_SIGMAS, VisibilityCheck, VisibilityFailure};
@@ -520,6 +520,50 @@ mod tests {
         let axis = b.world_from_camera.rotation * Vector3::z();
         let to_target = (b.look_at_m - b.camera_position()).normalize();
         assert!((axis - to_target).norm() < 1e-12);
+    }
+
+    /// Pixels every corner of the board's squares keeps from the image edge: a ChArUco corner needs a
+    /// few pixels of both touching squares around it to be found.
+    const BOARD_EDGE_MARGIN_PX: f64 = 5.0;
+
+    /// The corners of every square of `bench`'s board (the inner ChArUco corners and the outline) that
+    /// project outside the image less [`BOARD_EDGE_MARGIN_PX`].
+    fn board_corners_outside_the_image(bench: &Bench) -> usize {
+        let b = &bench.board;
+        let camera_from_world = bench.world_from_camera.inverse();
+        let mut outside = 0;
+        for i in 0..=b.squares_x {
+            for j in 0..=b.squares_y {
+                let p_in_board = Point3::new(
+                    f64::from(i) * b.square_length_m,
+                    f64::from(j) * b.square_length_m,
+                    0.0,
+                );
+                let p_in_camera = camera_from_world * (b.base_from_board * p_in_board);
+                let seen = bench
+                    .camera
+                    .project(&p_in_camera)
+                    .is_some_and(|px| bench.camera.contains(&px, BOARD_EDGE_MARGIN_PX));
+                outside += usize::from(!seen);
+            }
+        }
+        outside
+    }
+
+    /// The SO-101 bench's board lay partly below the image (21 of its 35 corners seen), which biased
+    /// the board pose and so every measurement of a session the same way.
+    #[test]
+    fn so101_bench_board_lies_wholly_inside_the_image() {
+        let bench = Bench::builtin("so101").unwrap();
+        assert_eq!(board_corners_outside_the_image(&bench), 0);
+        // The check sees a board that leaves the image: the old placement.
+        let mut old = bench.clone();
+        old.board.base_from_board = armcal_vision::pattern::PoseMmDeg {
+            xyz_mm: [100.0, -120.0, 0.0],
+            rpy_deg: [180.0, 0.0, 0.0],
+        }
+        .to_isometry();
+        assert!(board_corners_outside_the_image(&old) > 0);
     }
 
     #[test]

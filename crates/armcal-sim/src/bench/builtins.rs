@@ -95,9 +95,21 @@ pub const SO101_HOME_DEG: [f64; 5] = [0.0, -90.0, 0.0, 90.0, 0.0];
 /// built-in model's tool point.
 pub const SO101_TIP_IN_FLANGE_MM: [f64; 3] = [-7.9, -0.218121, -98.1274];
 
+/// Where the SO-101 bench's board lies, mm in the base frame: the corner of its first square (the
+/// board's x along the base's x, its y towards the camera, −y). The 240 × 180 mm board then spans
+/// x 100…340 mm and y −40…−220 mm, wholly inside the webcam's image with every square a few pixels
+/// clear of its lower edge. At y = −120 mm, as before, two of its five rows of corners lay below the
+/// image: only 21 of its 35 corners were seen, all near one edge where the distortion is largest, and
+/// the board pose W (the same board in every frame) came out biased, moving every measurement of a
+/// session alike by about 0.12 mm at the tool (0.01 mm with the whole board seen), which the
+/// calibration takes into the base and so into its error against the truth (over 8 seeds at 40
+/// rendered poses: 0.29 mm before, 0.24 mm after).
+pub const SO101_BOARD_CORNER_MM: [f64; 3] = [100.0, -40.0, 0.0];
+
 /// The SO-101 bench. The arm works in front of its base (+x, reach about 0.4 m): the webcam stands
 /// to its right (−y) at table height plus 0.45 m, aimed at the middle of the workspace; the 8 × 6
-/// board lies on the table in front of the base on the camera's side; the default pattern is mounted
+/// board lies on the table in front of the base on the camera's side, wholly in the image
+/// ([`SO101_BOARD_CORNER_MM`]); the default pattern is mounted
 /// on the gripper tip, its plate across the gripper's axis and its spheres pointing away from the
 /// gripper, and the tool point is the gripper frame (the model's tool point). The arm rests at
 /// [`SO101_HOME_DEG`]; poses are planned with the tool at least [`SO101_MIN_TOOL_HEIGHT_M`] high.
@@ -116,7 +128,7 @@ pub(super) fn so101() -> Bench {
         Point3::new(0.20, -0.60, 0.45),
         Point3::new(0.20, 0.0, 0.10),
         hobby_board(PoseMmDeg {
-            xyz_mm: [100.0, -120.0, 0.0],
+            xyz_mm: SO101_BOARD_CORNER_MM,
             rpy_deg: [180.0, 0.0, 0.0],
         }),
         pattern,
