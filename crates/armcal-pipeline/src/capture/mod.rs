@@ -214,6 +214,28 @@ pub(crate) fn move_with_retries<A: Arm>(
     Ok(Err(last))
 }
 
+/// Moves to `q` as [`move_with_retries`] does and follows the joints' approach directions over the
+/// moves made (through the retreat pose when it was used): `Ok(Ok(dirs))` with the directions at `q`.
+fn move_following(
+    rig: &mut Rig,
+    q: &[f64],
+    cfg: &CaptureConfig,
+    settle: Settle,
+) -> Result<Result<Vec<f64>, RejectReason>, PipelineError> {
+    let retreat = cfg.retreat.as_deref();
+    Ok(
+        match move_with_retries(&mut rig.arm, q, cfg.move_attempts, retreat, settle)? {
+            Ok(via_retreat) => {
+                if let (true, Some(home)) = (via_retreat, retreat) {
+                    rig.approach.move_to(home);
+                }
+                Ok(rig.approach.move_to(q))
+            }
+            Err(reason) => Err(reason),
+        },
+    )
+}
+
 fn capture_pose(
     rig: &mut Rig,
     index: usize,
@@ -231,37 +253,14 @@ fn capture_pose(
     if let Some(m) = cfg.one_side_rad {
         let below: Vec<f64> = q.iter().map(|v| v - m.abs()).collect();
         // A refused approach point leaves the arm where it was: the pose is then approached directly.
-        match move_with_retries(
-            &mut rig.arm,
-            &below,
-            cfg.move_attempts,
-            cfg.retreat.as_deref(),
-            settle,
-        ) {
-            Ok(Ok(via_retreat)) => {
-                if let (true, Some(home)) = (via_retreat, cfg.retreat.as_deref()) {
-                    rig.approach.move_to(home);
-                }
-                rig.approach.move_to(&below);
-            }
-            Ok(Err(_)) => {}
+        match move_following(rig, &below, cfg, settle) {
+            Ok(_) => {}
             Err(PipelineError::Hw(HwError::Stopped)) => return Ok(Step::Stop),
             Err(e) => return Err(e),
         }
     }
-    match move_with_retries(
-        &mut rig.arm,
-        q,
-        cfg.move_attempts,
-        cfg.retreat.as_deref(),
-        settle,
-    ) {
-        Ok(Ok(via_retreat)) => {
-            if let (true, Some(home)) = (via_retreat, cfg.retreat.as_deref()) {
-                rig.approach.move_to(home);
-            }
-            rec.approach_dirs = Some(rig.approach.move_to(q));
-        }
+    match move_following(rig, q, cfg, settle) {
+        Ok(Ok(dirs)) => rec.approach_dirs = Some(dirs),
         Ok(Err(reason)) => return rejected(rec, reason),
         Err(PipelineError::Hw(HwError::Stopped)) => return Ok(Step::Stop),
         Err(e) => return Err(e),

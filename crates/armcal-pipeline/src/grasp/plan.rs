@@ -100,6 +100,18 @@ pub(crate) fn plan_from(
     seed: &[f64],
     cfg: &GraspConfig,
 ) -> Result<Option<Vec<f64>>, PipelineError> {
+    top_grasp_ik(k, target, seed, None, cfg)
+}
+
+/// A top grasp at `target` by inverse kinematics from `seed`, for a model evaluated with the joints'
+/// approach directions `dirs` (backlash); `None` when it does not converge.
+fn top_grasp_ik(
+    k: &Kinematics,
+    target: &Point3<f64>,
+    seed: &[f64],
+    dirs: Option<Vec<f64>>,
+    cfg: &GraspConfig,
+) -> Result<Option<Vec<f64>>, PipelineError> {
     let t = IkTarget::PositionApproach {
         position: *target,
         approach: cfg.approach(),
@@ -107,6 +119,7 @@ pub(crate) fn plan_from(
     let opts = IkOptions {
         position_tolerance_m: GRASP_POSITION_TOLERANCE_M,
         angle_tolerance_rad: GRASP_APPROACH_TOLERANCE_RAD,
+        dirs,
         ..IkOptions::default()
     };
     let sol = solve_ik(k, &t, seed, &opts)?;
@@ -130,18 +143,7 @@ pub(super) fn for_the_approach(
     let mut approach = ApproachTracker::new(Some(park.to_vec()));
     approach.move_to(q_above);
     let dirs = approach.move_to(&q_grasp);
-    let t = IkTarget::PositionApproach {
-        position: *target,
-        approach: cfg.approach(),
-    };
-    let opts = IkOptions {
-        position_tolerance_m: GRASP_POSITION_TOLERANCE_M,
-        angle_tolerance_rad: GRASP_APPROACH_TOLERANCE_RAD,
-        dirs: Some(dirs),
-        ..IkOptions::default()
-    };
-    let sol = solve_ik(k, &t, &q_grasp, &opts)?;
-    Ok(if sol.converged() { sol.q } else { q_grasp })
+    Ok(top_grasp_ik(k, target, &q_grasp, Some(dirs), cfg)?.unwrap_or(q_grasp))
 }
 
 /// Grasps are planned this much further inside the joint limits than the safety layer's margin
