@@ -207,20 +207,6 @@ pub fn calibrate(
     test: Option<&Dataset>,
     opts: &CalibOptions,
 ) -> Result<Calibration, CalibError> {
-    calibrate_from(nominal, None, train, test, opts)
-}
-
-/// [`calibrate`] with the solver started from `start`'s values of the parameters it shares with the
-/// model calibrated (e.g. a calibration of the same model on similar data) instead of the nominal
-/// ones; everything else (the reference of the corrections, the uncalibrated errors) stays the
-/// nominal's. The solution is the same up to the solver's tolerance; it is reached in fewer steps.
-pub(crate) fn calibrate_from(
-    nominal: &Model,
-    start: Option<&Model>,
-    train: &Dataset,
-    test: Option<&Dataset>,
-    opts: &CalibOptions,
-) -> Result<Calibration, CalibError> {
     check_data(nominal, train, "train")?;
     if let Some(t) = test {
         check_data(nominal, t, "test")?;
@@ -253,15 +239,6 @@ pub(crate) fn calibrate_from(
         model.world_from_base = start;
     }
     let mut k = Kinematics::new(&model)?;
-    if let (Some(s), Method::Lm) = (start, opts.method) {
-        let values: Vec<f64> = k
-            .param_ids()
-            .iter()
-            .zip(k.params())
-            .map(|(id, &v)| s.get(*id).unwrap_or(v))
-            .collect();
-        k.set_params(&values)?;
-    }
     let distinct = count_distinct_states(train);
     if distinct < 2 {
         return Err(CalibError::Degenerate {

@@ -18,7 +18,7 @@
 use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, ParamId};
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, calibrate_from};
+use crate::calibrate::{CalibOptions, Calibration, Method, calibrate};
 use crate::error::CalibError;
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
@@ -307,13 +307,10 @@ fn held_out(
     let k = sel.folds;
     let mut sum = 0.0;
     let mut dists = vec![0.0; train.len()];
-    // Each fold starts from the previous fold's solution: the folds share three quarters of their
-    // measurements, so the solver starts near its solution and the result is the same.
-    let mut start: Option<Model> = None;
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
         let check = subset(train, |i| i % k == f);
-        let cal = match calibrate_from(&model, start.as_ref(), &fit, None, &o) {
+        let cal = match calibrate(&model, &fit, None, &o) {
             Ok(c) => c,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
             // values no arm has (which the model refuses).
@@ -342,7 +339,6 @@ fn held_out(
         {
             dists[i] = (kin.tool_position_at(&m.q, m.dirs())? - m.position).norm();
         }
-        start = Some(cal.model);
     }
     Ok(Some(HeldOut {
         mean_m: sum / k as f64,
