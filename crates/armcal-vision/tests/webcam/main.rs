@@ -34,6 +34,9 @@ const MAX_W_ERROR_M: f64 = 0.3e-3;
 const MAX_W_ERROR_DEG: f64 = 0.05;
 /// Motion blur of at least this length must be rejected, pixels.
 const MIN_REJECTED_BLUR_PX: f64 = 3.0;
+/// A sphere's outline reaches this multiple of its on-axis image radius from its centre (its image
+/// is at most 1/cos 35° ≈ 1.22 times longer than wide at the image corners), plus a margin.
+const OUTLINE_MARGIN: f64 = 1.3;
 /// Radius of the simulated arm links, metres.
 const LINK_RADIUS_M: f64 = 0.014;
 

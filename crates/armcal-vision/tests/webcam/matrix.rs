@@ -282,6 +282,24 @@ fn conditions() -> Vec<Condition> {
     ]
 }
 
+/// Whether a sphere's whole outline lies inside the image: the renderer's `visible_fraction`
+/// counts only the pixels inside the image, so a sphere cut by the border is "fully visible" there.
+fn outline_inside_image(cam: &CameraModel, s: &render::SphereTruth, radius_m: f64) -> bool {
+    let Some(c) = s.centre_px else {
+        return false;
+    };
+    let d = s.centre_in_camera.coords.norm();
+    // Image radius of the sphere's outline, with room for its elongation off axis.
+    let r_px = OUTLINE_MARGIN
+        * cam.fx.max(cam.fy)
+        * (radius_m / (d * d - radius_m * radius_m).max(1e-12).sqrt());
+    let (w, h) = (
+        f64::from(cam.width_px) - 1.0,
+        f64::from(cam.height_px) - 1.0,
+    );
+    c.x - r_px >= 0.0 && c.y - r_px >= 0.0 && c.x + r_px <= w && c.y + r_px <= h
+}
+
 /// What one frame gave, against the truth.
 struct Outcome {
     good: bool,
@@ -307,11 +325,11 @@ fn run_frame(
         None => frame.image.clone(),
     };
     let good = frame.truth.board_corners.len() >= MIN_VISIBLE_CORNERS
-        && frame
-            .truth
-            .spheres
-            .iter()
-            .all(|s| s.visible_fraction >= FULLY_VISIBLE && s.area_px > 0.0);
+        && frame.truth.spheres.iter().all(|s| {
+            s.visible_fraction >= FULLY_VISIBLE
+                && s.area_px > 0.0
+                && outline_inside_image(&cam, s, pattern.radius())
+        });
     let result = measure::process_frame(&image, &cam, spec, pattern, None)?;
     let truth_tool = scene.world_from_pattern
         * pattern.flange_from_pattern().inverse()
