@@ -81,9 +81,10 @@ pub enum Rejection {
         /// Spheres in the pattern.
         expected: usize,
     },
-    /// Sphere boundaries too wide: motion blur or defocus.
+    /// Sphere boundaries widened along one direction: motion blur.
     MotionBlur {
-        /// Widest boundary (80th percentile of a blob), pixels.
+        /// The pattern's directional widening of its luma edges (or, where luma has no edges, the
+        /// 80th percentile of its red-minus-blue edge widths), pixels.
         edge_width_px: f64,
         /// The limit, pixels.
         max_px: f64,

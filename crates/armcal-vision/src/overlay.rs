@@ -54,7 +54,6 @@ pub fn draw_overlay(
         let c = match d {
             BlobDefect::Partial { centroid_px, .. }
             | BlobDefect::Merged { centroid_px, .. }
-            | BlobDefect::Blurred { centroid_px, .. }
             | BlobDefect::CutByBorder { centroid_px } => *centroid_px,
         };
         cross(&mut out, c, 8.0, RED);

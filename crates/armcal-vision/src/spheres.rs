@@ -10,12 +10,17 @@
 //! 4. Correspondence: every assignment of blobs to pattern spheres is scored by absolute orientation
 //!    of the 3D centres; the best few are refined on reprojection ([`pose`]); the best must beat the
 //!    second by a ratio, else the hint pose breaks the tie, else the frame is ambiguous.
+//!
+//! Motion blur is judged on the whole pattern ([`sharpness`]): the outer half-widths of its
+//! spheres' luma edges, pooled by direction, widen along a smear and not across it; compression and
+//! chroma subsampling leave luma sharp.
 
 mod correspondence;
 pub mod edges;
 pub mod fit;
 pub mod pose;
 pub mod segment;
+pub mod sharpness;
 
 use image::RgbImage;
 use nalgebra::{Isometry3, Matrix6, Point2, Point3, Vector3};
@@ -56,25 +61,21 @@ const MAX_CONE_RMS_PX: f64 = 0.8;
 const MERGED_ELONGATION: f64 = 1.4;
 /// A blob this much larger than its fitted sphere holds more than one sphere.
 const MERGED_AREA_RATIO: f64 = 1.3;
-/// A sphere whose luma edges (contrast over steepest slope, the median of the rays within the most
-/// blurred direction) are wider than this (pixels) is smeared by motion or out of focus. Sharp
-/// anti-aliased edges measure 1–2 px, after a slight defocus (σ ≤ 0.8 px) and JPEG at quality ≥ 70
-/// up to ≈ 2.3 px; 3 px of motion blur measures ≥ 2.8 px along its direction.
-const MAX_EDGE_WIDTH_PX: f64 = 2.8;
-/// Red-minus-blue edge widths (80th percentile of a blob) of sharp spheres in PNG frames stay below
-/// this (2–3 px, soft to harsh light; 3 px of motion blur gives 3.5–4.2): wider ones are blurred if
-/// the luma edges agree.
-const MAX_SHARP_CHROMA_WIDTH_PX: f64 = 3.3;
-/// Chroma is stored at half resolution in 4:2:0 and 4:2:2 JPEG, so its edges are twice as wide
-/// (4.1–5.0 px on sharp spheres): red-minus-blue edges wider than this are blurred whatever luma says.
-const MAX_CHROMA_EDGE_WIDTH_PX: f64 = 6.5;
-/// Fewest rays with luma contrast for the luma sharpness test.
-const MIN_LUMA_RAYS: usize = 12;
-/// Direction bins (over 180°, opposite rays together) of the directional sharpness: motion blur
-/// widens only the edges along the motion.
-const BLUR_DIRECTION_BINS: usize = 8;
-/// Fewest rays in a direction bin for its median to count.
-const MIN_RAYS_PER_BIN: usize = 3;
+/// A pattern whose luma edges widen along one direction by more than this (pixels, see
+/// [`sharpness::directional_widening`]) is smeared by motion. On the rendered webcam matrix, sharp
+/// frames (defocus σ ≤ 0.8 px, JPEG at quality ≥ 70 with any chroma subsampling, noise, shading,
+/// the arm and the board behind) measure 0.42–0.98 px, 3 px of motion blur in any direction
+/// 1.05–1.51 px and 6 px 1.6–2.2 px; the independent frames' 3 px frame 1.26 px.
+const MAX_DIRECTIONAL_WIDENING_PX: f64 = 1.02;
+/// Where luma has too few edges to judge (every sphere on a background of its own luma, or a smear
+/// so long that no edge reaches a flat outside), the red-minus-blue edges decide, with the limit
+/// of a sharp uncompressed frame (2–3 px soft to harsh light, 3 px of motion blur 3.5–4.2 px). A
+/// sharp 4:2:0 or 4:2:2 JPEG measures 4.1–5.0 px there, so without luma edges it is rejected too:
+/// the safe side, as its sharpness cannot be shown.
+const MAX_CHROMA_EDGE_WIDTH_PX: f64 = 3.3;
+/// Blobs smaller than this (pixels) are left out of the sharpness: specks and slivers of orange
+/// whose edges are not a sphere's.
+const MIN_SHARPNESS_AREA_PX: usize = 100;
 /// Most spheres for the exhaustive correspondence search (7! = 5040 assignments).
 pub const MAX_SPHERES: usize = 7;
 
@@ -100,8 +101,8 @@ pub struct SphereObservation {
     pub inliers: usize,
     /// Blob area, pixels.
     pub area_px: usize,
-    /// Edge width (contrast over steepest slope) in luma in the most blurred direction, pixels
-    /// (or the 80th percentile of the red-minus-blue widths where luma has too little contrast).
+    /// Median outer half-width of the sphere's luma edges, pixels (or the 80th percentile of the
+    /// red-minus-blue widths where luma has too little contrast; 0 where neither has edges).
     pub edge_width_px: f64,
 }
 
@@ -131,14 +132,6 @@ pub enum BlobDefect {
         #[serde(with = "crate::serde_fields::point2")]
         centroid_px: Point2<f64>,
     },
-    /// Boundaries too wide.
-    Blurred {
-        /// Blob centroid, pixels.
-        #[serde(with = "crate::serde_fields::point2")]
-        centroid_px: Point2<f64>,
-        /// 80th percentile boundary width, pixels.
-        edge_width_px: f64,
-    },
 }
 
 /// All coloured blobs of one image, sorted into clean spheres and defects.
@@ -148,6 +141,14 @@ pub struct SphereDetections {
     pub spheres: Vec<SphereObservation>,
     /// Blobs that are not clean spheres.
     pub defects: Vec<BlobDefect>,
+    /// Directional widening of the luma edges of every sphere-like blob, pixels (see
+    /// [`sharpness::directional_widening`]); `None` where luma has too few edges.
+    #[serde(default)]
+    pub directional_widening_px: Option<f64>,
+    /// 80th percentile of the red-minus-blue edge widths of every sphere-like blob, pixels
+    /// (`None` without edges).
+    #[serde(default)]
+    pub chroma_width_px: Option<f64>,
 }
 
 /// Finds the pattern-coloured spheres of radius `pattern.radius()` in the image.
@@ -168,19 +169,40 @@ pub fn detect_spheres(
     let score = edges::ScoreImage::with_gains(image, gains);
     let focal = 0.5 * (camera.fx + camera.fy);
     let mut out = SphereDetections::default();
+    let (mut luma_rays, mut chroma_widths) = (Vec::new(), Vec::new());
     for blob in &blobs {
-        match classify_blob(blob, &score, camera, focal, pattern.radius()) {
+        let scan = edges::edge_points(&score, blob);
+        if is_sphere_like(blob) {
+            luma_rays.extend_from_slice(&scan.luma_widths_px);
+            chroma_widths.extend_from_slice(&scan.widths_px);
+        }
+        match classify_blob(blob, scan, camera, focal, pattern.radius()) {
             Ok(sphere) => out.spheres.push(sphere),
             Err(defect) => out.defects.push(defect),
         }
     }
+    out.directional_widening_px = sharpness::directional_widening(&luma_rays);
+    out.chroma_width_px = percentile_80(&mut chroma_widths);
     out
 }
 
-/// One blob: a clean sphere, or what is wrong with it (blur first, then merged, then partial).
+/// A blob that may be one whole sphere: inside the image, not a speck, not elongated.
+fn is_sphere_like(blob: &segment::Blob) -> bool {
+    !blob.touches_border
+        && blob.area_px >= MIN_SHARPNESS_AREA_PX
+        && blob.elongation() <= MERGED_ELONGATION
+}
+
+/// The 80th percentile (`None` when empty).
+fn percentile_80(values: &mut [f64]) -> Option<f64> {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() * 4 / 5).copied()
+}
+
+/// One blob: a clean sphere, or what is wrong with it (cut by the border, merged, partial).
 fn classify_blob(
     blob: &segment::Blob,
-    score: &edges::ScoreImage<'_>,
+    scan: edges::EdgeScan,
     camera: &CameraModel,
     focal: f64,
     radius: f64,
@@ -189,17 +211,14 @@ fn classify_blob(
     if blob.touches_border {
         return Err(BlobDefect::CutByBorder { centroid_px });
     }
-    let scan = edges::edge_points(score, blob);
-    let edge_width_px = match sharpness(&scan) {
-        Some((chroma, luma)) if is_blurred(chroma, luma) => {
-            return Err(BlobDefect::Blurred {
-                centroid_px,
-                edge_width_px: luma.unwrap_or(chroma),
-            });
-        }
-        Some((chroma, luma)) => luma.unwrap_or(chroma),
-        None => f64::INFINITY,
-    };
+    let mut luma: Vec<f64> = scan.luma_widths_px.iter().map(|&(_, w)| w).collect();
+    luma.sort_by(f64::total_cmp);
+    let mut chroma = scan.widths_px.clone();
+    let edge_width_px = luma
+        .get(luma.len() / 2)
+        .copied()
+        .or_else(|| percentile_80(&mut chroma))
+        .unwrap_or(0.0);
     let points = scan.points;
     let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
     let cone = fit::fit_cone(&rays, focal);
@@ -259,48 +278,6 @@ fn classify_blob(
     })
 }
 
-/// The blob's edge widths (pixels): the 80th percentile of the red-minus-blue widths, and the luma
-/// width in the most blurred direction where enough rays have luma contrast; `None` when too few
-/// rays crossed an edge.
-fn sharpness(scan: &edges::EdgeScan) -> Option<(f64, Option<f64>)> {
-    let mut widths = scan.widths_px.clone();
-    if widths.len() < fit::MIN_FIT_POINTS {
-        return None;
-    }
-    widths.sort_by(f64::total_cmp);
-    let chroma = widths[widths.len() * 4 / 5];
-    if scan.luma_widths_px.len() < MIN_LUMA_RAYS {
-        return Some((chroma, None));
-    }
-    let mut bins: Vec<Vec<f64>> = vec![Vec::new(); BLUR_DIRECTION_BINS];
-    for &(angle, w) in &scan.luma_widths_px {
-        let a = angle.rem_euclid(std::f64::consts::PI) / std::f64::consts::PI;
-        let k = ((a * BLUR_DIRECTION_BINS as f64) as usize).min(BLUR_DIRECTION_BINS - 1);
-        bins[k].push(w);
-    }
-    let medians: Vec<f64> = bins
-        .iter_mut()
-        .filter(|b| b.len() >= MIN_RAYS_PER_BIN)
-        .map(|b| {
-            b.sort_by(f64::total_cmp);
-            b[b.len() / 2]
-        })
-        .collect();
-    let widest = medians
-        .iter()
-        .copied()
-        .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
-    Some((chroma, widest))
-}
-
-/// Blurred: red-minus-blue edges wider than a sharp PNG's and luma edges that agree (compression
-/// and chroma subsampling widen only the chroma edges; where luma has too little contrast to say,
-/// the chroma edges decide alone), or chroma edges wider than any JPEG's.
-fn is_blurred(chroma_px: f64, luma_px: Option<f64>) -> bool {
-    chroma_px > MAX_CHROMA_EDGE_WIDTH_PX
-        || (chroma_px > MAX_SHARP_CHROMA_WIDTH_PX && luma_px.is_none_or(|l| l > MAX_EDGE_WIDTH_PX))
-}
-
 /// The pattern's pose in one image.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PatternPose {
@@ -354,20 +331,23 @@ pub fn pattern_from_detections(
 ) -> PatternResult {
     let n = pattern.sphere_count();
     let found = detections.spheres.len();
-    let blurred: Vec<f64> = detections
-        .defects
-        .iter()
-        .filter_map(|d| match d {
-            BlobDefect::Blurred { edge_width_px, .. } => Some(*edge_width_px),
-            _ => None,
-        })
-        .collect();
-    if !blurred.is_empty() && blurred.len() * 2 >= blurred.len() + found {
-        let edge_width_px = blurred.iter().copied().fold(0.0, f64::max);
-        return PatternResult::Rejected(Rejection::MotionBlur {
-            edge_width_px,
-            max_px: MAX_EDGE_WIDTH_PX,
-        });
+    match (
+        detections.directional_widening_px,
+        detections.chroma_width_px,
+    ) {
+        (Some(w), _) if w > MAX_DIRECTIONAL_WIDENING_PX => {
+            return PatternResult::Rejected(Rejection::MotionBlur {
+                edge_width_px: w,
+                max_px: MAX_DIRECTIONAL_WIDENING_PX,
+            });
+        }
+        (None, Some(w)) if w > MAX_CHROMA_EDGE_WIDTH_PX => {
+            return PatternResult::Rejected(Rejection::MotionBlur {
+                edge_width_px: w,
+                max_px: MAX_CHROMA_EDGE_WIDTH_PX,
+            });
+        }
+        _ => {}
     }
     if let Some(BlobDefect::Merged { area_ratio, .. }) = detections
         .defects

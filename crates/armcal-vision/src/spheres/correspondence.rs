@@ -188,7 +188,7 @@ mod tests {
             .collect();
         SphereDetections {
             spheres,
-            defects: Vec::new(),
+            ..SphereDetections::default()
         }
     }
 

@@ -38,14 +38,20 @@ const EDGE_FRACTION: f32 = 0.25;
 
 /// JPEG's luma weights (BT.601): the channel a webcam's MJPEG keeps at full resolution.
 const LUMA_WEIGHTS: [f32; 3] = [0.299, 0.587, 0.114];
-/// Luma contrast across a boundary below this (8-bit levels) says nothing about its sharpness.
-const MIN_LUMA_CONTRAST: f32 = 18.0;
-/// Luma levels for the sharpness are read this far on both sides of the boundary, pixels: past a
-/// sharp edge's ramp and most of 3 px of motion blur, near enough that the shading of the sphere
-/// towards its limb and the board's squares barely count.
-const LUMA_LEVEL_OFFSET_PX: f64 = 2.0;
-/// The steepest luma slope is searched this far on both sides of the boundary, pixels.
-const LUMA_SLOPE_REACH_PX: f64 = 1.5;
+/// The luma boundary is the steepest luma change within this distance of the colour boundary,
+/// pixels (a 4:2:0 JPEG's colour boundary is up to about a pixel off the luma one).
+const LUMA_SEARCH_PX: f64 = 1.5;
+/// The flat outside luma level is read this far past the luma boundary, pixels: past a sharp
+/// edge's ramp and past the outer half of 6 px of motion blur…
+const LUMA_OUTSIDE_FROM_PX: f64 = 3.5;
+/// …to this far, pixels (before most neighbouring board squares).
+const LUMA_OUTSIDE_TO_PX: f64 = 6.0;
+/// A luma step from the boundary to the outside level smaller than this (8-bit levels) says
+/// nothing about sharpness (an orange sphere can have the luma of its background).
+const MIN_LUMA_STEP: f32 = 16.0;
+/// The outside luma must be flat within this fraction of the step (else a board square, the arm or
+/// a shadow edge lies next to the sphere and would be taken for the edge's ramp).
+const MAX_OUTSIDE_SPREAD: f32 = 0.35;
 
 /// Red minus blue of an RGB image, sampled bilinearly where the rays need it (only a few
 /// thousand samples per blob, so no whole-image copy is made).
@@ -162,11 +168,12 @@ const SLOPE_STEP_PX: f64 = 0.5;
 pub struct EdgeScan {
     /// Sub-pixel boundary points.
     pub points: Vec<EdgePoint>,
-    /// Contrast over steepest slope, pixels, one per ray with an edge (sharpness even where the
+    /// Red-minus-blue contrast over steepest slope, pixels, one per ray with an edge (sharpness even where the
     /// sub-pixel location failed).
     pub widths_px: Vec<f64>,
-    /// The same in luma, with the ray's angle (radians), for rays with enough luma contrast:
-    /// compression and chroma subsampling leave luma edges sharp, motion blur does not.
+    /// The ray's angle (radians) and the outer half-width of its luma edge (pixels), for rays with
+    /// a clear luma step onto a flat background: compression and chroma subsampling leave luma
+    /// edges sharp, motion blur widens those crossed along the motion.
     pub luma_widths_px: Vec<(f64, f64)>,
 }
 
@@ -226,21 +233,42 @@ fn steepest_slope(at: &impl Fn(f64) -> Option<f32>, from: f64, to: f64, sign: f3
     max_slope
 }
 
-/// Luma contrast over the steepest luma slope across the boundary at `tc` along the ray, pixels;
-/// `None` where the luma contrast is too weak (an orange sphere can have the luma of its background).
-fn luma_width(score: &ScoreImage<'_>, cx: f64, cy: f64, ux: f64, uy: f64, tc: f64) -> Option<f64> {
-    let at = |t: f64| score.sample_luma(cx + t * ux, cy + t * uy);
-    let contrast = at(tc - LUMA_LEVEL_OFFSET_PX)? - at(tc + LUMA_LEVEL_OFFSET_PX)?;
-    if contrast.abs() < MIN_LUMA_CONTRAST {
+/// The outer half-width of the luma edge near the colour boundary `t_colour` along a ray: the luma
+/// step from the boundary to the flat outside level over the steepest luma slope at the boundary,
+/// pixels; `None` where the step is weak or the outside is not flat. One-sided on purpose: outside,
+/// the background's luma is flat, while inside the sphere darkens towards its limb, so a two-sided
+/// contrast would count the shading as blur. Luma is the channel JPEG keeps at full resolution;
+/// motion blur of length `L` along the ray adds ≈ `L/2` to the width.
+fn luma_outer_width(at: &impl Fn(f64) -> Option<f32>, t_colour: f64) -> Option<f64> {
+    let h = GRADIENT_STEP_PX;
+    let n = (LUMA_SEARCH_PX / GRADIENT_SAMPLE_PX).round() as i32;
+    let mut best: Option<(f32, f64)> = None;
+    for k in -n..=n {
+        let t = t_colour + f64::from(k) * GRADIENT_SAMPLE_PX;
+        let g = (at(t - h)? - at(t + h)?).abs();
+        if best.is_none_or(|(bg, _)| g > bg) {
+            best = Some((g, t));
+        }
+    }
+    let (_, t_edge) = best?;
+    let mut outside = Vec::new();
+    let mut t = t_edge + LUMA_OUTSIDE_FROM_PX;
+    while t <= t_edge + LUMA_OUTSIDE_TO_PX {
+        outside.push(at(t)?);
+        t += SLOPE_STEP_PX;
+    }
+    outside.sort_by(f32::total_cmp);
+    let (lo, hi) = (outside.first()?, outside.last()?);
+    let level_out = outside[outside.len() / 2];
+    let step = at(t_edge)? - level_out;
+    if step.abs() < MIN_LUMA_STEP || hi - lo > MAX_OUTSIDE_SPREAD * step.abs() {
         return None;
     }
-    let max_slope = steepest_slope(
-        &at,
-        tc - LUMA_SLOPE_REACH_PX,
-        tc + LUMA_SLOPE_REACH_PX,
-        contrast.signum(),
-    );
-    (max_slope > 0.0).then(|| f64::from(contrast.abs() / max_slope))
+    let max_slope = steepest_slope(at, t_edge - 1.0, t_edge + 1.0, step.signum());
+    let width = f64::from(step.abs() / max_slope);
+    // A ramp wider than the gap to the outside window is not this boundary's edge (the luma step
+    // lies farther in: the sphere's shading or highlight).
+    (max_slope > 0.0 && width <= LUMA_OUTSIDE_FROM_PX).then_some(width)
 }
 
 /// Boundary points of a blob, one per ray where the edge is clear (rays that leave the image,
@@ -291,9 +319,6 @@ pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
             t -= COARSE_STEP_PX;
         }
         let Some(tc) = t_coarse else { continue };
-        if let Some(w) = luma_width(score, cx, cy, ux, uy, tc) {
-            out.luma_widths_px.push((angle, w));
-        }
         // Sharpness: full contrast over the steepest descent near the edge.
         let max_slope = steepest_slope(
             &at,
@@ -338,6 +363,10 @@ pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
             continue;
         };
         let t_edge = steepest_descent(&at, t50).unwrap_or(t50);
+        let luma = |t: f64| score.sample_luma(cx + t * ux, cy + t * uy);
+        if let Some(w) = luma_outer_width(&luma, t_edge) {
+            out.luma_widths_px.push((angle, w));
+        }
         out.points.push(EdgePoint {
             px: Point2::new(cx + t_edge * ux, cy + t_edge * uy),
             width_px: t20 - t80,
