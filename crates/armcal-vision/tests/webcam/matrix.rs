@@ -421,7 +421,7 @@ impl Tally {
 }
 
 #[test]
-#[ignore = "issue 12 acceptance not met yet (JPEG q70/q85 4:2:0, warm cast, arm over the board fail): run with --ignored for the matrix"]
+#[ignore = "issue 12 acceptance not met yet (JPEG 4:2:0 colour boundaries: 14 of 15 good frames accepted, q70/q85 4:2:0 alone mostly MissingSpheres): run with --ignored for the matrix"]
 fn robustness_matrix_every_webcam_condition() -> TestResult {
     let spec = board()?;
     let pattern = PatternSpec::default();
