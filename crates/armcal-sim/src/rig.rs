@@ -48,7 +48,6 @@ struct ServoState {
     torque_on: bool,
     /// The approach direction of each joint to its last commanded target.
     approach: ApproachTracker,
-    dirs: Vec<f64>,
 }
 
 impl ServoState {
@@ -95,7 +94,7 @@ impl RigProbe {
     /// The direction from which each joint approached its last commanded target (+1, −1, or 0 before
     /// its first move).
     pub fn approach_dirs(&self) -> Vec<f64> {
-        lock(&self.state).dirs.clone()
+        lock(&self.state).approach.dirs().to_vec()
     }
 
     /// The rig's clock.
@@ -118,7 +117,6 @@ impl SimRig {
     /// Servos resting at `q0`, motors on; `seed` drives the dead band and the failed commands.
     pub fn new(q0: Vec<f64>, cfg: ServoModel, seed: u64) -> Self {
         let state = ServoState {
-            dirs: vec![0.0; q0.len()],
             approach: ApproachTracker::new(Some(q0.clone())),
             from: q0.clone(),
             to: q0,
@@ -219,7 +217,7 @@ impl Arm for SimRig {
         s.to = to;
         s.started = now;
         s.torque_on = true;
-        s.dirs = s.approach.move_to(q);
+        s.approach.move_to(q);
         Ok(())
     }
 
