@@ -63,7 +63,7 @@ pub enum RefinerArg {
 /// Arguments of `armcal camera calibrate`.
 #[derive(Args)]
 pub struct CamcalArgs {
-    /// Board description (TOML: squares_x, squares_y, square_length_m, marker_length_m, dictionary, [base_from_board])
+    /// Board description (TOML: squares_x, squares_y, square_length_m, marker_length_m, dictionary; a [base_from_board] table is allowed and not needed here)
     #[arg(long)]
     board: PathBuf,
     /// Output intrinsics file
@@ -98,7 +98,7 @@ pub fn camera(cmd: &CameraCommand) -> Result<()> {
 
 /// Runs `armcal camera calibrate`.
 fn calibrate(a: &CamcalArgs) -> Result<()> {
-    let spec = BoardSpec::load(&a.board)?;
+    let spec = BoardSpec::load_for_intrinsics(&a.board)?;
     let files = image_files(&a.images)?;
     let mut images = Vec::with_capacity(files.len());
     for f in &files {

@@ -95,7 +95,8 @@ struct BoardFile {
     dictionary: String,
     #[serde(default)]
     legacy: bool,
-    base_from_board: PoseFile,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    base_from_board: Option<PoseFile>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -108,12 +109,35 @@ struct PoseFile {
 impl BoardSpec {
     /// Parses the TOML description; `path` only names the source in errors.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, VisionError> {
+        Self::parse(text, path, true)
+    }
+
+    /// [`Self::from_toml_str`] for a board that only calibrates a camera: `base_from_board` may be
+    /// left out (the board is then placed at the base's origin, a pose nothing reads).
+    pub fn from_toml_str_for_intrinsics(text: &str, path: &Path) -> Result<Self, VisionError> {
+        Self::parse(text, path, false)
+    }
+
+    fn parse(text: &str, path: &Path, base_needed: bool) -> Result<Self, VisionError> {
         let parse = |message: String| VisionError::Parse {
             path: path.to_path_buf(),
             message,
         };
         let file: BoardFile = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
-        let pose = &file.base_from_board;
+        let pose = match (&file.base_from_board, base_needed) {
+            (Some(p), _) => p,
+            (None, true) => {
+                return Err(parse(
+                    "base_from_board: missing (where the board lies in the robot base frame: \
+                     a [base_from_board] table with xyz_mm and rpy_deg)"
+                        .into(),
+                ));
+            }
+            (None, false) => &PoseFile {
+                xyz_mm: [0.0; 3],
+                rpy_deg: [0.0; 3],
+            },
+        };
         for (key, values, max) in [
             ("base_from_board.xyz_mm", pose.xyz_mm, MAX_BOARD_OFFSET_MM),
             ("base_from_board.rpy_deg", pose.rpy_deg, 360.0),
@@ -136,8 +160,8 @@ impl BoardSpec {
                 file.square_length_m
             )));
         }
-        let [x, y, z] = file.base_from_board.xyz_mm;
-        let [roll, pitch, yaw] = file.base_from_board.rpy_deg.map(f64::to_radians);
+        let [x, y, z] = pose.xyz_mm;
+        let [roll, pitch, yaw] = pose.rpy_deg.map(f64::to_radians);
         let spec = Self {
             squares_x: file.squares_x,
             squares_y: file.squares_y,
@@ -160,6 +184,12 @@ impl BoardSpec {
         Self::from_toml_str(&text, path)
     }
 
+    /// Reads a board TOML file that only calibrates a camera ([`Self::from_toml_str_for_intrinsics`]).
+    pub fn load_for_intrinsics(path: &Path) -> Result<Self, VisionError> {
+        let text = std::fs::read_to_string(path).map_err(VisionError::io(path))?;
+        Self::from_toml_str_for_intrinsics(&text, path)
+    }
+
     /// The TOML description (round-trips through [`Self::from_toml_str`]).
     pub fn to_toml(&self) -> Result<String, VisionError> {
         let t = self.base_from_board.translation.vector.map(mm_of_m);
@@ -171,10 +201,10 @@ impl BoardSpec {
             marker_length_m: self.marker_length_m,
             dictionary: self.dictionary.clone(),
             legacy: self.legacy,
-            base_from_board: PoseFile {
+            base_from_board: Some(PoseFile {
                 xyz_mm: [t.x, t.y, t.z],
                 rpy_deg: [roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees()],
-            },
+            }),
         };
         toml::to_string(&file).map_err(|e| VisionError::EstimationFailed {
             reason: format!("board to TOML: {e}"),

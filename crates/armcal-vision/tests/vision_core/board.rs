@@ -116,6 +116,30 @@ fn toml_round_trip_and_errors_name_the_key() -> TestResult {
 }
 
 #[test]
+fn a_board_for_the_camera_alone_needs_no_base_pose() -> TestResult {
+    let start = SMALL
+        .find("[base_from_board]")
+        .ok_or("SMALL has a base pose")?;
+    let bare = &SMALL[..start];
+    let err = BoardSpec::from_toml_str(bare, &PathBuf::from("bare.toml"))
+        .err()
+        .ok_or("the robot's board needs its pose in the base frame")?;
+    assert!(
+        err.to_string().contains("bare.toml") && err.to_string().contains("base_from_board"),
+        "{err}"
+    );
+    let spec = BoardSpec::from_toml_str_for_intrinsics(bare, &PathBuf::from("bare.toml"))?;
+    assert_eq!((spec.squares_x, spec.squares_y), (7, 5));
+    assert_eq!(spec.base_from_board, nalgebra::Isometry3::identity());
+    // With the pose given, both read the same board.
+    assert_eq!(
+        BoardSpec::from_toml_str_for_intrinsics(SMALL, &PathBuf::from("s.toml"))?,
+        small()?
+    );
+    Ok(())
+}
+
+#[test]
 fn marker_ids_match_calib_targets_layout() -> TestResult {
     for (sx, sy, dict) in [
         (7, 5, "DICT_4X4_50"),
