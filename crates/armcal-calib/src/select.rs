@@ -244,17 +244,12 @@ fn subset(data: &Dataset, keep: impl Fn(usize) -> bool) -> Dataset {
     }
 }
 
-/// Mean of the smallest [`TRIM_KEEP`] of the distances of `model` on `data`, metres.
-fn trimmed_error(model: &Model, data: &Dataset) -> Result<f64, CalibError> {
-    let k = Kinematics::new(model)?;
-    let mut d = data
-        .measurements
-        .iter()
-        .map(|m| Ok((k.tool_position_at(&m.q, m.dirs())? - m.position).norm()))
-        .collect::<Result<Vec<f64>, CalibError>>()?;
-    d.sort_by(f64::total_cmp);
-    let keep = ((d.len() as f64 * TRIM_KEEP).ceil() as usize).clamp(1, d.len().max(1));
-    Ok(d[..keep.min(d.len())].iter().sum::<f64>() / keep as f64)
+/// Mean of the smallest [`TRIM_KEEP`] of `distances` (0 when there are none).
+fn trimmed_mean(mut distances: Vec<f64>) -> f64 {
+    distances.sort_by(f64::total_cmp);
+    let n = distances.len();
+    let keep = ((n as f64 * TRIM_KEEP).ceil() as usize).clamp(1, n.max(1));
+    distances[..keep.min(n)].iter().sum::<f64>() / keep as f64
 }
 
 /// The held-out error of one set of terms.
@@ -309,7 +304,6 @@ fn held_out(
     let mut dists = vec![0.0; train.len()];
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
-        let check = subset(train, |i| i % k == f);
         let cal = match calibrate(&model, &fit, None, &o) {
             Ok(c) => c,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
@@ -330,15 +324,18 @@ fn held_out(
             Err(armcal_kinematics::KinError::InvalidModel { .. }) => return Ok(None),
             Err(e) => return Err(e.into()),
         };
-        sum += trimmed_error(&cal.model, &check)?;
+        let mut fold_dists = Vec::with_capacity(train.len() / k + 1);
         for (i, m) in train
             .measurements
             .iter()
             .enumerate()
             .filter(|(i, _)| i % k == f)
         {
-            dists[i] = (kin.tool_position_at(&m.q, m.dirs())? - m.position).norm();
+            let d = (kin.tool_position_at(&m.q, m.dirs())? - m.position).norm();
+            dists[i] = d;
+            fold_dists.push(d);
         }
+        sum += trimmed_mean(fold_dists);
     }
     Ok(Some(HeldOut {
         mean_m: sum / k as f64,
