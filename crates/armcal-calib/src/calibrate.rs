@@ -6,12 +6,11 @@ use nalgebra::{DMatrix, Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
-use crate::identify::{Identifiability, analyse};
-use crate::lm::{LmOptions, Termination, solve};
+use crate::fit::{StructuralCache, count_distinct_states, run_lm};
+use crate::lm::{LmOptions, Termination};
 use crate::paper::{PaperOptions, gradient_descent};
 pub use crate::priors::Priors;
-use crate::priors::is_frame;
-use crate::problem::{Loss, Normal, Problem};
+use crate::problem::{Loss, Normal};
 pub use crate::result::{
     BeforeAfter, Calibration, Correlation, ParamReport, SolverReport, WorkspaceUncertainty,
 };
@@ -27,8 +26,6 @@ pub const ROBUST_K_SIGMAS: f64 = 3.0;
 pub const ROBUST_ROUNDS: usize = 3;
 /// Correlations above this are flagged in the report.
 pub const HIGH_CORRELATION: f64 = 0.9;
-/// Two joint states closer than this (rad or m, max norm) count as the same pose.
-const SAME_POSE_TOLERANCE: f64 = 1e-9;
 
 /// Which method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -192,26 +189,13 @@ pub fn align_rigid(base_pts: &[Point3<f64>], world_pts: &[Point3<f64>]) -> Isome
     armcal_lsq::kabsch(base_pts, world_pts).unwrap_or_else(Isometry3::identity)
 }
 
-/// Per-axis σ of the whitened residuals from the median of their norms (given squared, per measurement).
-fn robust_sigma(block_sq_norms: &[f64]) -> f64 {
-    let mut norms: Vec<f64> = block_sq_norms.iter().map(|s| s.sqrt()).collect();
-    norms.sort_by(f64::total_cmp);
-    let med = crate::stats::percentile_sorted(&norms, 0.5);
-    (med / MEDIAN_CHI3).max(1e-12)
-}
-
-/// Calibrates `nominal` on `train`; evaluates on `test` if given.
-pub fn calibrate(
+/// The model the solver starts from (Hayati β where asked, the world frame's start) and the rows that
+/// got a β; an error if the training measurements cannot calibrate anything.
+fn solver_start(
     nominal: &Model,
     train: &Dataset,
-    test: Option<&Dataset>,
     opts: &CalibOptions,
-) -> Result<Calibration, CalibError> {
-    check_data(nominal, train, "train")?;
-    if let Some(t) = test {
-        check_data(nominal, t, "test")?;
-    }
-    let k_nominal = Kinematics::new(nominal)?;
+) -> Result<(Kinematics, Vec<usize>), CalibError> {
     let mut model = nominal.clone();
     let mut hayati_rows = Vec::new();
     if opts.method == Method::Lm && opts.hayati {
@@ -238,7 +222,7 @@ pub fn calibrate(
         };
         model.world_from_base = start;
     }
-    let mut k = Kinematics::new(&model)?;
+    let k = Kinematics::new(&model)?;
     let distinct = count_distinct_states(train);
     if distinct < 2 {
         return Err(CalibError::Degenerate {
@@ -249,6 +233,42 @@ pub fn calibrate(
             ),
         });
     }
+    Ok((k, hayati_rows))
+}
+
+/// The calibrated model of `nominal` on `train` with the LM method, and nothing else: no uncertainty,
+/// no evaluation (what cross-validation needs of each fold). The same solution as [`calibrate`]'s;
+/// `structural` keeps the structural identifiability analysis between calls on the same model.
+pub(crate) fn fit_lm(
+    nominal: &Model,
+    train: &Dataset,
+    opts: &CalibOptions,
+    structural: &mut StructuralCache,
+) -> Result<Model, CalibError> {
+    check_data(nominal, train, "train")?;
+    Kinematics::new(nominal)?;
+    let opts = CalibOptions {
+        method: Method::Lm,
+        ..opts.clone()
+    };
+    let (mut k, _) = solver_start(nominal, train, &opts)?;
+    run_lm(&mut k, train, &opts, structural)?;
+    Ok(k.model().clone())
+}
+
+/// Calibrates `nominal` on `train`; evaluates on `test` if given.
+pub fn calibrate(
+    nominal: &Model,
+    train: &Dataset,
+    test: Option<&Dataset>,
+    opts: &CalibOptions,
+) -> Result<Calibration, CalibError> {
+    check_data(nominal, train, "train")?;
+    if let Some(t) = test {
+        check_data(nominal, t, "test")?;
+    }
+    let k_nominal = Kinematics::new(nominal)?;
+    let (mut k, hayati_rows) = solver_start(nominal, train, opts)?;
     let mut final_normal: Option<Normal> = None;
     let (identifiability, solver, curve, free) = match opts.method {
         Method::Paper => {
@@ -266,7 +286,8 @@ pub fn calibrate(
             (None, solver, curve, free)
         }
         Method::Lm => {
-            let (ident, solver, normal) = run_lm(&mut k, train, opts)?;
+            let (ident, solver, normal) =
+                run_lm(&mut k, train, opts, &mut StructuralCache::default())?;
             let free = ident.kept.clone();
             final_normal = Some(normal);
             (Some(ident), solver, Vec::new(), free)
@@ -341,191 +362,6 @@ pub fn calibrate(
         test: test_stats,
         selection: None,
     })
-}
-
-fn orientation_sigma(train: &Dataset, opts: &CalibOptions) -> Option<f64> {
-    let all = train.measurements.iter().all(|m| m.orientation.is_some());
-    if all {
-        Some(opts.orientation_sigma_rad)
-    } else {
-        None
-    }
-}
-
-fn count_distinct_states(data: &Dataset) -> usize {
-    let mut reps: Vec<&[f64]> = Vec::new();
-    for m in &data.measurements {
-        let same = |r: &&[f64]| {
-            r.iter()
-                .zip(&m.q)
-                .all(|(a, b)| (a - b).abs() <= SAME_POSE_TOLERANCE)
-        };
-        if !reps.iter().any(same) {
-            reps.push(&m.q);
-            if reps.len() > 2 {
-                break;
-            }
-        }
-    }
-    reps.len()
-}
-
-fn run_lm(
-    k: &mut Kinematics,
-    train: &Dataset,
-    opts: &CalibOptions,
-) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
-    let with_orientation = orientation_sigma(train, opts).is_some();
-    let mut candidates = free_params(k, opts, with_orientation);
-    if !opts.fix.is_empty() {
-        let names: Vec<String> = k.param_ids().iter().map(ParamId::name).collect();
-        for f in &opts.fix {
-            if !names.contains(f) {
-                return Err(CalibError::InvalidOption {
-                    reason: format!(
-                        "--fix {f}: the model has no such parameter (known: {})",
-                        names.join(", ")
-                    ),
-                });
-            }
-        }
-        candidates.retain(|&i| !opts.fix.contains(&names[i]));
-    }
-    if opts.priors.is_some() {
-        // Frames first, so each keeps the part of an offset it shares with a robot number under a prior.
-        candidates.sort_by_key(|&i| !is_frame(&k.param_ids()[i]));
-    }
-    let osig = orientation_sigma(train, opts);
-    // Structural identifiability: which parameters any rich set of poses can tell apart.
-    let structural = if opts.identifiability {
-        let rich = structural_poses(k, with_orientation)?;
-        let probe = Problem::new(
-            &rich,
-            candidates.clone(),
-            opts.position_sigma_m,
-            osig,
-            Loss::Squared,
-        )?;
-        analyse(k, &candidates, &probe.normal(k)?.jtj)
-    } else {
-        Identifiability {
-            kept: candidates.clone(),
-            findings: vec![],
-            condition_number: f64::NAN,
-        }
-    };
-    let n_res = train.len() * if osig.is_some() { 6 } else { 3 };
-    if n_res <= structural.kept.len() {
-        return Err(CalibError::TooFewMeasurements {
-            needed: structural.kept.len() + 1,
-            got: n_res,
-        });
-    }
-    // What these particular measurements can tell apart among the structurally identifiable parameters.
-    let probe = Problem::new(
-        train,
-        structural.kept.clone(),
-        opts.position_sigma_m,
-        osig,
-        Loss::Squared,
-    )?;
-    let normal0 = probe.normal(k)?;
-    let ident = if opts.identifiability {
-        let mut data = analyse(k, &structural.kept, &normal0.jtj);
-        for f in &mut data.findings {
-            f.message = format!("not excited by these measurements: {}", f.message);
-        }
-        let mut findings = structural.findings.clone();
-        findings.extend(data.findings);
-        Identifiability {
-            kept: data.kept,
-            findings,
-            condition_number: data.condition_number,
-        }
-    } else {
-        structural
-    };
-    if ident.kept.is_empty() {
-        return Err(CalibError::Degenerate {
-            rank: 0,
-            reason: "no parameter moves the tool".into(),
-        });
-    }
-    let mut problem = Problem::new(
-        train,
-        ident.kept.clone(),
-        opts.position_sigma_m,
-        osig,
-        Loss::Squared,
-    )?;
-    if let Some(pr) = opts.priors {
-        for (a, &i) in ident.kept.iter().enumerate() {
-            if let Some(sigma) = pr.sigma(&k.param_ids()[i]) {
-                problem.add_prior(a, k.params()[i], sigma);
-            }
-        }
-    }
-    let mut out = solve(k, &problem, &opts.lm)?;
-    let mut iterations = out.iterations;
-    let robust = opts.loss != LossKind::Squared;
-    if robust {
-        for _ in 0..ROBUST_ROUNDS {
-            let kk = match opts.robust_scale_m {
-                Some(s) => s / opts.position_sigma_m,
-                None => ROBUST_K_SIGMAS * robust_sigma(&out.normal.block_sq_norms),
-            };
-            problem.loss = match opts.loss {
-                LossKind::Huber => Loss::Huber { k: kk },
-                LossKind::Cauchy => Loss::Cauchy { k: kk },
-                LossKind::Squared => Loss::Squared,
-            };
-            out = solve(k, &problem, &opts.lm)?;
-            iterations += out.iterations;
-        }
-    }
-    let sigma_whitened = robust_sigma(&out.normal.block_sq_norms);
-    let solver = SolverReport {
-        method: Method::Lm,
-        termination: out.termination,
-        iterations,
-        final_cost: out.final_cost,
-        loss: problem.loss,
-        residual_sigma_mm: sigma_whitened * opts.position_sigma_m * 1000.0,
-    };
-    Ok((ident, solver, out.normal))
-}
-
-/// Joint states spread over the limits (seeded), for the structural identifiability analysis.
-const STRUCTURAL_POSES: usize = 200;
-
-fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, CalibError> {
-    use rand::SeedableRng;
-    let mut rng = rand::rngs::StdRng::seed_from_u64(0x5eed);
-    let sampler = armcal_kinematics::JointSampler::new(k.model());
-    let mut d = Dataset::default();
-    for _ in 0..STRUCTURAL_POSES {
-        let q = sampler.sample(&mut rng);
-        // Approaches from either side, so a backlash term is seen like any other.
-        let dirs: Vec<f64> = q
-            .iter()
-            .map(|_| {
-                if rand::Rng::random_bool(&mut rng, 0.5) {
-                    1.0
-                } else {
-                    -1.0
-                }
-            })
-            .collect();
-        let pose = k.tool_pose_at(&q, Some(&dirs))?;
-        let mut m =
-            armcal_kinematics::Measurement::position(q, Point3::from(pose.translation.vector));
-        m.dirs = Some(dirs);
-        if with_orientation {
-            m.orientation = Some(pose.rotation);
-        }
-        d.measurements.push(m);
-    }
-    Ok(d)
 }
 
 /// 1-σ position uncertainty `√trace(J·C·Jᵀ)` at each joint state, from one product of the stacked

@@ -18,8 +18,9 @@
 use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, ParamId};
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::{CalibOptions, Calibration, Method, calibrate};
+use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, fit_lm};
 use crate::error::CalibError;
+use crate::fit::StructuralCache;
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
 pub const TRIM_KEEP: f64 = 0.95;
@@ -302,10 +303,12 @@ fn held_out(
     let k = sel.folds;
     let mut sum = 0.0;
     let mut dists = vec![0.0; train.len()];
+    // The folds calibrate the same model: its structural identifiability is analysed once.
+    let mut structural = StructuralCache::default();
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
-        let cal = match calibrate(&model, &fit, None, &o) {
-            Ok(c) => c,
+        let fitted = match fit_lm(&model, &fit, &o, &mut structural) {
+            Ok(m) => m,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
             // values no arm has (which the model refuses).
             Err(
@@ -319,7 +322,7 @@ fn held_out(
         };
         // A solution that ran off to values no arm has (the model refuses them): these terms do not
         // fit these measurements.
-        let kin = match Kinematics::new(&cal.model) {
+        let kin = match Kinematics::new(&fitted) {
             Ok(k) => k,
             Err(armcal_kinematics::KinError::InvalidModel { .. }) => return Ok(None),
             Err(e) => return Err(e.into()),
