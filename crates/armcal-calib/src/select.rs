@@ -31,6 +31,9 @@ pub const MAX_COMPLIANCE_RAD_PER_NM: f64 = 1.0;
 pub const MIN_STANDARD_ERRORS: f64 = 2.0;
 /// Fewest training measurements for which terms are chosen by cross-validation.
 pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
+/// Relative cost reduction at which a fold's solves stop (the default stops at 1e-9): the last step
+/// before it moves the held-out errors by under 1e-4 mm, and saves about one Jacobian pass per solve.
+pub const FOLD_COST_TOLERANCE: f64 = 1e-6;
 
 /// A term beyond the geometric model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -299,7 +302,8 @@ fn held_out(
     terms: &[Term],
     sel: &SelectOptions,
 ) -> Result<Option<HeldOut>, CalibError> {
-    let (model, o) = prepared(nominal, compliant, opts, terms);
+    let (model, mut o) = prepared(nominal, compliant, opts, terms);
+    o.lm.ftol = o.lm.ftol.max(FOLD_COST_TOLERANCE);
     let k = sel.folds;
     let mut sum = 0.0;
     let mut dists = vec![0.0; train.len()];
