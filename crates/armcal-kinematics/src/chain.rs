@@ -407,20 +407,7 @@ impl Kinematics {
         if let Some(t) = &self.tree {
             self.check_dirs(dirs)?;
             let ev = t.eval(&self.values, q, dirs, true)?;
-            let (jp, _) = t.jacobian(&ev, t.tools[0]);
-            let np = self.ids.len();
-            for c in 0..np {
-                for r in 0..3 {
-                    jac[3 * c + r] = jp[(r, c)];
-                }
-            }
-            if let Some(jq) = jac_q.as_deref_mut() {
-                for j in 0..self.n_joints {
-                    for r in 0..3 {
-                        jq[3 * j + r] = jp[(r, np + j)];
-                    }
-                }
-            }
+            t.position_jacobian(&ev, t.tools[0], jac, jac_q);
             return Ok(Point3::from(
                 Tree::pose_after(&ev, t.tools[0]).translation.vector,
             ));

@@ -614,6 +614,50 @@ impl Tree {
         ev.frames[e].to_isometry()
     }
 
+    /// The position Jacobian of the frame after motion `end`, the first matrix of [`Tree::jacobian`]
+    /// without the orientation part: the parameter columns into `jac` (3 values per parameter, as many
+    /// parameters as it holds), the joint columns into `jac_q` if given (3 per joint).
+    pub(crate) fn position_jacobian(
+        &self,
+        ev: &TreeEval,
+        end: usize,
+        jac: &mut [f64],
+        mut jac_q: Option<&mut [f64]>,
+    ) {
+        jac.fill(0.0);
+        if let Some(jq) = jac_q.as_deref_mut() {
+            jq.fill(0.0);
+        }
+        let Some(dval) = ev.dvalue.as_ref() else {
+            return;
+        };
+        let np = jac.len() / 3;
+        let p = ev.frames[end].origin;
+        let mut e = Some(end);
+        while let Some(i) = e {
+            let (u, o) = ev.axes[i];
+            let dp = match self.elems[i].motion {
+                Motion::Trans(_) => u,
+                Motion::Rot(_) => u.cross(&(p - o)),
+            };
+            dval.for_each(i, |c, s| {
+                let out = if c < np {
+                    jac.get_mut(3 * c..3 * c + 3)
+                } else {
+                    jac_q
+                        .as_deref_mut()
+                        .and_then(|jq| jq.get_mut(3 * (c - np)..3 * (c - np) + 3))
+                };
+                if let Some(out) = out {
+                    for (x, d) in out.iter_mut().zip(dp.iter()) {
+                        *x += s * d;
+                    }
+                }
+            });
+            e = self.elems[i].parent;
+        }
+    }
+
     /// Position and orientation Jacobians of the frame after motion `end` over `(params, joints)`:
     /// two `3 × (P + N)` matrices.
     pub(crate) fn jacobian(&self, ev: &TreeEval, end: usize) -> (DMatrix<f64>, DMatrix<f64>) {
