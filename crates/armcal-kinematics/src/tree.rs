@@ -515,6 +515,8 @@ impl Tree {
             StaticSolve::Equilibrium => {
                 let mut w = self.walk(&v0);
                 let mut converged = false;
+                // The frames before the first compliant motion do not move with the deflections.
+                let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
                 for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
                     let (tau, _) = self.torques(p, &w.0, &w.1, false);
                     let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
@@ -524,7 +526,7 @@ impl Tree {
                         .map(|(a, b)| (a - b).abs())
                         .fold(0.0, f64::max);
                     delta = next;
-                    w = self.walk(&with(&delta));
+                    self.walk_on(&with(&delta), first, &mut w);
                     if change < EQUILIBRIUM_TOLERANCE_RAD {
                         converged = true;
                         break;
