@@ -161,6 +161,11 @@ impl Evaluation {
         self.block_sq_norms.clear();
     }
 
+    /// The free parameters (indices in `0..dim`), ascending.
+    pub(crate) fn free(&self) -> &[usize] {
+        &self.free
+    }
+
     /// Whether the solver needs the Jacobian of this evaluation (otherwise only residuals count).
     pub fn wants_jacobian(&self) -> bool {
         self.jacobian

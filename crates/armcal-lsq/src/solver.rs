@@ -226,15 +226,30 @@ impl Solver {
         problem: &P,
         x0: P::State,
     ) -> Result<Solution<P::State>, P::Error> {
+        self.solve_from(problem, x0, None)
+    }
+
+    /// [`Self::solve`], given the normal equations at `x0` if they are known already: `start` must be
+    /// what [`Self::normal`] of this solver gives at `x0` (same problem, loss and fixed parameters),
+    /// which then is not evaluated again. `None`, or a `start` over other free parameters, evaluates it.
+    pub fn solve_from<P: Problem>(
+        &self,
+        problem: &P,
+        x0: P::State,
+        start: Option<Normal>,
+    ) -> Result<Solution<P::State>, P::Error> {
         let opts = &self.options;
         let mut x = x0;
         let dim = problem.dim(&x);
         let mut eval = Evaluation::new(&self.mask(dim)?, self.loss);
-        let mut normal =
-            self.run(problem, &x, &mut eval, true)?
-                .ok_or_else(|| LsqError::InfeasibleStart {
+        let mut normal = match start.filter(|n| n.free == eval.free()) {
+            Some(n) => n,
+            None => self.run(problem, &x, &mut eval, true)?.ok_or_else(|| {
+                LsqError::InfeasibleStart {
                     reason: "the problem is infeasible at the start state".into(),
-                })?;
+                }
+            })?,
+        };
         let nf = normal.free.len();
         let initial_cost = normal.cost;
         let mut mu = opts.initial_damping;
