@@ -11,7 +11,7 @@ use crate::calibrate::{
 };
 use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
-use crate::lm::solve;
+use crate::lm::{LmOptions, solve, solve_from};
 use crate::priors::is_frame;
 use crate::problem::{Loss, Normal, Problem};
 
@@ -164,7 +164,10 @@ pub(crate) fn run_lm(
         osig,
         Loss::Squared,
     )?;
-    let normal0 = probe.normal(k)?;
+    // The core's normal equations at the start: the plain solve below starts from them when it frees
+    // the same parameters (they are its first evaluation).
+    let raw0 = probe.solver(k, LmOptions::default()).normal(&probe, k)?;
+    let normal0 = probe.in_free_order(raw0.clone());
     let ident = if opts.identifiability {
         let mut data = analyse(k, &structural.kept, &normal0.jtj);
         for f in &mut data.findings {
@@ -200,7 +203,8 @@ pub(crate) fn run_lm(
             }
         }
     }
-    let mut out = solve(k, &problem, &opts.lm)?;
+    let start = opts.priors.is_none().then_some(raw0);
+    let mut out = solve_from(k, &problem, &opts.lm, start)?;
     let mut iterations = out.iterations;
     let robust = opts.loss != LossKind::Squared;
     if robust {

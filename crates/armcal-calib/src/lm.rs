@@ -29,7 +29,21 @@ pub fn solve(
     problem: &Problem,
     opts: &LmOptions,
 ) -> Result<LmOutcome, CalibError> {
-    let solution = problem.solver(k, *opts).solve(problem, k.clone())?;
+    solve_from(k, problem, opts, None)
+}
+
+/// [`solve`], given the core's normal equations at `k` if they are known already (from
+/// [`Problem::solver`]'s `normal` at `k` with this problem's loss and free parameters; other free
+/// parameters are evaluated again).
+pub(crate) fn solve_from(
+    k: &mut Kinematics,
+    problem: &Problem,
+    opts: &LmOptions,
+    start: Option<Normal>,
+) -> Result<LmOutcome, CalibError> {
+    let solution = problem
+        .solver(k, *opts)
+        .solve_from(problem, k.clone(), start)?;
     *k = solution.state;
     Ok(LmOutcome {
         termination: solution.termination,
