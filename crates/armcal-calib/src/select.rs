@@ -18,8 +18,9 @@
 use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, ParamId};
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::{CalibOptions, Calibration, Method, calibrate};
+use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, fit_lm};
 use crate::error::CalibError;
+use crate::fit::StructuralCache;
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
 pub const TRIM_KEEP: f64 = 0.95;
@@ -30,6 +31,9 @@ pub const MAX_COMPLIANCE_RAD_PER_NM: f64 = 1.0;
 pub const MIN_STANDARD_ERRORS: f64 = 2.0;
 /// Fewest training measurements for which terms are chosen by cross-validation.
 pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
+/// Relative cost reduction at which a fold's solves stop (the default stops at 1e-9): the last step
+/// before it moves the held-out errors by under 1e-4 mm, and saves about one Jacobian pass per solve.
+pub const FOLD_COST_TOLERANCE: f64 = 1e-6;
 
 /// A term beyond the geometric model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -244,17 +248,12 @@ fn subset(data: &Dataset, keep: impl Fn(usize) -> bool) -> Dataset {
     }
 }
 
-/// Mean of the smallest [`TRIM_KEEP`] of the distances of `model` on `data`, metres.
-fn trimmed_error(model: &Model, data: &Dataset) -> Result<f64, CalibError> {
-    let k = Kinematics::new(model)?;
-    let mut d = data
-        .measurements
-        .iter()
-        .map(|m| Ok((k.tool_position_at(&m.q, m.dirs())? - m.position).norm()))
-        .collect::<Result<Vec<f64>, CalibError>>()?;
-    d.sort_by(f64::total_cmp);
-    let keep = ((d.len() as f64 * TRIM_KEEP).ceil() as usize).clamp(1, d.len().max(1));
-    Ok(d[..keep.min(d.len())].iter().sum::<f64>() / keep as f64)
+/// Mean of the smallest [`TRIM_KEEP`] of `distances` (0 when there are none).
+fn trimmed_mean(mut distances: Vec<f64>) -> f64 {
+    distances.sort_by(f64::total_cmp);
+    let n = distances.len();
+    let keep = ((n as f64 * TRIM_KEEP).ceil() as usize).clamp(1, n.max(1));
+    distances[..keep.min(n)].iter().sum::<f64>() / keep as f64
 }
 
 /// The held-out error of one set of terms.
@@ -303,15 +302,17 @@ fn held_out(
     terms: &[Term],
     sel: &SelectOptions,
 ) -> Result<Option<HeldOut>, CalibError> {
-    let (model, o) = prepared(nominal, compliant, opts, terms);
+    let (model, mut o) = prepared(nominal, compliant, opts, terms);
+    o.lm.ftol = o.lm.ftol.max(FOLD_COST_TOLERANCE);
     let k = sel.folds;
     let mut sum = 0.0;
     let mut dists = vec![0.0; train.len()];
+    // The folds calibrate the same model: its structural identifiability is analysed once.
+    let mut structural = StructuralCache::default();
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
-        let check = subset(train, |i| i % k == f);
-        let cal = match calibrate(&model, &fit, None, &o) {
-            Ok(c) => c,
+        let fitted = match fit_lm(&model, &fit, &o, &mut structural) {
+            Ok(m) => m,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
             // values no arm has (which the model refuses).
             Err(
@@ -325,20 +326,23 @@ fn held_out(
         };
         // A solution that ran off to values no arm has (the model refuses them): these terms do not
         // fit these measurements.
-        let kin = match Kinematics::new(&cal.model) {
+        let kin = match Kinematics::new(&fitted) {
             Ok(k) => k,
             Err(armcal_kinematics::KinError::InvalidModel { .. }) => return Ok(None),
             Err(e) => return Err(e.into()),
         };
-        sum += trimmed_error(&cal.model, &check)?;
+        let mut fold_dists = Vec::with_capacity(train.len() / k + 1);
         for (i, m) in train
             .measurements
             .iter()
             .enumerate()
             .filter(|(i, _)| i % k == f)
         {
-            dists[i] = (kin.tool_position_at(&m.q, m.dirs())? - m.position).norm();
+            let d = (kin.tool_position_at(&m.q, m.dirs())? - m.position).norm();
+            dists[i] = d;
+            fold_dists.push(d);
         }
+        sum += trimmed_mean(fold_dists);
     }
     Ok(Some(HeldOut {
         mean_m: sum / k as f64,
