@@ -3,7 +3,8 @@
 //! arm shadows, the arm over the board, spheres over the board's squares, spheres near the border,
 //! motion blur), and the same acceptance on frames made by an independent renderer
 //! (`tools/independent_frames/make_frames.py`: OpenCV's board image, another shading model,
-//! libjpeg/Pillow JPEG), committed under `tests/fixtures/independent/`.
+//! libjpeg/Pillow JPEG), committed under `tests/fixtures/independent/`; and the sphere centres'
+//! bias in JPEG frames by chroma subsampling and downsampling method (`chroma`).
 
 use armcal_sim::render::{
     self, BoardTexture, Capsule, ChromaSubsampling, JpegSettings, RenderSettings, Scene,
@@ -15,6 +16,7 @@ use armcal_vision::measure::{self, FrameResult, Rejection};
 use armcal_vision::pattern::PatternSpec;
 use nalgebra::{Isometry3, Point2, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
+mod chroma;
 mod independent;
 mod matrix;
 

@@ -2,7 +2,7 @@
 
 use super::*;
 
-fn camera() -> CameraModel {
+pub(super) fn camera() -> CameraModel {
     let mut c = CameraModel::manus_default();
     c.dist = [-0.12, 0.06, 0.0008, -0.0005, 0.0];
     c
@@ -20,14 +20,14 @@ fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
 }
 
 /// The bench: a webcam 0.6 m from the board looking down at it, the robot base beyond it.
-fn world_from_camera() -> Isometry3<f64> {
+pub(super) fn world_from_camera() -> Isometry3<f64> {
     look_at(
         Point3::new(0.16, -0.58, 0.42),
         Point3::new(0.17, -0.14, 0.03),
     )
 }
 
-fn board() -> Result<BoardSpec, armcal_vision::VisionError> {
+pub(super) fn board() -> Result<BoardSpec, armcal_vision::VisionError> {
     BoardSpec::from_toml_str(
         "squares_x = 8\nsquares_y = 6\nsquare_length_m = 0.03\nmarker_length_m = 0.022\ndictionary = \"DICT_4X4_50\"\n[base_from_board]\nxyz_mm = [60.0, -120.0, 0.0]\nrpy_deg = [180.0, 0.0, 0.0]\n",
         std::path::Path::new("webcam bench board"),
@@ -67,7 +67,7 @@ fn arm(world_from_pattern: &Isometry3<f64>) -> Vec<Capsule> {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Placement {
+pub(super) enum Placement {
     /// In the open, above the table.
     Open,
     /// The arm reaching over the board's middle.
@@ -79,7 +79,7 @@ enum Placement {
 }
 
 /// Six poses per placement.
-fn poses(placement: Placement) -> Vec<Isometry3<f64>> {
+pub(super) fn poses(placement: Placement) -> Vec<Isometry3<f64>> {
     let pixels: &[(f64, f64, f64, f64)] = match placement {
         Placement::Open => &[
             (320.0, 190.0, 0.15, 20.0),
@@ -137,7 +137,7 @@ struct Condition {
     blurred: bool,
 }
 
-fn base_settings() -> RenderSettings {
+pub(super) fn base_settings() -> RenderSettings {
     RenderSettings {
         noise_sigma: 2.0,
         defocus_sigma_px: 0.5,
@@ -357,7 +357,11 @@ fn run_frame(
     })
 }
 
-fn scene_for(spec: &BoardSpec, pattern: &PatternSpec, world_from_pattern: Isometry3<f64>) -> Scene {
+pub(super) fn scene_for(
+    spec: &BoardSpec,
+    pattern: &PatternSpec,
+    world_from_pattern: Isometry3<f64>,
+) -> Scene {
     let mut scene = Scene::new(
         pattern,
         world_from_pattern,
