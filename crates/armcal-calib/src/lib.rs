@@ -28,6 +28,7 @@
 pub mod calibrate;
 pub mod convergence;
 pub mod error;
+mod findings;
 mod fit;
 pub mod identify;
 pub mod lm;
