@@ -7,7 +7,10 @@ use armcal_kinematics::Model;
 
 use crate::load_model;
 use armcal_pipeline::capture::{CaptureEnd, capture_session, open_session};
-use armcal_pipeline::plan::{PlanConfig, check_poses, plan_on_bench, write_plan};
+use armcal_pipeline::plan::{
+    Criterion, PlanConfig, candidates_on_bench, check_poses, plan_on_bench, poses_to_csv,
+    write_plan,
+};
 use armcal_pipeline::rig::{Rig, RigOptions, RigSpec, SimRigSpec};
 use armcal_sim::{Bench, Tolerances};
 use clap::{Args, ValueEnum};
@@ -52,9 +55,26 @@ pub struct PlanArgs {
     /// Take exactly --max-poses poses (no early stop when the predicted uncertainty stops improving)
     #[arg(long)]
     no_early_stop: bool,
+    /// Selection criterion: i-optimal (smallest mean predicted position variance over the candidate
+    /// workspace, what the error against the truth measures) or d-optimal (largest information determinant)
+    #[arg(long, value_enum)]
+    criterion: Option<CriterionArg>,
+    /// Also write the candidate pool (q1..qN CSV: joint states uniform over the plannable workspace, the
+    /// same checks and seed) to this file, e.g. to draw random poses of the same workspace
+    #[arg(long)]
+    candidates_out: Option<PathBuf>,
     /// Output folder (plan.csv, plan.json)
     #[arg(long)]
     out: PathBuf,
+}
+
+/// `--criterion` of `armcal plan`.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum CriterionArg {
+    /// Smallest mean predicted position variance over the candidates
+    IOptimal,
+    /// Largest log det of the information matrix
+    DOptimal,
 }
 
 /// Runs `armcal plan`.
@@ -69,7 +89,19 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         cfg.min_relative_gain = 0.0;
         cfg.min_poses = a.max_poses;
     }
+    if let Some(c) = a.criterion {
+        cfg.criterion = match c {
+            CriterionArg::IOptimal => Criterion::IOptimal,
+            CriterionArg::DOptimal => Criterion::DOptimal,
+        };
+    }
     let check = (!a.no_render_check).then(Tolerances::default);
+    if let Some(path) = &a.candidates_out {
+        let pool = candidates_on_bench(&nominal, &bench, &cfg, check.as_ref())?;
+        std::fs::write(path, poses_to_csv(&pool))
+            .with_context(|| format!("writing {}", path.display()))?;
+        say!("wrote {} candidates to {}", pool.len(), path.display());
+    }
     let p = plan_on_bench(&nominal, &bench, &cfg, check.as_ref())?;
     let (csv, json) = write_plan(&a.out, &p)?;
     let s = &p.summary;

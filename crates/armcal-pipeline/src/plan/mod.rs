@@ -337,6 +337,26 @@ pub fn plan_on_bench(
     }
 }
 
+/// The candidate pool [`plan_on_bench`] chooses from (same settings, seed and visibility check): joint
+/// states uniform over the plannable workspace, e.g. to compare a plan with random poses of the same
+/// workspace, or to evaluate a calibration over it.
+pub fn candidates_on_bench(
+    nominal: &Model,
+    bench: &armcal_sim::Bench,
+    cfg: &PlanConfig,
+    visibility_check: Option<&armcal_sim::Tolerances>,
+) -> Result<Vec<Vec<f64>>, PipelineError> {
+    let k = Kinematics::new(nominal)?;
+    match visibility_check {
+        None => candidates(&k, cfg),
+        Some(tolerances) => {
+            let check = bench.visibility_check(nominal, tolerances)?;
+            let visible = |q: &[f64]| bench.predicted_visible_with(&check, q).unwrap_or(false);
+            candidates_with(&k, cfg, &visible)
+        }
+    }
+}
+
 /// [`plan_poses`] choosing only among candidates that also pass `filter`.
 pub fn plan_poses_with(
     nominal: &Model,
