@@ -55,8 +55,8 @@ pub struct PlanArgs {
     /// Take exactly --max-poses poses (no early stop when the predicted uncertainty stops improving)
     #[arg(long)]
     no_early_stop: bool,
-    /// Selection criterion: i-optimal (smallest mean predicted position variance over the candidate
-    /// workspace, what the error against the truth measures) or d-optimal (largest information determinant)
+    /// Selection criterion: d-optimal (largest information determinant; the default) or i-optimal
+    /// (smallest mean predicted position variance over the candidate workspace, after a d-optimal warm-up)
     #[arg(long, value_enum)]
     criterion: Option<CriterionArg>,
     /// Also write the candidate pool (q1..qN CSV: joint states uniform over the plannable workspace, the
