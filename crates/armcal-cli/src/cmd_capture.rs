@@ -56,7 +56,9 @@ pub struct PlanArgs {
     #[arg(long)]
     no_early_stop: bool,
     /// Selection criterion: d-optimal (largest information determinant; the default) or i-optimal
-    /// (smallest mean predicted position variance over the candidate workspace, after a d-optimal warm-up)
+    /// (smallest mean predicted position variance over the candidate workspace, after a d-optimal warm-up,
+    /// refined by exchanges; weighs positions only, so on few noisy poses it can leave the tool's
+    /// orientation less well determined)
     #[arg(long, value_enum)]
     criterion: Option<CriterionArg>,
     /// Also write the candidate pool (q1..qN CSV: joint states uniform over the plannable workspace, the

@@ -6,13 +6,21 @@
 //!    pose is given (`reach_from`, from the bench), a straight joint move from it keeps the body clear.
 //! 2. **Identifiable parameters**: calib's [`default_free`] set (on the model with Hayati β where calib adds
 //!    them), reduced by [`armcal_calib::identify::analyse`] on the candidates.
-//! 3. **Greedy D-optimal selection**: each pose contributes `AᵢᵀAᵢ`, with `Aᵢ = Lᵢ·Jᵢ` its 3 × F position
+//! 3. **Greedy selection**: each pose contributes `AᵢᵀAᵢ`, with `Aᵢ = Lᵢ·Jᵢ` its 3 × F position
 //!    Jacobian over the identifiable parameters whitened by the expected measurement covariance
-//!    (`LᵢᵀLᵢ = Σᵢ⁻¹`: anisotropic camera noise plus the servo dead band). Poses are added one by one, each
-//!    maximising `log det(Σ AᵀA + εI)`; the gain of candidate `i` is `log det(I₃ + Aᵢ M⁻¹ Aᵢᵀ)` (the matrix
-//!    determinant lemma), and `M` is re-factored by Cholesky after each rank-3 update. Selection stops at
-//!    `max_poses`, or once the predicted mean position std over the candidates improves by less than
-//!    `min_relative_gain` per pose.
+//!    (`LᵢᵀLᵢ = Σᵢ⁻¹`: anisotropic camera noise plus the servo dead band, `J_q J_qᵀ·band²/3`, which grows
+//!    with reach). Poses are added one by one. D-optimal: each maximises `log det(Σ AᵀA + εI)`; the gain of
+//!    candidate `i` is `log det(I₃ + Aᵢ M⁻¹ Aᵢᵀ)` (the matrix determinant lemma); the default. I-optimal:
+//!    after a D-optimal warm-up, each minimises the mean predicted position variance over the candidates,
+//!    `trace(Q·M⁻¹)` — what the error against the truth over the workspace measures; D-optimal designs
+//!    crowd the workspace's edges, where the parameters are best determined but not the positions in
+//!    between. `M` is re-factored by Cholesky after each rank-3 update. Selection stops at `max_poses`, or
+//!    once the predicted mean position std over the candidates improves by less than `min_relative_gain`
+//!    per pose. An I-optimal plan is then refined by exchanges ([`exchange`]). D-optimal stays the
+//!    default: I-optimality weighs only the tool's position, and on few, noisy poses it leaves what moves
+//!    the tool's orientation more than its position poorly determined (24 I-optimal poses of an SO-101
+//!    whose joint readings were about 1° off gave a wrist axis tilted 6°: the calibrated gripper could
+//!    not point straight down anywhere; the D-optimal plan's could).
 //! 4. **Order**: nearest neighbour then 2-opt on the largest joint difference (the time of a move when all
 //!    joints have the same top speed).
 
@@ -25,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::PipelineError;
 
 mod candidates;
+mod exchange;
 mod files;
 mod tour;
 
@@ -52,7 +61,8 @@ pub const DEFAULT_VIEW_MARGIN_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 pub enum Criterion {
     /// Largest log det of the information matrix (the default).
     DOptimal,
-    /// Smallest mean predicted position variance over the candidates (after a D-optimal warm-up).
+    /// Smallest mean predicted position variance over the candidates (after a D-optimal warm-up, then
+    /// refined by exchanges): the error against the truth over the workspace is this mean.
     IOptimal,
 }
 
@@ -420,15 +430,13 @@ pub fn plan_poses_with(
             if taken[i] {
                 continue;
             }
-            let p = a * &m_inv;
-            let g = &p * a.transpose() + DMatrix::<f64>::identity(3, 3);
             let score = match &r {
                 // Reduction of trace(Q·C) by the rank-3 update (Woodbury).
-                Some(r) => match g.clone().try_inverse() {
-                    Some(g_inv) => (g_inv * (a * r * a.transpose())).trace(),
-                    None => f64::NEG_INFINITY,
-                },
-                None => g.determinant().max(f64::MIN_POSITIVE).ln(),
+                Some(r) => exchange::i_score(a, &m_inv, r),
+                None => (a * &m_inv * a.transpose() + DMatrix::<f64>::identity(3, 3))
+                    .determinant()
+                    .max(f64::MIN_POSITIVE)
+                    .ln(),
             };
             if best.is_none_or(|(_, b)| score > b) {
                 best = Some((i, score));
@@ -465,6 +473,23 @@ pub fn plan_poses_with(
             break StopReason::SmallGain;
         }
     };
+    // The history keeps the greedy steps; the summary's figures are those after the exchanges.
+    // Below the warm-up the plan is D-optimal alone: the predicted variances of a design that does
+    // not yet determine the parameters are the regularisation's, not the workspace's.
+    if cfg.criterion == Criterion::IOptimal
+        && chosen.len() >= warm_up
+        && exchange::exchange(&a_n, &q_mat, &mut chosen, &mut taken, &mut m) > 0
+    {
+        m_inv = match m.clone().cholesky() {
+            Some(ch) => ch.inverse(),
+            None => {
+                return Err(PipelineError::InvalidInput {
+                    reason: "information matrix lost positive definiteness".into(),
+                });
+            }
+        };
+        last_std = mean_position_std_mm(&b_n, &m_inv);
+    }
     let poses: Vec<Vec<f64>> = chosen.iter().map(|&i| states[i].clone()).collect();
     let identity_order: Vec<usize> = (0..poses.len()).collect();
     let unordered = tour_length(&poses, &identity_order, cfg.start.as_deref());
