@@ -129,7 +129,28 @@ fn check_data(model: &Model, data: &Dataset, set: &str) -> Result<(), CalibError
         return Err(CalibError::NoMeasurements { set: set.into() });
     }
     let n = model.n_joints();
+    let tools = 1 + model.branches.len();
     for (i, m) in data.measurements.iter().enumerate() {
+        if m.tool >= tools {
+            return Err(CalibError::InvalidOption {
+                reason: format!(
+                    "{set} measurement {}: tool {} is not one of the model's {tools} tool(s) \
+                     (0 the main tool, 1.. its branches')",
+                    i + 1,
+                    m.tool
+                ),
+            });
+        }
+        if m.tool > 0 && m.orientation.is_some() {
+            return Err(CalibError::InvalidOption {
+                reason: format!(
+                    "{set} measurement {}: an orientation of a branch's tool (tool {}) is not used; \
+                     give its position only",
+                    i + 1,
+                    m.tool
+                ),
+            });
+        }
         if m.q.len() != n {
             return Err(CalibError::JointCountMismatch {
                 set: set.into(),
@@ -177,6 +198,8 @@ pub fn free_params(k: &Kinematics, opts: &CalibOptions, with_orientation: bool) 
             ParamId::Backlash { .. } => opts.free_backlash,
             ParamId::Mass { .. } => false,
             ParamId::Tool(f) => with_orientation || !f.is_angle(),
+            // A branch's tool orientation is never measured (only its point).
+            ParamId::BranchTool { field, .. } => !field.is_angle(),
             _ => true,
         })
         .map(|(i, _)| i)
@@ -212,7 +235,7 @@ fn solver_start(
                     train
                         .measurements
                         .iter()
-                        .map(|m| k0.tool_position_at(&m.q, m.dirs()))
+                        .map(|m| k0.tool_position_of(&m.q, m.dirs(), m.tool))
                         .collect::<Result<_, _>>()?
                 };
                 let world_pts: Vec<Point3<f64>> =
@@ -376,7 +399,7 @@ fn position_uncertainty(
     let mut jac = vec![0.0; 3 * k.n_params()];
     let mut stacked = DMatrix::<f64>::zeros(3 * data.len(), free.len());
     for (i, m) in data.measurements.iter().enumerate() {
-        k.position_and_jacobian_at(&m.q, m.dirs(), &mut scratch, &mut jac, None)?;
+        k.position_and_jacobian_of(&m.q, m.dirs(), m.tool, &mut scratch, &mut jac, None)?;
         for (c, &fi) in free.iter().enumerate() {
             for t in 0..3 {
                 stacked[(3 * i + t, c)] = jac[3 * fi + t];

@@ -255,6 +255,14 @@ fn structural_poses(k: &Kinematics, with_orientation: bool) -> Result<Dataset, C
                 }
             })
             .collect();
+        // Every tool is measured: a branch's parameters move only its own tool.
+        for tool in 1..k.n_tools() {
+            let p = k.tool_position_of(&q, Some(&dirs), tool)?;
+            let mut m = armcal_kinematics::Measurement::position(q.clone(), p);
+            m.dirs = Some(dirs.clone());
+            m.tool = tool;
+            d.measurements.push(m);
+        }
         let pose = k.tool_pose_at(&q, Some(&dirs))?;
         let mut m =
             armcal_kinematics::Measurement::position(q, Point3::from(pose.translation.vector));

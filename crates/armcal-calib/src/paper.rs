@@ -108,7 +108,8 @@ pub fn gradient_descent(
         let mut grad = vec![0.0; free.len()];
         let mut sum_mm = 0.0;
         for m in &train.measurements {
-            let p = k.position_and_jacobian_at(&m.q, m.dirs(), &mut scratch, &mut jac, None)?;
+            let p =
+                k.position_and_jacobian_of(&m.q, m.dirs(), m.tool, &mut scratch, &mut jac, None)?;
             let e_mm = (p - m.position) * 1000.0;
             let dist = e_mm.norm();
             sum_mm += dist;

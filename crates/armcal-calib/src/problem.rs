@@ -22,6 +22,8 @@ struct Prepared {
     orientation: Option<UnitQuaternion<f64>>,
     /// Approach directions, if recorded (backlash).
     dirs: Option<Vec<f64>>,
+    /// The tool measured (0 the main tool, `k` the `k`-th branch's).
+    tool: usize,
 }
 
 /// The calibration problem on a training set.
@@ -78,6 +80,7 @@ impl Problem {
                 sqrt_info_rows: std::array::from_fn(|e| sqrt_info[(e / 3, e % 3)]),
                 orientation: m.orientation,
                 dirs: m.dirs.clone(),
+                tool: m.tool,
             });
         }
         let has_orientation = items.iter().all(|p| p.orientation.is_some());
@@ -142,7 +145,7 @@ impl Problem {
                 r[3..].copy_from_slice(ro.as_slice());
             }
             _ => {
-                let p = k.tool_position_at(&it.q, it.dirs.as_deref())?;
+                let p = k.tool_position_of(&it.q, it.dirs.as_deref(), it.tool)?;
                 let rp = it.sqrt_info * (p.coords - it.target);
                 r[..3].copy_from_slice(rp.as_slice());
             }
@@ -231,9 +234,10 @@ impl armcal_lsq::Problem for Problem {
                     });
                 }
                 (None, true) => {
-                    let p = k.position_and_jacobian_at(
+                    let p = k.position_and_jacobian_of(
                         &it.q,
                         it.dirs.as_deref(),
+                        it.tool,
                         &mut scratch,
                         &mut full,
                         None,

@@ -339,7 +339,7 @@ fn held_out(
             .enumerate()
             .filter(|(i, _)| i % k == f)
         {
-            let d = (kin.tool_position_at(&m.q, m.dirs())? - m.position).norm();
+            let d = (kin.tool_position_of(&m.q, m.dirs(), m.tool)? - m.position).norm();
             dists[i] = d;
             fold_dists.push(d);
         }

@@ -105,14 +105,19 @@ pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
 pub fn distances_m(k: &Kinematics, data: &Dataset) -> Result<Vec<f64>, CalibError> {
     data.measurements
         .iter()
-        .map(|m| Ok((k.tool_position_at(&m.q, m.dirs())? - m.position).norm()))
+        .map(|m| Ok((k.tool_position_of(&m.q, m.dirs(), m.tool)? - m.position).norm()))
         .collect()
 }
 
 /// Angles (radians) between the model's tool orientation and each measured one, when every measurement
-/// has an orientation (else `None`).
+/// of the main tool has an orientation (else `None`; a branch's tool orientation is not used).
 pub fn angles_rad(k: &Kinematics, data: &Dataset) -> Result<Option<Vec<f64>>, CalibError> {
-    if data.is_empty() || data.measurements.iter().any(|m| m.orientation.is_none()) {
+    if data.is_empty()
+        || data
+            .measurements
+            .iter()
+            .any(|m| m.orientation.is_none() || m.tool != 0)
+    {
         return Ok(None);
     }
     data.measurements

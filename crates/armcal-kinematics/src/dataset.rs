@@ -7,7 +7,9 @@
 //! - optional `weight`: a positive weight per row;
 //! - optional `cov_xx, cov_xy, cov_xz, cov_yy, cov_yz, cov_zz`: position covariance, m² (all six or none);
 //! - optional `dir1..dirN`: each joint's approach direction before the pose (+1 when it last moved in
-//!   the positive direction, −1 negative, 0 unknown; all N or none), read by backlash terms.
+//!   the positive direction, −1 negative, 0 unknown; all N or none), read by backlash terms;
+//! - optional `tool`: which tool point the row measured on a model with branches (0, the default, the
+//!   main tool; `k` the `k`-th branch's).
 //!
 //! Errors name the file, the 1-based line (the header is line 1) and the column.
 
@@ -39,6 +41,8 @@ pub struct Measurement {
     /// positive direction, −1 negative, 0 unknown), if recorded: columns `dir1..dirN`. Backlash
     /// terms read them; every other term ignores them.
     pub dirs: Option<Vec<f64>>,
+    /// Which tool was measured: 0 the main tool, `k` the `k`-th branch's (column `tool`).
+    pub tool: usize,
 }
 
 impl Measurement {
@@ -51,6 +55,7 @@ impl Measurement {
             weight: 1.0,
             covariance: None,
             dirs: None,
+            tool: 0,
         }
     }
 
@@ -71,6 +76,15 @@ impl Dataset {
     /// Number of joints (of the first measurement; all have the same).
     pub fn n_joints(&self) -> Option<usize> {
         self.measurements.first().map(|m| m.q.len())
+    }
+
+    /// Number of tools the measurements refer to (1 + the highest `tool`; 0 without measurements).
+    pub fn n_tools_measured(&self) -> usize {
+        self.measurements
+            .iter()
+            .map(|m| m.tool + 1)
+            .max()
+            .unwrap_or(0)
     }
 
     /// Whether every measurement records its approach directions (and there is at least one).
@@ -102,6 +116,7 @@ struct Columns {
     cov: Option<[usize; 6]>,
     /// `dir1..dirN`, all or none.
     dirs: Option<Vec<usize>>,
+    tool: Option<usize>,
 }
 
 pub(crate) fn data_err(
@@ -132,7 +147,7 @@ fn find_columns(
     // A column the reader uses must be there once: which of two `x` columns is meant?
     for (i, h) in headers.iter().enumerate() {
         let h = h.trim();
-        let known = ["x", "y", "z", "weight"]
+        let known = ["x", "y", "z", "weight", "tool"]
             .iter()
             .chain(QUAT_COLUMNS.iter())
             .chain(COV_COLUMNS.iter())
@@ -228,6 +243,7 @@ fn find_columns(
         weight: find("weight"),
         cov,
         dirs,
+        tool: find("tool"),
     })
 }
 
@@ -416,6 +432,21 @@ fn parse(
                 Some(v)
             }
         };
+        let tool = match cols.tool {
+            None => 0,
+            Some(i) => {
+                let t = field(i)?;
+                if t < 0.0 || t.fract() != 0.0 {
+                    return Err(data_err(
+                        path,
+                        line,
+                        "tool",
+                        format!("{t} is not a tool number (0 the main tool, 1.. the branches')"),
+                    ));
+                }
+                t as usize
+            }
+        };
         out.measurements.push(Measurement {
             q,
             position,
@@ -423,6 +454,7 @@ fn parse(
             weight,
             covariance,
             dirs,
+            tool,
         });
     }
     if out.measurements.is_empty() {
@@ -447,6 +479,7 @@ pub fn dataset_to_csv(data: &Dataset) -> String {
     let has_cov = data.measurements.iter().all(|m| m.covariance.is_some()) && !data.is_empty();
     let has_weight = data.measurements.iter().any(|m| m.weight != 1.0);
     let has_dirs = data.has_dirs();
+    let has_tool = data.measurements.iter().any(|m| m.tool != 0);
     let mut head: Vec<String> = (1..=n).map(|i| format!("q{i}")).collect();
     head.extend(["x", "y", "z"].map(String::from));
     if has_quat {
@@ -460,6 +493,9 @@ pub fn dataset_to_csv(data: &Dataset) -> String {
     }
     if has_dirs {
         head.extend((1..=n).map(|i| format!("dir{i}")));
+    }
+    if has_tool {
+        head.push("tool".into());
     }
     let mut s = head.join(",");
     s.push('\n');
@@ -477,6 +513,9 @@ pub fn dataset_to_csv(data: &Dataset) -> String {
         }
         if let (true, Some(d)) = (has_dirs, &m.dirs) {
             f.extend(d.iter().map(|v| v.to_string()));
+        }
+        if has_tool {
+            f.push(m.tool.to_string());
         }
         s.push_str(&f.join(","));
         s.push('\n');

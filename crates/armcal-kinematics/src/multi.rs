@@ -1,9 +1,9 @@
 //! Several tools (the branches of a kinematic tree), approach directions (backlash) and joint
 //! deflections: the parts of [`Kinematics`] beyond one tool of a serial chain.
 
-use nalgebra::{DMatrix, Isometry3};
+use nalgebra::{DMatrix, Isometry3, Point3};
 
-use crate::chain::{Kinematics, ToolJacobians};
+use crate::chain::{Kinematics, Scratch, ToolJacobians};
 use crate::error::KinError;
 use crate::model::ParamId;
 use crate::tree::Tree;
@@ -54,6 +54,80 @@ impl Kinematics {
                 Ok(t.tools.iter().map(|&e| Tree::pose_after(&ev, e)).collect())
             }
         }
+    }
+
+    fn check_tool(&self, tool: usize) -> Result<(), KinError> {
+        if tool >= self.n_tools() {
+            return Err(KinError::Unsupported {
+                operation: format!("tool {tool}"),
+                reason: format!(
+                    "the model has {} tool(s): 0 the main tool, 1.. its branches' tools",
+                    self.n_tools()
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Position of one tool (0 the main tool, `k` the `k`-th branch's), with approach directions as in
+    /// [`Kinematics::tool_poses`].
+    pub fn tool_position_of(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        tool: usize,
+    ) -> Result<Point3<f64>, KinError> {
+        self.check_tool(tool)?;
+        match &self.tree {
+            Some(t) if tool > 0 => {
+                self.check_joints(q)?;
+                self.check_dirs(dirs)?;
+                let ev = t.eval(&self.values, q, dirs, false)?;
+                Ok(Point3::from(
+                    Tree::pose_after(&ev, t.tools[tool]).translation.vector,
+                ))
+            }
+            _ => self.tool_position_at(q, dirs),
+        }
+    }
+
+    /// [`Kinematics::position_and_jacobian_at`] for one tool (0 the main tool, `k` the `k`-th
+    /// branch's): its position, ∂position/∂parameters into `jac` and optionally ∂position/∂joints into
+    /// `jac_q`, laid out alike.
+    pub fn position_and_jacobian_of(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        tool: usize,
+        scratch: &mut Scratch,
+        jac: &mut [f64],
+        jac_q: Option<&mut [f64]>,
+    ) -> Result<Point3<f64>, KinError> {
+        self.check_tool(tool)?;
+        let Some(t) = self.tree.as_ref().filter(|_| tool > 0) else {
+            return self.position_and_jacobian_at(q, dirs, scratch, jac, jac_q);
+        };
+        self.check_joints(q)?;
+        self.check_dirs(dirs)?;
+        if jac.len() != 3 * self.ids.len() {
+            return Err(KinError::ParameterCount {
+                expected: 3 * self.ids.len(),
+                got: jac.len(),
+            });
+        }
+        if let Some(jq) = jac_q.as_deref() {
+            if jq.len() != 3 * self.n_joints {
+                return Err(KinError::JointCount {
+                    expected: 3 * self.n_joints,
+                    got: jq.len(),
+                });
+            }
+        }
+        let ev = t.eval(&self.values, q, dirs, true)?;
+        t.position_jacobian(&ev, t.tools[tool], jac, jac_q);
+        Ok(Point3::from(
+            Tree::pose_after(&ev, t.tools[tool]).translation.vector,
+        ))
     }
 
     /// Full Jacobians of every tool (main first, then each branch's) with respect to every parameter and

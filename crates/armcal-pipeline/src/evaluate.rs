@@ -36,7 +36,7 @@ pub fn against_truth(
 pub fn noise_free(truth: &Kinematics, data: &Dataset) -> Result<Dataset, PipelineError> {
     let mut exact = data.clone();
     for m in &mut exact.measurements {
-        m.position = truth.tool_position_at(&m.q, m.dirs())?;
+        m.position = truth.tool_position_of(&m.q, m.dirs(), m.tool)?;
         m.covariance = None;
     }
     Ok(exact)

@@ -315,6 +315,49 @@ fn a_coupled_torso_joint_follows_its_joints() {
 }
 
 #[test]
+fn dataset_tool_column_round_trips_and_bad_tool_numbers_are_named() {
+    let text = "q1,x,y,z,tool\n0.1,1,2,3,0\n0.2,4,5,6,1\n";
+    let d = parse(text, Some(1)).unwrap();
+    assert_eq!(d.measurements[1].tool, 1);
+    assert_eq!(d.n_tools_measured(), 2);
+    let written = armcal_kinematics::dataset_to_csv(&d);
+    assert!(
+        written.lines().next().unwrap().ends_with(",tool"),
+        "{written}"
+    );
+    assert_eq!(parse(&written, Some(1)).unwrap(), d);
+    for bad in ["-1", "1.5"] {
+        let e = parse(&format!("q1,x,y,z,tool\n0.1,1,2,3,{bad}\n"), Some(1)).unwrap_err();
+        assert!(e.to_string().contains("data.csv:2: column 'tool'"), "{e}");
+    }
+    // the branch's tool point, against the tree's own pose of it
+    let m = (0..)
+        .map(|seed| random_tree_model(&mut ChaCha8Rng::seed_from_u64(seed)))
+        .find(|m| m.branches.len() == 2)
+        .unwrap();
+    let k = Kinematics::new(&m).unwrap();
+    let q = vec![0.3; k.n_joints()];
+    let poses = k.tool_poses(&q, None).unwrap();
+    for (tool, pose) in poses.iter().enumerate() {
+        let p = k.tool_position_of(&q, None, tool).unwrap();
+        assert!((p.coords - pose.translation.vector).norm() < 1e-15);
+    }
+    // its position Jacobian, against the full Jacobians (checked against central differences above)
+    let full = k.tool_jacobians(&q, None).unwrap();
+    let mut scratch = Scratch::default();
+    let (mut jac, mut jq) = (vec![0.0; 3 * k.n_params()], vec![0.0; 3 * k.n_joints()]);
+    for (tool, f) in full.iter().enumerate() {
+        k.position_and_jacobian_of(&q, None, tool, &mut scratch, &mut jac, Some(&mut jq))
+            .unwrap();
+        let jp = nalgebra::DMatrix::from_column_slice(3, k.n_params(), &jac);
+        let jj = nalgebra::DMatrix::from_column_slice(3, k.n_joints(), &jq);
+        assert!((jp - &f.d_position_d_params).amax() < 1e-12, "tool {tool}");
+        assert!((jj - &f.d_position_d_joints).amax() < 1e-12, "tool {tool}");
+    }
+    assert!(k.tool_position_of(&q, None, poses.len()).is_err());
+}
+
+#[test]
 fn dataset_extras_read_directions_and_branch_points() {
     let text = "q1,q2,x,y,z,dir1,dir2,x_left,y_left,z_left\n0.1,0.2,1,2,3,1,-1,4,5,6\n0.3,0.4,1,2,3,0,1,,,\n";
     let d =

@@ -123,11 +123,16 @@ mod tests {
         };
         let d_optimal = margin_of(Criterion::DOptimal);
         let i_optimal = margin_of(Criterion::IOptimal);
-        println!("predicted margin random/planned: D-optimal {d_optimal:.3}, I-optimal {i_optimal:.3}");
+        println!(
+            "predicted margin random/planned: D-optimal {d_optimal:.3}, I-optimal {i_optimal:.3}"
+        );
         assert!(
             i_optimal >= MIN_PREDICTED_MARGIN,
             "I-optimal plan only {i_optimal:.3}× better than random (D-optimal {d_optimal:.3}×)"
         );
-        assert!(d_optimal >= MIN_D_OPTIMAL_MARGIN, "D-optimal plan only {d_optimal:.3}×");
+        assert!(
+            d_optimal >= MIN_D_OPTIMAL_MARGIN,
+            "D-optimal plan only {d_optimal:.3}×"
+        );
     }
 }

@@ -82,8 +82,8 @@ pub fn residuals_of(
         after_vec_mm: Vec::with_capacity(n),
     };
     for m in &data.measurements {
-        let before = k_nom.tool_position_at(&m.q, m.dirs())? - m.position;
-        let after = k_cal.tool_position_at(&m.q, m.dirs())? - m.position;
+        let before = k_nom.tool_position_of(&m.q, m.dirs(), m.tool)? - m.position;
+        let after = k_cal.tool_position_of(&m.q, m.dirs(), m.tool)? - m.position;
         r.q.push(m.q.clone());
         r.before_mm.push(before.norm() * 1000.0);
         r.after_mm.push(after.norm() * 1000.0);
