@@ -389,21 +389,7 @@ impl Kinematics {
         mut jac_q: Option<&mut [f64]>,
     ) -> Result<Point3<f64>, KinError> {
         self.check_joints(q)?;
-        let p_len = 3 * self.ids.len();
-        if jac.len() != p_len {
-            return Err(KinError::ParameterCount {
-                expected: p_len,
-                got: jac.len(),
-            });
-        }
-        if let Some(jq) = jac_q.as_deref() {
-            if jq.len() != 3 * self.n_joints {
-                return Err(KinError::JointCount {
-                    expected: 3 * self.n_joints,
-                    got: jq.len(),
-                });
-            }
-        }
+        self.check_position_jacobian_buffers(jac, jac_q.as_deref())?;
         if let Some(t) = &self.tree {
             self.check_dirs(dirs)?;
             let ev = t.eval(&self.values, q, dirs, true)?;
@@ -446,6 +432,29 @@ impl Kinematics {
             }
         }
         Ok(Point3::from(p))
+    }
+
+    /// The buffers of a position Jacobian: `3·P` values for the parameters, `3·N` for the joints.
+    pub(crate) fn check_position_jacobian_buffers(
+        &self,
+        jac: &[f64],
+        jac_q: Option<&[f64]>,
+    ) -> Result<(), KinError> {
+        if jac.len() != 3 * self.ids.len() {
+            return Err(KinError::ParameterCount {
+                expected: 3 * self.ids.len(),
+                got: jac.len(),
+            });
+        }
+        if let Some(jq) = jac_q {
+            if jq.len() != 3 * self.n_joints {
+                return Err(KinError::JointCount {
+                    expected: 3 * self.n_joints,
+                    got: jq.len(),
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Full Jacobians of tool position and orientation with respect to every parameter and joint.

@@ -109,20 +109,7 @@ impl Kinematics {
         };
         self.check_joints(q)?;
         self.check_dirs(dirs)?;
-        if jac.len() != 3 * self.ids.len() {
-            return Err(KinError::ParameterCount {
-                expected: 3 * self.ids.len(),
-                got: jac.len(),
-            });
-        }
-        if let Some(jq) = jac_q.as_deref() {
-            if jq.len() != 3 * self.n_joints {
-                return Err(KinError::JointCount {
-                    expected: 3 * self.n_joints,
-                    got: jq.len(),
-                });
-            }
-        }
+        self.check_position_jacobian_buffers(jac, jac_q.as_deref())?;
         let ev = t.eval(&self.values, q, dirs, true)?;
         t.position_jacobian(&ev, t.tools[tool], jac, jac_q);
         Ok(Point3::from(
