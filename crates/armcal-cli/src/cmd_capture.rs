@@ -254,6 +254,19 @@ pub fn capture(a: &CaptureArgs) -> Result<()> {
         r.exported,
         r.measurements.display()
     );
+    if s.recorded_now > 0 {
+        say!(
+            "{} poses in {:.1} min of {}: {:.1} measurements per minute",
+            s.recorded_now,
+            s.rig_time_s / 60.0,
+            if s.simulated_time {
+                "simulated rig time (moves at the rig's speed and acceleration limits, settling)"
+            } else {
+                "wall-clock time"
+            },
+            s.records_per_min()
+        );
+    }
     match a.one_side_deg {
         Some(deg) => say!(
             "approached {} of {} recorded poses from below on every joint ({deg}° below first): their \

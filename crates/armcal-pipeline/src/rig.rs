@@ -240,6 +240,22 @@ pub struct Rig {
 }
 
 impl Rig {
+    /// The rig's time: the simulated clock (moves at the rig's speed and acceleration limits, settling,
+    /// pauses) for a simulated rig, the wall clock since `wall_start` otherwise.
+    pub fn time_since(&self, wall_start: std::time::Instant, sim_start: Duration) -> Duration {
+        match &self.truth {
+            Some(t) => t.arm.clock().now().saturating_sub(sim_start),
+            None => wall_start.elapsed(),
+        }
+    }
+
+    /// The simulated clock's reading (zero for real hardware): the `sim_start` of [`Rig::time_since`].
+    pub fn sim_now(&self) -> Duration {
+        self.truth
+            .as_ref()
+            .map_or(Duration::ZERO, |t| t.arm.clock().now())
+    }
+
     /// Waits `d`: on the simulated clock for a simulated rig, for real otherwise.
     pub fn pause(&self, d: Duration) {
         match &self.truth {

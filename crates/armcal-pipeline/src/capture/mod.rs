@@ -97,7 +97,7 @@ pub struct Progress {
     pub accepted: usize,
     /// Rejected records in the session.
     pub rejected: usize,
-    /// Poses per minute in this run.
+    /// Poses per minute of rig time in this run (simulated time on a simulated rig).
     pub rate_per_min: f64,
     /// Estimated time to finish at this rate.
     pub eta: Option<Duration>,
@@ -129,6 +129,25 @@ pub struct CaptureSummary {
     /// Records (in the session) whose pose every joint approached from below.
     #[serde(default)]
     pub from_below: usize,
+    /// How long this run took in the rig's time, seconds: the simulated clock on a simulated rig (its
+    /// timing model: moves at the speed and acceleration limits, settling, pauses), the wall clock on
+    /// hardware.
+    #[serde(default)]
+    pub rig_time_s: f64,
+    /// Whether `rig_time_s` is simulated time.
+    #[serde(default)]
+    pub simulated_time: bool,
+}
+
+impl CaptureSummary {
+    /// Records written per minute of rig time in this run (0 when no time passed).
+    pub fn records_per_min(&self) -> f64 {
+        if self.rig_time_s > 0.0 {
+            self.recorded_now as f64 * 60.0 / self.rig_time_s
+        } else {
+            0.0
+        }
+    }
 }
 
 fn unix_time() -> f64 {
@@ -322,6 +341,7 @@ pub fn run_capture(
     let total = session.plan().len();
     let count = |s: &Session, st: Status| s.records().iter().filter(|r| r.status == st).count();
     let started = Instant::now();
+    let sim_started = rig.sim_now();
     let mut recorded_now = 0;
     let mut end = CaptureEnd::Completed;
     for index in pending {
@@ -355,7 +375,7 @@ pub fn run_capture(
         session.append(rec)?;
         recorded_now += 1;
         let done = total - session.pending().len();
-        let minutes = started.elapsed().as_secs_f64() / 60.0;
+        let minutes = rig.time_since(started, sim_started).as_secs_f64() / 60.0;
         let rate_per_min = if minutes > 0.0 {
             recorded_now as f64 / minutes
         } else {
@@ -396,6 +416,8 @@ pub fn run_capture(
         rejected: count(session, Status::Rejected),
         remaining: session.pending().len(),
         from_below,
+        rig_time_s: rig.time_since(started, sim_started).as_secs_f64(),
+        simulated_time: rig.truth.is_some(),
     })
 }
 

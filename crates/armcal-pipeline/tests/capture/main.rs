@@ -484,6 +484,39 @@ fn a_small_plan_is_captured_and_exported() {
     assert_eq!(summary.end, CaptureEnd::Completed);
     assert_eq!(summary.accepted + summary.rejected, poses.len());
     assert_eq!(seen, poses.len());
+    // The rate is in the simulated rig's time: no faster than the servos' top speed allows for the
+    // moves through the poses reached (each joint's largest difference; a failed move stops short),
+    // and not three times slower than those moves with a full settling at each pose.
+    let servos = &rig.truth.as_ref().unwrap().bench.servos;
+    let mut path = vec![rig.home.clone()];
+    path.extend(
+        session
+            .records()
+            .iter()
+            .filter(|r| r.status == armcal_pipeline::session::Status::Accepted)
+            .map(|r| poses[r.index].clone()),
+    );
+    let reached = path.len() - 1;
+    let shortest_s: f64 = path
+        .windows(2)
+        .map(|w| {
+            let d = w[0].iter().zip(&w[1]).map(|(a, b)| (a - b).abs());
+            d.fold(0.0, f64::max) / servos.max_speed_rad_s
+        })
+        .sum::<f64>();
+    let settled_s = shortest_s + reached as f64 * servos.settle_time.as_secs_f64();
+    assert!(summary.simulated_time);
+    assert!(
+        summary.rig_time_s >= shortest_s && summary.rig_time_s < 3.0 * settled_s,
+        "rig time {:.1} s against at least {shortest_s:.1} s",
+        summary.rig_time_s
+    );
+    println!(
+        "{} poses in {:.1} s of simulated rig time: {:.1} per minute",
+        summary.recorded_now,
+        summary.rig_time_s,
+        summary.records_per_min()
+    );
     assert!(
         summary.accepted > poses.len() / 2,
         "{summary:?} {:?}",
