@@ -58,6 +58,100 @@ pub fn decode_jpeg(bytes: &[u8]) -> Result<RgbImage, String> {
     RgbImage::from_raw(w, h, data).ok_or_else(|| "JPEG: buffer does not fit the size".to_owned())
 }
 
+/// How a frame's colour was stored: at the resolution of its luma, or subsampled (a JPEG's 4:2:2
+/// or 4:2:0, most webcams' MJPEG). A subsampled frame's colour edges are blurred over two pixels
+/// and, depending on the encoder's chroma siting, shifted by up to half a pixel, while its luma
+/// stays at full resolution: the sphere detector then locates boundaries on luma where it can.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ChromaSampling {
+    /// Colour at full resolution (PNG, a 4:4:4 JPEG, a grey JPEG, any image not from a file).
+    #[default]
+    Full,
+    /// Colour at `1/horizontal` of the luma's resolution across and `1/vertical` down
+    /// (4:2:2 is 2×1, 4:2:0 is 2×2).
+    Subsampled {
+        /// Luma samples per chroma sample across.
+        horizontal: u8,
+        /// Luma samples per chroma sample down.
+        vertical: u8,
+    },
+}
+
+/// Decodes an image file's bytes as [`decode_rgb`] does, and says how its colour was stored.
+pub fn decode_rgb_with_chroma(bytes: &[u8]) -> Result<(RgbImage, ChromaSampling), String> {
+    let image = decode_rgb(bytes)?;
+    Ok((image, chroma_sampling(bytes)))
+}
+
+/// The chroma sampling of an image file: a JPEG's from its frame header (the largest sampling
+/// factors over the smallest of the colour components), [`ChromaSampling::Full`] for any other
+/// format, a grey JPEG or a header that cannot be read.
+pub fn chroma_sampling(bytes: &[u8]) -> ChromaSampling {
+    if !bytes.starts_with(&JPEG_SOI) {
+        return ChromaSampling::Full;
+    }
+    let Some(factors) = jpeg_sampling_factors(bytes) else {
+        return ChromaSampling::Full;
+    };
+    let (Some(h_max), Some(v_max)) = (
+        factors.iter().map(|f| f.0).max(),
+        factors.iter().map(|f| f.1).max(),
+    ) else {
+        return ChromaSampling::Full;
+    };
+    // The chroma components are those after the first (luma); the coarsest one decides.
+    let chroma = factors.get(1..).unwrap_or(&[]);
+    let (Some(h_min), Some(v_min)) = (
+        chroma.iter().map(|f| f.0).min(),
+        chroma.iter().map(|f| f.1).min(),
+    ) else {
+        return ChromaSampling::Full;
+    };
+    let (horizontal, vertical) = (h_max / h_min.max(1), v_max / v_min.max(1));
+    if horizontal <= 1 && vertical <= 1 {
+        ChromaSampling::Full
+    } else {
+        ChromaSampling::Subsampled {
+            horizontal: horizontal.max(1),
+            vertical: vertical.max(1),
+        }
+    }
+}
+
+/// The (horizontal, vertical) sampling factors of each component in a JPEG's frame header
+/// (SOF0–SOF15 but DHT, JPG and DAC), in header order; `None` when no frame header is found
+/// before the scan.
+fn jpeg_sampling_factors(bytes: &[u8]) -> Option<Vec<(u8, u8)>> {
+    let mut i = 2;
+    loop {
+        // Markers may be padded with any number of FF bytes.
+        while *bytes.get(i)? == 0xFF && *bytes.get(i + 1)? == 0xFF {
+            i += 1;
+        }
+        if *bytes.get(i)? != 0xFF {
+            return None;
+        }
+        let marker = *bytes.get(i + 1)?;
+        let length = usize::from(u16::from_be_bytes([*bytes.get(i + 2)?, *bytes.get(i + 3)?]));
+        let segment = bytes.get(i + 4..i + 2 + length)?;
+        match marker {
+            0xC0..=0xCF if !matches!(marker, 0xC4 | 0xC8 | 0xCC) => {
+                // Precision (1), height (2), width (2), component count (1), then per component
+                // its id (1), sampling factors (1: horizontal << 4 | vertical) and table (1).
+                let count = usize::from(*segment.get(5)?);
+                return (0..count)
+                    .map(|k| {
+                        let f = *segment.get(6 + 3 * k + 1)?;
+                        Some((f >> 4, f & 0x0F))
+                    })
+                    .collect();
+            }
+            0xDA | 0xD9 => return None,
+            _ => i += 2 + length,
+        }
+    }
+}
+
 /// A complete JPEG ends with FF D9 (padding bytes of zero allowed after it).
 fn check_jpeg_end(bytes: &[u8]) -> Result<(), String> {
     let end = bytes.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
@@ -94,6 +188,45 @@ mod tests {
         let ours = decode_rgb(&bytes);
         let theirs = image::load_from_memory(&bytes).map(image::DynamicImage::into_rgb8);
         assert!(matches!((&ours, &theirs), (Ok(a), Ok(b)) if a == b));
+    }
+
+    fn jpeg_sampled(img: &RgbImage, sampling: jpeg_encoder::SamplingFactor) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut enc = jpeg_encoder::Encoder::new(&mut out, 85);
+        enc.set_sampling_factor(sampling);
+        enc.encode(img.as_raw(), 96, 64, jpeg_encoder::ColorType::Rgb)
+            .ok();
+        out
+    }
+
+    #[test]
+    fn the_chroma_sampling_is_read_from_the_frame_header() {
+        use jpeg_encoder::SamplingFactor as F;
+        let img = test_image();
+        let sub = |horizontal, vertical| ChromaSampling::Subsampled {
+            horizontal,
+            vertical,
+        };
+        for (factor, expected) in [
+            (F::R_4_4_4, ChromaSampling::Full),
+            (F::R_4_2_2, sub(2, 1)),
+            (F::R_4_2_0, sub(2, 2)),
+        ] {
+            let bytes = jpeg_sampled(&img, factor);
+            let decoded = decode_rgb_with_chroma(&bytes);
+            assert!(
+                matches!(&decoded, Ok((_, c)) if *c == expected),
+                "{factor:?}: {:?}",
+                decoded.map(|d| d.1)
+            );
+        }
+        // The image crate writes 4:4:4; a PNG has no subsampling; garbage reads as full.
+        assert_eq!(chroma_sampling(&jpeg_of(&img)), ChromaSampling::Full);
+        let mut png = Vec::new();
+        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .ok();
+        assert_eq!(chroma_sampling(&png), ChromaSampling::Full);
+        assert_eq!(chroma_sampling(&[0xFF, 0xD8, 0xFF]), ChromaSampling::Full);
     }
 
     #[test]
