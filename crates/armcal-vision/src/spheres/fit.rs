@@ -144,25 +144,34 @@ impl ConeFit {
 
 /// Robust cone fit to unit rays; `focal_px` converts angles to pixels for the thresholds.
 pub fn fit_cone(rays: &[Vector3<f64>], focal_px: f64) -> Option<ConeFit> {
-    if rays.len() < MIN_FIT_POINTS {
+    fit_cone_weighted(rays, &vec![1.0; rays.len()], focal_px)
+}
+
+/// Robust cone fit to unit rays whose boundary points have the relative standard deviations
+/// `sigmas` (weights `1/σ²`; outliers lie beyond `OUTLIER_SIGMAS` robust deviations scaled by
+/// each point's σ); `rms_px` is the weighted RMS of the inliers.
+pub fn fit_cone_weighted(rays: &[Vector3<f64>], sigmas: &[f64], focal_px: f64) -> Option<ConeFit> {
+    if rays.len() < MIN_FIT_POINTS || sigmas.len() != rays.len() {
         return None;
     }
+    let weights: Vec<f64> = sigmas.iter().map(|s| 1.0 / (s * s).max(1e-12)).collect();
     let mut inliers = vec![true; rays.len()];
     let mut fit = None;
     for _ in 0..ROBUST_ROUNDS {
         // Plane through the ray tips: normal = least-variance direction about their mean.
-        let (mut mean, mut count) = (Vector3::zeros(), 0usize);
-        for (r, _) in rays.iter().zip(&inliers).filter(|(_, k)| **k) {
-            mean += r;
+        let (mut mean, mut count, mut total) = (Vector3::zeros(), 0usize, 0.0);
+        for ((r, w), _) in rays.iter().zip(&weights).zip(&inliers).filter(|(_, k)| **k) {
+            mean += r * *w;
+            total += w;
             count += 1;
         }
         if count < MIN_FIT_POINTS {
             return None;
         }
-        mean /= count as f64;
+        mean /= total;
         let mut scatter = Matrix3::zeros();
-        for (r, _) in rays.iter().zip(&inliers).filter(|(_, k)| **k) {
-            scatter += (r - mean) * (r - mean).transpose();
+        for ((r, w), _) in rays.iter().zip(&weights).zip(&inliers).filter(|(_, k)| **k) {
+            scatter += (r - mean) * (r - mean).transpose() * *w;
         }
         let eig = scatter.symmetric_eigen();
         let k_min = eig.eigenvalues.imin();
@@ -181,21 +190,29 @@ pub fn fit_cone(rays: &[Vector3<f64>], focal_px: f64) -> Option<ConeFit> {
             .collect();
         let mut abs: Vec<f64> = residuals
             .iter()
+            .zip(sigmas)
             .zip(&inliers)
             .filter(|(_, k)| **k)
-            .map(|(e, _)| e.abs())
+            .map(|((e, s), _)| e.abs() / s)
             .collect();
         abs.sort_by(f64::total_cmp);
-        let sigma = 1.4826 * abs[abs.len() / 2];
-        let limit = (OUTLIER_SIGMAS * sigma).max(MIN_OUTLIER_PX);
-        let new_inliers: Vec<bool> = residuals.iter().map(|e| e.abs() <= limit).collect();
-        let kept: Vec<f64> = residuals
+        let scale = 1.4826 * abs[abs.len() / 2];
+        let new_inliers: Vec<bool> = residuals
             .iter()
+            .zip(sigmas)
+            .map(|(e, s)| e.abs() <= (OUTLIER_SIGMAS * scale * s).max(MIN_OUTLIER_PX))
+            .collect();
+        let (mut sq, mut w_sum) = (0.0, 0.0);
+        for ((e, w), _) in residuals
+            .iter()
+            .zip(&weights)
             .zip(&inliers)
             .filter(|(_, k)| **k)
-            .map(|(e, _)| *e)
-            .collect();
-        let rms_px = (kept.iter().map(|e| e * e).sum::<f64>() / kept.len() as f64).sqrt();
+        {
+            sq += w * e * e;
+            w_sum += w;
+        }
+        let rms_px = (sq / w_sum).sqrt();
         let stable = new_inliers == inliers;
         fit = Some(ConeFit {
             axis,
