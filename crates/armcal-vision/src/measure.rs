@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::CameraModel;
 use crate::board::{self, BoardDetection, BoardSpec};
+use crate::decode::ChromaSampling;
 use crate::error::VisionError;
 use crate::pattern::PatternSpec;
 use crate::spheres::{self, PatternPose, PatternResult};
@@ -262,6 +263,12 @@ pub fn decode_frame(bytes: &[u8]) -> Result<RgbImage, Rejection> {
     crate::decode::decode_rgb(bytes).map_err(|reason| Rejection::CorruptFile { reason })
 }
 
+/// [`decode_frame`], and how the frame's colour was stored (a JPEG's chroma subsampling), for
+/// [`process_frame_with_chroma`].
+pub fn decode_frame_with_chroma(bytes: &[u8]) -> Result<(RgbImage, ChromaSampling), Rejection> {
+    crate::decode::decode_rgb_with_chroma(bytes).map_err(|reason| Rejection::CorruptFile { reason })
+}
+
 /// Reads and decodes a frame; `Err` only when the file cannot be read at all.
 pub fn read_frame(path: &Path) -> Result<Result<RgbImage, Rejection>, VisionError> {
     let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
@@ -269,9 +276,24 @@ pub fn read_frame(path: &Path) -> Result<Result<RgbImage, Rejection>, VisionErro
 }
 
 /// The whole frame: exposure checks, the sphere pattern, the table board (detected in the grey
-/// image), then `M = W⁻¹·G`. `Err` only for an unusable camera or board description.
+/// image), then `M = W⁻¹·G`. `Err` only for an unusable camera or board description. The colour
+/// is taken to be at full resolution (see [`process_frame_with_chroma`]).
 pub fn process_frame(
     image: &RgbImage,
+    camera: &CameraModel,
+    board: &BoardSpec,
+    pattern: &PatternSpec,
+    hint: Option<&Isometry3<f64>>,
+) -> Result<FrameResult, VisionError> {
+    process_frame_with_chroma(image, ChromaSampling::Full, camera, board, pattern, hint)
+}
+
+/// [`process_frame`] on an image whose colour was stored as `chroma` says (a decoded JPEG's
+/// subsampling, from [`decode_frame_with_chroma`]): with subsampled colour the spheres'
+/// boundaries are located on luma where it shows them (see [`spheres::detect_spheres_with_chroma`]).
+pub fn process_frame_with_chroma(
+    image: &RgbImage,
+    chroma: ChromaSampling,
     camera: &CameraModel,
     board: &BoardSpec,
     pattern: &PatternSpec,
@@ -281,10 +303,11 @@ pub fn process_frame(
     if let Some(r) = check_exposure(image) {
         return Ok(FrameResult::Rejected(r));
     }
-    let pattern_pose = match spheres::detect_pattern(image, camera, pattern, hint) {
-        PatternResult::Found(p) => *p,
-        PatternResult::Rejected(r) => return Ok(FrameResult::Rejected(r)),
-    };
+    let pattern_pose =
+        match spheres::detect_pattern_with_chroma(image, chroma, camera, pattern, hint) {
+            PatternResult::Found(p) => *p,
+            PatternResult::Rejected(r) => return Ok(FrameResult::Rejected(r)),
+        };
     let gray = grayscale(image);
     let board_obs = match board::detect_board(board, camera, &gray)? {
         BoardDetection::Found(p) => BoardObservation {
@@ -311,8 +334,11 @@ pub fn process_frame_file(
     pattern: &PatternSpec,
     hint: Option<&Isometry3<f64>>,
 ) -> Result<FrameResult, VisionError> {
-    match read_frame(path)? {
-        Ok(image) => process_frame(&image, camera, board, pattern, hint),
+    let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
+    match decode_frame_with_chroma(&bytes) {
+        Ok((image, chroma)) => {
+            process_frame_with_chroma(&image, chroma, camera, board, pattern, hint)
+        }
         Err(r) => Ok(FrameResult::Rejected(r)),
     }
 }

@@ -3,7 +3,9 @@
 //!
 //! 1. HSV segmentation ([`segment`]) and 8-connected blobs.
 //! 2. Boundary points along rays from each blob's centroid ([`edges`]), at the half level of the
-//!    red-minus-blue signal between the local inside and outside levels.
+//!    red-minus-blue signal between the local inside and outside levels; where the sphere differs
+//!    from its background in luma, the luma boundary too, and the colour points are moved onto it
+//!    ([`luma`]: subsampled chroma puts the colour boundary up to about a pixel off).
 //! 3. Per blob, a direct ellipse fit in pixels (shape checks, and the naive centre) and a robust fit
 //!    of the sphere's tangent cone to the undistorted boundary rays ([`fit`]): its axis is the true
 //!    centre direction (the ellipse centre is biased by perspective), its half-angle gives the depth.
@@ -18,15 +20,18 @@
 mod correspondence;
 pub mod edges;
 pub mod fit;
+pub mod luma;
 pub mod pose;
 pub mod segment;
 pub mod sharpness;
+pub mod step_fit;
 
 use image::RgbImage;
 use nalgebra::{Isometry3, Matrix6, Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::CameraModel;
+use crate::decode::ChromaSampling;
 use crate::measure::Rejection;
 use crate::pattern::PatternSpec;
 use correspondence::solve_correspondence;
@@ -56,6 +61,11 @@ const MIN_INLIER_FRACTION: f64 = 0.8;
 /// blocky chroma (the boundary is found in red minus blue) 0.3–0.7 at quality 70–95; a sphere
 /// partly hidden or merged with something orange gives more.
 const MAX_CONE_RMS_PX: f64 = 0.8;
+/// The same limit for a frame with subsampled colour, whose colour is blurred over a chroma
+/// sample and quantised in blocks of 16 pixels: on rendered frames at quality 70–95 with 4:2:2
+/// or 4:2:0 chroma, the colour boundaries of whole spheres measured 0.59 px (median), 0.94 (90th
+/// percentile), 1.29 (99th); a merged or partial sphere still fails the inlier and area tests.
+const MAX_CONE_RMS_SUBSAMPLED_PX: f64 = 1.3;
 /// A blob more elongated than this (moment axes ratio) holds more than one sphere: one sphere's
 /// image is at most 1/cos 35° ≈ 1.22 times longer than wide at this camera's image corners.
 const MERGED_ELONGATION: f64 = 1.4;
@@ -78,7 +88,6 @@ const MAX_CHROMA_EDGE_WIDTH_PX: f64 = 3.3;
 const MIN_SHARPNESS_AREA_PX: usize = 100;
 /// Most spheres for the exhaustive correspondence search (7! = 5040 assignments).
 pub const MAX_SPHERES: usize = 7;
-
 /// One sphere found in the image.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SphereObservation {
@@ -104,6 +113,33 @@ pub struct SphereObservation {
     /// Median outer half-width of the sphere's luma edges, pixels (or the 80th percentile of the
     /// red-minus-blue widths where luma has too little contrast; 0 where neither has edges).
     pub edge_width_px: f64,
+    /// What the boundary points (and so the centre) were located on.
+    #[serde(default)]
+    pub boundary: BoundarySignal,
+}
+
+/// What a sphere's boundary points were located on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "signal", rename_all = "snake_case")]
+pub enum BoundarySignal {
+    /// Subsampled colour: luma where the sphere differs from its background in luma, the colour
+    /// elsewhere (see [`luma`]).
+    Luma {
+        /// Rays with a luma point.
+        luma_rays: usize,
+    },
+    /// The colour points alone: always with full-resolution colour; with subsampled colour where
+    /// the sphere has about the luma of its background on too much of its outline.
+    Colour {
+        /// Rays with a luma point.
+        luma_rays: usize,
+    },
+}
+
+impl Default for BoundarySignal {
+    fn default() -> Self {
+        Self::Colour { luma_rays: 0 }
+    }
 }
 
 /// Why a coloured blob is not a clean sphere.
@@ -151,12 +187,28 @@ pub struct SphereDetections {
     pub chroma_width_px: Option<f64>,
 }
 
-/// Finds the pattern-coloured spheres of radius `pattern.radius()` in the image.
+/// Finds the pattern-coloured spheres of radius `pattern.radius()` in an image with colour at
+/// full resolution (see [`detect_spheres_with_chroma`]).
 pub fn detect_spheres(
     image: &RgbImage,
     camera: &CameraModel,
     pattern: &PatternSpec,
 ) -> SphereDetections {
+    detect_spheres_with_chroma(image, ChromaSampling::Full, camera, pattern)
+}
+
+/// Finds the pattern-coloured spheres of radius `pattern.radius()` in the image, whose colour
+/// was stored as `chroma` says (see [`crate::decode::chroma_sampling`]): with full-resolution
+/// colour the boundaries are the colour edges; with subsampled colour, the luma edges where the
+/// sphere differs from its background in luma, and the colour edges moved onto them elsewhere
+/// ([`luma`]).
+pub fn detect_spheres_with_chroma(
+    image: &RgbImage,
+    chroma: ChromaSampling,
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+) -> SphereDetections {
+    let subsampled = chroma != ChromaSampling::Full;
     // The light's colour from the scene's white, so a cast does not move the colour test or the edges.
     let gains = segment::white_balance_gains(image);
     let mask = segment::colour_mask_with_gains(image, &pattern.colour, gains);
@@ -168,15 +220,18 @@ pub fn detect_spheres(
     );
     let score = edges::ScoreImage::with_gains(image, gains);
     let focal = 0.5 * (camera.fx + camera.fy);
+    let scans: Vec<edges::EdgeScan> = blobs
+        .iter()
+        .map(|b| edges::edge_points_with(&score, b, subsampled))
+        .collect();
     let mut out = SphereDetections::default();
     let (mut luma_rays, mut chroma_widths) = (Vec::new(), Vec::new());
-    for blob in &blobs {
-        let scan = edges::edge_points(&score, blob);
+    for (blob, scan) in blobs.iter().zip(scans) {
         if is_sphere_like(blob) {
             luma_rays.extend_from_slice(&scan.luma_widths_px);
             chroma_widths.extend_from_slice(&scan.widths_px);
         }
-        match classify_blob(blob, scan, camera, focal, pattern.radius()) {
+        match classify_blob(blob, scan, camera, focal, pattern.radius(), subsampled) {
             Ok(sphere) => out.spheres.push(sphere),
             Err(defect) => out.defects.push(defect),
         }
@@ -200,12 +255,15 @@ fn percentile_80(values: &mut [f64]) -> Option<f64> {
 }
 
 /// One blob: a clean sphere, or what is wrong with it (cut by the border, merged, partial).
+/// With `subsampled` colour the boundary takes the luma points where there are enough
+/// ([`luma`]), else it is the colour points alone.
 fn classify_blob(
     blob: &segment::Blob,
     scan: edges::EdgeScan,
     camera: &CameraModel,
     focal: f64,
     radius: f64,
+    subsampled: bool,
 ) -> Result<SphereObservation, BlobDefect> {
     let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
     if blob.touches_border {
@@ -221,8 +279,9 @@ fn classify_blob(
         .unwrap_or(0.0);
     let points = scan.points;
     let rays: Vec<Vector3<f64>> = points.iter().map(|e| camera.unproject(&e.px)).collect();
-    let cone = fit::fit_cone(&rays, focal);
-    let inliers = cone
+    let colour_cone = fit::fit_cone(&rays, focal);
+    // Whether the outline is whole is judged on the colour points (every ray has one).
+    let inliers = colour_cone
         .as_ref()
         .map_or(0, |c| c.inliers.iter().filter(|k| **k).count());
     let inlier_fraction = inliers as f64 / edges::RAYS_PER_BLOB as f64;
@@ -230,16 +289,38 @@ fn classify_blob(
         centroid_px,
         inlier_fraction,
     };
-    let ellipse = cone.as_ref().and_then(|c| {
-        let inlier_px: Vec<Point2<f64>> = points
+    let inlier_ellipse = |px: &[Point2<f64>], c: &fit::ConeFit| {
+        let inlier_px: Vec<Point2<f64>> = px
             .iter()
             .zip(&c.inliers)
             .filter(|(_, k)| **k)
-            .map(|(e, _)| e.px)
+            .map(|(p, _)| *p)
             .collect();
         fit::fit_ellipse(&inlier_px)
-    });
-    let (Some(cone), Some(ellipse)) = (cone, ellipse) else {
+    };
+    // The blob's area is the colour mask's, so merging is judged on the colour boundary's ellipse.
+    let colour_px: Vec<Point2<f64>> = points.iter().map(|e| e.px).collect();
+    let colour_ellipse = colour_cone
+        .as_ref()
+        .and_then(|c| inlier_ellipse(&colour_px, c));
+    let colour_rms_px = colour_cone.as_ref().map_or(f64::INFINITY, |c| c.rms_px);
+    let luma_rays = points.iter().filter(|e| e.luma_px.is_some()).count();
+    let (boundary_px, boundary, cone) = match (colour_cone, subsampled) {
+        (Some(colour_cone), true) => luma::hybrid_boundary(&points, colour_cone, camera, focal),
+        (Some(colour_cone), false) => (
+            colour_px.clone(),
+            BoundarySignal::Colour { luma_rays },
+            Some(colour_cone),
+        ),
+        (None, _) => (Vec::new(), BoundarySignal::default(), None),
+    };
+    let max_rms_px = if subsampled {
+        MAX_CONE_RMS_SUBSAMPLED_PX
+    } else {
+        MAX_CONE_RMS_PX
+    };
+    let ellipse = cone.as_ref().and_then(|c| inlier_ellipse(&boundary_px, c));
+    let (Some(cone), Some(ellipse), Some(colour_ellipse)) = (cone, ellipse, colour_ellipse) else {
         // No sphere fits at all: an elongated blob is two touching spheres, else a fragment.
         let elongation = blob.elongation();
         return Err(if elongation > MERGED_ELONGATION {
@@ -251,8 +332,8 @@ fn classify_blob(
             partial
         });
     };
-    let area_ratio =
-        blob.area_px as f64 / (std::f64::consts::PI * ellipse.axes[0] * ellipse.axes[1]);
+    let area_ratio = blob.area_px as f64
+        / (std::f64::consts::PI * colour_ellipse.axes[0] * colour_ellipse.axes[1]);
     if area_ratio > MERGED_AREA_RATIO || (area_ratio > 1.0 && blob.elongation() > MERGED_ELONGATION)
     {
         return Err(BlobDefect::Merged {
@@ -260,7 +341,10 @@ fn classify_blob(
             area_ratio,
         });
     }
-    if inlier_fraction < MIN_INLIER_FRACTION || cone.rms_px > MAX_CONE_RMS_PX {
+    if inlier_fraction < MIN_INLIER_FRACTION
+        || colour_rms_px > max_rms_px
+        || cone.rms_px > max_rms_px
+    {
         return Err(partial);
     }
     let centre_in_camera = cone.sphere_centre(radius);
@@ -275,6 +359,7 @@ fn classify_blob(
         inliers,
         area_px: blob.area_px,
         edge_width_px,
+        boundary,
     })
 }
 
@@ -318,7 +403,18 @@ pub fn detect_pattern(
     pattern: &PatternSpec,
     hint: Option<&Isometry3<f64>>,
 ) -> PatternResult {
-    let detections = detect_spheres(image, camera, pattern);
+    detect_pattern_with_chroma(image, ChromaSampling::Full, camera, pattern, hint)
+}
+
+/// [`detect_pattern`] in an image whose colour was stored as `chroma` says.
+pub fn detect_pattern_with_chroma(
+    image: &RgbImage,
+    chroma: ChromaSampling,
+    camera: &CameraModel,
+    pattern: &PatternSpec,
+    hint: Option<&Isometry3<f64>>,
+) -> PatternResult {
+    let detections = detect_spheres_with_chroma(image, chroma, camera, pattern);
     pattern_from_detections(camera, pattern, &detections, hint)
 }
 

@@ -183,6 +183,7 @@ mod tests {
                     inliers: 72,
                     area_px: 300,
                     edge_width_px: 2.0,
+                    boundary: Default::default(),
                 }
             })
             .collect();

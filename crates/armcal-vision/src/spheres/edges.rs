@@ -7,6 +7,16 @@
 //! peak, unlike a threshold crossing, barely moves when the sphere's limb is darker on one side
 //! (Lambert shading under directional light): thresholds gave 0.17 px RMS centre errors under a
 //! harsh light where the gradient peak gives 0.05 px.
+//!
+//! Red minus blue is pure chroma, and a JPEG with subsampled chroma (4:2:0, 4:2:2: most webcams'
+//! MJPEG) holds chroma at half the resolution: the colour edge is blurred over about two pixels
+//! (so on a shaded sphere its steepest point moves inwards on the dark side) and, with an encoder
+//! that takes each block's top-left sample, shifted by half a pixel. Only on such frames
+//! ([`edge_points_with`]), each point is moved to the fit of a blurred step on a ramp
+//! ([`super::step_fit`]), and the luma boundary is located within [`LUMA_LOCATE_PX`] of it
+//! where the sphere differs from its background in luma ([`EdgePoint::luma_px`]: luma is the
+//! channel JPEG keeps at full resolution). Frames with full-resolution colour take the steepest
+//! colour change alone, as before.
 
 use image::RgbImage;
 use nalgebra::Point2;
@@ -41,6 +51,32 @@ const LUMA_WEIGHTS: [f32; 3] = [0.299, 0.587, 0.114];
 /// The luma boundary is the steepest luma change within this distance of the colour boundary,
 /// pixels (a 4:2:0 JPEG's colour boundary is up to about a pixel off the luma one).
 const LUMA_SEARCH_PX: f64 = 1.5;
+/// The luma boundary point is the steepest luma change within this distance of the colour
+/// boundary, pixels: subsampled chroma puts the colour boundary up to about a pixel off (half a
+/// chroma sample of siting, plus the smoothing of upsampling and quantisation).
+pub const LUMA_LOCATE_PX: f64 = 1.5;
+/// The luma levels that tell the sign and size of the sphere's luma step are read this far inside
+/// and outside the colour boundary, pixels: past a sharp edge's ramp with the colour boundary a
+/// pixel off.
+const LUMA_LEVEL_OFFSET_PX: f64 = 3.0;
+/// The luma change over one pixel at the boundary point must be at least this fraction of the
+/// step between the levels: a step blurred by the most defocus accepted (σ ≈ 1 px) keeps 38 % of
+/// it within a pixel, while the shading of the sphere or its background, spread over many pixels,
+/// keeps far less.
+const MIN_LUMA_PEAK_FRACTION: f32 = 0.25;
+/// The luma step must be at least this fraction of the colour (red-minus-blue) step on the same
+/// ray: the shading of the sphere near its limb scales with its brightness, as its colour step
+/// does, and a luma step small beside it has its steepest point pulled into the shading (on
+/// rendered frames, luma steps under 0.3 of the colour step were 0.2–0.8 px off the true boundary,
+/// those above 0.4 of it 0.03 px).
+const MIN_LUMA_TO_COLOUR_STEP: f32 = 0.3;
+/// An edge's luma change is concentrated at its boundary: this far to either side of the steepest
+/// point, pixels, the change per pixel must have fallen…
+const LUMA_SHOULDER_PX: f64 = 1.5;
+/// …to at most this fraction of its peak (a step blurred by σ ≤ 1 px falls to under a third), where
+/// the shading of a lit sphere whose limb has about the background's luma changes as fast a pixel
+/// away as at the boundary.
+const MAX_LUMA_SHOULDER_FRACTION: f64 = 0.5;
 /// The flat outside luma level is read this far past the luma boundary, pixels: past a sharp
 /// edge's ramp and past the outer half of 6 px of motion blur…
 const LUMA_OUTSIDE_FROM_PX: f64 = 3.5;
@@ -186,34 +222,76 @@ pub struct EdgePoint {
     pub width_px: f64,
     /// Ray angle, radians.
     pub angle: f64,
+    /// The boundary on the luma near `px` (see [`LUMA_LOCATE_PX`]), pixels; `None` where the
+    /// sphere has about the luma of its background on this ray, and always in frames with
+    /// full-resolution colour.
+    pub luma_px: Option<Point2<f64>>,
 }
 
-/// Where the signal falls fastest within `GRADIENT_SEARCH_PX` of `t0` along the ray (central
-/// differences over `GRADIENT_STEP_PX`, refined by a parabola through the peak and its neighbours).
-fn steepest_descent(at: &impl Fn(f64) -> Option<f32>, t0: f64) -> Option<f64> {
+/// The steepest fall of a signal along a ray.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Descent {
+    /// Where the signal falls fastest, along the ray.
+    t: f64,
+    /// The fall over `2 · GRADIENT_STEP_PX` there.
+    fall: f64,
+    /// Whether the steepest sample lies inside the search window (not at one of its ends).
+    interior: bool,
+}
+
+/// Where the signal falls fastest within `search_px` of `t0` along the ray (central differences
+/// over `GRADIENT_STEP_PX`, refined by a parabola through the peak and its neighbours).
+fn steepest_descent(at: &impl Fn(f64) -> Option<f32>, t0: f64, search_px: f64) -> Option<Descent> {
     let h = GRADIENT_STEP_PX;
     let slope = |t: f64| Some(f64::from(at(t - h)? - at(t + h)?));
-    let n = (GRADIENT_SEARCH_PX / GRADIENT_SAMPLE_PX).round() as i32;
-    let mut best: Option<(f64, f64)> = None;
+    let n = (search_px / GRADIENT_SAMPLE_PX).round() as i32;
+    let mut best: Option<(f64, i32)> = None;
     for k in -n..=n {
-        let t = t0 + f64::from(k) * GRADIENT_SAMPLE_PX;
-        if let Some(g) = slope(t)
+        if let Some(g) = slope(t0 + f64::from(k) * GRADIENT_SAMPLE_PX)
             && best.is_none_or(|(bg, _)| g > bg)
         {
-            best = Some((g, t));
+            best = Some((g, k));
         }
     }
-    let (g0, t) = best?;
+    let (g0, k) = best?;
+    let t = t0 + f64::from(k) * GRADIENT_SAMPLE_PX;
     let (gm, gp) = (
         slope(t - GRADIENT_SAMPLE_PX)?,
         slope(t + GRADIENT_SAMPLE_PX)?,
     );
     let den = gm - 2.0 * g0 + gp;
-    if den >= 0.0 {
-        return Some(t);
+    let offset = if den < 0.0 {
+        (0.5 * (gm - gp) / den).clamp(-1.0, 1.0)
+    } else {
+        0.0
+    };
+    Some(Descent {
+        t: t + offset * GRADIENT_SAMPLE_PX,
+        fall: g0,
+        interior: k.abs() < n,
+    })
+}
+
+/// The luma boundary near the colour boundary `t_colour` along a ray: the steepest luma change
+/// within [`LUMA_LOCATE_PX`] of it, in the direction of the step from the inside to the outside
+/// level. `None` where the sphere has about the luma of its background there (step under
+/// `MIN_LUMA_STEP`), where the steepest change lies at the end of the window (the step is
+/// elsewhere: a board square's edge, a shadow) or is too gradual to be an edge.
+fn luma_boundary(at: &impl Fn(f64) -> Option<f32>, t_colour: f64, colour_step: f32) -> Option<f64> {
+    let step = at(t_colour - LUMA_LEVEL_OFFSET_PX)? - at(t_colour + LUMA_LEVEL_OFFSET_PX)?;
+    if step.abs() < MIN_LUMA_STEP.max(MIN_LUMA_TO_COLOUR_STEP * colour_step) {
+        return None;
     }
-    let offset = (0.5 * (gm - gp) / den).clamp(-1.0, 1.0);
-    Some(t + offset * GRADIENT_SAMPLE_PX)
+    let sign = step.signum();
+    let signed = |t: f64| Some(sign * at(t)?);
+    let d = steepest_descent(&signed, t_colour, LUMA_LOCATE_PX)?;
+    let h = GRADIENT_STEP_PX;
+    let fall = |t: f64| Some(f64::from(signed(t - h)? - signed(t + h)?));
+    let shoulder = fall(d.t - LUMA_SHOULDER_PX)?.max(fall(d.t + LUMA_SHOULDER_PX)?);
+    (d.interior
+        && d.fall >= f64::from(MIN_LUMA_PEAK_FRACTION * step.abs())
+        && shoulder <= MAX_LUMA_SHOULDER_FRACTION * d.fall)
+        .then_some(d.t)
 }
 
 /// The steepest fall of `sign · at(t)` per pixel between `from` and `to`, in steps of
@@ -274,6 +352,12 @@ fn luma_outer_width(at: &impl Fn(f64) -> Option<f32>, t_colour: f64) -> Option<f
 /// Boundary points of a blob, one per ray where the edge is clear (rays that leave the image,
 /// run into another orange region, or see too little contrast give none).
 pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
+    edge_points_with(score, blob, false)
+}
+
+/// [`edge_points`]; with `colour_blurred` (subsampled chroma) each point is then moved to where
+/// a blurred step on a ramp fits the profile best ([`super::step_fit`]).
+pub fn edge_points_with(score: &ScoreImage<'_>, blob: &Blob, colour_blurred: bool) -> EdgeScan {
     let r0 = blob.equivalent_radius();
     let t_max = RAY_REACH * r0 + RAY_EXTRA_PX;
     let [cx, cy] = blob.centroid;
@@ -362,15 +446,26 @@ pub fn edge_points(score: &ScoreImage<'_>, blob: &Blob) -> EdgeScan {
         else {
             continue;
         };
-        let t_edge = steepest_descent(&at, t50).unwrap_or(t50);
+        let t_steep = steepest_descent(&at, t50, GRADIENT_SEARCH_PX).map_or(t50, |d| d.t);
         let luma = |t: f64| score.sample_luma(cx + t * ux, cy + t * uy);
-        if let Some(w) = luma_outer_width(&luma, t_edge) {
+        // Sharpness is judged at the steepest colour change, whatever the chroma sampling.
+        if let Some(w) = luma_outer_width(&luma, t_steep) {
             out.luma_widths_px.push((angle, w));
         }
+        let (t_edge, luma_t) = if colour_blurred {
+            let t = super::step_fit::blurred_step_edge(&at, t_steep).unwrap_or(t_steep);
+            let colour_step = at(t - LUMA_LEVEL_OFFSET_PX)
+                .zip(at(t + LUMA_LEVEL_OFFSET_PX))
+                .map_or(f32::INFINITY, |(p, q)| p - q);
+            (t, luma_boundary(&luma, t, colour_step))
+        } else {
+            (t_steep, None)
+        };
         out.points.push(EdgePoint {
             px: Point2::new(cx + t_edge * ux, cy + t_edge * uy),
             width_px: t20 - t80,
             angle,
+            luma_px: luma_t.map(|t| Point2::new(cx + t * ux, cy + t * uy)),
         });
     }
     out
