@@ -102,7 +102,7 @@ fn centroid_tool_error(
 }
 
 #[test]
-#[ignore = "issue 12 acceptance not met yet on these frames (4 of 6 good frames accepted, W 0.44 mm 0.10°): run with --ignored"]
+#[ignore = "issue 12 acceptance not met yet on these frames (5 of 6 good frames accepted: warm_dark_q75_pillow.jpg is MergedSpheres; W 0.44 mm 0.11°): run with --ignored"]
 fn independent_frames_meet_the_acceptance() -> TestResult {
     let dir = fixture_dir();
     let truth: serde_json::Value =
@@ -121,8 +121,10 @@ fn independent_frames_meet_the_acceptance() -> TestResult {
         let corners = f["visible_corner_ids"].as_array().map_or(0, Vec::len);
         let motion_px = f["motion_blur_px"].as_f64().unwrap_or(0.0);
         let bytes = std::fs::read(dir.join(file))?;
-        let image = measure::decode_frame(&bytes).map_err(|r| format!("{file}: {r:?}"))?;
-        let result = measure::process_frame(&image, &cam, &spec, &pattern, None)?;
+        let (image, chroma) =
+            measure::decode_frame_with_chroma(&bytes).map_err(|r| format!("{file}: {r:?}"))?;
+        let result =
+            measure::process_frame_with_chroma(&image, chroma, &cam, &spec, &pattern, None)?;
         let cfp_truth = json_pose(&f["camera_from_pattern"])?;
         let verdict = match &result {
             FrameResult::Accepted(_) => "accepted".to_string(),

@@ -1,6 +1,7 @@
 //! The robustness matrix on armcal-sim's renderer, every webcam condition.
 
 use super::*;
+use armcal_vision::decode::ChromaSampling;
 
 pub(super) fn camera() -> CameraModel {
     let mut c = CameraModel::manus_default();
@@ -320,9 +321,9 @@ fn run_frame(
     let cam = camera();
     let cfw = world_from_camera().inverse();
     let frame = render::render(&cam, &cfw, scene, settings, seed)?;
-    let image = match &frame.encoded {
-        Some(bytes) => measure::decode_frame(bytes).map_err(|r| format!("{r:?}"))?,
-        None => frame.image.clone(),
+    let (image, chroma) = match &frame.encoded {
+        Some(bytes) => measure::decode_frame_with_chroma(bytes).map_err(|r| format!("{r:?}"))?,
+        None => (frame.image.clone(), ChromaSampling::Full),
     };
     let good = frame.truth.board_corners.len() >= MIN_VISIBLE_CORNERS
         && frame.truth.spheres.iter().all(|s| {
@@ -330,7 +331,7 @@ fn run_frame(
                 && s.area_px > 0.0
                 && outline_inside_image(&cam, s, pattern.radius())
         });
-    let result = measure::process_frame(&image, &cam, spec, pattern, None)?;
+    let result = measure::process_frame_with_chroma(&image, chroma, &cam, spec, pattern, None)?;
     let truth_tool = scene.world_from_pattern
         * pattern.flange_from_pattern().inverse()
         * pattern.tool_point_in_flange();
@@ -425,7 +426,6 @@ impl Tally {
 }
 
 #[test]
-#[ignore = "issue 12 acceptance not met yet (JPEG 4:2:0 colour boundaries: 14 of 15 good frames accepted, q70/q85 4:2:0 alone mostly MissingSpheres): run with --ignored for the matrix"]
 fn robustness_matrix_every_webcam_condition() -> TestResult {
     let spec = board()?;
     let pattern = PatternSpec::default();
