@@ -4,7 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use armcal_vision::measure::{FrameMeasurement, FrameResult, Rejection, process_frame, read_frame};
+use armcal_vision::measure::{
+    FrameMeasurement, FrameResult, Rejection, process_frame_with_chroma, read_frame_with_chroma,
+};
 use armcal_vision::overlay::draw_overlay;
 use serde::{Deserialize, Serialize};
 
@@ -102,14 +104,14 @@ pub fn detect_files(
     }
     let mut records = Vec::with_capacity(files.len());
     for f in files {
-        let frame = match read_frame(f)? {
+        let (frame, chroma) = match read_frame_with_chroma(f)? {
             // A file given as a frame that is no image is a bad input, not a rejected frame.
             Err(rejection) => {
                 return Err(PipelineError::InvalidInput {
                     reason: format!("{}: not a readable image: {rejection:?}", f.display()),
                 });
             }
-            Ok(image)
+            Ok((image, _))
                 if image.dimensions() != (vision.camera.width_px, vision.camera.height_px) =>
             {
                 return Err(PipelineError::InvalidInput {
@@ -123,11 +125,18 @@ pub fn detect_files(
                     ),
                 });
             }
-            Ok(image) => image,
+            Ok(decoded) => decoded,
         };
         // No nominal prediction of the pattern pose is known here: the correspondence must be unique by itself.
         let image = &frame;
-        let result = process_frame(image, &vision.camera, &vision.board, &vision.pattern, None)?;
+        let result = process_frame_with_chroma(
+            image,
+            chroma,
+            &vision.camera,
+            &vision.board,
+            &vision.pattern,
+            None,
+        )?;
         if let Some(dir) = overlay {
             let stem = f
                 .file_stem()

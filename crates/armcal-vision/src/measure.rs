@@ -275,6 +275,14 @@ pub fn read_frame(path: &Path) -> Result<Result<RgbImage, Rejection>, VisionErro
     Ok(decode_frame(&bytes))
 }
 
+/// [`read_frame`], and how the frame's colour was stored (see [`decode_frame_with_chroma`]).
+pub fn read_frame_with_chroma(
+    path: &Path,
+) -> Result<Result<(RgbImage, ChromaSampling), Rejection>, VisionError> {
+    let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
+    Ok(decode_frame_with_chroma(&bytes))
+}
+
 /// The whole frame: exposure checks, the sphere pattern, the table board (detected in the grey
 /// image), then `M = W⁻¹·G`. `Err` only for an unusable camera or board description. The colour
 /// is taken to be at full resolution (see [`process_frame_with_chroma`]).
@@ -334,8 +342,7 @@ pub fn process_frame_file(
     pattern: &PatternSpec,
     hint: Option<&Isometry3<f64>>,
 ) -> Result<FrameResult, VisionError> {
-    let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
-    match decode_frame_with_chroma(&bytes) {
+    match read_frame_with_chroma(path)? {
         Ok((image, chroma)) => {
             process_frame_with_chroma(&image, chroma, camera, board, pattern, hint)
         }
