@@ -52,20 +52,33 @@ impl Frame {
         }
     }
 
+    /// Column `k` (an axis of the frame). Constant indices in each arm let the compiler keep a frame
+    /// in registers (an index known only at run time sends it through memory).
+    #[inline(always)]
+    pub(crate) fn col(&self, k: usize) -> Vector3<f64> {
+        match k {
+            0 => self.cols[0],
+            1 => self.cols[1],
+            _ => self.cols[2],
+        }
+    }
+
     #[inline(always)]
     pub(crate) fn apply(&mut self, motion: Motion, v: f64, c: f64, s: f64) {
+        #[inline(always)]
+        fn rotate(a: &mut Vector3<f64>, b: &mut Vector3<f64>, c: f64, s: f64) {
+            let (ci, cj) = (*a, *b);
+            *a = ci * c + cj * s;
+            *b = cj * c - ci * s;
+        }
+        let [c0, c1, c2] = &mut self.cols;
         match motion {
-            Motion::Trans(k) => self.origin += self.cols[k] * v,
-            Motion::Rot(k) => {
-                let (i, j) = match k {
-                    0 => (1, 2),
-                    1 => (2, 0),
-                    _ => (0, 1),
-                };
-                let (ci, cj) = (self.cols[i], self.cols[j]);
-                self.cols[i] = ci * c + cj * s;
-                self.cols[j] = cj * c - ci * s;
-            }
+            Motion::Trans(0) => self.origin += *c0 * v,
+            Motion::Trans(1) => self.origin += *c1 * v,
+            Motion::Trans(_) => self.origin += *c2 * v,
+            Motion::Rot(0) => rotate(c1, c2, c, s),
+            Motion::Rot(1) => rotate(c2, c0, c, s),
+            Motion::Rot(_) => rotate(c0, c1, c, s),
         }
     }
 
@@ -217,6 +230,9 @@ impl Kinematics {
     }
 
     fn refresh_cache(&mut self) {
+        if let Some(t) = self.tree.as_mut() {
+            t.refresh(&self.values);
+        }
         for e in &mut self.elems {
             e.value = self.values[e.param];
             let (s, c) = e.value.sin_cos();
@@ -331,8 +347,10 @@ impl Kinematics {
         dirs: Option<&[f64]>,
     ) -> Result<Point3<f64>, KinError> {
         self.check_joints(q)?;
-        if self.tree.is_some() {
-            return Ok(Point3::from(self.tool_pose_at(q, dirs)?.translation.vector));
+        if let Some(t) = &self.tree {
+            self.check_dirs(dirs)?;
+            let ev = t.eval(&self.values, q, dirs, false)?;
+            return Ok(Point3::from(Tree::position_after(&ev, t.tools[0])));
         }
         Ok(Point3::from(self.walk(q, self.elems.len()).origin))
     }
@@ -421,7 +439,7 @@ impl Kinematics {
             let k = match e.motion {
                 Motion::Trans(k) | Motion::Rot(k) => k,
             };
-            *slot = (f.cols[k], f.origin);
+            *slot = (f.col(k), f.origin);
             if !e.identity {
                 let (v, c, s) = self.elem_value(e, q);
                 f.apply(e.motion, v, c, s);
@@ -475,7 +493,7 @@ impl Kinematics {
             let k = match e.motion {
                 Motion::Trans(k) | Motion::Rot(k) => k,
             };
-            axes.push((f.cols[k], f.origin));
+            axes.push((f.col(k), f.origin));
             f.apply(e.motion, v, c, s);
         }
         let p = f.origin;

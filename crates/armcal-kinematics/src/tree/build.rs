@@ -205,7 +205,7 @@ impl Tree {
             }
         }
         let g = model.statics.gravity;
-        Ok(Tree {
+        let mut tree = Tree {
             elems: b.elems,
             masses: b.masses,
             compliant: b.compliant,
@@ -216,6 +216,9 @@ impl Tree {
             n_joints: b.n_joints,
             gravity: Vector3::new(g[0], g[1], g[2]),
             solve: model.statics.solve,
-        })
+            fixed_trig: Vec::new(),
+        };
+        tree.refresh(&model.param_values());
+        Ok(tree)
     }
 }

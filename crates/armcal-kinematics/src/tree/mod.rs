@@ -25,6 +25,9 @@ use crate::terms::StaticSolve;
 use crate::tree_grad::ValueGrad;
 
 mod build;
+mod walk;
+
+
 
 /// Largest number of fixed-point iterations of the static equilibrium.
 const EQUILIBRIUM_MAX_ITERATIONS: usize = 100;
@@ -77,6 +80,9 @@ pub(crate) struct Tree {
     n_joints: usize,
     gravity: Vector3<f64>,
     solve: StaticSolve,
+    /// `(value, cos, sin)` of each rotation whose value is a parameter alone, at the parameters of the
+    /// last [`Tree::refresh`] (NaN values elsewhere).
+    fixed_trig: Vec<(f64, f64, f64)>,
 }
 
 /// The result of one evaluation: frames after every motion, and the deflections.
@@ -149,44 +155,6 @@ impl Tree {
             out.push(v);
         }
         out
-    }
-
-    fn walk(&self, v: &[f64]) -> (Vec<Frame>, Vec<(Vector3<f64>, Vector3<f64>)>) {
-        let n = self.elems.len();
-        let mut walked = (Vec::with_capacity(n), Vec::with_capacity(n));
-        self.walk_on(v, 0, &mut walked);
-        walked
-    }
-
-    /// Continues (or redoes) a walk from motion `from` on: `walked` keeps the frames and axes of the
-    /// motions before it, which must not depend on the motions from `from` on (motions are in
-    /// topological order, parents first).
-    fn walk_on(
-        &self,
-        v: &[f64],
-        from: usize,
-        walked: &mut (Vec<Frame>, Vec<(Vector3<f64>, Vector3<f64>)>),
-    ) {
-        let (frames, axes) = walked;
-        frames.truncate(from);
-        axes.truncate(from);
-        for (i, e) in self.elems.iter().enumerate().skip(from) {
-            let mut f = e.parent.map_or(Frame::identity(), |p| frames[p]);
-            let k = match e.motion {
-                Motion::Trans(k) | Motion::Rot(k) => k,
-            };
-            axes.push((f.cols[k], f.origin));
-            match e.motion {
-                // A translation needs no sine; a zero angle leaves the frame as it is.
-                Motion::Trans(_) => f.apply(e.motion, v[i], 1.0, 0.0),
-                Motion::Rot(_) if v[i] == 0.0 => {}
-                Motion::Rot(_) => {
-                    let (s, c) = v[i].sin_cos();
-                    f.apply(e.motion, v[i], c, s);
-                }
-            }
-            frames.push(f);
-        }
     }
 
     /// Gravity torques about every compliant motion, and (optionally) their derivatives with respect to
@@ -285,10 +253,10 @@ impl Tree {
         let v0 = self.values(p, q, dirs, dvalue.as_mut());
         let k_n = self.compliant.len();
         if k_n == 0 {
-            let (frames, axes) = self.walk(&v0);
+            let w = self.walk(&v0);
             return Ok(TreeEval {
-                frames,
-                axes,
+                frames: w.frames,
+                axes: w.axes,
                 deflections: Vec::new(),
                 dvalue,
             });
@@ -302,7 +270,7 @@ impl Tree {
             v
         };
         let mut delta = vec![0.0; k_n];
-        let (frames_t, axes_t) = match self.solve {
+        let walked = match self.solve {
             StaticSolve::FirstOrder => self.walk(&v0),
             StaticSolve::Equilibrium => {
                 let mut w = self.walk(&v0);
@@ -310,7 +278,7 @@ impl Tree {
                 // The frames before the first compliant motion do not move with the deflections.
                 let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
                 for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
-                    let (tau, _) = self.torques(p, &w.0, &w.1, false);
+                    let (tau, _) = self.torques(p, &w.frames, &w.axes, false);
                     let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
                     let change = next
                         .iter()
@@ -335,7 +303,7 @@ impl Tree {
                 w
             }
         };
-        let (tau, d) = self.torques(p, &frames_t, &axes_t, derivs);
+        let (tau, d) = self.torques(p, &walked.frames, &walked.axes, derivs);
         if self.solve == StaticSolve::FirstOrder {
             delta = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
         }
@@ -380,19 +348,15 @@ impl Tree {
                 dval.set_dense(e, ddelta.row(k).iter().copied());
             }
         }
-        let (frames, axes) = match self.solve {
-            StaticSolve::FirstOrder => {
-                // The frames before the first compliant motion do not move.
-                let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
-                let mut walked = (frames_t, axes_t);
-                self.walk_on(&with(&delta), first, &mut walked);
-                walked
-            }
-            StaticSolve::Equilibrium => (frames_t, axes_t),
-        };
+        let mut walked = walked;
+        if self.solve == StaticSolve::FirstOrder {
+            // The frames before the first compliant motion do not move.
+            let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
+            self.walk_on(&with(&delta), first, &mut walked);
+        }
         Ok(TreeEval {
-            frames,
-            axes,
+            frames: walked.frames,
+            axes: walked.axes,
             deflections: delta,
             dvalue,
         })
@@ -401,6 +365,11 @@ impl Tree {
     /// The compliance parameter of each deflection, in the order of [`TreeEval::deflections`].
     pub(crate) fn compliance_params(&self) -> impl Iterator<Item = usize> + '_ {
         self.compliant.iter().map(|&(_, c)| c)
+    }
+
+    /// The position after motion `e` (the translation of [`Tree::pose_after`]).
+    pub(crate) fn position_after(ev: &TreeEval, e: usize) -> Vector3<f64> {
+        ev.frames[e].origin
     }
 
     /// The pose after motion `e`.

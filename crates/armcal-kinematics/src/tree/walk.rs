@@ -1,0 +1,106 @@
+//! Walking the tree: the frame after every motion, and the world axis and origin of each, at given
+//! motion values. The sines and cosines of the rotations are kept: those of the motions whose value is
+//! a parameter alone from the last [`Tree::refresh`], and those of the last walk for a walk redone from
+//! a motion on (after the deflections), so that only the rotations whose value changed are recomputed.
+
+use nalgebra::Vector3;
+
+use super::{Drive, Tree};
+use crate::chain::{Frame, Motion};
+
+/// The frames and axes of one walk, and the value, cosine and sine each rotation was walked at.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Walked {
+    pub(crate) frames: Vec<Frame>,
+    pub(crate) axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// `(value, cos, sin)` per motion (`value` NaN when not known).
+    trig: Vec<(f64, f64, f64)>,
+}
+
+/// A `(value, cos, sin)` that matches no value.
+const UNKNOWN: (f64, f64, f64) = (f64::NAN, 1.0, 0.0);
+
+impl Tree {
+    /// Keeps the sines and cosines of the rotations whose value is a parameter alone (`p` are the
+    /// parameter values the tree will be evaluated at; a walk at other values recomputes them).
+    pub(crate) fn refresh(&mut self, p: &[f64]) {
+        let fixed = self
+            .elems
+            .iter()
+            .map(|e| {
+                let constant = matches!(e.drive, Drive::None) && e.compliant.is_none();
+                match (e.motion, constant) {
+                    (Motion::Rot(_), true) => {
+                        // The value as `values` makes it (0 + the parameter).
+                        let v = 0.0 + e.param.and_then(|k| p.get(k)).copied().unwrap_or(0.0);
+                        let (s, c) = v.sin_cos();
+                        (v, c, s)
+                    }
+                    _ => UNKNOWN,
+                }
+            })
+            .collect();
+        self.fixed_trig = fixed;
+    }
+
+    pub(crate) fn walk(&self, v: &[f64]) -> Walked {
+        let n = self.elems.len();
+        let mut walked = Walked {
+            frames: Vec::with_capacity(n),
+            axes: Vec::with_capacity(n),
+            trig: Vec::with_capacity(n),
+        };
+        self.walk_on(v, 0, &mut walked);
+        walked
+    }
+
+    /// Continues (or redoes) a walk from motion `from` on: `walked` keeps the frames and axes of the
+    /// motions before it, which must not depend on the motions from `from` on (motions are in
+    /// topological order, parents first).
+    pub(crate) fn walk_on(&self, v: &[f64], from: usize, walked: &mut Walked) {
+        let n = self.elems.len();
+        let Walked {
+            frames,
+            axes,
+            trig,
+        } = walked;
+        frames.truncate(from);
+        axes.truncate(from);
+        trig.resize(n, UNKNOWN);
+        let mut last: Option<Frame> = from.checked_sub(1).and_then(|i| frames.get(i).copied());
+        for (i, e) in self.elems.iter().enumerate().skip(from) {
+            let mut f = match e.parent {
+                None => Frame::identity(),
+                Some(p) => match last {
+                    Some(l) if p + 1 == i => l,
+                    _ => frames[p],
+                },
+            };
+            let k = match e.motion {
+                Motion::Trans(k) | Motion::Rot(k) => k,
+            };
+            axes.push((f.col(k), f.origin));
+            let x = v[i];
+            match e.motion {
+                // A translation needs no sine; a zero angle leaves the frame as it is.
+                Motion::Trans(_) => f.apply(e.motion, x, 1.0, 0.0),
+                Motion::Rot(_) if x == 0.0 => {}
+                Motion::Rot(_) => {
+                    let t = &mut trig[i];
+                    if t.0 != x {
+                        *t = match self.fixed_trig.get(i) {
+                            Some(&fixed) if fixed.0 == x => fixed,
+                            _ => {
+                                let (s, c) = x.sin_cos();
+                                (x, c, s)
+                            }
+                        };
+                    }
+                    f.apply(e.motion, x, t.1, t.2);
+                }
+            }
+            frames.push(f);
+            last = Some(f);
+        }
+    }
+}
