@@ -2,7 +2,9 @@
 //! orientation) with respect to the model's parameters, handed to the core ([`armcal_lsq`]) one
 //! measurement (one 3- or 6-row block, whitened by its square-root information) at a time.
 
-use armcal_kinematics::{Dataset, Kinematics, Scratch};
+use std::cell::RefCell;
+
+use armcal_kinematics::{Dataset, Kinematics, ParamId, Scratch};
 use armcal_lsq::{Block, Evaluation, Feasibility, Solver, SqrtInfo};
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 
@@ -36,6 +38,26 @@ pub struct Problem {
     priors: Vec<(usize, f64, f64)>,
     /// The robust loss.
     pub loss: Loss,
+    /// The last position Jacobian evaluations, replayed at the same state.
+    replay: RefCell<Vec<Recorded>>,
+}
+
+/// How many Jacobian evaluations a problem keeps for [`Recorded`] replays: the last accepted state and
+/// the trial after it.
+const REPLAY_SLOTS: usize = 2;
+
+/// One position-only Jacobian evaluation: the residuals and Jacobians every measurement handed the core
+/// at one state. A robust round starts where the last solve stopped, with another loss only: its first
+/// evaluation replays these instead of walking the kinematics again (the same blocks, so the same
+/// normal equations).
+#[derive(Debug, Clone, Default)]
+struct Recorded {
+    ids: Vec<ParamId>,
+    params: Vec<f64>,
+    /// 3 per measurement.
+    residuals: Vec<f64>,
+    /// `3·P` per measurement, column-major.
+    jacobians: Vec<f64>,
 }
 
 impl Problem {
@@ -91,6 +113,7 @@ impl Problem {
             orientation_weight,
             priors: Vec::new(),
             loss,
+            replay: RefCell::new(Vec::new()),
         })
     }
 
@@ -192,6 +215,76 @@ impl Problem {
             block_sq_norms: n.block_sq_norms,
         }
     }
+
+    /// [`armcal_lsq::Problem::evaluate`] of position measurements with Jacobians: replayed from
+    /// [`Recorded`] when this state was evaluated last or the time before, and recorded otherwise.
+    fn evaluate_positions(
+        &self,
+        k: &Kinematics,
+        out: &mut Evaluation,
+        columns: &[usize],
+    ) -> Result<Feasibility, CalibError> {
+        let np = k.n_params();
+        let n = self.items.len();
+        let Ok(mut slots) = self.replay.try_borrow_mut() else {
+            return Err(CalibError::InvalidOption {
+                reason: "a problem evaluated within its own evaluation".into(),
+            });
+        };
+        let found = slots
+            .iter()
+            .position(|r| r.params.as_slice() == k.params() && r.ids.as_slice() == k.param_ids());
+        let at = match found {
+            Some(at) => at,
+            None => {
+                // Overwrite the older slot (the first), keeping the newer one.
+                let mut rec = if slots.len() >= REPLAY_SLOTS {
+                    slots.remove(0)
+                } else {
+                    Recorded::default()
+                };
+                rec.ids.clear();
+                rec.params.clear();
+                rec.residuals.clear();
+                rec.jacobians.clear();
+                rec.residuals.resize(3 * n, 0.0);
+                rec.jacobians.resize(3 * np * n, 0.0);
+                let mut scratch = Scratch::default();
+                for ((it, r), jac) in self
+                    .items
+                    .iter()
+                    .zip(rec.residuals.chunks_exact_mut(3))
+                    .zip(rec.jacobians.chunks_exact_mut(3 * np))
+                {
+                    let p =
+                        k.position_and_jacobian_at(&it.q, it.dirs.as_deref(), &mut scratch, jac, None)?;
+                    r.copy_from_slice((p.coords - it.target).as_slice());
+                }
+                rec.ids.extend_from_slice(k.param_ids());
+                rec.params.extend_from_slice(k.params());
+                slots.push(rec);
+                slots.len() - 1
+            }
+        };
+        let rec = &slots[at];
+        for ((it, r), jac) in self
+            .items
+            .iter()
+            .zip(rec.residuals.chunks_exact(3))
+            .zip(rec.jacobians.chunks_exact(3 * np.max(1)))
+        {
+            out.block(&Block {
+                residual: r,
+                columns,
+                jacobian: jac,
+                sqrt_info: SqrtInfo::Matrix(&it.sqrt_info_rows),
+            });
+        }
+        for &(i, mean, sigma) in &self.priors {
+            out.prior(i, k.params()[i] - mean, sigma);
+        }
+        Ok(Feasibility::Feasible)
+    }
 }
 
 impl armcal_lsq::Problem for Problem {
@@ -205,8 +298,9 @@ impl armcal_lsq::Problem for Problem {
     fn evaluate(&self, k: &Kinematics, out: &mut Evaluation) -> Result<Feasibility, CalibError> {
         let np = k.n_params();
         let columns: Vec<usize> = (0..np).collect();
-        let mut scratch = Scratch::default();
-        let mut full = vec![0.0; 3 * np];
+        if self.orientation_weight.is_none() && out.wants_jacobian() && np > 0 {
+            return self.evaluate_positions(k, out, &columns);
+        }
         let mut full6 = Vec::new();
         let mut info6 = [0.0; 36];
         for it in &self.items {
@@ -230,23 +324,8 @@ impl armcal_lsq::Problem for Problem {
                         sqrt_info: SqrtInfo::Matrix(&info6),
                     });
                 }
-                (None, true) => {
-                    let p = k.position_and_jacobian_at(
-                        &it.q,
-                        it.dirs.as_deref(),
-                        &mut scratch,
-                        &mut full,
-                        None,
-                    )?;
-                    let e = p.coords - it.target;
-                    out.block(&Block {
-                        residual: e.as_slice(),
-                        columns: &columns,
-                        jacobian: &full,
-                        sqrt_info: SqrtInfo::Matrix(&it.sqrt_info_rows),
-                    });
-                }
-                (_, false) => {
+                // Position measurements with Jacobians go through `evaluate_positions`.
+                _ => {
                     let (r, _) = self.item_residual(k, it)?;
                     let rows = self.residuals_per_item();
                     out.block(&Block {
