@@ -245,8 +245,7 @@ impl Problem {
                 };
                 rec.ids.clear();
                 rec.params.clear();
-                rec.residuals.clear();
-                rec.jacobians.clear();
+                // Every value is written below (the Jacobian fills its whole slice).
                 rec.residuals.resize(3 * n, 0.0);
                 rec.jacobians.resize(3 * np * n, 0.0);
                 let mut scratch = Scratch::default();
