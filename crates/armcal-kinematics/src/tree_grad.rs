@@ -16,7 +16,12 @@ pub(crate) struct ValueGrad {
     starts: Vec<usize>,
     /// The rows made dense (compliant motions): `(row, values)` with `nv` values each.
     dense: Vec<(usize, Vec<f64>)>,
+    /// Index into `dense` of each row made dense ([`NOT_DENSE`] otherwise; rows past its end are not).
+    dense_of: Vec<usize>,
 }
+
+/// Marks a row that is not dense in [`ValueGrad::dense_of`].
+const NOT_DENSE: usize = usize::MAX;
 
 impl ValueGrad {
     /// An empty gradient over `nv` columns, for `rows` rows filled in order by [`ValueGrad::push`].
@@ -28,6 +33,7 @@ impl ValueGrad {
             entries: Vec::with_capacity(4 * rows),
             starts,
             dense: Vec::new(),
+            dense_of: Vec::new(),
         }
     }
 
@@ -59,7 +65,8 @@ impl ValueGrad {
     /// Makes row `e` dense: its sparse entries plus `extra` (`nv` values).
     /// (A row made dense twice gets both extras.)
     pub(crate) fn set_dense(&mut self, e: usize, extra: impl Iterator<Item = f64>) {
-        if let Some((_, row)) = self.dense.iter_mut().find(|(r, _)| *r == e) {
+        let at = self.dense_of.get(e).copied().unwrap_or(NOT_DENSE);
+        if let Some((_, row)) = self.dense.get_mut(at) {
             for (x, v) in row.iter_mut().zip(extra) {
                 *x += v;
             }
@@ -72,12 +79,22 @@ impl ValueGrad {
                 *x += v;
             }
         }
+        if self.dense_of.len() <= e {
+            self.dense_of.resize(e + 1, NOT_DENSE);
+        }
+        self.dense_of[e] = self.dense.len();
         self.dense.push((e, row));
+    }
+
+    /// Row `e` in full (`nv` values) if it was made dense.
+    pub(crate) fn dense_row(&self, e: usize) -> Option<&[f64]> {
+        let at = self.dense_of.get(e).copied().unwrap_or(NOT_DENSE);
+        self.dense.get(at).map(|(_, row)| row.as_slice())
     }
 
     /// Calls `f(column, value)` for every non-zero entry of row `e` (dense rows in full).
     pub(crate) fn for_each(&self, e: usize, mut f: impl FnMut(usize, f64)) {
-        if let Some((_, row)) = self.dense.iter().find(|(r, _)| *r == e) {
+        if let Some(row) = self.dense_row(e) {
             for (c, &v) in row.iter().enumerate() {
                 if v != 0.0 {
                     f(c, v);

@@ -403,7 +403,17 @@ impl Tree {
                 Motion::Trans(_) => u,
                 Motion::Rot(_) => u.cross(&(p - o)),
             };
-            dval.for_each(i, |c, s| {
+            if let Some(row) = dval.dense_row(i) {
+                // A compliant motion: every column, parameters then joints.
+                let (rp, rq) = row.split_at(np.min(row.len()));
+                add_scaled_columns(jac, rp, &dp);
+                if let Some(jq) = jac_q.as_deref_mut() {
+                    add_scaled_columns(jq, rq, &dp);
+                }
+                e = self.elems[i].parent;
+                continue;
+            }
+            for &(c, s) in dval.sparse_row(i) {
                 let out = if c < np {
                     jac.get_mut(3 * c..3 * c + 3)
                 } else {
@@ -416,7 +426,7 @@ impl Tree {
                         *x += s * d;
                     }
                 }
-            });
+            }
             e = self.elems[i].parent;
         }
     }
@@ -447,5 +457,16 @@ impl Tree {
             e = self.elems[i].parent;
         }
         (jp, jr)
+    }
+}
+
+/// `out[3c..3c+3] += s_c · d` for every non-zero `s_c` of `scales` (as many as `out` holds).
+fn add_scaled_columns(out: &mut [f64], scales: &[f64], d: &Vector3<f64>) {
+    for (o, &s) in out.chunks_exact_mut(3).zip(scales) {
+        if s != 0.0 {
+            for (x, dv) in o.iter_mut().zip(d.iter()) {
+                *x += s * dv;
+            }
+        }
     }
 }

@@ -58,28 +58,26 @@ impl Tree {
     /// motions before it, which must not depend on the motions from `from` on (motions are in
     /// topological order, parents first).
     pub(crate) fn walk_on(&self, v: &[f64], from: usize, walked: &mut Walked) {
-        let n = self.elems.len();
+        let n = self.elems.len().min(v.len());
         let Walked {
             frames,
             axes,
             trig,
         } = walked;
-        frames.truncate(from);
-        axes.truncate(from);
+        let from = from.min(frames.len());
+        frames.resize(n, Frame::identity());
+        axes.resize(n, (Vector3::zeros(), Vector3::zeros()));
         trig.resize(n, UNKNOWN);
-        let mut last: Option<Frame> = from.checked_sub(1).and_then(|i| frames.get(i).copied());
-        for (i, e) in self.elems.iter().enumerate().skip(from) {
+        for i in from..n {
+            let e = &self.elems[i];
             let mut f = match e.parent {
-                None => Frame::identity(),
-                Some(p) => match last {
-                    Some(l) if p + 1 == i => l,
-                    _ => frames[p],
-                },
+                Some(p) if p < i => frames[p],
+                _ => Frame::identity(),
             };
             let k = match e.motion {
                 Motion::Trans(k) | Motion::Rot(k) => k,
             };
-            axes.push((f.col(k), f.origin));
+            axes[i] = (f.col(k), f.origin);
             let x = v[i];
             match e.motion {
                 // A translation needs no sine; a zero angle leaves the frame as it is.
@@ -99,8 +97,7 @@ impl Tree {
                     f.apply(e.motion, x, t.1, t.2);
                 }
             }
-            frames.push(f);
-            last = Some(f);
+            frames[i] = f;
         }
     }
 }
