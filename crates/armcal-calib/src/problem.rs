@@ -21,6 +21,8 @@ struct Prepared {
     sqrt_info: Matrix3<f64>,
     /// The same, row-major, for the core.
     sqrt_info_rows: [f64; 9],
+    /// `w` when `L = w·I` exactly (no covariance given): the core then whitens by one product per value.
+    sqrt_info_scalar: Option<f64>,
     orientation: Option<UnitQuaternion<f64>>,
     /// Approach directions, if recorded (backlash).
     dirs: Option<Vec<f64>>,
@@ -98,6 +100,7 @@ impl Problem {
                 target: m.position.coords,
                 sqrt_info,
                 sqrt_info_rows: std::array::from_fn(|e| sqrt_info[(e / 3, e % 3)]),
+                sqrt_info_scalar: scalar_of(&sqrt_info),
                 orientation: m.orientation,
                 dirs: m.dirs.clone(),
             });
@@ -276,7 +279,10 @@ impl Problem {
                 residual: r,
                 columns,
                 jacobian: jac,
-                sqrt_info: SqrtInfo::Matrix(&it.sqrt_info_rows),
+                sqrt_info: match it.sqrt_info_scalar {
+                    Some(w) => SqrtInfo::Scalar(w),
+                    None => SqrtInfo::Matrix(&it.sqrt_info_rows),
+                },
             });
         }
         for &(i, mean, sigma) in &self.priors {
@@ -368,4 +374,12 @@ fn orientation_info(l: &[f64; 9], w: f64, out: &mut [f64; 36]) {
         }
         out[(t + 3) * 6 + t + 3] = w;
     }
+}
+
+/// `w` when `l` is exactly `w·I`.
+fn scalar_of(l: &Matrix3<f64>) -> Option<f64> {
+    let w = l[(0, 0)];
+    let diagonal = (0..3).all(|t| l[(t, t)] == w);
+    let off = (0..3).all(|t| (0..3).all(|u| t == u || l[(t, u)] == 0.0));
+    (diagonal && off).then_some(w)
 }
