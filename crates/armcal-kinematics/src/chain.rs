@@ -14,7 +14,7 @@ use crate::error::KinError;
 use crate::model::{
     DhConvention, DhField, JointKind, Model, ParamId, PoseField, RowGeometry, Tool,
 };
-use crate::tree::Tree;
+use crate::tree::{Tree, TreeEval};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Motion {
@@ -123,6 +123,7 @@ pub struct Kinematics {
 #[derive(Debug, Default, Clone)]
 pub struct Scratch {
     axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    tree: TreeEval,
 }
 
 impl Kinematics {
@@ -424,11 +425,10 @@ impl Kinematics {
         }
         if let Some(t) = &self.tree {
             self.check_dirs(dirs)?;
-            let ev = t.eval(&self.values, q, dirs, true)?;
-            t.position_jacobian(&ev, t.tools[0], jac, jac_q);
-            return Ok(Point3::from(
-                Tree::pose_after(&ev, t.tools[0]).translation.vector,
-            ));
+            let ev = &mut scratch.tree;
+            t.eval_into(&self.values, q, dirs, true, ev)?;
+            t.position_jacobian(ev, t.tools[0], jac, jac_q);
+            return Ok(Point3::from(Tree::position_after(ev, t.tools[0])));
         }
         // Forward: the world axis and origin of every motion. Backward: its column.
         let n = self.elems.len();

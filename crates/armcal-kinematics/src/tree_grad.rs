@@ -16,6 +16,8 @@ pub(crate) struct ValueGrad {
     starts: Vec<usize>,
     /// The rows made dense (compliant motions): `(row, values)` with `nv` values each.
     dense: Vec<(usize, Vec<f64>)>,
+    /// Dense rows of earlier uses, for their memory.
+    spare: Vec<Vec<f64>>,
     /// Index into `dense` of each row made dense ([`NOT_DENSE`] otherwise; rows past its end are not).
     dense_of: Vec<usize>,
 }
@@ -24,17 +26,16 @@ pub(crate) struct ValueGrad {
 const NOT_DENSE: usize = usize::MAX;
 
 impl ValueGrad {
-    /// An empty gradient over `nv` columns, for `rows` rows filled in order by [`ValueGrad::push`].
-    pub(crate) fn new(rows: usize, nv: usize) -> Self {
-        let mut starts = Vec::with_capacity(rows + 1);
-        starts.push(0);
-        ValueGrad {
-            nv,
-            entries: Vec::with_capacity(4 * rows),
-            starts,
-            dense: Vec::new(),
-            dense_of: Vec::new(),
-        }
+    /// Empties the gradient for `rows` rows over `nv` columns (filled in order by [`ValueGrad::push`]),
+    /// keeping its memory.
+    pub(crate) fn reset(&mut self, rows: usize, nv: usize) {
+        self.nv = nv;
+        self.entries.clear();
+        self.entries.reserve(4 * rows);
+        self.starts.clear();
+        self.starts.push(0);
+        self.spare.extend(self.dense.drain(..).map(|(_, row)| row));
+        self.dense_of.clear();
     }
 
     /// Adds `v` at column `col` of the current (last started) row.
@@ -72,7 +73,9 @@ impl ValueGrad {
             }
             return;
         }
-        let mut row: Vec<f64> = extra.take(self.nv).collect();
+        let mut row = self.spare.pop().unwrap_or_default();
+        row.clear();
+        row.extend(extra.take(self.nv));
         row.resize(self.nv, 0.0);
         for &(c, v) in self.sparse_row(e) {
             if let Some(x) = row.get_mut(c) {

@@ -27,6 +27,8 @@ use crate::tree_grad::ValueGrad;
 mod build;
 mod walk;
 
+use walk::Walked;
+
 
 
 /// Largest number of fixed-point iterations of the static equilibrium.
@@ -85,14 +87,25 @@ pub(crate) struct Tree {
     fixed_trig: Vec<(f64, f64, f64)>,
 }
 
-/// The result of one evaluation: frames after every motion, and the deflections.
+/// The result of one evaluation: frames after every motion, and the deflections (kept between
+/// evaluations for their memory: see [`Tree::eval_into`]).
+#[derive(Debug, Clone, Default)]
 pub(crate) struct TreeEval {
-    frames: Vec<Frame>,
-    axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    walked: Walked,
     /// Deflection of each compliant motion, rad.
     pub(crate) deflections: Vec<f64>,
-    /// ∂(motion value incl. deflection)/∂(params, joints), when asked.
-    dvalue: Option<ValueGrad>,
+    /// ∂(motion value incl. deflection)/∂(params, joints), when `has_dvalue`.
+    dvalue: ValueGrad,
+    has_dvalue: bool,
+    /// The motion values without and with the deflections.
+    v0: Vec<f64>,
+    v: Vec<f64>,
+}
+
+impl TreeEval {
+    fn grad(&self) -> Option<&ValueGrad> {
+        self.has_dvalue.then_some(&self.dvalue)
+    }
 }
 
 impl Tree {
@@ -108,9 +121,10 @@ impl Tree {
         q: &[f64],
         dirs: Option<&[f64]>,
         mut grad: Option<&mut ValueGrad>,
-    ) -> Vec<f64> {
+        out: &mut Vec<f64>,
+    ) {
         let np = self.n_params;
-        let mut out = Vec::with_capacity(self.elems.len());
+        out.clear();
         for e in &self.elems {
             let mut g = |col: usize, v: f64| {
                 if let Some(m) = grad.as_deref_mut() {
@@ -154,7 +168,6 @@ impl Tree {
             }
             out.push(v);
         }
-        out
     }
 
     /// Gravity torques about every compliant motion, and (optionally) their derivatives with respect to
@@ -247,74 +260,92 @@ impl Tree {
         dirs: Option<&[f64]>,
         derivs: bool,
     ) -> Result<TreeEval, KinError> {
+        let mut ev = TreeEval::default();
+        self.eval_into(p, q, dirs, derivs, &mut ev)?;
+        Ok(ev)
+    }
+
+    /// [`Tree::eval`] into `ev`, reusing its memory (a hot loop keeps one `ev` for all its states).
+    pub(crate) fn eval_into(
+        &self,
+        p: &[f64],
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        derivs: bool,
+        ev: &mut TreeEval,
+    ) -> Result<(), KinError> {
         let (n, np, nq) = (self.elems.len(), self.n_params, self.n_joints);
         let nv = np + nq;
-        let mut dvalue = derivs.then(|| ValueGrad::new(n, nv));
-        let v0 = self.values(p, q, dirs, dvalue.as_mut());
+        let TreeEval {
+            walked,
+            deflections,
+            dvalue,
+            has_dvalue,
+            v0,
+            v,
+        } = ev;
+        *has_dvalue = derivs;
+        if derivs {
+            dvalue.reset(n, nv);
+        }
+        self.values(p, q, dirs, derivs.then_some(&mut *dvalue), v0);
+        let v0: &[f64] = v0;
+        deflections.clear();
+        self.walk_on(v0, 0, walked);
         let k_n = self.compliant.len();
         if k_n == 0 {
-            let w = self.walk(&v0);
-            return Ok(TreeEval {
-                frames: w.frames,
-                axes: w.axes,
-                deflections: Vec::new(),
-                dvalue,
-            });
+            return Ok(());
         }
         let comp: Vec<f64> = self.compliant.iter().map(|&(_, c)| p[c]).collect();
-        let with = |delta: &[f64]| {
-            let mut v = v0.clone();
+        let with = |delta: &[f64], v: &mut Vec<f64>| {
+            v.clear();
+            v.extend_from_slice(v0);
             for (&(e, _), d) in self.compliant.iter().zip(delta) {
                 v[e] += d;
             }
-            v
         };
+        // The frames before the first compliant motion do not move with the deflections.
+        let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
         let mut delta = vec![0.0; k_n];
-        let walked = match self.solve {
-            StaticSolve::FirstOrder => self.walk(&v0),
-            StaticSolve::Equilibrium => {
-                let mut w = self.walk(&v0);
-                let mut converged = false;
-                // The frames before the first compliant motion do not move with the deflections.
-                let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
-                for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
-                    let (tau, _) = self.torques(p, &w.frames, &w.axes, false);
-                    let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
-                    let change = next
-                        .iter()
-                        .zip(&delta)
-                        .map(|(a, b)| (a - b).abs())
-                        .fold(0.0, f64::max);
-                    delta = next;
-                    self.walk_on(&with(&delta), first, &mut w);
-                    if change < EQUILIBRIUM_TOLERANCE_RAD {
-                        converged = true;
-                        break;
-                    }
+        if self.solve == StaticSolve::Equilibrium {
+            let mut converged = false;
+            for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
+                let (tau, _) = self.torques(p, &walked.frames, &walked.axes, false);
+                let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
+                let change = next
+                    .iter()
+                    .zip(&delta)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                delta = next;
+                with(&delta, v);
+                self.walk_on(v, first, walked);
+                if change < EQUILIBRIUM_TOLERANCE_RAD {
+                    converged = true;
+                    break;
                 }
-                if !converged {
-                    return Err(KinError::Unsupported {
-                        operation: "static equilibrium".into(),
-                        reason: format!(
-                            "the compliant joints did not settle in {EQUILIBRIUM_MAX_ITERATIONS} iterations (compliance too large for the load)"
-                        ),
-                    });
-                }
-                w
             }
-        };
+            if !converged {
+                return Err(KinError::Unsupported {
+                    operation: "static equilibrium".into(),
+                    reason: format!(
+                        "the compliant joints did not settle in {EQUILIBRIUM_MAX_ITERATIONS} iterations (compliance too large for the load)"
+                    ),
+                });
+            }
+        }
         let (tau, d) = self.torques(p, &walked.frames, &walked.axes, derivs);
         if self.solve == StaticSolve::FirstOrder {
             delta = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
         }
-        if let (Some(dval), Some((dtv, dtm))) = (dvalue.as_mut(), d) {
+        if let (true, Some((dtv, dtm))) = (derivs, d) {
             // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ
             let mut rhs = DMatrix::zeros(k_n, nv);
             for k in 0..k_n {
                 for e in 0..n {
                     let s = dtv[(k, e)];
                     if s != 0.0 {
-                        dval.add_sparse_scaled(e, s, &mut rhs, k);
+                        dvalue.add_sparse_scaled(e, s, &mut rhs, k);
                     }
                 }
             }
@@ -345,21 +376,15 @@ impl Tree {
                 }
             };
             for (k, &(e, _)) in self.compliant.iter().enumerate() {
-                dval.set_dense(e, ddelta.row(k).iter().copied());
+                dvalue.set_dense(e, ddelta.row(k).iter().copied());
             }
         }
-        let mut walked = walked;
         if self.solve == StaticSolve::FirstOrder {
-            // The frames before the first compliant motion do not move.
-            let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
-            self.walk_on(&with(&delta), first, &mut walked);
+            with(&delta, v);
+            self.walk_on(v, first, walked);
         }
-        Ok(TreeEval {
-            frames: walked.frames,
-            axes: walked.axes,
-            deflections: delta,
-            dvalue,
-        })
+        *deflections = delta;
+        Ok(())
     }
 
     /// The compliance parameter of each deflection, in the order of [`TreeEval::deflections`].
@@ -369,12 +394,12 @@ impl Tree {
 
     /// The position after motion `e` (the translation of [`Tree::pose_after`]).
     pub(crate) fn position_after(ev: &TreeEval, e: usize) -> Vector3<f64> {
-        ev.frames[e].origin
+        ev.walked.frames[e].origin
     }
 
     /// The pose after motion `e`.
     pub(crate) fn pose_after(ev: &TreeEval, e: usize) -> Isometry3<f64> {
-        ev.frames[e].to_isometry()
+        ev.walked.frames[e].to_isometry()
     }
 
     /// The position Jacobian of the frame after motion `end`, the first matrix of [`Tree::jacobian`]
@@ -391,14 +416,14 @@ impl Tree {
         if let Some(jq) = jac_q.as_deref_mut() {
             jq.fill(0.0);
         }
-        let Some(dval) = ev.dvalue.as_ref() else {
+        let Some(dval) = ev.grad() else {
             return;
         };
         let np = jac.len() / 3;
-        let p = ev.frames[end].origin;
+        let p = ev.walked.frames[end].origin;
         let mut e = Some(end);
         while let Some(i) = e {
-            let (u, o) = ev.axes[i];
+            let (u, o) = ev.walked.axes[i];
             let dp = match self.elems[i].motion {
                 Motion::Trans(_) => u,
                 Motion::Rot(_) => u.cross(&(p - o)),
@@ -437,13 +462,13 @@ impl Tree {
         let nv = self.n_params + self.n_joints;
         let mut jp = DMatrix::zeros(3, nv);
         let mut jr = DMatrix::zeros(3, nv);
-        let Some(dval) = ev.dvalue.as_ref() else {
+        let Some(dval) = ev.grad() else {
             return (jp, jr);
         };
-        let p = ev.frames[end].origin;
+        let p = ev.walked.frames[end].origin;
         let mut e = Some(end);
         while let Some(i) = e {
-            let (u, o) = ev.axes[i];
+            let (u, o) = ev.walked.axes[i];
             let (dp, dr) = match self.elems[i].motion {
                 Motion::Trans(_) => (u, Vector3::zeros()),
                 Motion::Rot(_) => (u.cross(&(p - o)), u),

@@ -43,17 +43,6 @@ impl Tree {
         self.fixed_trig = fixed;
     }
 
-    pub(crate) fn walk(&self, v: &[f64]) -> Walked {
-        let n = self.elems.len();
-        let mut walked = Walked {
-            frames: Vec::with_capacity(n),
-            axes: Vec::with_capacity(n),
-            trig: Vec::with_capacity(n),
-        };
-        self.walk_on(v, 0, &mut walked);
-        walked
-    }
-
     /// Continues (or redoes) a walk from motion `from` on: `walked` keeps the frames and axes of the
     /// motions before it, which must not depend on the motions from `from` on (motions are in
     /// topological order, parents first).
