@@ -204,6 +204,9 @@ impl Tree {
                 a = b.elems[x].parent;
             }
         }
+        let moment_needed = (0..n)
+            .map(|e| b.compliant.iter().any(|&(c, _)| anc[c * n + e]))
+            .collect();
         let g = model.statics.gravity;
         let mut tree = Tree {
             elems: b.elems,
@@ -216,6 +219,7 @@ impl Tree {
             n_joints: b.n_joints,
             gravity: Vector3::new(g[0], g[1], g[2]),
             solve: model.statics.solve,
+            moment_needed,
             fixed_trig: Vec::new(),
         };
         tree.refresh(&model.param_values());

@@ -82,6 +82,9 @@ pub(crate) struct Tree {
     n_joints: usize,
     gravity: Vector3<f64>,
     solve: StaticSolve,
+    /// Whether motion `e` is compliant or below a compliant motion (its moment of the masses below
+    /// enters the torque derivatives).
+    moment_needed: Vec<bool>,
     /// `(value, cos, sin)` of each rotation whose value is a parameter alone, at the parameters of the
     /// last [`Tree::refresh`] (NaN values elsewhere).
     fixed_trig: Vec<(f64, f64, f64)>,
@@ -205,15 +208,43 @@ impl Tree {
             }
             (s, total)
         };
+        if !derivs {
+            let tau = self
+                .compliant
+                .iter()
+                .map(|&(e, _)| axes[e].0.dot(&moment_below(e).0.cross(&g)))
+                .collect();
+            return (tau, None);
+        }
+        // The moments of the compliant motions and of the motions below one (the only ones used).
+        let below: Vec<(Vector3<f64>, f64)> = (0..n)
+            .map(|e| {
+                if self.moment_needed.get(e).copied().unwrap_or(true) {
+                    moment_below(e)
+                } else {
+                    (Vector3::zeros(), 0.0)
+                }
+            })
+            .collect();
         let tau: Vec<f64> = self
             .compliant
             .iter()
-            .map(|&(e, _)| axes[e].0.dot(&moment_below(e).0.cross(&g)))
+            .map(|&(e, _)| axes[e].0.dot(&below[e].0.cross(&g)))
             .collect();
-        if !derivs {
-            return (tau, None);
-        }
-        let below: Vec<(Vector3<f64>, f64)> = (0..n).map(moment_below).collect();
+        // Per motion, the vector its derivative dots with (or crosses then dots, above a compliant
+        // motion), the same for every compliant motion.
+        let per_motion: Vec<(Vector3<f64>, Vector3<f64>)> = self
+            .elems
+            .iter()
+            .enumerate()
+            .map(|(e, te)| {
+                let ue = axes[e].0;
+                match te.motion {
+                    Motion::Rot(_) => (ue.cross(&g), ue.cross(&below[e].0).cross(&g)),
+                    Motion::Trans(_) => (Vector3::zeros(), (ue * below[e].1).cross(&g)),
+                }
+            })
+            .collect();
         let k_n = self.compliant.len();
         let mut dv = DMatrix::zeros(k_n, n);
         let mut dm = DMatrix::zeros(k_n, self.n_params);
@@ -221,17 +252,14 @@ impl Tree {
             let (uk, ok) = axes[ek];
             let rk = below[ek].0;
             for (e, te) in self.elems.iter().enumerate() {
-                let ue = axes[e].0;
+                let (ue_x_g, below_term) = &per_motion[e];
                 let d = if e != ek && self.is_at_or_above(e, ek) {
                     match te.motion {
-                        Motion::Rot(_) => -uk.dot(&rk.cross(&ue.cross(&g))),
+                        Motion::Rot(_) => -uk.dot(&rk.cross(ue_x_g)),
                         Motion::Trans(_) => 0.0,
                     }
                 } else if self.is_at_or_above(ek, e) {
-                    match te.motion {
-                        Motion::Rot(_) => uk.dot(&ue.cross(&below[e].0).cross(&g)),
-                        Motion::Trans(_) => uk.dot(&(ue * below[e].1).cross(&g)),
-                    }
+                    uk.dot(below_term)
                 } else {
                     0.0
                 };
