@@ -57,22 +57,14 @@ impl Tree {
         frames.resize(n, Frame::identity());
         axes.resize(n, (Vector3::zeros(), Vector3::zeros()));
         trig.resize(n, UNKNOWN);
+        let id = Frame::identity();
         for i in from..n {
             let e = &self.elems[i];
-            let mut f = match e.parent {
-                Some(p) if p < i => frames[p],
-                _ => Frame::identity(),
-            };
-            let k = match e.motion {
-                Motion::Trans(k) | Motion::Rot(k) => k,
-            };
-            axes[i] = (f.col(k), f.origin);
             let x = v[i];
-            match e.motion {
-                // A translation needs no sine; a zero angle leaves the frame as it is.
-                Motion::Trans(_) => f.apply(e.motion, x, 1.0, 0.0),
-                Motion::Rot(_) if x == 0.0 => {}
-                Motion::Rot(_) => {
+            // The sine and cosine of a rotation (none for a translation; a zero angle leaves the frame
+            // as it is).
+            let (c, sn) = match e.motion {
+                Motion::Rot(_) if x != 0.0 => {
                     let t = &mut trig[i];
                     if t.0 != x {
                         *t = match self.fixed_trig.get(i) {
@@ -83,10 +75,39 @@ impl Tree {
                             }
                         };
                     }
-                    f.apply(e.motion, x, t.1, t.2);
+                    (t.1, t.2)
                 }
-            }
-            frames[i] = f;
+                _ => (1.0, 0.0),
+            };
+            // The parent's frame, read and written field by field (a whole-frame copy through the
+            // stack stalls on mismatched store and load widths), each arm with constant indices.
+            let parent = match e.parent {
+                Some(p) if p < i => &frames[p],
+                _ => &id,
+            };
+            let (c0, c1, c2, o) = (parent.cols[0], parent.cols[1], parent.cols[2], parent.origin);
+            let (axis, cols, origin) = match e.motion {
+                Motion::Trans(0) => (c0, [c0, c1, c2], o + c0 * x),
+                Motion::Trans(1) => (c1, [c0, c1, c2], o + c1 * x),
+                Motion::Trans(_) => (c2, [c0, c1, c2], o + c2 * x),
+                Motion::Rot(_) if x == 0.0 => {
+                    let k = match e.motion {
+                        Motion::Trans(k) | Motion::Rot(k) => k,
+                    };
+                    ([c0, c1, c2][k.min(2)], [c0, c1, c2], o)
+                }
+                Motion::Rot(0) => (c0, [c0, c1 * c + c2 * sn, c2 * c - c1 * sn], o),
+                Motion::Rot(1) => (c1, [c0 * c - c2 * sn, c1, c2 * c + c0 * sn], o),
+                Motion::Rot(_) => (c2, [c0 * c + c1 * sn, c1 * c - c0 * sn, c2], o),
+            };
+            let a = &mut axes[i];
+            a.0 = axis;
+            a.1 = o;
+            let out = &mut frames[i];
+            out.cols[0] = cols[0];
+            out.cols[1] = cols[1];
+            out.cols[2] = cols[2];
+            out.origin = origin;
         }
     }
 }
