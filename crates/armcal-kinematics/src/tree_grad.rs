@@ -3,8 +3,6 @@
 //! row only for the compliant motions, whose deflection depends on almost everything. A dense
 //! `motions × (params + joints)` matrix spent most of the tree's Jacobian time on zeros.
 
-use nalgebra::DMatrix;
-
 /// `∂value_e / ∂x_c` for every motion `e`.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct ValueGrad {
@@ -56,10 +54,12 @@ impl ValueGrad {
         }
     }
 
-    /// `out += s · row e` over the sparse entries (`out` has `nv` values per row of a `k × nv` matrix).
-    pub(crate) fn add_sparse_scaled(&self, e: usize, s: f64, out: &mut DMatrix<f64>, k: usize) {
+    /// `out += s · row e` over the sparse entries (`out` has `nv` values).
+    pub(crate) fn add_sparse_scaled_row(&self, e: usize, s: f64, out: &mut [f64]) {
         for &(c, v) in self.sparse_row(e) {
-            out[(k, c)] += s * v;
+            if let Some(x) = out.get_mut(c) {
+                *x += s * v;
+            }
         }
     }
 

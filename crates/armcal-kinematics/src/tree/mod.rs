@@ -103,6 +103,8 @@ pub(crate) struct TreeEval {
     /// The motion values without and with the deflections.
     v0: Vec<f64>,
     v: Vec<f64>,
+    /// The deflections' derivatives, row-major `compliant × (params + joints)`.
+    rhs: Vec<f64>,
 }
 
 impl TreeEval {
@@ -311,6 +313,7 @@ impl Tree {
             has_dvalue,
             v0,
             v,
+            rhs,
         } = ev;
         *has_dvalue = derivs;
         if derivs {
@@ -367,44 +370,46 @@ impl Tree {
             delta = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
         }
         if let (true, Some((dtv, dtm))) = (derivs, d) {
-            // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ
-            let mut rhs = DMatrix::zeros(k_n, nv);
-            for k in 0..k_n {
+            // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ, one row of `nv` per compliant motion.
+            rhs.clear();
+            rhs.resize(k_n * nv, 0.0);
+            for (k, row) in rhs.chunks_exact_mut(nv.max(1)).enumerate().take(k_n) {
                 for e in 0..n {
                     let s = dtv[(k, e)];
                     if s != 0.0 {
-                        dvalue.add_sparse_scaled(e, s, &mut rhs, k);
+                        dvalue.add_sparse_scaled_row(e, s, row);
+                    }
+                }
+                for (c, x) in row.iter_mut().enumerate().take(np) {
+                    *x += dtm[(k, c)];
+                }
+                for x in row.iter_mut() {
+                    *x *= comp[k];
+                }
+                if let Some(x) = row.get_mut(self.compliant[k].1) {
+                    *x += tau[k];
+                }
+            }
+            if self.solve == StaticSolve::Equilibrium {
+                let mut a = DMatrix::identity(k_n, k_n);
+                for k in 0..k_n {
+                    for l in 0..k_n {
+                        a[(k, l)] -= comp[k] * dtv[(k, self.compliant[l].0)];
+                    }
+                }
+                let b = DMatrix::from_row_slice(k_n, nv, rhs);
+                let x = a.lu().solve(&b).ok_or_else(|| KinError::Unsupported {
+                    operation: "static equilibrium".into(),
+                    reason: "the equilibrium is singular (compliance too large)".into(),
+                })?;
+                for (k, row) in rhs.chunks_exact_mut(nv.max(1)).enumerate().take(k_n) {
+                    for (c, y) in row.iter_mut().enumerate() {
+                        *y = x[(k, c)];
                     }
                 }
             }
-            for k in 0..k_n {
-                for c in 0..np {
-                    rhs[(k, c)] += dtm[(k, c)];
-                }
-            }
-            for k in 0..k_n {
-                for c in 0..nv {
-                    rhs[(k, c)] *= comp[k];
-                }
-                rhs[(k, self.compliant[k].1)] += tau[k];
-            }
-            let ddelta = match self.solve {
-                StaticSolve::FirstOrder => rhs,
-                StaticSolve::Equilibrium => {
-                    let mut a = DMatrix::identity(k_n, k_n);
-                    for k in 0..k_n {
-                        for l in 0..k_n {
-                            a[(k, l)] -= comp[k] * dtv[(k, self.compliant[l].0)];
-                        }
-                    }
-                    a.lu().solve(&rhs).ok_or_else(|| KinError::Unsupported {
-                        operation: "static equilibrium".into(),
-                        reason: "the equilibrium is singular (compliance too large)".into(),
-                    })?
-                }
-            };
-            for (k, &(e, _)) in self.compliant.iter().enumerate() {
-                dvalue.set_dense(e, ddelta.row(k).iter().copied());
+            for (row, &(e, _)) in rhs.chunks_exact(nv.max(1)).zip(&self.compliant) {
+                dvalue.set_dense(e, row.iter().copied());
             }
         }
         if self.solve == StaticSolve::FirstOrder {
