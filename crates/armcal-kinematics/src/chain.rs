@@ -6,21 +6,15 @@
 //! origin `o` moves the tool point `p` by `u` (translation) or `u × (p − o)` (rotation) per unit of its
 //! value, and turns the tool by `u` (rotation only): this gives every Jacobian column exactly.
 
-use nalgebra::{
-    DMatrix, Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
-};
+use nalgebra::{DMatrix, Isometry3, Point3, Vector3};
 
 use crate::error::KinError;
+pub(crate) use crate::frame::{Frame, Motion};
 use crate::model::{
     DhConvention, DhField, JointKind, Model, ParamId, PoseField, RowGeometry, Tool,
 };
 use crate::tree::{Tree, TreeEval};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Motion {
-    Trans(usize),
-    Rot(usize),
-}
 
 #[derive(Debug, Clone, Copy)]
 struct Elem {
@@ -35,58 +29,6 @@ struct Elem {
     sin: f64,
     /// No joint and a value of exactly zero: the motion is the identity and can be skipped.
     identity: bool,
-}
-
-/// A frame during the walk: rotation columns and origin, in the world.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Frame {
-    pub(crate) cols: [Vector3<f64>; 3],
-    pub(crate) origin: Vector3<f64>,
-}
-
-impl Frame {
-    pub(crate) fn identity() -> Self {
-        Frame {
-            cols: [Vector3::x(), Vector3::y(), Vector3::z()],
-            origin: Vector3::zeros(),
-        }
-    }
-
-    /// Column `k` (an axis of the frame). Constant indices in each arm let the compiler keep a frame
-    /// in registers (an index known only at run time sends it through memory).
-    #[inline(always)]
-    pub(crate) fn col(&self, k: usize) -> Vector3<f64> {
-        match k {
-            0 => self.cols[0],
-            1 => self.cols[1],
-            _ => self.cols[2],
-        }
-    }
-
-    #[inline(always)]
-    pub(crate) fn apply(&mut self, motion: Motion, v: f64, c: f64, s: f64) {
-        #[inline(always)]
-        fn rotate(a: &mut Vector3<f64>, b: &mut Vector3<f64>, c: f64, s: f64) {
-            let (ci, cj) = (*a, *b);
-            *a = ci * c + cj * s;
-            *b = cj * c - ci * s;
-        }
-        let [c0, c1, c2] = &mut self.cols;
-        match motion {
-            Motion::Trans(0) => self.origin += *c0 * v,
-            Motion::Trans(1) => self.origin += *c1 * v,
-            Motion::Trans(_) => self.origin += *c2 * v,
-            Motion::Rot(0) => rotate(c1, c2, c, s),
-            Motion::Rot(1) => rotate(c2, c0, c, s),
-            Motion::Rot(_) => rotate(c0, c1, c, s),
-        }
-    }
-
-    pub(crate) fn to_isometry(self) -> Isometry3<f64> {
-        let m = Matrix3::from_columns(&self.cols);
-        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
-        Isometry3::from_parts(Translation3::from(self.origin), rot)
-    }
 }
 
 /// Jacobians of the tool pose at one joint state. Orientation derivatives are angular velocities
@@ -434,18 +376,56 @@ impl Kinematics {
         let n = self.elems.len();
         scratch.axes.clear();
         scratch.axes.resize(n, (Vector3::zeros(), Vector3::zeros()));
-        let mut f = Frame::identity();
+        // The frame as four columns with constant indices in every arm (so it stays in registers).
+        let (mut c0, mut c1, mut c2, mut o) =
+            (Vector3::x(), Vector3::y(), Vector3::z(), Vector3::zeros());
         for (e, slot) in self.elems.iter().zip(scratch.axes.iter_mut()) {
-            let k = match e.motion {
-                Motion::Trans(k) | Motion::Rot(k) => k,
+            let moves = !e.identity;
+            let (v, c, s) = if moves {
+                self.elem_value(e, q)
+            } else {
+                (0.0, 1.0, 0.0)
             };
-            *slot = (f.col(k), f.origin);
-            if !e.identity {
-                let (v, c, s) = self.elem_value(e, q);
-                f.apply(e.motion, v, c, s);
+            match e.motion {
+                Motion::Trans(0) => {
+                    *slot = (c0, o);
+                    if moves {
+                        o += c0 * v;
+                    }
+                }
+                Motion::Trans(1) => {
+                    *slot = (c1, o);
+                    if moves {
+                        o += c1 * v;
+                    }
+                }
+                Motion::Trans(_) => {
+                    *slot = (c2, o);
+                    if moves {
+                        o += c2 * v;
+                    }
+                }
+                Motion::Rot(0) => {
+                    *slot = (c0, o);
+                    if moves {
+                        (c1, c2) = (c1 * c + c2 * s, c2 * c - c1 * s);
+                    }
+                }
+                Motion::Rot(1) => {
+                    *slot = (c1, o);
+                    if moves {
+                        (c2, c0) = (c2 * c + c0 * s, c0 * c - c2 * s);
+                    }
+                }
+                Motion::Rot(_) => {
+                    *slot = (c2, o);
+                    if moves {
+                        (c0, c1) = (c0 * c + c1 * s, c1 * c - c0 * s);
+                    }
+                }
             }
         }
-        let p = f.origin;
+        let p = o;
         jac.fill(0.0);
         if let Some(jq) = jac_q.as_deref_mut() {
             jq.fill(0.0);

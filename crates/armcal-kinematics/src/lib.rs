@@ -28,6 +28,7 @@ pub mod chain;
 pub mod dataset;
 pub mod dataset_extras;
 pub mod error;
+mod frame;
 pub mod ik;
 pub mod manus_yaml;
 pub mod model;
