@@ -258,8 +258,13 @@ impl Problem {
                     .zip(rec.residuals.chunks_exact_mut(3))
                     .zip(rec.jacobians.chunks_exact_mut(3 * np))
                 {
-                    let p =
-                        k.position_and_jacobian_at(&it.q, it.dirs.as_deref(), &mut scratch, jac, None)?;
+                    let p = k.position_and_jacobian_at(
+                        &it.q,
+                        it.dirs.as_deref(),
+                        &mut scratch,
+                        jac,
+                        None,
+                    )?;
                     r.copy_from_slice((p.coords - it.target).as_slice());
                 }
                 rec.ids.extend_from_slice(k.param_ids());

@@ -15,7 +15,6 @@ use crate::model::{
 };
 use crate::tree::{Tree, TreeEval};
 
-
 #[derive(Debug, Clone, Copy)]
 struct Elem {
     motion: Motion,

@@ -29,8 +29,6 @@ mod walk;
 
 use walk::Walked;
 
-
-
 /// Largest number of fixed-point iterations of the static equilibrium.
 const EQUILIBRIUM_MAX_ITERATIONS: usize = 100;
 /// The equilibrium has converged when no deflection changes by more than this, rad.

@@ -48,11 +48,7 @@ impl Tree {
     /// topological order, parents first).
     pub(crate) fn walk_on(&self, v: &[f64], from: usize, walked: &mut Walked) {
         let n = self.elems.len().min(v.len());
-        let Walked {
-            frames,
-            axes,
-            trig,
-        } = walked;
+        let Walked { frames, axes, trig } = walked;
         let from = from.min(frames.len());
         frames.resize(n, Frame::identity());
         axes.resize(n, (Vector3::zeros(), Vector3::zeros()));
@@ -85,7 +81,12 @@ impl Tree {
                 Some(p) if p < i => &frames[p],
                 _ => &id,
             };
-            let (c0, c1, c2, o) = (parent.cols[0], parent.cols[1], parent.cols[2], parent.origin);
+            let (c0, c1, c2, o) = (
+                parent.cols[0],
+                parent.cols[1],
+                parent.cols[2],
+                parent.origin,
+            );
             let (axis, cols, origin) = match e.motion {
                 Motion::Trans(0) => (c0, [c0, c1, c2], o + c0 * x),
                 Motion::Trans(1) => (c1, [c0, c1, c2], o + c1 * x),
