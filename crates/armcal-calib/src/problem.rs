@@ -2,7 +2,9 @@
 //! orientation) with respect to the model's parameters, handed to the core ([`armcal_lsq`]) one
 //! measurement (one 3- or 6-row block, whitened by its square-root information) at a time.
 
-use armcal_kinematics::{Dataset, Kinematics, Scratch};
+use std::cell::RefCell;
+
+use armcal_kinematics::{Dataset, Kinematics, ParamId, Scratch};
 use armcal_lsq::{Block, Evaluation, Feasibility, Solver, SqrtInfo};
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 
@@ -19,6 +21,8 @@ struct Prepared {
     sqrt_info: Matrix3<f64>,
     /// The same, row-major, for the core.
     sqrt_info_rows: [f64; 9],
+    /// `w` when `L = w·I` exactly (no covariance given): the core then whitens by one product per value.
+    sqrt_info_scalar: Option<f64>,
     orientation: Option<UnitQuaternion<f64>>,
     /// Approach directions, if recorded (backlash).
     dirs: Option<Vec<f64>>,
@@ -38,6 +42,26 @@ pub struct Problem {
     priors: Vec<(usize, f64, f64)>,
     /// The robust loss.
     pub loss: Loss,
+    /// The last position Jacobian evaluations, replayed at the same state.
+    replay: RefCell<Vec<Recorded>>,
+}
+
+/// How many Jacobian evaluations a problem keeps for [`Recorded`] replays: the last accepted state and
+/// the trial after it.
+const REPLAY_SLOTS: usize = 2;
+
+/// One position-only Jacobian evaluation: the residuals and Jacobians every measurement handed the core
+/// at one state. A robust round starts where the last solve stopped, with another loss only: its first
+/// evaluation replays these instead of walking the kinematics again (the same blocks, so the same
+/// normal equations).
+#[derive(Debug, Clone, Default)]
+struct Recorded {
+    ids: Vec<ParamId>,
+    params: Vec<f64>,
+    /// 3 per measurement.
+    residuals: Vec<f64>,
+    /// `3·P` per measurement, column-major.
+    jacobians: Vec<f64>,
 }
 
 impl Problem {
@@ -78,6 +102,7 @@ impl Problem {
                 target: m.position.coords,
                 sqrt_info,
                 sqrt_info_rows: std::array::from_fn(|e| sqrt_info[(e / 3, e % 3)]),
+                sqrt_info_scalar: scalar_of(&sqrt_info),
                 orientation: m.orientation,
                 dirs: m.dirs.clone(),
                 tool: m.tool,
@@ -94,6 +119,7 @@ impl Problem {
             orientation_weight,
             priors: Vec::new(),
             loss,
+            replay: RefCell::new(Vec::new()),
         })
     }
 
@@ -195,6 +221,84 @@ impl Problem {
             block_sq_norms: n.block_sq_norms,
         }
     }
+
+    /// [`armcal_lsq::Problem::evaluate`] of position measurements with Jacobians: replayed from
+    /// [`Recorded`] when this state was evaluated last or the time before, and recorded otherwise.
+    fn evaluate_positions(
+        &self,
+        k: &Kinematics,
+        out: &mut Evaluation,
+        columns: &[usize],
+    ) -> Result<Feasibility, CalibError> {
+        let np = k.n_params();
+        let n = self.items.len();
+        let Ok(mut slots) = self.replay.try_borrow_mut() else {
+            return Err(CalibError::InvalidOption {
+                reason: "a problem evaluated within its own evaluation".into(),
+            });
+        };
+        let found = slots
+            .iter()
+            .position(|r| r.params.as_slice() == k.params() && r.ids.as_slice() == k.param_ids());
+        let at = match found {
+            Some(at) => at,
+            None => {
+                // Overwrite the older slot (the first), keeping the newer one.
+                let mut rec = if slots.len() >= REPLAY_SLOTS {
+                    slots.remove(0)
+                } else {
+                    Recorded::default()
+                };
+                rec.ids.clear();
+                rec.params.clear();
+                // Every value is written below (the Jacobian fills its whole slice).
+                rec.residuals.resize(3 * n, 0.0);
+                rec.jacobians.resize(3 * np * n, 0.0);
+                let mut scratch = Scratch::default();
+                for ((it, r), jac) in self
+                    .items
+                    .iter()
+                    .zip(rec.residuals.chunks_exact_mut(3))
+                    .zip(rec.jacobians.chunks_exact_mut(3 * np))
+                {
+                    let p = k.position_and_jacobian_of(
+                        &it.q,
+                        it.dirs.as_deref(),
+                        it.tool,
+                        &mut scratch,
+                        jac,
+                        None,
+                    )?;
+                    r.copy_from_slice((p.coords - it.target).as_slice());
+                }
+                rec.ids.extend_from_slice(k.param_ids());
+                rec.params.extend_from_slice(k.params());
+                slots.push(rec);
+                slots.len() - 1
+            }
+        };
+        let rec = &slots[at];
+        for ((it, r), jac) in self
+            .items
+            .iter()
+            .zip(rec.residuals.chunks_exact(3))
+            .zip(rec.jacobians.chunks_exact(3 * np.max(1)))
+        {
+            out.block(&Block {
+                residual: r,
+                columns,
+                jacobian: jac,
+                sqrt_info: match it.sqrt_info_scalar {
+                    Some(w) => SqrtInfo::Scalar(w),
+                    None => SqrtInfo::Matrix(&it.sqrt_info_rows),
+                },
+            });
+        }
+        for &(i, mean, sigma) in &self.priors {
+            out.prior(i, k.params()[i] - mean, sigma);
+        }
+        Ok(Feasibility::Feasible)
+    }
 }
 
 impl armcal_lsq::Problem for Problem {
@@ -208,8 +312,9 @@ impl armcal_lsq::Problem for Problem {
     fn evaluate(&self, k: &Kinematics, out: &mut Evaluation) -> Result<Feasibility, CalibError> {
         let np = k.n_params();
         let columns: Vec<usize> = (0..np).collect();
-        let mut scratch = Scratch::default();
-        let mut full = vec![0.0; 3 * np];
+        if self.orientation_weight.is_none() && out.wants_jacobian() && np > 0 {
+            return self.evaluate_positions(k, out, &columns);
+        }
         let mut full6 = Vec::new();
         let mut info6 = [0.0; 36];
         for it in &self.items {
@@ -233,24 +338,8 @@ impl armcal_lsq::Problem for Problem {
                         sqrt_info: SqrtInfo::Matrix(&info6),
                     });
                 }
-                (None, true) => {
-                    let p = k.position_and_jacobian_of(
-                        &it.q,
-                        it.dirs.as_deref(),
-                        it.tool,
-                        &mut scratch,
-                        &mut full,
-                        None,
-                    )?;
-                    let e = p.coords - it.target;
-                    out.block(&Block {
-                        residual: e.as_slice(),
-                        columns: &columns,
-                        jacobian: &full,
-                        sqrt_info: SqrtInfo::Matrix(&it.sqrt_info_rows),
-                    });
-                }
-                (_, false) => {
+                // Position measurements with Jacobians go through `evaluate_positions`.
+                _ => {
                     let (r, _) = self.item_residual(k, it)?;
                     let rows = self.residuals_per_item();
                     out.block(&Block {
@@ -294,4 +383,12 @@ fn orientation_info(l: &[f64; 9], w: f64, out: &mut [f64; 36]) {
         }
         out[(t + 3) * 6 + t + 3] = w;
     }
+}
+
+/// `w` when `l` is exactly `w·I`.
+fn scalar_of(l: &Matrix3<f64>) -> Option<f64> {
+    let w = l[(0, 0)];
+    let diagonal = (0..3).all(|t| l[(t, t)] == w);
+    let off = (0..3).all(|t| (0..3).all(|u| t == u || l[(t, u)] == 0.0));
+    (diagonal && off).then_some(w)
 }

@@ -6,21 +6,14 @@
 //! origin `o` moves the tool point `p` by `u` (translation) or `u × (p − o)` (rotation) per unit of its
 //! value, and turns the tool by `u` (rotation only): this gives every Jacobian column exactly.
 
-use nalgebra::{
-    DMatrix, Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
-};
+use nalgebra::{DMatrix, Isometry3, Point3, Vector3};
 
 use crate::error::KinError;
+pub(crate) use crate::frame::{Frame, Motion};
 use crate::model::{
     DhConvention, DhField, JointKind, Model, ParamId, PoseField, RowGeometry, Tool,
 };
-use crate::tree::Tree;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Motion {
-    Trans(usize),
-    Rot(usize),
-}
+use crate::tree::{Tree, TreeEval};
 
 #[derive(Debug, Clone, Copy)]
 struct Elem {
@@ -35,45 +28,6 @@ struct Elem {
     sin: f64,
     /// No joint and a value of exactly zero: the motion is the identity and can be skipped.
     identity: bool,
-}
-
-/// A frame during the walk: rotation columns and origin, in the world.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Frame {
-    pub(crate) cols: [Vector3<f64>; 3],
-    pub(crate) origin: Vector3<f64>,
-}
-
-impl Frame {
-    pub(crate) fn identity() -> Self {
-        Frame {
-            cols: [Vector3::x(), Vector3::y(), Vector3::z()],
-            origin: Vector3::zeros(),
-        }
-    }
-
-    #[inline(always)]
-    pub(crate) fn apply(&mut self, motion: Motion, v: f64, c: f64, s: f64) {
-        match motion {
-            Motion::Trans(k) => self.origin += self.cols[k] * v,
-            Motion::Rot(k) => {
-                let (i, j) = match k {
-                    0 => (1, 2),
-                    1 => (2, 0),
-                    _ => (0, 1),
-                };
-                let (ci, cj) = (self.cols[i], self.cols[j]);
-                self.cols[i] = ci * c + cj * s;
-                self.cols[j] = cj * c - ci * s;
-            }
-        }
-    }
-
-    pub(crate) fn to_isometry(self) -> Isometry3<f64> {
-        let m = Matrix3::from_columns(&self.cols);
-        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
-        Isometry3::from_parts(Translation3::from(self.origin), rot)
-    }
 }
 
 /// Jacobians of the tool pose at one joint state. Orientation derivatives are angular velocities
@@ -109,7 +63,8 @@ pub struct Kinematics {
 /// Reusable memory for the Jacobian hot path (so that no allocation happens per joint state).
 #[derive(Debug, Default, Clone)]
 pub struct Scratch {
-    axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    pub(crate) axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    pub(crate) tree: TreeEval,
 }
 
 impl Kinematics {
@@ -217,6 +172,9 @@ impl Kinematics {
     }
 
     fn refresh_cache(&mut self) {
+        if let Some(t) = self.tree.as_mut() {
+            t.refresh(&self.values);
+        }
         for e in &mut self.elems {
             e.value = self.values[e.param];
             let (s, c) = e.value.sin_cos();
@@ -331,8 +289,10 @@ impl Kinematics {
         dirs: Option<&[f64]>,
     ) -> Result<Point3<f64>, KinError> {
         self.check_joints(q)?;
-        if self.tree.is_some() {
-            return Ok(Point3::from(self.tool_pose_at(q, dirs)?.translation.vector));
+        if let Some(t) = &self.tree {
+            self.check_dirs(dirs)?;
+            let ev = t.eval(&self.values, q, dirs, false)?;
+            return Ok(Point3::from(Tree::position_after(&ev, t.tools[0])));
         }
         Ok(Point3::from(self.walk(q, self.elems.len()).origin))
     }
@@ -392,28 +352,65 @@ impl Kinematics {
         self.check_position_jacobian_buffers(jac, jac_q.as_deref())?;
         if let Some(t) = &self.tree {
             self.check_dirs(dirs)?;
-            let ev = t.eval(&self.values, q, dirs, true)?;
-            t.position_jacobian(&ev, t.tools[0], jac, jac_q);
-            return Ok(Point3::from(
-                Tree::pose_after(&ev, t.tools[0]).translation.vector,
-            ));
+            let ev = &mut scratch.tree;
+            t.eval_into(&self.values, q, dirs, true, ev)?;
+            t.position_jacobian(ev, t.tools[0], jac, jac_q);
+            return Ok(Point3::from(Tree::position_after(ev, t.tools[0])));
         }
         // Forward: the world axis and origin of every motion. Backward: its column.
         let n = self.elems.len();
         scratch.axes.clear();
         scratch.axes.resize(n, (Vector3::zeros(), Vector3::zeros()));
-        let mut f = Frame::identity();
+        // The frame as four columns with constant indices in every arm (so it stays in registers).
+        let (mut c0, mut c1, mut c2, mut o) =
+            (Vector3::x(), Vector3::y(), Vector3::z(), Vector3::zeros());
         for (e, slot) in self.elems.iter().zip(scratch.axes.iter_mut()) {
-            let k = match e.motion {
-                Motion::Trans(k) | Motion::Rot(k) => k,
+            let moves = !e.identity;
+            let (v, c, s) = if moves {
+                self.elem_value(e, q)
+            } else {
+                (0.0, 1.0, 0.0)
             };
-            *slot = (f.cols[k], f.origin);
-            if !e.identity {
-                let (v, c, s) = self.elem_value(e, q);
-                f.apply(e.motion, v, c, s);
+            match e.motion {
+                Motion::Trans(0) => {
+                    *slot = (c0, o);
+                    if moves {
+                        o += c0 * v;
+                    }
+                }
+                Motion::Trans(1) => {
+                    *slot = (c1, o);
+                    if moves {
+                        o += c1 * v;
+                    }
+                }
+                Motion::Trans(_) => {
+                    *slot = (c2, o);
+                    if moves {
+                        o += c2 * v;
+                    }
+                }
+                Motion::Rot(0) => {
+                    *slot = (c0, o);
+                    if moves {
+                        (c1, c2) = (c1 * c + c2 * s, c2 * c - c1 * s);
+                    }
+                }
+                Motion::Rot(1) => {
+                    *slot = (c1, o);
+                    if moves {
+                        (c2, c0) = (c2 * c + c0 * s, c0 * c - c2 * s);
+                    }
+                }
+                Motion::Rot(_) => {
+                    *slot = (c2, o);
+                    if moves {
+                        (c0, c1) = (c0 * c + c1 * s, c1 * c - c0 * s);
+                    }
+                }
             }
         }
-        let p = f.origin;
+        let p = o;
         jac.fill(0.0);
         if let Some(jq) = jac_q.as_deref_mut() {
             jq.fill(0.0);
@@ -484,7 +481,7 @@ impl Kinematics {
             let k = match e.motion {
                 Motion::Trans(k) | Motion::Rot(k) => k,
             };
-            axes.push((f.cols[k], f.origin));
+            axes.push((f.col(k), f.origin));
             f.apply(e.motion, v, c, s);
         }
         let p = f.origin;

@@ -110,11 +110,10 @@ impl Kinematics {
         self.check_joints(q)?;
         self.check_dirs(dirs)?;
         self.check_position_jacobian_buffers(jac, jac_q.as_deref())?;
-        let ev = t.eval(&self.values, q, dirs, true)?;
-        t.position_jacobian(&ev, t.tools[tool], jac, jac_q);
-        Ok(Point3::from(
-            Tree::pose_after(&ev, t.tools[tool]).translation.vector,
-        ))
+        let ev = &mut scratch.tree;
+        t.eval_into(&self.values, q, dirs, true, ev)?;
+        t.position_jacobian(ev, t.tools[tool], jac, jac_q);
+        Ok(Point3::from(Tree::position_after(ev, t.tools[tool])))
     }
 
     /// Full Jacobians of every tool (main first, then each branch's) with respect to every parameter and

@@ -3,8 +3,6 @@
 //! row only for the compliant motions, whose deflection depends on almost everything. A dense
 //! `motions × (params + joints)` matrix spent most of the tree's Jacobian time on zeros.
 
-use nalgebra::DMatrix;
-
 /// `∂value_e / ∂x_c` for every motion `e`.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct ValueGrad {
@@ -16,19 +14,26 @@ pub(crate) struct ValueGrad {
     starts: Vec<usize>,
     /// The rows made dense (compliant motions): `(row, values)` with `nv` values each.
     dense: Vec<(usize, Vec<f64>)>,
+    /// Dense rows of earlier uses, for their memory.
+    spare: Vec<Vec<f64>>,
+    /// Index into `dense` of each row made dense ([`NOT_DENSE`] otherwise; rows past its end are not).
+    dense_of: Vec<usize>,
 }
 
+/// Marks a row that is not dense in [`ValueGrad::dense_of`].
+const NOT_DENSE: usize = usize::MAX;
+
 impl ValueGrad {
-    /// An empty gradient over `nv` columns, for `rows` rows filled in order by [`ValueGrad::push`].
-    pub(crate) fn new(rows: usize, nv: usize) -> Self {
-        let mut starts = Vec::with_capacity(rows + 1);
-        starts.push(0);
-        ValueGrad {
-            nv,
-            entries: Vec::with_capacity(4 * rows),
-            starts,
-            dense: Vec::new(),
-        }
+    /// Empties the gradient for `rows` rows over `nv` columns (filled in order by [`ValueGrad::push`]),
+    /// keeping its memory.
+    pub(crate) fn reset(&mut self, rows: usize, nv: usize) {
+        self.nv = nv;
+        self.entries.clear();
+        self.entries.reserve(4 * rows);
+        self.starts.clear();
+        self.starts.push(0);
+        self.spare.extend(self.dense.drain(..).map(|(_, row)| row));
+        self.dense_of.clear();
     }
 
     /// Adds `v` at column `col` of the current (last started) row.
@@ -49,35 +54,50 @@ impl ValueGrad {
         }
     }
 
-    /// `out += s · row e` over the sparse entries (`out` has `nv` values per row of a `k × nv` matrix).
-    pub(crate) fn add_sparse_scaled(&self, e: usize, s: f64, out: &mut DMatrix<f64>, k: usize) {
+    /// `out += s · row e` over the sparse entries (`out` has `nv` values).
+    pub(crate) fn add_sparse_scaled_row(&self, e: usize, s: f64, out: &mut [f64]) {
         for &(c, v) in self.sparse_row(e) {
-            out[(k, c)] += s * v;
+            if let Some(x) = out.get_mut(c) {
+                *x += s * v;
+            }
         }
     }
 
     /// Makes row `e` dense: its sparse entries plus `extra` (`nv` values).
     /// (A row made dense twice gets both extras.)
     pub(crate) fn set_dense(&mut self, e: usize, extra: impl Iterator<Item = f64>) {
-        if let Some((_, row)) = self.dense.iter_mut().find(|(r, _)| *r == e) {
+        let at = self.dense_of.get(e).copied().unwrap_or(NOT_DENSE);
+        if let Some((_, row)) = self.dense.get_mut(at) {
             for (x, v) in row.iter_mut().zip(extra) {
                 *x += v;
             }
             return;
         }
-        let mut row: Vec<f64> = extra.take(self.nv).collect();
+        let mut row = self.spare.pop().unwrap_or_default();
+        row.clear();
+        row.extend(extra.take(self.nv));
         row.resize(self.nv, 0.0);
         for &(c, v) in self.sparse_row(e) {
             if let Some(x) = row.get_mut(c) {
                 *x += v;
             }
         }
+        if self.dense_of.len() <= e {
+            self.dense_of.resize(e + 1, NOT_DENSE);
+        }
+        self.dense_of[e] = self.dense.len();
         self.dense.push((e, row));
+    }
+
+    /// Row `e` in full (`nv` values) if it was made dense.
+    pub(crate) fn dense_row(&self, e: usize) -> Option<&[f64]> {
+        let at = self.dense_of.get(e).copied().unwrap_or(NOT_DENSE);
+        self.dense.get(at).map(|(_, row)| row.as_slice())
     }
 
     /// Calls `f(column, value)` for every non-zero entry of row `e` (dense rows in full).
     pub(crate) fn for_each(&self, e: usize, mut f: impl FnMut(usize, f64)) {
-        if let Some((_, row)) = self.dense.iter().find(|(r, _)| *r == e) {
+        if let Some(row) = self.dense_row(e) {
             for (c, &v) in row.iter().enumerate() {
                 if v != 0.0 {
                     f(c, v);

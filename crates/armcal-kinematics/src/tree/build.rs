@@ -204,8 +204,11 @@ impl Tree {
                 a = b.elems[x].parent;
             }
         }
+        let moment_needed = (0..n)
+            .map(|e| b.compliant.iter().any(|&(c, _)| anc[c * n + e]))
+            .collect();
         let g = model.statics.gravity;
-        Ok(Tree {
+        let mut tree = Tree {
             elems: b.elems,
             masses: b.masses,
             compliant: b.compliant,
@@ -216,6 +219,10 @@ impl Tree {
             n_joints: b.n_joints,
             gravity: Vector3::new(g[0], g[1], g[2]),
             solve: model.statics.solve,
-        })
+            moment_needed,
+            fixed_trig: Vec::new(),
+        };
+        tree.refresh(&model.param_values());
+        Ok(tree)
     }
 }

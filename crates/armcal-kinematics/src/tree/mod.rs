@@ -25,6 +25,9 @@ use crate::terms::StaticSolve;
 use crate::tree_grad::ValueGrad;
 
 mod build;
+mod walk;
+
+use walk::Walked;
 
 /// Largest number of fixed-point iterations of the static equilibrium.
 const EQUILIBRIUM_MAX_ITERATIONS: usize = 100;
@@ -77,16 +80,35 @@ pub(crate) struct Tree {
     n_joints: usize,
     gravity: Vector3<f64>,
     solve: StaticSolve,
+    /// Whether motion `e` is compliant or below a compliant motion (its moment of the masses below
+    /// enters the torque derivatives).
+    moment_needed: Vec<bool>,
+    /// `(value, cos, sin)` of each rotation whose value is a parameter alone, at the parameters of the
+    /// last [`Tree::refresh`] (NaN values elsewhere).
+    fixed_trig: Vec<(f64, f64, f64)>,
 }
 
-/// The result of one evaluation: frames after every motion, and the deflections.
+/// The result of one evaluation: frames after every motion, and the deflections (kept between
+/// evaluations for their memory: see [`Tree::eval_into`]).
+#[derive(Debug, Clone, Default)]
 pub(crate) struct TreeEval {
-    frames: Vec<Frame>,
-    axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+    walked: Walked,
     /// Deflection of each compliant motion, rad.
     pub(crate) deflections: Vec<f64>,
-    /// ∂(motion value incl. deflection)/∂(params, joints), when asked.
-    dvalue: Option<ValueGrad>,
+    /// ∂(motion value incl. deflection)/∂(params, joints), when `has_dvalue`.
+    dvalue: ValueGrad,
+    has_dvalue: bool,
+    /// The motion values without and with the deflections.
+    v0: Vec<f64>,
+    v: Vec<f64>,
+    /// The deflections' derivatives, row-major `compliant × (params + joints)`.
+    rhs: Vec<f64>,
+}
+
+impl TreeEval {
+    fn grad(&self) -> Option<&ValueGrad> {
+        self.has_dvalue.then_some(&self.dvalue)
+    }
 }
 
 impl Tree {
@@ -102,9 +124,10 @@ impl Tree {
         q: &[f64],
         dirs: Option<&[f64]>,
         mut grad: Option<&mut ValueGrad>,
-    ) -> Vec<f64> {
+        out: &mut Vec<f64>,
+    ) {
         let np = self.n_params;
-        let mut out = Vec::with_capacity(self.elems.len());
+        out.clear();
         for e in &self.elems {
             let mut g = |col: usize, v: f64| {
                 if let Some(m) = grad.as_deref_mut() {
@@ -148,45 +171,6 @@ impl Tree {
             }
             out.push(v);
         }
-        out
-    }
-
-    fn walk(&self, v: &[f64]) -> (Vec<Frame>, Vec<(Vector3<f64>, Vector3<f64>)>) {
-        let n = self.elems.len();
-        let mut walked = (Vec::with_capacity(n), Vec::with_capacity(n));
-        self.walk_on(v, 0, &mut walked);
-        walked
-    }
-
-    /// Continues (or redoes) a walk from motion `from` on: `walked` keeps the frames and axes of the
-    /// motions before it, which must not depend on the motions from `from` on (motions are in
-    /// topological order, parents first).
-    fn walk_on(
-        &self,
-        v: &[f64],
-        from: usize,
-        walked: &mut (Vec<Frame>, Vec<(Vector3<f64>, Vector3<f64>)>),
-    ) {
-        let (frames, axes) = walked;
-        frames.truncate(from);
-        axes.truncate(from);
-        for (i, e) in self.elems.iter().enumerate().skip(from) {
-            let mut f = e.parent.map_or(Frame::identity(), |p| frames[p]);
-            let k = match e.motion {
-                Motion::Trans(k) | Motion::Rot(k) => k,
-            };
-            axes.push((f.cols[k], f.origin));
-            match e.motion {
-                // A translation needs no sine; a zero angle leaves the frame as it is.
-                Motion::Trans(_) => f.apply(e.motion, v[i], 1.0, 0.0),
-                Motion::Rot(_) if v[i] == 0.0 => {}
-                Motion::Rot(_) => {
-                    let (s, c) = v[i].sin_cos();
-                    f.apply(e.motion, v[i], c, s);
-                }
-            }
-            frames.push(f);
-        }
     }
 
     /// Gravity torques about every compliant motion, and (optionally) their derivatives with respect to
@@ -224,15 +208,43 @@ impl Tree {
             }
             (s, total)
         };
+        if !derivs {
+            let tau = self
+                .compliant
+                .iter()
+                .map(|&(e, _)| axes[e].0.dot(&moment_below(e).0.cross(&g)))
+                .collect();
+            return (tau, None);
+        }
+        // The moments of the compliant motions and of the motions below one (the only ones used).
+        let below: Vec<(Vector3<f64>, f64)> = (0..n)
+            .map(|e| {
+                if self.moment_needed.get(e).copied().unwrap_or(true) {
+                    moment_below(e)
+                } else {
+                    (Vector3::zeros(), 0.0)
+                }
+            })
+            .collect();
         let tau: Vec<f64> = self
             .compliant
             .iter()
-            .map(|&(e, _)| axes[e].0.dot(&moment_below(e).0.cross(&g)))
+            .map(|&(e, _)| axes[e].0.dot(&below[e].0.cross(&g)))
             .collect();
-        if !derivs {
-            return (tau, None);
-        }
-        let below: Vec<(Vector3<f64>, f64)> = (0..n).map(moment_below).collect();
+        // Per motion, the vector its derivative dots with (or crosses then dots, above a compliant
+        // motion), the same for every compliant motion.
+        let per_motion: Vec<(Vector3<f64>, Vector3<f64>)> = self
+            .elems
+            .iter()
+            .enumerate()
+            .map(|(e, te)| {
+                let ue = axes[e].0;
+                match te.motion {
+                    Motion::Rot(_) => (ue.cross(&g), ue.cross(&below[e].0).cross(&g)),
+                    Motion::Trans(_) => (Vector3::zeros(), (ue * below[e].1).cross(&g)),
+                }
+            })
+            .collect();
         let k_n = self.compliant.len();
         let mut dv = DMatrix::zeros(k_n, n);
         let mut dm = DMatrix::zeros(k_n, self.n_params);
@@ -240,17 +252,14 @@ impl Tree {
             let (uk, ok) = axes[ek];
             let rk = below[ek].0;
             for (e, te) in self.elems.iter().enumerate() {
-                let ue = axes[e].0;
+                let (ue_x_g, below_term) = &per_motion[e];
                 let d = if e != ek && self.is_at_or_above(e, ek) {
                     match te.motion {
-                        Motion::Rot(_) => -uk.dot(&rk.cross(&ue.cross(&g))),
+                        Motion::Rot(_) => -uk.dot(&rk.cross(ue_x_g)),
                         Motion::Trans(_) => 0.0,
                     }
                 } else if self.is_at_or_above(ek, e) {
-                    match te.motion {
-                        Motion::Rot(_) => uk.dot(&ue.cross(&below[e].0).cross(&g)),
-                        Motion::Trans(_) => uk.dot(&(ue * below[e].1).cross(&g)),
-                    }
+                    uk.dot(below_term)
                 } else {
                     0.0
                 };
@@ -279,123 +288,134 @@ impl Tree {
         dirs: Option<&[f64]>,
         derivs: bool,
     ) -> Result<TreeEval, KinError> {
+        let mut ev = TreeEval::default();
+        self.eval_into(p, q, dirs, derivs, &mut ev)?;
+        Ok(ev)
+    }
+
+    /// [`Tree::eval`] into `ev`, reusing its memory (a hot loop keeps one `ev` for all its states).
+    pub(crate) fn eval_into(
+        &self,
+        p: &[f64],
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        derivs: bool,
+        ev: &mut TreeEval,
+    ) -> Result<(), KinError> {
         let (n, np, nq) = (self.elems.len(), self.n_params, self.n_joints);
         let nv = np + nq;
-        let mut dvalue = derivs.then(|| ValueGrad::new(n, nv));
-        let v0 = self.values(p, q, dirs, dvalue.as_mut());
+        let TreeEval {
+            walked,
+            deflections,
+            dvalue,
+            has_dvalue,
+            v0,
+            v,
+            rhs,
+        } = ev;
+        *has_dvalue = derivs;
+        if derivs {
+            dvalue.reset(n, nv);
+        }
+        self.values(p, q, dirs, derivs.then_some(&mut *dvalue), v0);
+        let v0: &[f64] = v0;
+        deflections.clear();
+        self.walk_on(v0, 0, walked);
         let k_n = self.compliant.len();
         if k_n == 0 {
-            let (frames, axes) = self.walk(&v0);
-            return Ok(TreeEval {
-                frames,
-                axes,
-                deflections: Vec::new(),
-                dvalue,
-            });
+            return Ok(());
         }
         let comp: Vec<f64> = self.compliant.iter().map(|&(_, c)| p[c]).collect();
-        let with = |delta: &[f64]| {
-            let mut v = v0.clone();
+        let with = |delta: &[f64], v: &mut Vec<f64>| {
+            v.clear();
+            v.extend_from_slice(v0);
             for (&(e, _), d) in self.compliant.iter().zip(delta) {
                 v[e] += d;
             }
-            v
         };
+        // The frames before the first compliant motion do not move with the deflections.
+        let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
         let mut delta = vec![0.0; k_n];
-        let (frames_t, axes_t) = match self.solve {
-            StaticSolve::FirstOrder => self.walk(&v0),
-            StaticSolve::Equilibrium => {
-                let mut w = self.walk(&v0);
-                let mut converged = false;
-                // The frames before the first compliant motion do not move with the deflections.
-                let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
-                for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
-                    let (tau, _) = self.torques(p, &w.0, &w.1, false);
-                    let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
-                    let change = next
-                        .iter()
-                        .zip(&delta)
-                        .map(|(a, b)| (a - b).abs())
-                        .fold(0.0, f64::max);
-                    delta = next;
-                    self.walk_on(&with(&delta), first, &mut w);
-                    if change < EQUILIBRIUM_TOLERANCE_RAD {
-                        converged = true;
-                        break;
-                    }
+        if self.solve == StaticSolve::Equilibrium {
+            let mut converged = false;
+            for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
+                let (tau, _) = self.torques(p, &walked.frames, &walked.axes, false);
+                let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
+                let change = next
+                    .iter()
+                    .zip(&delta)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                delta = next;
+                with(&delta, v);
+                self.walk_on(v, first, walked);
+                if change < EQUILIBRIUM_TOLERANCE_RAD {
+                    converged = true;
+                    break;
                 }
-                if !converged {
-                    return Err(KinError::Unsupported {
-                        operation: "static equilibrium".into(),
-                        reason: format!(
-                            "the compliant joints did not settle in {EQUILIBRIUM_MAX_ITERATIONS} iterations (compliance too large for the load)"
-                        ),
-                    });
-                }
-                w
             }
-        };
-        let (tau, d) = self.torques(p, &frames_t, &axes_t, derivs);
+            if !converged {
+                return Err(KinError::Unsupported {
+                    operation: "static equilibrium".into(),
+                    reason: format!(
+                        "the compliant joints did not settle in {EQUILIBRIUM_MAX_ITERATIONS} iterations (compliance too large for the load)"
+                    ),
+                });
+            }
+        }
+        let (tau, d) = self.torques(p, &walked.frames, &walked.axes, derivs);
         if self.solve == StaticSolve::FirstOrder {
             delta = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
         }
-        if let (Some(dval), Some((dtv, dtm))) = (dvalue.as_mut(), d) {
-            // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ
-            let mut rhs = DMatrix::zeros(k_n, nv);
-            for k in 0..k_n {
+        if let (true, Some((dtv, dtm))) = (derivs, d) {
+            // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ, one row of `nv` per compliant motion.
+            rhs.clear();
+            rhs.resize(k_n * nv, 0.0);
+            for (k, row) in rhs.chunks_exact_mut(nv.max(1)).enumerate().take(k_n) {
                 for e in 0..n {
                     let s = dtv[(k, e)];
                     if s != 0.0 {
-                        dval.add_sparse_scaled(e, s, &mut rhs, k);
+                        dvalue.add_sparse_scaled_row(e, s, row);
+                    }
+                }
+                for (c, x) in row.iter_mut().enumerate().take(np) {
+                    *x += dtm[(k, c)];
+                }
+                for x in row.iter_mut() {
+                    *x *= comp[k];
+                }
+                if let Some(x) = row.get_mut(self.compliant[k].1) {
+                    *x += tau[k];
+                }
+            }
+            if self.solve == StaticSolve::Equilibrium {
+                let mut a = DMatrix::identity(k_n, k_n);
+                for k in 0..k_n {
+                    for l in 0..k_n {
+                        a[(k, l)] -= comp[k] * dtv[(k, self.compliant[l].0)];
+                    }
+                }
+                let b = DMatrix::from_row_slice(k_n, nv, rhs);
+                let x = a.lu().solve(&b).ok_or_else(|| KinError::Unsupported {
+                    operation: "static equilibrium".into(),
+                    reason: "the equilibrium is singular (compliance too large)".into(),
+                })?;
+                for (k, row) in rhs.chunks_exact_mut(nv.max(1)).enumerate().take(k_n) {
+                    for (c, y) in row.iter_mut().enumerate() {
+                        *y = x[(k, c)];
                     }
                 }
             }
-            for k in 0..k_n {
-                for c in 0..np {
-                    rhs[(k, c)] += dtm[(k, c)];
-                }
-            }
-            for k in 0..k_n {
-                for c in 0..nv {
-                    rhs[(k, c)] *= comp[k];
-                }
-                rhs[(k, self.compliant[k].1)] += tau[k];
-            }
-            let ddelta = match self.solve {
-                StaticSolve::FirstOrder => rhs,
-                StaticSolve::Equilibrium => {
-                    let mut a = DMatrix::identity(k_n, k_n);
-                    for k in 0..k_n {
-                        for l in 0..k_n {
-                            a[(k, l)] -= comp[k] * dtv[(k, self.compliant[l].0)];
-                        }
-                    }
-                    a.lu().solve(&rhs).ok_or_else(|| KinError::Unsupported {
-                        operation: "static equilibrium".into(),
-                        reason: "the equilibrium is singular (compliance too large)".into(),
-                    })?
-                }
-            };
-            for (k, &(e, _)) in self.compliant.iter().enumerate() {
-                dval.set_dense(e, ddelta.row(k).iter().copied());
+            for (row, &(e, _)) in rhs.chunks_exact(nv.max(1)).zip(&self.compliant) {
+                dvalue.set_dense(e, row.iter().copied());
             }
         }
-        let (frames, axes) = match self.solve {
-            StaticSolve::FirstOrder => {
-                // The frames before the first compliant motion do not move.
-                let first = self.compliant.iter().map(|&(e, _)| e).min().unwrap_or(0);
-                let mut walked = (frames_t, axes_t);
-                self.walk_on(&with(&delta), first, &mut walked);
-                walked
-            }
-            StaticSolve::Equilibrium => (frames_t, axes_t),
-        };
-        Ok(TreeEval {
-            frames,
-            axes,
-            deflections: delta,
-            dvalue,
-        })
+        if self.solve == StaticSolve::FirstOrder {
+            with(&delta, v);
+            self.walk_on(v, first, walked);
+        }
+        *deflections = delta;
+        Ok(())
     }
 
     /// The compliance parameter of each deflection, in the order of [`TreeEval::deflections`].
@@ -403,9 +423,14 @@ impl Tree {
         self.compliant.iter().map(|&(_, c)| c)
     }
 
+    /// The position after motion `e` (the translation of [`Tree::pose_after`]).
+    pub(crate) fn position_after(ev: &TreeEval, e: usize) -> Vector3<f64> {
+        ev.walked.frames[e].origin
+    }
+
     /// The pose after motion `e`.
     pub(crate) fn pose_after(ev: &TreeEval, e: usize) -> Isometry3<f64> {
-        ev.frames[e].to_isometry()
+        ev.walked.frames[e].to_isometry()
     }
 
     /// The position Jacobian of the frame after motion `end`, the first matrix of [`Tree::jacobian`]
@@ -422,19 +447,29 @@ impl Tree {
         if let Some(jq) = jac_q.as_deref_mut() {
             jq.fill(0.0);
         }
-        let Some(dval) = ev.dvalue.as_ref() else {
+        let Some(dval) = ev.grad() else {
             return;
         };
         let np = jac.len() / 3;
-        let p = ev.frames[end].origin;
+        let p = ev.walked.frames[end].origin;
         let mut e = Some(end);
         while let Some(i) = e {
-            let (u, o) = ev.axes[i];
+            let (u, o) = ev.walked.axes[i];
             let dp = match self.elems[i].motion {
                 Motion::Trans(_) => u,
                 Motion::Rot(_) => u.cross(&(p - o)),
             };
-            dval.for_each(i, |c, s| {
+            if let Some(row) = dval.dense_row(i) {
+                // A compliant motion: every column, parameters then joints.
+                let (rp, rq) = row.split_at(np.min(row.len()));
+                add_scaled_columns(jac, rp, &dp);
+                if let Some(jq) = jac_q.as_deref_mut() {
+                    add_scaled_columns(jq, rq, &dp);
+                }
+                e = self.elems[i].parent;
+                continue;
+            }
+            for &(c, s) in dval.sparse_row(i) {
                 let out = if c < np {
                     jac.get_mut(3 * c..3 * c + 3)
                 } else {
@@ -447,7 +482,7 @@ impl Tree {
                         *x += s * d;
                     }
                 }
-            });
+            }
             e = self.elems[i].parent;
         }
     }
@@ -458,13 +493,13 @@ impl Tree {
         let nv = self.n_params + self.n_joints;
         let mut jp = DMatrix::zeros(3, nv);
         let mut jr = DMatrix::zeros(3, nv);
-        let Some(dval) = ev.dvalue.as_ref() else {
+        let Some(dval) = ev.grad() else {
             return (jp, jr);
         };
-        let p = ev.frames[end].origin;
+        let p = ev.walked.frames[end].origin;
         let mut e = Some(end);
         while let Some(i) = e {
-            let (u, o) = ev.axes[i];
+            let (u, o) = ev.walked.axes[i];
             let (dp, dr) = match self.elems[i].motion {
                 Motion::Trans(_) => (u, Vector3::zeros()),
                 Motion::Rot(_) => (u.cross(&(p - o)), u),
@@ -478,5 +513,16 @@ impl Tree {
             e = self.elems[i].parent;
         }
         (jp, jr)
+    }
+}
+
+/// `out[3c..3c+3] += s_c · d` for every non-zero `s_c` of `scales` (as many as `out` holds).
+fn add_scaled_columns(out: &mut [f64], scales: &[f64], d: &Vector3<f64>) {
+    for (o, &s) in out.chunks_exact_mut(3).zip(scales) {
+        if s != 0.0 {
+            for (x, dv) in o.iter_mut().zip(d.iter()) {
+                *x += s * dv;
+            }
+        }
     }
 }
