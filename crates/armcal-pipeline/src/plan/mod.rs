@@ -16,7 +16,7 @@
 //!    crowd the workspace's edges, where the parameters are best determined but not the positions in
 //!    between. `M` is re-factored by Cholesky after each rank-3 update. Selection stops at `max_poses`, or
 //!    once the predicted mean position std over the candidates improves by less than `min_relative_gain`
-//!    per pose. An I-optimal plan is then refined by exchanges ([`exchange`]). D-optimal stays the
+//!    per pose. An I-optimal plan is then refined by exchanges (module `exchange`). D-optimal stays the
 //!    default: I-optimality weighs only the tool's position, and on few, noisy poses it leaves what moves
 //!    the tool's orientation more than its position poorly determined (24 I-optimal poses of an SO-101
 //!    whose joint readings were about 1° off gave a wrist axis tilted 6°: the calibrated gripper could
