@@ -48,9 +48,6 @@ const EDGE_FRACTION: f32 = 0.25;
 
 /// JPEG's luma weights (BT.601): the channel a webcam's MJPEG keeps at full resolution.
 const LUMA_WEIGHTS: [f32; 3] = [0.299, 0.587, 0.114];
-/// The luma boundary is the steepest luma change within this distance of the colour boundary,
-/// pixels (a 4:2:0 JPEG's colour boundary is up to about a pixel off the luma one).
-const LUMA_SEARCH_PX: f64 = 1.5;
 /// The luma boundary point is the steepest luma change within this distance of the colour
 /// boundary, pixels: subsampled chroma puts the colour boundary up to about a pixel off (half a
 /// chroma sample of siting, plus the smoothing of upsampling and quantisation).
@@ -319,7 +316,7 @@ fn steepest_slope(at: &impl Fn(f64) -> Option<f32>, from: f64, to: f64, sign: f3
 /// motion blur of length `L` along the ray adds ≈ `L/2` to the width.
 fn luma_outer_width(at: &impl Fn(f64) -> Option<f32>, t_colour: f64) -> Option<f64> {
     let h = GRADIENT_STEP_PX;
-    let n = (LUMA_SEARCH_PX / GRADIENT_SAMPLE_PX).round() as i32;
+    let n = (LUMA_LOCATE_PX / GRADIENT_SAMPLE_PX).round() as i32;
     let mut best: Option<(f32, f64)> = None;
     for k in -n..=n {
         let t = t_colour + f64::from(k) * GRADIENT_SAMPLE_PX;
