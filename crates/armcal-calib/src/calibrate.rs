@@ -124,7 +124,8 @@ impl Default for CalibOptions {
     }
 }
 
-fn check_data(model: &Model, data: &Dataset, set: &str) -> Result<(), CalibError> {
+/// The checks every calibration makes of a data set first (the errors count its measurements from 1).
+pub(crate) fn check_data(model: &Model, data: &Dataset, set: &str) -> Result<(), CalibError> {
     if data.is_empty() {
         return Err(CalibError::NoMeasurements { set: set.into() });
     }
@@ -134,9 +135,10 @@ fn check_data(model: &Model, data: &Dataset, set: &str) -> Result<(), CalibError
         if m.tool >= tools {
             return Err(CalibError::InvalidOption {
                 reason: format!(
-                    "{set} measurement {}: tool {} is not one of the model's {tools} tool(s) \
-                     (0 the main tool, 1.. its branches')",
+                    "{set} measurement {} (line {} of a CSV with a header): tool {} is not one of \
+                     the model's {tools} tool(s) (0 the main tool, 1.. its branches')",
                     i + 1,
+                    i + 2,
                     m.tool
                 ),
             });
@@ -144,9 +146,10 @@ fn check_data(model: &Model, data: &Dataset, set: &str) -> Result<(), CalibError
         if m.tool > 0 && m.orientation.is_some() {
             return Err(CalibError::InvalidOption {
                 reason: format!(
-                    "{set} measurement {}: an orientation of a branch's tool (tool {}) is not used; \
-                     give its position only",
+                    "{set} measurement {} (line {} of a CSV with a header): an orientation of a \
+                     branch's tool (tool {}) is not used; give its position only",
                     i + 1,
+                    i + 2,
                     m.tool
                 ),
             });

@@ -365,6 +365,11 @@ pub fn calibrate_selecting(
             reason: format!("model selection needs at least 2 folds, not {}", sel.folds),
         });
     }
+    // Before any fold: a fold's errors would count the measurements of its own subset.
+    crate::calibrate::check_data(nominal, train, "train")?;
+    if let Some(t) = test {
+        crate::calibrate::check_data(nominal, t, "test")?;
+    }
     let mut chosen: Vec<Term> = sel.forced_on.clone();
     if opts.free_gains && !chosen.contains(&Term::Gains) {
         chosen.push(Term::Gains);

@@ -8,6 +8,7 @@ use std::process::Command;
 mod badinputs;
 mod lerobot;
 mod readers;
+mod tree;
 mod walkthrough;
 
 /// The generated bad-input corpus: no crash, hang, accepted invalid input, unclear error or
