@@ -239,21 +239,32 @@ pub struct Rig {
     pub approach: ApproachTracker,
 }
 
+/// A moment in a rig's time ([`Rig::now`]).
+#[derive(Debug, Clone, Copy)]
+pub enum RigInstant {
+    /// On the simulated clock.
+    Simulated(Duration),
+    /// On the wall clock (hardware).
+    Wall(std::time::Instant),
+}
+
 impl Rig {
-    /// The rig's time: the simulated clock (moves at the rig's speed and acceleration limits, settling,
-    /// pauses) for a simulated rig, the wall clock since `wall_start` otherwise.
-    pub fn time_since(&self, wall_start: std::time::Instant, sim_start: Duration) -> Duration {
+    /// A start in the rig's time, for [`Rig::time_since`].
+    pub fn now(&self) -> RigInstant {
         match &self.truth {
-            Some(t) => t.arm.clock().now().saturating_sub(sim_start),
-            None => wall_start.elapsed(),
+            Some(t) => RigInstant::Simulated(t.arm.clock().now()),
+            None => RigInstant::Wall(std::time::Instant::now()),
         }
     }
 
-    /// The simulated clock's reading (zero for real hardware): the `sim_start` of [`Rig::time_since`].
-    pub fn sim_now(&self) -> Duration {
-        self.truth
-            .as_ref()
-            .map_or(Duration::ZERO, |t| t.arm.clock().now())
+    /// The rig's time since `start`: the simulated clock (moves at the rig's speed and acceleration
+    /// limits, settling, pauses) for a simulated rig, the wall clock otherwise.
+    pub fn time_since(&self, start: RigInstant) -> Duration {
+        match (&self.truth, start) {
+            (Some(t), RigInstant::Simulated(s)) => t.arm.clock().now().saturating_sub(s),
+            (_, RigInstant::Wall(w)) => w.elapsed(),
+            (None, RigInstant::Simulated(_)) => Duration::ZERO,
+        }
     }
 
     /// Waits `d`: on the simulated clock for a simulated rig, for real otherwise.

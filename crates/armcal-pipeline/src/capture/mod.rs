@@ -19,7 +19,7 @@
 //! vision stage, or, for the simulator's camera-less noise model, the true tool plus camera noise.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use armcal_hw::{Arm, HwError, Limited, OnFault};
 use serde::{Deserialize, Serialize};
@@ -142,11 +142,16 @@ pub struct CaptureSummary {
 impl CaptureSummary {
     /// Records written per minute of rig time in this run (0 when no time passed).
     pub fn records_per_min(&self) -> f64 {
-        if self.rig_time_s > 0.0 {
-            self.recorded_now as f64 * 60.0 / self.rig_time_s
-        } else {
-            0.0
-        }
+        per_minute(self.recorded_now, self.rig_time_s)
+    }
+}
+
+/// `count` per minute of `seconds` (0 when no time passed).
+fn per_minute(count: usize, seconds: f64) -> f64 {
+    if seconds > 0.0 {
+        count as f64 * 60.0 / seconds
+    } else {
+        0.0
     }
 }
 
@@ -340,8 +345,7 @@ pub fn run_capture(
     let pending = session.pending();
     let total = session.plan().len();
     let count = |s: &Session, st: Status| s.records().iter().filter(|r| r.status == st).count();
-    let started = Instant::now();
-    let sim_started = rig.sim_now();
+    let started = rig.now();
     let mut recorded_now = 0;
     let mut end = CaptureEnd::Completed;
     for index in pending {
@@ -375,12 +379,7 @@ pub fn run_capture(
         session.append(rec)?;
         recorded_now += 1;
         let done = total - session.pending().len();
-        let minutes = rig.time_since(started, sim_started).as_secs_f64() / 60.0;
-        let rate_per_min = if minutes > 0.0 {
-            recorded_now as f64 / minutes
-        } else {
-            0.0
-        };
+        let rate_per_min = per_minute(recorded_now, rig.time_since(started).as_secs_f64());
         let eta = (rate_per_min > 0.0)
             .then(|| Duration::from_secs_f64((total - done) as f64 / rate_per_min * 60.0));
         progress(&Progress {
@@ -416,7 +415,7 @@ pub fn run_capture(
         rejected: count(session, Status::Rejected),
         remaining: session.pending().len(),
         from_below,
-        rig_time_s: rig.time_since(started, sim_started).as_secs_f64(),
+        rig_time_s: rig.time_since(started).as_secs_f64(),
         simulated_time: rig.truth.is_some(),
     })
 }
