@@ -161,8 +161,10 @@ pub struct CaptureArgs {
     /// Measure with the camera noise model instead of rendering and detecting each frame (fast)
     #[arg(long)]
     no_render: bool,
-    /// Keep every frame in <session>/frames (PNG, numbered in capture order; a resumed session
-    /// continues the numbering); on the simulated rig also the camera.yaml, board.toml,
+    /// Keep every frame in <session>/frames (numbered in capture order; a resumed session
+    /// continues the numbering): a webcam's MJPEG frame as the JPEG file it sent (so `detect`
+    /// measures it with its chroma subsampling, as the capture did), any other as PNG; on the
+    /// simulated rig also the camera.yaml, board.toml,
     /// pattern.toml (and bench.toml) that `armcal detect` needs to process them again
     #[arg(long, conflicts_with = "no_render")]
     save_frames: bool,

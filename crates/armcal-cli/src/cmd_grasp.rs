@@ -39,7 +39,8 @@ pub struct GraspArgs {
     /// Real rig: do not wait for Enter before each placement (the cube stays where it is)
     #[arg(long)]
     no_prompt: bool,
-    /// Keep every camera frame in this folder (frameNNNNNN.png, in the order grabbed), with the
+    /// Keep every camera frame in this folder (frameNNNNNN.jpg as a webcam sent it, else .png, in
+    /// the order grabbed), with the
     /// simulated bench's files `armcal detect` needs
     #[arg(long)]
     save_frames: Option<PathBuf>,

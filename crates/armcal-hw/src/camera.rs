@@ -2,13 +2,17 @@
 
 use crate::HwError;
 
-/// One RGB8 image, row-major, 3 bytes a pixel, no padding.
+/// One RGB8 image, row-major, 3 bytes a pixel, no padding; with how its source stored the colour
+/// (a webcam's MJPEG and YUYV frames hold colour at less than the luma's resolution, which the
+/// vision stage needs to know) and, when the source sent a JPEG, that file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
     width: u32,
     height: u32,
     rgb: Vec<u8>,
     timestamp_secs: f64,
+    chroma_subsampling: (u8, u8),
+    jpeg: Option<Vec<u8>>,
 }
 
 impl Frame {
@@ -36,7 +40,32 @@ impl Frame {
             height,
             rgb,
             timestamp_secs,
+            chroma_subsampling: (1, 1),
+            jpeg: None,
         })
+    }
+
+    /// The frame with its colour stored at `1/across` of the luma's resolution across and
+    /// `1/down` down (4:2:2, as YUYV, is `(2, 1)`; 4:2:0 `(2, 2)`; zeros count as 1).
+    pub fn with_chroma_subsampling(mut self, across: u8, down: u8) -> Self {
+        self.chroma_subsampling = (across.max(1), down.max(1));
+        self
+    }
+
+    /// The frame with the JPEG file its source sent (complete: decodable on its own).
+    pub fn with_jpeg(mut self, jpeg: Vec<u8>) -> Self {
+        self.jpeg = Some(jpeg);
+        self
+    }
+
+    /// Luma samples per colour sample (across, down): `(1, 1)` for colour at full resolution.
+    pub fn chroma_subsampling(&self) -> (u8, u8) {
+        self.chroma_subsampling
+    }
+
+    /// The JPEG file the source sent, if it sent one.
+    pub fn jpeg(&self) -> Option<&[u8]> {
+        self.jpeg.as_deref()
     }
 
     /// Width in pixels.
@@ -109,6 +138,11 @@ mod tests {
         if let Ok(f) = f {
             assert_eq!(f.pixel(1, 0), Some([4, 5, 6]));
             assert_eq!(f.pixel(2, 0), None);
+            assert_eq!(f.chroma_subsampling(), (1, 1));
+            assert_eq!(f.jpeg(), None);
+            let f = f.with_chroma_subsampling(2, 0).with_jpeg(vec![0xFF, 0xD8]);
+            assert_eq!(f.chroma_subsampling(), (2, 1));
+            assert_eq!(f.jpeg(), Some(&[0xFF, 0xD8][..]));
         }
     }
 }

@@ -68,12 +68,20 @@ impl Camera for SimCamera {
             )
             .map_err(device)?;
         let (w, h) = frame.image.dimensions();
-        Frame::new(
+        let out = Frame::new(
             w,
             h,
             frame.image.into_raw(),
             self.arm.clock().now().as_secs_f64(),
-        )
+        )?;
+        // A bench whose webcam sends JPEG: the file, and the subsampling its header gives.
+        Ok(match frame.encoded {
+            Some(jpeg) => {
+                let (across, down) = armcal_vision::decode::chroma_sampling(&jpeg).factors();
+                out.with_chroma_subsampling(across, down).with_jpeg(jpeg)
+            }
+            None => out,
+        })
     }
 }
 

@@ -77,6 +77,33 @@ pub enum ChromaSampling {
     },
 }
 
+impl ChromaSampling {
+    /// From luma samples per colour sample across and down (`(1, 1)`, or a zero, is full
+    /// resolution in that direction; YUYV is `(2, 1)`).
+    pub fn from_factors(horizontal: u8, vertical: u8) -> Self {
+        let (horizontal, vertical) = (horizontal.max(1), vertical.max(1));
+        if horizontal == 1 && vertical == 1 {
+            Self::Full
+        } else {
+            Self::Subsampled {
+                horizontal,
+                vertical,
+            }
+        }
+    }
+
+    /// Luma samples per colour sample (across, down): `(1, 1)` for [`ChromaSampling::Full`].
+    pub fn factors(self) -> (u8, u8) {
+        match self {
+            Self::Full => (1, 1),
+            Self::Subsampled {
+                horizontal,
+                vertical,
+            } => (horizontal, vertical),
+        }
+    }
+}
+
 /// Decodes an image file's bytes as [`decode_rgb`] does, and says how its colour was stored.
 pub fn decode_rgb_with_chroma(bytes: &[u8]) -> Result<(RgbImage, ChromaSampling), String> {
     let image = decode_rgb(bytes)?;
@@ -227,6 +254,15 @@ mod tests {
             .ok();
         assert_eq!(chroma_sampling(&png), ChromaSampling::Full);
         assert_eq!(chroma_sampling(&[0xFF, 0xD8, 0xFF]), ChromaSampling::Full);
+    }
+
+    #[test]
+    fn chroma_sampling_factors_round_trip() {
+        for (h, v) in [(1, 1), (2, 1), (1, 2), (2, 2), (4, 1)] {
+            assert_eq!(ChromaSampling::from_factors(h, v).factors(), (h, v));
+        }
+        assert_eq!(ChromaSampling::from_factors(0, 0), ChromaSampling::Full);
+        assert_eq!(ChromaSampling::from_factors(1, 1), ChromaSampling::Full);
     }
 
     #[test]

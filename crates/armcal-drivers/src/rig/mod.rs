@@ -439,17 +439,25 @@ impl Camera for ReplayCamera {
             });
         };
         self.next = (self.next + 1) % self.files.len();
-        let image = image::open(path)
-            .map_err(|e| HwError::Device {
-                source: Box::new(DriverError::RigFile {
-                    path: path.clone(),
-                    reason: e.to_string(),
-                }),
-            })?
-            .into_rgb8();
+        let unreadable = |reason: String| HwError::Device {
+            source: Box::new(DriverError::RigFile {
+                path: path.clone(),
+                reason,
+            }),
+        };
+        let bytes = std::fs::read(path).map_err(|e| unreadable(e.to_string()))?;
+        let (image, chroma) =
+            armcal_vision::decode::decode_rgb_with_chroma(&bytes).map_err(unreadable)?;
         let (w, h) = image.dimensions();
         self.grabbed += 1;
-        Frame::new(w, h, image.into_raw(), self.grabbed as f64)
+        let (across, down) = chroma.factors();
+        let frame = Frame::new(w, h, image.into_raw(), self.grabbed as f64)?
+            .with_chroma_subsampling(across, down);
+        Ok(if bytes.starts_with(&[0xFF, 0xD8]) {
+            frame.with_jpeg(bytes)
+        } else {
+            frame
+        })
     }
 }
 
@@ -498,9 +506,18 @@ map = { zero_ticks = 2048.0, direction = "reverse", ticks_per_rad = 651.9, min_t
         image::RgbImage::new(4, 3)
             .save(dir.join("frames/a.png"))
             .unwrap();
+        image::RgbImage::new(16, 8)
+            .save(dir.join("frames/b.jpg"))
+            .unwrap();
         let mut cam = rig.open_camera().unwrap();
         let f = cam.grab().unwrap();
         assert_eq!((f.width(), f.height()), (4, 3));
+        assert_eq!((f.jpeg(), f.chroma_subsampling()), (None, (1, 1)));
+        // A JPEG file is replayed with itself and its header's chroma (the image crate: 4:4:4).
+        let f = cam.grab().unwrap();
+        assert_eq!((f.width(), f.height()), (16, 8));
+        assert!(f.jpeg().is_some_and(|j| j.starts_with(&[0xFF, 0xD8])));
+        assert_eq!(f.chroma_subsampling(), (1, 1));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

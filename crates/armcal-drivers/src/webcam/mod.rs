@@ -205,10 +205,21 @@ impl<S: FrameSource> Webcam<S> {
 }
 
 impl<S: FrameSource> Camera for Webcam<S> {
+    /// The next frame, with how its colour was stored: an MJPEG frame carries its JPEG file
+    /// (Huffman tables completed) and the subsampling of its header, a YUYV frame is 4:2:2.
     fn grab(&mut self) -> Result<Frame, HwError> {
-        let (image, t) = self.grab_image()?;
+        let raw = self.source.next_raw()?;
+        let image = self.decode_raw(&raw)?;
         let (w, h) = image.dimensions();
-        Frame::new(w, h, image.into_raw(), t)
+        let frame = Frame::new(w, h, image.into_raw(), raw.timestamp_secs)?;
+        Ok(match self.source.format().format {
+            PixelFormat::Mjpeg => {
+                let jpeg = jpeg::with_huffman_tables(&raw.bytes).into_owned();
+                let (across, down) = armcal_vision::decode::chroma_sampling(&jpeg).factors();
+                frame.with_chroma_subsampling(across, down).with_jpeg(jpeg)
+            }
+            PixelFormat::Yuyv => frame.with_chroma_subsampling(2, 1),
+        })
     }
 }
 

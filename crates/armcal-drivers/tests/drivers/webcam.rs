@@ -43,6 +43,25 @@ fn compare(name: &str) -> Vec<(f64, u8)> {
             .unwrap()
             .into_rgb8();
         assert_eq!((frame.width(), frame.height()), expected.dimensions());
+        // How the colour was stored goes with the frame to the vision stage: an MJPEG frame
+        // carries its (completed) file and the subsampling of its header, YUYV is 4:2:2.
+        match cam.format().format {
+            PixelFormat::Mjpeg => {
+                let file = frame.jpeg().expect("an MJPEG frame carries its file");
+                let again = armcal_vision::decode::decode_jpeg(file).unwrap();
+                assert_eq!(
+                    again.as_raw().as_slice(),
+                    frame.rgb(),
+                    "{name}: file ≠ frame"
+                );
+                let header = armcal_vision::decode::chroma_sampling(file).factors();
+                assert_eq!(frame.chroma_subsampling(), header, "{name}");
+            }
+            PixelFormat::Yuyv => {
+                assert_eq!(frame.jpeg(), None);
+                assert_eq!(frame.chroma_subsampling(), (2, 1), "{name}");
+            }
+        }
         let d = difference(frame.rgb(), expected.as_raw());
         eprintln!(
             "{name} frame {i}: armcal vs OpenCV mean {:.4}, max {} grey levels",

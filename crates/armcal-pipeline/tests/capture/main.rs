@@ -586,3 +586,97 @@ fn one_sided_capture_approaches_every_pose_from_below_and_says_so() {
         }
     }
 }
+
+/// Poses of the JPEG capture test.
+const JPEG_POSES: usize = 6;
+
+/// A bench whose webcam sends q85 4:2:0 JPEG (as webcams send MJPEG): the frames reach the vision
+/// stage with their chroma subsampling, `--save-frames` keeps the files the camera sent, and
+/// measuring a kept file again (as `armcal detect` does, with the file's subsampling) gives exactly
+/// the position the capture recorded.
+#[test]
+fn jpeg_frames_are_measured_with_their_chroma_and_kept_as_sent() {
+    use armcal_sim::render::{ChromaSubsampling, JpegSettings};
+    use armcal_vision::decode::{ChromaSampling, chroma_sampling};
+    let nominal = builtin("manus").unwrap();
+    let mut bench = Bench::default();
+    bench.render.webcam.jpeg = Some(JpegSettings {
+        quality: 85,
+        subsampling: ChromaSubsampling::S420,
+    });
+    let mut pcfg = PlanConfig::for_bench(&bench);
+    pcfg.max_poses = JPEG_POSES;
+    pcfg.min_poses = JPEG_POSES;
+    pcfg.min_relative_gain = 0.0;
+    pcfg.seed = 4;
+    let plan = plan_on_bench(&nominal, &bench, &pcfg, Some(&Tolerances::default())).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    let options = RigOptions {
+        save_frames: Some(frames.clone()),
+        ..RigOptions::capture(&nominal)
+    };
+    let spec = SimRigSpec {
+        start: Some(START.to_vec()),
+        ..SimRigSpec::new(&nominal, bench.clone(), 12)
+    };
+    let mut rig = Rig::open(&RigSpec::Sim(Box::new(spec)), &options).unwrap();
+    let mut session = Session::create(&dir.path().join("s"), &plan.poses).unwrap();
+    let ccfg = CaptureConfig {
+        retreat: Some(START.to_vec()),
+        frames_per_pose: 1,
+        ..CaptureConfig::default()
+    };
+    let summary = run_capture(&mut rig, &mut session, &ccfg, &mut |_| {}).unwrap();
+    assert_eq!(summary.end, CaptureEnd::Completed);
+    let mut kept: Vec<_> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    kept.sort();
+    assert_eq!(kept.len(), JPEG_POSES, "{kept:?}");
+    let vision = armcal_pipeline::rig::VisionSetup::of_bench(&bench);
+    let recorded: Vec<_> = session.records().iter().map(|r| r.position_m).collect();
+    for (file, recorded) in kept.iter().zip(&recorded) {
+        assert_eq!(file.extension().unwrap(), "jpg");
+        let bytes = std::fs::read(file).unwrap();
+        assert_eq!(
+            chroma_sampling(&bytes),
+            ChromaSampling::Subsampled {
+                horizontal: 2,
+                vertical: 2
+            }
+        );
+        let again = armcal_vision::measure::process_frame_file(
+            file,
+            &vision.camera,
+            &vision.board,
+            &vision.pattern,
+            None,
+        )
+        .unwrap();
+        let again = match again {
+            armcal_vision::measure::FrameResult::Accepted(m) => Some([
+                m.tool.tool_in_base.x,
+                m.tool.tool_in_base.y,
+                m.tool.tool_in_base.z,
+            ]),
+            armcal_vision::measure::FrameResult::Rejected(_) => None,
+        };
+        assert_eq!(&again, recorded, "{}", file.display());
+    }
+    let reasons: Vec<_> = session
+        .records()
+        .iter()
+        .filter_map(|r| r.reason.clone())
+        .collect();
+    println!(
+        "JPEG q85 4:2:0 capture: {}/{JPEG_POSES} accepted; rejected: {reasons:?}",
+        summary.accepted
+    );
+    assert!(
+        summary.accepted + 1 >= JPEG_POSES,
+        "{} accepted",
+        summary.accepted
+    );
+}

@@ -5,25 +5,26 @@
 //! whatever it is.
 //!
 //! The measurement path: [`Sensor::measure_tool`] grabs a frame and runs the vision stage on it
-//! (`process_frame`: board → W, spheres → G, `M = W⁻¹·G`); the noise model skips the frame and reports
+//! (`process_frame_with_chroma`: board → W, spheres → G, `M = W⁻¹·G`); the noise model skips the frame and reports
 //! the true tool position with the bench's camera noise. Either gives a [`MeasureOutcome`], which the
 //! capture stage turns into a durable record.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use armcal_drivers::rig::RigFile;
 use armcal_hw::body::KinematicsBody;
 use armcal_hw::{
-    Arm, Camera, Frame, GripperArm, HwError, JointLimit, JointLimits, Limited, OnFault,
-    SafetyConfig, StopFlag, Workspace,
+    Arm, Camera, Frame, GripperArm, JointLimit, JointLimits, Limited, OnFault, SafetyConfig,
+    StopFlag, Workspace,
 };
 use armcal_kinematics::{ApproachTracker, Model};
 use armcal_sim::rig::SimRig;
 use armcal_sim::{Bench, NoiseSensor, SimArm, SimCamera, Table, Tolerances, ToolReading, TrueArm};
 use armcal_vision::CameraModel;
 use armcal_vision::board::BoardSpec;
-use armcal_vision::measure::{FrameResult, process_frame};
+use armcal_vision::decode::ChromaSampling;
+use armcal_vision::measure::{FrameResult, process_frame_with_chroma};
 use armcal_vision::pattern::PatternSpec;
 use image::RgbImage;
 use nalgebra::Point3;
@@ -31,7 +32,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::capture::{MeasureOutcome, RejectReason};
-use crate::error::{PipelineError, io_err};
+use crate::error::PipelineError;
+
+mod saving;
+
+use saving::SavingCamera;
+pub use saving::count_frames;
 
 /// Half-size of the box round the base the arm's body must stay in, metres (beyond the reach of every
 /// arm armcal has a bench for, a UR5's 0.85 m and its 1 m high upright pose included: the table and
@@ -153,7 +159,8 @@ pub struct RigOptions {
     pub body_margin_m: f64,
     /// How far from the joint limits the targets stay, radians.
     pub joint_margin_rad: f64,
-    /// Keep every grabbed frame in this folder as `frameNNNNNN.png` (numbered on from those there).
+    /// Keep every grabbed frame in this folder as `frameNNNNNN.jpg` (the file a webcam sent) or
+    /// `.png` (numbered on from those there).
     pub save_frames: Option<PathBuf>,
     /// What the safety layer does with the arm after a fault or a stop.
     pub on_fault: OnFault,
@@ -478,45 +485,6 @@ fn guard(
     )?)
 }
 
-/// A camera that also keeps every frame it grabs as `frameNNNNNN.png` in a folder.
-struct SavingCamera {
-    inner: Box<dyn Camera>,
-    dir: PathBuf,
-    saved: usize,
-}
-
-impl Camera for SavingCamera {
-    fn grab(&mut self) -> Result<Frame, HwError> {
-        let frame = self.inner.grab()?;
-        self.saved += 1;
-        let path = self.dir.join(format!("frame{:06}.png", self.saved));
-        let image = RgbImage::from_raw(frame.width(), frame.height(), frame.rgb().to_vec());
-        let written = match image {
-            Some(image) => crate::atomic::write_png(&path, &image).map_err(|e| e.to_string()),
-            None => Err(format!(
-                "{}: a frame with the wrong number of bytes",
-                path.display()
-            )),
-        };
-        written.map_err(|message| HwError::Device {
-            source: Box::new(std::io::Error::other(message)),
-        })?;
-        Ok(frame)
-    }
-}
-
-/// Creates `dir` if needed and counts the PNG frames already in it (a resumed session numbers on).
-pub fn count_frames(dir: &Path) -> Result<usize, PipelineError> {
-    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    Ok(std::fs::read_dir(dir)
-        .map_err(io_err(dir))?
-        .filter(|e| {
-            e.as_ref()
-                .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "png"))
-        })
-        .count())
-}
-
 /// The RGB image of a frame, or why there is none.
 fn image_of(frame: Frame) -> Result<RgbImage, String> {
     let (w, h) = (frame.width(), frame.height());
@@ -535,14 +503,17 @@ impl Sensor {
         match self {
             Sensor::Tracker(t) => t.measure_tool(q_read),
             Sensor::Camera(camera) => {
-                let image = match image_of(camera.grab()?) {
+                let frame = camera.grab()?;
+                let (across, down) = frame.chroma_subsampling();
+                let image = match image_of(frame) {
                     Ok(i) => i,
                     Err(message) => {
                         return Ok(MeasureOutcome::Rejected(RejectReason::BadFrame { message }));
                     }
                 };
-                Ok(MeasureOutcome::of_frame(process_frame(
+                Ok(MeasureOutcome::of_frame(process_frame_with_chroma(
                     &image,
+                    ChromaSampling::from_factors(across, down),
                     &vision.camera,
                     &vision.board,
                     &vision.pattern,
