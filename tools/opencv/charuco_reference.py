@@ -3,7 +3,7 @@
 Writes into crates/armcal-vision/tests/fixtures/opencv/:
   - charuco_corners.json: OpenCV ChArUco corners (ids, pixels, OpenCV convention) of every shared photo;
   - charuco_calibration.json: cv2.calibrateCamera on those corners (5 coefficients, and with k3 fixed),
-    per-view RMS, and the undistortion of a pixel grid (cv2.undistortPoints) to compare models over the image;
+    the standard deviations of fx, fy, cx, cy, per-view RMS, and the undistortion of a pixel grid (cv2.undistortPoints) to compare models over the image;
   - board_7x5_4x4_50.png, board_7x6_legacy.png: cv2 CharucoBoard.generateImage at 40 px per square, no margin.
 Usage: bash tools/opencv/setup.sh && tools/.venv/bin/python tools/opencv/charuco_reference.py [photos_dir]
 """
@@ -69,12 +69,13 @@ def main():
     def calibrate(label, flags, keep):
         objs = [o for o, k in zip(obj_all, keep) if k]
         imgs = [i for i, k in zip(img_all, keep) if k]
-        rms, K, D, _, _, _, _, per_view = cv2.calibrateCameraExtended(
+        rms, K, D, _, _, std, _, per_view = cv2.calibrateCameraExtended(
             objs, imgs, size, None, None, flags=flags,
             criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12))
         und = cv2.undistortPoints(grid, K, D).reshape(-1, 2)
         results[label] = {
             "rms_px": float(rms), "fx": float(K[0, 0]), "fy": float(K[1, 1]), "cx": float(K[0, 2]), "cy": float(K[1, 2]),
+            "std_fx_fy_cx_cy": [float(v) for v in std.ravel()[:4]],
             "dist": [float(v) for v in D.ravel()[:5]], "per_view_rms_px": [float(v) for v in per_view.ravel()],
             "views": [n for n, k in zip(names, keep) if k],
             "undistorted_normalized": [[round(float(x), 10), round(float(y), 10)] for x, y in und],
