@@ -9,7 +9,9 @@ Usage:
 Prints, per photo: corners found by only one side (ids), and the position differences (mean offset, mean and
 max distance, px) of the common ones; then fx, fy, cx, cy (± OpenCV's σ) and RMS of cv2.calibrateCamera
 (k1, k2, p1, p2, k3, no flags) on (a) OpenCV's corners, (b) armcal's corners, (c) the common ids at OpenCV's
-positions, (d) the common ids at armcal's positions. With --json OUT also writes those figures.
+positions, (d) the common ids at armcal's positions; then, per photo, the RMS of one board pose (solvePnP, LM)
+fitted to the common corners at each side's positions with the intrinsics of (c), which favour OpenCV's
+corners: the side whose corners fit their pose worse is the one off. With --json OUT also writes those figures.
 """
 import argparse
 import json
@@ -110,6 +112,24 @@ def main():
         "common_at_opencv": calibrate("(c) common ids, OpenCV positions", common_cv, size),
         "common_at_armcal": calibrate("(d) common ids, armcal positions", common_ours, size),
     }
+    c = cal["common_at_opencv"]
+    K = np.array([[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1]])
+    D = np.array(c["dist"])
+    print("one pose per photo, common ids, intrinsics of (c): RMS at OpenCV's / armcal's positions, px")
+    for (name, theirs), (_, ours), entry in zip(common_cv, common_ours, per_photo):
+        if len(theirs) < 8:
+            continue
+        ids = sorted(theirs)
+        obj = np.array([object_point(i) for i in ids], np.float64)
+        fits = []
+        for corners in (theirs, ours):
+            img = np.array([corners[i] for i in ids], np.float64)
+            _, rvec, tvec = cv2.solvePnP(obj, img, K, D)
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img, K, D, rvec, tvec)
+            proj, _ = cv2.projectPoints(obj, rvec, tvec, K, D)
+            fits.append(float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1)))))
+        entry.update(pose_fit_rms_px={"opencv": fits[0], "armcal": fits[1]})
+        print(f"  {name}: {fits[0]:.3f} / {fits[1]:.3f}")
     if a.json:
         pathlib.Path(a.json).write_text(json.dumps(
             {"opencv_version": cv2.__version__, "photos": per_photo, "calibrations": cal}, indent=1) + "\n")
