@@ -17,12 +17,16 @@ use crate::error::VisionError;
 pub enum CornerRefiner {
     /// calib-targets' default: centre of mass of the ChESS response (0.26 px RMS on the rendered test board).
     CenterOfMass,
-    /// Quadratic saddle-point fit on the image (0.05 px RMS on the rendered test board).
+    /// Quadratic saddle-point fit on the image (0.05 px RMS on the rendered test board). On blurred real
+    /// photos its corners fit one board pose better than OpenCV's (0.56 against 0.88 px on the shared
+    /// cal16, with OpenCV's own intrinsics), so it stays the default.
     #[default]
     SaddlePoint,
     /// The saddle point, then OpenCV's gradient-orthogonality refinement (`cornerSubPix`) in a window kept
     /// clear of the markers, as OpenCV's `CharucoDetector` ([`super::subpix`]): OpenCV's positions to
-    /// 0.01 px on the shared photos, for results comparable with OpenCV's.
+    /// 0.005–0.08 px mean on the sharp shared photos, for results comparable with OpenCV's; on the blurred cal16
+    /// and cal17 0.56 and 0.34 px mean from them (OpenCV starts from the markers' interpolation and stops
+    /// at steps under 0.1 px; here a move over 1 px from the saddle point is refused).
     MarkerLimitedSubPix,
 }
 
