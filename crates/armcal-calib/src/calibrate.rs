@@ -263,13 +263,15 @@ fn solver_start(
 }
 
 /// The calibrated model of `nominal` on `train` with the LM method, and nothing else: no uncertainty,
-/// no evaluation (what cross-validation needs of each fold). The same solution as [`calibrate`]'s;
-/// `structural` keeps the structural identifiability analysis between calls on the same model.
+/// no evaluation (what cross-validation needs of each fold). The same solution as [`calibrate`]'s
+/// when `robust_rounds` is [`ROBUST_ROUNDS`]; `structural` keeps the structural identifiability
+/// analysis between calls on the same model.
 pub(crate) fn fit_lm(
     nominal: &Model,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
+    robust_rounds: usize,
 ) -> Result<Model, CalibError> {
     check_data(nominal, train, "train")?;
     Kinematics::new(nominal)?;
@@ -278,7 +280,7 @@ pub(crate) fn fit_lm(
         ..opts.clone()
     };
     let (mut k, _) = solver_start(nominal, train, &opts)?;
-    run_lm(&mut k, train, &opts, structural)?;
+    run_lm(&mut k, train, &opts, structural, robust_rounds)?;
     Ok(k.model().clone())
 }
 
@@ -312,8 +314,13 @@ pub fn calibrate(
             (None, solver, curve, free)
         }
         Method::Lm => {
-            let (ident, solver, normal) =
-                run_lm(&mut k, train, opts, &mut StructuralCache::default())?;
+            let (ident, solver, normal) = run_lm(
+                &mut k,
+                train,
+                opts,
+                &mut StructuralCache::default(),
+                ROBUST_ROUNDS,
+            )?;
             let free = ident.kept.clone();
             final_normal = Some(normal);
             (Some(ident), solver, Vec::new(), free)

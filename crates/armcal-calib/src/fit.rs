@@ -6,8 +6,7 @@ use armcal_kinematics::{Dataset, Kinematics, ParamId};
 use nalgebra::Point3;
 
 use crate::calibrate::{
-    CalibOptions, LossKind, MEDIAN_CHI3, Method, ROBUST_K_SIGMAS, ROBUST_ROUNDS, SolverReport,
-    free_params,
+    CalibOptions, LossKind, MEDIAN_CHI3, Method, ROBUST_K_SIGMAS, SolverReport, free_params,
 };
 use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
@@ -110,13 +109,14 @@ pub(crate) fn count_distinct_states(data: &Dataset) -> usize {
     reps.len()
 }
 
-/// The LM calibration of `k` on `train` (identifiability, plain then robust solves), `k` moved to the
-/// solution; `structural` holds the structural identifiability analysis between calls.
+/// The LM calibration of `k` on `train` (identifiability, plain then `robust_rounds` robust solves),
+/// `k` moved to the solution; `structural` holds the structural identifiability analysis between calls.
 pub(crate) fn run_lm(
     k: &mut Kinematics,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
+    robust_rounds: usize,
 ) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
     let mut candidates = free_params(k, opts, with_orientation);
@@ -208,7 +208,7 @@ pub(crate) fn run_lm(
     let mut iterations = out.iterations;
     let robust = opts.loss != LossKind::Squared;
     if robust {
-        for _ in 0..ROBUST_ROUNDS {
+        for _ in 0..robust_rounds {
             let kk = match opts.robust_scale_m {
                 Some(s) => s / opts.position_sigma_m,
                 None => ROBUST_K_SIGMAS * robust_sigma(&out.normal.block_sq_norms),

@@ -35,6 +35,10 @@ pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
 /// Relative cost reduction at which a fold's solves stop (the default stops at 1e-9): the last step
 /// before it moves the held-out errors by under 1e-4 mm, and saves about one Jacobian pass per solve.
 pub const FOLD_COST_TOLERANCE: f64 = 1e-6;
+/// Robust rounds of a fold's solve (the final calibration makes [`crate::calibrate::ROBUST_ROUNDS`]):
+/// after the first, the robust scale hardly changes and each later round is one more Jacobian pass
+/// that moves the held-out errors by under 1e-4 mm.
+pub const FOLD_ROBUST_ROUNDS: usize = 1;
 
 /// A term beyond the geometric model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -312,7 +316,7 @@ fn held_out(
     let mut structural = StructuralCache::default();
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
-        let fitted = match fit_lm(&model, &fit, &o, &mut structural) {
+        let fitted = match fit_lm(&model, &fit, &o, &mut structural, FOLD_ROBUST_ROUNDS) {
             Ok(m) => m,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
             // values no arm has (which the model refuses).
