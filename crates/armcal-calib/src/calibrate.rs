@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
-use crate::fit::{StructuralCache, count_distinct_states, run_lm};
+use crate::fit::{Schedule, StructuralCache, count_distinct_states, run_lm};
 use crate::lm::{LmOptions, Termination};
 use crate::paper::{PaperOptions, gradient_descent};
 pub use crate::priors::Priors;
@@ -264,14 +264,14 @@ fn solver_start(
 
 /// The calibrated model of `nominal` on `train` with the LM method, and nothing else: no uncertainty,
 /// no evaluation (what cross-validation needs of each fold). The same solution as [`calibrate`]'s
-/// when `robust_rounds` is [`ROBUST_ROUNDS`]; `structural` keeps the structural identifiability
-/// analysis between calls on the same model.
+/// when `schedule` is [`Schedule::FULL`]; `structural` keeps the structural identifiability analysis
+/// between calls on the same model.
 pub(crate) fn fit_lm(
     nominal: &Model,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
-    robust_rounds: usize,
+    schedule: Schedule,
 ) -> Result<Model, CalibError> {
     check_data(nominal, train, "train")?;
     Kinematics::new(nominal)?;
@@ -280,7 +280,7 @@ pub(crate) fn fit_lm(
         ..opts.clone()
     };
     let (mut k, _) = solver_start(nominal, train, &opts)?;
-    run_lm(&mut k, train, &opts, structural, robust_rounds)?;
+    run_lm(&mut k, train, &opts, structural, schedule)?;
     Ok(k.model().clone())
 }
 
@@ -319,7 +319,7 @@ pub fn calibrate(
                 train,
                 opts,
                 &mut StructuralCache::default(),
-                ROBUST_ROUNDS,
+                Schedule::FULL,
             )?;
             let free = ident.kept.clone();
             final_normal = Some(normal);

@@ -6,7 +6,8 @@ use armcal_kinematics::{Dataset, Kinematics, ParamId};
 use nalgebra::Point3;
 
 use crate::calibrate::{
-    CalibOptions, LossKind, MEDIAN_CHI3, Method, ROBUST_K_SIGMAS, SolverReport, free_params,
+    CalibOptions, LossKind, MEDIAN_CHI3, Method, ROBUST_K_SIGMAS, ROBUST_ROUNDS, SolverReport,
+    free_params,
 };
 use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
@@ -109,14 +110,34 @@ pub(crate) fn count_distinct_states(data: &Dataset) -> usize {
     reps.len()
 }
 
-/// The LM calibration of `k` on `train` (identifiability, plain then `robust_rounds` robust solves),
-/// `k` moved to the solution; `structural` holds the structural identifiability analysis between calls.
+/// How far the solves of [`run_lm`] go: a calibration's in full, or less where only the solution's
+/// held-out errors count (the folds of the model selection).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Schedule {
+    /// Relative cost reduction at which the plain solve stops when robust rounds follow (the larger of
+    /// this and the options' own): it only starts them and sets their robust scale.
+    pub(crate) plain_ftol: f64,
+    /// Robust rounds after the plain solve.
+    pub(crate) robust_rounds: usize,
+}
+
+impl Schedule {
+    /// A calibration's: the options' tolerance and [`ROBUST_ROUNDS`] rounds.
+    pub(crate) const FULL: Schedule = Schedule {
+        plain_ftol: 0.0,
+        robust_rounds: ROBUST_ROUNDS,
+    };
+}
+
+/// The LM calibration of `k` on `train` (identifiability, plain then robust solves as `schedule`
+/// says), `k` moved to the solution; `structural` holds the structural identifiability analysis
+/// between calls.
 pub(crate) fn run_lm(
     k: &mut Kinematics,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
-    robust_rounds: usize,
+    schedule: Schedule,
 ) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
     let mut candidates = free_params(k, opts, with_orientation);
@@ -204,11 +225,15 @@ pub(crate) fn run_lm(
         }
     }
     let start = opts.priors.is_none().then_some(raw0);
-    let mut out = solve_from(k, &problem, &opts.lm, start)?;
-    let mut iterations = out.iterations;
     let robust = opts.loss != LossKind::Squared;
+    let mut plain_lm = opts.lm;
     if robust {
-        for _ in 0..robust_rounds {
+        plain_lm.ftol = plain_lm.ftol.max(schedule.plain_ftol);
+    }
+    let mut out = solve_from(k, &problem, &plain_lm, start)?;
+    let mut iterations = out.iterations;
+    if robust {
+        for _ in 0..schedule.robust_rounds {
             let kk = match opts.robust_scale_m {
                 Some(s) => s / opts.position_sigma_m,
                 None => ROBUST_K_SIGMAS * robust_sigma(&out.normal.block_sq_norms),

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, fit_lm};
 use crate::error::CalibError;
 use crate::findings::findings_in_words;
-use crate::fit::StructuralCache;
+use crate::fit::{Schedule, StructuralCache};
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
 pub const TRIM_KEEP: f64 = 0.95;
@@ -39,6 +39,16 @@ pub const FOLD_COST_TOLERANCE: f64 = 1e-6;
 /// after the first, the robust scale hardly changes and each later round is one more Jacobian pass
 /// that moves the held-out errors by under 1e-4 mm.
 pub const FOLD_ROBUST_ROUNDS: usize = 1;
+/// Relative cost reduction at which a fold's plain (not robust) solve stops: it only starts the
+/// robust round and sets its robust scale, and its last step before 1e-3 moves the held-out errors
+/// by under 1e-5 mm.
+pub const FOLD_PLAIN_COST_TOLERANCE: f64 = 1e-3;
+
+/// How far a fold's solves go.
+const FOLD_SCHEDULE: Schedule = Schedule {
+    plain_ftol: FOLD_PLAIN_COST_TOLERANCE,
+    robust_rounds: FOLD_ROBUST_ROUNDS,
+};
 
 /// A term beyond the geometric model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -316,7 +326,7 @@ fn held_out(
     let mut structural = StructuralCache::default();
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
-        let fitted = match fit_lm(&model, &fit, &o, &mut structural, FOLD_ROBUST_ROUNDS) {
+        let fitted = match fit_lm(&model, &fit, &o, &mut structural, FOLD_SCHEDULE) {
             Ok(m) => m,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
             // values no arm has (which the model refuses).
