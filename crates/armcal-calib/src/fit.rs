@@ -11,7 +11,7 @@ use crate::calibrate::{
 };
 use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
-use crate::lm::{LmOptions, solve, solve_from};
+use crate::lm::{FinalNormal, LmOptions, solve_until};
 use crate::priors::is_frame;
 use crate::problem::{Loss, Normal, Problem};
 
@@ -119,6 +119,8 @@ pub(crate) struct Schedule {
     pub(crate) plain_ftol: f64,
     /// Robust rounds after the plain solve.
     pub(crate) robust_rounds: usize,
+    /// What the last solve's normal equations must hold (the covariance needs them in full).
+    pub(crate) final_normal: FinalNormal,
 }
 
 impl Schedule {
@@ -126,6 +128,7 @@ impl Schedule {
     pub(crate) const FULL: Schedule = Schedule {
         plain_ftol: 0.0,
         robust_rounds: ROBUST_ROUNDS,
+        final_normal: FinalNormal::Full,
     };
 }
 
@@ -230,10 +233,19 @@ pub(crate) fn run_lm(
     if robust {
         plain_lm.ftol = plain_lm.ftol.max(schedule.plain_ftol);
     }
-    let mut out = solve_from(k, &problem, &plain_lm, start)?;
+    let rounds = if robust { schedule.robust_rounds } else { 0 };
+    // Only the last solve's normal equations are returned; the others start the next solve.
+    let final_of = |last: bool| {
+        if last {
+            schedule.final_normal
+        } else {
+            FinalNormal::Full
+        }
+    };
+    let mut out = solve_until(k, &problem, &plain_lm, start, final_of(rounds == 0))?;
     let mut iterations = out.iterations;
     if robust {
-        for _ in 0..schedule.robust_rounds {
+        for round in 0..rounds {
             let kk = match opts.robust_scale_m {
                 Some(s) => s / opts.position_sigma_m,
                 None => ROBUST_K_SIGMAS * robust_sigma(&out.normal.block_sq_norms),
@@ -243,7 +255,7 @@ pub(crate) fn run_lm(
                 LossKind::Cauchy => Loss::Cauchy { k: kk },
                 LossKind::Squared => Loss::Squared,
             };
-            out = solve(k, &problem, &opts.lm)?;
+            out = solve_until(k, &problem, &opts.lm, None, final_of(round + 1 == rounds))?;
             iterations += out.iterations;
         }
     }

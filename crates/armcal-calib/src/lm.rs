@@ -6,7 +6,7 @@ use armcal_kinematics::Kinematics;
 use crate::error::CalibError;
 use crate::problem::{Normal, Problem};
 
-pub use armcal_lsq::{Options as LmOptions, Termination};
+pub use armcal_lsq::{FinalNormal, Options as LmOptions, Termination};
 
 /// What the solver did.
 #[derive(Debug, Clone)]
@@ -41,9 +41,21 @@ pub(crate) fn solve_from(
     opts: &LmOptions,
     start: Option<Normal>,
 ) -> Result<LmOutcome, CalibError> {
+    solve_until(k, problem, opts, start, FinalNormal::Full)
+}
+
+/// [`solve_from`], with the outcome's normal equations as `final_normal` asks (see
+/// [`armcal_lsq::Solver::solve_until`]): the same solution.
+pub(crate) fn solve_until(
+    k: &mut Kinematics,
+    problem: &Problem,
+    opts: &LmOptions,
+    start: Option<Normal>,
+    final_normal: FinalNormal,
+) -> Result<LmOutcome, CalibError> {
     let solution = problem
         .solver(k, *opts)
-        .solve_from(problem, k.clone(), start)?;
+        .solve_until(problem, k.clone(), start, final_normal)?;
     *k = solution.state;
     Ok(LmOutcome {
         termination: solution.termination,

@@ -22,6 +22,7 @@ use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, fit_lm};
 use crate::error::CalibError;
 use crate::findings::findings_in_words;
 use crate::fit::{Schedule, StructuralCache};
+use crate::lm::FinalNormal;
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
 pub const TRIM_KEEP: f64 = 0.95;
@@ -48,6 +49,8 @@ pub const FOLD_PLAIN_COST_TOLERANCE: f64 = 1e-3;
 const FOLD_SCHEDULE: Schedule = Schedule {
     plain_ftol: FOLD_PLAIN_COST_TOLERANCE,
     robust_rounds: FOLD_ROBUST_ROUNDS,
+    // A fold needs its solution only.
+    final_normal: FinalNormal::CostOnly,
 };
 
 /// A term beyond the geometric model.

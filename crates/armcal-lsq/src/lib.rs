@@ -73,4 +73,4 @@ pub use error::LsqError;
 pub use evaluation::{Block, Evaluation, Feasibility, Normal, SqrtInfo};
 pub use kabsch::kabsch;
 pub use loss::Loss;
-pub use solver::{Options, Problem, Solution, Solver, Termination};
+pub use solver::{FinalNormal, Options, Problem, Solution, Solver, Termination};

@@ -109,6 +109,16 @@ impl Default for Options {
     }
 }
 
+/// What the normal equations of a solution hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FinalNormal {
+    /// `JᵀWJ` and `JᵀWr` at the solution (for a covariance or the next solve's start).
+    Full,
+    /// The cost and the block norms at the solution; `JᵀWJ` and `JᵀWr` may be zero (a solve whose
+    /// solution only is wanted saves its last Jacobian).
+    CostOnly,
+}
+
 /// The result of a solve.
 #[derive(Debug, Clone)]
 pub struct Solution<S> {
@@ -238,6 +248,20 @@ impl Solver {
         x0: P::State,
         start: Option<Normal>,
     ) -> Result<Solution<P::State>, P::Error> {
+        self.solve_until(problem, x0, start, FinalNormal::Full)
+    }
+
+    /// [`Self::solve_from`], with the solution's normal equations as `final_normal` asks: with
+    /// [`FinalNormal::CostOnly`] a step predicted to end the solve is tried without the Jacobian (its
+    /// cost decides alone), so the solution's `jtj` and `jtr` may be zero. The steps, and so the
+    /// solution, are those of [`Self::solve_from`].
+    pub fn solve_until<P: Problem>(
+        &self,
+        problem: &P,
+        x0: P::State,
+        start: Option<Normal>,
+        final_normal: FinalNormal,
+    ) -> Result<Solution<P::State>, P::Error> {
         let opts = &self.options;
         let mut x = x0;
         let dim = problem.dim(&x);
@@ -286,10 +310,15 @@ impl Solver {
                 full_step[i] = s;
             }
             let x_new = problem.retract(&x, &full_step)?;
-            let trial = self.run(problem, &x_new, &mut eval, opts.jacobian_with_trial)?;
             // Predicted reduction of the quadratic model (cost = Σρ ≈ ‖r‖²): −(2 gᵀδ + δᵀJᵀJδ).
             let jd = &normal.jtj * &step;
             let predicted = -(2.0 * step.dot(&normal.jtr) + step.dot(&jd));
+            // A step that should end the solve needs no Jacobian when the solution's is not wanted
+            // (it is evaluated after all if the step is accepted without ending it).
+            let likely_last = predicted <= opts.ftol * normal.cost.max(f64::MIN_POSITIVE);
+            let jacobian_with_trial =
+                opts.jacobian_with_trial && !(final_normal == FinalNormal::CostOnly && likely_last);
+            let trial = self.run(problem, &x_new, &mut eval, jacobian_with_trial)?;
             let trial_cost = trial.as_ref().map_or(f64::INFINITY, |t| t.cost);
             let actual = normal.cost - trial_cost;
             if trial_cost.is_finite() && actual > 0.0 {
@@ -302,15 +331,21 @@ impl Solver {
                 nu = 2.0;
                 let old_cost = normal.cost;
                 x = x_new;
+                let converged = actual <= opts.ftol * old_cost.max(f64::MIN_POSITIVE);
                 normal = match trial {
-                    Some(t) if opts.jacobian_with_trial => t,
+                    Some(t)
+                        if jacobian_with_trial
+                            || (converged && final_normal == FinalNormal::CostOnly) =>
+                    {
+                        t
+                    }
                     _ => self.run(problem, &x, &mut eval, true)?.ok_or(
                         LsqError::InfeasibleStart {
                             reason: "the accepted state became infeasible".into(),
                         },
                     )?,
                 };
-                if actual <= opts.ftol * old_cost.max(f64::MIN_POSITIVE) {
+                if converged {
                     break Termination::CostConverged;
                 }
             } else {

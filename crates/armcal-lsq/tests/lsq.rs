@@ -3,8 +3,8 @@
 //! Kabsch fit on random poses.
 
 use armcal_lsq::{
-    Block, Evaluation, Feasibility, Loss, LsqError, Options, Problem, Solver, SqrtInfo,
-    Termination, kabsch, pose,
+    Block, Evaluation, Feasibility, FinalNormal, Loss, LsqError, Options, Problem, Solver,
+    SqrtInfo, Termination, kabsch, pose,
 };
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
@@ -335,6 +335,19 @@ fn rosenbrock_converges_and_stopping_is_data() -> TestResult {
     assert_eq!(at_minimum.termination, Termination::GradientConverged);
     assert_eq!(at_minimum.iterations, 0);
     assert_eq!(Solver::default().cost(&Rosenbrock, &[0.0, 0.0])?, Some(1.0));
+    Ok(())
+}
+
+#[test]
+fn a_solve_without_its_final_jacobian_takes_the_same_steps() -> TestResult {
+    let solver = Solver::default();
+    let full = solver.solve(&Rosenbrock, [-1.2, 1.0])?;
+    let lean = solver.solve_until(&Rosenbrock, [-1.2, 1.0], None, FinalNormal::CostOnly)?;
+    assert_eq!(lean.state, full.state);
+    assert_eq!(lean.iterations, full.iterations);
+    assert_eq!(lean.termination, full.termination);
+    assert_eq!(lean.final_cost, full.final_cost);
+    assert_eq!(lean.normal.block_sq_norms, full.normal.block_sq_norms);
     Ok(())
 }
 
