@@ -10,7 +10,7 @@ use crate::fit::{Schedule, StructuralCache, count_distinct_states, run_lm};
 use crate::lm::{LmOptions, Termination};
 use crate::paper::{PaperOptions, gradient_descent};
 pub use crate::priors::Priors;
-use crate::problem::{Loss, Normal};
+use crate::problem::{Loss, Normal, Problem, Recording};
 pub use crate::result::{
     BeforeAfter, Calibration, Correlation, ParamReport, SolverReport, WorkspaceUncertainty,
 };
@@ -265,13 +265,15 @@ fn solver_start(
 /// The calibrated model of `nominal` on `train` with the LM method, and nothing else: no uncertainty,
 /// no evaluation (what cross-validation needs of each fold). The same solution as [`calibrate`]'s
 /// when `schedule` is [`Schedule::FULL`]; `structural` keeps the structural identifiability analysis
-/// between calls on the same model.
+/// between calls on the same model. `start_rows`, if given, are `train`'s rows at the solver's start
+/// (see [`fit_start`]), replayed rather than evaluated again.
 pub(crate) fn fit_lm(
     nominal: &Model,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
     schedule: Schedule,
+    start_rows: Option<Recording>,
 ) -> Result<Model, CalibError> {
     check_data(nominal, train, "train")?;
     Kinematics::new(nominal)?;
@@ -280,8 +282,26 @@ pub(crate) fn fit_lm(
         ..opts.clone()
     };
     let (mut k, _) = solver_start(nominal, train, &opts)?;
-    run_lm(&mut k, train, &opts, structural, schedule)?;
+    run_lm(&mut k, train, &opts, structural, schedule, start_rows)?;
     Ok(k.model().clone())
+}
+
+/// The residuals and Jacobians of every measurement of `data` at the state [`fit_lm`] of `nominal`
+/// starts from on `data` (or on a subset of it, when the start does not depend on the measurements:
+/// a known world frame); `None` when that start or an evaluation at it fails (the fits then say why,
+/// each of its own measurements).
+pub(crate) fn fit_start(nominal: &Model, data: &Dataset, opts: &CalibOptions) -> Option<Recording> {
+    let opts = CalibOptions {
+        method: Method::Lm,
+        ..opts.clone()
+    };
+    // With an orientation in every measurement the problem's blocks are poses, which it never replays.
+    if data.measurements.iter().all(|m| m.orientation.is_some()) {
+        return None;
+    }
+    let (k, _) = solver_start(nominal, data, &opts).ok()?;
+    let all = Problem::new(data, Vec::new(), opts.position_sigma_m, None, Loss::Squared).ok()?;
+    all.record(&k).ok()
 }
 
 /// Calibrates `nominal` on `train`; evaluates on `test` if given.
@@ -320,6 +340,7 @@ pub fn calibrate(
                 opts,
                 &mut StructuralCache::default(),
                 Schedule::FULL,
+                None,
             )?;
             let free = ident.kept.clone();
             final_normal = Some(normal);

@@ -13,7 +13,7 @@ use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
 use crate::lm::{FinalNormal, LmOptions, solve_until};
 use crate::priors::is_frame;
-use crate::problem::{Loss, Normal, Problem};
+use crate::problem::{Loss, Normal, Problem, Recording};
 
 /// Two joint states closer than this (rad or m, max norm) count as the same pose.
 const SAME_POSE_TOLERANCE: f64 = 1e-9;
@@ -134,13 +134,15 @@ impl Schedule {
 
 /// The LM calibration of `k` on `train` (identifiability, plain then robust solves as `schedule`
 /// says), `k` moved to the solution; `structural` holds the structural identifiability analysis
-/// between calls.
+/// between calls. `start_rows`, if given, are `train`'s rows at a state the first evaluation
+/// replays when `k` is at it.
 pub(crate) fn run_lm(
     k: &mut Kinematics,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
     schedule: Schedule,
+    start_rows: Option<Recording>,
 ) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
     let mut candidates = free_params(k, opts, with_orientation);
@@ -188,6 +190,9 @@ pub(crate) fn run_lm(
         osig,
         Loss::Squared,
     )?;
+    if let Some(rows) = start_rows {
+        probe.replay(rows);
+    }
     // The core's normal equations at the start: the plain solve below starts from them when it frees
     // the same parameters (they are its first evaluation).
     let raw0 = probe.solver(k, LmOptions::default()).normal(&probe, k)?;

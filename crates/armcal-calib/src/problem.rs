@@ -64,6 +64,34 @@ struct Recorded {
     jacobians: Vec<f64>,
 }
 
+/// The residuals and position Jacobians of every measurement of a data set at one state: a problem on
+/// a subset of those measurements (a fold of a cross-validation) replays its rows at that state
+/// instead of evaluating them again.
+#[derive(Debug, Clone)]
+pub(crate) struct Recording(Recorded);
+
+impl Recording {
+    /// The rows of the measurements `keep` selects (by index), in their order.
+    pub(crate) fn subset(&self, keep: impl Fn(usize) -> bool) -> Recording {
+        let r = &self.0;
+        let n = r.residuals.len() / 3;
+        let per = r.jacobians.len().checked_div(n).unwrap_or(0);
+        let mut out = Recorded {
+            ids: r.ids.clone(),
+            params: r.params.clone(),
+            residuals: Vec::new(),
+            jacobians: Vec::new(),
+        };
+        for i in (0..n).filter(|&i| keep(i)) {
+            out.residuals
+                .extend_from_slice(&r.residuals[3 * i..3 * i + 3]);
+            out.jacobians
+                .extend_from_slice(&r.jacobians[per * i..per * (i + 1)]);
+        }
+        Recording(out)
+    }
+}
+
 impl Problem {
     /// Prepares a problem. `position_sigma_m` whitens measurements without a covariance;
     /// `orientation_sigma_rad` (if given) uses measured orientations too.
@@ -121,6 +149,56 @@ impl Problem {
             loss,
             replay: RefCell::new(Vec::new()),
         })
+    }
+
+    /// The residuals and position Jacobians of every measurement at the kinematics' current
+    /// parameters (see [`Recording`]).
+    pub(crate) fn record(&self, k: &Kinematics) -> Result<Recording, CalibError> {
+        Ok(Recording(self.evaluate_all(k, Recorded::default())?))
+    }
+
+    /// Replays `rec` (of exactly this problem's measurements) when evaluated at its state.
+    pub(crate) fn replay(&self, rec: Recording) {
+        if rec.0.residuals.len() != 3 * self.items.len() {
+            return;
+        }
+        if let Ok(mut slots) = self.replay.try_borrow_mut() {
+            if slots.len() >= REPLAY_SLOTS {
+                slots.remove(0);
+            }
+            slots.push(rec.0);
+        }
+    }
+
+    /// Every measurement's residual and position Jacobian at `k`, into `rec`'s memory.
+    fn evaluate_all(&self, k: &Kinematics, mut rec: Recorded) -> Result<Recorded, CalibError> {
+        let np = k.n_params();
+        let n = self.items.len();
+        rec.ids.clear();
+        rec.params.clear();
+        // Every value is written below (the Jacobian fills its whole slice).
+        rec.residuals.resize(3 * n, 0.0);
+        rec.jacobians.resize(3 * np * n, 0.0);
+        let mut scratch = Scratch::default();
+        for ((it, r), jac) in self
+            .items
+            .iter()
+            .zip(rec.residuals.chunks_exact_mut(3))
+            .zip(rec.jacobians.chunks_exact_mut(3 * np.max(1)))
+        {
+            let p = k.position_and_jacobian_of(
+                &it.q,
+                it.dirs.as_deref(),
+                it.tool,
+                &mut scratch,
+                jac,
+                None,
+            )?;
+            r.copy_from_slice((p.coords - it.target).as_slice());
+        }
+        rec.ids.extend_from_slice(k.param_ids());
+        rec.params.extend_from_slice(k.params());
+        Ok(rec)
     }
 
     /// Adds a Gaussian prior on a free parameter (by position in `free`).
@@ -231,7 +309,6 @@ impl Problem {
         columns: &[usize],
     ) -> Result<Feasibility, CalibError> {
         let np = k.n_params();
-        let n = self.items.len();
         let Ok(mut slots) = self.replay.try_borrow_mut() else {
             return Err(CalibError::InvalidOption {
                 reason: "a problem evaluated within its own evaluation".into(),
@@ -244,36 +321,12 @@ impl Problem {
             Some(at) => at,
             None => {
                 // Overwrite the older slot (the first), keeping the newer one.
-                let mut rec = if slots.len() >= REPLAY_SLOTS {
+                let rec = if slots.len() >= REPLAY_SLOTS {
                     slots.remove(0)
                 } else {
                     Recorded::default()
                 };
-                rec.ids.clear();
-                rec.params.clear();
-                // Every value is written below (the Jacobian fills its whole slice).
-                rec.residuals.resize(3 * n, 0.0);
-                rec.jacobians.resize(3 * np * n, 0.0);
-                let mut scratch = Scratch::default();
-                for ((it, r), jac) in self
-                    .items
-                    .iter()
-                    .zip(rec.residuals.chunks_exact_mut(3))
-                    .zip(rec.jacobians.chunks_exact_mut(3 * np))
-                {
-                    let p = k.position_and_jacobian_of(
-                        &it.q,
-                        it.dirs.as_deref(),
-                        it.tool,
-                        &mut scratch,
-                        jac,
-                        None,
-                    )?;
-                    r.copy_from_slice((p.coords - it.target).as_slice());
-                }
-                rec.ids.extend_from_slice(k.param_ids());
-                rec.params.extend_from_slice(k.params());
-                slots.push(rec);
+                slots.push(self.evaluate_all(k, rec)?);
                 slots.len() - 1
             }
         };

@@ -18,7 +18,9 @@
 use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model};
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, fit_lm};
+use crate::calibrate::{
+    CalibOptions, Calibration, Method, WorldFrame, calibrate, fit_lm, fit_start,
+};
 use crate::error::CalibError;
 use crate::findings::findings_in_words;
 use crate::fit::{Schedule, StructuralCache};
@@ -325,11 +327,17 @@ fn held_out(
     let k = sel.folds;
     let mut sum = 0.0;
     let mut dists = vec![0.0; train.len()];
-    // The folds calibrate the same model: its structural identifiability is analysed once.
+    // The folds calibrate the same model: its structural identifiability is analysed once, and with
+    // a known world frame they start from the same state, where each measurement is evaluated once.
     let mut structural = StructuralCache::default();
+    let start = match o.world {
+        WorldFrame::Known => fit_start(&model, train, &o),
+        WorldFrame::Unknown { .. } => None,
+    };
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
-        let fitted = match fit_lm(&model, &fit, &o, &mut structural, FOLD_SCHEDULE) {
+        let rows = start.as_ref().map(|r| r.subset(|i| i % k != f));
+        let fitted = match fit_lm(&model, &fit, &o, &mut structural, FOLD_SCHEDULE, rows) {
             Ok(m) => m,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
             // values no arm has (which the model refuses).
