@@ -231,14 +231,20 @@ impl Problem {
 
     /// Whitened residual norms ‖r_j‖ per measurement at the kinematics' current parameters.
     pub fn whitened_norms(&self, k: &Kinematics) -> Result<Vec<f64>, CalibError> {
+        let mut scratch = Scratch::default();
         self.items
             .iter()
-            .map(|it| Ok(self.item_residual(k, it)?.1.sqrt()))
+            .map(|it| Ok(self.item_residual(k, it, &mut scratch)?.1.sqrt()))
             .collect()
     }
 
     /// Whitened residual of one measurement (3 or 6 values) and its squared norm.
-    fn item_residual(&self, k: &Kinematics, it: &Prepared) -> Result<([f64; 6], f64), CalibError> {
+    fn item_residual(
+        &self,
+        k: &Kinematics,
+        it: &Prepared,
+        scratch: &mut Scratch,
+    ) -> Result<([f64; 6], f64), CalibError> {
         let mut r = [0.0; 6];
         match (self.orientation_weight, it.orientation) {
             (Some(w), Some(o)) => {
@@ -249,7 +255,7 @@ impl Problem {
                 r[3..].copy_from_slice(ro.as_slice());
             }
             _ => {
-                let p = k.tool_position_of(&it.q, it.dirs.as_deref(), it.tool)?;
+                let p = k.tool_position_with(&it.q, it.dirs.as_deref(), it.tool, scratch)?;
                 let rp = it.sqrt_info * (p.coords - it.target);
                 r[..3].copy_from_slice(rp.as_slice());
             }
@@ -370,6 +376,7 @@ impl armcal_lsq::Problem for Problem {
         }
         let mut full6 = Vec::new();
         let mut info6 = [0.0; 36];
+        let mut scratch = Scratch::default();
         for it in &self.items {
             match (self.orientation_weight, out.wants_jacobian()) {
                 (Some(w), true) => {
@@ -393,7 +400,7 @@ impl armcal_lsq::Problem for Problem {
                 }
                 // Position measurements with Jacobians go through `evaluate_positions`.
                 _ => {
-                    let (r, _) = self.item_residual(k, it)?;
+                    let (r, _) = self.item_residual(k, it, &mut scratch)?;
                     let rows = self.residuals_per_item();
                     out.block(&Block {
                         residual: &r[..rows],

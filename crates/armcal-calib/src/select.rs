@@ -15,7 +15,7 @@
 //! paired fall, measurement by measurement, must exceed [`MIN_STANDARD_ERRORS`] standard errors, so that
 //! with few measurements a term is not freed for a fall that is within their scatter.
 
-use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model};
+use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, Scratch};
 use serde::{Deserialize, Serialize};
 
 use crate::calibrate::{
@@ -358,13 +358,15 @@ fn held_out(
             Err(e) => return Err(e.into()),
         };
         let mut fold_dists = Vec::with_capacity(train.len() / k + 1);
+        let mut scratch = Scratch::default();
         for (i, m) in train
             .measurements
             .iter()
             .enumerate()
             .filter(|(i, _)| i % k == f)
         {
-            let d = (kin.tool_position_of(&m.q, m.dirs(), m.tool)? - m.position).norm();
+            let d =
+                (kin.tool_position_with(&m.q, m.dirs(), m.tool, &mut scratch)? - m.position).norm();
             dists[i] = d;
             fold_dists.push(d);
         }

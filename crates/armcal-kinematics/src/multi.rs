@@ -91,6 +91,26 @@ impl Kinematics {
         }
     }
 
+    /// [`Kinematics::tool_position_of`] with reusable memory (a hot loop keeps one `scratch` for all
+    /// its states): the same position.
+    pub fn tool_position_with(
+        &self,
+        q: &[f64],
+        dirs: Option<&[f64]>,
+        tool: usize,
+        scratch: &mut Scratch,
+    ) -> Result<Point3<f64>, KinError> {
+        self.check_tool(tool)?;
+        let Some(t) = &self.tree else {
+            return self.tool_position_at(q, dirs);
+        };
+        self.check_joints(q)?;
+        self.check_dirs(dirs)?;
+        let ev = &mut scratch.tree;
+        t.eval_into(&self.values, q, dirs, false, ev)?;
+        Ok(Point3::from(Tree::position_after(ev, t.tools[tool])))
+    }
+
     /// [`Kinematics::position_and_jacobian_at`] for one tool (0 the main tool, `k` the `k`-th
     /// branch's): its position, ∂position/∂parameters into `jac` and optionally ∂position/∂joints into
     /// `jac_q`, laid out alike.

@@ -100,6 +100,17 @@ fn random_tree_model(rng: &mut ChaCha8Rng) -> Model {
 /// Analytic vs central differences for every tool of a tree model, over parameters and joints.
 fn check_tree_jacobians(k: &mut Kinematics, q: &[f64], dirs: &[f64], h: f64) -> f64 {
     let jacs = k.tool_jacobians(q, Some(dirs)).unwrap();
+    // The position with reused memory is the position, tool by tool (the scratch used twice).
+    let mut scratch = armcal_kinematics::Scratch::default();
+    for _ in 0..2 {
+        for t in 0..k.n_tools() {
+            assert_eq!(
+                k.tool_position_with(q, Some(dirs), t, &mut scratch)
+                    .unwrap(),
+                k.tool_position_of(q, Some(dirs), t).unwrap()
+            );
+        }
+    }
     let p0 = k.params().to_vec();
     let mut worst: f64 = 0.0;
     let poses = |k: &Kinematics, q: &[f64]| k.tool_poses(q, Some(dirs)).unwrap();
