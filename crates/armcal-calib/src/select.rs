@@ -39,12 +39,14 @@ pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
 /// before it moves the held-out errors by under 1e-4 mm, and saves about one Jacobian pass per solve.
 pub const FOLD_COST_TOLERANCE: f64 = 1e-6;
 /// Robust rounds of a fold's solve (the final calibration makes [`crate::calibrate::ROBUST_ROUNDS`]):
-/// after the first, the robust scale hardly changes and each later round is one more Jacobian pass
-/// that moves the held-out errors by under 1e-4 mm.
+/// after the first, the robust scale hardly changes and each later round is one more Jacobian pass.
+/// Measured on simulated Manus arms (geometric and physics; 2 seeds with 500 measurements, 6 with
+/// fewer): the held-out errors move by at most 2e-5 mm with 500 measurements, 1e-4 mm with 200,
+/// 7e-4 mm with 100 and 5e-3 mm with 45, and no decision changes.
 pub const FOLD_ROBUST_ROUNDS: usize = 1;
 /// Relative cost reduction at which a fold's plain (not robust) solve stops: it only starts the
 /// robust round and sets its robust scale, and its last step before 1e-3 moves the held-out errors
-/// by under 1e-5 mm.
+/// by at most 3e-5 mm (same arms, 45 to 500 measurements).
 pub const FOLD_PLAIN_COST_TOLERANCE: f64 = 1e-3;
 
 /// How far a fold's solves go.
