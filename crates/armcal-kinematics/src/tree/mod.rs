@@ -103,6 +103,23 @@ pub(crate) struct TreeEval {
     v: Vec<f64>,
     /// The deflections' derivatives, row-major `compliant × (params + joints)`.
     rhs: Vec<f64>,
+    /// The gravity torques and their derivatives.
+    torques: Torques,
+}
+
+/// The gravity torques of one evaluation ([`Tree::torques`]) and the memory they are made in.
+#[derive(Debug, Clone, Default)]
+struct Torques {
+    /// About each compliant motion.
+    tau: Vec<f64>,
+    /// `∂τ_k/∂v_e`, row-major `compliant × motions`.
+    dv: Vec<f64>,
+    /// `∂τ_k/∂p_c` over the mass parameters, row-major `compliant × params`.
+    dm: Vec<f64>,
+    /// Scratch: the masses' positions, the moments below every motion, and each motion's vectors.
+    xm: Vec<Vector3<f64>>,
+    below: Vec<(Vector3<f64>, f64)>,
+    per_motion: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
 impl TreeEval {
@@ -173,34 +190,40 @@ impl Tree {
         }
     }
 
-    /// Gravity torques about every compliant motion, and (optionally) their derivatives with respect to
-    /// every motion value (`K × E`) and to the mass parameters (`K × P`).
+    /// Gravity torques about every compliant motion into `out.tau`, and (optionally) their derivatives
+    /// with respect to every motion value (`out.dv`, `K × E` row-major) and to the mass parameters
+    /// (`out.dm`, `K × P` row-major).
     fn torques(
         &self,
         p: &[f64],
         frames: &[Frame],
         axes: &[(Vector3<f64>, Vector3<f64>)],
         derivs: bool,
-    ) -> (Vec<f64>, Option<(DMatrix<f64>, DMatrix<f64>)>) {
+        out: &mut Torques,
+    ) {
         let n = self.elems.len();
+        let np = self.n_params;
         let g = self.gravity;
-        let xm: Vec<Vector3<f64>> = self
-            .masses
-            .iter()
-            .map(|m| {
-                let f = &frames[m.elem];
-                f.origin
-                    + f.cols[0] * p[m.pos[0]]
-                    + f.cols[1] * p[m.pos[1]]
-                    + f.cols[2] * p[m.pos[2]]
-            })
-            .collect();
+        let Torques {
+            tau,
+            dv,
+            dm,
+            xm,
+            below,
+            per_motion,
+        } = out;
+        xm.clear();
+        xm.extend(self.masses.iter().map(|m| {
+            let f = &frames[m.elem];
+            f.origin + f.cols[0] * p[m.pos[0]] + f.cols[1] * p[m.pos[1]] + f.cols[2] * p[m.pos[2]]
+        }));
+        let xm: &[Vector3<f64>] = xm;
         // First moment about o_e and total of the masses below every motion.
         let moment_below = |e: usize| -> (Vector3<f64>, f64) {
             let o = axes[e].1;
             let mut s = Vector3::zeros();
             let mut total = 0.0;
-            for (m, x) in self.masses.iter().zip(&xm) {
+            for (m, x) in self.masses.iter().zip(xm) {
                 if self.is_at_or_above(e, m.elem) {
                     s += (x - o) * p[m.kg];
                     total += p[m.kg];
@@ -208,46 +231,45 @@ impl Tree {
             }
             (s, total)
         };
+        tau.clear();
         if !derivs {
-            let tau = self
-                .compliant
-                .iter()
-                .map(|&(e, _)| axes[e].0.dot(&moment_below(e).0.cross(&g)))
-                .collect();
-            return (tau, None);
+            tau.extend(
+                self.compliant
+                    .iter()
+                    .map(|&(e, _)| axes[e].0.dot(&moment_below(e).0.cross(&g))),
+            );
+            return;
         }
         // The moments of the compliant motions and of the motions below one (the only ones used).
-        let below: Vec<(Vector3<f64>, f64)> = (0..n)
-            .map(|e| {
-                if self.moment_needed.get(e).copied().unwrap_or(true) {
-                    moment_below(e)
-                } else {
-                    (Vector3::zeros(), 0.0)
-                }
-            })
-            .collect();
-        let tau: Vec<f64> = self
-            .compliant
-            .iter()
-            .map(|&(e, _)| axes[e].0.dot(&below[e].0.cross(&g)))
-            .collect();
+        below.clear();
+        below.extend((0..n).map(|e| {
+            if self.moment_needed.get(e).copied().unwrap_or(true) {
+                moment_below(e)
+            } else {
+                (Vector3::zeros(), 0.0)
+            }
+        }));
+        let below: &[(Vector3<f64>, f64)] = below;
+        tau.extend(
+            self.compliant
+                .iter()
+                .map(|&(e, _)| axes[e].0.dot(&below[e].0.cross(&g))),
+        );
         // Per motion, the vector its derivative dots with (or crosses then dots, above a compliant
         // motion), the same for every compliant motion.
-        let per_motion: Vec<(Vector3<f64>, Vector3<f64>)> = self
-            .elems
-            .iter()
-            .enumerate()
-            .map(|(e, te)| {
-                let ue = axes[e].0;
-                match te.motion {
-                    Motion::Rot(_) => (ue.cross(&g), ue.cross(&below[e].0).cross(&g)),
-                    Motion::Trans(_) => (Vector3::zeros(), (ue * below[e].1).cross(&g)),
-                }
-            })
-            .collect();
+        per_motion.clear();
+        per_motion.extend(self.elems.iter().enumerate().map(|(e, te)| {
+            let ue = axes[e].0;
+            match te.motion {
+                Motion::Rot(_) => (ue.cross(&g), ue.cross(&below[e].0).cross(&g)),
+                Motion::Trans(_) => (Vector3::zeros(), (ue * below[e].1).cross(&g)),
+            }
+        }));
         let k_n = self.compliant.len();
-        let mut dv = DMatrix::zeros(k_n, n);
-        let mut dm = DMatrix::zeros(k_n, self.n_params);
+        dv.clear();
+        dv.resize(k_n * n, 0.0);
+        dm.clear();
+        dm.resize(k_n * np, 0.0);
         for (k, &(ek, _)) in self.compliant.iter().enumerate() {
             let (uk, ok) = axes[ek];
             let rk = below[ek].0;
@@ -263,20 +285,19 @@ impl Tree {
                 } else {
                     0.0
                 };
-                dv[(k, e)] = d;
+                dv[k * n + e] = d;
             }
-            for (m, x) in self.masses.iter().zip(&xm) {
+            for (m, x) in self.masses.iter().zip(xm) {
                 if !self.is_at_or_above(ek, m.elem) {
                     continue;
                 }
-                dm[(k, m.kg)] += uk.dot(&(x - ok).cross(&g));
+                dm[k * np + m.kg] += uk.dot(&(x - ok).cross(&g));
                 let f = &frames[m.elem];
                 for a in 0..3 {
-                    dm[(k, m.pos[a])] += uk.dot(&(f.cols[a] * p[m.kg]).cross(&g));
+                    dm[k * np + m.pos[a]] += uk.dot(&(f.cols[a] * p[m.kg]).cross(&g));
                 }
             }
         }
-        (tau, Some((dv, dm)))
     }
 
     /// Evaluates the tree at a joint state; with `derivs`, also the derivative of every motion's final
@@ -312,6 +333,7 @@ impl Tree {
             v0,
             v,
             rhs,
+            torques,
         } = ev;
         *has_dvalue = derivs;
         if derivs {
@@ -339,8 +361,8 @@ impl Tree {
         if self.solve == StaticSolve::Equilibrium {
             let mut converged = false;
             for _ in 0..EQUILIBRIUM_MAX_ITERATIONS {
-                let (tau, _) = self.torques(p, &walked.frames, &walked.axes, false);
-                let next: Vec<f64> = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
+                self.torques(p, &walked.frames, &walked.axes, false, torques);
+                let next: Vec<f64> = torques.tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
                 let change = next
                     .iter()
                     .zip(&delta)
@@ -363,23 +385,25 @@ impl Tree {
                 });
             }
         }
-        let (tau, d) = self.torques(p, &walked.frames, &walked.axes, derivs);
+        self.torques(p, &walked.frames, &walked.axes, derivs, torques);
+        let tau = &torques.tau;
         if self.solve == StaticSolve::FirstOrder {
             delta = tau.iter().zip(&comp).map(|(t, c)| t * c).collect();
         }
-        if let (true, Some((dtv, dtm))) = (derivs, d) {
+        if derivs {
+            let (dtv, dtm) = (&torques.dv, &torques.dm);
             // rhs = C (∂τ/∂v · ∂v/∂θ + ∂τ/∂m) + ∂C/∂θ τ, one row of `nv` per compliant motion.
             rhs.clear();
             rhs.resize(k_n * nv, 0.0);
             for (k, row) in rhs.chunks_exact_mut(nv.max(1)).enumerate().take(k_n) {
                 for e in 0..n {
-                    let s = dtv[(k, e)];
+                    let s = dtv[k * n + e];
                     if s != 0.0 {
                         dvalue.add_sparse_scaled_row(e, s, row);
                     }
                 }
                 for (c, x) in row.iter_mut().enumerate().take(np) {
-                    *x += dtm[(k, c)];
+                    *x += dtm[k * np + c];
                 }
                 for x in row.iter_mut() {
                     *x *= comp[k];
@@ -392,7 +416,7 @@ impl Tree {
                 let mut a = DMatrix::identity(k_n, k_n);
                 for k in 0..k_n {
                     for l in 0..k_n {
-                        a[(k, l)] -= comp[k] * dtv[(k, self.compliant[l].0)];
+                        a[(k, l)] -= comp[k] * dtv[k * n + self.compliant[l].0];
                     }
                 }
                 let b = DMatrix::from_row_slice(k_n, nv, rhs);
