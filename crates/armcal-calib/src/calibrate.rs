@@ -6,11 +6,11 @@ use nalgebra::{DMatrix, Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::CalibError;
-use crate::fit::{StructuralCache, count_distinct_states, run_lm};
+use crate::fit::{Schedule, StructuralCache, count_distinct_states, run_lm};
 use crate::lm::{LmOptions, Termination};
 use crate::paper::{PaperOptions, gradient_descent};
 pub use crate::priors::Priors;
-use crate::problem::{Loss, Normal};
+use crate::problem::{Loss, Normal, Problem, Recording};
 pub use crate::result::{
     BeforeAfter, Calibration, Correlation, ParamReport, SolverReport, WorkspaceUncertainty,
 };
@@ -263,13 +263,17 @@ fn solver_start(
 }
 
 /// The calibrated model of `nominal` on `train` with the LM method, and nothing else: no uncertainty,
-/// no evaluation (what cross-validation needs of each fold). The same solution as [`calibrate`]'s;
-/// `structural` keeps the structural identifiability analysis between calls on the same model.
+/// no evaluation (what cross-validation needs of each fold). The same solution as [`calibrate`]'s
+/// when `schedule` is [`Schedule::FULL`]; `structural` keeps the structural identifiability analysis
+/// between calls on the same model. `start_rows`, if given, are `train`'s rows at the solver's start
+/// (see [`fit_start`]), replayed rather than evaluated again.
 pub(crate) fn fit_lm(
     nominal: &Model,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
+    schedule: Schedule,
+    start_rows: Option<Recording>,
 ) -> Result<Model, CalibError> {
     check_data(nominal, train, "train")?;
     Kinematics::new(nominal)?;
@@ -278,8 +282,26 @@ pub(crate) fn fit_lm(
         ..opts.clone()
     };
     let (mut k, _) = solver_start(nominal, train, &opts)?;
-    run_lm(&mut k, train, &opts, structural)?;
+    run_lm(&mut k, train, &opts, structural, schedule, start_rows)?;
     Ok(k.model().clone())
+}
+
+/// The residuals and Jacobians of every measurement of `data` at the state [`fit_lm`] of `nominal`
+/// starts from on `data` (or on a subset of it, when the start does not depend on the measurements:
+/// a known world frame); `None` when that start or an evaluation at it fails (the fits then say why,
+/// each of its own measurements).
+pub(crate) fn fit_start(nominal: &Model, data: &Dataset, opts: &CalibOptions) -> Option<Recording> {
+    let opts = CalibOptions {
+        method: Method::Lm,
+        ..opts.clone()
+    };
+    // With an orientation in every measurement the problem's blocks are poses, which it never replays.
+    if data.measurements.iter().all(|m| m.orientation.is_some()) {
+        return None;
+    }
+    let (k, _) = solver_start(nominal, data, &opts).ok()?;
+    let all = Problem::new(data, Vec::new(), opts.position_sigma_m, None, Loss::Squared).ok()?;
+    all.record(&k).ok()
 }
 
 /// Calibrates `nominal` on `train`; evaluates on `test` if given.
@@ -312,8 +334,14 @@ pub fn calibrate(
             (None, solver, curve, free)
         }
         Method::Lm => {
-            let (ident, solver, normal) =
-                run_lm(&mut k, train, opts, &mut StructuralCache::default())?;
+            let (ident, solver, normal) = run_lm(
+                &mut k,
+                train,
+                opts,
+                &mut StructuralCache::default(),
+                Schedule::FULL,
+                None,
+            )?;
             let free = ident.kept.clone();
             final_normal = Some(normal);
             (Some(ident), solver, Vec::new(), free)

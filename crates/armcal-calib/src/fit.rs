@@ -11,9 +11,9 @@ use crate::calibrate::{
 };
 use crate::error::CalibError;
 use crate::identify::{Identifiability, analyse};
-use crate::lm::{LmOptions, solve, solve_from};
+use crate::lm::{FinalNormal, LmOptions, solve_until};
 use crate::priors::is_frame;
-use crate::problem::{Loss, Normal, Problem};
+use crate::problem::{Loss, Normal, Problem, Recording};
 
 /// Two joint states closer than this (rad or m, max norm) count as the same pose.
 const SAME_POSE_TOLERANCE: f64 = 1e-9;
@@ -110,13 +110,39 @@ pub(crate) fn count_distinct_states(data: &Dataset) -> usize {
     reps.len()
 }
 
-/// The LM calibration of `k` on `train` (identifiability, plain then robust solves), `k` moved to the
-/// solution; `structural` holds the structural identifiability analysis between calls.
+/// How far the solves of [`run_lm`] go: a calibration's in full, or less where only the solution's
+/// held-out errors count (the folds of the model selection).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Schedule {
+    /// Relative cost reduction at which the plain solve stops when robust rounds follow (the larger of
+    /// this and the options' own): it only starts them and sets their robust scale.
+    pub(crate) plain_ftol: f64,
+    /// Robust rounds after the plain solve.
+    pub(crate) robust_rounds: usize,
+    /// What the last solve's normal equations must hold (the covariance needs them in full).
+    pub(crate) final_normal: FinalNormal,
+}
+
+impl Schedule {
+    /// A calibration's: the options' tolerance and [`ROBUST_ROUNDS`] rounds.
+    pub(crate) const FULL: Schedule = Schedule {
+        plain_ftol: 0.0,
+        robust_rounds: ROBUST_ROUNDS,
+        final_normal: FinalNormal::Full,
+    };
+}
+
+/// The LM calibration of `k` on `train` (identifiability, plain then robust solves as `schedule`
+/// says), `k` moved to the solution; `structural` holds the structural identifiability analysis
+/// between calls. `start_rows`, if given, are `train`'s rows at a state the first evaluation
+/// replays when `k` is at it.
 pub(crate) fn run_lm(
     k: &mut Kinematics,
     train: &Dataset,
     opts: &CalibOptions,
     structural: &mut StructuralCache,
+    schedule: Schedule,
+    start_rows: Option<Recording>,
 ) -> Result<(Identifiability, SolverReport, Normal), CalibError> {
     let with_orientation = orientation_sigma(train, opts).is_some();
     let mut candidates = free_params(k, opts, with_orientation);
@@ -164,6 +190,9 @@ pub(crate) fn run_lm(
         osig,
         Loss::Squared,
     )?;
+    if let Some(rows) = start_rows {
+        probe.replay(rows);
+    }
     // The core's normal equations at the start: the plain solve below starts from them when it frees
     // the same parameters (they are its first evaluation).
     let raw0 = probe.solver(k, LmOptions::default()).normal(&probe, k)?;
@@ -204,11 +233,24 @@ pub(crate) fn run_lm(
         }
     }
     let start = opts.priors.is_none().then_some(raw0);
-    let mut out = solve_from(k, &problem, &opts.lm, start)?;
-    let mut iterations = out.iterations;
     let robust = opts.loss != LossKind::Squared;
+    let mut plain_lm = opts.lm;
     if robust {
-        for _ in 0..ROBUST_ROUNDS {
+        plain_lm.ftol = plain_lm.ftol.max(schedule.plain_ftol);
+    }
+    let rounds = if robust { schedule.robust_rounds } else { 0 };
+    // Only the last solve's normal equations are returned; the others start the next solve.
+    let final_of = |last: bool| {
+        if last {
+            schedule.final_normal
+        } else {
+            FinalNormal::Full
+        }
+    };
+    let mut out = solve_until(k, &problem, &plain_lm, start, final_of(rounds == 0))?;
+    let mut iterations = out.iterations;
+    if robust {
+        for round in 0..rounds {
             let kk = match opts.robust_scale_m {
                 Some(s) => s / opts.position_sigma_m,
                 None => ROBUST_K_SIGMAS * robust_sigma(&out.normal.block_sq_norms),
@@ -218,7 +260,7 @@ pub(crate) fn run_lm(
                 LossKind::Cauchy => Loss::Cauchy { k: kk },
                 LossKind::Squared => Loss::Squared,
             };
-            out = solve(k, &problem, &opts.lm)?;
+            out = solve_until(k, &problem, &opts.lm, None, final_of(round + 1 == rounds))?;
             iterations += out.iterations;
         }
     }

@@ -64,6 +64,34 @@ struct Recorded {
     jacobians: Vec<f64>,
 }
 
+/// The residuals and position Jacobians of every measurement of a data set at one state: a problem on
+/// a subset of those measurements (a fold of a cross-validation) replays its rows at that state
+/// instead of evaluating them again.
+#[derive(Debug, Clone)]
+pub(crate) struct Recording(Recorded);
+
+impl Recording {
+    /// The rows of the measurements `keep` selects (by index), in their order.
+    pub(crate) fn subset(&self, keep: impl Fn(usize) -> bool) -> Recording {
+        let r = &self.0;
+        let n = r.residuals.len() / 3;
+        let per = r.jacobians.len().checked_div(n).unwrap_or(0);
+        let mut out = Recorded {
+            ids: r.ids.clone(),
+            params: r.params.clone(),
+            residuals: Vec::new(),
+            jacobians: Vec::new(),
+        };
+        for i in (0..n).filter(|&i| keep(i)) {
+            out.residuals
+                .extend_from_slice(&r.residuals[3 * i..3 * i + 3]);
+            out.jacobians
+                .extend_from_slice(&r.jacobians[per * i..per * (i + 1)]);
+        }
+        Recording(out)
+    }
+}
+
 impl Problem {
     /// Prepares a problem. `position_sigma_m` whitens measurements without a covariance;
     /// `orientation_sigma_rad` (if given) uses measured orientations too.
@@ -123,6 +151,56 @@ impl Problem {
         })
     }
 
+    /// The residuals and position Jacobians of every measurement at the kinematics' current
+    /// parameters (see [`Recording`]).
+    pub(crate) fn record(&self, k: &Kinematics) -> Result<Recording, CalibError> {
+        Ok(Recording(self.evaluate_all(k, Recorded::default())?))
+    }
+
+    /// Replays `rec` (of exactly this problem's measurements) when evaluated at its state.
+    pub(crate) fn replay(&self, rec: Recording) {
+        if rec.0.residuals.len() != 3 * self.items.len() {
+            return;
+        }
+        if let Ok(mut slots) = self.replay.try_borrow_mut() {
+            if slots.len() >= REPLAY_SLOTS {
+                slots.remove(0);
+            }
+            slots.push(rec.0);
+        }
+    }
+
+    /// Every measurement's residual and position Jacobian at `k`, into `rec`'s memory.
+    fn evaluate_all(&self, k: &Kinematics, mut rec: Recorded) -> Result<Recorded, CalibError> {
+        let np = k.n_params();
+        let n = self.items.len();
+        rec.ids.clear();
+        rec.params.clear();
+        // Every value is written below (the Jacobian fills its whole slice).
+        rec.residuals.resize(3 * n, 0.0);
+        rec.jacobians.resize(3 * np * n, 0.0);
+        let mut scratch = Scratch::default();
+        for ((it, r), jac) in self
+            .items
+            .iter()
+            .zip(rec.residuals.chunks_exact_mut(3))
+            .zip(rec.jacobians.chunks_exact_mut(3 * np.max(1)))
+        {
+            let p = k.position_and_jacobian_of(
+                &it.q,
+                it.dirs.as_deref(),
+                it.tool,
+                &mut scratch,
+                jac,
+                None,
+            )?;
+            r.copy_from_slice((p.coords - it.target).as_slice());
+        }
+        rec.ids.extend_from_slice(k.param_ids());
+        rec.params.extend_from_slice(k.params());
+        Ok(rec)
+    }
+
     /// Adds a Gaussian prior on a free parameter (by position in `free`).
     pub fn add_prior(&mut self, free_index: usize, mean: f64, sigma: f64) {
         if let Some(&i) = self.free.get(free_index) {
@@ -153,14 +231,20 @@ impl Problem {
 
     /// Whitened residual norms ‖r_j‖ per measurement at the kinematics' current parameters.
     pub fn whitened_norms(&self, k: &Kinematics) -> Result<Vec<f64>, CalibError> {
+        let mut scratch = Scratch::default();
         self.items
             .iter()
-            .map(|it| Ok(self.item_residual(k, it)?.1.sqrt()))
+            .map(|it| Ok(self.item_residual(k, it, &mut scratch)?.1.sqrt()))
             .collect()
     }
 
     /// Whitened residual of one measurement (3 or 6 values) and its squared norm.
-    fn item_residual(&self, k: &Kinematics, it: &Prepared) -> Result<([f64; 6], f64), CalibError> {
+    fn item_residual(
+        &self,
+        k: &Kinematics,
+        it: &Prepared,
+        scratch: &mut Scratch,
+    ) -> Result<([f64; 6], f64), CalibError> {
         let mut r = [0.0; 6];
         match (self.orientation_weight, it.orientation) {
             (Some(w), Some(o)) => {
@@ -171,7 +255,7 @@ impl Problem {
                 r[3..].copy_from_slice(ro.as_slice());
             }
             _ => {
-                let p = k.tool_position_of(&it.q, it.dirs.as_deref(), it.tool)?;
+                let p = k.tool_position_with(&it.q, it.dirs.as_deref(), it.tool, scratch)?;
                 let rp = it.sqrt_info * (p.coords - it.target);
                 r[..3].copy_from_slice(rp.as_slice());
             }
@@ -231,7 +315,6 @@ impl Problem {
         columns: &[usize],
     ) -> Result<Feasibility, CalibError> {
         let np = k.n_params();
-        let n = self.items.len();
         let Ok(mut slots) = self.replay.try_borrow_mut() else {
             return Err(CalibError::InvalidOption {
                 reason: "a problem evaluated within its own evaluation".into(),
@@ -244,36 +327,12 @@ impl Problem {
             Some(at) => at,
             None => {
                 // Overwrite the older slot (the first), keeping the newer one.
-                let mut rec = if slots.len() >= REPLAY_SLOTS {
+                let rec = if slots.len() >= REPLAY_SLOTS {
                     slots.remove(0)
                 } else {
                     Recorded::default()
                 };
-                rec.ids.clear();
-                rec.params.clear();
-                // Every value is written below (the Jacobian fills its whole slice).
-                rec.residuals.resize(3 * n, 0.0);
-                rec.jacobians.resize(3 * np * n, 0.0);
-                let mut scratch = Scratch::default();
-                for ((it, r), jac) in self
-                    .items
-                    .iter()
-                    .zip(rec.residuals.chunks_exact_mut(3))
-                    .zip(rec.jacobians.chunks_exact_mut(3 * np))
-                {
-                    let p = k.position_and_jacobian_of(
-                        &it.q,
-                        it.dirs.as_deref(),
-                        it.tool,
-                        &mut scratch,
-                        jac,
-                        None,
-                    )?;
-                    r.copy_from_slice((p.coords - it.target).as_slice());
-                }
-                rec.ids.extend_from_slice(k.param_ids());
-                rec.params.extend_from_slice(k.params());
-                slots.push(rec);
+                slots.push(self.evaluate_all(k, rec)?);
                 slots.len() - 1
             }
         };
@@ -317,6 +376,7 @@ impl armcal_lsq::Problem for Problem {
         }
         let mut full6 = Vec::new();
         let mut info6 = [0.0; 36];
+        let mut scratch = Scratch::default();
         for it in &self.items {
             match (self.orientation_weight, out.wants_jacobian()) {
                 (Some(w), true) => {
@@ -340,7 +400,7 @@ impl armcal_lsq::Problem for Problem {
                 }
                 // Position measurements with Jacobians go through `evaluate_positions`.
                 _ => {
-                    let (r, _) = self.item_residual(k, it)?;
+                    let (r, _) = self.item_residual(k, it, &mut scratch)?;
                     let rows = self.residuals_per_item();
                     out.block(&Block {
                         residual: &r[..rows],

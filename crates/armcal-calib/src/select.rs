@@ -15,13 +15,16 @@
 //! paired fall, measurement by measurement, must exceed [`MIN_STANDARD_ERRORS`] standard errors, so that
 //! with few measurements a term is not freed for a fall that is within their scatter.
 
-use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model};
+use armcal_kinematics::{Dataset, Kinematics, LumpedMasses, Model, Scratch};
 use serde::{Deserialize, Serialize};
 
-use crate::calibrate::{CalibOptions, Calibration, Method, calibrate, fit_lm};
+use crate::calibrate::{
+    CalibOptions, Calibration, Method, WorldFrame, calibrate, fit_lm, fit_start,
+};
 use crate::error::CalibError;
 use crate::findings::findings_in_words;
-use crate::fit::StructuralCache;
+use crate::fit::{Schedule, StructuralCache};
+use crate::lm::FinalNormal;
 
 /// Share of each fold's held-out distances (the smallest) that the held-out error averages.
 pub const TRIM_KEEP: f64 = 0.95;
@@ -35,6 +38,24 @@ pub const MIN_MEASUREMENTS_TO_SELECT: usize = 40;
 /// Relative cost reduction at which a fold's solves stop (the default stops at 1e-9): the last step
 /// before it moves the held-out errors by under 1e-4 mm, and saves about one Jacobian pass per solve.
 pub const FOLD_COST_TOLERANCE: f64 = 1e-6;
+/// Robust rounds of a fold's solve (the final calibration makes [`crate::calibrate::ROBUST_ROUNDS`]):
+/// after the first, the robust scale hardly changes and each later round is one more Jacobian pass.
+/// Measured on simulated Manus arms (geometric and physics; 2 seeds with 500 measurements, 6 with
+/// fewer): the held-out errors move by at most 2e-5 mm with 500 measurements, 1e-4 mm with 200,
+/// 7e-4 mm with 100 and 5e-3 mm with 45, and no decision changes.
+pub const FOLD_ROBUST_ROUNDS: usize = 1;
+/// Relative cost reduction at which a fold's plain (not robust) solve stops: it only starts the
+/// robust round and sets its robust scale, and its last step before 1e-3 moves the held-out errors
+/// by at most 3e-5 mm (same arms, 45 to 500 measurements).
+pub const FOLD_PLAIN_COST_TOLERANCE: f64 = 1e-3;
+
+/// How far a fold's solves go.
+const FOLD_SCHEDULE: Schedule = Schedule {
+    plain_ftol: FOLD_PLAIN_COST_TOLERANCE,
+    robust_rounds: FOLD_ROBUST_ROUNDS,
+    // A fold needs its solution only.
+    final_normal: FinalNormal::CostOnly,
+};
 
 /// A term beyond the geometric model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -308,11 +329,17 @@ fn held_out(
     let k = sel.folds;
     let mut sum = 0.0;
     let mut dists = vec![0.0; train.len()];
-    // The folds calibrate the same model: its structural identifiability is analysed once.
+    // The folds calibrate the same model: its structural identifiability is analysed once, and with
+    // a known world frame they start from the same state, where each measurement is evaluated once.
     let mut structural = StructuralCache::default();
+    let start = match o.world {
+        WorldFrame::Known => fit_start(&model, train, &o),
+        WorldFrame::Unknown { .. } => None,
+    };
     for f in 0..k {
         let fit = subset(train, |i| i % k != f);
-        let fitted = match fit_lm(&model, &fit, &o, &mut structural) {
+        let rows = start.as_ref().map(|r| r.subset(|i| i % k != f));
+        let fitted = match fit_lm(&model, &fit, &o, &mut structural, FOLD_SCHEDULE, rows) {
             Ok(m) => m,
             // A fold these terms cannot fit: too few measurements, or a solution that runs off to
             // values no arm has (which the model refuses).
@@ -333,13 +360,15 @@ fn held_out(
             Err(e) => return Err(e.into()),
         };
         let mut fold_dists = Vec::with_capacity(train.len() / k + 1);
+        let mut scratch = Scratch::default();
         for (i, m) in train
             .measurements
             .iter()
             .enumerate()
             .filter(|(i, _)| i % k == f)
         {
-            let d = (kin.tool_position_of(&m.q, m.dirs(), m.tool)? - m.position).norm();
+            let d =
+                (kin.tool_position_with(&m.q, m.dirs(), m.tool, &mut scratch)? - m.position).norm();
             dists[i] = d;
             fold_dists.push(d);
         }
