@@ -69,7 +69,8 @@ const MAX_CONE_RMS_SUBSAMPLED_PX: f64 = 1.3;
 /// A blob more elongated than this (moment axes ratio) holds more than one sphere: one sphere's
 /// image is at most 1/cos 35° ≈ 1.22 times longer than wide at this camera's image corners.
 const MERGED_ELONGATION: f64 = 1.4;
-/// A blob this much larger than its fitted sphere holds more than one sphere.
+/// A blob this much larger than its fitted sphere holds more than one sphere (with subsampled
+/// colour, than the fitted sphere widened by [`chroma_reach_px`]).
 const MERGED_AREA_RATIO: f64 = 1.3;
 /// A pattern whose luma edges widen along one direction by more than this (pixels, see
 /// [`sharpness::directional_widening`]) is smeared by motion. On the rendered webcam matrix, sharp
@@ -159,7 +160,8 @@ pub enum BlobDefect {
         /// Blob centroid, pixels.
         #[serde(with = "crate::serde_fields::point2")]
         centroid_px: Point2<f64>,
-        /// Blob area over the fitted sphere's image area.
+        /// Blob area over the fitted sphere's image area (widened by the chroma's reach in a
+        /// frame with subsampled colour).
         area_ratio: f64,
     },
     /// The blob touches the image border: the sphere is only partly in the picture.
@@ -209,6 +211,7 @@ pub fn detect_spheres_with_chroma(
     pattern: &PatternSpec,
 ) -> SphereDetections {
     let subsampled = chroma != ChromaSampling::Full;
+    let reach_px = chroma_reach_px(chroma);
     // The light's colour from the scene's white, so a cast does not move the colour test or the edges.
     let gains = segment::white_balance_gains(image);
     let mask = segment::colour_mask_with_gains(image, &pattern.colour, gains);
@@ -231,7 +234,7 @@ pub fn detect_spheres_with_chroma(
             luma_rays.extend_from_slice(&scan.luma_widths_px);
             chroma_widths.extend_from_slice(&scan.widths_px);
         }
-        match classify_blob(blob, scan, camera, focal, pattern.radius(), subsampled) {
+        match classify_blob(blob, scan, camera, focal, pattern.radius(), reach_px) {
             Ok(sphere) => out.spheres.push(sphere),
             Err(defect) => out.defects.push(defect),
         }
@@ -239,6 +242,24 @@ pub fn detect_spheres_with_chroma(
     out.directional_widening_px = sharpness::directional_widening(&luma_rays);
     out.chroma_width_px = percentile_80(&mut chroma_widths);
     out
+}
+
+/// How far, pixels, a sphere's colour reaches past its outline in a frame whose colour was stored
+/// as `chroma`: half a chroma sample (averaged over the two directions). The colour mask of a
+/// subsampled frame follows the upsampled chroma, blurred over a chroma sample, so it grows by
+/// about this much, while the colour boundary fitted on the same blurred chroma (the steepest
+/// change, pulled inwards on the shaded side of the sphere) shrinks by as much: on 640×480 frames
+/// re-encoded with block-averaged 4:2:0 chroma at quality 85, the blob area over the colour
+/// ellipse's measured 1.08–1.44 (median 1.20) for single spheres of radius 8–10 px, against
+/// 1.02–1.08 on the same frames without JPEG. 0 with full-resolution colour.
+fn chroma_reach_px(chroma: ChromaSampling) -> f64 {
+    match chroma {
+        ChromaSampling::Full => 0.0,
+        ChromaSampling::Subsampled {
+            horizontal,
+            vertical,
+        } => 0.25 * (f64::from(horizontal) + f64::from(vertical)),
+    }
 }
 
 /// A blob that may be one whole sphere: inside the image, not a speck, not elongated.
@@ -255,16 +276,18 @@ fn percentile_80(values: &mut [f64]) -> Option<f64> {
 }
 
 /// One blob: a clean sphere, or what is wrong with it (cut by the border, merged, partial).
-/// With `subsampled` colour the boundary takes the luma points where there are enough
-/// ([`luma`]), else it is the colour points alone.
+/// With subsampled colour (`reach_px`, see [`chroma_reach_px`], over 0) the boundary takes the
+/// luma points where there are enough ([`luma`]), else it is the colour points alone, and the
+/// blob's area is judged against the colour ellipse widened by `reach_px`.
 fn classify_blob(
     blob: &segment::Blob,
     scan: edges::EdgeScan,
     camera: &CameraModel,
     focal: f64,
     radius: f64,
-    subsampled: bool,
+    reach_px: f64,
 ) -> Result<SphereObservation, BlobDefect> {
+    let subsampled = reach_px > 0.0;
     let centroid_px = Point2::new(blob.centroid[0], blob.centroid[1]);
     if blob.touches_border {
         return Err(BlobDefect::CutByBorder { centroid_px });
@@ -332,10 +355,17 @@ fn classify_blob(
             partial
         });
     };
-    let area_ratio = blob.area_px as f64
-        / (std::f64::consts::PI * colour_ellipse.axes[0] * colour_ellipse.axes[1]);
-    if area_ratio > MERGED_AREA_RATIO || (area_ratio > 1.0 && blob.elongation() > MERGED_ELONGATION)
-    {
+    let ellipse_area = |widening_px: f64| {
+        std::f64::consts::PI
+            * (colour_ellipse.axes[0] + widening_px)
+            * (colour_ellipse.axes[1] + widening_px)
+    };
+    let area_ratio = blob.area_px as f64 / ellipse_area(reach_px);
+    // An elongated blob that fills its whole ellipse is two spheres side by side (a sphere partly
+    // hidden fills less); the colour mask only grows with the chroma's reach, so the fill is
+    // judged against the ellipse itself.
+    let fills_ellipse = blob.area_px as f64 > ellipse_area(0.0);
+    if area_ratio > MERGED_AREA_RATIO || (fills_ellipse && blob.elongation() > MERGED_ELONGATION) {
         return Err(BlobDefect::Merged {
             centroid_px,
             area_ratio,

@@ -462,12 +462,12 @@ fn pattern_pose_agrees_with_vision_core_pnp_on_the_same_centres() -> TestResult 
     Ok(())
 }
 
-#[test]
-fn touching_spheres_are_rejected_as_merged() -> TestResult {
+/// The frame of [`touching_spheres_are_rejected_as_merged`]: a second ball of the same size beside
+/// sphere 2, overlapping it in the image, 3 cm behind.
+fn touching_spheres_frame() -> Result<RenderedFrame, Box<dyn std::error::Error>> {
     let pose = poses(1, 19)[0];
     let pattern = PatternSpec::default();
     let wfc = world_from_camera();
-    // A second ball of the same size beside sphere 2, overlapping it in the image, 3 cm behind.
     let c = wfc * pose * pattern.centres()[2];
     let eye = wfc.translation.vector;
     let view = (c.coords - eye).normalize();
@@ -478,8 +478,46 @@ fn touching_spheres_are_rejected_as_merged() -> TestResult {
         radius: pattern.radius(),
         albedo: render::scene::ORANGE,
     };
-    let frame = render_pose(&pose, |s| s.distractors.push(ball), 6)?;
+    render_pose(&pose, |s| s.distractors.push(ball), 6)
+}
+
+#[test]
+fn touching_spheres_are_rejected_as_merged() -> TestResult {
+    let frame = touching_spheres_frame()?;
     let r = reject_reason(&frame)?;
+    assert!(matches!(r, Some(Rejection::MergedSpheres { .. })), "{r:?}");
+    Ok(())
+}
+
+#[test]
+fn touching_spheres_in_a_jpeg_with_block_averaged_chroma_are_rejected_as_merged() -> TestResult {
+    // The area of a subsampled frame's blob is judged against a sphere widened by the chroma's
+    // reach: two spheres are still far more than one.
+    use jpeg_encoder::{ChromaSubsamplingMethod, ColorType, Encoder, SamplingFactor};
+    let frame = touching_spheres_frame()?;
+    let mut bytes = Vec::new();
+    let mut encoder = Encoder::new(&mut bytes, 85);
+    encoder.set_sampling_factor(SamplingFactor::R_4_2_0);
+    encoder.set_chroma_subsampling_method(ChromaSubsamplingMethod::Average);
+    encoder.encode(
+        frame.image.as_raw(),
+        u16::try_from(frame.image.width())?,
+        u16::try_from(frame.image.height())?,
+        ColorType::Rgb,
+    )?;
+    let (image, chroma) =
+        measure::decode_frame_with_chroma(&bytes).map_err(|r| format!("{r:?}"))?;
+    let r = match measure::process_frame_with_chroma(
+        &image,
+        chroma,
+        &camera(),
+        &board_spec()?,
+        &PatternSpec::default(),
+        None,
+    )? {
+        FrameResult::Rejected(r) => Some(r),
+        FrameResult::Accepted(_) => None,
+    };
     assert!(matches!(r, Some(Rejection::MergedSpheres { .. })), "{r:?}");
     Ok(())
 }
