@@ -7,7 +7,10 @@
 //! is fitted with a step at `t_e` blurred by a Gaussian of width σ, on a linear ramp inside:
 //! `m(t) = B + A·Φ(z) + S·σ·(z·Φ(z) + φ(z))`, `z = (t_e − t)/σ` (the blurred step plus the
 //! blurred ramp `S·(t_e − t)` inside), linear in `(B, A, S)` for given `(t_e, σ)`, which are
-//! searched on a grid, coarse then fine.
+//! searched on a coarse grid; `t_e` is then refined at the coarse `σ`. `Φ` and `φ` are read from a table (built once), as the
+//! grid needs some ten thousand of each per ray.
+
+use std::sync::OnceLock;
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -24,8 +27,8 @@ const SEARCH_PX: f64 = 1.5;
 const SIGMA_RANGE_PX: (f64, f64) = (0.4, 2.4);
 /// Coarse grid steps of the position and the blur, pixels.
 const COARSE_STEP_PX: (f64, f64) = (0.2, 0.2);
-/// Fine grid steps (about the coarse best), pixels.
-const FINE_STEP_PX: (f64, f64) = (0.02, 0.05);
+/// Fine grid step of the position (about the coarse best, at its blur), pixels.
+const FINE_STEP_PX: f64 = 0.02;
 
 /// The standard normal distribution function (Abramowitz and Stegun 7.1.26, error < 1.5·10⁻⁷).
 fn normal_cdf(z: f64) -> f64 {
@@ -48,17 +51,66 @@ fn normal_pdf(z: f64) -> f64 {
     (-0.5 * z * z).exp() / (std::f64::consts::TAU).sqrt()
 }
 
+/// Beyond this `|z|` the table takes `Φ` as 0 or 1 and `φ` as 0 (`φ(8) ≈ 5·10⁻¹⁵`).
+const TABLE_Z_MAX: f64 = 8.0;
+/// Table entries per unit of `z`: linear interpolation between them is off by at most
+/// `h²/8 · max|φ'|` ≈ 4·10⁻⁷, about the error of [`normal_cdf`] itself.
+const TABLE_PER_UNIT: f64 = 256.0;
+
+/// `(Φ(z), φ(z))` at `z = −TABLE_Z_MAX + k / TABLE_PER_UNIT`.
+fn normal_table() -> &'static [(f64, f64)] {
+    static TABLE: OnceLock<Vec<(f64, f64)>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let n = (2.0 * TABLE_Z_MAX * TABLE_PER_UNIT).round() as usize;
+        (0..=n)
+            .map(|k| {
+                let z = -TABLE_Z_MAX + k as f64 / TABLE_PER_UNIT;
+                (normal_cdf(z), normal_pdf(z))
+            })
+            .collect()
+    })
+}
+
+/// `(Φ(z), φ(z))`, interpolated in `table` ([`normal_table`]).
+#[inline]
+fn normal_cdf_pdf(table: &[(f64, f64)], z: f64) -> (f64, f64) {
+    if z <= -TABLE_Z_MAX {
+        return (0.0, 0.0);
+    }
+    let u = (z + TABLE_Z_MAX) * TABLE_PER_UNIT;
+    let k = u as usize;
+    match (table.get(k), table.get(k + 1)) {
+        (Some(&(c0, p0)), Some(&(c1, p1))) => {
+            let f = u - k as f64;
+            (c0 + f * (c1 - c0), p0 + f * (p1 - p0))
+        }
+        _ => (1.0, 0.0),
+    }
+}
+
 /// Sum of squared residuals of the best `(B, A, S)` for a step at `t_e` blurred by `sigma`.
-fn residual(ts: &[f64], ys: &[f64], t_e: f64, sigma: f64) -> Option<f64> {
-    let (mut normal, mut rhs, mut yy) = (Matrix3::zeros(), Vector3::zeros(), 0.0);
+fn residual(table: &[(f64, f64)], ts: &[f64], ys: &[f64], t_e: f64, sigma: f64) -> Option<f64> {
+    // The normal equations' sums, with the basis (1, c, r): c = Φ(z), r = σ·(z·Φ(z) + φ(z)).
+    let (mut sc, mut sr, mut scc, mut scr, mut srr) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mut sy, mut scy, mut sry, mut yy) = (0.0, 0.0, 0.0, 0.0);
+    let inv_sigma = 1.0 / sigma;
     for (&t, &y) in ts.iter().zip(ys) {
-        let z = (t_e - t) / sigma;
-        let cdf = normal_cdf(z);
-        let f = Vector3::new(1.0, cdf, sigma * (z * cdf + normal_pdf(z)));
-        normal += f * f.transpose();
-        rhs += f * y;
+        let z = (t_e - t) * inv_sigma;
+        let (c, p) = normal_cdf_pdf(table, z);
+        let r = sigma * (z * c + p);
+        sc += c;
+        sr += r;
+        scc += c * c;
+        scr += c * r;
+        srr += r * r;
+        sy += y;
+        scy += c * y;
+        sry += r * y;
         yy += y * y;
     }
+    let n = ts.len() as f64;
+    let normal = Matrix3::new(n, sc, sr, sc, scc, scr, sr, scr, srr);
+    let rhs = Vector3::new(sy, scy, sry);
     let p = normal.try_inverse()? * rhs;
     Some((yy - p.dot(&rhs)).max(0.0))
 }
@@ -71,6 +123,7 @@ fn grid_best(
     s_range: (f64, f64),
     steps: (f64, f64),
 ) -> Option<(f64, f64)> {
+    let table = normal_table();
     let mut best: Option<(f64, f64, f64)> = None;
     let nt = ((t_range.1 - t_range.0) / steps.0).round() as i32;
     let ns = ((s_range.1 - s_range.0) / steps.1).round() as i32;
@@ -81,7 +134,7 @@ fn grid_best(
         }
         for i in 0..=nt {
             let t_e = t_range.0 + f64::from(i) * steps.0;
-            if let Some(r) = residual(ts, ys, t_e, sigma)
+            if let Some(r) = residual(table, ts, ys, t_e, sigma)
                 && best.is_none_or(|(br, _, _)| r < br)
             {
                 best = Some((r, t_e, sigma));
@@ -110,17 +163,31 @@ pub fn blurred_step_edge(at: &impl Fn(f64) -> Option<f32>, t0: f64) -> Option<f6
         SIGMA_RANGE_PX,
         COARSE_STEP_PX,
     )?;
-    let (t, _) = grid_best(
-        &ts,
-        &ys,
-        (t - COARSE_STEP_PX.0, t + COARSE_STEP_PX.0),
-        (
-            (s - COARSE_STEP_PX.1).max(SIGMA_RANGE_PX.0),
-            s + COARSE_STEP_PX.1,
-        ),
-        FINE_STEP_PX,
-    )?;
-    Some(t)
+    // The blur is a nuisance here: the position is refined at the coarse blur, on a finer grid,
+    // then by a parabola through the best sample and its neighbours.
+    let table = normal_table();
+    let n = (COARSE_STEP_PX.0 / FINE_STEP_PX).round() as i32;
+    let fine: Vec<(f64, f64)> = (-n..=n)
+        .filter_map(|k| {
+            let t_e = t + f64::from(k) * FINE_STEP_PX;
+            residual(table, &ts, &ys, t_e, s).map(|r| (t_e, r))
+        })
+        .collect();
+    let best = (0..fine.len()).min_by(|&i, &j| fine[i].1.total_cmp(&fine[j].1))?;
+    let (t_best, r0) = fine[best];
+    let (Some(&(_, rm)), Some(&(_, rp))) = (
+        best.checked_sub(1).and_then(|i| fine.get(i)),
+        fine.get(best + 1),
+    ) else {
+        return Some(t_best);
+    };
+    let den = rm - 2.0 * r0 + rp;
+    let offset = if den > 0.0 {
+        (0.5 * (rm - rp) / den).clamp(-1.0, 1.0)
+    } else {
+        0.0
+    };
+    Some(t_best + offset * FINE_STEP_PX)
 }
 
 #[cfg(test)]
@@ -150,6 +217,19 @@ mod tests {
         };
         let t = blurred_step_edge(&at, 10.0);
         assert!(t.is_some_and(|t| (t - truth).abs() < 0.03), "{t:?}");
+    }
+
+    #[test]
+    fn the_normal_table_interpolates_within_a_millionth() {
+        let table = normal_table();
+        for k in -1000..=1000 {
+            let z = f64::from(k) * 0.0097;
+            let (c, p) = normal_cdf_pdf(table, z);
+            assert!((c - normal_cdf(z)).abs() < 1e-6, "Φ({z})");
+            assert!((p - normal_pdf(z)).abs() < 1e-6, "φ({z})");
+        }
+        assert_eq!(normal_cdf_pdf(table, -9.0), (0.0, 0.0));
+        assert_eq!(normal_cdf_pdf(table, 9.0), (1.0, 0.0));
     }
 
     #[test]
