@@ -27,6 +27,9 @@ const SEARCH_PX: f64 = 1.5;
 const SIGMA_RANGE_PX: (f64, f64) = (0.4, 2.4);
 /// Coarse grid steps of the position and the blur, pixels.
 const COARSE_STEP_PX: (f64, f64) = (0.2, 0.2);
+/// Spacing of a lattice on which the coarse positions and the samples lie, pixels (divides
+/// `SAMPLE_PX`, `SEARCH_PX` and `COARSE_STEP_PX.0`).
+const LATTICE_PX: f64 = 0.05;
 /// Fine grid step of the position (about the coarse best, at its blur), pixels.
 const FINE_STEP_PX: f64 = 0.02;
 
@@ -88,16 +91,13 @@ fn normal_cdf_pdf(table: &[(f64, f64)], z: f64) -> (f64, f64) {
     }
 }
 
-/// Sum of squared residuals of the best `(B, A, S)` for a step at `t_e` blurred by `sigma`.
-fn residual(table: &[(f64, f64)], ts: &[f64], ys: &[f64], t_e: f64, sigma: f64) -> Option<f64> {
-    // The normal equations' sums, with the basis (1, c, r): c = Φ(z), r = σ·(z·Φ(z) + φ(z)).
+/// Sum of squared residuals of the best `(B, A, S)` for the profile `ys`, given the basis
+/// `(c, r)` at each sample: `c = Φ(z)`, `r = σ·(z·Φ(z) + φ(z))`.
+fn residual_of(basis: impl Iterator<Item = (f64, f64)>, ys: &[f64]) -> Option<f64> {
+    // The normal equations' sums, with the basis (1, c, r).
     let (mut sc, mut sr, mut scc, mut scr, mut srr) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let (mut sy, mut scy, mut sry, mut yy) = (0.0, 0.0, 0.0, 0.0);
-    let inv_sigma = 1.0 / sigma;
-    for (&t, &y) in ts.iter().zip(ys) {
-        let z = (t_e - t) * inv_sigma;
-        let (c, p) = normal_cdf_pdf(table, z);
-        let r = sigma * (z * c + p);
+    for ((c, r), &y) in basis.zip(ys) {
         sc += c;
         sr += r;
         scc += c * c;
@@ -108,36 +108,62 @@ fn residual(table: &[(f64, f64)], ts: &[f64], ys: &[f64], t_e: f64, sigma: f64) 
         sry += r * y;
         yy += y * y;
     }
-    let n = ts.len() as f64;
+    let n = ys.len() as f64;
     let normal = Matrix3::new(n, sc, sr, sc, scc, scr, sr, scr, srr);
     let rhs = Vector3::new(sy, scy, sry);
     let p = normal.try_inverse()? * rhs;
     Some((yy - p.dot(&rhs)).max(0.0))
 }
 
-/// The best `(t_e, σ)` over a grid of `t_e ∈ t_range`, `σ ∈ s_range` with the given steps.
-fn grid_best(
-    ts: &[f64],
-    ys: &[f64],
-    t_range: (f64, f64),
-    s_range: (f64, f64),
-    steps: (f64, f64),
-) -> Option<(f64, f64)> {
+/// The basis `(c, r)` of a step at `t_e` blurred by `sigma`, at `t_e − t = d`.
+#[inline]
+fn basis(table: &[(f64, f64)], d: f64, sigma: f64) -> (f64, f64) {
+    let z = d / sigma;
+    let (c, p) = normal_cdf_pdf(table, z);
+    (c, sigma * (z * c + p))
+}
+
+/// Sum of squared residuals of the best `(B, A, S)` for a step at `t_e` blurred by `sigma`.
+fn residual(table: &[(f64, f64)], ts: &[f64], ys: &[f64], t_e: f64, sigma: f64) -> Option<f64> {
+    residual_of(ts.iter().map(|&t| basis(table, t_e - t, sigma)), ys)
+}
+
+/// The best `(t_e − t0, σ)` over the coarse grid (`t_e − t0` within ±[`SEARCH_PX`] in steps of
+/// `COARSE_STEP_PX.0`, `σ` over [`SIGMA_RANGE_PX`] in steps of `COARSE_STEP_PX.1`) for the profile
+/// `ys` sampled at `t0 + k · SAMPLE_PX`, `k = −n_in ..`. Every `t_e − t` of the grid lies on a
+/// lattice of [`LATTICE_PX`], so per `σ` the basis is computed once per lattice point.
+fn coarse_best(ys: &[f64], n_in: i32) -> Option<(f64, f64)> {
     let table = normal_table();
+    let lattice = |x: f64| (x / LATTICE_PX).round() as i32;
+    let (step, sample, first) = (
+        lattice(COARSE_STEP_PX.0),
+        lattice(SAMPLE_PX),
+        lattice(-SEARCH_PX),
+    );
+    let nt = lattice(2.0 * SEARCH_PX) / step;
+    let ns = ((SIGMA_RANGE_PX.1 - SIGMA_RANGE_PX.0) / COARSE_STEP_PX.1).round() as i32;
+    let n_out = i32::try_from(ys.len()).ok()? - 1 - n_in;
+    // (t_e − t) / LATTICE_PX = first + step·i − sample·k, k ∈ [−n_in, n_out].
+    let (m_lo, m_hi) = (first - sample * n_out, first + step * nt + sample * n_in);
+    let mut lattice_basis = Vec::with_capacity(usize::try_from(m_hi - m_lo + 1).ok()?);
     let mut best: Option<(f64, f64, f64)> = None;
-    let nt = ((t_range.1 - t_range.0) / steps.0).round() as i32;
-    let ns = ((s_range.1 - s_range.0) / steps.1).round() as i32;
     for j in 0..=ns {
-        let sigma = s_range.0 + f64::from(j) * steps.1;
-        if sigma <= 0.0 {
-            continue;
-        }
+        let sigma = SIGMA_RANGE_PX.0 + f64::from(j) * COARSE_STEP_PX.1;
+        lattice_basis.clear();
+        lattice_basis.extend((m_lo..=m_hi).map(|m| basis(table, f64::from(m) * LATTICE_PX, sigma)));
         for i in 0..=nt {
-            let t_e = t_range.0 + f64::from(i) * steps.0;
-            if let Some(r) = residual(table, ts, ys, t_e, sigma)
+            // Sample k = −n_in first: its lattice index is the largest.
+            let top = usize::try_from(first + step * i + sample * n_in - m_lo).ok()?;
+            let at = (0..ys.len()).map(|q| {
+                lattice_basis
+                    .get(top.wrapping_sub(q * sample as usize))
+                    .copied()
+                    .unwrap_or((0.0, 0.0))
+            });
+            if let Some(r) = residual_of(at, ys)
                 && best.is_none_or(|(br, _, _)| r < br)
             {
-                best = Some((r, t_e, sigma));
+                best = Some((r, f64::from(first + step * i) * LATTICE_PX, sigma));
             }
         }
     }
@@ -156,13 +182,8 @@ pub fn blurred_step_edge(at: &impl Fn(f64) -> Option<f32>, t0: f64) -> Option<f6
         .iter()
         .map(|&t| at(t).map(f64::from))
         .collect::<Option<_>>()?;
-    let (t, s) = grid_best(
-        &ts,
-        &ys,
-        (t0 - SEARCH_PX, t0 + SEARCH_PX),
-        SIGMA_RANGE_PX,
-        COARSE_STEP_PX,
-    )?;
+    let (dt, s) = coarse_best(&ys, n_in)?;
+    let t = t0 + dt;
     // The blur is a nuisance here: the position is refined at the coarse blur, on a finer grid,
     // then by a parabola through the best sample and its neighbours.
     let table = normal_table();
