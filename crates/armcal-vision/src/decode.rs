@@ -86,6 +86,13 @@ pub fn decode_rgb_with_chroma(bytes: &[u8]) -> Result<(RgbImage, ChromaSampling)
 /// The chroma sampling of an image file: a JPEG's from its frame header (the largest sampling
 /// factors over the smallest of the colour components), [`ChromaSampling::Full`] for any other
 /// format, a grey JPEG or a header that cannot be read.
+///
+/// The header is read here rather than taken from the decoder: zune-jpeg (0.5) keeps each
+/// component's sampling factors private and reports only `ImageInfo::sample_ratio`, the largest
+/// factors over all components, which is not the chroma's resolution against the luma's (a
+/// frame whose three components are all sampled 2×2 has full-resolution chroma, and reads as
+/// 4:2:0 there). A header that cannot be read is no error here: [`decode_rgb`] reports it, with
+/// the decoder's message.
 pub fn chroma_sampling(bytes: &[u8]) -> ChromaSampling {
     if !bytes.starts_with(&JPEG_SOI) {
         return ChromaSampling::Full;
@@ -227,6 +234,28 @@ mod tests {
             .ok();
         assert_eq!(chroma_sampling(&png), ChromaSampling::Full);
         assert_eq!(chroma_sampling(&[0xFF, 0xD8, 0xFF]), ChromaSampling::Full);
+    }
+
+    #[test]
+    fn chroma_sampled_as_finely_as_luma_is_full_whatever_the_factors() -> Result<(), String> {
+        // A 4:4:4 frame header rewritten with every component sampled 2×2: the chroma has the
+        // luma's resolution, though the decoder's own summary (the largest factors) says 2×2.
+        let mut bytes = jpeg_sampled(&test_image(), jpeg_encoder::SamplingFactor::R_4_4_4);
+        let sof = bytes
+            .windows(2)
+            .position(|w| w == [0xFF, 0xC0])
+            .ok_or("no baseline frame header")?;
+        for k in 0..3 {
+            if let Some(f) = bytes.get_mut(sof + 11 + 3 * k) {
+                *f = 0x22;
+            }
+        }
+        assert_eq!(chroma_sampling(&bytes), ChromaSampling::Full);
+        let mut decoder = zune_jpeg::JpegDecoder::new(ZCursor::new(&bytes[..]));
+        assert!(decoder.decode_headers().is_ok());
+        let ratio = decoder.info().map(|i| i.sample_ratio);
+        assert_eq!(ratio, Some(zune_jpeg::SampleRatios::HV));
+        Ok(())
     }
 
     #[test]
