@@ -674,9 +674,6 @@ fn jpeg_frames_are_measured_with_their_chroma_and_kept_as_sent() {
         "JPEG q85 4:2:0 capture: {}/{JPEG_POSES} accepted; rejected: {reasons:?}",
         summary.accepted
     );
-    assert!(
-        summary.accepted + 1 >= JPEG_POSES,
-        "{} accepted",
-        summary.accepted
-    );
+    // The rendered-frame acceptance (95 % of good frames) of six poses: all of them.
+    assert_eq!(summary.accepted, JPEG_POSES, "rejected: {reasons:?}");
 }
