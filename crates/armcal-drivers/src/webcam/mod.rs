@@ -208,15 +208,28 @@ impl<S: FrameSource> Camera for Webcam<S> {
     /// The next frame, with how its colour was stored: an MJPEG frame carries its JPEG file
     /// (Huffman tables completed) and the subsampling of its header, a YUYV frame is 4:2:2.
     fn grab(&mut self) -> Result<Frame, HwError> {
-        let raw = self.source.next_raw()?;
+        let mut raw = self.source.next_raw()?;
+        let format = self.source.format().format;
+        // An MJPEG frame's Huffman tables are supplied once: the frame is decoded from that file
+        // and carries it.
+        if format == PixelFormat::Mjpeg {
+            let completed = match jpeg::with_huffman_tables(&raw.bytes) {
+                std::borrow::Cow::Owned(bytes) => Some(bytes),
+                std::borrow::Cow::Borrowed(_) => None,
+            };
+            if let Some(bytes) = completed {
+                raw.bytes = bytes;
+            }
+        }
         let image = self.decode_raw(&raw)?;
         let (w, h) = image.dimensions();
         let frame = Frame::new(w, h, image.into_raw(), raw.timestamp_secs)?;
-        Ok(match self.source.format().format {
+        Ok(match format {
             PixelFormat::Mjpeg => {
-                let jpeg = jpeg::with_huffman_tables(&raw.bytes).into_owned();
-                let (across, down) = armcal_vision::decode::chroma_sampling(&jpeg).factors();
-                frame.with_chroma_subsampling(across, down).with_jpeg(jpeg)
+                let (across, down) = armcal_vision::decode::chroma_sampling(&raw.bytes).factors();
+                frame
+                    .with_chroma_subsampling(across, down)
+                    .with_jpeg(raw.bytes)
             }
             PixelFormat::Yuyv => frame.with_chroma_subsampling(2, 1),
         })
